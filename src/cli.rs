@@ -1,0 +1,94 @@
+//! The edge between the command line and the library: reading files, choosing run directories,
+//! printing results. The binaries in `bins/` parse arguments and call these.
+use crate::core::config::{self, ConfigError, Validated, PAPER_HEXAGON_TOML};
+use crate::engine::run::{run_inprocess, RunError};
+use crate::output::run_dir::default_run_dir;
+use std::path::{Path, PathBuf};
+
+/// Errors of the command line, each with the exit code it maps to (2: the user's input is wrong).
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    #[error("cannot read {path}: {source} (check the path, or omit it to use the built-in paper scenario)")]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("{0}")]
+    Config(#[from] ConfigError),
+    #[error("{0}")]
+    Run(#[from] RunError),
+}
+
+impl CliError {
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            CliError::Read { .. } | CliError::Config(_) => 2,
+            CliError::Run(_) => 1,
+        }
+    }
+}
+
+/// Logs go to stderr, level from RUST_LOG (default: warnings and errors).
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
+/// Reads and validates a configuration (the built-in paper scenario when `path` is None), with
+/// overrides applied; prints warnings to stderr.
+pub fn load_config(path: Option<&Path>, overrides: &[String]) -> Result<Validated, CliError> {
+    let (name, text) = match path {
+        Some(p) => (p.display().to_string(), std::fs::read_to_string(p).map_err(|source| CliError::Read { path: p.to_path_buf(), source })?),
+        None => ("paper-hexagon.toml (built in)".to_string(), PAPER_HEXAGON_TOML.to_string()),
+    };
+    let validated = config::parse_with_overrides(&name, &text, overrides)?;
+    for w in &validated.warnings {
+        eprintln!("{name}: {w}");
+    }
+    Ok(validated)
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EngineChoice {
+    InProcess,
+}
+
+pub struct RunOptions {
+    pub config: Option<PathBuf>,
+    pub out: Option<PathBuf>,
+    pub engine: EngineChoice,
+    pub overrides: Vec<String>,
+}
+
+pub fn run(options: &RunOptions) -> Result<(), CliError> {
+    let validated = load_config(options.config.as_deref(), &options.overrides)?;
+    let config = validated.config;
+    let run_dir = options.out.clone().unwrap_or_else(|| {
+        let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+        default_run_dir(Path::new("runs"), &config.scenario.name, now, std::process::id())
+    });
+    let summary = match options.engine {
+        EngineChoice::InProcess => run_inprocess(&config, &run_dir)?,
+    };
+    println!(
+        "{}: {} vehicles, {:.0} s simulated in {:.3} s ({:.0}× real time); transfer formation error mean {:.2} m, max {:.2} m",
+        summary.scenario,
+        summary.vehicles,
+        summary.sim_time_s,
+        summary.wall_time_s,
+        summary.real_time_factor,
+        summary.formation.mean_position_error_m,
+        summary.formation.max_position_error_m
+    );
+    println!("run directory: {}", run_dir.display());
+    Ok(())
+}
+
+pub fn config_show(path: Option<&Path>, overrides: &[String]) -> Result<(), CliError> {
+    let validated = load_config(path, overrides)?;
+    print!("{}", config::to_toml(&validated.config));
+    Ok(())
+}
+
+pub fn config_check(path: &Path, overrides: &[String]) -> Result<(), CliError> {
+    let validated = load_config(Some(path), overrides)?;
+    println!("{}: valid ({} warning(s))", path.display(), validated.warnings.len());
+    Ok(())
+}

@@ -1,0 +1,577 @@
+//! The plant's physics: a constant-altitude 3-DOF fixed wing, advanced one control step at a time
+//! with the vehicle's command held over the step.
+//!
+//! Two fidelities:
+//! - `ideal` (the paper): per control step the heading turns by φ = atan(ΔT·a/V) (eq. 12), with no
+//!   roll lag and no bank limit.
+//! - `realistic`: coordinated turn ψ̇ = g·tan(bank)/V, commanded bank atan(a/g) clamped to the bank
+//!   limit and reached through a first-order roll lag, integrated in `substeps` substeps.
+//!
+//! Both integrate position as exact constant-turn-rate arcs, not forward Euler: at ΔT = 1 s Euler
+//! overshoots a 30 m guidance step by ≈ 7.7 m and diverges at 2 s (SPEC §3), while exact arcs stay
+//! near the linear theory. Within an arc the airspeed may change linearly (along-track
+//! acceleration); the arc is then integrated in closed form, ∫(V0 + at)·e^{i(ψ0 + ωt)} dt, so the
+//! speed change is exact too. When the airspeed reaches a limit inside an arc, the arc is split at
+//! that instant.
+//!
+//! Both models add the wind (constant + turbulence) to the air velocity: the position integrates
+//! the ground velocity. The wind is held over each arc at its value at the arc's start (ideal: one
+//! arc per control step; realistic: one per substep). Power follows Zeng & Zhang with the
+//! air-relative velocity and acceleration, since drag depends on the airflow; with no wind it is the
+//! paper's ground-frame formula.
+use serde::{Deserialize, Serialize};
+
+use crate::core::config::{Problem, Problems};
+use crate::core::energy::{segment_energy_j, EnergyParams, STANDARD_GRAVITY_MPS2};
+use crate::core::geometry::{unit, vec2, wrap_pi, Vec2};
+use crate::core::wind::{WindField, WindParams};
+
+/// Kinematic state of one vehicle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AirframeState {
+    /// Position in the local frame (x east, y north), m.
+    pub position: Vec2,
+    /// Altitude, m; constant in flight (dz = 0, the paper's assumption).
+    pub altitude_m: f64,
+    /// Air heading (direction of the air velocity), counter-clockwise from +x, rad, in (−π, π].
+    pub heading_rad: f64,
+    /// Airspeed, m/s.
+    pub airspeed_mps: f64,
+    /// Bank angle, rad, positive in a left (counter-clockwise) turn. In the ideal model, which has
+    /// no roll dynamics, it is the coordinated-turn bank atan(V·ψ̇/g) of the last step.
+    pub bank_rad: f64,
+    /// Ground velocity = air velocity + wind, m/s.
+    pub ground_velocity: Vec2,
+}
+
+impl AirframeState {
+    /// Wings-level state in still air: zero bank, ground velocity = air velocity.
+    pub fn level(position: Vec2, altitude_m: f64, heading_rad: f64, airspeed_mps: f64) -> Self {
+        AirframeState {
+            position,
+            altitude_m,
+            heading_rad: wrap_pi(heading_rad),
+            airspeed_mps,
+            bank_rad: 0.0,
+            ground_velocity: airspeed_mps * unit(heading_rad),
+        }
+    }
+
+    /// Air velocity: airspeed along the air heading.
+    pub fn air_velocity(&self) -> Vec2 {
+        self.airspeed_mps * unit(self.heading_rad)
+    }
+}
+
+/// The vehicle's command, held over one control step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Actuation {
+    /// Commanded lateral (centripetal) acceleration, m/s²; positive turns left (counter-clockwise).
+    pub lat_accel_mps2: f64,
+    /// Commanded along-track acceleration, m/s²; positive speeds up.
+    pub along_accel_mps2: f64,
+}
+
+/// Which equations of motion the plant uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum FidelityModel {
+    /// The paper's kinematics: heading += atan(ΔT·a/V) per step, no lag, no bank limit.
+    #[default]
+    Ideal,
+    /// Coordinated turn with bank limit and first-order roll lag, in substeps.
+    Realistic,
+}
+
+/// Airframe configuration (`[airframe]` in the scenario file).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AirframeParams {
+    /// `"ideal"` (default) or `"realistic"`.
+    pub model: FidelityModel,
+    /// Lowest airspeed, m/s (default 18).
+    pub min_airspeed_mps: f64,
+    /// Highest airspeed, m/s (default 42).
+    pub max_airspeed_mps: f64,
+    /// Limit on |along-track acceleration|, m/s² (default 3).
+    pub max_along_accel_mps2: f64,
+    /// Bank limit, degrees (default 45); realistic model only.
+    pub bank_limit_deg: f64,
+    /// Roll time constant τ, s (default 0.5; 0 = instant roll); realistic model only.
+    pub roll_time_constant_s: f64,
+    /// Substeps per control step (default 10); realistic model only.
+    pub substeps: u32,
+    /// Wind (both models).
+    pub wind: WindParams,
+}
+
+impl Default for AirframeParams {
+    fn default() -> Self {
+        AirframeParams {
+            model: FidelityModel::Ideal,
+            min_airspeed_mps: 18.0,
+            max_airspeed_mps: 42.0,
+            max_along_accel_mps2: 3.0,
+            bank_limit_deg: 45.0,
+            roll_time_constant_s: 0.5,
+            substeps: 10,
+            wind: WindParams::default(),
+        }
+    }
+}
+
+impl AirframeParams {
+    /// Pushes one problem per bad value, with dotted keys under `key`.
+    pub fn check(&self, key: &str, problems: &mut Problems) {
+        problems.positive(&format!("{key}.min_airspeed_mps"), self.min_airspeed_mps);
+        problems.positive(&format!("{key}.max_airspeed_mps"), self.max_airspeed_mps);
+        if self.min_airspeed_mps.is_finite()
+            && self.max_airspeed_mps.is_finite()
+            && self.max_airspeed_mps < self.min_airspeed_mps
+        {
+            problems.push(Problem::error(
+                format!("{key}.max_airspeed_mps"),
+                self.max_airspeed_mps,
+                format!("must be ≥ min_airspeed_mps ({})", self.min_airspeed_mps),
+            ));
+        }
+        problems.non_negative(
+            &format!("{key}.max_along_accel_mps2"),
+            self.max_along_accel_mps2,
+        );
+        if !(self.bank_limit_deg > 0.0 && self.bank_limit_deg < 90.0) {
+            problems.push(Problem::error(
+                format!("{key}.bank_limit_deg"),
+                self.bank_limit_deg,
+                "must be greater than 0 and less than 90 (degrees)",
+            ));
+        }
+        problems.non_negative(
+            &format!("{key}.roll_time_constant_s"),
+            self.roll_time_constant_s,
+        );
+        if self.substeps == 0 {
+            problems.push(Problem::error(
+                format!("{key}.substeps"),
+                self.substeps,
+                "must be at least 1",
+            ));
+        }
+        self.wind.check(&format!("{key}.wind"), problems);
+    }
+
+    fn bank_limit_rad(&self) -> f64 {
+        self.bank_limit_deg.to_radians()
+    }
+}
+
+/// What one control step did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepReport {
+    /// Ground path length flown in the step, m.
+    pub distance_m: f64,
+    /// Zeng–Zhang propulsion power integrated over the step, J.
+    pub energy_j: f64,
+    /// The command after limits. `lat_accel_mps2`: ideal, the command itself (no limit);
+    /// realistic, g·tan(bank command after the bank limit), the value the roll loop steers to.
+    /// `along_accel_mps2`: the mean along-track acceleration achieved, (V_end − V_start)/ΔT,
+    /// which includes both the acceleration and the airspeed limits.
+    pub applied: Actuation,
+}
+
+/// One simulated airframe: parameters, state and its own wind generator.
+#[derive(Debug, Clone)]
+pub struct Airframe {
+    params: AirframeParams,
+    energy: EnergyParams,
+    state: AirframeState,
+    wind: WindField,
+}
+
+impl Airframe {
+    /// Creates the airframe. The initial airspeed is clamped into the airspeed limits and, in the
+    /// realistic model, the bank into the bank limit; the initial heading is wrapped to (−π, π];
+    /// `initial.ground_velocity` is recomputed from the air velocity and the wind. `seed` seeds the
+    /// turbulence. Energy uses the default Zeng–Zhang coefficients (see [`Airframe::with_energy`]).
+    pub fn new(params: &AirframeParams, initial: AirframeState, seed: u64) -> Self {
+        let wind = WindField::new(&params.wind, seed);
+        let mut state = initial;
+        state.airspeed_mps = state
+            .airspeed_mps
+            .max(params.min_airspeed_mps)
+            .min(params.max_airspeed_mps);
+        state.heading_rad = wrap_pi(state.heading_rad);
+        if params.model == FidelityModel::Realistic {
+            let limit = params.bank_limit_rad();
+            state.bank_rad = finite_or_zero(state.bank_rad).max(-limit).min(limit);
+        }
+        state.ground_velocity = state.air_velocity() + wind.current(state.heading_rad);
+        Airframe {
+            params: *params,
+            energy: EnergyParams::default(),
+            state,
+            wind,
+        }
+    }
+
+    /// Replaces the energy-model coefficients used by [`Airframe::step`].
+    pub fn with_energy(mut self, energy: EnergyParams) -> Self {
+        self.energy = energy;
+        self
+    }
+
+    /// Current state.
+    pub fn state(&self) -> &AirframeState {
+        &self.state
+    }
+
+    /// Parameters in use.
+    pub fn params(&self) -> &AirframeParams {
+        &self.params
+    }
+
+    /// Advances one control step of `dt_s` seconds with `command` held constant. Non-finite
+    /// command components count as 0. A non-positive or non-finite `dt_s` changes nothing and
+    /// reports zeros.
+    pub fn step(&mut self, command: Actuation, dt_s: f64) -> StepReport {
+        if !(dt_s > 0.0 && dt_s.is_finite()) {
+            return StepReport::default();
+        }
+        let lat = finite_or_zero(command.lat_accel_mps2);
+        let max_along = self.params.max_along_accel_mps2;
+        let along = finite_or_zero(command.along_accel_mps2)
+            .max(-max_along)
+            .min(max_along);
+        let start_speed = self.state.airspeed_mps;
+        let mut report = StepReport::default();
+        let applied_lat = match self.params.model {
+            FidelityModel::Ideal => {
+                self.step_ideal(lat, along, dt_s, &mut report);
+                lat
+            }
+            FidelityModel::Realistic => self.step_realistic(lat, along, dt_s, &mut report),
+        };
+        self.state.heading_rad = wrap_pi(self.state.heading_rad);
+        self.state.ground_velocity =
+            self.state.air_velocity() + self.wind.current(self.state.heading_rad);
+        report.applied = Actuation {
+            lat_accel_mps2: applied_lat,
+            along_accel_mps2: (self.state.airspeed_mps - start_speed) / dt_s,
+        };
+        report
+    }
+
+    fn step_ideal(&mut self, lat: f64, along: f64, dt_s: f64, report: &mut StepReport) {
+        let speed = self.state.airspeed_mps;
+        // Eq. 12: the heading change over the step; the arc turns at the constant rate φ/ΔT.
+        let turn = (dt_s * lat / speed).atan();
+        let turn_rate = turn / dt_s;
+        let heading = self.state.heading_rad;
+        let mean_speed = self.fly(along, turn_rate, dt_s, report);
+        // Set the heading from φ directly so that the increment is exactly eq. 12's.
+        self.state.heading_rad = heading + turn;
+        self.state.bank_rad = (self.state.airspeed_mps * turn_rate / STANDARD_GRAVITY_MPS2).atan();
+        self.wind.advance(dt_s, mean_speed);
+    }
+
+    /// Returns the lateral acceleration the roll loop steers to (after the bank limit).
+    fn step_realistic(&mut self, lat: f64, along: f64, dt_s: f64, report: &mut StepReport) -> f64 {
+        let g = STANDARD_GRAVITY_MPS2;
+        let limit = self.params.bank_limit_rad();
+        let bank_command = (lat / g).atan().max(-limit).min(limit);
+        let substeps = self.params.substeps.max(1);
+        let h = dt_s / f64::from(substeps);
+        let tau = self.params.roll_time_constant_s;
+        // Exact solution of τ·ḃ = b_c − b over h: b(h) = b_c + (b0 − b_c)·e^{−h/τ}, and its mean
+        // over the substep b_c + (b0 − b_c)·(τ/h)(1 − e^{−h/τ}).
+        let (decay, mean_weight) = if tau > 0.0 {
+            let one_minus_decay = -(-h / tau).exp_m1();
+            (1.0 - one_minus_decay, tau / h * one_minus_decay)
+        } else {
+            (0.0, 0.0)
+        };
+        for _ in 0..substeps {
+            let bank0 = self.state.bank_rad;
+            let mean_bank = bank_command + (bank0 - bank_command) * mean_weight;
+            // The substep's turn rate: the coordinated-turn rate at the mean bank and mean airspeed
+            // of the substep, held constant over its arc.
+            let mean_speed = mean_speed_over(self.state.airspeed_mps, along, h, &self.params);
+            let turn_rate = g * mean_bank.tan() / mean_speed;
+            self.fly(along, turn_rate, h, report);
+            self.state.bank_rad = bank_command + (bank0 - bank_command) * decay;
+            self.wind.advance(h, mean_speed);
+        }
+        g * bank_command.tan()
+    }
+
+    /// Flies `duration` with along-track acceleration `along` (cut off at the airspeed limits) and
+    /// constant turn rate, in the wind held at its current value: updates position, heading and
+    /// airspeed, adds distance and energy to `report`, and returns the mean airspeed.
+    fn fly(&mut self, along: f64, turn_rate: f64, duration: f64, report: &mut StepReport) -> f64 {
+        let wind = self.wind.current(self.state.heading_rad);
+        let mut air_path = 0.0;
+        for segment in speed_segments(self.state.airspeed_mps, along, duration, &self.params) {
+            let Segment {
+                speed0,
+                accel,
+                duration,
+            } = segment;
+            let speed1 = speed0 + accel * duration;
+            let heading = self.state.heading_rad;
+            self.state.position +=
+                arc_displacement(heading, speed0, accel, turn_rate, duration) + wind * duration;
+            report.distance_m +=
+                ground_path_length(heading, speed0, accel, turn_rate, duration, wind);
+            report.energy_j += segment_energy_j(&self.energy, speed0, speed1, turn_rate, duration);
+            air_path += 0.5 * (speed0 + speed1) * duration;
+            self.state.heading_rad = heading + turn_rate * duration;
+            self.state.airspeed_mps = speed1;
+        }
+        air_path / duration
+    }
+}
+
+fn finite_or_zero(x: f64) -> f64 {
+    if x.is_finite() {
+        x
+    } else {
+        0.0
+    }
+}
+
+/// A stretch of flight with constant along-track acceleration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Segment {
+    speed0: f64,
+    accel: f64,
+    duration: f64,
+}
+
+/// Splits `duration` at the instant the airspeed reaches a limit: accelerate up to the limit,
+/// then hold it. Zero-length segments are dropped.
+fn speed_segments(speed0: f64, accel: f64, duration: f64, params: &AirframeParams) -> Vec<Segment> {
+    let (min, max) = (params.min_airspeed_mps, params.max_airspeed_mps);
+    let end = speed0 + accel * duration;
+    let limit = if accel > 0.0 && end > max {
+        Some(max)
+    } else if accel < 0.0 && end < min {
+        Some(min)
+    } else {
+        None
+    };
+    let Some(limit) = limit else {
+        return vec![Segment {
+            speed0,
+            accel,
+            duration,
+        }];
+    };
+    let reach = ((limit - speed0) / accel).max(0.0).min(duration);
+    [
+        Segment {
+            speed0,
+            accel,
+            duration: reach,
+        },
+        Segment {
+            speed0: limit,
+            accel: 0.0,
+            duration: duration - reach,
+        },
+    ]
+    .into_iter()
+    .filter(|s| s.duration > 0.0)
+    .collect()
+}
+
+/// Mean airspeed over `duration` starting at `speed0` with along-track acceleration `accel`.
+fn mean_speed_over(speed0: f64, accel: f64, duration: f64, params: &AirframeParams) -> f64 {
+    let path: f64 = speed_segments(speed0, accel, duration, params)
+        .iter()
+        .map(|s| (s.speed0 + 0.5 * s.accel * s.duration) * s.duration)
+        .sum();
+    path / duration
+}
+
+/// Air-frame displacement of flying `duration` from heading `heading` at speed V(t) = speed0 +
+/// accel·t while turning at `turn_rate`: ∫ V(t)·(cos, sin)(heading + ωt) dt, in closed form.
+pub fn arc_displacement(
+    heading: f64,
+    speed0: f64,
+    accel: f64,
+    turn_rate: f64,
+    duration: f64,
+) -> Vec2 {
+    let theta = turn_rate * duration;
+    let (c0, s0) = arc_moment0(theta);
+    let (c1, s1) = arc_moment1(theta);
+    // In the frame of the initial heading: x along it, y to its left.
+    let along = speed0 * duration * c0 + accel * duration * duration * c1;
+    let left = speed0 * duration * s0 + accel * duration * duration * s1;
+    let (sin_h, cos_h) = heading.sin_cos();
+    vec2(along * cos_h - left * sin_h, along * sin_h + left * cos_h)
+}
+
+/// Below this |θ| the moments use their Taylor series: the closed forms lose digits to
+/// cancellation (≈ 1e-16/θ² relative), the series' first omitted term is ≈ θ⁸ ≤ 1e-16.
+const SERIES_BELOW: f64 = 1e-2;
+
+/// ∫₀¹ (cos θu, sin θu) du = (sin θ/θ, (1 − cos θ)/θ).
+fn arc_moment0(theta: f64) -> (f64, f64) {
+    if theta.abs() < SERIES_BELOW {
+        let t2 = theta * theta;
+        (
+            1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0)),
+            theta / 2.0 * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0 * (1.0 - t2 / 56.0))),
+        )
+    } else {
+        let (s, c) = theta.sin_cos();
+        (s / theta, (1.0 - c) / theta)
+    }
+}
+
+/// ∫₀¹ u·(cos θu, sin θu) du = ((θ sin θ + cos θ − 1)/θ², (sin θ − θ cos θ)/θ²).
+fn arc_moment1(theta: f64) -> (f64, f64) {
+    if theta.abs() < SERIES_BELOW {
+        let t2 = theta * theta;
+        (
+            0.5 - t2 / 8.0 + t2 * t2 / 144.0 - t2 * t2 * t2 / 5760.0,
+            theta / 3.0 - theta * t2 / 30.0 + theta * t2 * t2 / 840.0
+                - theta * t2 * t2 * t2 / 45360.0,
+        )
+    } else {
+        let (s, c) = theta.sin_cos();
+        let t2 = theta * theta;
+        ((theta * s + c - 1.0) / t2, (s - theta * c) / t2)
+    }
+}
+
+/// Nodes and weights of 5-point Gauss–Legendre quadrature on [−1, 1].
+const GAUSS_LEGENDRE_5: [(f64, f64); 5] = [
+    (0.0, 0.568_888_888_888_888_9),
+    (-0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
+    (0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
+    (-0.906_179_845_938_664, 0.236_926_885_056_189_1),
+    (0.906_179_845_938_664, 0.236_926_885_056_189_1),
+];
+
+/// ∫‖V(t)·unit(heading + ωt) + wind‖ dt over the segment. In still air the integrand is the linear
+/// V(t), integrated exactly; with wind it is smooth and 5-point Gauss–Legendre is accurate to
+/// rounding at control-step lengths.
+fn ground_path_length(
+    heading: f64,
+    speed0: f64,
+    accel: f64,
+    turn_rate: f64,
+    duration: f64,
+    wind: Vec2,
+) -> f64 {
+    if wind == Vec2::zeros() {
+        return (speed0 + 0.5 * accel * duration) * duration;
+    }
+    let half = 0.5 * duration;
+    GAUSS_LEGENDRE_5
+        .iter()
+        .map(|&(node, weight)| {
+            let t = half * (1.0 + node);
+            weight * ((speed0 + accel * t) * unit(heading + turn_rate * t) + wind).norm()
+        })
+        .sum::<f64>()
+        * half
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Composite Simpson integration of V(t)·unit(heading + ωt): the brute-force oracle.
+    fn simpson_displacement(heading: f64, v0: f64, a: f64, w: f64, duration: f64) -> Vec2 {
+        let n = 2000;
+        let h = duration / n as f64;
+        let f = |t: f64| (v0 + a * t) * unit(heading + w * t);
+        let mut sum = f(0.0) + f(duration);
+        for k in 1..n {
+            sum += f(k as f64 * h) * if k % 2 == 1 { 4.0 } else { 2.0 };
+        }
+        sum * h / 3.0
+    }
+
+    proptest! {
+        #[test]
+        fn closed_form_arc_matches_quadrature(
+            heading in -3.2..3.2_f64, v0 in 15.0..45.0_f64, a in -3.0..3.0_f64,
+            w in -1.5..1.5_f64, duration in 0.001..2.0_f64
+        ) {
+            let closed = arc_displacement(heading, v0, a, w, duration);
+            let numeric = simpson_displacement(heading, v0, a, w, duration);
+            prop_assert!((closed - numeric).norm() < 1e-9, "{:?} vs {:?}", closed, numeric);
+        }
+    }
+
+    #[test]
+    fn series_and_closed_forms_agree_at_the_switch() {
+        for theta in [SERIES_BELOW * (1.0 - 1e-12), -SERIES_BELOW * (1.0 - 1e-12)] {
+            let (s, c) = theta.sin_cos();
+            let t2 = theta * theta;
+            let m0 = arc_moment0(theta);
+            let m1 = arc_moment1(theta);
+            assert!((m0.0 - s / theta).abs() < 1e-15 && (m0.1 - (1.0 - c) / theta).abs() < 1e-15);
+            assert!((m1.0 - (theta * s + c - 1.0) / t2).abs() < 1e-12);
+            assert!((m1.1 - (s - theta * c) / t2).abs() < 1e-12);
+        }
+        assert_eq!(arc_moment0(0.0), (1.0, 0.0));
+        assert_eq!(arc_moment1(0.0), (0.5, 0.0));
+    }
+
+    #[test]
+    fn speed_limit_splits_the_segment_where_the_limit_is_reached() {
+        let p = AirframeParams::default();
+        // 40 m/s + 3 m/s² reaches 42 after 2/3 s.
+        let segs = speed_segments(40.0, 3.0, 1.0, &p);
+        assert_eq!(segs.len(), 2);
+        assert!((segs[0].duration - 2.0 / 3.0).abs() < 1e-15);
+        assert_eq!(
+            segs[1],
+            Segment {
+                speed0: 42.0,
+                accel: 0.0,
+                duration: segs[1].duration
+            }
+        );
+        assert_eq!(
+            speed_segments(30.0, 3.0, 1.0, &p),
+            vec![Segment {
+                speed0: 30.0,
+                accel: 3.0,
+                duration: 1.0
+            }]
+        );
+        let at_min = speed_segments(18.0, -3.0, 1.0, &p);
+        assert_eq!(
+            at_min,
+            vec![Segment {
+                speed0: 18.0,
+                accel: 0.0,
+                duration: 1.0
+            }]
+        );
+        // Mean speed: (40·2/3 + 1.5·(2/3)² + 42/3) / 1 = 41.3333.
+        assert!((mean_speed_over(40.0, 3.0, 1.0, &p) - 124.0 / 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn ground_path_with_wind_matches_fine_quadrature() {
+        let (heading, v0, a, w, dur, wind) = (0.4, 30.0, 1.0, 0.3, 1.0, vec2(8.0, -5.0));
+        let n = 20_000;
+        let h = dur / n as f64;
+        let fine: f64 = (0..n)
+            .map(|k| {
+                let t = (k as f64 + 0.5) * h;
+                ((v0 + a * t) * unit(heading + w * t) + wind).norm() * h
+            })
+            .sum();
+        let gl = ground_path_length(heading, v0, a, w, dur, wind);
+        assert!((gl - fine).abs() < 1e-6, "{gl} vs {fine}");
+    }
+}

@@ -1,0 +1,385 @@
+//! Exact minimum total distance assignment for points in the plane, solved on a sparse graph.
+//!
+//! In an optimal Euclidean assignment almost every vehicle goes to one of its few nearest slots,
+//! so the problem is solved on the graph of k nearest slots per vehicle (plus k nearest vehicles
+//! per slot), and the dual variables of that solution are then checked against every
+//! vehicle–slot pair: if no pair has a negative reduced cost the sparse optimum is the optimum of
+//! the complete problem (LP duality). Pairs that fail the check join the graph and the solve
+//! resumes, so the result is always exact; only the running time depends on the geometry.
+use super::sparse::{SapState, SparseGraph, NONE};
+use super::AssignmentError;
+use crate::core::geometry::Vec2;
+
+/// Nearest slots per vehicle in the first graph. Large enough that the certificate almost never
+/// fails on random layouts, small enough to keep the graph light.
+const NEAREST_COLS: usize = 10;
+/// Nearest vehicles per slot added to the first graph, so that every slot is reachable.
+const NEAREST_ROWS: usize = 4;
+
+/// Minimum total distance assignment; (position index, slot index) pairs sorted by position.
+pub(crate) fn min_total_distance(
+    positions: &[Vec2],
+    slots: &[Vec2],
+) -> Result<Vec<(usize, usize)>, AssignmentError> {
+    if positions.is_empty() || slots.is_empty() {
+        return Ok(Vec::new());
+    }
+    if positions.len() <= slots.len() {
+        let col_for_row = solve_rows_into_cols(positions, slots)?;
+        Ok(col_for_row.into_iter().enumerate().collect())
+    } else {
+        // Every slot gets a vehicle: match slots (rows) to vehicles (columns) and flip.
+        let vehicle_for_slot = solve_rows_into_cols(slots, positions)?;
+        let mut pairs: Vec<(usize, usize)> = vehicle_for_slot
+            .into_iter()
+            .enumerate()
+            .map(|(slot, vehicle)| (vehicle, slot))
+            .collect();
+        pairs.sort_unstable();
+        Ok(pairs)
+    }
+}
+
+/// Points in a planar structure-of-arrays layout, for the vectorisable dual check.
+struct PointColumns {
+    x: Vec<f64>,
+    y: Vec<f64>,
+}
+
+impl PointColumns {
+    fn new(points: &[Vec2]) -> Self {
+        PointColumns {
+            x: points.iter().map(|p| p.x).collect(),
+            y: points.iter().map(|p| p.y).collect(),
+        }
+    }
+}
+
+fn distance(a: Vec2, x: f64, y: f64) -> f64 {
+    let (dx, dy) = (a.x - x, a.y - y);
+    (dx * dx + dy * dy).sqrt()
+}
+
+/// Matches every row point to a distinct column point (rows ≤ cols) minimising the total
+/// distance; returns the column of each row.
+fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, AssignmentError> {
+    let (n, m) = (rows.len(), cols.len());
+    // With rows < cols an unmatched column must keep a zero dual, which releasing a matched row
+    // would break: such problems restart from scratch when the graph grows (rarely needed).
+    let square = n == m;
+    let col_grid = PointGrid::new(cols);
+    let col_points = PointColumns::new(cols);
+    let mut nearest_count = vec![NEAREST_COLS.min(m); n];
+    let mut adjacency: Vec<Vec<u32>> = Vec::with_capacity(n);
+    let mut scratch = Vec::new();
+    for (r, p) in rows.iter().enumerate() {
+        col_grid.nearest(*p, nearest_count[r], &mut scratch);
+        adjacency.push(scratch.iter().map(|&c| c as u32).collect());
+    }
+    let row_grid = PointGrid::new(rows);
+    for (c, p) in cols.iter().enumerate() {
+        row_grid.nearest(*p, NEAREST_ROWS.min(n), &mut scratch);
+        for &r in &scratch {
+            adjacency[r].push(c as u32);
+        }
+    }
+    for list in &mut adjacency {
+        list.sort_unstable();
+        list.dedup();
+    }
+
+    let mut state = SapState::new(n, m);
+    let mut fresh = true;
+    let mut in_row = vec![usize::MAX; m];
+    loop {
+        let graph = build_graph(rows, &col_points, &adjacency);
+        if fresh {
+            state = SapState::new(n, m);
+            state.reduce_rows(&graph);
+            fresh = false;
+        }
+        let mut stuck = None;
+        for r in 0..n {
+            if state.col_for_row[r] == NONE && !state.augment(&graph, r) {
+                stuck = Some(r);
+                break;
+            }
+        }
+        if let Some(stuck_row) = stuck {
+            // The graph has no augmenting path from this row: widen the neighbourhood of every
+            // row the search reached, then resume.
+            let reached: Vec<usize> = state.last_search_rows().to_vec();
+            let mut added_any = false;
+            for r in reached {
+                if adjacency[r].len() == m {
+                    continue;
+                }
+                nearest_count[r] = (nearest_count[r] * 2).min(m);
+                col_grid.nearest(rows[r], nearest_count[r], &mut scratch);
+                scratch.sort_unstable();
+                let before = adjacency[r].len();
+                merge_sorted(&mut adjacency[r], &scratch);
+                added_any |= adjacency[r].len() > before;
+                if square && breaks_dual_feasibility(&state, r, rows[r], &col_points, &scratch) {
+                    state.release_row(r);
+                }
+            }
+            if !added_any {
+                return Err(AssignmentError::SolverFailed(format!(
+                    "row {stuck_row} has no augmenting path in the complete graph"
+                )));
+            }
+            fresh |= !square;
+            continue;
+        }
+
+        let violations = dual_violations(rows, &col_points, &adjacency, &state, &mut in_row);
+        if violations.is_empty() {
+            return Ok(state.col_for_row);
+        }
+        for (r, new_cols) in violations {
+            merge_sorted(&mut adjacency[r], &new_cols);
+            if square {
+                state.release_row(r);
+            }
+        }
+        fresh |= !square;
+    }
+}
+
+/// Whether some edge from `row` to `new_cols` has a negative reduced cost under the current duals,
+/// so that the row's matched edge can no longer be trusted.
+fn breaks_dual_feasibility(
+    state: &SapState,
+    row: usize,
+    p: Vec2,
+    cols: &PointColumns,
+    new_cols: &[usize],
+) -> bool {
+    new_cols
+        .iter()
+        .any(|&c| distance(p, cols.x[c], cols.y[c]) - state.u[row] - state.v[c] < 0.0)
+}
+
+/// Merges the sorted, deduplicated `extra` column indices into the sorted `list`.
+fn merge_sorted(list: &mut Vec<u32>, extra: &[usize]) {
+    list.extend(extra.iter().map(|&c| c as u32));
+    list.sort_unstable();
+    list.dedup();
+}
+
+fn build_graph(rows: &[Vec2], cols: &PointColumns, adjacency: &[Vec<u32>]) -> SparseGraph {
+    let mut graph = SparseGraph::new(cols.x.len());
+    for (p, list) in rows.iter().zip(adjacency) {
+        graph.push_row(list.iter().map(|&c| {
+            let c = c as usize;
+            (c, distance(*p, cols.x[c], cols.y[c]))
+        }));
+    }
+    graph
+}
+
+/// Pairs outside the graph whose reduced cost `d_ij − u_i − v_j` is negative, grouped by row.
+/// Empty means the sparse solution is optimal for the complete problem.
+fn dual_violations(
+    rows: &[Vec2],
+    cols: &PointColumns,
+    adjacency: &[Vec<u32>],
+    state: &SapState,
+    in_row: &mut [usize],
+) -> Vec<(usize, Vec<usize>)> {
+    let max_abs = |values: &[f64]| values.iter().fold(0.0_f64, |a, &b| a.max(b.abs()));
+    // Rounding in the accumulated duals is a few ulps of their magnitude; anything within this
+    // tolerance cannot improve the objective by more than n·tolerance.
+    let tolerance = 1e-11 * (max_abs(&state.u) + max_abs(&state.v)).max(1e-300);
+    let mut violations = Vec::new();
+    for (r, p) in rows.iter().enumerate() {
+        let threshold = state.u[r] - tolerance;
+        // Branch-free pass first (vectorises): graph edges already satisfy the condition, so a
+        // row is certified when no pair at all goes below the threshold.
+        let lowest = cols
+            .x
+            .iter()
+            .zip(&cols.y)
+            .zip(&state.v)
+            .fold(f64::INFINITY, |low, ((&x, &y), &v)| {
+                low.min(distance(*p, x, y) - v)
+            });
+        if lowest >= threshold {
+            continue;
+        }
+        for &c in &adjacency[r] {
+            in_row[c as usize] = r;
+        }
+        let new_cols: Vec<usize> = (0..cols.x.len())
+            .filter(|&c| {
+                in_row[c] != r && distance(*p, cols.x[c], cols.y[c]) - state.v[c] < threshold
+            })
+            .collect();
+        if !new_cols.is_empty() {
+            violations.push((r, new_cols));
+        }
+    }
+    violations
+}
+
+/// Uniform grid over a point set for k-nearest-neighbour queries.
+struct PointGrid {
+    origin: Vec2,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    /// Points of cell k are `order[cell_start[k]..cell_start[k + 1]]`.
+    cell_start: Vec<usize>,
+    order: Vec<usize>,
+    sorted_points: Vec<Vec2>,
+}
+
+impl PointGrid {
+    fn new(points: &[Vec2]) -> Self {
+        let (mut lo, mut hi) = (points[0], points[0]);
+        for p in points {
+            lo = lo.inf(p);
+            hi = hi.sup(p);
+        }
+        let extent = hi - lo;
+        // About two points per cell; a degenerate (collinear or single) set still gets a
+        // positive cell size.
+        let area = (extent.x * extent.y).max(extent.x.max(extent.y).powi(2) / points.len() as f64);
+        let mut cell = (2.0 * area / points.len() as f64).sqrt();
+        if !(cell.is_finite() && cell > 0.0) {
+            cell = 1.0;
+        }
+        let nx = ((extent.x / cell) as usize + 1).min(points.len() + 1);
+        let ny = ((extent.y / cell) as usize + 1).min(points.len() + 1);
+        let cell = cell.max(extent.x / nx as f64).max(extent.y / ny as f64);
+        let mut grid = PointGrid {
+            origin: lo,
+            cell,
+            nx,
+            ny,
+            cell_start: vec![0; nx * ny + 1],
+            order: vec![0; points.len()],
+            sorted_points: vec![Vec2::zeros(); points.len()],
+        };
+        let cells: Vec<usize> = points.iter().map(|p| grid.cell_of(*p)).collect();
+        for &k in &cells {
+            grid.cell_start[k + 1] += 1;
+        }
+        for k in 0..nx * ny {
+            grid.cell_start[k + 1] += grid.cell_start[k];
+        }
+        let mut fill = grid.cell_start.clone();
+        for (i, &k) in cells.iter().enumerate() {
+            grid.order[fill[k]] = i;
+            grid.sorted_points[fill[k]] = points[i];
+            fill[k] += 1;
+        }
+        grid
+    }
+
+    fn cell_coords(&self, p: Vec2) -> (usize, usize) {
+        let fx = ((p.x - self.origin.x) / self.cell).floor();
+        let fy = ((p.y - self.origin.y) / self.cell).floor();
+        let ix = fx.clamp(0.0, (self.nx - 1) as f64) as usize;
+        let iy = fy.clamp(0.0, (self.ny - 1) as f64) as usize;
+        (ix, iy)
+    }
+
+    fn cell_of(&self, p: Vec2) -> usize {
+        let (ix, iy) = self.cell_coords(p);
+        iy * self.nx + ix
+    }
+
+    /// The indices of the `k` points nearest to `q` (ties in any order), nearest first.
+    fn nearest(&self, q: Vec2, k: usize, out: &mut Vec<usize>) {
+        out.clear();
+        let k = k.min(self.order.len());
+        if k == 0 {
+            return;
+        }
+        let (cx, cy) = self.cell_coords(q);
+        let mut found: Vec<(f64, usize)> = Vec::new();
+        let max_ring = self.nx.max(self.ny);
+        for ring in 0..=max_ring {
+            let (x0, x1) = (cx as isize - ring as isize, cx as isize + ring as isize);
+            let (y0, y1) = (cy as isize - ring as isize, cy as isize + ring as isize);
+            let mut visit = |ix: isize, iy: isize| {
+                if ix < 0 || iy < 0 || ix >= self.nx as isize || iy >= self.ny as isize {
+                    return;
+                }
+                let cell = iy as usize * self.nx + ix as usize;
+                for s in self.cell_start[cell]..self.cell_start[cell + 1] {
+                    found.push(((self.sorted_points[s] - q).norm_squared(), self.order[s]));
+                }
+            };
+            for iy in y0.max(0)..=y1.min(self.ny as isize - 1) {
+                if iy == y0 || iy == y1 {
+                    for ix in x0.max(0)..=x1.min(self.nx as isize - 1) {
+                        visit(ix, iy);
+                    }
+                } else {
+                    // Between the top and bottom edges only the two side columns are in the ring.
+                    visit(x0, iy);
+                    if x1 != x0 {
+                        visit(x1, iy);
+                    }
+                }
+            }
+            if found.len() >= k {
+                found.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+                // Every point of ring `ring + 1` or beyond is at least `ring · cell` away.
+                let bound = ring as f64 * self.cell;
+                if found[k - 1].0 <= bound * bound {
+                    break;
+                }
+            }
+        }
+        found.truncate(k);
+        found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        out.extend(found.iter().map(|&(_, i)| i));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::geometry::vec2;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn grid_nearest_matches_sorting_all_points() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for trial in 0..200 {
+            let n = rng.gen_range(1..60);
+            let points: Vec<Vec2> = (0..n)
+                .map(|_| vec2(rng.gen_range(0.0..100.0), rng.gen_range(0.0..30.0)))
+                .collect();
+            let grid = PointGrid::new(&points);
+            let q = vec2(rng.gen_range(-50.0..150.0), rng.gen_range(-50.0..80.0));
+            let k = rng.gen_range(1..=n);
+            let mut got = Vec::new();
+            grid.nearest(q, k, &mut got);
+            let mut all: Vec<f64> = points.iter().map(|p| (p - q).norm()).collect();
+            all.sort_unstable_by(f64::total_cmp);
+            let got_d: Vec<f64> = got.iter().map(|&i| (points[i] - q).norm()).collect();
+            assert_eq!(got_d, all[..k].to_vec(), "trial {trial}");
+        }
+    }
+
+    #[test]
+    fn grid_handles_coincident_and_collinear_points() {
+        let points = vec![vec2(5.0, 5.0); 7];
+        let grid = PointGrid::new(&points);
+        let mut got = Vec::new();
+        grid.nearest(vec2(0.0, 0.0), 3, &mut got);
+        assert_eq!(got.len(), 3);
+        let line: Vec<Vec2> = (0..50).map(|i| vec2(i as f64, 0.0)).collect();
+        let grid = PointGrid::new(&line);
+        grid.nearest(vec2(10.2, 3.0), 3, &mut got);
+        let mut sorted = got.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, vec![9, 10, 11]);
+    }
+}

@@ -1,0 +1,347 @@
+//! Position adjustment as an assignment problem (paper eq. 4–10).
+//!
+//! Vehicles at `positions` (the paper's L¹) are given new slots (L²) so that a chosen objective
+//! is minimal. The paper minimises the total straight-line distance (eq. 7), which at constant
+//! speed and power is the same as minimising the "invalid energy" (eq. 6). Two more objectives are
+//! offered: the bottleneck (shortest possible longest leg, so the formation is complete soonest)
+//! and energy in joules at a given cruise speed.
+//!
+//! Rectangular problems are allowed both ways: with more vehicles than slots some vehicles stay
+//! unassigned, with more slots than vehicles some slots stay empty; `min(vehicles, slots)` pairs
+//! are returned either way.
+//!
+//! Solvers ([`AssignmentSolver`]): `Lsap` is the `lsap` crate (a port of scipy's
+//! `linear_sum_assignment`) on the dense cost matrix and is the reference; `Fast` (the default)
+//! exploits the geometry: it solves on a sparse candidate graph of near neighbours and proves the
+//! result optimal for the complete problem with the dual variables, growing the graph where the
+//! proof fails. Both return an exact optimum; they can differ only in which of several equally
+//! good assignments they pick.
+mod bottleneck;
+mod geometric;
+mod sparse;
+
+use crate::core::config::Problems;
+use crate::core::geometry::Vec2;
+use serde::{Deserialize, Serialize};
+
+pub use sparse::{solve_sparse, SparseGraph, SparseSolution};
+
+/// Zeng–Zhang fixed-wing power model, blade-profile/parasite term: P = c1·v³ + c2/v (W, v in m/s).
+/// From Zeng & Zhang, "Energy-efficient UAV communication with trajectory optimization", IEEE TWC
+/// 2017. Kept here so the assignment does not depend on the energy module.
+pub const ZENG_ZHANG_C1: f64 = 9.26e-4;
+/// Zeng–Zhang fixed-wing power model, induced term c2 (see [`ZENG_ZHANG_C1`]).
+pub const ZENG_ZHANG_C2: f64 = 2250.0;
+
+/// Power in watts of steady straight level flight at `speed_mps` (Zeng–Zhang P(v, 0)).
+pub fn level_flight_power_w(speed_mps: f64) -> f64 {
+    ZENG_ZHANG_C1 * speed_mps.powi(3) + ZENG_ZHANG_C2 / speed_mps
+}
+
+/// Energy in joules per metre flown straight and level at `speed_mps`: P(v, 0)/v.
+pub fn level_flight_energy_per_metre_j(speed_mps: f64) -> f64 {
+    level_flight_power_w(speed_mps) / speed_mps
+}
+
+/// What the assignment minimises.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
+pub enum AssignmentCost {
+    /// Total straight-line distance (paper eq. 7). `Assignment::cost` is in metres.
+    #[default]
+    Distance,
+    /// The longest leg first, then the total distance among the assignments with that longest
+    /// leg. `Assignment::cost` is the longest leg in metres.
+    Bottleneck,
+    /// Total energy of flying every leg straight at `speed_mps` (Zeng–Zhang P(v, 0)·d/v).
+    /// At one common speed this ranks assignments exactly like `Distance` (paper eq. 6).
+    /// `Assignment::cost` is in joules.
+    Energy { speed_mps: f64 },
+}
+
+impl AssignmentCost {
+    /// Pushes one problem per bad value: the energy speed must be finite and positive.
+    pub fn check(&self, key: &str, problems: &mut Problems) {
+        if let AssignmentCost::Energy { speed_mps } = *self {
+            problems.positive(&format!("{key}.speed_mps"), speed_mps);
+        }
+    }
+}
+
+/// Which algorithm solves the min-sum problem. Both are exact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum AssignmentSolver {
+    /// scipy's shortest augmenting path (the `lsap` crate) on the dense matrix; the reference.
+    Lsap,
+    /// Sparse near-neighbour graph, certified optimal by the duals against every pair.
+    #[default]
+    Fast,
+}
+
+impl AssignmentSolver {
+    /// Nothing can be wrong with a unit enum; present for symmetry with the other config parts.
+    pub fn check(&self, _key: &str, _problems: &mut Problems) {}
+}
+
+/// The result of [`assign`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Assignment {
+    /// (vehicle index, slot index), sorted by vehicle; `min(vehicles, slots)` entries.
+    pub pairs: Vec<(usize, usize)>,
+    /// Sum of the straight-line leg lengths of `pairs`, metres.
+    pub total_distance_m: f64,
+    /// The longest leg of `pairs`, metres (0 when there are none).
+    pub longest_leg_m: f64,
+    /// The objective value in the unit of the cost kind: metres for `Distance`, metres of the
+    /// longest leg for `Bottleneck`, joules for `Energy`.
+    pub cost: f64,
+}
+
+impl Assignment {
+    /// The slot of `vehicle`, or `None` if it was left unassigned.
+    pub fn slot_of(&self, vehicle: usize) -> Option<usize> {
+        self.pairs
+            .binary_search_by_key(&vehicle, |&(v, _)| v)
+            .ok()
+            .map(|k| self.pairs[k].1)
+    }
+}
+
+/// Why an assignment could not be computed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AssignmentError {
+    #[error(
+        "cost matrix has {len} entries but rows × cols = {rows} × {cols}; pass exactly rows·cols \
+         entries in row-major order"
+    )]
+    ShapeMismatch { rows: usize, cols: usize, len: usize },
+    #[error("cost[{row}][{col}] = {value} is not finite; every cost must be a finite number")]
+    NonFiniteCost { row: usize, col: usize, value: f64 },
+    #[error("{which}[{index}] = ({x}, {y}) is not finite; every coordinate must be a finite number")]
+    NonFinitePoint {
+        which: &'static str,
+        index: usize,
+        x: f64,
+        y: f64,
+    },
+    #[error("assignment cost energy: speed_mps = {0} must be a finite number greater than 0")]
+    InvalidSpeed(f64),
+    #[error(
+        "row {row} cannot be matched: no assignment of every row exists among the allowed pairs; \
+         allow more pairs or pass no more rows than columns"
+    )]
+    NoCompleteMatching { row: usize },
+    /// Cannot happen for finite costs; reported instead of panicking should a solver fail.
+    #[error("the solver found no complete assignment ({0}); this is a bug, please report it")]
+    SolverFailed(String),
+}
+
+/// Assigns slots to vehicles minimising `cost`, with the default solver ([`AssignmentSolver::Fast`]).
+pub fn assign(
+    positions: &[Vec2],
+    slots: &[Vec2],
+    cost: AssignmentCost,
+) -> Result<Assignment, AssignmentError> {
+    assign_with(positions, slots, cost, AssignmentSolver::default())
+}
+
+/// [`assign`] with an explicit solver.
+pub fn assign_with(
+    positions: &[Vec2],
+    slots: &[Vec2],
+    cost: AssignmentCost,
+    solver: AssignmentSolver,
+) -> Result<Assignment, AssignmentError> {
+    check_points("positions", positions)?;
+    check_points("slots", slots)?;
+    let energy_per_metre = match cost {
+        AssignmentCost::Energy { speed_mps } => {
+            if !(speed_mps.is_finite() && speed_mps > 0.0) {
+                return Err(AssignmentError::InvalidSpeed(speed_mps));
+            }
+            Some(level_flight_energy_per_metre_j(speed_mps))
+        }
+        _ => None,
+    };
+    let pairs = match cost {
+        // Energy is distance times one positive constant at a common speed, so the optimal
+        // pairs are the distance-optimal pairs (eq. 6); solving on metres keeps one code path.
+        AssignmentCost::Distance | AssignmentCost::Energy { .. } => match solver {
+            AssignmentSolver::Lsap => {
+                let matrix = distance_matrix(positions, slots);
+                solve_min_cost(positions.len(), slots.len(), &matrix)?
+            }
+            AssignmentSolver::Fast => geometric::min_total_distance(positions, slots)?,
+        },
+        AssignmentCost::Bottleneck => {
+            let matrix = distance_matrix(positions, slots);
+            bottleneck::solve_bottleneck(positions.len(), slots.len(), &matrix, solver)?
+        }
+    };
+    let legs = pairs.iter().map(|&(v, s)| (positions[v] - slots[s]).norm());
+    let (total_distance_m, longest_leg_m) =
+        legs.fold((0.0, 0.0_f64), |(sum, max), d| (sum + d, max.max(d)));
+    let cost = match cost {
+        AssignmentCost::Distance => total_distance_m,
+        AssignmentCost::Bottleneck => longest_leg_m,
+        AssignmentCost::Energy { .. } => total_distance_m * energy_per_metre.unwrap_or(0.0),
+    };
+    Ok(Assignment {
+        pairs,
+        total_distance_m,
+        longest_leg_m,
+        cost,
+    })
+}
+
+/// Row-major matrix of straight-line distances, `positions.len()` rows × `slots.len()` columns.
+pub fn distance_matrix(positions: &[Vec2], slots: &[Vec2]) -> Vec<f64> {
+    let mut matrix = Vec::with_capacity(positions.len() * slots.len());
+    for p in positions {
+        matrix.extend(slots.iter().map(|s| (p - s).norm()));
+    }
+    matrix
+}
+
+fn check_points(which: &'static str, points: &[Vec2]) -> Result<(), AssignmentError> {
+    match points
+        .iter()
+        .position(|p| !(p.x.is_finite() && p.y.is_finite()))
+    {
+        Some(index) => Err(AssignmentError::NonFinitePoint {
+            which,
+            index,
+            x: points[index].x,
+            y: points[index].y,
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Checks the shape of a row-major matrix and that every entry is finite.
+pub(crate) fn check_matrix(rows: usize, cols: usize, cost: &[f64]) -> Result<(), AssignmentError> {
+    if rows.checked_mul(cols) != Some(cost.len()) {
+        return Err(AssignmentError::ShapeMismatch {
+            rows,
+            cols,
+            len: cost.len(),
+        });
+    }
+    match cost.iter().position(|c| !c.is_finite()) {
+        Some(k) => Err(AssignmentError::NonFiniteCost {
+            row: k / cols,
+            col: k % cols,
+            value: cost[k],
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Minimum-sum assignment on a dense row-major `rows × cols` matrix with the `lsap` crate
+/// (scipy's algorithm). Returns `min(rows, cols)` (row, column) pairs sorted by row.
+pub fn solve_min_cost(
+    rows: usize,
+    cols: usize,
+    cost: &[f64],
+) -> Result<Vec<(usize, usize)>, AssignmentError> {
+    check_matrix(rows, cols, cost)?;
+    if rows == 0 || cols == 0 {
+        return Ok(Vec::new());
+    }
+    let owned = cost.to_vec();
+    let (row_ids, col_ids) = lsap::solve(rows, cols, &owned, false)
+        .map_err(|e| AssignmentError::SolverFailed(format!("lsap: {e:?}")))?;
+    let mut pairs: Vec<(usize, usize)> = row_ids.into_iter().zip(col_ids).collect();
+    pairs.sort_unstable();
+    Ok(pairs)
+}
+
+/// The sum of `cost` over `pairs` (row-major matrix with `cols` columns).
+pub fn pairs_cost(cols: usize, cost: &[f64], pairs: &[(usize, usize)]) -> f64 {
+    pairs.iter().map(|&(r, c)| cost[r * cols + c]).sum()
+}
+
+/// Exhaustive minimum-sum assignment over every injective map of the smaller side into the
+/// larger one: the test oracle. Exponential — meant for `min(rows, cols) ≤ 8`. Returns the first
+/// minimum found, as (row, column) pairs sorted by row. Costs should be finite.
+pub fn brute_force_min_cost(rows: usize, cols: usize, cost: &[f64]) -> Vec<(usize, usize)> {
+    if rows == 0 || cols == 0 || cost.len() != rows * cols {
+        return Vec::new();
+    }
+    // Enumerate maps from the smaller side so every permutation has min(rows, cols) pairs.
+    let transposed = rows > cols;
+    let (small, large) = if transposed {
+        (cols, rows)
+    } else {
+        (rows, cols)
+    };
+    let entry = |s: usize, l: usize| {
+        if transposed {
+            cost[l * cols + s]
+        } else {
+            cost[s * cols + l]
+        }
+    };
+    let mut current = vec![0usize; small];
+    let mut best = current.clone();
+    let mut best_cost = f64::INFINITY;
+    let mut used = vec![false; large];
+    #[allow(clippy::too_many_arguments)]
+    fn search(
+        depth: usize,
+        partial: f64,
+        entry: &dyn Fn(usize, usize) -> f64,
+        used: &mut [bool],
+        current: &mut [usize],
+        best: &mut [usize],
+        best_cost: &mut f64,
+    ) {
+        if depth == current.len() {
+            if partial < *best_cost {
+                *best_cost = partial;
+                best.copy_from_slice(current);
+            }
+            return;
+        }
+        for l in 0..used.len() {
+            if !used[l] {
+                used[l] = true;
+                current[depth] = l;
+                let next = partial + entry(depth, l);
+                search(depth + 1, next, entry, used, current, best, best_cost);
+                used[l] = false;
+            }
+        }
+    }
+    search(
+        0,
+        0.0,
+        &entry,
+        &mut used,
+        &mut current,
+        &mut best,
+        &mut best_cost,
+    );
+    let mut pairs: Vec<(usize, usize)> = best
+        .iter()
+        .enumerate()
+        .map(|(s, &l)| if transposed { (l, s) } else { (s, l) })
+        .collect();
+    pairs.sort_unstable();
+    pairs
+}
+
+/// Checks that `pairs` is a valid partial assignment of `min(rows, cols)` pairs: no row or column
+/// used twice, indices in range. Used by tests and debug assertions.
+pub fn is_valid_assignment(rows: usize, cols: usize, pairs: &[(usize, usize)]) -> bool {
+    let mut row_used = vec![false; rows];
+    let mut col_used = vec![false; cols];
+    pairs.len() == rows.min(cols)
+        && pairs.iter().all(|&(r, c)| {
+            r < rows
+                && c < cols
+                && !std::mem::replace(&mut row_used[r], true)
+                && !std::mem::replace(&mut col_used[c], true)
+        })
+}

@@ -1,0 +1,69 @@
+//! Scenario configuration: the TOML schema, defaults, validation and `--set` overrides.
+//! Pure: it takes text and returns values or errors; reading files is the caller's job.
+mod locate;
+mod overrides;
+mod problem;
+mod schema;
+mod validate;
+
+pub use overrides::apply_overrides;
+pub use problem::{Problem, Problems};
+pub use schema::*;
+
+/// The paper scenario, compiled in as the default configuration.
+pub const PAPER_HEXAGON_TOML: &str = include_str!("../../../config/paper-hexagon.toml");
+
+/// Why a configuration text was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// Not TOML, an unknown key, or a value of the wrong type (toml's message names line and key).
+    #[error("{source_name}: {message}")]
+    Syntax { source_name: String, message: String },
+    /// Parsed, but values are out of range or inconsistent.
+    #[error("{source_name}: {} invalid value(s):\n{}", .problems.len(), list(.problems))]
+    Invalid { source_name: String, problems: Vec<Problem> },
+    /// A `--set key=value` could not be applied.
+    #[error("--set {assignment}: {reason}")]
+    Override { assignment: String, reason: String },
+}
+
+fn list(problems: &[Problem]) -> String {
+    problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n")
+}
+
+/// A configuration that passed validation, with the warnings it raised.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Validated {
+    pub config: Config,
+    pub warnings: Vec<Problem>,
+}
+
+/// Parses and validates `text`. `source_name` (a file name) prefixes every message.
+pub fn parse(source_name: &str, text: &str) -> Result<Validated, ConfigError> {
+    let config: Config = toml::from_str(text)
+        .map_err(|e| ConfigError::Syntax { source_name: source_name.to_string(), message: e.to_string().trim_end().to_string() })?;
+    let mut problems = validate::check(&config);
+    locate::attach_lines(text, &mut problems.0);
+    if problems.has_errors() {
+        return Err(ConfigError::Invalid { source_name: source_name.to_string(), problems: problems.0 });
+    }
+    Ok(Validated { config, warnings: problems.0 })
+}
+
+/// Parses `text` after applying `key.path=value` overrides.
+pub fn parse_with_overrides(source_name: &str, text: &str, overrides: &[String]) -> Result<Validated, ConfigError> {
+    let text = apply_overrides(text, overrides)?;
+    parse(source_name, &text)
+}
+
+/// The effective configuration as TOML, every default written out.
+pub fn to_toml(config: &Config) -> String {
+    toml::to_string_pretty(config).expect("every config value is representable in TOML")
+}
+
+impl Config {
+    /// The paper scenario.
+    pub fn paper() -> Config {
+        parse("paper-hexagon.toml (built in)", PAPER_HEXAGON_TOML).expect("the built-in scenario is valid").config
+    }
+}

@@ -1,0 +1,221 @@
+//! The configuration schema. Every table rejects unknown keys; every value not written in the file
+//! takes the default documented here (`uavbs config show` prints them all).
+use crate::core::airframe::AirframeParams;
+use crate::core::assignment::AssignmentCost;
+use crate::core::energy::EnergyParams;
+use crate::core::error_feedback::ErrorFeedbackParams;
+use crate::core::formation::FormationShape;
+use crate::core::geometry::Turn;
+use crate::core::path::SinePiece;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub scenario: Scenario,
+    #[serde(default)]
+    pub control: Control,
+    #[serde(default)]
+    pub error_feedback: ErrorFeedbackParams,
+    #[serde(default)]
+    pub airframe: AirframeParams,
+    #[serde(default)]
+    pub energy: EnergyParams,
+    pub mission: Mission,
+    #[serde(default)]
+    pub updates: UpdatePolicy,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    /// Seeds turbulence and anything else random; a run is a pure function of config and seed.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Simulated duration. Default: the end of the mission timeline.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub duration_s: Option<f64>,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// Table 3 of the paper: the onboard controller's settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Control {
+    /// ΔT, the control (sampling) interval.
+    pub dt_s: f64,
+    /// L, the guidance look-ahead distance.
+    pub lookahead_m: f64,
+    /// V, the cruise speed.
+    pub cruise_speed_mps: f64,
+    /// H, the flight altitude.
+    pub altitude_m: f64,
+}
+
+impl Default for Control {
+    fn default() -> Self {
+        Control { dt_s: 1.0, lookahead_m: 60.0, cruise_speed_mps: 30.0, altitude_m: 50.0 }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Mission {
+    /// The paper's timeline: start circles → assignment and transit → serve → transfer → serve.
+    Formation(FormationMission),
+    /// One vehicle follows one path from one initial state (guidance tuning and theory checks).
+    FollowPath(FollowPathMission),
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FormationMission {
+    /// Where each vehicle starts, circling (the paper's Table 1). One entry per vehicle.
+    pub start_positions: Vec<[f64; 2]>,
+    /// r_f: circle radius before the formation is complete.
+    #[serde(default = "default_start_radius")]
+    pub start_radius_m: f64,
+    /// Direction every circle is flown in.
+    #[serde(default)]
+    pub turn: Turn,
+    /// The formation's shape (slot offsets from its centre).
+    pub formation: FormationShape,
+    /// Centre of mission area A, where the formation first serves.
+    pub area_a: [f64; 2],
+    /// r_u: circle radius while serving area A.
+    #[serde(default = "default_serve_radius")]
+    pub serve_radius_m: f64,
+    /// t1: when the coordinator solves the assignment and sends vehicles to their slots.
+    pub assign_at_s: f64,
+    #[serde(default)]
+    pub assignment: AssignmentCost,
+    /// What to do with vehicles beyond the number of slots.
+    #[serde(default)]
+    pub surplus: SurplusPolicy,
+    /// t2: when the formation starts to transfer along the group path.
+    pub transfer_at_s: f64,
+    pub group_path: GroupPath,
+    /// Speed of the formation centre along the group path.
+    #[serde(default = "default_group_speed")]
+    pub group_speed_mps: f64,
+    /// A vehicle counts as joined to its moving virtual point within this distance.
+    #[serde(default = "default_join_tolerance")]
+    pub join_tolerance_m: f64,
+    /// Circle radius while serving the new area at the end of the group path.
+    #[serde(default = "default_serve_b_radius")]
+    pub serve_b_radius_m: f64,
+    /// How long the fleet serves the new area before the run ends.
+    #[serde(default = "default_serve_b_duration")]
+    pub serve_b_duration_s: f64,
+    /// ε of eq. 2: allowed |d − R| while serving.
+    #[serde(default = "default_epsilon")]
+    pub loose_coupling_epsilon_m: f64,
+}
+
+fn default_start_radius() -> f64 {
+    100.0
+}
+fn default_serve_radius() -> f64 {
+    400.0
+}
+fn default_group_speed() -> f64 {
+    30.0
+}
+fn default_join_tolerance() -> f64 {
+    30.0
+}
+fn default_serve_b_radius() -> f64 {
+    100.0
+}
+fn default_serve_b_duration() -> f64 {
+    300.0
+}
+fn default_epsilon() -> f64 {
+    10.0
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SurplusPolicy {
+    /// More vehicles than slots is a configuration error.
+    #[default]
+    Reject,
+    /// Vehicles left without a slot keep circling where they are, as spares.
+    Spare,
+}
+
+/// The path of the formation centre during transfer. It starts at area A's centre; a straight
+/// join leads to the first point of the curve (eq. 16's circle and first branch do not meet).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GroupPath {
+    /// Pieces of `y = a·sin(k·x) + m·x + b`, in order (the form of eq. 16).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pieces: Vec<SinePiece>,
+    /// Or explicit polyline vertices, after the start at area A.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub points: Vec<[f64; 2]>,
+    /// Curves are sampled so that no chord exceeds this.
+    #[serde(default = "default_max_chord")]
+    pub max_chord_m: f64,
+}
+
+fn default_max_chord() -> f64 {
+    2.0
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FollowPathMission {
+    pub initial: InitialState,
+    pub path: PathSpec,
+    pub duration_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialState {
+    pub position: [f64; 2],
+    pub heading_deg: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_mps: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PathSpec {
+    Circle {
+        centre: [f64; 2],
+        radius_m: f64,
+        #[serde(default)]
+        turn: Turn,
+    },
+    Line {
+        from: [f64; 2],
+        to: [f64; 2],
+    },
+    Polyline {
+        points: Vec<[f64; 2]>,
+    },
+    Sine {
+        pieces: Vec<SinePiece>,
+        #[serde(default = "default_max_chord")]
+        max_chord_m: f64,
+    },
+}
+
+/// When the coordinator sends virtual-point updates.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(tag = "policy", rename_all = "snake_case", deny_unknown_fields)]
+pub enum UpdatePolicy {
+    /// Only when a vehicle's virtual-point law changes (loiter centre set, transfer start,
+    /// reassignment); vehicles extrapolate the law in between.
+    #[default]
+    Event,
+    /// Additionally re-send every vehicle's current law at `rate_hz`.
+    Periodic { rate_hz: f64 },
+}

@@ -1,0 +1,180 @@
+//! Range and consistency checks over a parsed configuration. Every problem names its dotted key;
+//! `locate` adds the line.
+use super::schema::*;
+use super::{Problem, Problems};
+use crate::core::formation::check_loose_coupling;
+use crate::core::geometry::vec2;
+
+pub(super) fn check(config: &Config) -> Problems {
+    let mut p = Problems::default();
+    if config.scenario.name.trim().is_empty() {
+        p.push(Problem::error("scenario.name", "\"\"", "must name the scenario (it names the run directory)"));
+    }
+    if let Some(d) = config.scenario.duration_s {
+        p.positive("scenario.duration_s", d);
+    }
+    let c = &config.control;
+    p.positive("control.dt_s", c.dt_s);
+    p.positive("control.lookahead_m", c.lookahead_m);
+    p.positive("control.cruise_speed_mps", c.cruise_speed_mps);
+    p.finite("control.altitude_m", c.altitude_m);
+    config.error_feedback.check("error_feedback", &mut p);
+    config.airframe.check("airframe", &mut p);
+    if let UpdatePolicy::Periodic { rate_hz } = config.updates {
+        p.positive("updates.rate_hz", rate_hz);
+    }
+    match &config.mission {
+        Mission::Formation(m) => check_formation(m, c, &mut p),
+        Mission::FollowPath(m) => check_follow(m, c, &mut p),
+    }
+    p
+}
+
+/// Guidance needs L ≤ 2R for the reference point to lie on a circle the vehicle flies.
+fn warn_lookahead_vs_radius(key: &str, radius_m: f64, control: &Control, p: &mut Problems) {
+    if radius_m.is_finite() && radius_m > 0.0 && control.lookahead_m > 2.0 * radius_m {
+        p.push(Problem::warning(
+            key,
+            radius_m,
+            format!(
+                "control.lookahead_m = {} exceeds 2 × this radius: no reference point lies on the circle near it, \
+                 so the vehicle circles wider than asked; use a radius ≥ {} or a shorter look-ahead",
+                control.lookahead_m,
+                control.lookahead_m / 2.0
+            ),
+        ));
+    }
+}
+
+fn check_point(key: &str, point: &[f64; 2], p: &mut Problems) {
+    if !(point[0].is_finite() && point[1].is_finite()) {
+        p.push(Problem::error(key, format!("[{}, {}]", point[0], point[1]), "must be two finite coordinates [x, y] in metres"));
+    }
+}
+
+fn check_formation(m: &FormationMission, control: &Control, p: &mut Problems) {
+    const KEY: &str = "mission";
+    if m.start_positions.is_empty() {
+        p.push(Problem::error("mission.start_positions", "[]", "must list one [x, y] start per vehicle"));
+    }
+    for (i, s) in m.start_positions.iter().enumerate() {
+        check_point(&format!("{KEY}.start_positions[{i}]"), s, p);
+    }
+    check_point("mission.area_a", &m.area_a, p);
+    for (key, r) in [
+        ("mission.start_radius_m", m.start_radius_m),
+        ("mission.serve_radius_m", m.serve_radius_m),
+        ("mission.serve_b_radius_m", m.serve_b_radius_m),
+    ] {
+        p.positive(key, r);
+        warn_lookahead_vs_radius(key, r, control, p);
+    }
+    p.non_negative("mission.assign_at_s", m.assign_at_s);
+    p.positive("mission.group_speed_mps", m.group_speed_mps);
+    p.positive("mission.join_tolerance_m", m.join_tolerance_m);
+    p.non_negative("mission.serve_b_duration_s", m.serve_b_duration_s);
+    p.non_negative("mission.loose_coupling_epsilon_m", m.loose_coupling_epsilon_m);
+    if m.transfer_at_s.is_finite() && m.assign_at_s.is_finite() && m.transfer_at_s <= m.assign_at_s {
+        p.push(Problem::error(
+            "mission.transfer_at_s",
+            m.transfer_at_s,
+            format!("must be later than mission.assign_at_s = {} (the formation has to exist before it moves)", m.assign_at_s),
+        ));
+    } else {
+        p.finite("mission.transfer_at_s", m.transfer_at_s);
+    }
+    m.formation.check("mission.formation", p);
+    m.assignment.check("mission.assignment", p);
+    check_group_path("mission.group_path", &m.group_path, p);
+    let Ok(offsets) = m.formation.offsets() else { return };
+    if m.start_positions.len() > offsets.len() && m.surplus == SurplusPolicy::Reject {
+        p.push(Problem::error(
+            "mission.start_positions",
+            format!("{} vehicles", m.start_positions.len()),
+            format!(
+                "the formation has {} slots: remove vehicles, add slots, or set mission.surplus = \"spare\" to keep the extra ones circling",
+                offsets.len()
+            ),
+        ));
+    }
+    // Eq. 2: circles of neighbouring slots must not overlap, in both serving areas.
+    for (key, radius) in [("mission.serve_radius_m", m.serve_radius_m), ("mission.serve_b_radius_m", m.serve_b_radius_m)] {
+        if !(radius.is_finite() && radius > 0.0) {
+            continue;
+        }
+        let radii = vec![radius; offsets.len()];
+        let report = check_loose_coupling(&offsets, &radii, None, m.loose_coupling_epsilon_m);
+        if let Some(&(i, j, distance)) = report.overlapping_pairs.first() {
+            p.push(Problem::error(
+                key,
+                radius,
+                format!(
+                    "slots {i} and {j} are {distance:.1} m apart, so their circles overlap (eq. 2 needs more than {:.1} m): \
+                     use a radius below {:.1} m or spread the formation ({} overlapping pair(s))",
+                    2.0 * radius,
+                    distance / 2.0,
+                    report.overlapping_pairs.len()
+                ),
+            ));
+        }
+    }
+}
+
+fn check_group_path(key: &str, g: &GroupPath, p: &mut Problems) {
+    match (g.pieces.is_empty(), g.points.is_empty()) {
+        (true, true) => p.push(Problem::error(
+            key,
+            "{}",
+            "needs `pieces` (y = a·sin(k·x) + m·x + b) or `points` ([x, y] vertices)",
+        )),
+        (false, false) => p.push(Problem::error(key, "pieces and points", "give either `pieces` or `points`, not both")),
+        _ => {}
+    }
+    for (i, piece) in g.pieces.iter().enumerate() {
+        let piece_key = format!("{key}.pieces[{i}]");
+        for (name, v) in [("x_from", piece.x_from), ("x_to", piece.x_to), ("a", piece.a), ("k", piece.k), ("m", piece.m), ("b", piece.b)] {
+            p.finite(&format!("{piece_key}.{name}"), v);
+        }
+        if piece.x_to <= piece.x_from {
+            p.push(Problem::error(format!("{piece_key}.x_to"), piece.x_to, format!("must be greater than x_from = {}", piece.x_from)));
+        }
+    }
+    for (i, point) in g.points.iter().enumerate() {
+        check_point(&format!("{key}.points[{i}]"), point, p);
+    }
+    p.positive(&format!("{key}.max_chord_m"), g.max_chord_m);
+}
+
+fn check_follow(m: &FollowPathMission, control: &Control, p: &mut Problems) {
+    check_point("mission.initial.position", &m.initial.position, p);
+    p.finite("mission.initial.heading_deg", m.initial.heading_deg);
+    if let Some(v) = m.initial.speed_mps {
+        p.positive("mission.initial.speed_mps", v);
+    }
+    p.positive("mission.duration_s", m.duration_s);
+    match &m.path {
+        PathSpec::Circle { centre, radius_m, .. } => {
+            check_point("mission.path.centre", centre, p);
+            p.positive("mission.path.radius_m", *radius_m);
+            warn_lookahead_vs_radius("mission.path.radius_m", *radius_m, control, p);
+        }
+        PathSpec::Line { from, to } => {
+            check_point("mission.path.from", from, p);
+            check_point("mission.path.to", to, p);
+            if vec2(from[0], from[1]) == vec2(to[0], to[1]) {
+                p.push(Problem::error("mission.path.to", format!("{to:?}"), "must differ from mission.path.from"));
+            }
+        }
+        PathSpec::Polyline { points } => {
+            if points.len() < 2 {
+                p.push(Problem::error("mission.path.points", points.len(), "needs at least two distinct vertices"));
+            }
+            for (i, point) in points.iter().enumerate() {
+                check_point(&format!("mission.path.points[{i}]"), point, p);
+            }
+        }
+        PathSpec::Sine { pieces, max_chord_m } => {
+            check_group_path("mission.path", &GroupPath { pieces: pieces.clone(), points: vec![], max_chord_m: *max_chord_m }, p);
+        }
+    }
+}

@@ -1,0 +1,13 @@
+//! The pure core: the paper's method (guidance, error feedback, formation geometry, assignment,
+//! mission timeline) and the physics (airframe, wind, energy). No I/O, no clocks, no IPC.
+pub mod airframe;
+pub mod assignment;
+pub mod config;
+pub mod energy;
+pub mod error_feedback;
+pub mod formation;
+pub mod geometry;
+pub mod guidance;
+pub mod mission;
+pub mod path;
+pub mod wind;

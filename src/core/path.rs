@@ -1,0 +1,389 @@
+//! Desired paths and the two queries guidance needs from them: the closest point, and the
+//! Park–Deyst–How reference point at distance L ahead of the vehicle.
+//!
+//! Every path is parametrised by arc length `s` (metres) in its direction of travel.
+//! Circles and straight lines are solved in closed form (they are what a fleet flies most of the
+//! time, and closed forms keep one guidance step at tens of nanoseconds); everything else is a
+//! polyline, sampled finely enough from smooth curves such as the paper's eq. 16.
+use crate::core::geometry::{cross, unit, Turn, Vec2};
+
+/// Arc-length window searched around the previous closest point on a polyline. A vehicle moves
+/// `V·ΔT` (30 m at the paper's settings) between queries, so a few hundred metres is generous,
+/// while a global search would let the closest point jump to another lobe of a winding curve.
+const POLYLINE_SEARCH_WINDOW_M: f64 = 600.0;
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Path {
+    /// Loiter circle flown in direction `turn`.
+    Circle { centre: Vec2, radius_m: f64, turn: Turn },
+    /// Straight line from `from` through `to`; beyond `to` it continues as a ray so that a vehicle
+    /// that overshoots keeps a defined reference.
+    Line { from: Vec2, to: Vec2 },
+    /// Piecewise-linear path; beyond its last vertex it continues along the last segment.
+    Polyline(Polyline),
+}
+
+/// The point of a path closest to a query point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Closest {
+    pub s_m: f64,
+    pub point: Vec2,
+    /// Unit tangent in the direction of travel.
+    pub tangent: Vec2,
+    pub distance_m: f64,
+}
+
+/// The guidance reference point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reference {
+    pub point: Vec2,
+    pub s_m: f64,
+    /// How the reference was found.
+    pub kind: ReferenceKind,
+    pub closest: Closest,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReferenceKind {
+    /// The path crosses the circle of radius L around the vehicle: the Park–Deyst–How point.
+    OnLookahead,
+    /// The vehicle is farther than L from the path: the reference is the closest path point, so the
+    /// vehicle turns to fly straight at the path until it is within L (capture). This is continuous
+    /// with the look-ahead point at distance exactly L.
+    Capture,
+    /// Circle wholly inside the look-ahead circle (L > distance + R, only possible when L > 2R):
+    /// no crossing exists; the reference is a quarter turn ahead of the vehicle's bearing from the
+    /// centre. Validation warns about L > 2R.
+    InsideLookahead,
+}
+
+impl Path {
+    pub fn circle(centre: Vec2, radius_m: f64, turn: Turn) -> Path {
+        Path::Circle { centre, radius_m, turn }
+    }
+
+    pub fn line(from: Vec2, to: Vec2) -> Path {
+        Path::Line { from, to }
+    }
+
+    /// Length of the finite part of the path (one lap for a circle).
+    pub fn length_m(&self) -> f64 {
+        match self {
+            Path::Circle { radius_m, .. } => std::f64::consts::TAU * radius_m,
+            Path::Line { from, to } => (to - from).norm(),
+            Path::Polyline(p) => p.length_m(),
+        }
+    }
+
+    /// Point and unit tangent at arc length `s` (beyond the end, extrapolated along the last tangent).
+    pub fn point_at(&self, s_m: f64) -> (Vec2, Vec2) {
+        match self {
+            Path::Circle { centre, radius_m, turn } => {
+                let angle = turn.sign() * s_m / radius_m;
+                let radial = unit(angle);
+                let tangent = turn.sign() * Vec2::new(-radial.y, radial.x);
+                (centre + *radius_m * radial, tangent)
+            }
+            Path::Line { from, to } => {
+                let dir = line_direction(from, to);
+                (from + s_m * dir, dir)
+            }
+            Path::Polyline(p) => p.point_at(s_m),
+        }
+    }
+
+    /// Closest point to `p`. `hint_s_m` is the previous answer; polylines search near it.
+    pub fn closest(&self, p: &Vec2, hint_s_m: Option<f64>) -> Closest {
+        match self {
+            Path::Circle { centre, radius_m, turn } => {
+                let offset = p - centre;
+                let d = offset.norm();
+                // At the exact centre every point is closest; pick angle 0 so the answer is defined.
+                let radial = if d > 0.0 { offset / d } else { Vec2::new(1.0, 0.0) };
+                let angle = radial.y.atan2(radial.x);
+                let s = (turn.sign() * angle).rem_euclid(std::f64::consts::TAU) * radius_m;
+                let tangent = turn.sign() * Vec2::new(-radial.y, radial.x);
+                Closest { s_m: s, point: centre + *radius_m * radial, tangent, distance_m: (d - radius_m).abs() }
+            }
+            Path::Line { from, to } => {
+                let dir = line_direction(from, to);
+                let s = (p - from).dot(&dir);
+                let point = from + s * dir;
+                Closest { s_m: s, point, tangent: dir, distance_m: (p - point).norm() }
+            }
+            Path::Polyline(poly) => poly.closest(p, hint_s_m),
+        }
+    }
+
+    /// The Park–Deyst–How reference point: the point of the path at distance `lookahead_m` from
+    /// `p`, ahead in the direction of travel. See [`ReferenceKind`] for the cases without one.
+    pub fn reference(&self, p: &Vec2, lookahead_m: f64, hint_s_m: Option<f64>) -> Reference {
+        let closest = self.closest(p, hint_s_m);
+        if closest.distance_m >= lookahead_m {
+            return Reference { point: closest.point, s_m: closest.s_m, kind: ReferenceKind::Capture, closest };
+        }
+        match self {
+            Path::Circle { centre, radius_m, turn } => {
+                circle_reference(centre, *radius_m, *turn, p, lookahead_m, closest)
+            }
+            Path::Line { .. } => {
+                let ahead = (lookahead_m * lookahead_m - closest.distance_m * closest.distance_m).sqrt();
+                let s = closest.s_m + ahead;
+                Reference { point: self.point_at(s).0, s_m: s, kind: ReferenceKind::OnLookahead, closest }
+            }
+            Path::Polyline(poly) => poly.reference(p, lookahead_m, closest),
+        }
+    }
+}
+
+fn line_direction(from: &Vec2, to: &Vec2) -> Vec2 {
+    let d = to - from;
+    let n = d.norm();
+    if n > 0.0 {
+        d / n
+    } else {
+        Vec2::new(1.0, 0.0)
+    }
+}
+
+fn circle_reference(centre: &Vec2, radius: f64, turn: Turn, p: &Vec2, lookahead: f64, closest: Closest) -> Reference {
+    let offset = p - centre;
+    let d = offset.norm();
+    let bearing = offset.y.atan2(offset.x);
+    if d + radius < lookahead || d == 0.0 {
+        let angle = bearing + turn.sign() * std::f64::consts::FRAC_PI_2;
+        let point = centre + radius * unit(angle);
+        let s = (turn.sign() * angle).rem_euclid(std::f64::consts::TAU) * radius;
+        return Reference { point, s_m: s, kind: ReferenceKind::InsideLookahead, closest };
+    }
+    // Law of cosines in the triangle centre–vehicle–reference: the reference sits at angle ±α from
+    // the vehicle's bearing; the sign of the direction of travel picks the crossing ahead.
+    let cos_alpha = ((d * d + radius * radius - lookahead * lookahead) / (2.0 * d * radius)).clamp(-1.0, 1.0);
+    let angle = bearing + turn.sign() * cos_alpha.acos();
+    let s = (turn.sign() * angle).rem_euclid(std::f64::consts::TAU) * radius;
+    Reference { point: centre + radius * unit(angle), s_m: s, kind: ReferenceKind::OnLookahead, closest }
+}
+
+/// A piecewise-linear path with cumulative arc lengths.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Polyline {
+    points: Vec<Vec2>,
+    cumulative_m: Vec<f64>,
+}
+
+impl Polyline {
+    /// Builds a polyline, dropping consecutive duplicate vertices. Needs at least two distinct points.
+    pub fn new(points: Vec<Vec2>) -> Option<Polyline> {
+        let mut kept: Vec<Vec2> = Vec::with_capacity(points.len());
+        for p in points {
+            if !(p.x.is_finite() && p.y.is_finite()) {
+                return None;
+            }
+            if kept.last().is_none_or(|last| (p - last).norm() > 1e-9) {
+                kept.push(p);
+            }
+        }
+        if kept.len() < 2 {
+            return None;
+        }
+        let mut cumulative_m = Vec::with_capacity(kept.len());
+        let mut total = 0.0;
+        cumulative_m.push(0.0);
+        for w in kept.windows(2) {
+            total += (w[1] - w[0]).norm();
+            cumulative_m.push(total);
+        }
+        Some(Polyline { points: kept, cumulative_m })
+    }
+
+    pub fn points(&self) -> &[Vec2] {
+        &self.points
+    }
+
+    pub fn length_m(&self) -> f64 {
+        *self.cumulative_m.last().expect("a polyline has at least two vertices")
+    }
+
+    /// Returns a copy moved by `offset` (a formation slot follows the group path this way).
+    pub fn translated(&self, offset: Vec2) -> Polyline {
+        Polyline { points: self.points.iter().map(|p| p + offset).collect(), cumulative_m: self.cumulative_m.clone() }
+    }
+
+    fn segment_count(&self) -> usize {
+        self.points.len() - 1
+    }
+
+    /// Index of the segment that contains arc length `s` (clamped to the first/last segment).
+    fn segment_at(&self, s_m: f64) -> usize {
+        let i = self.cumulative_m.partition_point(|&c| c <= s_m);
+        i.saturating_sub(1).min(self.segment_count() - 1)
+    }
+
+    fn segment(&self, i: usize) -> (Vec2, Vec2, f64, f64) {
+        let a = self.points[i];
+        let b = self.points[i + 1];
+        let len = self.cumulative_m[i + 1] - self.cumulative_m[i];
+        (a, (b - a) / len, self.cumulative_m[i], len)
+    }
+
+    pub fn point_at(&self, s_m: f64) -> (Vec2, Vec2) {
+        let i = self.segment_at(s_m);
+        let (a, dir, s0, _) = self.segment(i);
+        (a + (s_m - s0) * dir, dir)
+    }
+
+    fn closest(&self, p: &Vec2, hint_s_m: Option<f64>) -> Closest {
+        let last = self.segment_count() - 1;
+        let (first_seg, last_seg) = match hint_s_m {
+            Some(h) => (self.segment_at(h - POLYLINE_SEARCH_WINDOW_M), self.segment_at(h + POLYLINE_SEARCH_WINDOW_M)),
+            None => (0, last),
+        };
+        let mut best: Option<Closest> = None;
+        for i in first_seg..=last_seg {
+            let (a, dir, s0, len) = self.segment(i);
+            // The first and last segments extend as rays so that the path has no "ends" to snap to.
+            let lo = if i == 0 { f64::NEG_INFINITY } else { 0.0 };
+            let hi = if i == last { f64::INFINITY } else { len };
+            let t = (p - a).dot(&dir).clamp(lo, hi);
+            let point = a + t * dir;
+            let distance_m = (p - point).norm();
+            if best.is_none_or(|b| distance_m < b.distance_m) {
+                best = Some(Closest { s_m: s0 + t, point, tangent: dir, distance_m });
+            }
+        }
+        best.expect("a polyline has at least one segment")
+    }
+
+    /// First crossing of the look-ahead circle ahead of the closest point. Within L of the path the
+    /// distance from the vehicle grows along the path ahead of the closest point, so marching
+    /// forward segment by segment finds it.
+    fn reference(&self, p: &Vec2, lookahead_m: f64, closest: Closest) -> Reference {
+        let last = self.segment_count() - 1;
+        let mut i = self.segment_at(closest.s_m);
+        loop {
+            let (a, dir, s0, len) = self.segment(i);
+            let t_from = if i == self.segment_at(closest.s_m) { closest.s_m - s0 } else { 0.0 };
+            let t_to = if i == last { f64::INFINITY } else { len };
+            if let Some(t) = ray_circle_exit(&a, &dir, p, lookahead_m, t_from, t_to) {
+                let s = s0 + t;
+                return Reference { point: a + t * dir, s_m: s, kind: ReferenceKind::OnLookahead, closest };
+            }
+            if i == last {
+                // Unreachable in exact arithmetic (a ray always leaves a disc); fall back to capture.
+                return Reference { point: closest.point, s_m: closest.s_m, kind: ReferenceKind::Capture, closest };
+            }
+            i += 1;
+        }
+    }
+}
+
+/// Parameter t in [t_from, t_to] where a + t·dir leaves the disc of radius r around p, if it does.
+fn ray_circle_exit(a: &Vec2, dir: &Vec2, p: &Vec2, r: f64, t_from: f64, t_to: f64) -> Option<f64> {
+    let w = a - p;
+    let b = w.dot(dir);
+    let c = w.norm_squared() - r * r;
+    let disc = b * b - c;
+    if disc < 0.0 {
+        return None;
+    }
+    let t_exit = -b + disc.sqrt();
+    (t_exit >= t_from && t_exit <= t_to).then_some(t_exit)
+}
+
+/// Signed cross-track offset of `p` from a path point with unit tangent (positive = left of travel).
+pub fn cross_track(closest: &Closest, p: &Vec2) -> f64 {
+    cross(&closest.tangent, &(p - closest.point))
+}
+
+/// One piece of a curve `y = a·sin(k·x) + m·x + b` for `x_from ≤ x ≤ x_to` (the form of the
+/// paper's eq. 16).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SinePiece {
+    pub x_from: f64,
+    pub x_to: f64,
+    pub a: f64,
+    pub k: f64,
+    pub m: f64,
+    pub b: f64,
+}
+
+impl SinePiece {
+    pub fn y(&self, x: f64) -> f64 {
+        self.a * (self.k * x).sin() + self.m * x + self.b
+    }
+
+    /// Samples the piece so that no chord is longer than `max_chord_m`, from x_from to x_to.
+    pub fn sample(&self, max_chord_m: f64) -> Vec<Vec2> {
+        // |dy/dx| ≤ |a·k| + |m| bounds the arc length per unit x.
+        let slope_bound = (self.a * self.k).abs() + self.m.abs();
+        let dx_max = max_chord_m / (1.0 + slope_bound * slope_bound).sqrt();
+        let span = self.x_to - self.x_from;
+        let n = (span.abs() / dx_max).ceil().max(1.0) as usize;
+        (0..=n)
+            .map(|i| {
+                let x = self.x_from + span * i as f64 / n as f64;
+                Vec2::new(x, self.y(x))
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::geometry::vec2;
+
+    #[test]
+    fn circle_reference_is_at_lookahead_distance_and_ahead() {
+        let path = Path::circle(vec2(0.0, 0.0), 400.0, Turn::Ccw);
+        let p = vec2(400.0, 0.0);
+        let r = path.reference(&p, 60.0, None);
+        assert_eq!(r.kind, ReferenceKind::OnLookahead);
+        assert!(((r.point - p).norm() - 60.0).abs() < 1e-9);
+        assert!(r.point.y > 0.0, "counter-clockwise travel from (400, 0) goes to +y");
+        let cw = Path::circle(vec2(0.0, 0.0), 400.0, Turn::Cw).reference(&p, 60.0, None);
+        assert!(cw.point.y < 0.0);
+    }
+
+    #[test]
+    fn line_reference_matches_pythagoras_and_capture_is_continuous() {
+        let path = Path::line(vec2(0.0, 0.0), vec2(1000.0, 0.0));
+        let r = path.reference(&vec2(100.0, 30.0), 60.0, None);
+        assert!((r.point.x - (100.0 + (3600.0f64 - 900.0).sqrt())).abs() < 1e-9);
+        let at_l = path.reference(&vec2(100.0, 60.0 - 1e-9), 60.0, None);
+        let beyond = path.reference(&vec2(100.0, 60.0 + 1e-9), 60.0, None);
+        assert_eq!(beyond.kind, ReferenceKind::Capture);
+        assert!((at_l.point - beyond.point).norm() < 1e-3);
+    }
+
+    #[test]
+    fn polyline_reference_agrees_with_line_on_a_straight_polyline() {
+        let pts: Vec<Vec2> = (0..=100).map(|i| vec2(i as f64 * 10.0, 0.0)).collect();
+        let poly = Path::Polyline(Polyline::new(pts).unwrap());
+        let line = Path::line(vec2(0.0, 0.0), vec2(1000.0, 0.0));
+        for &(x, y) in &[(5.0, 3.0), (500.0, -40.0), (999.0, 10.0), (1200.0, 5.0), (-50.0, 20.0)] {
+            let p = vec2(x, y);
+            let a = poly.reference(&p, 60.0, None);
+            let b = line.reference(&p, 60.0, None);
+            assert!((a.point - b.point).norm() < 1e-9, "at {p:?}: {:?} vs {:?}", a.point, b.point);
+        }
+    }
+
+    #[test]
+    fn inside_lookahead_circle_gives_a_defined_reference() {
+        let path = Path::circle(vec2(0.0, 0.0), 20.0, Turn::Ccw);
+        let r = path.reference(&vec2(5.0, 0.0), 60.0, None);
+        assert_eq!(r.kind, ReferenceKind::InsideLookahead);
+        assert!((r.point - vec2(0.0, 20.0)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn sine_piece_sampling_respects_chord_bound_and_endpoints() {
+        let piece = SinePiece { x_from: 1462.0, x_to: 3000.0, a: 400.0, k: 0.005, m: 1.0, b: 204.0 };
+        let pts = piece.sample(2.0);
+        assert_eq!(pts.first().unwrap().x, 1462.0);
+        assert_eq!(pts.last().unwrap().x, 3000.0);
+        assert!(pts.windows(2).all(|w| (w[1] - w[0]).norm() <= 2.0 + 1e-9));
+    }
+}

@@ -1,0 +1,58 @@
+//! The in-process engine: plant, coordinator and every vehicle in one thread, messages passed by
+//! direct calls. Deterministic, and the reference the iceoryx2 runtime must match byte for byte.
+use crate::output::messages::{Ledger, MessageClass};
+use crate::roles::coordinator::Coordinator;
+use crate::roles::lockstep::PlantLink;
+use crate::roles::messages::{ClockAckMsg, ClockMsg, CommandMsg, StateMsg, VirtualPointMsg};
+use crate::roles::plant::Plant;
+use crate::roles::vehicle::Vehicle;
+use std::convert::Infallible;
+use std::mem::size_of;
+
+/// Carries messages between the roles by calling them.
+pub struct InProcessLink {
+    pub coordinator: Coordinator,
+    pub vehicles: Vec<Vehicle>,
+    pub ledger: Ledger,
+    updates: Vec<VirtualPointMsg>,
+    commands: Vec<CommandMsg>,
+}
+
+impl InProcessLink {
+    pub fn new(coordinator: Coordinator, vehicles: Vec<Vehicle>) -> Self {
+        InProcessLink { coordinator, vehicles, ledger: Ledger::default(), updates: Vec::new(), commands: Vec::new() }
+    }
+}
+
+impl PlantLink for InProcessLink {
+    type Error = Infallible;
+
+    fn sync_coordinator(&mut self, clock: &ClockMsg) -> Result<(), Infallible> {
+        self.ledger.count(MessageClass::Clock, size_of::<ClockMsg>());
+        self.coordinator.on_clock(clock.header.tick, &mut self.updates);
+        self.ledger.count(MessageClass::Clock, size_of::<ClockAckMsg>());
+        for update in self.updates.drain(..) {
+            self.ledger.count(MessageClass::Coordination, size_of::<VirtualPointMsg>());
+            if let Some(vehicle) = self.vehicles.get_mut(update.vehicle as usize) {
+                vehicle.on_virtual_point(&update);
+            }
+        }
+        Ok(())
+    }
+
+    fn send_state(&mut self, state: &StateMsg) -> Result<(), Infallible> {
+        self.ledger.count(MessageClass::SensorActuator, size_of::<StateMsg>());
+        if let Some(vehicle) = self.vehicles.get_mut(state.vehicle as usize) {
+            self.commands.push(vehicle.on_state(state));
+        }
+        Ok(())
+    }
+
+    fn collect_commands(&mut self, plant: &mut Plant) -> Result<(), Infallible> {
+        for cmd in self.commands.drain(..) {
+            self.ledger.count(MessageClass::SensorActuator, size_of::<CommandMsg>());
+            plant.actuate(&cmd);
+        }
+        Ok(())
+    }
+}

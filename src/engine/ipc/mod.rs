@@ -1,0 +1,76 @@
+//! The transport between role processes: typed channels over iceoryx2 0.10.0 shared memory.
+//!
+//! A process creates one [`Endpoint`] (one iceoryx2 node named `uavbs/{run}/{role}`), and from
+//! it [`Sender`]s and [`Receiver`]s on named channels. A channel `c` of run `r` is the
+//! publish-subscribe service `uavbs/r/c` plus the event service of the same name (iceoryx2 keeps
+//! services of different messaging patterns apart, as in its own examples); the run id in every
+//! name keeps fleets on one machine apart ([`RunScope`]).
+//!
+//! ```no_run
+//! use std::time::Duration;
+//! use iceoryx2::prelude::ZeroCopySend;
+//! use uavbs::engine::ipc::{Capacity, Endpoint, RunScope, WaitOutcome};
+//!
+//! #[derive(Debug, Clone, Copy, ZeroCopySend)]
+//! #[repr(C)]
+//! struct VirtualPoint { vehicle: u32, x: f64, y: f64 }
+//!
+//! # fn main() -> Result<(), uavbs::engine::ipc::IpcError> {
+//! let scope = RunScope::new("r1")?;
+//! let endpoint = Endpoint::new(&scope, "vehicle-0")?;
+//! let caps = Capacity::all_to_all(8, 16);
+//! let mut tx = endpoint.publisher::<VirtualPoint>("vp", caps)?;
+//! let mut rx = endpoint.subscriber::<VirtualPoint>("vp", caps)?;
+//! tx.send(&VirtualPoint { vehicle: 0, x: 1.0, y: 2.0 })?;
+//! match endpoint.wait_any(&[&rx], Duration::from_millis(100))? {
+//!     WaitOutcome::Ready(_) => { rx.drain(|vp| println!("{vp:?}"))?; }
+//!     WaitOutcome::Timeout => {}
+//!     WaitOutcome::Terminated => return Ok(()),
+//! }
+//! # Ok(())
+//! # }
+//! ```
+//!
+//! # Behaviour worth knowing (iceoryx2 0.10.0, read from its source and measured)
+//!
+//! - **Never blocks on a slow or dead receiver.** Channels use safe overflow: a full subscriber
+//!   buffer drops its *oldest* sample. (A blocking `RetryUntilDelivered` send can hang for good
+//!   once its subscriber died.) Losses are counted at the receiver from per-sender sequence
+//!   numbers in iceoryx2's user header ([`ReceiverStats::lost`] says exactly what is counted).
+//! - **Capacity is fixed by the first opener.** iceoryx2 creates a service with the first
+//!   opener's sizes and refuses later openers that ask for more (defaults would be 2 publishers,
+//!   8 subscribers, 20 nodes). Every process passes the same [`Capacity`] for a channel, so that
+//!   the start order does not matter.
+//! - **Signals.** iceoryx2 installs a handler that records SIGINT, SIGTERM and a dozen other
+//!   non-fatal signals (SIGQUIT, SIGTSTP, SIGUSR1/2, SIGCONT, ...) in one process-wide slot that
+//!   each check clears. An [`Endpoint`] installs it at creation; from then on SIGTERM/SIGINT do
+//!   not end the process, SIGTSTP does not stop it, and the roles must return when
+//!   [`WaitOutcome::Terminated`] or [`Endpoint::termination_requested`] says so. Any of those
+//!   signals interrupts a WaitSet wait (iceoryx2 reports `Interrupt`, also for SIGTERM); this
+//!   module tells SIGINT/SIGTERM apart and latches them for the whole process.
+//! - **Dead processes.** A SIGKILLed process's node shows as `NodeState::Dead` in `Node::list`
+//!   within milliseconds, but nothing is announced until someone removes its stale resources
+//!   ([`Endpoint::scan_peers`], or iceoryx2 itself whenever a node is created or dropped or a
+//!   service opened). That cleanup fires the dead-notifier event on the dead process's channels
+//!   ([`ReceiverStats::peer_deaths`]). A restarted process with the same names works without
+//!   manual cleanup. `Node::list` is slow (≈77 ms for 500 nodes): rate-limit scans.
+//! - **Permissions.** iceoryx2 0.10.0 has no run-time permission setting. Unless built with its
+//!   `dev_permissions` feature (this crate does not enable it), it creates shared memory,
+//!   sockets and files owner-only (0600; directories 0750 under `/tmp/iceoryx2`), with one
+//!   exception: the per-node global management segment is created read-write for everyone.
+//!   All processes of a fleet must run as the same user.
+//! - **Ports are `!Send`:** an endpoint and its channel ends belong to the thread that made them.
+//! - **Configuration:** `config/iceoryx2.toml` in the working directory, if present, is read by
+//!   iceoryx2 for its global settings (paths, prefixes); every per-channel setting is passed
+//!   explicitly here and does not depend on it.
+mod channel;
+mod endpoint;
+mod error;
+mod scope;
+mod wait;
+
+pub use channel::{monotonic_ns, Capacity, Receiver, ReceiverStats, Sender, SenderStats, Stamped, MAX_CAPACITY};
+pub use endpoint::{Endpoint, PeerScan};
+pub use error::{IpcError, Result};
+pub use scope::{new_run_id, RunScope, MAX_CHANNEL_LEN, MAX_ROLE_LEN, MAX_RUN_ID_LEN};
+pub use wait::{ReadyMask, WaitMode, WaitOutcome, Waitable};

@@ -1,0 +1,151 @@
+//! Building a fleet from a configuration, running it, and writing its run directory.
+use crate::core::config::{to_toml, Config, Mission};
+use crate::core::mission::{MissionPlan, PlanError, PlanKind};
+use crate::engine::inproc::InProcessLink;
+use crate::output::messages::Ledger;
+use crate::output::run_dir::{Recorder, CONFIG_TOML, SUMMARY_JSON};
+use crate::output::summary::{decimate, LatencySummary, Rejected, Summary};
+use crate::roles::coordinator::{AssignmentEvent, Coordinator};
+use crate::roles::lockstep::run_lockstep;
+use crate::roles::plant::Plant;
+use crate::roles::vehicle::{Vehicle, VehicleSettings};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("{0}")]
+    Plan(#[from] PlanError),
+    #[error("run directory {path}: {source} (check that the parent exists and is writable, or pass --out DIR)")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{0}")]
+    Runtime(String),
+}
+
+pub(crate) fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
+    move |source| RunError::Io { path: path.to_path_buf(), source }
+}
+
+/// The roles of one fleet, built from a configuration.
+pub struct Fleet {
+    pub plan: MissionPlan,
+    pub plant: Plant,
+    pub coordinator: Coordinator,
+    pub vehicles: Vec<Vehicle>,
+}
+
+impl Fleet {
+    pub fn build(config: &Config) -> Result<Fleet, PlanError> {
+        let plan = MissionPlan::from_config(config)?;
+        let plant = Plant::new(&plan, config);
+        let coordinator = coordinator_for(config, &plan);
+        let settings = VehicleSettings::from_plan(&plan, &config.control, config.error_feedback);
+        let vehicles = (0..plan.vehicles as u32).map(|id| Vehicle::new(id, settings.clone())).collect();
+        Ok(Fleet { plan, plant, coordinator, vehicles })
+    }
+}
+
+pub fn coordinator_for(config: &Config, plan: &MissionPlan) -> Coordinator {
+    let cost = match &config.mission {
+        Mission::Formation(m) => m.assignment,
+        Mission::FollowPath(_) => Default::default(),
+    };
+    Coordinator::new(plan, cost, config.updates)
+}
+
+pub fn epsilon_of(config: &Config) -> f64 {
+    match &config.mission {
+        Mission::Formation(m) => m.loose_coupling_epsilon_m,
+        Mission::FollowPath(_) => 10.0,
+    }
+}
+
+/// Creates `run_dir` and writes the effective configuration into it.
+pub fn prepare_run_dir(config: &Config, run_dir: &Path) -> Result<(), RunError> {
+    std::fs::create_dir_all(run_dir).map_err(io_error(run_dir))?;
+    let path = run_dir.join(CONFIG_TOML);
+    std::fs::write(&path, to_toml(config)).map_err(io_error(&path))
+}
+
+/// Everything that goes into summary.json besides the configuration.
+pub struct RunFigures<'a> {
+    pub engine: &'a str,
+    pub mode: &'a str,
+    pub wall_time_s: f64,
+    pub completed: bool,
+    pub recorder: &'a Recorder,
+    pub assignments: Vec<AssignmentEvent>,
+    pub energy_j: Vec<f64>,
+    pub distance_m: Vec<f64>,
+    pub ledger: &'a Ledger,
+    pub latency_ns: Option<BTreeMap<String, LatencySummary>>,
+    pub rejected: Rejected,
+}
+
+pub fn assemble_summary(config: &Config, plan: &MissionPlan, f: RunFigures) -> Summary {
+    let sim_time_s = f.recorder.ticks_recorded as f64 * plan.dt_s;
+    let group_path = match &plan.kind {
+        PlanKind::Formation(p) => decimate(&p.group_path.points().iter().map(|v| [v.x, v.y]).collect::<Vec<_>>(), 2000),
+        PlanKind::Follow(_) => Vec::new(),
+    };
+    Summary {
+        scenario: config.scenario.name.clone(),
+        engine: f.engine.to_string(),
+        mode: f.mode.to_string(),
+        vehicles: plan.vehicles,
+        dt_s: plan.dt_s,
+        ticks: f.recorder.ticks_recorded,
+        sim_time_s,
+        wall_time_s: f.wall_time_s,
+        real_time_factor: if f.wall_time_s > 0.0 { sim_time_s / f.wall_time_s } else { 0.0 },
+        completed: f.completed,
+        assignments: f.assignments,
+        stages: f.recorder.stats.stages(),
+        formation: f.recorder.stats.formation(),
+        loose_coupling: f.recorder.stats.loose_coupling(),
+        energy_j: f.energy_j,
+        distance_m: f.distance_m,
+        messages: f.ledger.summary(plan.vehicles, sim_time_s),
+        latency_ns: f.latency_ns,
+        rejected: f.rejected,
+        group_path,
+    }
+}
+
+pub fn write_summary(run_dir: &Path, summary: &Summary) -> Result<(), RunError> {
+    let path = run_dir.join(SUMMARY_JSON);
+    std::fs::write(&path, summary.to_json()).map_err(io_error(&path))
+}
+
+/// Flies the whole mission in this process and writes the run directory.
+pub fn run_inprocess(config: &Config, run_dir: &Path) -> Result<Summary, RunError> {
+    prepare_run_dir(config, run_dir)?;
+    let started = Instant::now();
+    let Fleet { plan, mut plant, coordinator, vehicles } = Fleet::build(config)?;
+    let mut recorder = Recorder::create(run_dir, epsilon_of(config)).map_err(io_error(run_dir))?;
+    let mut link = InProcessLink::new(coordinator, vehicles);
+    run_lockstep(&mut plant, &mut link, &mut recorder, plan.ticks, |_| true).map_err(|e| RunError::Runtime(e.to_string()))?;
+    let summary = assemble_summary(
+        config,
+        &plan,
+        RunFigures {
+            engine: "inproc",
+            mode: "lockstep",
+            wall_time_s: started.elapsed().as_secs_f64(),
+            completed: true,
+            recorder: &recorder,
+            assignments: link.coordinator.assignments().to_vec(),
+            energy_j: plant.energy_j.clone(),
+            distance_m: plant.distance_m.clone(),
+            ledger: &link.ledger,
+            latency_ns: None,
+            rejected: Rejected {
+                commands: plant.rejected_commands,
+                virtual_point_updates: link.vehicles.iter().map(|v| v.rejected_updates).sum(),
+            },
+        },
+    );
+    write_summary(run_dir, &summary)?;
+    Ok(summary)
+}

@@ -1,0 +1,6 @@
+//! The run directory contract: telemetry.csv, summary.json and the statistics behind them.
+pub mod messages;
+pub mod run_dir;
+pub mod stats;
+pub mod summary;
+pub mod telemetry;

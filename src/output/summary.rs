@@ -1,0 +1,65 @@
+//! summary.json: the figures of one run.
+use crate::output::messages::ClassSummary;
+use crate::output::stats::{FormationStats, LooseCouplingStats, StageStats};
+use crate::roles::coordinator::AssignmentEvent;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub engine: String,
+    pub mode: String,
+    pub vehicles: usize,
+    pub dt_s: f64,
+    pub ticks: u64,
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    pub real_time_factor: f64,
+    /// False when the run was cut short (interrupted, or a process died).
+    pub completed: bool,
+    pub assignments: Vec<AssignmentEvent>,
+    pub stages: Vec<StageStats>,
+    pub formation: FormationStats,
+    pub loose_coupling: LooseCouplingStats,
+    pub energy_j: Vec<f64>,
+    pub distance_m: Vec<f64>,
+    pub messages: BTreeMap<String, ClassSummary>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub latency_ns: Option<BTreeMap<String, LatencySummary>>,
+    pub rejected: Rejected,
+    /// The formation centre's path, decimated for plotting.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub group_path: Vec<[f64; 2]>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct LatencySummary {
+    pub samples: u64,
+    pub p50: u64,
+    pub p99: u64,
+    pub p999: u64,
+    pub max: u64,
+}
+
+/// Messages validated and dropped.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct Rejected {
+    pub commands: u64,
+    pub virtual_point_updates: u64,
+}
+
+impl Summary {
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("the summary holds only serialisable values")
+    }
+}
+
+/// Keeps at most `max_points` of a polyline, always including both ends.
+pub fn decimate(points: &[[f64; 2]], max_points: usize) -> Vec<[f64; 2]> {
+    if points.len() <= max_points || max_points < 2 {
+        return points.to_vec();
+    }
+    let step = (points.len() - 1) as f64 / (max_points - 1) as f64;
+    (0..max_points).map(|i| points[((i as f64 * step).round() as usize).min(points.len() - 1)]).collect()
+}

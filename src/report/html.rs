@@ -1,0 +1,526 @@
+//! The HTML pages: one self-contained `report.html` per run (inline CSS, figures referenced by
+//! relative path, no network) and the comparison page. Every string that came from a file is
+//! escaped with [`escape`].
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use super::data::{value_text, RunData, Stage, MAX_PLOTTED_VEHICLES};
+use super::figures::Figure;
+
+/// Escapes text for HTML element content and double- or single-quoted attribute values.
+pub fn escape(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// A number with `decimals` decimals, "—" when missing or not finite. The report's fixed
+/// precisions: times and distances and energies 1, errors and accelerations 3, latency 0.
+pub fn number(value: Option<f64>, decimals: usize) -> String {
+    match value {
+        Some(v) if v.is_finite() => format!("{v:.decimals$}"),
+        _ => "—".to_string(),
+    }
+}
+
+const STYLE: &str =
+    "body{font-family:sans-serif;margin:2em auto;max-width:1250px;color:#222;line-height:1.4}\
+h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}\
+table{border-collapse:collapse;margin:.8em 0;font-size:.92em}\
+th,td{border:1px solid #bbb;padding:.25em .6em;text-align:right}\
+th{background:#eef2f7}td.l,th.l{text-align:left}\
+figure{margin:1.2em 0}figure img{max-width:100%;border:1px solid #ddd}\
+figcaption{font-size:.9em;color:#555;margin-top:.3em}.note{color:#555;font-size:.9em}\
+pre{background:#f6f6f6;padding:.6em;overflow-x:auto}";
+
+struct Table {
+    html: String,
+}
+
+impl Table {
+    fn new(headers: &[&str]) -> Table {
+        let mut html = String::from("<table><thead><tr>");
+        for (i, h) in headers.iter().enumerate() {
+            let class = if i == 0 { " class=\"l\"" } else { "" };
+            let _ = write!(html, "<th{class}>{}</th>", escape(h));
+        }
+        html.push_str("</tr></thead><tbody>\n");
+        Table { html }
+    }
+
+    /// Cells are escaped here; the first is left-aligned.
+    fn row<S: AsRef<str>>(&mut self, cells: &[S]) {
+        self.html.push_str("<tr>");
+        for (i, c) in cells.iter().enumerate() {
+            let class = if i == 0 { " class=\"l\"" } else { "" };
+            let _ = write!(self.html, "<td{class}>{}</td>", escape(c.as_ref()));
+        }
+        self.html.push_str("</tr>\n");
+    }
+
+    fn finish(mut self) -> String {
+        self.html.push_str("</tbody></table>\n");
+        self.html
+    }
+}
+
+fn figure_html(f: &Figure) -> String {
+    let name = escape(&f.file_name);
+    format!(
+        "<figure id=\"{name}\"><a href=\"{name}\"><img src=\"{name}\" alt=\"{}\"></a>\
+         <figcaption><b>{}</b>. {}</figcaption></figure>\n",
+        escape(&f.title),
+        escape(&f.title),
+        escape(&f.caption)
+    )
+}
+
+fn figures_matching(figures: &[Figure], names: &[&str]) -> String {
+    figures
+        .iter()
+        .filter(|f| {
+            names.iter().any(|n| {
+                f.file_name == *n
+                    || (n.ends_with('*') && f.file_name.starts_with(&n[..n.len() - 1]))
+            })
+        })
+        .map(figure_html)
+        .collect()
+}
+
+/// `report.html` for a run: scenario, assignment (Table 4), stage statistics (Table 5),
+/// formation, energy and distance, messages, latency, faults, every figure.
+pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String {
+    let s = &data.summary;
+    let scenario = s.scenario_name();
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
+         <title>uavbs run: {}</title><style>{STYLE}</style></head><body>\n\
+         <h1>uavbs run report: {}</h1>\n<p class=\"note\">Run directory <code>{}</code>.</p>\n",
+        escape(&scenario),
+        escape(&scenario),
+        escape(run_name)
+    );
+
+    h.push_str("<h2>Run</h2>\n");
+    let mut t = Table::new(&["quantity", "value"]);
+    t.row(&["scenario", &scenario]);
+    t.row(&["engine".to_string(), value_text(&s.engine)]);
+    t.row(&["vehicles".to_string(), data.vehicle_count.to_string()]);
+    t.row(&["simulated time (s)".to_string(), number(s.sim_time_s, 1)]);
+    t.row(&["wall-clock time (s)".to_string(), number(s.wall_time_s, 1)]);
+    let speedup = match (s.sim_time_s, s.wall_time_s) {
+        (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+        _ => None,
+    };
+    t.row(&[
+        "simulated / wall-clock time".to_string(),
+        number(speedup, 1),
+    ]);
+    h.push_str(&t.finish());
+    if let serde_json::Value::Object(_) = &s.scenario {
+        let _ = write!(
+            h,
+            "<details><summary>scenario as recorded</summary><pre>{}</pre></details>\n",
+            escape(&serde_json::to_string_pretty(&s.scenario).unwrap_or_default())
+        );
+    }
+    if let Some(note) = data.sampling_note() {
+        let _ = write!(h, "<p class=\"note\">Figures: {}.</p>\n", escape(&note));
+    }
+
+    h.push_str("<h2>Trajectories</h2>\n");
+    h.push_str(&figures_matching(
+        figures,
+        &["trajectories.svg", "trajectories_zoom.svg"],
+    ));
+
+    h.push_str("<h2>Assignment (Table 4)</h2>\n");
+    if s.assignments.is_empty() {
+        h.push_str("<p class=\"note\">No assignment events in this run.</p>\n");
+    }
+    for (k, a) in s.assignments.iter().enumerate() {
+        let _ = write!(
+            h,
+            "<h3>Assignment {} at t = {} s</h3>\n<p>Total leg length <b>{} m</b>, cost <b>{}</b>, \
+             {} vehicles, {} slots.</p>\n",
+            k + 1,
+            number(a.t_s, 1),
+            number(a.total_distance_m, 1),
+            number(a.cost, 1),
+            a.positions.len(),
+            a.slots.len()
+        );
+        let mut t = Table::new(&[
+            "vehicle",
+            "x at assignment (m)",
+            "y at assignment (m)",
+            "slot",
+            "slot x (m)",
+            "slot y (m)",
+            "leg length (m)",
+        ]);
+        let mut pairs = a.pairs.clone();
+        pairs.sort_unstable();
+        for &[v, slot] in pairs.iter().take(MAX_PLOTTED_VEHICLES) {
+            let p = a.positions.get(v).copied();
+            let q = a.slots.get(slot).copied();
+            let leg = p.zip(q).map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]));
+            t.row(&[
+                v.to_string(),
+                number(p.map(|p| p[0]), 1),
+                number(p.map(|p| p[1]), 1),
+                slot.to_string(),
+                number(q.map(|q| q[0]), 1),
+                number(q.map(|q| q[1]), 1),
+                number(leg, 1),
+            ]);
+        }
+        h.push_str(&t.finish());
+        if pairs.len() > MAX_PLOTTED_VEHICLES {
+            let _ = write!(
+                h,
+                "<p class=\"note\">First {MAX_PLOTTED_VEHICLES} of {} pairs listed.</p>\n",
+                pairs.len()
+            );
+        }
+    }
+    h.push_str(&figures_matching(figures, &["assignment*"]));
+
+    h.push_str("<h2>Stage statistics (Table 5)</h2>\n");
+    stage_tables(&mut h, data);
+    h.push_str(&figures_matching(
+        figures,
+        &[
+            "tracking_error.svg",
+            "lateral_accel.svg",
+            "heading.svg",
+            "along_accel.svg",
+        ],
+    ));
+
+    h.push_str("<h2>Formation</h2>\n");
+    let f = &s.formation;
+    let mut t = Table::new(&["quantity", "value (m)"]);
+    t.row(&[
+        "mean position error".to_string(),
+        number(f.mean_position_error_m, 3),
+    ]);
+    t.row(&[
+        "max position error".to_string(),
+        number(f.max_position_error_m, 3),
+    ]);
+    t.row(&[
+        "mean relative distance error".to_string(),
+        number(f.mean_relative_distance_error_m, 3),
+    ]);
+    h.push_str(&t.finish());
+    h.push_str(&figures_matching(figures, &["relative_distance_error.svg"]));
+
+    h.push_str("<h2>Energy and distance</h2>\n");
+    energy_tables(&mut h, data);
+
+    if !s.messages.is_empty() || !s.latency_ns.is_empty() {
+        h.push_str("<h2>Messages and latency</h2>\n");
+        let mut t = Table::new(&["class", "messages", "bytes", "per vehicle per s", "lost"]);
+        for (class, m) in &s.messages {
+            t.row(&[
+                class.clone(),
+                number(m.count, 0),
+                number(m.bytes, 0),
+                number(m.per_vehicle_per_s, 3),
+                number(m.lost, 0),
+            ]);
+        }
+        h.push_str(&t.finish());
+        let mut t = Table::new(&["class", "p50 (ns)", "p99 (ns)", "p99.9 (ns)", "max (ns)"]);
+        for (class, l) in &s.latency_ns {
+            t.row(&[
+                class.clone(),
+                number(l.p50, 0),
+                number(l.p99, 0),
+                number(l.p999, 0),
+                number(l.max, 0),
+            ]);
+        }
+        h.push_str(&t.finish());
+    }
+    h.push_str(&figures_matching(
+        figures,
+        &["message_rate.svg", "latency_histogram.svg"],
+    ));
+
+    if !s.faults.is_empty() {
+        h.push_str("<h2>Faults</h2>\n");
+        let mut t = Table::new(&[
+            "t (s)",
+            "kind",
+            "target",
+            "detected after (ms)",
+            "recovered after (s)",
+        ]);
+        for fault in &s.faults {
+            t.row(&[
+                number(fault.t_s, 1),
+                fault.kind.clone(),
+                value_text(&fault.target),
+                number(fault.detected_after_ms, 1),
+                number(fault.recovered_after_s, 1),
+            ]);
+        }
+        h.push_str(&t.finish());
+    }
+
+    let placed: Vec<&str> = [
+        "trajectories.svg",
+        "trajectories_zoom.svg",
+        "tracking_error.svg",
+        "lateral_accel.svg",
+        "heading.svg",
+        "along_accel.svg",
+        "relative_distance_error.svg",
+        "message_rate.svg",
+        "latency_histogram.svg",
+    ]
+    .to_vec();
+    let rest: String = figures
+        .iter()
+        .filter(|f| {
+            !placed.contains(&f.file_name.as_str()) && !f.file_name.starts_with("assignment")
+        })
+        .map(figure_html)
+        .collect();
+    if !rest.is_empty() {
+        h.push_str("<h2>Other figures</h2>\n");
+        h.push_str(&rest);
+    }
+    h.push_str("</body></html>\n");
+    h
+}
+
+fn stage_tables(h: &mut String, data: &RunData) {
+    let stages = &data.summary.stages;
+    if stages.is_empty() {
+        h.push_str("<p class=\"note\">No stage statistics in summary.json.</p>\n");
+        return;
+    }
+    // Across vehicles first: with thousands of vehicles the per-vehicle table is capped.
+    #[derive(Default)]
+    struct Agg {
+        n: usize,
+        duration: Vec<f64>,
+        mean_err: Vec<f64>,
+        max_err: f64,
+        lat: Vec<f64>,
+    }
+    let mut by_stage: BTreeMap<(Stage, String), Agg> = BTreeMap::new();
+    for st in stages {
+        let a = by_stage
+            .entry((Stage::parse(&st.name), st.name.clone()))
+            .or_default();
+        a.n += 1;
+        if let (Some(t0), Some(t1)) = (st.t_start_s, st.t_end_s) {
+            a.duration.push(t1 - t0);
+        }
+        a.mean_err
+            .extend(st.mean_tracking_error_m.filter(|v| v.is_finite()));
+        a.lat
+            .extend(st.mean_lateral_accel_mps2.filter(|v| v.is_finite()));
+        if let Some(m) = st.max_tracking_error_m.filter(|v| v.is_finite()) {
+            a.max_err = a.max_err.max(m);
+        }
+    }
+    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    let mut t = Table::new(&[
+        "stage",
+        "entries",
+        "mean duration (s)",
+        "mean tracking error (m)",
+        "max tracking error (m)",
+        "mean lateral accel (m/s²)",
+    ]);
+    for ((_, name), a) in &by_stage {
+        t.row(&[
+            name.clone(),
+            a.n.to_string(),
+            number(mean(&a.duration), 1),
+            number(mean(&a.mean_err), 3),
+            number(
+                (!a.mean_err.is_empty() || a.max_err > 0.0).then_some(a.max_err),
+                3,
+            ),
+            number(mean(&a.lat), 3),
+        ]);
+    }
+    h.push_str("<h3>Per stage, over all vehicles</h3>\n");
+    h.push_str(&t.finish());
+
+    h.push_str("<h3>Per vehicle and stage</h3>\n");
+    let mut t = Table::new(&[
+        "vehicle",
+        "stage",
+        "start (s)",
+        "end (s)",
+        "mean tracking error (m)",
+        "max tracking error (m)",
+        "mean lateral accel (m/s²)",
+    ]);
+    let mut vehicles_listed: Vec<String> = Vec::new();
+    let mut skipped = 0usize;
+    for st in stages {
+        let v = value_text(&st.vehicle);
+        if !vehicles_listed.contains(&v) {
+            if vehicles_listed.len() >= MAX_PLOTTED_VEHICLES {
+                skipped += 1;
+                continue;
+            }
+            vehicles_listed.push(v.clone());
+        }
+        t.row(&[
+            v,
+            st.name.clone(),
+            number(st.t_start_s, 1),
+            number(st.t_end_s, 1),
+            number(st.mean_tracking_error_m, 3),
+            number(st.max_tracking_error_m, 3),
+            number(st.mean_lateral_accel_mps2, 3),
+        ]);
+    }
+    h.push_str(&t.finish());
+    if skipped > 0 {
+        let _ = write!(
+            h,
+            "<p class=\"note\">First {MAX_PLOTTED_VEHICLES} vehicles listed; {skipped} more stage entries omitted.</p>\n"
+        );
+    }
+}
+
+fn energy_tables(h: &mut String, data: &RunData) {
+    let s = &data.summary;
+    let n = s.energy_j.len().max(s.distance_m.len());
+    if n == 0 {
+        h.push_str("<p class=\"note\">No energy or distance in summary.json.</p>\n");
+        return;
+    }
+    let finite = |v: &[Option<f64>]| -> Vec<f64> {
+        v.iter()
+            .flatten()
+            .copied()
+            .filter(|x| x.is_finite())
+            .collect()
+    };
+    let (energy, distance) = (finite(&s.energy_j), finite(&s.distance_m));
+    let stats = |v: &[f64]| -> [Option<f64>; 4] {
+        if v.is_empty() {
+            return [None; 4];
+        }
+        let sum: f64 = v.iter().sum();
+        [
+            Some(sum),
+            Some(sum / v.len() as f64),
+            v.iter().copied().reduce(f64::min),
+            v.iter().copied().reduce(f64::max),
+        ]
+    };
+    let mut t = Table::new(&["quantity", "total", "mean", "min", "max"]);
+    let [a, b, c, d] = stats(&energy);
+    t.row(&[
+        "energy (J)".to_string(),
+        number(a, 1),
+        number(b, 1),
+        number(c, 1),
+        number(d, 1),
+    ]);
+    let [a, b, c, d] = stats(&distance);
+    t.row(&[
+        "distance (m)".to_string(),
+        number(a, 1),
+        number(b, 1),
+        number(c, 1),
+        number(d, 1),
+    ]);
+    h.push_str(&t.finish());
+    let mut t = Table::new(&[
+        "vehicle",
+        "energy (J)",
+        "distance (m)",
+        "energy per distance (J/m)",
+    ]);
+    for v in 0..n.min(MAX_PLOTTED_VEHICLES) {
+        let e = s.energy_j.get(v).copied().flatten();
+        let d = s.distance_m.get(v).copied().flatten();
+        let per = e.zip(d).and_then(|(e, d)| (d > 0.0).then_some(e / d));
+        t.row(&[v.to_string(), number(e, 1), number(d, 1), number(per, 3)]);
+    }
+    h.push_str(&t.finish());
+    if n > MAX_PLOTTED_VEHICLES {
+        let _ = write!(
+            h,
+            "<p class=\"note\">First {MAX_PLOTTED_VEHICLES} of {n} vehicles listed.</p>\n"
+        );
+    }
+}
+
+/// The comparison page: one table and the given figures (already written next to it).
+pub fn comparison_html(
+    title: &str,
+    columns: &[&str],
+    rows: &[Vec<String>],
+    figures: &[(String, String)],
+) -> String {
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title>\
+         <style>{STYLE}</style></head><body>\n<h1>{}</h1>\n",
+        escape(title),
+        escape(title)
+    );
+    let mut t = Table::new(columns);
+    for r in rows {
+        t.row(r);
+    }
+    h.push_str(&t.finish());
+    for (name, _) in figures {
+        let name = escape(name);
+        let _ = write!(
+            h,
+            "<figure><a href=\"{name}\"><img src=\"{name}\" alt=\"{name}\"></a>\
+             <figcaption>{name}</figcaption></figure>\n"
+        );
+    }
+    h.push_str("</body></html>\n");
+    h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn escape_covers_markup_and_quotes() {
+        assert_eq!(
+            escape(r#"<a href="x">&'</a>"#),
+            "&lt;a href=&quot;x&quot;&gt;&amp;&#39;&lt;/a&gt;"
+        );
+    }
+
+    #[test]
+    fn numbers_have_fixed_precision_and_dash_for_missing() {
+        assert_eq!(number(Some(1.23456), 3), "1.235");
+        assert_eq!(number(Some(f64::NAN), 1), "—");
+        assert_eq!(number(None, 1), "—");
+    }
+}

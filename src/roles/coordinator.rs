@@ -1,0 +1,163 @@
+//! The coordinator role: runs the mission timeline, solves the assignment (eq. 4–10) and issues
+//! virtual-point laws. In the spirit of loose coupling it never asks where vehicles are: what it
+//! needs (the positions the assignment starts from) it derives from the laws it has issued.
+use crate::core::assignment::{assign, AssignmentCost};
+use crate::core::config::UpdatePolicy;
+use crate::core::geometry::Vec2;
+use crate::core::mission::{FormationPlan, MissionPlan, PlanKind, Stage, VpLaw};
+use crate::roles::messages::{Header, VirtualPointMsg, COORDINATOR_ID};
+use serde::Serialize;
+
+/// One solved assignment, as reported in summary.json.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AssignmentEvent {
+    pub t_s: f64,
+    /// One [x, y] per vehicle id: the positions the solver used.
+    pub positions: Vec<[f64; 2]>,
+    /// One [x, y] per slot.
+    pub slots: Vec<[f64; 2]>,
+    /// [vehicle, slot] pairs.
+    pub pairs: Vec<[usize; 2]>,
+    pub total_distance_m: f64,
+    pub cost: f64,
+}
+
+#[derive(Debug)]
+pub struct Coordinator {
+    dt_s: f64,
+    kind: PlanKind,
+    cost: AssignmentCost,
+    /// Ticks between periodic re-sends of every law (None: event-driven only).
+    resend_every_ticks: Option<u64>,
+    laws: Vec<Option<VpLaw>>,
+    slot_of: Vec<Option<usize>>,
+    assignments: Vec<AssignmentEvent>,
+    seq: u64,
+}
+
+impl Coordinator {
+    pub fn new(plan: &MissionPlan, cost: AssignmentCost, policy: UpdatePolicy) -> Coordinator {
+        let resend_every_ticks = match policy {
+            UpdatePolicy::Event => None,
+            UpdatePolicy::Periodic { rate_hz } => Some(((1.0 / (rate_hz * plan.dt_s)).round() as u64).max(1)),
+        };
+        Coordinator {
+            dt_s: plan.dt_s,
+            kind: plan.kind.clone(),
+            cost,
+            resend_every_ticks,
+            laws: vec![None; plan.vehicles],
+            slot_of: vec![None; plan.vehicles],
+            assignments: Vec::new(),
+            seq: 0,
+        }
+    }
+
+    pub fn assignments(&self) -> &[AssignmentEvent] {
+        &self.assignments
+    }
+
+    pub fn laws(&self) -> &[Option<VpLaw>] {
+        &self.laws
+    }
+
+    /// Runs the timeline for `tick`, appending the virtual-point updates it issues to `out`.
+    pub fn on_clock(&mut self, tick: u64, out: &mut Vec<VirtualPointMsg>) {
+        let t_s = tick as f64 * self.dt_s;
+        let before = out.len();
+        let changed: Vec<(usize, VpLaw)> = match &self.kind {
+            PlanKind::Follow(_) if tick == 0 => vec![(0, VpLaw::Follow)],
+            PlanKind::Follow(_) => Vec::new(),
+            PlanKind::Formation(plan) => {
+                let plan = plan.clone();
+                self.formation_events(&plan, tick, t_s)
+            }
+        };
+        for (vehicle, law) in changed {
+            self.laws[vehicle] = Some(law);
+            self.emit(tick, vehicle, &law, out);
+        }
+        if let Some(every) = self.resend_every_ticks {
+            if tick % every == 0 {
+                let already: Vec<u32> = out[before..].iter().map(|m| m.vehicle).collect();
+                for vehicle in 0..self.laws.len() {
+                    if let Some(law) = self.laws[vehicle] {
+                        if !already.contains(&(vehicle as u32)) {
+                            self.emit(tick, vehicle, &law, out);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn emit(&mut self, tick: u64, vehicle: usize, law: &VpLaw, out: &mut Vec<VirtualPointMsg>) {
+        out.push(VirtualPointMsg::encode(Header::new(COORDINATOR_ID, self.seq, tick), vehicle as u32, law));
+        self.seq += 1;
+    }
+
+    fn formation_events(&mut self, plan: &FormationPlan, tick: u64, t_s: f64) -> Vec<(usize, VpLaw)> {
+        let vehicles = self.laws.len();
+        if tick == 0 {
+            return (0..vehicles)
+                .map(|v| {
+                    let law = VpLaw::Loiter { centre: plan.starts[v], radius_m: plan.start_radius_m, turn: plan.turn, stage: Stage::Start };
+                    (v, law)
+                })
+                .collect();
+        }
+        if tick == plan.assign_tick {
+            return self.assign_slots(plan, t_s);
+        }
+        if tick == plan.transfer_tick {
+            let mut changed = Vec::new();
+            for v in 0..vehicles {
+                if let Some(slot) = self.slot_of[v] {
+                    let law = VpLaw::Track {
+                        offset: plan.slot_offsets[slot],
+                        t_start_s: t_s,
+                        s_start_m: 0.0,
+                        speed_mps: plan.group_speed_mps,
+                        end_radius_m: plan.serve_b_radius_m,
+                        turn: plan.turn,
+                    };
+                    changed.push((v, law));
+                }
+            }
+            return changed;
+        }
+        Vec::new()
+    }
+
+    /// Eq. 4–10 over the positions the coordinator itself issued (the circle centres).
+    fn assign_slots(&mut self, plan: &FormationPlan, t_s: f64) -> Vec<(usize, VpLaw)> {
+        let positions: Vec<Vec2> = self.laws.iter().enumerate().map(|(v, law)| law.and_then(|l| l.centre()).unwrap_or(plan.starts[v])).collect();
+        let slots = plan.slots_a();
+        let assignment = match assign(&positions, &slots, self.cost) {
+            Ok(a) => a,
+            Err(e) => {
+                // Inputs come from a validated plan, so this means a bug; keep flying the old laws.
+                tracing::error!(error = %e, "assignment failed; vehicles keep their current laws");
+                return Vec::new();
+            }
+        };
+        let mut changed = Vec::new();
+        for v in 0..positions.len() {
+            self.slot_of[v] = assignment.slot_of(v);
+            let law = match self.slot_of[v] {
+                Some(slot) => VpLaw::GoTo { from: positions[v], centre: slots[slot], radius_m: plan.serve_radius_m, turn: plan.turn },
+                None => VpLaw::Loiter { centre: positions[v], radius_m: plan.start_radius_m, turn: plan.turn, stage: Stage::Spare },
+            };
+            changed.push((v, law));
+        }
+        self.assignments.push(AssignmentEvent {
+            t_s,
+            positions: positions.iter().map(|p| [p.x, p.y]).collect(),
+            slots: slots.iter().map(|p| [p.x, p.y]).collect(),
+            pairs: assignment.pairs.iter().map(|&(v, s)| [v, s]).collect(),
+            total_distance_m: assignment.total_distance_m,
+            cost: assignment.cost,
+        });
+        changed
+    }
+}

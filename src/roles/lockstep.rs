@@ -1,0 +1,62 @@
+//! The lockstep tick protocol, seen from the plant. Both engines run this one function; they
+//! differ only in the [`PlantLink`] that carries the messages:
+//!
+//! 1. plant → coordinator: clock(k); the coordinator publishes the virtual-point updates due at k
+//!    and acknowledges, so that every update for tick k is delivered before any state of tick k;
+//! 2. plant → each live vehicle: state(k);
+//! 3. each vehicle → plant: command(k) (the plant waits for every live vehicle);
+//! 4. the plant records tick k and integrates to k + 1.
+use crate::output::telemetry::TelemetryRow;
+use crate::roles::messages::{ClockMsg, Header, StateMsg, PLANT_ID};
+use crate::roles::plant::Plant;
+
+/// The plant's view of the transport.
+pub trait PlantLink {
+    type Error: std::error::Error + Send + Sync + 'static;
+    /// Announces `clock` to the coordinator; returns once its updates for that tick are out.
+    fn sync_coordinator(&mut self, clock: &ClockMsg) -> Result<(), Self::Error>;
+    /// Sends one vehicle its state.
+    fn send_state(&mut self, state: &StateMsg) -> Result<(), Self::Error>;
+    /// Waits until every live vehicle has answered the current tick, handing each command to
+    /// `plant.actuate`.
+    fn collect_commands(&mut self, plant: &mut Plant) -> Result<(), Self::Error>;
+}
+
+/// Receives each completed tick (the recorder writes telemetry and statistics from it).
+pub trait TickSink {
+    type Error: std::error::Error + Send + Sync + 'static;
+    fn on_tick(&mut self, rows: &[TelemetryRow]) -> Result<(), Self::Error>;
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum LockstepError<L: std::error::Error, S: std::error::Error> {
+    #[error("transport: {0}")]
+    Link(L),
+    #[error("recording: {0}")]
+    Sink(S),
+}
+
+/// Runs ticks until `ticks` have been simulated or `keep_going` returns false.
+pub fn run_lockstep<L: PlantLink, S: TickSink>(
+    plant: &mut Plant,
+    link: &mut L,
+    sink: &mut S,
+    ticks: u64,
+    mut keep_going: impl FnMut(u64) -> bool,
+) -> Result<(), LockstepError<L::Error, S::Error>> {
+    let mut rows = Vec::with_capacity(plant.vehicles());
+    while plant.tick() < ticks && keep_going(plant.tick()) {
+        let tick = plant.tick();
+        let clock = ClockMsg { header: Header::new(PLANT_ID, tick, tick), t_s: plant.t_s(), _reserved: 0 };
+        link.sync_coordinator(&clock).map_err(LockstepError::Link)?;
+        for vehicle in 0..plant.vehicles() {
+            let state = plant.sense(vehicle);
+            link.send_state(&state).map_err(LockstepError::Link)?;
+        }
+        link.collect_commands(plant).map_err(LockstepError::Link)?;
+        rows.clear();
+        plant.advance(&mut rows);
+        sink.on_tick(&rows).map_err(LockstepError::Sink)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,170 @@
+//! The plant role: the physical world. It owns simulated time and the airframes, reports each
+//! vehicle's state (its navigation sensor) and applies each vehicle's command (its actuators).
+use crate::core::airframe::{Actuation, Airframe, AirframeParams, AirframeState};
+use crate::core::config::Config;
+use crate::core::energy::EnergyParams;
+use crate::core::geometry::{vec2, Turn};
+use crate::core::mission::{MissionPlan, PlanKind, Stage};
+use crate::output::telemetry::TelemetryRow;
+use crate::roles::messages::{CommandMsg, Header, StateMsg, PLANT_ID};
+
+#[derive(Debug)]
+pub struct Plant {
+    dt_s: f64,
+    tick: u64,
+    airframes: Vec<Airframe>,
+    /// The command applied at the current tick, one per vehicle.
+    pending: Vec<Option<CommandMsg>>,
+    /// The last command each vehicle sent, held when a command is late (realtime mode).
+    last: Vec<Option<CommandMsg>>,
+    pub energy_j: Vec<f64>,
+    pub distance_m: Vec<f64>,
+    /// Commands refused (wrong vehicle id, stale tick, non-finite numbers).
+    pub rejected_commands: u64,
+    /// Ticks at which a vehicle's command had not arrived and its last one was held.
+    pub held_commands: u64,
+    seq: u64,
+}
+
+impl Plant {
+    pub fn new(plan: &MissionPlan, config: &Config) -> Plant {
+        let v = config.control.cruise_speed_mps;
+        let z = config.control.altitude_m;
+        let initial: Vec<AirframeState> = match &plan.kind {
+            // Each vehicle starts on its start circle, flying its tangent.
+            PlanKind::Formation(f) => f
+                .starts
+                .iter()
+                .map(|s| {
+                    let heading = match f.turn {
+                        Turn::Ccw => std::f64::consts::FRAC_PI_2,
+                        Turn::Cw => -std::f64::consts::FRAC_PI_2,
+                    };
+                    AirframeState::level(s + vec2(f.start_radius_m, 0.0), z, heading, v)
+                })
+                .collect(),
+            PlanKind::Follow(f) => vec![AirframeState::level(f.initial_position, z, f.initial_heading_rad, f.initial_speed_mps)],
+        };
+        Plant::with_states(plan.dt_s, &config.airframe, config.energy, config.scenario.seed, initial)
+    }
+
+    pub fn with_states(dt_s: f64, params: &AirframeParams, energy: EnergyParams, seed: u64, initial: Vec<AirframeState>) -> Plant {
+        let n = initial.len();
+        let airframes = initial
+            .into_iter()
+            .enumerate()
+            // Each airframe gets its own turbulence stream, derived from the run seed.
+            .map(|(i, s)| Airframe::new(params, s, seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(i as u64)).with_energy(energy))
+            .collect();
+        Plant {
+            dt_s,
+            tick: 0,
+            airframes,
+            pending: vec![None; n],
+            last: vec![None; n],
+            energy_j: vec![0.0; n],
+            distance_m: vec![0.0; n],
+            rejected_commands: 0,
+            held_commands: 0,
+            seq: 0,
+        }
+    }
+
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    pub fn t_s(&self) -> f64 {
+        self.tick as f64 * self.dt_s
+    }
+
+    pub fn vehicles(&self) -> usize {
+        self.airframes.len()
+    }
+
+    pub fn airframe(&self, vehicle: usize) -> &Airframe {
+        &self.airframes[vehicle]
+    }
+
+    /// The navigation sensor reading of `vehicle` at the current tick.
+    pub fn sense(&mut self, vehicle: usize) -> StateMsg {
+        let s = self.airframes[vehicle].state();
+        let msg = StateMsg {
+            header: Header::new(PLANT_ID, self.seq, self.tick),
+            vehicle: vehicle as u32,
+            _reserved: 0,
+            t_s: self.t_s(),
+            x_m: s.position.x,
+            y_m: s.position.y,
+            z_m: s.altitude_m,
+            heading_rad: s.heading_rad,
+            airspeed_mps: s.airspeed_mps,
+            ground_vx_mps: s.ground_velocity.x,
+            ground_vy_mps: s.ground_velocity.y,
+        };
+        self.seq += 1;
+        msg
+    }
+
+    /// Takes a vehicle's command for the current tick. Returns false (and counts it) when the
+    /// command is for another tick, an unknown vehicle, or carries non-finite numbers.
+    pub fn actuate(&mut self, cmd: &CommandMsg) -> bool {
+        let index = cmd.vehicle as usize;
+        let finite = [cmd.lat_accel_mps2, cmd.along_accel_mps2].iter().all(|v| v.is_finite());
+        if index >= self.airframes.len() || cmd.header.tick != self.tick || !finite || cmd.header.sender != cmd.vehicle {
+            self.rejected_commands += 1;
+            return false;
+        }
+        self.pending[index] = Some(*cmd);
+        true
+    }
+
+    /// Whether every vehicle in `vehicles` has a command for the current tick.
+    pub fn has_command(&self, vehicle: usize) -> bool {
+        self.pending[vehicle].is_some()
+    }
+
+    /// Integrates one control step. Every vehicle flies its command for this tick, or holds its
+    /// last one when none arrived. Returns this tick's telemetry rows (state at the start of the
+    /// step, joined with the command flown).
+    pub fn advance(&mut self, rows: &mut Vec<TelemetryRow>) {
+        let t_s = self.t_s();
+        for i in 0..self.airframes.len() {
+            let cmd = match self.pending[i].take() {
+                Some(c) => Some(c),
+                None => {
+                    self.held_commands += 1;
+                    self.last[i]
+                }
+            };
+            let s = *self.airframes[i].state();
+            let stage = cmd.and_then(|c| Stage::from_code(c.stage)).unwrap_or(Stage::Spare);
+            let actuation = cmd.map(|c| Actuation { lat_accel_mps2: c.lat_accel_mps2, along_accel_mps2: c.along_accel_mps2 }).unwrap_or_default();
+            rows.push(TelemetryRow {
+                t_s,
+                vehicle: i as u32,
+                stage,
+                x_m: s.position.x,
+                y_m: s.position.y,
+                z_m: s.altitude_m,
+                heading_rad: s.heading_rad,
+                speed_mps: s.ground_velocity.norm(),
+                lat_accel_mps2: actuation.lat_accel_mps2,
+                along_accel_mps2: actuation.along_accel_mps2,
+                ref_x_m: cmd.map_or(s.position.x, |c| c.ref_x_m),
+                ref_y_m: cmd.map_or(s.position.y, |c| c.ref_y_m),
+                vp_x_m: cmd.map_or(s.position.x, |c| c.vp_x_m),
+                vp_y_m: cmd.map_or(s.position.y, |c| c.vp_y_m),
+                tracking_error_m: cmd.map_or(0.0, |c| c.tracking_error_m),
+                airspeed_mps: s.airspeed_mps,
+            });
+            let report = self.airframes[i].step(actuation, self.dt_s);
+            self.energy_j[i] += report.energy_j;
+            self.distance_m[i] += report.distance_m;
+            if cmd.is_some() {
+                self.last[i] = cmd;
+            }
+        }
+        self.tick += 1;
+    }
+}

@@ -1,0 +1,192 @@
+//! The vehicle role: one UAV-BS's onboard controller (direction controller + error controller).
+//! It knows its own state and its virtual-point law, nothing of the other vehicles.
+use crate::core::error_feedback::{hold_speed_accel, track_accel, ErrorFeedbackParams};
+use crate::core::geometry::Vec2;
+use crate::core::guidance::guide;
+use crate::core::mission::{track_point, MissionPlan, PlanKind, Stage, VpLaw};
+use crate::core::path::Path;
+use crate::roles::messages::{CommandMsg, Header, StateMsg, VirtualPointMsg};
+use std::borrow::Cow;
+use std::sync::Arc;
+
+/// Controller settings shared by every vehicle of a run.
+#[derive(Debug, Clone)]
+pub struct VehicleSettings {
+    pub dt_s: f64,
+    pub lookahead_m: f64,
+    pub cruise_speed_mps: f64,
+    pub error_feedback: ErrorFeedbackParams,
+    pub join_tolerance_m: f64,
+    /// The formation centre's path (Track laws ride it).
+    pub group_path: Option<Arc<Path>>,
+    /// The path of a single-vehicle mission (Follow law).
+    pub follow_path: Option<Path>,
+}
+
+impl VehicleSettings {
+    pub fn from_plan(plan: &MissionPlan, control: &crate::core::config::Control, error_feedback: ErrorFeedbackParams) -> Self {
+        let (group_path, follow_path, join_tolerance_m) = match &plan.kind {
+            PlanKind::Formation(f) => (Some(Arc::new(Path::Polyline(f.group_path.clone()))), None, f.join_tolerance_m),
+            PlanKind::Follow(f) => (None, Some(f.path.clone()), control.lookahead_m),
+        };
+        VehicleSettings {
+            dt_s: control.dt_s,
+            lookahead_m: control.lookahead_m,
+            cruise_speed_mps: control.cruise_speed_mps,
+            error_feedback,
+            join_tolerance_m,
+            group_path,
+            follow_path,
+        }
+    }
+}
+
+/// Progress within the current law, which the vehicle decides on its own.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Leg {
+    /// Loiter, Follow, and GoTo/Track once they reach their final circle.
+    Circle,
+    /// GoTo: still on the straight line.
+    Line,
+    /// Track: catching the moving virtual point.
+    Joining,
+    /// Track: within the join tolerance at least once.
+    Tracking,
+}
+
+#[derive(Debug)]
+pub struct Vehicle {
+    id: u32,
+    settings: VehicleSettings,
+    law: Option<VpLaw>,
+    leg: Leg,
+    /// Arc length of the last closest point, keeping polyline searches local.
+    path_hint_s_m: Option<f64>,
+    seq: u64,
+    /// Virtual-point updates refused because they failed validation.
+    pub rejected_updates: u64,
+}
+
+impl Vehicle {
+    pub fn new(id: u32, settings: VehicleSettings) -> Vehicle {
+        let law = settings.follow_path.as_ref().map(|_| VpLaw::Follow);
+        Vehicle { id, settings, law, leg: Leg::Circle, path_hint_s_m: None, seq: 0, rejected_updates: 0 }
+    }
+
+    pub fn id(&self) -> u32 {
+        self.id
+    }
+
+    pub fn law(&self) -> Option<&VpLaw> {
+        self.law.as_ref()
+    }
+
+    /// Applies a virtual-point update addressed to this vehicle; invalid ones are counted and dropped.
+    pub fn on_virtual_point(&mut self, msg: &VirtualPointMsg) {
+        if msg.vehicle != self.id {
+            self.rejected_updates += 1;
+            return;
+        }
+        match msg.decode() {
+            Ok(law) => self.set_law(law),
+            Err(reason) => {
+                self.rejected_updates += 1;
+                tracing::warn!(vehicle = self.id, reason, "dropped an invalid virtual-point update");
+            }
+        }
+    }
+
+    pub fn set_law(&mut self, law: VpLaw) {
+        // A periodic re-send of the law in force must not restart the leg (a joined vehicle would
+        // fall back to "joining"), so only a different law resets progress.
+        if self.law == Some(law) {
+            return;
+        }
+        self.leg = match law {
+            VpLaw::GoTo { .. } => Leg::Line,
+            VpLaw::Track { .. } => Leg::Joining,
+            VpLaw::Loiter { .. } | VpLaw::Follow => Leg::Circle,
+        };
+        self.law = Some(law);
+        self.path_hint_s_m = None;
+    }
+
+    /// One control step: state in, command out.
+    pub fn on_state(&mut self, state: &StateMsg) -> CommandMsg {
+        let position = state.position();
+        let velocity = state.ground_velocity();
+        let t = state.t_s;
+        let s = &self.settings;
+        let mut along = hold_speed_accel(&s.error_feedback, state.airspeed_mps, s.cruise_speed_mps, s.dt_s);
+        // (stage, desired path, offset of the path from the shared group path, virtual point,
+        // tracking error when it is the distance to the virtual point rather than to the path)
+        let (stage, path, offset, vp, vp_error): (Stage, Cow<Path>, Vec2, Vec2, Option<f64>) = match self.law {
+            None => {
+                // No law yet (a vehicle that starts before the coordinator): fly straight.
+                return self.command(state.header.tick, Stage::Spare, 0.0, along, position, position, 0.0);
+            }
+            Some(VpLaw::Loiter { centre, radius_m, turn, stage }) => {
+                (stage, Cow::Owned(Path::circle(centre, radius_m, turn)), Vec2::zeros(), centre, None)
+            }
+            Some(VpLaw::Follow) => {
+                let path = s.follow_path.as_ref().expect("Follow laws exist only with a follow path");
+                (Stage::Follow, Cow::Borrowed(path), Vec2::zeros(), position, None)
+            }
+            Some(VpLaw::GoTo { from, centre, radius_m, turn }) => {
+                if self.leg == Leg::Line && (position - centre).norm() <= radius_m {
+                    self.leg = Leg::Circle;
+                    self.path_hint_s_m = None;
+                }
+                match self.leg {
+                    Leg::Line => (Stage::Transit, Cow::Owned(Path::line(from, centre)), Vec2::zeros(), centre, None),
+                    _ => (Stage::ServeA, Cow::Owned(Path::circle(centre, radius_m, turn)), Vec2::zeros(), centre, None),
+                }
+            }
+            Some(VpLaw::Track { offset, t_start_s, s_start_m, speed_mps, end_radius_m, turn }) => {
+                let group = s.group_path.as_ref().expect("Track laws exist only with a group path");
+                let Path::Polyline(polyline) = &**group else { unreachable!("the group path is a polyline") };
+                let point = track_point(polyline, offset, t_start_s, s_start_m, speed_mps, t);
+                if point.arrived {
+                    if self.leg != Leg::Circle {
+                        self.leg = Leg::Circle;
+                        self.path_hint_s_m = None;
+                    }
+                    (Stage::ServeB, Cow::Owned(Path::circle(point.position, end_radius_m, turn)), Vec2::zeros(), point.position, None)
+                } else {
+                    let distance = (position - point.position).norm();
+                    if self.leg == Leg::Joining && distance <= s.join_tolerance_m {
+                        self.leg = Leg::Tracking;
+                    }
+                    along =
+                        track_accel(&s.error_feedback, s.lookahead_m, &position, &velocity, &point.position, &point.velocity, s.dt_s);
+                    let stage = if self.leg == Leg::Joining { Stage::Join } else { Stage::Transfer };
+                    // The slot's path is the group path moved by the offset; querying the group
+                    // path at (p − offset) spares every vehicle a copy of it.
+                    (stage, Cow::Borrowed(&**group), offset, point.position, Some(distance))
+                }
+            }
+        };
+        let guidance = guide(&path, &(position - offset), &velocity, s.lookahead_m, self.path_hint_s_m);
+        self.path_hint_s_m = Some(guidance.reference.closest.s_m);
+        let error = vp_error.unwrap_or(guidance.reference.closest.distance_m);
+        self.command(state.header.tick, stage, guidance.lat_accel_mps2, along, guidance.reference.point + offset, vp, error)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn command(&mut self, tick: u64, stage: Stage, lat: f64, along: f64, reference: Vec2, vp: Vec2, error: f64) -> CommandMsg {
+        let header = Header::new(self.id, self.seq, tick);
+        self.seq += 1;
+        CommandMsg {
+            header,
+            vehicle: self.id,
+            stage: stage.code(),
+            lat_accel_mps2: lat,
+            along_accel_mps2: along,
+            ref_x_m: reference.x,
+            ref_y_m: reference.y,
+            vp_x_m: vp.x,
+            vp_y_m: vp.y,
+            tracking_error_m: error,
+        }
+    }
+}
