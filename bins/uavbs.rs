@@ -3,6 +3,8 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use uavbs::cli;
+use uavbs::engine::ipc::WaitMode;
+use uavbs::engine::processes::TimeMode;
 
 #[derive(Parser)]
 #[command(name = "uavbs", version, about = "Formation control of fixed-wing UAV base stations (loose-coupling virtual structure)")]
@@ -20,7 +22,7 @@ enum Command {
     Config(ConfigCommand),
 }
 
-#[derive(Args, Default)]
+#[derive(Args)]
 struct RunArgs {
     /// Scenario file (TOML). Default: the built-in paper scenario (config/paper-hexagon.toml).
     config: Option<PathBuf>,
@@ -30,6 +32,15 @@ struct RunArgs {
     /// Where the roles run.
     #[arg(long, value_enum, default_value_t = Engine::Inproc)]
     engine: Engine,
+    /// ipc engine: lockstep (deterministic, as fast as possible) or realtime (wall-clock paced).
+    #[arg(long, value_enum, default_value_t = Mode::Lockstep)]
+    mode: Mode,
+    /// ipc engine, realtime mode: speed factor over real time.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// ipc engine: wait for messages on events (default) or by busy-polling (spin).
+    #[arg(long, value_enum, default_value_t = Wait::Event)]
+    wait: Wait,
     /// Override a configuration value, e.g. --set control.lookahead_m=80 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     overrides: Vec<String>,
@@ -40,6 +51,22 @@ enum Engine {
     /// Every role in this process (deterministic, fastest).
     #[default]
     Inproc,
+    /// One OS process per role (plant, coordinator, each vehicle) over iceoryx2.
+    Ipc,
+}
+
+#[derive(Clone, Copy, ValueEnum, Default)]
+enum Mode {
+    #[default]
+    Lockstep,
+    Realtime,
+}
+
+#[derive(Clone, Copy, ValueEnum, Default)]
+enum Wait {
+    #[default]
+    Event,
+    Spin,
 }
 
 #[derive(Subcommand)]
@@ -60,11 +87,25 @@ enum ConfigCommand {
 
 fn main() -> ExitCode {
     cli::init_logging();
-    let parsed = Cli::parse();
-    let result = match parsed.command.unwrap_or(Command::Run(RunArgs::default())) {
+    // No subcommand means `run` with its defaults: the paper scenario, in process.
+    let command = Cli::parse().command.or_else(|| Cli::parse_from(["uavbs", "run"]).command).expect("`run` parses");
+    let result = match command {
         Command::Run(a) => {
+            if !(a.speed.is_finite() && a.speed > 0.0) {
+                eprintln!("uavbs: --speed {} is not a speed factor: pass a number greater than 0, e.g. --speed 10", a.speed);
+                return ExitCode::from(2);
+            }
+            let wait = match a.wait {
+                Wait::Event => WaitMode::Event,
+                Wait::Spin => WaitMode::Spin,
+            };
+            let mode = match a.mode {
+                Mode::Lockstep => TimeMode::Lockstep,
+                Mode::Realtime => TimeMode::Realtime { speed: a.speed },
+            };
             let engine = match a.engine {
                 Engine::Inproc => cli::EngineChoice::InProcess,
+                Engine::Ipc => cli::EngineChoice::Processes { mode, wait },
             };
             cli::run(&cli::RunOptions { config: a.config, out: a.out, engine, overrides: a.overrides })
         }

@@ -1,6 +1,9 @@
 //! The edge between the command line and the library: reading files, choosing run directories,
 //! printing results. The binaries in `bins/` parse arguments and call these.
 use crate::core::config::{self, ConfigError, Validated, PAPER_HEXAGON_TOML};
+use crate::engine::ipc::WaitMode;
+use crate::engine::processes::launcher::{run_ipc, LaunchOptions};
+use crate::engine::processes::TimeMode;
 use crate::engine::run::{run_inprocess, RunError};
 use crate::output::run_dir::default_run_dir;
 use std::path::{Path, PathBuf};
@@ -27,7 +30,7 @@ impl CliError {
 
 /// Logs go to stderr, level from RUST_LOG (default: warnings and errors).
 pub fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,iceoryx2_bb_loggers=error"));
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
 }
 
@@ -45,9 +48,11 @@ pub fn load_config(path: Option<&Path>, overrides: &[String]) -> Result<Validate
     Ok(validated)
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum EngineChoice {
     InProcess,
+    /// One OS process per role over iceoryx2.
+    Processes { mode: TimeMode, wait: WaitMode },
 }
 
 pub struct RunOptions {
@@ -66,7 +71,19 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
     });
     let summary = match options.engine {
         EngineChoice::InProcess => run_inprocess(&config, &run_dir)?,
+        EngineChoice::Processes { mode, wait } => {
+            run_ipc(&config, &run_dir, &LaunchOptions { mode, wait, bin_dir: None })?
+        }
     };
+    if summary.engine == "ipc" {
+        let m = &summary.messages;
+        println!(
+            "messages per vehicle per second: coordination {:.4}, sensor/actuator {:.2}; deadline misses {}",
+            m.get("coordination").map_or(0.0, |c| c.per_vehicle_per_s),
+            m.get("sensor_actuator").map_or(0.0, |c| c.per_vehicle_per_s),
+            summary.deadline_misses
+        );
+    }
     println!(
         "{}: {} vehicles, {:.0} s simulated in {:.3} s ({:.0}× real time); transfer formation error mean {:.2} m, max {:.2} m",
         summary.scenario,

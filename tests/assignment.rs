@@ -4,8 +4,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use uavbs::core::assignment::{
     assign, assign_with, brute_force_min_cost, distance_matrix, is_valid_assignment,
-    level_flight_energy_per_metre_j, level_flight_power_w, pairs_cost, solve_min_cost,
-    Assignment, AssignmentCost, AssignmentError, AssignmentSolver, ZENG_ZHANG_C1, ZENG_ZHANG_C2,
+    level_flight_energy_per_metre_j, level_flight_power_w, pairs_cost, solve_min_cost, Assignment,
+    AssignmentCost, AssignmentError, AssignmentSolver, ZENG_ZHANG_C1, ZENG_ZHANG_C2,
 };
 use uavbs::core::config::Problems;
 use uavbs::core::geometry::{vec2, Vec2};
@@ -56,13 +56,25 @@ fn brute_force_bottleneck(rows: usize, cols: usize, cost: &[f64]) -> (f64, f64) 
             if !used[l] {
                 used[l] = true;
                 let c = entry(depth, l);
-                search(depth + 1, small, entry, used, longest.max(c), total + c, best);
+                search(
+                    depth + 1,
+                    small,
+                    entry,
+                    used,
+                    longest.max(c),
+                    total + c,
+                    best,
+                );
                 used[l] = false;
             }
         }
     }
     let transposed = rows > cols;
-    let (small, large) = if transposed { (cols, rows) } else { (rows, cols) };
+    let (small, large) = if transposed {
+        (cols, rows)
+    } else {
+        (rows, cols)
+    };
     let entry = |s: usize, l: usize| {
         if transposed {
             cost[l * cols + s]
@@ -71,20 +83,38 @@ fn brute_force_bottleneck(rows: usize, cols: usize, cost: &[f64]) -> (f64, f64) 
         }
     };
     let mut best = (f64::INFINITY, f64::INFINITY);
-    search(0, small, &entry, &mut vec![false; large], 0.0, 0.0, &mut best);
+    search(
+        0,
+        small,
+        &entry,
+        &mut vec![false; large],
+        0.0,
+        0.0,
+        &mut best,
+    );
     best
 }
 
 fn check_consistent(result: &Assignment, positions: &[Vec2], slots: &[Vec2]) {
-    assert!(is_valid_assignment(positions.len(), slots.len(), &result.pairs));
-    assert!(result.pairs.windows(2).all(|w| w[0].0 < w[1].0), "pairs sorted by vehicle");
+    assert!(is_valid_assignment(
+        positions.len(),
+        slots.len(),
+        &result.pairs
+    ));
+    assert!(
+        result.pairs.windows(2).all(|w| w[0].0 < w[1].0),
+        "pairs sorted by vehicle"
+    );
     let legs: Vec<f64> = result
         .pairs
         .iter()
         .map(|&(v, s)| (positions[v] - slots[s]).norm())
         .collect();
     assert!(close(result.total_distance_m, legs.iter().sum()));
-    assert_eq!(result.longest_leg_m, legs.iter().copied().fold(0.0, f64::max));
+    assert_eq!(
+        result.longest_leg_m,
+        legs.iter().copied().fold(0.0, f64::max)
+    );
 }
 
 #[test]
@@ -240,13 +270,21 @@ fn energy_ranks_like_distance_and_costs_power_times_time() {
         let positions = random_points(&mut rng, vehicles, 8000.0);
         let slots = random_points(&mut rng, slots_n, 8000.0);
         let by_distance = assign(&positions, &slots, AssignmentCost::Distance).unwrap();
-        let by_energy =
-            assign(&positions, &slots, AssignmentCost::Energy { speed_mps: speed }).unwrap();
+        let by_energy = assign(
+            &positions,
+            &slots,
+            AssignmentCost::Energy { speed_mps: speed },
+        )
+        .unwrap();
         assert_eq!(by_energy.pairs, by_distance.pairs);
         assert_eq!(by_energy.total_distance_m, by_distance.total_distance_m);
         let power = ZENG_ZHANG_C1 * speed.powi(3) + ZENG_ZHANG_C2 / speed;
         let expected = power * by_distance.total_distance_m / speed;
-        assert!(close(by_energy.cost, expected), "{} vs {expected}", by_energy.cost);
+        assert!(
+            close(by_energy.cost, expected),
+            "{} vs {expected}",
+            by_energy.cost
+        );
     }
 }
 
@@ -299,10 +337,17 @@ fn empty_inputs_give_empty_assignments() {
         AssignmentCost::Energy { speed_mps: 30.0 },
     ] {
         for solver in SOLVERS {
-            for (p, s) in [(&[][..], &some[..]), (&some[..], &[][..]), (&[][..], &[][..])] {
+            for (p, s) in [
+                (&[][..], &some[..]),
+                (&some[..], &[][..]),
+                (&[][..], &[][..]),
+            ] {
                 let r = assign_with(p, s, cost, solver).unwrap();
                 assert!(r.pairs.is_empty());
-                assert_eq!((r.cost, r.total_distance_m, r.longest_leg_m), (0.0, 0.0, 0.0));
+                assert_eq!(
+                    (r.cost, r.total_distance_m, r.longest_leg_m),
+                    (0.0, 0.0, 0.0)
+                );
             }
         }
     }
@@ -328,7 +373,11 @@ fn non_finite_inputs_are_rejected_with_their_index() {
             let err = assign_with(&good, &infinite, cost, solver).unwrap_err();
             assert!(matches!(
                 err,
-                AssignmentError::NonFinitePoint { which: "slots", index: 0, .. }
+                AssignmentError::NonFinitePoint {
+                    which: "slots",
+                    index: 0,
+                    ..
+                }
             ));
             assert!(err.to_string().contains("slots[0]"), "{err}");
         }
@@ -336,7 +385,10 @@ fn non_finite_inputs_are_rejected_with_their_index() {
     let mut matrix = vec![1.0; 12];
     matrix[7] = f64::NAN;
     let err = solve_min_cost(3, 4, &matrix).unwrap_err();
-    assert!(matches!(err, AssignmentError::NonFiniteCost { row: 1, col: 3, .. }));
+    assert!(matches!(
+        err,
+        AssignmentError::NonFiniteCost { row: 1, col: 3, .. }
+    ));
     assert!(err.to_string().contains("cost[1][3]"), "{err}");
     matrix[7] = f64::NEG_INFINITY;
     assert!(matches!(
@@ -345,7 +397,11 @@ fn non_finite_inputs_are_rejected_with_their_index() {
     ));
     assert_eq!(
         solve_min_cost(3, 4, &[0.0; 11]),
-        Err(AssignmentError::ShapeMismatch { rows: 3, cols: 4, len: 11 })
+        Err(AssignmentError::ShapeMismatch {
+            rows: 3,
+            cols: 4,
+            len: 11
+        })
     );
 }
 
@@ -354,7 +410,10 @@ fn energy_speed_must_be_positive() {
     let p = [vec2(0.0, 0.0)];
     for speed in [0.0, -3.0, f64::NAN, f64::INFINITY] {
         let cost = AssignmentCost::Energy { speed_mps: speed };
-        assert!(matches!(assign(&p, &p, cost), Err(AssignmentError::InvalidSpeed(_))));
+        assert!(matches!(
+            assign(&p, &p, cost),
+            Err(AssignmentError::InvalidSpeed(_))
+        ));
         let mut problems = Problems::default();
         cost.check("mission.assignment", &mut problems);
         assert_eq!(problems.0.len(), 1);
@@ -376,7 +435,9 @@ fn cost_kinds_have_the_documented_config_form() {
     }
     let parse = |text: &str| toml::from_str::<Wrapper>(text);
     assert_eq!(
-        parse("assignment = { kind = \"distance\" }").unwrap().assignment,
+        parse("assignment = { kind = \"distance\" }")
+            .unwrap()
+            .assignment,
         AssignmentCost::Distance
     );
     assert_eq!(
@@ -387,7 +448,9 @@ fn cost_kinds_have_the_documented_config_form() {
         }
     );
     assert_eq!(
-        parse("assignment = { kind = \"energy\", speed_mps = 30 }").unwrap().assignment,
+        parse("assignment = { kind = \"energy\", speed_mps = 30 }")
+            .unwrap()
+            .assignment,
         AssignmentCost::Energy { speed_mps: 30.0 }
     );
     assert!(parse("assignment = { kind = \"energy\", speed_mps = 30, extra = 1 }").is_err());
@@ -397,7 +460,10 @@ fn cost_kinds_have_the_documented_config_form() {
         solver: AssignmentSolver::Fast,
     })
     .unwrap();
-    assert!(text.contains("kind = \"energy\"") && text.contains("solver = \"fast\""), "{text}");
+    assert!(
+        text.contains("kind = \"energy\"") && text.contains("solver = \"fast\""),
+        "{text}"
+    );
     assert_eq!(AssignmentCost::default(), AssignmentCost::Distance);
     assert_eq!(AssignmentSolver::default(), AssignmentSolver::Fast);
 }
@@ -429,10 +495,20 @@ fn fast_equals_lsap_on_larger_random_and_clustered_instances() {
                 grid_points(&mut rng, slots_n, 6),
             ),
         };
-        let lsap = assign_with(&positions, &slots, AssignmentCost::Distance, AssignmentSolver::Lsap)
-            .unwrap();
-        let fast = assign_with(&positions, &slots, AssignmentCost::Distance, AssignmentSolver::Fast)
-            .unwrap();
+        let lsap = assign_with(
+            &positions,
+            &slots,
+            AssignmentCost::Distance,
+            AssignmentSolver::Lsap,
+        )
+        .unwrap();
+        let fast = assign_with(
+            &positions,
+            &slots,
+            AssignmentCost::Distance,
+            AssignmentSolver::Fast,
+        )
+        .unwrap();
         check_consistent(&fast, &positions, &slots);
         assert!(
             close(fast.cost, lsap.cost),

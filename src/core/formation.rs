@@ -160,7 +160,11 @@ impl FormationShape {
             }
             FormationShape::Slots { offsets } => {
                 if offsets.is_empty() {
-                    p.push(Problem::error("offsets", "[]", "needs at least one [x, y] offset"));
+                    p.push(Problem::error(
+                        "offsets",
+                        "[]",
+                        "needs at least one [x, y] offset",
+                    ));
                 }
                 for (i, [x, y]) in offsets.iter().enumerate() {
                     if !(x.is_finite() && y.is_finite()) {
@@ -178,7 +182,11 @@ impl FormationShape {
                 rotation_deg,
             } => {
                 if ring_radii_m.is_empty() {
-                    p.push(Problem::error("ring_radii_m", "[]", "needs at least one ring"));
+                    p.push(Problem::error(
+                        "ring_radii_m",
+                        "[]",
+                        "needs at least one ring",
+                    ));
                 }
                 if ring_radii_m.len() != counts.len() {
                     p.push(Problem::error(
@@ -193,7 +201,11 @@ impl FormationShape {
                 for (i, (&r, &n)) in ring_radii_m.iter().zip(counts).enumerate() {
                     p.non_negative(&format!("ring_radii_m[{i}]"), r);
                     if n == 0 {
-                        p.push(Problem::error(format!("counts[{i}]"), n, "must be at least 1"));
+                        p.push(Problem::error(
+                            format!("counts[{i}]"),
+                            n,
+                            "must be at least 1",
+                        ));
                     } else if r == 0.0 && n != 1 {
                         p.push(Problem::error(
                             format!("counts[{i}]"),
@@ -458,7 +470,10 @@ mod tests {
         let keys: Vec<&str> = problems.0.iter().map(|p| p.key.as_str()).collect();
         assert_eq!(
             keys,
-            vec!["mission.formation.counts[0]", "mission.formation.ring_radii_m[1]"]
+            vec![
+                "mission.formation.counts[0]",
+                "mission.formation.ring_radii_m[1]"
+            ]
         );
     }
 }

@@ -3,4 +3,5 @@
 //! roles from a configuration, drives them and writes the run directory.
 pub mod inproc;
 pub mod ipc;
+pub mod processes;
 pub mod run;

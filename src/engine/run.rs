@@ -109,6 +109,7 @@ pub fn assemble_summary(config: &Config, plan: &MissionPlan, f: RunFigures) -> S
         messages: f.ledger.summary(plan.vehicles, sim_time_s),
         latency_ns: f.latency_ns,
         rejected: f.rejected,
+        deadline_misses: 0,
         group_path,
     }
 }

@@ -1,7 +1,7 @@
 //! Message accounting: what each class of traffic costs. `coordination` is the traffic the paper's
 //! low-communication claim is about (between coordinator and vehicles); `sensor_actuator` stands for
 //! the wiring inside one aircraft (plant ↔ its vehicle); `clock` is the simulator's own time sync.
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum MessageClass {
@@ -22,7 +22,7 @@ impl MessageClass {
     }
 }
 
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct ClassCount {
     pub count: u64,
     pub bytes: u64,
@@ -30,7 +30,7 @@ pub struct ClassCount {
 }
 
 /// Counts of delivered messages per class.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Ledger {
     counts: [ClassCount; 3],
 }
@@ -60,7 +60,7 @@ impl Ledger {
 }
 
 /// The `messages` section of summary.json for one class.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ClassSummary {
     pub count: u64,
     pub bytes: u64,

@@ -4,11 +4,11 @@
 use crate::core::geometry::vec2;
 use crate::core::mission::Stage;
 use crate::output::telemetry::TelemetryRow;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// One entry of `stages` in summary.json.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StageStats {
     pub vehicle: u32,
     pub name: String,
@@ -23,7 +23,7 @@ pub struct StageStats {
 }
 
 /// `formation` in summary.json: over the ticks where vehicles are in the `transfer` stage.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct FormationStats {
     pub samples: u64,
     pub mean_position_error_m: f64,
@@ -34,7 +34,7 @@ pub struct FormationStats {
 }
 
 /// `loose_coupling` in summary.json: eq. 2's |d − R| ≤ ε while serving (serve_a, serve_b).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct LooseCouplingStats {
     pub epsilon_m: f64,
     pub serve_samples: u64,

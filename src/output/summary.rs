@@ -2,10 +2,10 @@
 use crate::output::messages::ClassSummary;
 use crate::output::stats::{FormationStats, LooseCouplingStats, StageStats};
 use crate::roles::coordinator::AssignmentEvent;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub scenario: String,
     pub engine: String,
@@ -28,12 +28,14 @@ pub struct Summary {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub latency_ns: Option<BTreeMap<String, LatencySummary>>,
     pub rejected: Rejected,
+    /// Realtime mode: vehicle commands (and coordinator acknowledgements) that missed their tick.
+    pub deadline_misses: u64,
     /// The formation centre's path, decimated for plotting.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub group_path: Vec<[f64; 2]>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct LatencySummary {
     pub samples: u64,
     pub p50: u64,
@@ -43,7 +45,7 @@ pub struct LatencySummary {
 }
 
 /// Messages validated and dropped.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct Rejected {
     pub commands: u64,
     pub virtual_point_updates: u64,

@@ -442,7 +442,7 @@ impl RunData {
     pub fn sampling_note(&self) -> Option<String> {
         (self.tracks.len() < self.vehicle_count).then(|| {
             format!(
-                "{} of {} vehicles shown (every {}th by id)",
+                "{} of {} vehicles shown (ids that are multiples of {})",
                 self.tracks.len(),
                 self.vehicle_count,
                 plot_stride(self.vehicle_count)

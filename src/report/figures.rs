@@ -472,8 +472,8 @@ impl ZoomFocus {
 }
 
 /// The first transit → serve_a switch of the first plotted vehicle (else its first stage
-/// switch), with a window spanning one lap of the new circle (or the same flight time) before
-/// and after it.
+/// switch), with a window spanning a quarter lap of the new circle before the switch and one lap
+/// after it (for a non-circling new stage: the flight time of a 200 m circle's lap).
 pub fn zoom_focus(data: &RunData) -> Option<ZoomFocus> {
     let track = data.tracks.first()?;
     let s = &track.samples;
@@ -500,7 +500,7 @@ pub fn zoom_focus(data: &RunData) -> Option<ZoomFocus> {
     let mut window = Bounds::empty();
     window.include_all(
         s.iter()
-            .filter(|x| (x.t_s - at.t_s).abs() <= lap_s)
+            .filter(|x| x.t_s >= at.t_s - lap_s / 4.0 && x.t_s <= at.t_s + lap_s)
             .map(|x| (x.x_m, x.y_m)),
     );
     if let Some(r) = circle_radius {
@@ -865,6 +865,8 @@ fn draw_assignment(data: &RunData, event: usize) -> DrawResult<String> {
 
 struct Line {
     label: Option<String>,
+    /// Fleet-level lines stay in the legend when per-vehicle entries are cut.
+    always_listed: bool,
     style: ShapeStyle,
     /// Non-finite points break the line.
     points: Vec<Point>,
@@ -893,19 +895,20 @@ fn draw_time_plot(data: &RunData, plot_spec: TimePlot<'_>) -> DrawResult<String>
         .iter()
         .filter_map(|f| f.t_s.filter(|t| t.is_finite()).map(|t| (t, f.label())))
         .collect();
-    let prepared: Vec<(Option<String>, ShapeStyle, Vec<Vec<Point>>)> = plot_spec
+    let prepared: Vec<(Option<String>, bool, ShapeStyle, Vec<Vec<Point>>)> = plot_spec
         .lines
         .into_iter()
         .map(|l| {
             (
                 l.label,
+                l.always_listed,
                 l.style,
                 prepare_segments(&l.points, MAX_POINTS_PER_SERIES, decimate_min_max),
             )
         })
         .collect();
     let mut b = Bounds::empty();
-    for (_, _, segs) in &prepared {
+    for (_, _, _, segs) in &prepared {
         for s in segs {
             b.include_all(s.iter().copied());
         }
@@ -942,12 +945,15 @@ fn draw_time_plot(data: &RunData, plot_spec: TimePlot<'_>) -> DrawResult<String>
         }
         shaded.sort();
         let mut vehicle_entries = Vec::new();
-        for (label, style, segments) in prepared {
+        let mut fleet_entries = Vec::new();
+        for (label, always, style, segments) in prepared {
             for s in segments {
                 draw_path(&mut chart, s, style)?;
             }
-            if let Some(label) = label {
-                vehicle_entries.push(entry(label, Mark::Line(style)));
+            match label {
+                Some(label) if always => fleet_entries.push(entry(label, Mark::Line(style))),
+                Some(label) => vehicle_entries.push(entry(label, Mark::Line(style))),
+                None => {}
             }
         }
         let fault_style = FAULT_COLOR.stroke_width(2);
@@ -967,6 +973,7 @@ fn draw_time_plot(data: &RunData, plot_spec: TimePlot<'_>) -> DrawResult<String>
                 fault_font.clone(),
             )))?;
         }
+        entries.extend(fleet_entries);
         entries.extend(limit_vehicle_entries(vehicle_entries));
         for (t, label) in faults.iter().take(6) {
             entries.push(entry(
@@ -1005,6 +1012,7 @@ fn per_vehicle_lines(data: &RunData, value: impl Fn(&Sample) -> f64) -> Vec<Line
         .enumerate()
         .map(|(rank, t)| Line {
             label: Some(format!("vehicle {}", t.vehicle)),
+            always_listed: false,
             style: vehicle_color(rank, total).stroke_width(width),
             points: t.samples.iter().map(|s| (s.t_s, value(s))).collect(),
         })
@@ -1025,11 +1033,13 @@ pub fn tracking_error_svg(data: &RunData) -> Result<String, ReportError> {
     if data.sampling_note().is_some() {
         lines.push(Line {
             label: Some("fleet mean (all vehicles)".into()),
+            always_listed: true,
             style: BLACK.stroke_width(2),
             points: data.fleet_error.iter().map(|p| (p.t_s, p.mean_m)).collect(),
         });
         lines.push(Line {
             label: Some("fleet max (all vehicles)".into()),
+            always_listed: true,
             style: RGBColor(120, 0, 0).stroke_width(2),
             points: data.fleet_error.iter().map(|p| (p.t_s, p.max_m)).collect(),
         });
@@ -1105,6 +1115,7 @@ pub fn heading_svg(data: &RunData) -> Result<String, ReportError> {
         .enumerate()
         .map(|(rank, t)| Line {
             label: Some(format!("vehicle {}", t.vehicle)),
+            always_listed: false,
             style: vehicle_color(rank, total).stroke_width(width),
             points: heading_series(t),
         })
@@ -1178,6 +1189,7 @@ pub fn relative_distance_error_svg(data: &RunData) -> Result<String, ReportError
         if k < MAX_PAIR_LINES {
             lines.push(Line {
                 label: Some(format!("vehicles {}–{}", a.vehicle, b.vehicle)),
+                always_listed: false,
                 style: vehicle_color(k, pairs.len().min(MAX_PAIR_LINES)).stroke_width(2),
                 points: series,
             });
@@ -1186,6 +1198,7 @@ pub fn relative_distance_error_svg(data: &RunData) -> Result<String, ReportError
     if pairs.len() > MAX_PAIR_LINES {
         lines.push(Line {
             label: Some(format!("mean over all {} pairs", pairs.len())),
+            always_listed: true,
             style: BLACK.stroke_width(2),
             points: sum.values().map(|(t, s, n)| (*t, s / *n as f64)).collect(),
         });
@@ -1217,6 +1230,7 @@ pub fn message_rate_svg(data: &RunData) -> Result<Option<String>, ReportError> {
         .enumerate()
         .map(|(k, (class, series))| Line {
             label: Some(class.clone()),
+            always_listed: true,
             style: vehicle_color(k, rates.len()).stroke_width(2),
             points: series.iter().map(|p| (p[0], p[1])).collect(),
         })

@@ -6,10 +6,10 @@ use crate::core::config::UpdatePolicy;
 use crate::core::geometry::Vec2;
 use crate::core::mission::{FormationPlan, MissionPlan, PlanKind, Stage, VpLaw};
 use crate::roles::messages::{Header, VirtualPointMsg, COORDINATOR_ID};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// One solved assignment, as reported in summary.json.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AssignmentEvent {
     pub t_s: f64,
     /// One [x, y] per vehicle id: the positions the solver used.

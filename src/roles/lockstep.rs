@@ -47,7 +47,7 @@ pub fn run_lockstep<L: PlantLink, S: TickSink>(
     let mut rows = Vec::with_capacity(plant.vehicles());
     while plant.tick() < ticks && keep_going(plant.tick()) {
         let tick = plant.tick();
-        let clock = ClockMsg { header: Header::new(PLANT_ID, tick, tick), t_s: plant.t_s(), _reserved: 0 };
+        let clock = ClockMsg { header: Header::new(PLANT_ID, tick, tick), t_s: plant.t_s(), flags: 0 };
         link.sync_coordinator(&clock).map_err(LockstepError::Link)?;
         for vehicle in 0..plant.vehicles() {
             let state = plant.sense(vehicle);

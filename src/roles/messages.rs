@@ -10,6 +10,9 @@ use crate::core::geometry::{vec2, Turn, Vec2};
 use crate::core::mission::{Stage, VpLaw};
 use iceoryx2::prelude::ZeroCopySend;
 
+/// Set in `flags` of the plant's last clock and state messages: the run is over, exit.
+pub const FLAG_END_OF_RUN: u32 = 1;
+
 /// Bumped whenever a message layout changes; receivers drop other versions.
 pub const PROTOCOL_VERSION: u32 = 1;
 
@@ -43,7 +46,8 @@ impl Header {
 pub struct StateMsg {
     pub header: Header,
     pub vehicle: u32,
-    pub _reserved: u32,
+    /// [`FLAG_END_OF_RUN`] on the last message of a run.
+    pub flags: u32,
     pub t_s: f64,
     pub x_m: f64,
     pub y_m: f64,
@@ -190,8 +194,8 @@ impl VirtualPointMsg {
 pub struct ClockMsg {
     pub header: Header,
     pub t_s: f64,
-    /// Bit i set = vehicle i lost, for the first 64 vehicles (later issues widen this).
-    pub _reserved: u64,
+    /// [`FLAG_END_OF_RUN`] on the last message of a run.
+    pub flags: u64,
 }
 
 /// The coordinator has published every virtual-point update for this tick.
@@ -231,4 +235,15 @@ mod tests {
         assert!(VirtualPointMsg { turn: 0, ..good }.decode().is_err());
         assert!(VirtualPointMsg { stage: 1000, ..good }.decode().is_err());
     }
+}
+
+/// A process announces that its ports are open (sent until the plant starts the run, so that
+/// the order in which processes start does not matter).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct ReadyMsg {
+    pub header: Header,
+    /// [`COORDINATOR_ID`] or a vehicle id.
+    pub id: u32,
+    pub _reserved: u32,
 }

@@ -92,7 +92,7 @@ impl Plant {
         let msg = StateMsg {
             header: Header::new(PLANT_ID, self.seq, self.tick),
             vehicle: vehicle as u32,
-            _reserved: 0,
+            flags: 0,
             t_s: self.t_s(),
             x_m: s.position.x,
             y_m: s.position.y,

@@ -64,12 +64,16 @@ fn distance(a: Vec2, x: f64, y: f64) -> f64 {
 /// distance; returns the column of each row.
 fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, AssignmentError> {
     let (n, m) = (rows.len(), cols.len());
+    let trace = std::env::var("UAVBS_TRACE").is_ok();
+    let t0 = std::time::Instant::now();
     // With rows < cols an unmatched column must keep a zero dual, which releasing a matched row
     // would break: such problems restart from scratch when the graph grows (rarely needed).
     let square = n == m;
     let col_grid = PointGrid::new(cols);
     let col_points = PointColumns::new(cols);
-    let mut nearest_count = vec![NEAREST_COLS.min(m); n];
+    let kf: usize = std::env::var("UAVBS_KF").ok().and_then(|v| v.parse().ok()).unwrap_or(NEAREST_COLS);
+    let kr: usize = std::env::var("UAVBS_KR").ok().and_then(|v| v.parse().ok()).unwrap_or(NEAREST_ROWS);
+    let mut nearest_count = vec![kf.min(m); n];
     let mut adjacency: Vec<Vec<u32>> = Vec::with_capacity(n);
     let mut scratch = Vec::new();
     for (r, p) in rows.iter().enumerate() {
@@ -78,8 +82,16 @@ fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, Assi
     }
     let row_grid = PointGrid::new(rows);
     for (c, p) in cols.iter().enumerate() {
-        row_grid.nearest(*p, NEAREST_ROWS.min(n), &mut scratch);
+        row_grid.nearest(*p, kr.min(n), &mut scratch);
         for &r in &scratch {
+            adjacency[r].push(c as u32);
+        }
+    }
+    // A complete matching inside the graph guarantees that every augmenting search succeeds
+    // (the symmetric difference with it always holds an augmenting path). Matching the points
+    // in Hilbert-curve order gives one made of short edges.
+    if std::env::var("UAVBS_HILBERT").is_ok() {
+        for (r, c) in hilbert_matching(rows, cols) {
             adjacency[r].push(c as u32);
         }
     }
@@ -88,6 +100,7 @@ fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, Assi
         list.dedup();
     }
 
+    if trace { eprintln!("knn {:.4}", t0.elapsed().as_secs_f64()); }
     let mut state = SapState::new(n, m);
     let mut fresh = true;
     let mut in_row = vec![usize::MAX; m];
@@ -106,6 +119,7 @@ fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, Assi
             }
         }
         if let Some(stuck_row) = stuck {
+            if trace { eprintln!("stuck {stuck_row} reached {}", state.last_search_rows().len()); }
             // The graph has no augmenting path from this row: widen the neighbourhood of every
             // row the search reached, then resume.
             let reached: Vec<usize> = state.last_search_rows().to_vec();
@@ -133,7 +147,9 @@ fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, Assi
             continue;
         }
 
+        if trace { eprintln!("solved {:.4} edges {}", t0.elapsed().as_secs_f64(), graph.edge_count()); }
         let violations = dual_violations(rows, &col_points, &adjacency, &state, &mut in_row);
+        if trace { eprintln!("verified {:.4} violations rows {} edges {}", t0.elapsed().as_secs_f64(), violations.len(), violations.iter().map(|v| v.1.len()).sum::<usize>()); }
         if violations.is_empty() {
             return Ok(state.col_for_row);
         }
@@ -159,6 +175,58 @@ fn breaks_dual_feasibility(
     new_cols
         .iter()
         .any(|&c| distance(p, cols.x[c], cols.y[c]) - state.u[row] - state.v[c] < 0.0)
+}
+
+/// A matching of every row to a distinct column (rows ≤ cols) pairing the points in the order of
+/// a Hilbert curve through their common bounding box, so that matched points are near each other.
+fn hilbert_matching(rows: &[Vec2], cols: &[Vec2]) -> Vec<(usize, usize)> {
+    let (mut lo, mut hi) = (rows[0], rows[0]);
+    for p in rows.iter().chain(cols) {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let extent = (hi - lo).max().max(f64::MIN_POSITIVE);
+    let order = |points: &[Vec2]| {
+        let mut keyed: Vec<(u64, usize)> = points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let scale = |v: f64| ((v / extent) * 65535.0).clamp(0.0, 65535.0) as u32;
+                (hilbert_index(scale(p.x - lo.x), scale(p.y - lo.y)), i)
+            })
+            .collect();
+        keyed.sort_unstable();
+        keyed.into_iter().map(|(_, i)| i).collect::<Vec<usize>>()
+    };
+    let (row_order, col_order) = (order(rows), order(cols));
+    let (n, m) = (rows.len(), cols.len());
+    // Spread the rows evenly along the columns' order when there are more columns.
+    row_order
+        .iter()
+        .enumerate()
+        .map(|(rank, &r)| (r, col_order[(2 * rank + 1) * m / (2 * n)]))
+        .collect()
+}
+
+/// Position of (x, y) along the Hilbert curve filling the 2¹⁶ × 2¹⁶ grid.
+fn hilbert_index(mut x: u32, mut y: u32) -> u64 {
+    let mut index = 0u64;
+    let mut s = 1u32 << 15;
+    while s > 0 {
+        let rx = u32::from(x & s > 0);
+        let ry = u32::from(y & s > 0);
+        index += u64::from(s) * u64::from(s) * u64::from((3 * rx) ^ ry);
+        // Rotate the quadrant so the curve stays continuous.
+        if ry == 0 {
+            if rx == 1 {
+                x = s.wrapping_mul(2).wrapping_sub(1).wrapping_sub(x) & 0xFFFF;
+                y = s.wrapping_mul(2).wrapping_sub(1).wrapping_sub(y) & 0xFFFF;
+            }
+            std::mem::swap(&mut x, &mut y);
+        }
+        s >>= 1;
+    }
+    index
 }
 
 /// Merges the sorted, deduplicated `extra` column indices into the sorted `list`.

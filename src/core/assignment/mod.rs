@@ -115,10 +115,16 @@ pub enum AssignmentError {
         "cost matrix has {len} entries but rows × cols = {rows} × {cols}; pass exactly rows·cols \
          entries in row-major order"
     )]
-    ShapeMismatch { rows: usize, cols: usize, len: usize },
+    ShapeMismatch {
+        rows: usize,
+        cols: usize,
+        len: usize,
+    },
     #[error("cost[{row}][{col}] = {value} is not finite; every cost must be a finite number")]
     NonFiniteCost { row: usize, col: usize, value: f64 },
-    #[error("{which}[{index}] = ({x}, {y}) is not finite; every coordinate must be a finite number")]
+    #[error(
+        "{which}[{index}] = ({x}, {y}) is not finite; every coordinate must be a finite number"
+    )]
     NonFinitePoint {
         which: &'static str,
         index: usize,

@@ -243,7 +243,10 @@ impl SapState {
             self.scanned_rows.push(row);
             let row_dual = self.u[row];
             let range = graph.row_start[row]..graph.row_start[row + 1];
-            for (&col, &cost) in graph.col_index[range.clone()].iter().zip(&graph.cost[range]) {
+            for (&col, &cost) in graph.col_index[range.clone()]
+                .iter()
+                .zip(&graph.cost[range])
+            {
                 let col = col as usize;
                 if self.scanned[col] {
                     continue;
@@ -337,7 +340,10 @@ mod tests {
             let solution = solve_sparse(&dense_graph(rows, cols, &cost)).unwrap();
             let pairs = solution.pairs();
             let oracle = brute_force_min_cost(rows, cols, &cost);
-            assert_eq!(pairs_cost(cols, &cost, &pairs), pairs_cost(cols, &cost, &oracle));
+            assert_eq!(
+                pairs_cost(cols, &cost, &pairs),
+                pairs_cost(cols, &cost, &oracle)
+            );
             let matched: Vec<bool> = (0..cols)
                 .map(|c| solution.col_for_row.contains(&c))
                 .collect();
@@ -347,10 +353,10 @@ mod tests {
                     assert!(reduced > -1e-9, "reduced cost {reduced} at ({r}, {c})");
                 }
             }
-            for c in 0..cols {
-                assert!(solution.col_dual[c] <= 1e-12);
-                if !matched[c] {
-                    assert_eq!(solution.col_dual[c], 0.0);
+            for (&dual, &is_matched) in solution.col_dual.iter().zip(&matched) {
+                assert!(dual <= 1e-12);
+                if !is_matched {
+                    assert_eq!(dual, 0.0);
                 }
             }
         }
@@ -380,7 +386,11 @@ mod tests {
         graph.push_row([(0, 1.0)]);
         graph.push_row([(0, 1.0), (2, f64::NAN)]);
         match solve_sparse(&graph) {
-            Err(AssignmentError::NonFiniteCost { row: 1, col: 2, value }) => {
+            Err(AssignmentError::NonFiniteCost {
+                row: 1,
+                col: 2,
+                value,
+            }) => {
                 assert!(value.is_nan())
             }
             other => panic!("expected NonFiniteCost at (1, 2), got {other:?}"),

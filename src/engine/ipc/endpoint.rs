@@ -62,7 +62,8 @@ impl Endpoint {
             value: node_name.clone(),
             allowed: format!("iceoryx2 rejected it ({e:?}); use a shorter role name"),
         })?;
-        let node = NodeBuilder::new().name(&iceoryx_name).create::<ipc::Service>().map_err(|e| {
+        let config = scope.iceoryx_config()?;
+        let node = NodeBuilder::new().name(&iceoryx_name).config(&config).create::<ipc::Service>().map_err(|e| {
             let detail = format!("{e:?}");
             let hint = hint_for(&detail);
             IpcError::Node { node: node_name.clone(), detail, hint }

@@ -4,6 +4,9 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{SystemTime, UNIX_EPOCH};
 
+use iceoryx2::prelude::{Config, FileName};
+use iceoryx2::prelude::SemanticString;
+
 use super::error::{IpcError, Result};
 
 /// Longest accepted run id; keeps node names (`uavbs/{run}/{role}`) far below iceoryx2's 128.
@@ -58,6 +61,83 @@ impl RunScope {
     pub fn node_prefix(&self) -> String {
         format!("uavbs/{}/", self.run_id)
     }
+
+    /// The iceoryx2 file prefix of this run, `uavbs_{run_id}_` (instead of iceoryx2's `iox2_`).
+    /// Every shared-memory object, socket and file of the run carries it, so that a run is an
+    /// iceoryx2 domain of its own: `Node::list` sees only this run's nodes (scans stay cheap),
+    /// the dead-node cleanup that iceoryx2 runs on node creation never touches other fleets,
+    /// and [`remove_leftovers`](Self::remove_leftovers) can tell the run's files apart.
+    pub fn iceoryx_prefix(&self) -> String {
+        format!("uavbs_{}_", self.run_id)
+    }
+
+    /// iceoryx2's global configuration (which reads `config/iceoryx2.toml` if present) with
+    /// this run's prefix.
+    pub(crate) fn iceoryx_config(&self) -> Result<Config> {
+        let mut config = Config::global_config().clone();
+        config.global.prefix = FileName::new(self.iceoryx_prefix().as_bytes()).map_err(|e| {
+            IpcError::InvalidName {
+                what: "iceoryx2 prefix",
+                value: self.iceoryx_prefix(),
+                allowed: format!("iceoryx2 rejected it ({e:?}); use a shorter run id"),
+            }
+        })?;
+        Ok(config)
+    }
+
+    /// Removes every file this run left in `/dev/shm` and under iceoryx2's root directory
+    /// (`/tmp/iceoryx2` unless configured otherwise), then the directories that this emptied;
+    /// returns how many entries it removed. Processes killed with SIGKILL leave their resources
+    /// behind until someone cleans them, and iceoryx2 never removes a domain's small
+    /// management segment, so a launcher calls this once at the end of a run.
+    ///
+    /// Call it only when no process of the run is alive any more: it deletes the shared memory
+    /// of live processes just as well.
+    pub fn remove_leftovers(&self) -> std::io::Result<usize> {
+        let prefix = self.iceoryx_prefix();
+        let root = Config::global_config().global.root_path().to_string();
+        let mut removed = 0;
+        for dir in [std::path::PathBuf::from("/dev/shm"), std::path::PathBuf::from(root)] {
+            removed += remove_prefixed(&dir, &prefix, 0)?;
+        }
+        Ok(removed)
+    }
+}
+
+/// Removes the files under `dir` whose names start with `prefix`, and the subdirectories that
+/// held nothing else. Returns the number of removed entries; a missing `dir` counts as empty.
+fn remove_prefixed(dir: &std::path::Path, prefix: &str, depth: usize) -> std::io::Result<usize> {
+    // iceoryx2 nests at most `root/nodes/<node id>/file`; deeper trees are not ours.
+    const MAX_DEPTH: usize = 3;
+    let entries = match std::fs::read_dir(dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
+        Err(e) => return Err(e),
+    };
+    let mut removed = 0;
+    for entry in entries {
+        let entry = entry?;
+        let path = entry.path();
+        let file_type = entry.file_type()?;
+        if file_type.is_dir() {
+            if depth < MAX_DEPTH {
+                let inner = remove_prefixed(&path, prefix, depth + 1)?;
+                removed += inner;
+                // Only directories that held files of this run and are empty now: never
+                // iceoryx2's shared `services`/`nodes` directories.
+                if inner > 0 && depth > 0 && std::fs::remove_dir(&path).is_ok() {
+                    removed += 1;
+                }
+            }
+        } else if entry.file_name().to_string_lossy().starts_with(prefix) {
+            match std::fs::remove_file(&path) {
+                Ok(()) => removed += 1,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(e),
+            }
+        }
+    }
+    Ok(removed)
 }
 
 /// A short, filesystem-safe run id, unique per process start and call:

@@ -1,0 +1,125 @@
+//! The distributed runtime: each role as its own OS process over iceoryx2, and the launcher
+//! that starts, supervises and collects a fleet. The role logic is the same code the
+//! in-process engine calls (`crate::roles`); this module only moves its messages.
+//!
+//! Channels of one run (all names carry the run id, see [`crate::engine::ipc::RunScope`]):
+//!
+//! | channel      | from → to                   | message            | when                    |
+//! |--------------|-----------------------------|--------------------|-------------------------|
+//! | `state/{i}`  | plant → vehicle i           | `StateMsg`         | every tick              |
+//! | `cmd`        | every vehicle → plant       | `CommandMsg`       | every tick              |
+//! | `vp/{i}`     | coordinator → vehicle i     | `VirtualPointMsg`  | when vehicle i's law changes |
+//! | `clock`      | plant → coordinator         | `ClockMsg`         | every tick              |
+//! | `clock_ack`  | coordinator → plant         | `ClockAckMsg`      | every tick              |
+//! | `ready`      | coordinator, vehicles → plant | `ReadyMsg`       | until the run starts    |
+pub mod coordinator;
+pub mod cli;
+pub mod launcher;
+pub mod plant;
+pub mod report;
+pub mod vehicle;
+
+use crate::core::config::{self, Config};
+use crate::engine::ipc::{Capacity, IpcError, WaitMode};
+use crate::engine::run::RunError;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// Lockstep or paced by the wall clock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TimeMode {
+    /// Tick k + 1 starts only once every live vehicle has answered tick k.
+    Lockstep,
+    /// Ticks paced at `speed` × real time; late commands are deadline misses and the last
+    /// command is held.
+    Realtime { speed: f64 },
+}
+
+impl TimeMode {
+    pub fn name(&self) -> &'static str {
+        match self {
+            TimeMode::Lockstep => "lockstep",
+            TimeMode::Realtime { .. } => "realtime",
+        }
+    }
+}
+
+/// What every role process is told on its command line.
+#[derive(Debug, Clone)]
+pub struct RoleArgs {
+    pub run_id: String,
+    pub run_dir: PathBuf,
+    pub wait: WaitMode,
+}
+
+/// How long a process waits for its peers before it gives up with a message (generous: a
+/// loaded 2-core machine may take seconds to start hundreds of processes).
+pub const PEER_TIMEOUT: Duration = Duration::from_secs(60);
+/// How often an idle process re-announces itself or looks for dead peers.
+pub const POLL_INTERVAL: Duration = Duration::from_millis(100);
+
+#[derive(Debug, thiserror::Error)]
+pub enum ProcessError {
+    #[error("{0}")]
+    Ipc(#[from] IpcError),
+    #[error("{0}")]
+    Run(#[from] RunError),
+    #[error("{0}")]
+    Config(#[from] config::ConfigError),
+    #[error("{0}")]
+    Peer(String),
+}
+
+impl ProcessError {
+    /// 2 for bad input (config, arguments), 1 for everything that went wrong at run time.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            ProcessError::Config(_) => 2,
+            _ => 1,
+        }
+    }
+}
+
+/// Reads the run's effective configuration, which the launcher (or the user, by hand) wrote.
+pub fn read_run_config(run_dir: &Path) -> Result<Config, ProcessError> {
+    let path = run_dir.join(crate::output::run_dir::CONFIG_TOML);
+    let text = std::fs::read_to_string(&path).map_err(|source| {
+        ProcessError::Config(config::ConfigError::Syntax {
+            source_name: path.display().to_string(),
+            message: format!("cannot read it ({source}); start `uavbs run --engine ipc` or write the config there first"),
+        })
+    })?;
+    Ok(config::parse(&path.display().to_string(), &text)?.config)
+}
+
+/// Channel sizes, from the fleet size. Every process computes the same values.
+pub struct Channels {
+    pub vehicles: usize,
+}
+
+impl Channels {
+    /// Room for a restarted process that overlaps its predecessor's cleanup.
+    const SLACK: usize = 2;
+
+    pub fn one_to_one(&self) -> Capacity {
+        Capacity { publishers: Self::SLACK, subscribers: Self::SLACK, nodes: 2 * Self::SLACK, buffer: 16, history: 0 }
+    }
+
+    pub fn many_to_one(&self) -> Capacity {
+        let n = self.vehicles + 1 + Self::SLACK;
+        Capacity { publishers: n, subscribers: Self::SLACK, nodes: n + Self::SLACK, buffer: 2 * n + 8, history: 0 }
+    }
+
+    pub fn state(i: u32) -> String {
+        format!("state/{i}")
+    }
+
+    pub fn vp(i: u32) -> String {
+        format!("vp/{i}")
+    }
+}
+
+pub const CMD: &str = "cmd";
+pub const CLOCK: &str = "clock";
+pub const CLOCK_ACK: &str = "clock_ack";
+pub const READY: &str = "ready";

@@ -1,0 +1,43 @@
+//! What each role process leaves in `RUN_DIR/processes/` for the launcher to merge.
+use crate::output::latency::LatencyBuckets;
+use crate::output::messages::Ledger;
+use crate::output::summary::Summary;
+use crate::roles::coordinator::AssignmentEvent;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ProcessReport {
+    pub role: String,
+    /// Messages this process sent (each message is counted once, by its sender).
+    pub sent: Ledger,
+    /// One-way latency of the messages this process received.
+    pub latency: LatencyBuckets,
+    pub rejected_updates: u64,
+    pub deadline_misses: u64,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub assignments: Vec<AssignmentEvent>,
+    /// The plant's figures (everything it can know: telemetry statistics, energy, distance).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub summary: Option<Summary>,
+}
+
+pub fn report_path(run_dir: &Path, role: &str) -> PathBuf {
+    run_dir.join("processes").join(format!("{role}.json"))
+}
+
+impl ProcessReport {
+    pub fn write(&self, run_dir: &Path) -> std::io::Result<()> {
+        let path = report_path(run_dir, &self.role);
+        std::fs::create_dir_all(path.parent().expect("report paths have a parent"))?;
+        let tmp = path.with_extension("json.tmp");
+        std::fs::write(&tmp, serde_json::to_string_pretty(self).expect("reports are serialisable"))?;
+        // Rename so that a reader never sees half a report.
+        std::fs::rename(tmp, path)
+    }
+
+    pub fn read(run_dir: &Path, role: &str) -> std::io::Result<ProcessReport> {
+        let text = std::fs::read_to_string(report_path(run_dir, role))?;
+        serde_json::from_str(&text).map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))
+    }
+}
