@@ -70,18 +70,18 @@ trait Side {
 
 /// Raw iceoryx2 ports; the listener stays attached to the WaitSet for the whole run, the way a
 /// hand-written single-purpose loop would do it.
-struct RawSide<'a> {
+struct RawSide<'a, 'g> {
     publisher: &'a Publisher<ipc::Service, Ping64, ()>,
     subscriber: &'a Subscriber<ipc::Service, Ping64, ()>,
     /// Event mode only.
-    event: Option<RawEvent<'a>>,
+    event: Option<RawEvent<'a, 'g>>,
 }
 
-struct RawEvent<'a> {
+struct RawEvent<'a, 'g> {
     notifier: &'a Notifier<ipc::Service>,
     listener: &'a Listener<ipc::Service>,
     waitset: &'a WaitSet<ipc::Service>,
-    guard: &'a WaitSetGuard<'a, 'a, ipc::Service>,
+    guard: &'g WaitSetGuard<'a, 'a, ipc::Service>,
 }
 
 /// Builds the raw ports and lends them to `f`.
@@ -118,7 +118,7 @@ fn with_raw_side(
     }
 }
 
-impl Side for RawSide<'_> {
+impl Side for RawSide<'_, '_> {
     fn send(&mut self, ping: &Ping64) -> AnyResult<()> {
         self.publisher.loan_uninit()?.write_payload(*ping).send()?;
         if let Some(event) = &self.event {

@@ -22,7 +22,7 @@ const R_START: f64 = 100.0;
 const R_SERVE_A: f64 = 400.0;
 const R_SERVE_B: f64 = 100.0;
 const T_ASSIGN: f64 = 120.0;
-const FAULT_T: f64 = 1500.0;
+const FAULT_T: f64 = 700.0;
 
 type P = (f64, f64);
 
@@ -627,7 +627,7 @@ fn every_figure_exists_is_well_formed_and_has_its_series() {
             "{name}: no vertical fault marker"
         );
         assert!(
-            svg.contains("fault: kill 3 @ 1500.0 s"),
+            svg.contains("fault: kill 3 @ 700.0 s"),
             "{name}: no fault legend"
         );
     }
@@ -757,7 +757,7 @@ fn html_tables_carry_the_summary_numbers_and_escape_strings() {
         "<td>123456</td>",
         "<td>77777</td>",
         "<td>kill</td>",
-        "<td class=\"l\">1500.0</td>",
+        "<td class=\"l\">700.0</td>",
         "<td>12.5</td>",
         "<td>40.0</td>",
     ] {

@@ -1,36 +1,30 @@
 mod common;
 use common::*;
 
-fn circle_fixed_point(r_path: f64, l: f64, v: f64, dt: f64) -> (f64, f64) {
-    // vehicle at radius r tangent; a(r); r = V dt / atan(dt a / V)
-    let a_of = |r: f64| {
-        let cos_alpha = ((r * r + r_path * r_path - l * l) / (2.0 * r * r_path)).clamp(-1.0, 1.0);
-        2.0 * v * v / (l * l) * (r - r_path * cos_alpha)
-    };
-    let g = |r: f64| v * dt / (dt * a_of(r) / v).atan() - r;
-    let (mut lo, mut hi) = (r_path - l / 2.0 + 1e-9, r_path + l / 2.0);
-    println!("   g(lo) {} g(hi) {}", g(lo), g(hi));
-    for _ in 0..200 { let m = 0.5 * (lo + hi); if g(m) * g(lo) > 0.0 { lo = m } else { hi = m } }
-    let r = 0.5 * (lo + hi);
-    (r, a_of(r))
-}
-
 #[test]
 fn explore() {
-    for dt in [0.01, 0.05, 0.1, 1.0] {
-        for r in [100.0, 200.0, 400.0, 1000.0] {
-            for l in [30.0, 60.0, 100.0] {
-                let path = format!("{{ kind = \"circle\", centre = [0.0, 0.0], radius_m = {r:?} }}");
-                let dur = 2.0 * std::f64::consts::TAU * r / 30.0 + 60.0;
-                let f = Follow { dt_s: dt, lookahead_m: l, speed_mps: 30.0, position: [r, 0.0], heading_deg: 90.0, path: &path, duration_s: dur };
-                let rows = f.fly();
-                let late: Vec<_> = rows.iter().filter(|x| x.t_s > dur - 30.0).collect();
-                let err = mean(late.iter().map(|x| position(x).norm() - r));
-                let errspread = max(late.iter().map(|x| (position(x).norm() - r - err).abs()));
-                let a = mean(late.iter().map(|x| x.lat_accel_mps2));
-                let (rf, af) = circle_fixed_point(r, l, 30.0, dt);
-                println!("dt {dt} R {r} L {l}: err {err:.5} (spread {errspread:.1e}) a {a:.5} (V2/R {:.5}); fixed point r-R {:.5} a {:.5}", 900.0/r, rf - r, af);
-            }
+    for dt in [0.05, 1.0] {
+        let f = Follow { dt_s: dt, lookahead_m: 60.0, speed_mps: 30.0, position: [0.0, 500.0], heading_deg: 90.0,
+            path: "{ kind = \"line\", from = [0.0, 0.0], to = [100000.0, 0.0] }", duration_s: 200.0 };
+        let rows = f.fly();
+        let last_above = rows.iter().rposition(|r| r.y_m.abs() >= 1.0).unwrap();
+        let maxy = max(rows.iter().map(|r| r.y_m));
+        let miny = rows.iter().map(|r| r.y_m).fold(f64::INFINITY, f64::min);
+        let t60 = rows.iter().find(|r| r.y_m.abs() < 60.0).unwrap().t_s;
+        println!("capture dt {dt}: last |y|>=1 at {} ; max y {maxy:.2}; min y {miny:.3}; first within L at {t60}; max a {}", rows[last_above].t_s, max(rows.iter().map(|r| r.lat_accel_mps2.abs())));
+        for r in rows.iter().step_by((5.0/dt) as usize).take(20) { print!("({:.0},{:.0},{:.0},{:.1}) ", r.t_s, r.x_m, r.y_m, r.lat_accel_mps2); }
+        println!();
+    }
+    for dt in [0.05, 1.0] {
+        for r in [20.0, 25.0, 29.0] {
+            let path = format!("{{ kind = \"circle\", centre = [0.0, 0.0], radius_m = {r:?} }}");
+            let f = Follow { dt_s: dt, lookahead_m: 60.0, speed_mps: 30.0, position: [r, 0.0], heading_deg: 90.0, path: &path, duration_s: 300.0 };
+            let v = f.validated();
+            println!("warnings: {:?}", v.warnings.iter().map(|w| w.to_string()).collect::<Vec<_>>());
+            let rows = f.fly();
+            let late: Vec<_> = rows.iter().filter(|x| x.t_s > 200.0).collect();
+            println!("L>2R dt {dt} R {r}: mean radius {:.4} min {:.4} max {:.4} a {:.3}", mean(late.iter().map(|x| position(x).norm())),
+              late.iter().map(|x| position(x).norm()).fold(f64::INFINITY, f64::min), max(late.iter().map(|x| position(x).norm())), mean(late.iter().map(|x| x.lat_accel_mps2)));
         }
     }
 }

@@ -1,0 +1,182 @@
+//! The distributed runtime with real processes: the launcher spawns plant, coordinator and one
+//! process per vehicle. No wall-clock asserts; every child is cleaned up by the launcher (and the
+//! launcher itself is killed on drop if a test fails while it runs).
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const UAVBS: &str = env!("CARGO_BIN_EXE_uavbs");
+
+fn bin(name: &str) -> PathBuf {
+    Path::new(UAVBS).parent().unwrap().join(name)
+}
+
+/// Kills the child on drop, so that a failed assertion leaves no process behind.
+struct Guard(Option<Child>);
+
+impl Guard {
+    fn wait_output(mut self, timeout: Duration) -> Output {
+        let mut child = self.0.take().unwrap();
+        let deadline = Instant::now() + timeout;
+        loop {
+            if child.try_wait().unwrap().is_some() {
+                return child.wait_with_output().unwrap();
+            }
+            if Instant::now() > deadline {
+                let _ = child.kill();
+                let out = child.wait_with_output().unwrap();
+                panic!("timed out after {timeout:?}: stderr {}", String::from_utf8_lossy(&out.stderr));
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+}
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Some(c) = self.0.as_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn launch(args: &[&str]) -> Guard {
+    let child = Command::new(UAVBS).args(args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("uavbs starts");
+    Guard(Some(child))
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+fn check_run(dir: &Path, ipc: bool) {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/tools/check_run.py");
+    if !script.exists() {
+        eprintln!("skipping check_run.py: {} not found", script.display());
+        return;
+    }
+    let mut cmd = Command::new("python3");
+    cmd.arg(&script).arg(dir);
+    if ipc {
+        cmd.arg("--ipc");
+    }
+    let out = cmd.output().unwrap();
+    assert!(out.status.success(), "check_run.py: {}", String::from_utf8_lossy(&out.stdout));
+}
+
+const GENEROUS: Duration = Duration::from_secs(240);
+
+#[test]
+fn lockstep_fleet_matches_the_in_process_engine_byte_for_byte() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (inproc, ipc) = (tmp.path().join("inproc"), tmp.path().join("ipc"));
+    let out = launch(&["run", "--out", inproc.to_str().unwrap()]).wait_output(GENEROUS);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = launch(&["run", "--engine", "ipc", "--mode", "lockstep", "--out", ipc.to_str().unwrap()]).wait_output(GENEROUS);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let a = std::fs::read(inproc.join("telemetry.csv")).unwrap();
+    let b = std::fs::read(ipc.join("telemetry.csv")).unwrap();
+    assert!(a.len() > 100_000, "telemetry of the paper scenario is substantial ({} bytes)", a.len());
+    assert!(a == b, "telemetry differs between engines");
+    let (sa, sb) = (summary(&inproc), summary(&ipc));
+    for key in ["assignments", "stages", "formation", "loose_coupling", "energy_j", "distance_m", "ticks", "sim_time_s"] {
+        assert_eq!(sa[key], sb[key], "summary.{key} differs between engines");
+    }
+    // Every message is counted once, by its sender, in both engines.
+    for class in ["coordination", "sensor_actuator", "clock"] {
+        assert_eq!(sa["messages"][class]["count"], sb["messages"][class]["count"], "messages.{class}.count");
+    }
+    assert_eq!(sb["engine"], "ipc");
+    assert_eq!(sb["completed"], true);
+    // Latency comes from real cross-process sends: positive and ordered.
+    for class in ["coordination", "sensor_actuator"] {
+        let l = &sb["latency_ns"][class];
+        let (p50, p99, max) = (l["p50"].as_u64().unwrap(), l["p99"].as_u64().unwrap(), l["max"].as_u64().unwrap());
+        assert!(p50 > 0 && p50 <= p99 && p99 <= max, "{class}: {l}");
+    }
+    check_run(&ipc, true);
+    // One log per process.
+    let logs: Vec<_> = std::fs::read_dir(ipc.join("logs")).unwrap().collect();
+    assert_eq!(logs.len(), 6 + 2);
+}
+
+/// Counts live processes whose executable is `name` and whose command line names `run_dir`.
+fn count_processes(name: &str, run_dir: &Path) -> usize {
+    let needle = run_dir.to_str().unwrap();
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
+        .filter(|cmd| {
+            let args: Vec<String> = cmd.split(|b| *b == 0).map(|s| String::from_utf8_lossy(s).into_owned()).collect();
+            args.first().is_some_and(|a| a.ends_with(name)) && args.iter().any(|a| a.contains(needle))
+        })
+        .count()
+}
+
+#[test]
+fn fleet_runs_one_real_process_per_vehicle_and_two_fleets_stay_apart() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    // A realtime fleet lives long enough to be counted; a lockstep one runs beside it.
+    let slow = launch(&["run", "--engine", "ipc", "--mode", "realtime", "--speed", "100", "--out", a.to_str().unwrap()]);
+    let fast = launch(&["run", "--engine", "ipc", "--out", b.to_str().unwrap()]);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut seen = 0;
+    while Instant::now() < deadline {
+        seen = count_processes("uavbs-vehicle", &a.canonicalize().unwrap_or(a.clone()));
+        if seen == 6 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert_eq!(seen, 6, "one vehicle process per UAV of the fleet");
+    assert_eq!(count_processes("uavbs-plant", &a.canonicalize().unwrap()), 1);
+    assert_eq!(count_processes("uavbs-coordinator", &a.canonicalize().unwrap()), 1);
+    let out_fast = fast.wait_output(GENEROUS);
+    assert!(out_fast.status.success(), "{}", String::from_utf8_lossy(&out_fast.stderr));
+    let out_slow = slow.wait_output(GENEROUS);
+    assert!(out_slow.status.success(), "{}", String::from_utf8_lossy(&out_slow.stderr));
+    let (sa, sb) = (summary(&a), summary(&b));
+    // Independent and correct: each fleet has its own complete run, and the lockstep one is
+    // the deterministic reference result.
+    assert_eq!(sa["ticks"], sb["ticks"]);
+    assert_eq!(sa["assignments"][0]["pairs"], sb["assignments"][0]["pairs"]);
+    assert_eq!(sa["messages"]["coordination"]["count"], 18, "3 law changes × 6 vehicles");
+    assert_eq!(sb["messages"]["coordination"]["count"], 18);
+    assert_eq!(sa["mode"], "realtime");
+    assert!(sa["deadline_misses"].as_u64().is_some());
+    let inproc = tmp.path().join("ref");
+    assert!(launch(&["run", "--out", inproc.to_str().unwrap()]).wait_output(GENEROUS).status.success());
+    assert!(std::fs::read(b.join("telemetry.csv")).unwrap() == std::fs::read(inproc.join("telemetry.csv")).unwrap());
+    // All children are gone once the launchers have returned.
+    assert_eq!(count_processes("uavbs-vehicle", &a.canonicalize().unwrap()), 0);
+    assert_eq!(count_processes("uavbs-vehicle", &b.canonicalize().unwrap()), 0);
+}
+
+#[test]
+fn role_binaries_refuse_bad_arguments_with_exit_code_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_str().unwrap();
+    let cases: Vec<(String, Vec<&str>)> = vec![
+        ("uavbs-vehicle".into(), vec!["--run-id", "x", "--run-dir", dir]),
+        ("uavbs-vehicle".into(), vec!["--run-id", "x", "--run-dir", dir, "--id", "minus-one"]),
+        ("uavbs-plant".into(), vec!["--run-id", "x"]),
+        ("uavbs-plant".into(), vec!["--run-id", "x", "--run-dir", dir, "--speed", "-3"]),
+        ("uavbs-coordinator".into(), vec!["--run-id", "x", "--run-dir", dir]),
+        ("uavbs-vehicle".into(), vec!["--run-id", "x", "--run-dir", dir, "--id", "0"]),
+    ];
+    for (name, args) in cases {
+        let out = Command::new(bin(&name)).args(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name} {args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{name} {args:?} panicked: {stderr}");
+        assert!(stderr.len() > 20, "{name} {args:?} says what is wrong: {stderr}");
+    }
+    // A config in the run directory, but a vehicle id beyond the fleet.
+    std::fs::write(tmp.path().join("config.toml"), uavbs::core::config::PAPER_HEXAGON_TOML).unwrap();
+    let out = Command::new(bin("uavbs-vehicle")).args(["--run-id", "x", "--run-dir", dir, "--id", "6"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("out of range"));
+}
