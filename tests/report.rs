@@ -936,7 +936,7 @@ fn large_fleets_are_sampled_and_say_so() {
     let data = RunData::from_samples(summary, rows);
     let svg = trajectories_svg(&data).unwrap();
     assert!(svg.contains("40 of 120 vehicles shown"));
-    assert!(svg.contains("… and 28 more vehicles"));
+    assert!(svg.contains("… and 25 more vehicles"));
     // Fleet aggregates cover all 120: mean of 0..119 = 59.5, max 119.
     assert!(data
         .fleet_error

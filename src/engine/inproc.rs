@@ -27,9 +27,9 @@ impl InProcessLink {
 impl PlantLink for InProcessLink {
     type Error = Infallible;
 
-    fn sync_coordinator(&mut self, clock: &ClockMsg) -> Result<(), Infallible> {
+    fn sync_coordinator(&mut self, clock: &ClockMsg) -> Result<u64, Infallible> {
         self.ledger.count(MessageClass::Clock, size_of::<ClockMsg>());
-        self.coordinator.on_clock(clock.header.tick, &mut self.updates);
+        let next_tick = self.coordinator.on_clock(clock.header.tick, &mut self.updates);
         self.ledger.count(MessageClass::Clock, size_of::<ClockAckMsg>());
         for update in self.updates.drain(..) {
             self.ledger.count(MessageClass::Coordination, size_of::<VirtualPointMsg>());
@@ -37,7 +37,7 @@ impl PlantLink for InProcessLink {
                 vehicle.on_virtual_point(&update);
             }
         }
-        Ok(())
+        Ok(next_tick)
     }
 
     fn send_state(&mut self, state: &StateMsg) -> Result<(), Infallible> {

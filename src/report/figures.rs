@@ -24,7 +24,7 @@ const Y_LABEL_AREA: u32 = 75;
 const SPATIAL_SIZE: (u32, u32) = (1200, 900);
 const TIME_SIZE: (u32, u32) = (1200, 560);
 /// More vehicle entries than this and the legend lists the first ones and "… N more".
-const MAX_VEHICLE_LEGEND: usize = 12;
+const MAX_VEHICLE_LEGEND: usize = 15;
 /// Pairs drawn one by one in the relative-distance figure; beyond, only their mean.
 const MAX_PAIR_LINES: usize = 15;
 
@@ -327,16 +327,29 @@ fn build_chart<'a, 'b>(
         .x_label_area_size(X_LABEL_AREA)
         .y_label_area_size(Y_LABEL_AREA)
         .build_cartesian_2d(b.x_min..b.x_max, b.y_min..b.y_max)?;
+    let (x_decimals, y_decimals) = (tick_decimals(b.width()), tick_decimals(b.height()));
+    let x_format = |v: &f64| format!("{v:.x_decimals$}");
+    let y_format = |v: &f64| format!("{v:.y_decimals$}");
     chart
         .configure_mesh()
         .x_desc(x_desc)
         .y_desc(y_desc)
+        .x_label_formatter(&x_format)
+        .y_label_formatter(&y_format)
         .label_style((FONT, 14))
         .axis_desc_style((FONT, 16))
         .bold_line_style(RGBColor(215, 215, 215))
         .light_line_style(RGBColor(242, 242, 242))
         .draw()?;
     Ok(chart)
+}
+
+/// Decimals that tell ticks ~1/10 of `range` apart from each other, and no more.
+fn tick_decimals(range: f64) -> usize {
+    if !(range.is_finite() && range > 0.0) {
+        return 1;
+    }
+    (-(range / 10.0).log10().floor()).clamp(0.0, 6.0) as usize
 }
 
 fn draw_path(chart: &mut Chart<'_, '_>, points: Vec<Point>, style: ShapeStyle) -> DrawResult<()> {
@@ -455,6 +468,10 @@ pub struct ZoomFocus {
     pub t_switch_s: f64,
     /// Position at that sample, m.
     pub switch_point: Point,
+    /// Start of the time span the window was fitted to, s.
+    pub t_from_s: f64,
+    /// End of that span, s.
+    pub t_to_s: f64,
     /// Plotted window (before aspect correction), m.
     pub window: Bounds,
 }
@@ -497,10 +514,11 @@ pub fn zoom_focus(data: &RunData) -> Option<ZoomFocus> {
         None
     };
     let lap_s = (std::f64::consts::TAU * circle_radius.unwrap_or(200.0) / speed).clamp(30.0, 600.0);
+    let (t_from_s, t_to_s) = (at.t_s - lap_s / 4.0, at.t_s + lap_s);
     let mut window = Bounds::empty();
     window.include_all(
         s.iter()
-            .filter(|x| x.t_s >= at.t_s - lap_s / 4.0 && x.t_s <= at.t_s + lap_s)
+            .filter(|x| x.t_s >= t_from_s && x.t_s <= t_to_s)
             .map(|x| (x.x_m, x.y_m)),
     );
     if let Some(r) = circle_radius {
@@ -514,6 +532,8 @@ pub fn zoom_focus(data: &RunData) -> Option<ZoomFocus> {
         to: at.stage,
         t_switch_s: at.t_s,
         switch_point: (at.x_m, at.y_m),
+        t_from_s,
+        t_to_s,
         window: window.padded(0.08),
     })
 }
@@ -691,6 +711,7 @@ fn draw_trajectories(
                 let refs: Vec<Point> = track
                     .samples
                     .iter()
+                    .filter(|s| s.t_s >= focus.t_from_s && s.t_s <= focus.t_to_s)
                     .map(|s| (s.ref_x_m, s.ref_y_m))
                     .filter(|p| p.0.is_finite() && p.1.is_finite() && axes.contains(*p))
                     .collect();
@@ -796,7 +817,6 @@ fn draw_assignment(data: &RunData, event: usize) -> DrawResult<String> {
         let axes = b.padded(0.08).equal_aspect(pw, ph);
         let mut chart = build_chart(plot, &axes, "x east (m)", "y north (m)")?;
         let label_font = (FONT, 14).into_font().color(&BLACK);
-        let leg_style = RGBColor(120, 120, 120).stroke_width(1);
         let total = shown.len();
         for (rank, &[v, s]) in shown.iter().enumerate() {
             let (Some(p), Some(q)) = (a.positions.get(v), a.slots.get(s)) else {
@@ -809,16 +829,15 @@ fn draw_assignment(data: &RunData, event: usize) -> DrawResult<String> {
                 color.stroke_width(2),
             )?;
             if !many {
-                chart.draw_series(std::iter::once(Text::new(
-                    format!("v{v}"),
-                    (p[0], p[1]),
-                    label_font.clone(),
-                )))?;
-                chart.draw_series(std::iter::once(Text::new(
-                    format!("s{s}"),
-                    (q[0], q[1]),
-                    label_font.clone(),
-                )))?;
+                // Labels sit beside the markers, offset in pixels.
+                chart.draw_series(std::iter::once(
+                    EmptyElement::at((p[0], p[1]))
+                        + Text::new(format!("v{v}"), (8, 2), label_font.clone()),
+                ))?;
+                chart.draw_series(std::iter::once(
+                    EmptyElement::at((q[0], q[1]))
+                        + Text::new(format!("s{s}"), (9, -18), label_font.clone()),
+                ))?;
             }
         }
         let start_style = RGBColor(31, 119, 180).filled();
@@ -838,7 +857,6 @@ fn draw_assignment(data: &RunData, event: usize) -> DrawResult<String> {
         let mut entries = vec![
             entry("position at assignment (v<i>)", Mark::Dot(start_style)),
             entry("slot (s<j>)", Mark::Cross(slot_style)),
-            entry("leg vehicle → slot", Mark::Line(leg_style)),
         ];
         entries.extend(limit_vehicle_entries(
             shown

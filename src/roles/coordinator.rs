@@ -22,6 +22,29 @@ pub struct AssignmentEvent {
     pub cost: f64,
 }
 
+/// What the coordinator does at a point of the mission timeline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MissionEvent {
+    /// t0: every vehicle circles its start point (or, single-vehicle, follows its path).
+    Start,
+    /// t1: solve the assignment and send vehicles to their slots.
+    Assign,
+    /// t2: the formation starts along the group path.
+    Transfer,
+}
+
+fn timeline(plan: &MissionPlan) -> Vec<(u64, MissionEvent)> {
+    match &plan.kind {
+        PlanKind::Follow(_) => vec![(0, MissionEvent::Start)],
+        PlanKind::Formation(f) => {
+            let mut events = vec![(0, MissionEvent::Start), (f.assign_tick, MissionEvent::Assign), (f.transfer_tick, MissionEvent::Transfer)];
+            // Stable: events due at the same tick keep their mission order.
+            events.sort_by_key(|&(tick, _)| tick);
+            events
+        }
+    }
+}
+
 #[derive(Debug)]
 pub struct Coordinator {
     dt_s: f64,
@@ -29,6 +52,9 @@ pub struct Coordinator {
     cost: AssignmentCost,
     /// Ticks between periodic re-sends of every law (None: event-driven only).
     resend_every_ticks: Option<u64>,
+    /// Mission events in tick order, and the index of the next one to run.
+    timeline: Vec<(u64, MissionEvent)>,
+    next_event: usize,
     laws: Vec<Option<VpLaw>>,
     slot_of: Vec<Option<usize>>,
     assignments: Vec<AssignmentEvent>,
@@ -46,6 +72,8 @@ impl Coordinator {
             kind: plan.kind.clone(),
             cost,
             resend_every_ticks,
+            timeline: timeline(plan),
+            next_event: 0,
             laws: vec![None; plan.vehicles],
             slot_of: vec![None; plan.vehicles],
             assignments: Vec::new(),
@@ -61,21 +89,21 @@ impl Coordinator {
         &self.laws
     }
 
-    /// Runs the timeline for `tick`, appending the virtual-point updates it issues to `out`.
-    pub fn on_clock(&mut self, tick: u64, out: &mut Vec<VirtualPointMsg>) {
+    /// Runs every timeline event due at or before `tick`, appending the virtual-point updates
+    /// it issues to `out`. Returns the next tick at which the coordinator has something to do
+    /// (`u64::MAX`: nothing more), so that the plant need not wake it every tick.
+    pub fn on_clock(&mut self, tick: u64, out: &mut Vec<VirtualPointMsg>) -> u64 {
         let t_s = tick as f64 * self.dt_s;
         let before = out.len();
-        let changed: Vec<(usize, VpLaw)> = match &self.kind {
-            PlanKind::Follow(_) if tick == 0 => vec![(0, VpLaw::Follow)],
-            PlanKind::Follow(_) => Vec::new(),
-            PlanKind::Formation(plan) => {
-                let plan = plan.clone();
-                self.formation_events(&plan, tick, t_s)
+        while let Some(&(due, event)) = self.timeline.get(self.next_event) {
+            if due > tick {
+                break;
             }
-        };
-        for (vehicle, law) in changed {
-            self.laws[vehicle] = Some(law);
-            self.emit(tick, vehicle, &law, out);
+            self.next_event += 1;
+            for (vehicle, law) in self.run_event(event, t_s) {
+                self.laws[vehicle] = Some(law);
+                self.emit(tick, vehicle, &law, out);
+            }
         }
         if let Some(every) = self.resend_every_ticks {
             if tick % every == 0 {
@@ -89,6 +117,14 @@ impl Coordinator {
                 }
             }
         }
+        self.next_tick_after(tick)
+    }
+
+    /// The first tick after `tick` with a timeline event or a periodic re-send.
+    pub fn next_tick_after(&self, tick: u64) -> u64 {
+        let event = self.timeline.get(self.next_event).map_or(u64::MAX, |&(due, _)| due.max(tick + 1));
+        let resend = self.resend_every_ticks.map_or(u64::MAX, |every| (tick / every + 1) * every);
+        event.min(resend)
     }
 
     fn emit(&mut self, tick: u64, vehicle: usize, law: &VpLaw, out: &mut Vec<VirtualPointMsg>) {
@@ -96,23 +132,20 @@ impl Coordinator {
         self.seq += 1;
     }
 
-    fn formation_events(&mut self, plan: &FormationPlan, tick: u64, t_s: f64) -> Vec<(usize, VpLaw)> {
+    fn run_event(&mut self, event: MissionEvent, t_s: f64) -> Vec<(usize, VpLaw)> {
         let vehicles = self.laws.len();
-        if tick == 0 {
-            return (0..vehicles)
-                .map(|v| {
-                    let law = VpLaw::Loiter { centre: plan.starts[v], radius_m: plan.start_radius_m, turn: plan.turn, stage: Stage::Start };
-                    (v, law)
-                })
-                .collect();
-        }
-        if tick == plan.assign_tick {
-            return self.assign_slots(plan, t_s);
-        }
-        if tick == plan.transfer_tick {
-            let mut changed = Vec::new();
-            for v in 0..vehicles {
-                if let Some(slot) = self.slot_of[v] {
+        let plan = match &self.kind {
+            PlanKind::Follow(_) => return vec![(0, VpLaw::Follow)],
+            PlanKind::Formation(plan) => plan.clone(),
+        };
+        match event {
+            MissionEvent::Start => (0..vehicles)
+                .map(|v| (v, VpLaw::Loiter { centre: plan.starts[v], radius_m: plan.start_radius_m, turn: plan.turn, stage: Stage::Start }))
+                .collect(),
+            MissionEvent::Assign => self.assign_slots(&plan, t_s),
+            MissionEvent::Transfer => (0..vehicles)
+                .filter_map(|v| {
+                    let slot = self.slot_of[v]?;
                     let law = VpLaw::Track {
                         offset: plan.slot_offsets[slot],
                         t_start_s: t_s,
@@ -121,12 +154,10 @@ impl Coordinator {
                         end_radius_m: plan.serve_b_radius_m,
                         turn: plan.turn,
                     };
-                    changed.push((v, law));
-                }
-            }
-            return changed;
+                    Some((v, law))
+                })
+                .collect(),
         }
-        Vec::new()
     }
 
     /// Eq. 4–10 over the positions the coordinator itself issued (the circle centres).

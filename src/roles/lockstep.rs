@@ -2,7 +2,9 @@
 //! differ only in the [`PlantLink`] that carries the messages:
 //!
 //! 1. plant → coordinator: clock(k); the coordinator publishes the virtual-point updates due at k
-//!    and acknowledges, so that every update for tick k is delivered before any state of tick k;
+//!    and acknowledges, so that every update for tick k is delivered before any state of tick k.
+//!    The acknowledgement names the next tick the coordinator needs; the plant skips this step
+//!    until then (the loose-coupling coordinator has nothing to do on most ticks);
 //! 2. plant → each live vehicle: state(k);
 //! 3. each vehicle → plant: command(k) (the plant waits for every live vehicle);
 //! 4. the plant records tick k and integrates to k + 1.
@@ -13,8 +15,11 @@ use crate::roles::plant::Plant;
 /// The plant's view of the transport.
 pub trait PlantLink {
     type Error: std::error::Error + Send + Sync + 'static;
-    /// Announces `clock` to the coordinator; returns once its updates for that tick are out.
-    fn sync_coordinator(&mut self, clock: &ClockMsg) -> Result<(), Self::Error>;
+    /// Called at the start of every tick (a realtime link paces the wall clock here).
+    fn begin_tick(&mut self, _tick: u64, _t_s: f64) {}
+    /// Announces `clock` to the coordinator; returns once its updates for that tick are out,
+    /// with the next tick the coordinator asked to be woken at.
+    fn sync_coordinator(&mut self, clock: &ClockMsg) -> Result<u64, Self::Error>;
     /// Sends one vehicle its state.
     fn send_state(&mut self, state: &StateMsg) -> Result<(), Self::Error>;
     /// Waits until every live vehicle has answered the current tick, handing each command to
@@ -45,10 +50,16 @@ pub fn run_lockstep<L: PlantLink, S: TickSink>(
     mut keep_going: impl FnMut(u64) -> bool,
 ) -> Result<(), LockstepError<L::Error, S::Error>> {
     let mut rows = Vec::with_capacity(plant.vehicles());
+    let mut next_sync = 0;
+    let mut syncs = 0;
     while plant.tick() < ticks && keep_going(plant.tick()) {
         let tick = plant.tick();
-        let clock = ClockMsg { header: Header::new(PLANT_ID, tick, tick), t_s: plant.t_s(), flags: 0 };
-        link.sync_coordinator(&clock).map_err(LockstepError::Link)?;
+        link.begin_tick(tick, plant.t_s());
+        if tick >= next_sync {
+            let clock = ClockMsg { header: Header::new(PLANT_ID, syncs, tick), t_s: plant.t_s(), flags: 0 };
+            next_sync = link.sync_coordinator(&clock).map_err(LockstepError::Link)?;
+            syncs += 1;
+        }
         for vehicle in 0..plant.vehicles() {
             let state = plant.sense(vehicle);
             link.send_state(&state).map_err(LockstepError::Link)?;

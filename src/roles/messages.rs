@@ -205,6 +205,8 @@ pub struct ClockAckMsg {
     pub header: Header,
     pub updates_sent: u32,
     pub _reserved: u32,
+    /// The next tick the coordinator needs to be woken at (`u64::MAX`: none scheduled).
+    pub next_tick: u64,
 }
 
 #[cfg(test)]

@@ -48,7 +48,7 @@ pub(crate) fn solve_bottleneck(
                 .collect();
             solve_min_cost(rows, cols, &capped)
         }
-        AssignmentSolver::Fast => {
+        AssignmentSolver::Sparse | AssignmentSolver::Fast => {
             let mut graph = SparseGraph::new(cols);
             for r in 0..rows {
                 let row = &cost[r * cols..(r + 1) * cols];

@@ -10,33 +10,57 @@ use super::sparse::{SapState, SparseGraph, NONE};
 use super::AssignmentError;
 use crate::core::geometry::Vec2;
 
-/// Nearest slots per vehicle in the first graph. Large enough that the certificate almost never
-/// fails on random layouts, small enough to keep the graph light.
-const NEAREST_COLS: usize = 10;
-/// Nearest vehicles per slot added to the first graph, so that every slot is reachable.
-const NEAREST_ROWS: usize = 4;
+/// Nearest slots per vehicle in the first graph. In an optimal assignment of random points a
+/// vehicle's slot is typically its 10th–30th nearest (the legs are a few times the
+/// nearest-neighbour distance), so fewer makes the certificate fail often and the graph grow.
+const NEAREST_COLS: usize = 32;
+/// Nearest vehicles per slot added to the first graph, so that every slot is well connected.
+const NEAREST_ROWS: usize = 10;
+/// Growth of the graph beyond which a bounded solve gives up (edges as a fraction of all pairs).
+const EDGE_BUDGET_FRACTION: f64 = 0.25;
+/// A bounded solve gives up when the forward neighbour lists reach fewer than this fraction of
+/// the columns they could: the points are far apart or bunched, so the graph would need most of
+/// the pairs anyway (for example a fleet taking off from one spot towards a wide formation).
+const MIN_COVERAGE: f64 = 0.5;
+// A bounded solve also gives up when one augmenting search gets stuck after reaching more than
+// an eighth of the rows (see `solve_rows_into_cols`).
+
+/// How hard the sparse method tries before the caller should use a dense solver instead.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Effort {
+    /// Give up (return `None`) on instances where the sparse graph is a poor model.
+    Bounded,
+    /// Never give up: grow the graph as far as needed, up to every pair.
+    Complete,
+}
 
 /// Minimum total distance assignment; (position index, slot index) pairs sorted by position.
+/// `None` only with [`Effort::Bounded`], when the instance is not worth solving sparsely.
 pub(crate) fn min_total_distance(
     positions: &[Vec2],
     slots: &[Vec2],
-) -> Result<Vec<(usize, usize)>, AssignmentError> {
+    effort: Effort,
+) -> Result<Option<Vec<(usize, usize)>>, AssignmentError> {
     if positions.is_empty() || slots.is_empty() {
-        return Ok(Vec::new());
+        return Ok(Some(Vec::new()));
     }
     if positions.len() <= slots.len() {
-        let col_for_row = solve_rows_into_cols(positions, slots)?;
-        Ok(col_for_row.into_iter().enumerate().collect())
+        let Some(col_for_row) = solve_rows_into_cols(positions, slots, effort)? else {
+            return Ok(None);
+        };
+        Ok(Some(col_for_row.into_iter().enumerate().collect()))
     } else {
         // Every slot gets a vehicle: match slots (rows) to vehicles (columns) and flip.
-        let vehicle_for_slot = solve_rows_into_cols(slots, positions)?;
+        let Some(vehicle_for_slot) = solve_rows_into_cols(slots, positions, effort)? else {
+            return Ok(None);
+        };
         let mut pairs: Vec<(usize, usize)> = vehicle_for_slot
             .into_iter()
             .enumerate()
             .map(|(slot, vehicle)| (vehicle, slot))
             .collect();
         pairs.sort_unstable();
-        Ok(pairs)
+        Ok(Some(pairs))
     }
 }
 
@@ -61,37 +85,38 @@ fn distance(a: Vec2, x: f64, y: f64) -> f64 {
 }
 
 /// Matches every row point to a distinct column point (rows ≤ cols) minimising the total
-/// distance; returns the column of each row.
-fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, AssignmentError> {
+/// distance; returns the column of each row, or `None` if a bounded effort gave up.
+fn solve_rows_into_cols(
+    rows: &[Vec2],
+    cols: &[Vec2],
+    effort: Effort,
+) -> Result<Option<Vec<usize>>, AssignmentError> {
     let (n, m) = (rows.len(), cols.len());
-    let trace = std::env::var("UAVBS_TRACE").is_ok();
-    let t0 = std::time::Instant::now();
     // With rows < cols an unmatched column must keep a zero dual, which releasing a matched row
-    // would break: such problems restart from scratch when the graph grows (rarely needed).
+    // would break: such problems restart from scratch when the graph grows.
     let square = n == m;
     let col_grid = PointGrid::new(cols);
     let col_points = PointColumns::new(cols);
-    let kf: usize = std::env::var("UAVBS_KF").ok().and_then(|v| v.parse().ok()).unwrap_or(NEAREST_COLS);
-    let kr: usize = std::env::var("UAVBS_KR").ok().and_then(|v| v.parse().ok()).unwrap_or(NEAREST_ROWS);
-    let mut nearest_count = vec![kf.min(m); n];
+    let mut nearest_count = vec![NEAREST_COLS.min(m); n];
     let mut adjacency: Vec<Vec<u32>> = Vec::with_capacity(n);
     let mut scratch = Vec::new();
+    let mut covered = vec![false; m];
     for (r, p) in rows.iter().enumerate() {
         col_grid.nearest(*p, nearest_count[r], &mut scratch);
+        for &c in &scratch {
+            covered[c] = true;
+        }
         adjacency.push(scratch.iter().map(|&c| c as u32).collect());
+    }
+    let reachable = (n * NEAREST_COLS).min(m) as f64;
+    let coverage = covered.iter().filter(|&&c| c).count() as f64 / reachable;
+    if effort == Effort::Bounded && coverage < MIN_COVERAGE {
+        return Ok(None);
     }
     let row_grid = PointGrid::new(rows);
     for (c, p) in cols.iter().enumerate() {
-        row_grid.nearest(*p, kr.min(n), &mut scratch);
+        row_grid.nearest(*p, NEAREST_ROWS.min(n), &mut scratch);
         for &r in &scratch {
-            adjacency[r].push(c as u32);
-        }
-    }
-    // A complete matching inside the graph guarantees that every augmenting search succeeds
-    // (the symmetric difference with it always holds an augmenting path). Matching the points
-    // in Hilbert-curve order gives one made of short edges.
-    if std::env::var("UAVBS_HILBERT").is_ok() {
-        for (r, c) in hilbert_matching(rows, cols) {
             adjacency[r].push(c as u32);
         }
     }
@@ -99,17 +124,22 @@ fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, Assi
         list.sort_unstable();
         list.dedup();
     }
+    let edge_budget = (EDGE_BUDGET_FRACTION * n as f64 * m as f64) as usize;
 
-    if trace { eprintln!("knn {:.4}", t0.elapsed().as_secs_f64()); }
     let mut state = SapState::new(n, m);
     let mut fresh = true;
+    let mut check_all = true;
     let mut in_row = vec![usize::MAX; m];
     loop {
         let graph = build_graph(rows, &col_points, &adjacency);
+        if effort == Effort::Bounded && graph.edge_count() > edge_budget {
+            return Ok(None);
+        }
         if fresh {
             state = SapState::new(n, m);
             state.reduce_rows(&graph);
             fresh = false;
+            check_all = true;
         }
         let mut stuck = None;
         for r in 0..n {
@@ -119,10 +149,14 @@ fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, Assi
             }
         }
         if let Some(stuck_row) = stuck {
-            if trace { eprintln!("stuck {stuck_row} reached {}", state.last_search_rows().len()); }
-            // The graph has no augmenting path from this row: widen the neighbourhood of every
-            // row the search reached, then resume.
+            // The graph has no augmenting path from this row (the rows it reaches have too few
+            // columns between them): widen the neighbourhood of every row the search reached.
             let reached: Vec<usize> = state.last_search_rows().to_vec();
+            // A deficiency this wide means mass must travel far (vehicles bunched or offset
+            // from the slots as a whole): the graph would have to approach the dense problem.
+            if effort == Effort::Bounded && reached.len() > (n / 8).max(64) {
+                return Ok(None);
+            }
             let mut added_any = false;
             for r in reached {
                 if adjacency[r].len() == m {
@@ -147,11 +181,17 @@ fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, Assi
             continue;
         }
 
-        if trace { eprintln!("solved {:.4} edges {}", t0.elapsed().as_secs_f64(), graph.edge_count()); }
-        let violations = dual_violations(rows, &col_points, &adjacency, &state, &mut in_row);
-        if trace { eprintln!("verified {:.4} violations rows {} edges {}", t0.elapsed().as_secs_f64(), violations.len(), violations.iter().map(|v| v.1.len()).sum::<usize>()); }
+        let violations = dual_violations(
+            rows,
+            &col_points,
+            &adjacency,
+            &mut state,
+            &mut in_row,
+            check_all,
+        );
+        check_all = false;
         if violations.is_empty() {
-            return Ok(state.col_for_row);
+            return Ok(Some(state.col_for_row));
         }
         for (r, new_cols) in violations {
             merge_sorted(&mut adjacency[r], &new_cols);
@@ -177,58 +217,6 @@ fn breaks_dual_feasibility(
         .any(|&c| distance(p, cols.x[c], cols.y[c]) - state.u[row] - state.v[c] < 0.0)
 }
 
-/// A matching of every row to a distinct column (rows ≤ cols) pairing the points in the order of
-/// a Hilbert curve through their common bounding box, so that matched points are near each other.
-fn hilbert_matching(rows: &[Vec2], cols: &[Vec2]) -> Vec<(usize, usize)> {
-    let (mut lo, mut hi) = (rows[0], rows[0]);
-    for p in rows.iter().chain(cols) {
-        lo = lo.inf(p);
-        hi = hi.sup(p);
-    }
-    let extent = (hi - lo).max().max(f64::MIN_POSITIVE);
-    let order = |points: &[Vec2]| {
-        let mut keyed: Vec<(u64, usize)> = points
-            .iter()
-            .enumerate()
-            .map(|(i, p)| {
-                let scale = |v: f64| ((v / extent) * 65535.0).clamp(0.0, 65535.0) as u32;
-                (hilbert_index(scale(p.x - lo.x), scale(p.y - lo.y)), i)
-            })
-            .collect();
-        keyed.sort_unstable();
-        keyed.into_iter().map(|(_, i)| i).collect::<Vec<usize>>()
-    };
-    let (row_order, col_order) = (order(rows), order(cols));
-    let (n, m) = (rows.len(), cols.len());
-    // Spread the rows evenly along the columns' order when there are more columns.
-    row_order
-        .iter()
-        .enumerate()
-        .map(|(rank, &r)| (r, col_order[(2 * rank + 1) * m / (2 * n)]))
-        .collect()
-}
-
-/// Position of (x, y) along the Hilbert curve filling the 2¹⁶ × 2¹⁶ grid.
-fn hilbert_index(mut x: u32, mut y: u32) -> u64 {
-    let mut index = 0u64;
-    let mut s = 1u32 << 15;
-    while s > 0 {
-        let rx = u32::from(x & s > 0);
-        let ry = u32::from(y & s > 0);
-        index += u64::from(s) * u64::from(s) * u64::from((3 * rx) ^ ry);
-        // Rotate the quadrant so the curve stays continuous.
-        if ry == 0 {
-            if rx == 1 {
-                x = s.wrapping_mul(2).wrapping_sub(1).wrapping_sub(x) & 0xFFFF;
-                y = s.wrapping_mul(2).wrapping_sub(1).wrapping_sub(y) & 0xFFFF;
-            }
-            std::mem::swap(&mut x, &mut y);
-        }
-        s >>= 1;
-    }
-    index
-}
-
 /// Merges the sorted, deduplicated `extra` column indices into the sorted `list`.
 fn merge_sorted(list: &mut Vec<u32>, extra: &[usize]) {
     list.extend(extra.iter().map(|&c| c as u32));
@@ -248,46 +236,68 @@ fn build_graph(rows: &[Vec2], cols: &PointColumns, adjacency: &[Vec<u32>]) -> Sp
 }
 
 /// Pairs outside the graph whose reduced cost `d_ij − u_i − v_j` is negative, grouped by row.
-/// Empty means the sparse solution is optimal for the complete problem.
+/// Empty means the sparse solution is optimal for the complete problem. Unless `check_all`, only
+/// pairs whose row or column dual changed since the last call are examined (the others were
+/// certified then); the change flags are cleared.
 fn dual_violations(
     rows: &[Vec2],
     cols: &PointColumns,
     adjacency: &[Vec<u32>],
-    state: &SapState,
+    state: &mut SapState,
     in_row: &mut [usize],
+    check_all: bool,
 ) -> Vec<(usize, Vec<usize>)> {
+    let m = cols.x.len();
     let max_abs = |values: &[f64]| values.iter().fold(0.0_f64, |a, &b| a.max(b.abs()));
     // Rounding in the accumulated duals is a few ulps of their magnitude; anything within this
     // tolerance cannot improve the objective by more than n·tolerance.
     let tolerance = 1e-11 * (max_abs(&state.u) + max_abs(&state.v)).max(1e-300);
+    let changed_cols: Vec<usize> = (0..m).filter(|&c| state.dual_changed_cols[c]).collect();
+    // Past a quarter of the columns the branch-free full scan is cheaper than the gather.
+    let check_all = check_all || changed_cols.len() * 4 > m;
     let mut violations = Vec::new();
     for (r, p) in rows.iter().enumerate() {
         let threshold = state.u[r] - tolerance;
+        let full_row = check_all || state.dual_changed_rows[r];
         // Branch-free pass first (vectorises): graph edges already satisfy the condition, so a
         // row is certified when no pair at all goes below the threshold.
-        let lowest = cols
-            .x
-            .iter()
-            .zip(&cols.y)
-            .zip(&state.v)
-            .fold(f64::INFINITY, |low, ((&x, &y), &v)| {
-                low.min(distance(*p, x, y) - v)
-            });
+        let lowest = if full_row {
+            cols.x
+                .iter()
+                .zip(&cols.y)
+                .zip(&state.v)
+                .fold(f64::INFINITY, |low, ((&x, &y), &v)| {
+                    low.min(distance(*p, x, y) - v)
+                })
+        } else {
+            changed_cols.iter().fold(f64::INFINITY, |low, &c| {
+                low.min(distance(*p, cols.x[c], cols.y[c]) - state.v[c])
+            })
+        };
         if lowest >= threshold {
             continue;
         }
         for &c in &adjacency[r] {
             in_row[c as usize] = r;
         }
-        let new_cols: Vec<usize> = (0..cols.x.len())
-            .filter(|&c| {
-                in_row[c] != r && distance(*p, cols.x[c], cols.y[c]) - state.v[c] < threshold
-            })
-            .collect();
+        let is_violation = |c: usize| {
+            in_row[c] != r && distance(*p, cols.x[c], cols.y[c]) - state.v[c] < threshold
+        };
+        let new_cols: Vec<usize> = if full_row {
+            (0..m).filter(|&c| is_violation(c)).collect()
+        } else {
+            changed_cols
+                .iter()
+                .copied()
+                .filter(|&c| is_violation(c))
+                .collect()
+        };
         if !new_cols.is_empty() {
             violations.push((r, new_cols));
         }
     }
+    state.dual_changed_rows.iter_mut().for_each(|f| *f = false);
+    state.dual_changed_cols.iter_mut().for_each(|f| *f = false);
     violations
 }
 

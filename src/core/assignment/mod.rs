@@ -68,13 +68,18 @@ impl AssignmentCost {
     }
 }
 
-/// Which algorithm solves the min-sum problem. Both are exact.
+/// Which algorithm solves the min-sum problem. All are exact.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum AssignmentSolver {
     /// scipy's shortest augmenting path (the `lsap` crate) on the dense matrix; the reference.
     Lsap,
-    /// Sparse near-neighbour graph, certified optimal by the duals against every pair.
+    /// Always the sparse near-neighbour graph, certified optimal by the duals against every
+    /// pair and grown until the certificate holds (up to every pair if need be).
+    Sparse,
+    /// `Sparse` where the geometry suits it (points of both sets intermixed, as when a fleet
+    /// reshapes in place), `Lsap` where it does not (vehicles bunched or far from the slots,
+    /// detected from the neighbour lists or from the graph outgrowing a quarter of all pairs).
     #[default]
     Fast,
 }
@@ -178,7 +183,19 @@ pub fn assign_with(
                 let matrix = distance_matrix(positions, slots);
                 solve_min_cost(positions.len(), slots.len(), &matrix)?
             }
-            AssignmentSolver::Fast => geometric::min_total_distance(positions, slots)?,
+            AssignmentSolver::Sparse => {
+                geometric::min_total_distance(positions, slots, geometric::Effort::Complete)?
+                    .unwrap_or_default()
+            }
+            AssignmentSolver::Fast => {
+                match geometric::min_total_distance(positions, slots, geometric::Effort::Bounded)? {
+                    Some(pairs) => pairs,
+                    None => {
+                        let matrix = distance_matrix(positions, slots);
+                        solve_min_cost(positions.len(), slots.len(), &matrix)?
+                    }
+                }
+            }
         },
         AssignmentCost::Bottleneck => {
             let matrix = distance_matrix(positions, slots);

@@ -155,6 +155,10 @@ pub(crate) struct SapState {
     pub row_for_col: Vec<usize>,
     pub u: Vec<f64>,
     pub v: Vec<f64>,
+    /// Rows and columns whose dual changed since the caller last cleared these flags, so that a
+    /// certificate check can skip pairs whose reduced cost cannot have changed.
+    pub dual_changed_rows: Vec<bool>,
+    pub dual_changed_cols: Vec<bool>,
     distance: Vec<f64>,
     predecessor: Vec<usize>,
     scanned: Vec<bool>,
@@ -176,6 +180,8 @@ impl SapState {
             row_for_col: vec![NONE; cols],
             u: vec![0.0; rows],
             v: vec![0.0; cols],
+            dual_changed_rows: vec![true; rows],
+            dual_changed_cols: vec![true; cols],
             distance: vec![f64::INFINITY; cols],
             predecessor: vec![NONE; cols],
             scanned: vec![false; cols],
@@ -236,6 +242,7 @@ impl SapState {
             return false;
         }
         self.u[start] = start_dual;
+        self.dual_changed_rows[start] = true;
 
         let mut row = start;
         let mut min_val = 0.0;
@@ -287,10 +294,12 @@ impl SapState {
         self.u[start] += min_val;
         for &r in &self.scanned_rows[1..] {
             self.u[r] += min_val - self.distance[self.col_for_row[r]];
+            self.dual_changed_rows[r] = true;
         }
         for &col in &self.touched_cols {
             if self.scanned[col] {
                 self.v[col] -= min_val - self.distance[col];
+                self.dual_changed_cols[col] = true;
             }
         }
 

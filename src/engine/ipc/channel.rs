@@ -3,6 +3,7 @@
 
 use std::cell::Cell;
 use std::fmt::{self, Debug};
+use std::os::fd::RawFd;
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -14,7 +15,7 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFac
 
 use super::error::{hint_for, IpcError, Result};
 use super::wait::sealed::WaitTarget;
-use super::wait::Waitable;
+use super::wait::{forget_receiver, next_receiver_id, Waitable};
 
 /// Event id a [`Sender`] notifies after each sample.
 pub(crate) const SAMPLE_EVENT: EventId = EventId::new(0);
@@ -232,6 +233,9 @@ struct SenderTrack {
 
 /// Receiving end of a channel. Owned by one thread (iceoryx2 ports are `!Send`).
 pub struct Receiver<T: ZeroCopySend + Copy + Debug + 'static> {
+    /// Key in the thread's poller (see `wait::poll`).
+    id: u64,
+    listener_fd: RawFd,
     service: String,
     subscriber: Subscriber<ipc::Service, T, WireHeader>,
     listener: Listener<ipc::Service>,
@@ -261,9 +265,14 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
             .listener_builder()
             .create()
             .map_err(|e| port_error(&service, "listener", e))?;
+        // SAFETY: only reads the number; iceoryx2 keeps this descriptor open and unchanged for
+        // the listener's lifetime, which the receiver's `Drop` outlives in the poller.
+        let listener_fd = unsafe { listener.file_descriptor().native_handle() };
         // Taken after the subscriber is registered: see `WireHeader::sender_created_ns`.
         let created_ns = monotonic_ns();
         Ok(Self {
+            id: next_receiver_id(),
+            listener_fd,
             service,
             subscriber,
             listener,
@@ -359,6 +368,14 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
     }
 }
 
+impl<T: ZeroCopySend + Copy + Debug + 'static> Drop for Receiver<T> {
+    fn drop(&mut self) {
+        // Before the fields drop: the listener's descriptor must still be open for the
+        // poller to unregister it.
+        forget_receiver(self.id);
+    }
+}
+
 impl<T: ZeroCopySend + Copy + Debug + 'static> Debug for Receiver<T> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Receiver")
@@ -371,8 +388,8 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Debug for Receiver<T> {
 }
 
 impl<T: ZeroCopySend + Copy + Debug + 'static> WaitTarget for Receiver<T> {
-    fn listener(&self) -> &Listener<ipc::Service> {
-        &self.listener
+    fn wait_key(&self) -> (u64, RawFd) {
+        (self.id, self.listener_fd)
     }
 
     fn absorb(&self) {

@@ -10,7 +10,7 @@ use iceoryx2::waitset::WaitSetRunResult;
 use super::channel::{open_event, open_pubsub, Capacity, Receiver, Sender};
 use super::error::{hint_for, IpcError, Result};
 use super::scope::RunScope;
-use super::wait::{latch_termination, termination_latched, ReadyMask, WaitMode, WaitOutcome, Waitable};
+use super::wait::{latch_termination, poll, termination_latched, PollResult, ReadyMask, WaitMode, WaitOutcome, Waitable};
 
 /// epoll takes its timeout as an i32 of milliseconds; longer waits are done in slices.
 const MAX_WAIT_SLICE: Duration = Duration::from_secs(3600);
@@ -43,7 +43,6 @@ pub struct Endpoint {
     node_name: String,
     mode: WaitMode,
     node: Node<ipc::Service>,
-    waitset: WaitSet<ipc::Service>,
     /// Never has attachments: waiting on it only checks iceoryx2's signal slot (no syscall).
     probe: WaitSet<ipc::Service>,
 }
@@ -73,9 +72,8 @@ impl Endpoint {
             let hint = hint_for(&detail);
             IpcError::Wait { node: node_name.clone(), detail, hint }
         };
-        let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| wait_error(&e))?;
         let probe = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| wait_error(&e))?;
-        let endpoint = Self { scope: scope.clone(), node_name, mode, node, waitset, probe };
+        let endpoint = Self { scope: scope.clone(), node_name, mode, node, probe };
         // The first check installs iceoryx2's handlers: do it now, so that a SIGTERM between
         // here and the first wait is reported instead of killing the process.
         endpoint.termination_requested();
@@ -133,8 +131,9 @@ impl Endpoint {
     /// arrives. Returns at once if data is already buffered. With no receivers it sleeps for
     /// `timeout` (still returning on a termination signal), which paces a tick loop.
     ///
-    /// [`WaitMode::Event`] attaches the receivers' listeners to a WaitSet for this call (two
-    /// `epoll_ctl` per receiver) and sleeps; [`WaitMode::Spin`] polls the buffers.
+    /// [`WaitMode::Event`] sleeps in epoll on the receivers' event listeners (each receiver is
+    /// registered with its thread's epoll on its first wait and stays so until dropped);
+    /// [`WaitMode::Spin`] polls the buffers.
     pub fn wait_any(&self, receivers: &[&dyn Waitable], timeout: Duration) -> Result<WaitOutcome> {
         if receivers.len() > ReadyMask::CAPACITY {
             return Err(IpcError::TooManyReceivers { count: receivers.len(), max: ReadyMask::CAPACITY });
@@ -240,50 +239,22 @@ impl Endpoint {
     }
 
     fn wait_event(&self, receivers: &[&dyn Waitable], deadline: Option<Instant>) -> Result<WaitOutcome> {
-        let guards = receivers
-            .iter()
-            .map(|receiver| {
-                self.waitset.attach_notification(receiver.listener()).map_err(|e| {
-                    let mut error = self.wait_error(&e);
-                    if let IpcError::Wait { detail, .. } = &mut error {
-                        detail.push_str(&format!(" (attaching {})", receiver.service()));
-                    }
-                    error
-                })
-            })
-            .collect::<Result<Vec<_>>>()?;
         loop {
             let Some(slice) = remaining(deadline) else {
                 return Ok(WaitOutcome::Timeout);
             };
-            let mut triggered = 0u64;
-            let run = self
-                .waitset
-                .wait_and_process_once_with_timeout(
-                    |attachment| {
-                        for (index, guard) in guards.iter().enumerate() {
-                            if attachment.has_event_from(guard) {
-                                triggered |= 1 << index;
-                            }
-                        }
-                        CallbackProgression::Continue
-                    },
-                    slice,
-                )
-                .map_err(|e| self.wait_error(&e))?;
-            match run {
-                WaitSetRunResult::TerminationRequest => {
-                    latch_termination();
-                    return Ok(WaitOutcome::Terminated);
-                }
+            match poll(receivers, slice).map_err(|e| self.wait_error(&e))? {
                 // Any handled signal interrupts epoll; only SIGINT/SIGTERM mean "stop".
-                WaitSetRunResult::Interrupt if self.termination_requested() => {
-                    return Ok(WaitOutcome::Terminated);
+                PollResult::Interrupted => {
+                    if self.termination_requested() {
+                        return Ok(WaitOutcome::Terminated);
+                    }
                 }
-                _ => {}
-            }
-            for index in ReadyMask(triggered).iter() {
-                receivers[index].absorb();
+                PollResult::Woken(woken) => {
+                    for index in woken.iter() {
+                        receivers[index].absorb();
+                    }
+                }
             }
             let ready = pending(receivers);
             if !ready.is_empty() {

@@ -42,7 +42,7 @@ pub fn run_coordinator(args: &RoleArgs) -> Result<(), ProcessError> {
             }
             latency.record(MessageClass::Clock, tick.header.send_ns, monotonic_ns());
             updates.clear();
-            coordinator.on_clock(tick.header.tick, &mut updates);
+            let next_tick = coordinator.on_clock(tick.header.tick, &mut updates);
             for update in &mut updates {
                 update.header.send_ns = monotonic_ns();
                 if let Some(tx) = vp.get_mut(update.vehicle as usize) {
@@ -53,7 +53,7 @@ pub fn run_coordinator(args: &RoleArgs) -> Result<(), ProcessError> {
             let mut header = Header::new(COORDINATOR_ID, seq, tick.header.tick);
             seq += 1;
             header.send_ns = monotonic_ns();
-            ack.send(&ClockAckMsg { header, updates_sent: updates.len() as u32, _reserved: 0 })?;
+            ack.send(&ClockAckMsg { header, updates_sent: updates.len() as u32, _reserved: 0, next_tick })?;
             sent.count(MessageClass::Clock, size_of::<ClockAckMsg>());
         }
     }

@@ -54,14 +54,17 @@ impl IpcPlantLink {
 impl PlantLink for IpcPlantLink {
     type Error = ProcessError;
 
-    fn sync_coordinator(&mut self, clock: &ClockMsg) -> Result<(), ProcessError> {
+    fn begin_tick(&mut self, _tick: u64, t_s: f64) {
         if let TimeMode::Realtime { speed } = self.mode {
-            let start = self.run_started + Duration::from_secs_f64(clock.t_s / speed);
+            let start = self.run_started + Duration::from_secs_f64(t_s / speed);
             if let Some(wait) = start.checked_duration_since(Instant::now()) {
                 std::thread::sleep(wait);
             }
-            self.tick_deadline = Some(start + Duration::from_secs_f64(self.tick_length_s() / speed));
+            self.tick_deadline = Some(start + Duration::from_secs_f64(self.tick_len / speed));
         }
+    }
+
+    fn sync_coordinator(&mut self, clock: &ClockMsg) -> Result<u64, ProcessError> {
         let mut msg = *clock;
         msg.header.send_ns = monotonic_ns();
         self.clock.send(&msg)?;
@@ -71,13 +74,14 @@ impl PlantLink for IpcPlantLink {
             while let Some(ack) = self.ack.try_recv()? {
                 self.latency.record(MessageClass::Clock, ack.header.send_ns, monotonic_ns());
                 if ack.header.tick == clock.header.tick {
-                    return Ok(());
+                    return Ok(ack.next_tick);
                 }
             }
             if !Self::wait_for(&self.endpoint, &self.ack, deadline)? {
                 if self.tick_deadline.is_some() {
+                    // Late: ask again at the next tick.
                     self.deadline_misses += 1;
-                    return Ok(());
+                    return Ok(clock.header.tick + 1);
                 }
                 return Err(ProcessError::Peer(format!(
                     "the coordinator did not acknowledge tick {} within {} s (is it running with --run-id {}?)",
@@ -123,12 +127,6 @@ impl PlantLink for IpcPlantLink {
             }
         }
         Ok(())
-    }
-}
-
-impl IpcPlantLink {
-    fn tick_length_s(&self) -> f64 {
-        self.tick_len
     }
 }
 
