@@ -5,7 +5,10 @@ use uavbs::engine::processes::cli::{finish, init_role_logging, CommonArgs};
 use uavbs::engine::processes::coordinator::run_coordinator;
 
 #[derive(Parser)]
-#[command(name = "uavbs-coordinator", about = "Coordinator process of a uavbs fleet: assignment and virtual-point updates")]
+#[command(
+    name = "uavbs-coordinator",
+    about = "Coordinator process of a uavbs fleet: assignment and virtual-point updates"
+)]
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
@@ -14,5 +17,8 @@ struct Args {
 fn main() -> ExitCode {
     init_role_logging();
     let args = Args::parse();
-    finish("uavbs-coordinator", run_coordinator(&args.common.role_args()))
+    finish(
+        "uavbs-coordinator",
+        run_coordinator(&args.common.role_args()),
+    )
 }

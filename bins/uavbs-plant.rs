@@ -5,7 +5,10 @@ use uavbs::engine::processes::cli::{finish, init_role_logging, CommonArgs};
 use uavbs::engine::processes::{plant::run_plant, TimeMode};
 
 #[derive(Parser)]
-#[command(name = "uavbs-plant", about = "Plant process of a uavbs fleet: owns simulated time and the airframes")]
+#[command(
+    name = "uavbs-plant",
+    about = "Plant process of a uavbs fleet: owns simulated time and the airframes"
+)]
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
@@ -20,13 +23,19 @@ struct Args {
 fn positive_speed(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(format!("`{s}` is not a speed factor: pass a number greater than 0, e.g. --speed 10")),
+        _ => Err(format!(
+            "`{s}` is not a speed factor: pass a number greater than 0, e.g. --speed 10"
+        )),
     }
 }
 
 fn main() -> ExitCode {
     init_role_logging();
     let args = Args::parse();
-    let mode = if args.mode == "realtime" { TimeMode::Realtime { speed: args.speed } } else { TimeMode::Lockstep };
+    let mode = if args.mode == "realtime" {
+        TimeMode::Realtime { speed: args.speed }
+    } else {
+        TimeMode::Lockstep
+    };
     finish("uavbs-plant", run_plant(&args.common.role_args(), mode))
 }

@@ -5,7 +5,10 @@ use uavbs::engine::processes::cli::{finish, init_role_logging, CommonArgs};
 use uavbs::engine::processes::vehicle::run_vehicle;
 
 #[derive(Parser)]
-#[command(name = "uavbs-vehicle", about = "Vehicle process of a uavbs fleet: one UAV-BS's onboard controller")]
+#[command(
+    name = "uavbs-vehicle",
+    about = "Vehicle process of a uavbs fleet: one UAV-BS's onboard controller"
+)]
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
@@ -17,5 +20,8 @@ struct Args {
 fn main() -> ExitCode {
     init_role_logging();
     let args = Args::parse();
-    finish("uavbs-vehicle", run_vehicle(&args.common.role_args(), args.id))
+    finish(
+        "uavbs-vehicle",
+        run_vehicle(&args.common.role_args(), args.id),
+    )
 }

@@ -7,7 +7,11 @@ use uavbs::engine::ipc::WaitMode;
 use uavbs::engine::processes::TimeMode;
 
 #[derive(Parser)]
-#[command(name = "uavbs", version, about = "Formation control of fixed-wing UAV base stations (loose-coupling virtual structure)")]
+#[command(
+    name = "uavbs",
+    version,
+    about = "Formation control of fixed-wing UAV base stations (loose-coupling virtual structure)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -88,7 +92,10 @@ enum ConfigCommand {
 fn main() -> ExitCode {
     cli::init_logging();
     // No subcommand means `run` with its defaults: the paper scenario, in process.
-    let command = Cli::parse().command.or_else(|| Cli::parse_from(["uavbs", "run"]).command).expect("`run` parses");
+    let command = Cli::parse()
+        .command
+        .or_else(|| Cli::parse_from(["uavbs", "run"]).command)
+        .expect("`run` parses");
     let result = match command {
         Command::Run(a) => {
             if !(a.speed.is_finite() && a.speed > 0.0) {
@@ -107,10 +114,19 @@ fn main() -> ExitCode {
                 Engine::Inproc => cli::EngineChoice::InProcess,
                 Engine::Ipc => cli::EngineChoice::Processes { mode, wait },
             };
-            cli::run(&cli::RunOptions { config: a.config, out: a.out, engine, overrides: a.overrides })
+            cli::run(&cli::RunOptions {
+                config: a.config,
+                out: a.out,
+                engine,
+                overrides: a.overrides,
+            })
         }
-        Command::Config(ConfigCommand::Show { config, overrides }) => cli::config_show(config.as_deref(), &overrides),
-        Command::Config(ConfigCommand::Check { config, overrides }) => cli::config_check(&config, &overrides),
+        Command::Config(ConfigCommand::Show { config, overrides }) => {
+            cli::config_show(config.as_deref(), &overrides)
+        }
+        Command::Config(ConfigCommand::Check { config, overrides }) => {
+            cli::config_check(&config, &overrides)
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

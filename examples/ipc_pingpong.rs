@@ -37,7 +37,13 @@ struct Ping64 {
 const FIRST_MEASURED_SEQ: u64 = 1 << 40;
 /// Longest a single reply may take before the run is declared broken.
 const REPLY_TIMEOUT: Duration = Duration::from_secs(30);
-const CAPS: Capacity = Capacity { publishers: 1, subscribers: 1, nodes: 2, buffer: 16, history: 0 };
+const CAPS: Capacity = Capacity {
+    publishers: 1,
+    subscribers: 1,
+    nodes: 2,
+    buffer: 16,
+    history: 0,
+};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Impl {
@@ -104,16 +110,40 @@ fn with_raw_side(
             .open_or_create()
     };
     let publisher = pubsub(&out_name)?.publisher_builder().create()?;
-    let subscriber = pubsub(&in_name)?.subscriber_builder().buffer_size(CAPS.buffer).create()?;
+    let subscriber = pubsub(&in_name)?
+        .subscriber_builder()
+        .buffer_size(CAPS.buffer)
+        .create()?;
     match mode {
-        WaitMode::Spin => f(&mut RawSide { publisher: &publisher, subscriber: &subscriber, event: None }),
+        WaitMode::Spin => f(&mut RawSide {
+            publisher: &publisher,
+            subscriber: &subscriber,
+            event: None,
+        }),
         WaitMode::Event => {
-            let notifier = node.service_builder(&out_name).event().open_or_create()?.notifier_builder().create()?;
-            let listener = node.service_builder(&in_name).event().open_or_create()?.listener_builder().create()?;
+            // The same event-id range as `uavbs::engine::ipc` (iceoryx2's default of 255 makes
+            // every listener drain walk 256 counters), so that the comparison isolates the layer.
+            let event = |name: &ServiceName| {
+                node.service_builder(name)
+                    .event()
+                    .event_id_max_value(7)
+                    .open_or_create()
+            };
+            let notifier = event(&out_name)?.notifier_builder().create()?;
+            let listener = event(&in_name)?.listener_builder().create()?;
             let waitset = WaitSetBuilder::new().create::<ipc::Service>()?;
             let guard = waitset.attach_notification(&listener)?;
-            let event = RawEvent { notifier: &notifier, listener: &listener, waitset: &waitset, guard: &guard };
-            f(&mut RawSide { publisher: &publisher, subscriber: &subscriber, event: Some(event) })
+            let event = RawEvent {
+                notifier: &notifier,
+                listener: &listener,
+                waitset: &waitset,
+                guard: &guard,
+            };
+            f(&mut RawSide {
+                publisher: &publisher,
+                subscriber: &subscriber,
+                event: Some(event),
+            })
         }
     }
 }
@@ -149,7 +179,10 @@ impl Side for RawSide<'_, '_> {
                         },
                         deadline - now,
                     )?;
-                    if matches!(run, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) {
+                    if matches!(
+                        run,
+                        WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+                    ) {
                         return Err("terminated by a signal".into());
                     }
                 }
@@ -165,7 +198,13 @@ struct OurSide {
 }
 
 impl OurSide {
-    fn new(id: &str, mode: WaitMode, role: &str, outgoing: &str, incoming: &str) -> AnyResult<Self> {
+    fn new(
+        id: &str,
+        mode: WaitMode,
+        role: &str,
+        outgoing: &str,
+        incoming: &str,
+    ) -> AnyResult<Self> {
         let scope = RunScope::new(id)?;
         let endpoint = Endpoint::with_wait_mode(&scope, role, mode)?;
         let rx = endpoint.subscriber::<Ping64>(incoming, CAPS)?;
@@ -204,7 +243,11 @@ fn with_side(
     parent: bool,
     f: &mut dyn FnMut(&mut dyn Side) -> AnyResult<()>,
 ) -> AnyResult<()> {
-    let (role, outgoing, incoming) = if parent { ("parent", "ping", "pong") } else { ("child", "pong", "ping") };
+    let (role, outgoing, incoming) = if parent {
+        ("parent", "ping", "pong")
+    } else {
+        ("child", "pong", "ping")
+    };
     match implementation {
         Impl::Raw => with_raw_side(id, mode, outgoing, incoming, f),
         Impl::Ours => f(&mut OurSide::new(id, mode, role, outgoing, incoming)?),
@@ -253,7 +296,10 @@ fn run_case(
             .spawn()?;
         let mut child = ChildGuard(child);
         measure(side, warmup, iterations, histogram)?;
-        side.send(&Ping64 { stop: 1, ..Ping64::default() })?;
+        side.send(&Ping64 {
+            stop: 1,
+            ..Ping64::default()
+        })?;
         let deadline = Instant::now() + Duration::from_secs(30);
         while child.0.try_wait()?.is_none() {
             if Instant::now() > deadline {
@@ -267,14 +313,22 @@ fn run_case(
     result
 }
 
-fn measure(side: &mut dyn Side, warmup: u64, iterations: u64, histogram: &mut Histogram<u64>) -> AnyResult<()> {
+fn measure(
+    side: &mut dyn Side,
+    warmup: u64,
+    iterations: u64,
+    histogram: &mut Histogram<u64>,
+) -> AnyResult<()> {
     // Handshake: ping until the child's subscriber is connected and answers.
     let mut hello = 0u64;
     'handshake: loop {
         if hello > 3000 {
             return Err("child never answered".into());
         }
-        side.send(&Ping64 { seq: hello, ..Ping64::default() })?;
+        side.send(&Ping64 {
+            seq: hello,
+            ..Ping64::default()
+        })?;
         hello += 1;
         while let Some(pong) = side.recv(Duration::from_millis(10))? {
             if pong.seq < FIRST_MEASURED_SEQ {
@@ -285,7 +339,10 @@ fn measure(side: &mut dyn Side, warmup: u64, iterations: u64, histogram: &mut Hi
     for i in 0..warmup + iterations {
         let seq = FIRST_MEASURED_SEQ + i;
         let start = Instant::now();
-        side.send(&Ping64 { seq, ..Ping64::default() })?;
+        side.send(&Ping64 {
+            seq,
+            ..Ping64::default()
+        })?;
         loop {
             match side.recv(REPLY_TIMEOUT)? {
                 // Late answers to handshake pings are skipped.
@@ -305,7 +362,10 @@ fn measure(side: &mut dyn Side, warmup: u64, iterations: u64, histogram: &mut Hi
 fn arg_value(args: &[String], name: &str, default: u64) -> AnyResult<u64> {
     match args.iter().position(|a| a == name) {
         None => Ok(default),
-        Some(i) => Ok(args.get(i + 1).ok_or(format!("{name} needs a value"))?.parse()?),
+        Some(i) => Ok(args
+            .get(i + 1)
+            .ok_or(format!("{name} needs a value"))?
+            .parse()?),
     }
 }
 
@@ -335,7 +395,9 @@ fn main() -> AnyResult<()> {
     let warmup = arg_value(&args, "--warmup", 2_000)?;
     let rounds = arg_value(&args, "--rounds", 2)?;
 
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0);
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(0);
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     println!("64 B ping-pong, one-way = RTT/2; {iterations} pings per case after {warmup} warm-up, {rounds} rounds (ABBA)");
     println!("cores: {cores}, load average before: {}", load.trim());
@@ -345,9 +407,17 @@ fn main() -> AnyResult<()> {
         let mut raw = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)?;
         let mut ours = raw.clone();
         for round in 0..rounds {
-            let order = if round % 2 == 0 { [Impl::Raw, Impl::Ours] } else { [Impl::Ours, Impl::Raw] };
+            let order = if round % 2 == 0 {
+                [Impl::Raw, Impl::Ours]
+            } else {
+                [Impl::Ours, Impl::Raw]
+            };
             for implementation in order {
-                let histogram = if implementation == Impl::Raw { &mut raw } else { &mut ours };
+                let histogram = if implementation == Impl::Raw {
+                    &mut raw
+                } else {
+                    &mut ours
+                };
                 run_case(implementation, mode, warmup, iterations, histogram)?;
             }
         }
@@ -355,7 +425,10 @@ fn main() -> AnyResult<()> {
     }
 
     println!();
-    println!("{:<6} {:<9} {:>10} {:>10} {:>10} {:>10} {:>9}", "mode", "impl", "p50 ns", "p99 ns", "max ns", "mean ns", "samples");
+    println!(
+        "{:<6} {:<9} {:>10} {:>10} {:>10} {:>10} {:>9}",
+        "mode", "impl", "p50 ns", "p99 ns", "max ns", "mean ns", "samples"
+    );
     for (mode, raw, ours) in &results {
         for (name, h) in [("raw", raw), ("ours", ours)] {
             println!(

@@ -12,7 +12,10 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum CliError {
     #[error("cannot read {path}: {source} (check the path, or omit it to use the built-in paper scenario)")]
-    Read { path: PathBuf, source: std::io::Error },
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{0}")]
     Config(#[from] ConfigError),
     #[error("{0}")]
@@ -30,16 +33,29 @@ impl CliError {
 
 /// Logs go to stderr, level from RUST_LOG (default: warnings and errors).
 pub fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,iceoryx2_bb_loggers=error"));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,iceoryx2_bb_loggers=error"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
 }
 
 /// Reads and validates a configuration (the built-in paper scenario when `path` is None), with
 /// overrides applied; prints warnings to stderr.
 pub fn load_config(path: Option<&Path>, overrides: &[String]) -> Result<Validated, CliError> {
     let (name, text) = match path {
-        Some(p) => (p.display().to_string(), std::fs::read_to_string(p).map_err(|source| CliError::Read { path: p.to_path_buf(), source })?),
-        None => ("paper-hexagon.toml (built in)".to_string(), PAPER_HEXAGON_TOML.to_string()),
+        Some(p) => (
+            p.display().to_string(),
+            std::fs::read_to_string(p).map_err(|source| CliError::Read {
+                path: p.to_path_buf(),
+                source,
+            })?,
+        ),
+        None => (
+            "paper-hexagon.toml (built in)".to_string(),
+            PAPER_HEXAGON_TOML.to_string(),
+        ),
     };
     let validated = config::parse_with_overrides(&name, &text, overrides)?;
     for w in &validated.warnings {
@@ -52,7 +68,10 @@ pub fn load_config(path: Option<&Path>, overrides: &[String]) -> Result<Validate
 pub enum EngineChoice {
     InProcess,
     /// One OS process per role over iceoryx2.
-    Processes { mode: TimeMode, wait: WaitMode },
+    Processes {
+        mode: TimeMode,
+        wait: WaitMode,
+    },
 }
 
 pub struct RunOptions {
@@ -66,14 +85,28 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
     let validated = load_config(options.config.as_deref(), &options.overrides)?;
     let config = validated.config;
     let run_dir = options.out.clone().unwrap_or_else(|| {
-        let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-        default_run_dir(Path::new("runs"), &config.scenario.name, now, std::process::id())
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0);
+        default_run_dir(
+            Path::new("runs"),
+            &config.scenario.name,
+            now,
+            std::process::id(),
+        )
     });
     let summary = match options.engine {
         EngineChoice::InProcess => run_inprocess(&config, &run_dir)?,
-        EngineChoice::Processes { mode, wait } => {
-            run_ipc(&config, &run_dir, &LaunchOptions { mode, wait, bin_dir: None })?
-        }
+        EngineChoice::Processes { mode, wait } => run_ipc(
+            &config,
+            &run_dir,
+            &LaunchOptions {
+                mode,
+                wait,
+                bin_dir: None,
+            },
+        )?,
     };
     if summary.engine == "ipc" {
         let m = &summary.messages;
@@ -106,6 +139,10 @@ pub fn config_show(path: Option<&Path>, overrides: &[String]) -> Result<(), CliE
 
 pub fn config_check(path: &Path, overrides: &[String]) -> Result<(), CliError> {
     let validated = load_config(Some(path), overrides)?;
-    println!("{}: valid ({} warning(s))", path.display(), validated.warnings.len());
+    println!(
+        "{}: valid ({} warning(s))",
+        path.display(),
+        validated.warnings.len()
+    );
     Ok(())
 }

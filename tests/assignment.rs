@@ -10,7 +10,11 @@ use uavbs::core::assignment::{
 use uavbs::core::config::Problems;
 use uavbs::core::geometry::{vec2, Vec2};
 
-const SOLVERS: [AssignmentSolver; 2] = [AssignmentSolver::Lsap, AssignmentSolver::Fast];
+const SOLVERS: [AssignmentSolver; 3] = [
+    AssignmentSolver::Lsap,
+    AssignmentSolver::Sparse,
+    AssignmentSolver::Fast,
+];
 
 fn random_points(rng: &mut ChaCha8Rng, n: usize, side: f64) -> Vec<Vec2> {
     (0..n)
@@ -468,54 +472,97 @@ fn cost_kinds_have_the_documented_config_form() {
     assert_eq!(AssignmentSolver::default(), AssignmentSolver::Fast);
 }
 
+/// A layout family for the solver-equality tests: (vehicles, slots).
+fn layout(
+    rng: &mut ChaCha8Rng,
+    kind: usize,
+    vehicles: usize,
+    slots: usize,
+) -> (Vec<Vec2>, Vec<Vec2>) {
+    match kind {
+        // Uniform in a 10 km square: the geometric solver's home ground.
+        0 => (
+            random_points(rng, vehicles, 10_000.0),
+            random_points(rng, slots, 10_000.0),
+        ),
+        // Vehicles bunched in a corner (a fleet taking off from one field), slots spread.
+        1 => (
+            random_points(rng, vehicles, 500.0),
+            random_points(rng, slots, 10_000.0),
+        ),
+        // Integer grid: heavy ties and coincident points.
+        2 => (grid_points(rng, vehicles, 6), grid_points(rng, slots, 6)),
+        // Vehicles over the left half only: mass must travel across the square.
+        3 => {
+            let mut p = random_points(rng, vehicles, 10_000.0);
+            p.iter_mut().for_each(|q| q.x *= 0.5);
+            (p, random_points(rng, slots, 10_000.0))
+        }
+        // The whole fleet far from the formation: all legs nearly equal.
+        _ => {
+            let p = random_points(rng, vehicles, 2000.0);
+            let far: Vec<Vec2> = p.iter().map(|q| q + vec2(40_000.0, 25_000.0)).collect();
+            (far, random_points(rng, slots, 3000.0))
+        }
+    }
+}
+
+fn assert_solvers_agree(positions: &[Vec2], slots: &[Vec2], label: &str) {
+    let reference = assign_with(
+        positions,
+        slots,
+        AssignmentCost::Distance,
+        AssignmentSolver::Lsap,
+    )
+    .unwrap();
+    for solver in [AssignmentSolver::Sparse, AssignmentSolver::Fast] {
+        let result = assign_with(positions, slots, AssignmentCost::Distance, solver).unwrap();
+        check_consistent(&result, positions, slots);
+        assert!(
+            close(result.cost, reference.cost),
+            "{label} {solver:?} ({}×{}): {} vs lsap {}",
+            positions.len(),
+            slots.len(),
+            result.cost,
+            reference.cost
+        );
+    }
+}
+
 #[test]
-fn fast_equals_lsap_on_larger_random_and_clustered_instances() {
+fn sparse_and_fast_equal_lsap_on_thousands_of_small_instances() {
     let mut rng = ChaCha8Rng::seed_from_u64(6);
-    for trial in 0..120 {
-        let vehicles = rng.gen_range(1..=250);
+    for trial in 0..3000 {
+        let vehicles = rng.gen_range(1..=60);
         let slots_n = match trial % 3 {
             0 => vehicles,
             1 => rng.gen_range(1..=vehicles),
-            _ => rng.gen_range(vehicles..=300),
+            _ => rng.gen_range(vehicles..=80),
         };
-        let (positions, slots) = match trial % 4 {
-            // Uniform in a 10 km square.
-            0 | 1 => (
-                random_points(&mut rng, vehicles, 10_000.0),
-                random_points(&mut rng, slots_n, 10_000.0),
-            ),
-            // Vehicles bunched in a corner, slots spread: long legs, far from nearest slots.
-            2 => (
-                random_points(&mut rng, vehicles, 500.0),
-                random_points(&mut rng, slots_n, 10_000.0),
-            ),
-            // Integer grid: heavy ties and coincident points.
-            _ => (
-                grid_points(&mut rng, vehicles, 6),
-                grid_points(&mut rng, slots_n, 6),
-            ),
+        let (positions, slots) = layout(&mut rng, trial % 5, vehicles, slots_n);
+        assert_solvers_agree(&positions, &slots, &format!("trial {trial}"));
+    }
+}
+
+#[test]
+fn sparse_and_fast_equal_lsap_on_larger_instances() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for trial in 0..60 {
+        let kind = trial % 5;
+        // The adversarial layouts drive the always-sparse solver towards the dense problem,
+        // where it is slow: keep those smaller.
+        let vehicles = if kind == 0 || kind == 2 {
+            rng.gen_range(100..=400)
+        } else {
+            rng.gen_range(60..=150)
         };
-        let lsap = assign_with(
-            &positions,
-            &slots,
-            AssignmentCost::Distance,
-            AssignmentSolver::Lsap,
-        )
-        .unwrap();
-        let fast = assign_with(
-            &positions,
-            &slots,
-            AssignmentCost::Distance,
-            AssignmentSolver::Fast,
-        )
-        .unwrap();
-        check_consistent(&fast, &positions, &slots);
-        assert!(
-            close(fast.cost, lsap.cost),
-            "trial {trial} ({vehicles}×{slots_n}): fast {} vs lsap {}",
-            fast.cost,
-            lsap.cost
-        );
+        let slots_n = match trial % 3 {
+            0 => vehicles,
+            1 => rng.gen_range(vehicles / 2..=vehicles),
+            _ => rng.gen_range(vehicles..=2 * vehicles),
+        };
+        let (positions, slots) = layout(&mut rng, kind, vehicles, slots_n);
+        assert_solvers_agree(&positions, &slots, &format!("trial {trial}"));
     }
 }
 

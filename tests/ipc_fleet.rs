@@ -25,7 +25,10 @@ impl Guard {
             if Instant::now() > deadline {
                 let _ = child.kill();
                 let out = child.wait_with_output().unwrap();
-                panic!("timed out after {timeout:?}: stderr {}", String::from_utf8_lossy(&out.stderr));
+                panic!(
+                    "timed out after {timeout:?}: stderr {}",
+                    String::from_utf8_lossy(&out.stderr)
+                );
             }
             std::thread::sleep(Duration::from_millis(50));
         }
@@ -42,7 +45,12 @@ impl Drop for Guard {
 }
 
 fn launch(args: &[&str]) -> Guard {
-    let child = Command::new(UAVBS).args(args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("uavbs starts");
+    let child = Command::new(UAVBS)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("uavbs starts");
     Guard(Some(child))
 }
 
@@ -62,7 +70,11 @@ fn check_run(dir: &Path, ipc: bool) {
         cmd.arg("--ipc");
     }
     let out = cmd.output().unwrap();
-    assert!(out.status.success(), "check_run.py: {}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        out.status.success(),
+        "check_run.py: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
 }
 
 const GENEROUS: Duration = Duration::from_secs(240);
@@ -72,27 +84,64 @@ fn lockstep_fleet_matches_the_in_process_engine_byte_for_byte() {
     let tmp = tempfile::tempdir().unwrap();
     let (inproc, ipc) = (tmp.path().join("inproc"), tmp.path().join("ipc"));
     let out = launch(&["run", "--out", inproc.to_str().unwrap()]).wait_output(GENEROUS);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let out = launch(&["run", "--engine", "ipc", "--mode", "lockstep", "--out", ipc.to_str().unwrap()]).wait_output(GENEROUS);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = launch(&[
+        "run",
+        "--engine",
+        "ipc",
+        "--mode",
+        "lockstep",
+        "--out",
+        ipc.to_str().unwrap(),
+    ])
+    .wait_output(GENEROUS);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let a = std::fs::read(inproc.join("telemetry.csv")).unwrap();
     let b = std::fs::read(ipc.join("telemetry.csv")).unwrap();
-    assert!(a.len() > 100_000, "telemetry of the paper scenario is substantial ({} bytes)", a.len());
+    assert!(
+        a.len() > 100_000,
+        "telemetry of the paper scenario is substantial ({} bytes)",
+        a.len()
+    );
     assert!(a == b, "telemetry differs between engines");
     let (sa, sb) = (summary(&inproc), summary(&ipc));
-    for key in ["assignments", "stages", "formation", "loose_coupling", "energy_j", "distance_m", "ticks", "sim_time_s"] {
+    for key in [
+        "assignments",
+        "stages",
+        "formation",
+        "loose_coupling",
+        "energy_j",
+        "distance_m",
+        "ticks",
+        "sim_time_s",
+    ] {
         assert_eq!(sa[key], sb[key], "summary.{key} differs between engines");
     }
     // Every message is counted once, by its sender, in both engines.
     for class in ["coordination", "sensor_actuator", "clock"] {
-        assert_eq!(sa["messages"][class]["count"], sb["messages"][class]["count"], "messages.{class}.count");
+        assert_eq!(
+            sa["messages"][class]["count"], sb["messages"][class]["count"],
+            "messages.{class}.count"
+        );
     }
     assert_eq!(sb["engine"], "ipc");
     assert_eq!(sb["completed"], true);
     // Latency comes from real cross-process sends: positive and ordered.
     for class in ["coordination", "sensor_actuator"] {
         let l = &sb["latency_ns"][class];
-        let (p50, p99, max) = (l["p50"].as_u64().unwrap(), l["p99"].as_u64().unwrap(), l["max"].as_u64().unwrap());
+        let (p50, p99, max) = (
+            l["p50"].as_u64().unwrap(),
+            l["p99"].as_u64().unwrap(),
+            l["max"].as_u64().unwrap(),
+        );
         assert!(p50 > 0 && p50 <= p99 && p99 <= max, "{class}: {l}");
     }
     check_run(&ipc, true);
@@ -109,8 +158,12 @@ fn count_processes(name: &str, run_dir: &Path) -> usize {
         .filter_map(|e| e.ok())
         .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
         .filter(|cmd| {
-            let args: Vec<String> = cmd.split(|b| *b == 0).map(|s| String::from_utf8_lossy(s).into_owned()).collect();
-            args.first().is_some_and(|a| a.ends_with(name)) && args.iter().any(|a| a.contains(needle))
+            let args: Vec<String> = cmd
+                .split(|b| *b == 0)
+                .map(|s| String::from_utf8_lossy(s).into_owned())
+                .collect();
+            args.first().is_some_and(|a| a.ends_with(name))
+                && args.iter().any(|a| a.contains(needle))
         })
         .count()
 }
@@ -120,7 +173,17 @@ fn fleet_runs_one_real_process_per_vehicle_and_two_fleets_stay_apart() {
     let tmp = tempfile::tempdir().unwrap();
     let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
     // A realtime fleet lives long enough to be counted; a lockstep one runs beside it.
-    let slow = launch(&["run", "--engine", "ipc", "--mode", "realtime", "--speed", "100", "--out", a.to_str().unwrap()]);
+    let slow = launch(&[
+        "run",
+        "--engine",
+        "ipc",
+        "--mode",
+        "realtime",
+        "--speed",
+        "100",
+        "--out",
+        a.to_str().unwrap(),
+    ]);
     let fast = launch(&["run", "--engine", "ipc", "--out", b.to_str().unwrap()]);
     let deadline = Instant::now() + Duration::from_secs(60);
     let mut seen = 0;
@@ -132,27 +195,56 @@ fn fleet_runs_one_real_process_per_vehicle_and_two_fleets_stay_apart() {
         std::thread::sleep(Duration::from_millis(50));
     }
     assert_eq!(seen, 6, "one vehicle process per UAV of the fleet");
-    assert_eq!(count_processes("uavbs-plant", &a.canonicalize().unwrap()), 1);
-    assert_eq!(count_processes("uavbs-coordinator", &a.canonicalize().unwrap()), 1);
+    assert_eq!(
+        count_processes("uavbs-plant", &a.canonicalize().unwrap()),
+        1
+    );
+    assert_eq!(
+        count_processes("uavbs-coordinator", &a.canonicalize().unwrap()),
+        1
+    );
     let out_fast = fast.wait_output(GENEROUS);
-    assert!(out_fast.status.success(), "{}", String::from_utf8_lossy(&out_fast.stderr));
+    assert!(
+        out_fast.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out_fast.stderr)
+    );
     let out_slow = slow.wait_output(GENEROUS);
-    assert!(out_slow.status.success(), "{}", String::from_utf8_lossy(&out_slow.stderr));
+    assert!(
+        out_slow.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out_slow.stderr)
+    );
     let (sa, sb) = (summary(&a), summary(&b));
     // Independent and correct: each fleet has its own complete run, and the lockstep one is
     // the deterministic reference result.
     assert_eq!(sa["ticks"], sb["ticks"]);
     assert_eq!(sa["assignments"][0]["pairs"], sb["assignments"][0]["pairs"]);
-    assert_eq!(sa["messages"]["coordination"]["count"], 18, "3 law changes × 6 vehicles");
+    assert_eq!(
+        sa["messages"]["coordination"]["count"], 18,
+        "3 law changes × 6 vehicles"
+    );
     assert_eq!(sb["messages"]["coordination"]["count"], 18);
     assert_eq!(sa["mode"], "realtime");
     assert!(sa["deadline_misses"].as_u64().is_some());
     let inproc = tmp.path().join("ref");
-    assert!(launch(&["run", "--out", inproc.to_str().unwrap()]).wait_output(GENEROUS).status.success());
-    assert!(std::fs::read(b.join("telemetry.csv")).unwrap() == std::fs::read(inproc.join("telemetry.csv")).unwrap());
+    assert!(launch(&["run", "--out", inproc.to_str().unwrap()])
+        .wait_output(GENEROUS)
+        .status
+        .success());
+    assert!(
+        std::fs::read(b.join("telemetry.csv")).unwrap()
+            == std::fs::read(inproc.join("telemetry.csv")).unwrap()
+    );
     // All children are gone once the launchers have returned.
-    assert_eq!(count_processes("uavbs-vehicle", &a.canonicalize().unwrap()), 0);
-    assert_eq!(count_processes("uavbs-vehicle", &b.canonicalize().unwrap()), 0);
+    assert_eq!(
+        count_processes("uavbs-vehicle", &a.canonicalize().unwrap()),
+        0
+    );
+    assert_eq!(
+        count_processes("uavbs-vehicle", &b.canonicalize().unwrap()),
+        0
+    );
 }
 
 #[test]
@@ -160,23 +252,51 @@ fn role_binaries_refuse_bad_arguments_with_exit_code_2() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().to_str().unwrap();
     let cases: Vec<(String, Vec<&str>)> = vec![
-        ("uavbs-vehicle".into(), vec!["--run-id", "x", "--run-dir", dir]),
-        ("uavbs-vehicle".into(), vec!["--run-id", "x", "--run-dir", dir, "--id", "minus-one"]),
+        (
+            "uavbs-vehicle".into(),
+            vec!["--run-id", "x", "--run-dir", dir],
+        ),
+        (
+            "uavbs-vehicle".into(),
+            vec!["--run-id", "x", "--run-dir", dir, "--id", "minus-one"],
+        ),
         ("uavbs-plant".into(), vec!["--run-id", "x"]),
-        ("uavbs-plant".into(), vec!["--run-id", "x", "--run-dir", dir, "--speed", "-3"]),
-        ("uavbs-coordinator".into(), vec!["--run-id", "x", "--run-dir", dir]),
-        ("uavbs-vehicle".into(), vec!["--run-id", "x", "--run-dir", dir, "--id", "0"]),
+        (
+            "uavbs-plant".into(),
+            vec!["--run-id", "x", "--run-dir", dir, "--speed", "-3"],
+        ),
+        (
+            "uavbs-coordinator".into(),
+            vec!["--run-id", "x", "--run-dir", dir],
+        ),
+        (
+            "uavbs-vehicle".into(),
+            vec!["--run-id", "x", "--run-dir", dir, "--id", "0"],
+        ),
     ];
     for (name, args) in cases {
         let out = Command::new(bin(&name)).args(&args).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{name} {args:?}: {stderr}");
-        assert!(!stderr.contains("panicked"), "{name} {args:?} panicked: {stderr}");
-        assert!(stderr.len() > 20, "{name} {args:?} says what is wrong: {stderr}");
+        assert!(
+            !stderr.contains("panicked"),
+            "{name} {args:?} panicked: {stderr}"
+        );
+        assert!(
+            stderr.len() > 20,
+            "{name} {args:?} says what is wrong: {stderr}"
+        );
     }
     // A config in the run directory, but a vehicle id beyond the fleet.
-    std::fs::write(tmp.path().join("config.toml"), uavbs::core::config::PAPER_HEXAGON_TOML).unwrap();
-    let out = Command::new(bin("uavbs-vehicle")).args(["--run-id", "x", "--run-dir", dir, "--id", "6"]).output().unwrap();
+    std::fs::write(
+        tmp.path().join("config.toml"),
+        uavbs::core::config::PAPER_HEXAGON_TOML,
+    )
+    .unwrap();
+    let out = Command::new(bin("uavbs-vehicle"))
+        .args(["--run-id", "x", "--run-dir", dir, "--id", "6"])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("out of range"));
 }

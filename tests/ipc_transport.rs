@@ -26,7 +26,10 @@ struct Msg {
 
 impl Msg {
     fn new(index: u64) -> Self {
-        Self { index, check: index.wrapping_mul(0x9E37_79B9_7F4A_7C15) }
+        Self {
+            index,
+            check: index.wrapping_mul(0x9E37_79B9_7F4A_7C15),
+        }
     }
 }
 
@@ -67,7 +70,10 @@ where
         if let Some(value) = rx.try_recv().unwrap() {
             return Some(value);
         }
-        match endpoint.wait_any(&[&*rx], Duration::from_millis(200)).unwrap() {
+        match endpoint
+            .wait_any(&[&*rx], Duration::from_millis(200))
+            .unwrap()
+        {
             WaitOutcome::Terminated => panic!("test process got a termination signal"),
             WaitOutcome::Ready(_) | WaitOutcome::Timeout => {}
         }
@@ -80,7 +86,13 @@ fn two_endpoints_exchange_ten_thousand_messages_in_order() {
     const TOTAL: u64 = 10_000;
     const WINDOW: u64 = 64;
     let (scope, _cleanup) = fresh_scope();
-    let caps = Capacity { publishers: 1, subscribers: 1, nodes: 2, buffer: 128, history: 0 };
+    let caps = Capacity {
+        publishers: 1,
+        subscribers: 1,
+        nodes: 2,
+        buffer: 128,
+        history: 0,
+    };
 
     let consumer_scope = scope.clone();
     let consumer = std::thread::spawn(move || {
@@ -95,7 +107,10 @@ fn two_endpoints_exchange_ten_thousand_messages_in_order() {
             if expected == 0 {
                 ack.send(&Ack { received: 0 }).unwrap();
             }
-            match endpoint.wait_any(&[&data], Duration::from_millis(10)).unwrap() {
+            match endpoint
+                .wait_any(&[&data], Duration::from_millis(10))
+                .unwrap()
+            {
                 WaitOutcome::Ready(mask) => assert!(mask.contains(0)),
                 WaitOutcome::Timeout => continue,
                 WaitOutcome::Terminated => panic!("terminated"),
@@ -121,12 +136,22 @@ fn two_endpoints_exchange_ten_thousand_messages_in_order() {
     let mut sent = 0u64;
     let deadline = Instant::now() + PATIENCE;
     while acked < TOTAL {
-        assert!(Instant::now() < deadline, "producer stalled at sent={sent} acked={acked}");
+        assert!(
+            Instant::now() < deadline,
+            "producer stalled at sent={sent} acked={acked}"
+        );
         while got_first_ack && sent < TOTAL && sent - acked < WINDOW {
-            assert_eq!(data.send(&Msg::new(sent)).unwrap(), 1, "the consumer must be reached");
+            assert_eq!(
+                data.send(&Msg::new(sent)).unwrap(),
+                1,
+                "the consumer must be reached"
+            );
             sent += 1;
         }
-        if let WaitOutcome::Terminated = endpoint.wait_any(&[&acks], Duration::from_millis(200)).unwrap() {
+        if let WaitOutcome::Terminated = endpoint
+            .wait_any(&[&acks], Duration::from_millis(200))
+            .unwrap()
+        {
             panic!("terminated");
         }
         acks.drain(|ack| {
@@ -149,7 +174,10 @@ fn two_endpoints_exchange_ten_thousand_messages_in_order() {
 fn different_run_ids_on_the_same_channel_do_not_see_each_other() {
     let (scope_a, _cleanup_a) = fresh_scope();
     let (scope_b, _cleanup_b) = fresh_scope();
-    assert_ne!(scope_a.service_name("vp").unwrap(), scope_b.service_name("vp").unwrap());
+    assert_ne!(
+        scope_a.service_name("vp").unwrap(),
+        scope_b.service_name("vp").unwrap()
+    );
     let caps = Capacity::all_to_all(2, 32);
 
     let a_tx_end = Endpoint::new(&scope_a, "tx").unwrap();
@@ -161,10 +189,18 @@ fn different_run_ids_on_the_same_channel_do_not_see_each_other() {
     let mut b_tx = b_end.publisher::<Msg>("vp", caps).unwrap();
 
     for i in 0..10 {
-        assert_eq!(a_tx.send(&Msg::new(i)).unwrap(), 1, "only run A's receiver is reachable");
+        assert_eq!(
+            a_tx.send(&Msg::new(i)).unwrap(),
+            1,
+            "only run A's receiver is reachable"
+        );
     }
     for i in 100..105 {
-        assert_eq!(b_tx.send(&Msg::new(i)).unwrap(), 1, "only run B's receiver is reachable");
+        assert_eq!(
+            b_tx.send(&Msg::new(i)).unwrap(),
+            1,
+            "only run B's receiver is reachable"
+        );
     }
     let mut got_a = Vec::new();
     a_rx.drain(|m| got_a.push(m.index)).unwrap();
@@ -175,9 +211,18 @@ fn different_run_ids_on_the_same_channel_do_not_see_each_other() {
 
     // Each run sees exactly its own nodes.
     let scan_a = a_rx_end.scan_peers().unwrap();
-    assert_eq!(scan_a.alive, vec![a_rx_end.node_name().to_owned(), a_tx_end.node_name().to_owned()]);
+    assert_eq!(
+        scan_a.alive,
+        vec![
+            a_rx_end.node_name().to_owned(),
+            a_tx_end.node_name().to_owned()
+        ]
+    );
     assert!(scan_a.dead.is_empty());
-    assert_eq!(b_end.scan_peers().unwrap().alive, vec![b_end.node_name().to_owned()]);
+    assert_eq!(
+        b_end.scan_peers().unwrap().alive,
+        vec![b_end.node_name().to_owned()]
+    );
 }
 
 #[test]
@@ -186,7 +231,13 @@ fn overflow_never_blocks_and_counts_what_was_overwritten() {
     let (scope, _cleanup) = fresh_scope();
     let (done_tx, done_rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
-        let caps = Capacity { publishers: 1, subscribers: 2, nodes: 3, buffer: 16, history: 0 };
+        let caps = Capacity {
+            publishers: 1,
+            subscribers: 2,
+            nodes: 3,
+            buffer: 16,
+            history: 0,
+        };
         let endpoint = Endpoint::new(&scope, "overflow").unwrap();
         // Created before the sender: every sample is meant for it, so its loss count is exact.
         let mut early = endpoint.subscriber::<Msg>("burst", caps).unwrap();
@@ -207,14 +258,32 @@ fn overflow_never_blocks_and_counts_what_was_overwritten() {
         let mut late_got = Vec::new();
         late.drain(|m| late_got.push(m.index)).unwrap();
         done_tx
-            .send((reached, first, after_first, second, early.stats(), late_got, late.stats(), tx.stats()))
+            .send((
+                reached,
+                first,
+                after_first,
+                second,
+                early.stats(),
+                late_got,
+                late.stats(),
+                tx.stats(),
+            ))
             .unwrap();
     });
     let (reached, first, after_first, second, early_stats, late_got, late_stats, tx_stats) =
-        done_rx.recv_timeout(PATIENCE).expect("a send blocked or the thread panicked");
+        done_rx
+            .recv_timeout(PATIENCE)
+            .expect("a send blocked or the thread panicked");
 
-    assert!(reached.iter().all(|&n| n == 1), "safe overflow still delivers every sample");
-    assert_eq!(first, (984..1000).collect::<Vec<_>>(), "the newest 16 survive, oldest first");
+    assert!(
+        reached.iter().all(|&n| n == 1),
+        "safe overflow still delivers every sample"
+    );
+    assert_eq!(
+        first,
+        (984..1000).collect::<Vec<_>>(),
+        "the newest 16 survive, oldest first"
+    );
     assert_eq!(after_first.received, 16);
     assert_eq!(after_first.lost, 984);
     assert_eq!(after_first.received + after_first.lost, 1000);
@@ -226,7 +295,10 @@ fn overflow_never_blocks_and_counts_what_was_overwritten() {
 
     assert_eq!(late_got, (1084..1100).collect::<Vec<_>>());
     assert_eq!(late_stats.received, 16);
-    assert_eq!(late_stats.lost, 0, "losses before a late receiver's first sample are not counted");
+    assert_eq!(
+        late_stats.lost, 0,
+        "losses before a late receiver's first sample are not counted"
+    );
 
     assert_eq!(tx_stats.sent, 1100);
     assert_eq!(tx_stats.deliveries, 1000 + 2 * 100);
@@ -235,7 +307,13 @@ fn overflow_never_blocks_and_counts_what_was_overwritten() {
 #[test]
 fn capacity_is_fixed_by_the_first_opener_and_errors_say_what_to_do() {
     let (scope, _cleanup) = fresh_scope();
-    let small = Capacity { publishers: 1, subscribers: 2, nodes: 2, buffer: 4, history: 0 };
+    let small = Capacity {
+        publishers: 1,
+        subscribers: 2,
+        nodes: 2,
+        buffer: 4,
+        history: 0,
+    };
     let first = Endpoint::new(&scope, "first").unwrap();
     let second = Endpoint::new(&scope, "second").unwrap();
     let _tx = first.publisher::<Msg>("c", small).unwrap();
@@ -252,10 +330,22 @@ fn capacity_is_fixed_by_the_first_opener_and_errors_say_what_to_do() {
     assert!(matches!(err, IpcError::Service { .. }), "{err:?}");
     assert!(text.contains("same Capacity"), "{text}");
 
-    let err = second.subscriber::<Ack>("c", small).unwrap_err().to_string();
+    let err = second
+        .subscriber::<Ack>("c", small)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("same message type"), "{err}");
 
-    let err = first.subscriber::<Msg>("c", Capacity { history: 5, ..small }).unwrap_err().to_string();
+    let err = first
+        .subscriber::<Msg>(
+            "c",
+            Capacity {
+                history: 5,
+                ..small
+            },
+        )
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("capacity.history = 5"), "{err}");
 }
 
@@ -272,8 +362,16 @@ fn wait_any_reports_which_receivers_are_ready_and_times_out_when_none_is() {
         let mut b_tx = endpoint.publisher::<Ack>(&b_name, caps).unwrap();
 
         let receivers: [&dyn Waitable; 2] = [&a, &b];
-        assert_eq!(endpoint.wait_any(&receivers, Duration::from_millis(20)).unwrap(), WaitOutcome::Timeout);
-        assert_eq!(endpoint.wait_any(&[], Duration::from_millis(5)).unwrap(), WaitOutcome::Timeout);
+        assert_eq!(
+            endpoint
+                .wait_any(&receivers, Duration::from_millis(20))
+                .unwrap(),
+            WaitOutcome::Timeout
+        );
+        assert_eq!(
+            endpoint.wait_any(&[], Duration::from_millis(5)).unwrap(),
+            WaitOutcome::Timeout
+        );
 
         b_tx.send(&Ack { received: 7 }).unwrap();
         let receivers: [&dyn Waitable; 2] = [&a, &b];
@@ -288,7 +386,12 @@ fn wait_any_reports_which_receivers_are_ready_and_times_out_when_none_is() {
         assert_eq!(a.try_recv().unwrap(), None);
         // Nothing left: back to timing out (the consumed notification does not wake it again).
         let receivers: [&dyn Waitable; 2] = [&a, &b];
-        assert_eq!(endpoint.wait_any(&receivers, Duration::from_millis(20)).unwrap(), WaitOutcome::Timeout);
+        assert_eq!(
+            endpoint
+                .wait_any(&receivers, Duration::from_millis(20))
+                .unwrap(),
+            WaitOutcome::Timeout
+        );
     }
 }
 
@@ -296,12 +399,26 @@ fn wait_any_reports_which_receivers_are_ready_and_times_out_when_none_is() {
 fn wait_any_takes_at_most_64_receivers() {
     let (scope, _cleanup) = fresh_scope();
     let endpoint = Endpoint::new(&scope, "many").unwrap();
-    let caps = Capacity { publishers: 1, subscribers: 65, nodes: 1, buffer: 1, history: 0 };
-    let receivers: Vec<Receiver<Msg>> = (0..65).map(|_| endpoint.subscriber::<Msg>("m", caps).unwrap()).collect();
+    let caps = Capacity {
+        publishers: 1,
+        subscribers: 65,
+        nodes: 1,
+        buffer: 1,
+        history: 0,
+    };
+    let receivers: Vec<Receiver<Msg>> = (0..65)
+        .map(|_| endpoint.subscriber::<Msg>("m", caps).unwrap())
+        .collect();
     let refs: Vec<&dyn Waitable> = receivers.iter().map(|r| r as &dyn Waitable).collect();
     let err = endpoint.wait_any(&refs, Duration::ZERO).unwrap_err();
-    assert!(matches!(err, IpcError::TooManyReceivers { count: 65, max: 64 }), "{err:?}");
-    assert_eq!(endpoint.wait_any(&refs[..64], Duration::ZERO).unwrap(), WaitOutcome::Timeout);
+    assert!(
+        matches!(err, IpcError::TooManyReceivers { count: 65, max: 64 }),
+        "{err:?}"
+    );
+    assert_eq!(
+        endpoint.wait_any(&refs[..64], Duration::ZERO).unwrap(),
+        WaitOutcome::Timeout
+    );
 }
 
 /// Kills the child on drop, so that a failed assertion leaves no process behind.
@@ -313,7 +430,13 @@ impl ChildGuard {
     fn spawn(mode: &str, scope: &RunScope, role: &str, extra: &[(&str, &str)]) -> Self {
         let mut command = Command::new(std::env::current_exe().unwrap());
         command
-            .args(["child_entry", "--exact", "--ignored", "--nocapture", "--test-threads=1"])
+            .args([
+                "child_entry",
+                "--exact",
+                "--ignored",
+                "--nocapture",
+                "--test-threads=1",
+            ])
             .env("UAVBS_IPC_CHILD", mode)
             .env("UAVBS_IPC_RUN", scope.run_id())
             .env("UAVBS_IPC_ROLE", role)
@@ -322,7 +445,9 @@ impl ChildGuard {
         for (key, value) in extra {
             command.env(key, value);
         }
-        Self { child: command.spawn().expect("spawn child") }
+        Self {
+            child: command.spawn().expect("spawn child"),
+        }
     }
 
     fn pid(&self) -> i32 {
@@ -340,7 +465,11 @@ impl ChildGuard {
             if let Some(status) = self.child.try_wait().unwrap() {
                 return status;
             }
-            assert!(Instant::now() < deadline, "child {} did not exit", self.pid());
+            assert!(
+                Instant::now() < deadline,
+                "child {} did not exit",
+                self.pid()
+            );
             std::thread::sleep(Duration::from_millis(10));
         }
     }
@@ -355,7 +484,13 @@ impl Drop for ChildGuard {
     }
 }
 
-const HEARTBEAT_CAPS: Capacity = Capacity { publishers: 4, subscribers: 4, nodes: 4, buffer: 16, history: 0 };
+const HEARTBEAT_CAPS: Capacity = Capacity {
+    publishers: 4,
+    subscribers: 4,
+    nodes: 4,
+    buffer: 16,
+    history: 0,
+};
 
 /// Receives beats until one from `pid` arrives.
 fn wait_for_beat_from(endpoint: &Endpoint, rx: &mut Receiver<Beat>, pid: i32) -> Beat {
@@ -387,7 +522,10 @@ fn killed_child_is_reported_dead_and_the_survivors_keep_working() {
 
     victim.signal(libc::SIGKILL);
     let status = victim.wait_exit();
-    assert_eq!(std::os::unix::process::ExitStatusExt::signal(&status), Some(libc::SIGKILL));
+    assert_eq!(
+        std::os::unix::process::ExitStatusExt::signal(&status),
+        Some(libc::SIGKILL)
+    );
 
     let deadline = Instant::now() + PATIENCE;
     let dead = loop {
@@ -399,7 +537,11 @@ fn killed_child_is_reported_dead_and_the_survivors_keep_working() {
     };
     assert_eq!(dead, vec![victim_name.clone()]);
     let scan = parent.scan_peers().unwrap();
-    assert_eq!(scan.alive, vec![parent.node_name().to_owned()], "cleaned up and gone");
+    assert_eq!(
+        scan.alive,
+        vec![parent.node_name().to_owned()],
+        "cleaned up and gone"
+    );
     assert!(scan.dead.is_empty(), "a dead node is reported once");
 
     // The cleanup told the listeners of the victim's channel.
@@ -423,10 +565,21 @@ fn killed_child_is_reported_dead_and_the_survivors_keep_working() {
     let mut restarted = ChildGuard::spawn("heartbeat", &scope, "victim", &[]);
     let beat = wait_for_beat_from(&parent, &mut up, restarted.pid());
     assert!(beat.count >= 1);
-    assert_eq!(parent.scan_peers().unwrap().alive, vec![parent.node_name().to_owned(), victim_name.clone()]);
+    assert_eq!(
+        parent.scan_peers().unwrap().alive,
+        vec![parent.node_name().to_owned(), victim_name.clone()]
+    );
     restarted.signal(libc::SIGTERM);
-    assert_eq!(restarted.wait_exit().code(), Some(EXIT_TERMINATED), "graceful stop on SIGTERM");
-    assert_eq!(parent.scan_peers().unwrap().alive, vec![parent.node_name().to_owned()], "graceful exit removes the node");
+    assert_eq!(
+        restarted.wait_exit().code(),
+        Some(EXIT_TERMINATED),
+        "graceful stop on SIGTERM"
+    );
+    assert_eq!(
+        parent.scan_peers().unwrap().alive,
+        vec![parent.node_name().to_owned()],
+        "graceful exit removes the node"
+    );
     assert!(parent.dead_peers().unwrap().is_empty());
 }
 
@@ -435,7 +588,12 @@ fn termination_signals_end_every_kind_of_wait() {
     let (scope, _cleanup) = fresh_scope();
     let parent = Endpoint::new(&scope, "parent").unwrap();
     let mut up = parent.subscriber::<Beat>("up", HEARTBEAT_CAPS).unwrap();
-    let cases = [("event", libc::SIGINT), ("event", libc::SIGTERM), ("spin", libc::SIGTERM), ("sleep", libc::SIGINT)];
+    let cases = [
+        ("event", libc::SIGINT),
+        ("event", libc::SIGTERM),
+        ("spin", libc::SIGTERM),
+        ("sleep", libc::SIGINT),
+    ];
     for (index, (wait, signal)) in cases.into_iter().enumerate() {
         let role = format!("waiter-{index}");
         let mut child = ChildGuard::spawn("wait", &scope, &role, &[("UAVBS_IPC_WAIT", wait)]);
@@ -443,7 +601,11 @@ fn termination_signals_end_every_kind_of_wait() {
         wait_for_beat_from(&parent, &mut up, child.pid());
         child.signal(signal);
         let status = child.wait_exit();
-        assert_eq!(status.code(), Some(EXIT_TERMINATED), "wait={wait} signal={signal}: {status:?}");
+        assert_eq!(
+            status.code(),
+            Some(EXIT_TERMINATED),
+            "wait={wait} signal={signal}: {status:?}"
+        );
     }
 }
 
@@ -452,14 +614,21 @@ fn run_files_are_owner_only_except_the_management_segment() {
     use std::os::unix::fs::PermissionsExt;
     let (scope, _cleanup) = fresh_scope();
     let endpoint = Endpoint::new(&scope, "perm").unwrap();
-    let _rx = endpoint.subscriber::<Msg>("p", Capacity::all_to_all(1, 4)).unwrap();
-    let _tx = endpoint.publisher::<Msg>("p", Capacity::all_to_all(1, 4)).unwrap();
+    let _rx = endpoint
+        .subscriber::<Msg>("p", Capacity::all_to_all(1, 4))
+        .unwrap();
+    let _tx = endpoint
+        .publisher::<Msg>("p", Capacity::all_to_all(1, 4))
+        .unwrap();
 
     let prefix = scope.iceoryx_prefix();
     let mut files = Vec::new();
     collect_prefixed(std::path::Path::new("/dev/shm"), &prefix, &mut files);
     collect_prefixed(std::path::Path::new("/tmp/iceoryx2"), &prefix, &mut files);
-    assert!(files.len() >= 5, "expected shm segments, sockets and static configs: {files:?}");
+    assert!(
+        files.len() >= 5,
+        "expected shm segments, sockets and static configs: {files:?}"
+    );
     let mut world_accessible = Vec::new();
     for file in &files {
         let mode = std::fs::metadata(file).unwrap().permissions().mode() & 0o777;
@@ -468,11 +637,16 @@ fn run_files_are_owner_only_except_the_management_segment() {
         }
     }
     assert_eq!(world_accessible.len(), 1, "{world_accessible:?}");
-    assert!(world_accessible[0].contains("global_mgmt"), "{world_accessible:?}");
+    assert!(
+        world_accessible[0].contains("global_mgmt"),
+        "{world_accessible:?}"
+    );
 }
 
 fn collect_prefixed(dir: &std::path::Path, prefix: &str, out: &mut Vec<std::path::PathBuf>) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
     for entry in entries.flatten() {
         let path = entry.path();
         if path.is_dir() {
@@ -497,7 +671,10 @@ fn remove_leftovers_clears_a_killed_run() {
     let mut before = Vec::new();
     collect_prefixed(std::path::Path::new("/dev/shm"), &prefix, &mut before);
     collect_prefixed(std::path::Path::new("/tmp/iceoryx2"), &prefix, &mut before);
-    assert!(!before.is_empty(), "a SIGKILLed process leaves files behind");
+    assert!(
+        !before.is_empty(),
+        "a SIGKILLed process leaves files behind"
+    );
     let removed = scope.remove_leftovers().unwrap();
     assert!(removed >= before.len(), "removed {removed} of {before:?}");
     let mut after = Vec::new();
@@ -516,7 +693,9 @@ fn remove_leftovers_clears_a_killed_run() {
 #[test]
 #[ignore = "entry point of child processes"]
 fn child_entry() {
-    let Ok(mode) = std::env::var("UAVBS_IPC_CHILD") else { return };
+    let Ok(mode) = std::env::var("UAVBS_IPC_CHILD") else {
+        return;
+    };
     let scope = RunScope::new(std::env::var("UAVBS_IPC_RUN").unwrap()).unwrap();
     let role = std::env::var("UAVBS_IPC_ROLE").unwrap();
     let pid = std::process::id();
@@ -538,16 +717,25 @@ fn child_entry() {
         }
         "wait" => {
             let wait = std::env::var("UAVBS_IPC_WAIT").unwrap();
-            let mode = if wait == "spin" { WaitMode::Spin } else { WaitMode::Event };
+            let mode = if wait == "spin" {
+                WaitMode::Spin
+            } else {
+                WaitMode::Event
+            };
             let endpoint = Endpoint::with_wait_mode(&scope, &role, mode).unwrap();
-            let idle = endpoint.subscriber::<Beat>(&format!("idle-{role}"), HEARTBEAT_CAPS).unwrap();
+            let idle = endpoint
+                .subscriber::<Beat>(&format!("idle-{role}"), HEARTBEAT_CAPS)
+                .unwrap();
             let mut up = endpoint.publisher::<Beat>("up", HEARTBEAT_CAPS).unwrap();
             // Repeat the beat until the parent's signal ends the wait, in case the first one
             // went out before the parent's subscriber connected.
             loop {
                 up.send(&Beat { pid, count: 1 }).unwrap();
                 let waitables: &[&dyn Waitable] = if wait == "sleep" { &[] } else { &[&idle] };
-                match endpoint.wait_any(waitables, Duration::from_millis(500)).unwrap() {
+                match endpoint
+                    .wait_any(waitables, Duration::from_millis(500))
+                    .unwrap()
+                {
                     WaitOutcome::Terminated => break WaitOutcome::Terminated,
                     WaitOutcome::Timeout => continue,
                     WaitOutcome::Ready(mask) => panic!("nobody sends on idle: {mask:?}"),

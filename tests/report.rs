@@ -723,7 +723,7 @@ fn html_tables_carry_the_summary_numbers_and_escape_strings() {
     }
     for st in s["stages"].as_array().unwrap() {
         let row = format!(
-            "<tr><td class=\"l\">{}</td><td>{}</td><td>{:.1}</td><td>{:.1}</td><td>{:.3}</td><td>{:.3}</td><td>{:.3}</td></tr>",
+            "<tr><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{:.1}</td><td>{:.1}</td><td>{:.3}</td><td>{:.3}</td><td>{:.3}</td></tr>",
             st["vehicle"], st["name"].as_str().unwrap(),
             st["t_start_s"].as_f64().unwrap(), st["t_end_s"].as_f64().unwrap(),
             st["mean_tracking_error_m"].as_f64().unwrap(), st["max_tracking_error_m"].as_f64().unwrap(),
@@ -756,7 +756,7 @@ fn html_tables_carry_the_summary_numbers_and_escape_strings() {
         "<td>17250</td>",
         "<td>123456</td>",
         "<td>77777</td>",
-        "<td>kill</td>",
+        "<td class=\"l\">kill</td>",
         "<td class=\"l\">700.0</td>",
         "<td>12.5</td>",
         "<td>40.0</td>",

@@ -44,15 +44,24 @@ impl ErrorFeedbackParams {
     pub fn check(&self, key: &str, problems: &mut Problems) {
         problems.non_negative(&format!("{key}.gamma"), self.gamma);
         problems.non_negative(&format!("{key}.damping_ratio"), self.damping_ratio);
-        problems.non_negative(&format!("{key}.speed_hold_gain_per_s"), self.speed_hold_gain_per_s);
+        problems.non_negative(
+            &format!("{key}.speed_hold_gain_per_s"),
+            self.speed_hold_gain_per_s,
+        );
         problems.positive(&format!("{key}.max_accel_mps2"), self.max_accel_mps2);
         problems.positive(&format!("{key}.min_speed_mps"), self.min_speed_mps);
         problems.positive(&format!("{key}.max_speed_mps"), self.max_speed_mps);
-        if self.min_speed_mps.is_finite() && self.max_speed_mps.is_finite() && self.min_speed_mps > self.max_speed_mps {
+        if self.min_speed_mps.is_finite()
+            && self.max_speed_mps.is_finite()
+            && self.min_speed_mps > self.max_speed_mps
+        {
             problems.push(crate::core::config::Problem::error(
                 format!("{key}.min_speed_mps"),
                 self.min_speed_mps,
-                format!("must not exceed {key}.max_speed_mps = {}", self.max_speed_mps),
+                format!(
+                    "must not exceed {key}.max_speed_mps = {}",
+                    self.max_speed_mps
+                ),
             ));
         }
     }
@@ -60,9 +69,17 @@ impl ErrorFeedbackParams {
 
 /// Position error to the virtual point in the vehicle frame (eq. 13–14): (dx along the ground
 /// velocity, dy to the left). dz = 0 at constant altitude.
-pub fn vehicle_frame_error(position: &Vec2, ground_velocity: &Vec2, virtual_point: &Vec2) -> (f64, f64) {
+pub fn vehicle_frame_error(
+    position: &Vec2,
+    ground_velocity: &Vec2,
+    virtual_point: &Vec2,
+) -> (f64, f64) {
     let speed = ground_velocity.norm();
-    let x_axis = if speed > 0.0 { ground_velocity / speed } else { Vec2::new(1.0, 0.0) };
+    let x_axis = if speed > 0.0 {
+        ground_velocity / speed
+    } else {
+        Vec2::new(1.0, 0.0)
+    };
     let y_axis = Vec2::new(-x_axis.y, x_axis.x);
     let e = position - virtual_point;
     (e.dot(&x_axis), e.dot(&y_axis))
@@ -80,7 +97,11 @@ pub fn track_accel(
 ) -> f64 {
     let (dx, _) = vehicle_frame_error(position, ground_velocity, virtual_point);
     let speed = ground_velocity.norm();
-    let x_axis = if speed > 0.0 { ground_velocity / speed } else { Vec2::new(1.0, 0.0) };
+    let x_axis = if speed > 0.0 {
+        ground_velocity / speed
+    } else {
+        Vec2::new(1.0, 0.0)
+    };
     let stiffness = params.gamma / lookahead_m;
     let relative_speed = speed - virtual_point_velocity.dot(&x_axis);
     let raw = -stiffness * dx - 2.0 * params.damping_ratio * stiffness.sqrt() * relative_speed;
@@ -88,8 +109,18 @@ pub fn track_accel(
 }
 
 /// Along-track acceleration that returns the speed to `cruise_mps` (no moving virtual point).
-pub fn hold_speed_accel(params: &ErrorFeedbackParams, speed_mps: f64, cruise_mps: f64, dt_s: f64) -> f64 {
-    within_envelope(params, -params.speed_hold_gain_per_s * (speed_mps - cruise_mps), speed_mps, dt_s)
+pub fn hold_speed_accel(
+    params: &ErrorFeedbackParams,
+    speed_mps: f64,
+    cruise_mps: f64,
+    dt_s: f64,
+) -> f64 {
+    within_envelope(
+        params,
+        -params.speed_hold_gain_per_s * (speed_mps - cruise_mps),
+        speed_mps,
+        dt_s,
+    )
 }
 
 /// Clamps to ±max_accel and so that one step does not leave [min_speed, max_speed]; a vehicle
@@ -113,7 +144,10 @@ mod tests {
 
     #[test]
     fn behind_accelerates_and_ahead_slows() {
-        let p = ErrorFeedbackParams { damping_ratio: 0.0, ..Default::default() };
+        let p = ErrorFeedbackParams {
+            damping_ratio: 0.0,
+            ..Default::default()
+        };
         let v = vec2(30.0, 0.0);
         let behind = track_accel(&p, 60.0, &vec2(0.0, 0.0), &v, &vec2(30.0, 0.0), &v, 1.0);
         let ahead = track_accel(&p, 60.0, &vec2(60.0, 0.0), &v, &vec2(30.0, 0.0), &v, 1.0);

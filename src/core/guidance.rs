@@ -18,7 +18,11 @@ pub struct GuidanceOutput {
 /// Lateral acceleration from eq. 11. When the reference lies behind (|η| > 90°) sin η would
 /// shrink and the vehicle would ease off exactly when it most needs to turn, so the demand is held
 /// at its maximum 2V²/L₁ in the direction of η.
-pub fn lateral_accel(ground_velocity: &Vec2, position: &Vec2, reference_point: &Vec2) -> (f64, f64) {
+pub fn lateral_accel(
+    ground_velocity: &Vec2,
+    position: &Vec2,
+    reference_point: &Vec2,
+) -> (f64, f64) {
     let line_of_sight = reference_point - position;
     let l1 = line_of_sight.norm();
     let speed_sq = ground_velocity.norm_squared();
@@ -26,16 +30,30 @@ pub fn lateral_accel(ground_velocity: &Vec2, position: &Vec2, reference_point: &
         return (0.0, 0.0);
     }
     let eta = signed_angle(ground_velocity, &line_of_sight);
-    let sin_eta = if eta.abs() > std::f64::consts::FRAC_PI_2 { eta.signum() } else { eta.sin() };
+    let sin_eta = if eta.abs() > std::f64::consts::FRAC_PI_2 {
+        eta.signum()
+    } else {
+        eta.sin()
+    };
     (2.0 * speed_sq / l1 * sin_eta, eta)
 }
 
 /// One guidance step against a path. `hint_s_m` is the previous reference's closest-point arc
 /// length (keeps polyline searches local).
-pub fn guide(path: &Path, position: &Vec2, ground_velocity: &Vec2, lookahead_m: f64, hint_s_m: Option<f64>) -> GuidanceOutput {
+pub fn guide(
+    path: &Path,
+    position: &Vec2,
+    ground_velocity: &Vec2,
+    lookahead_m: f64,
+    hint_s_m: Option<f64>,
+) -> GuidanceOutput {
     let reference = path.reference(position, lookahead_m, hint_s_m);
     let (lat_accel_mps2, eta_rad) = lateral_accel(ground_velocity, position, &reference.point);
-    GuidanceOutput { lat_accel_mps2, eta_rad, reference }
+    GuidanceOutput {
+        lat_accel_mps2,
+        eta_rad,
+        reference,
+    }
 }
 
 /// Heading change over one control period ΔT (eq. 12): φ = atan(ΔT·a / V).
@@ -55,7 +73,10 @@ mod tests {
             let path = Path::circle(vec2(0.0, 0.0), radius, Turn::Ccw);
             let out = guide(&path, &vec2(radius, 0.0), &vec2(0.0, 30.0), lookahead, None);
             assert!((out.eta_rad.sin() - lookahead / (2.0 * radius)).abs() < 1e-12);
-            assert!((out.lat_accel_mps2 - 900.0 / radius).abs() < 1e-9, "R={radius} L={lookahead}");
+            assert!(
+                (out.lat_accel_mps2 - 900.0 / radius).abs() < 1e-9,
+                "R={radius} L={lookahead}"
+            );
         }
     }
 

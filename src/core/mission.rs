@@ -4,7 +4,9 @@
 //! time on its own: a fixed centre (serving), a straight transit to a slot, or a slot offset
 //! riding the group path at a known speed from a known instant (transfer). Laws change only at
 //! mission events, which is what lets the loose-coupling structure run on a handful of messages.
-use crate::core::config::{Config, FollowPathMission, FormationMission, GroupPath, Mission, PathSpec};
+use crate::core::config::{
+    Config, FollowPathMission, FormationMission, GroupPath, Mission, PathSpec,
+};
 use crate::core::formation::slots_around;
 use crate::core::geometry::{vec2, Turn, Vec2};
 use crate::core::path::{Path, Polyline};
@@ -33,8 +35,17 @@ pub enum Stage {
 }
 
 impl Stage {
-    pub const ALL: [Stage; 9] =
-        [Stage::Start, Stage::Transit, Stage::ServeA, Stage::Join, Stage::Transfer, Stage::ServeB, Stage::Follow, Stage::Spare, Stage::Lost];
+    pub const ALL: [Stage; 9] = [
+        Stage::Start,
+        Stage::Transit,
+        Stage::ServeA,
+        Stage::Join,
+        Stage::Transfer,
+        Stage::ServeB,
+        Stage::Follow,
+        Stage::Spare,
+        Stage::Lost,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -51,7 +62,10 @@ impl Stage {
     }
 
     pub fn code(self) -> u32 {
-        Stage::ALL.iter().position(|s| *s == self).expect("listed in ALL") as u32
+        Stage::ALL
+            .iter()
+            .position(|s| *s == self)
+            .expect("listed in ALL") as u32
     }
 
     pub fn from_code(code: u32) -> Option<Stage> {
@@ -63,12 +77,29 @@ impl Stage {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum VpLaw {
     /// Circle a fixed centre. `stage` says which part of the mission this is.
-    Loiter { centre: Vec2, radius_m: f64, turn: Turn, stage: Stage },
+    Loiter {
+        centre: Vec2,
+        radius_m: f64,
+        turn: Turn,
+        stage: Stage,
+    },
     /// Fly the straight line `from` → `centre`, then circle `centre` (paper §IV.B.1).
-    GoTo { from: Vec2, centre: Vec2, radius_m: f64, turn: Turn },
+    GoTo {
+        from: Vec2,
+        centre: Vec2,
+        radius_m: f64,
+        turn: Turn,
+    },
     /// Ride the group path: virtual point = G(s_start + speed·(t − t_start)) + offset, and circle
     /// the end point + offset once the path is done.
-    Track { offset: Vec2, t_start_s: f64, s_start_m: f64, speed_mps: f64, end_radius_m: f64, turn: Turn },
+    Track {
+        offset: Vec2,
+        t_start_s: f64,
+        s_start_m: f64,
+        speed_mps: f64,
+        end_radius_m: f64,
+        turn: Turn,
+    },
     /// Single-vehicle mission: follow the configured path; no virtual point.
     Follow,
 }
@@ -93,15 +124,30 @@ impl VpLaw {
 }
 
 /// The moving virtual point of a Track law at time `t_s`.
-pub fn track_point(group: &Polyline, offset: Vec2, t_start_s: f64, s_start_m: f64, speed_mps: f64, t_s: f64) -> MovingPoint {
+pub fn track_point(
+    group: &Polyline,
+    offset: Vec2,
+    t_start_s: f64,
+    s_start_m: f64,
+    speed_mps: f64,
+    t_s: f64,
+) -> MovingPoint {
     let s = s_start_m + speed_mps * (t_s - t_start_s).max(0.0);
     let end = group.length_m();
     if s >= end {
         let (p, _) = group.point_at(end);
-        return MovingPoint { position: p + offset, velocity: Vec2::zeros(), arrived: true };
+        return MovingPoint {
+            position: p + offset,
+            velocity: Vec2::zeros(),
+            arrived: true,
+        };
     }
     let (p, tangent) = group.point_at(s);
-    MovingPoint { position: p + offset, velocity: speed_mps * tangent, arrived: false }
+    MovingPoint {
+        position: p + offset,
+        velocity: speed_mps * tangent,
+        arrived: false,
+    }
 }
 
 /// The mission compiled from a configuration: geometry resolved, times in ticks.
@@ -145,7 +191,10 @@ impl FormationPlan {
 
     /// Slot centres at the end of the group path.
     pub fn slots_b(&self) -> Vec<Vec2> {
-        slots_around(self.group_path.point_at(self.group_path.length_m()).0, &self.slot_offsets)
+        slots_around(
+            self.group_path.point_at(self.group_path.length_m()).0,
+            &self.slot_offsets,
+        )
     }
 
     pub fn transfer_duration_s(&self) -> f64 {
@@ -181,23 +230,35 @@ impl MissionPlan {
                 let n = m.start_positions.len();
                 (PlanKind::Formation(plan), end, n)
             }
-            Mission::FollowPath(m) => {
-                (PlanKind::Follow(follow_plan(m, config.control.cruise_speed_mps)?), m.duration_s, 1)
-            }
+            Mission::FollowPath(m) => (
+                PlanKind::Follow(follow_plan(m, config.control.cruise_speed_mps)?),
+                m.duration_s,
+                1,
+            ),
         };
         let duration_s = config.scenario.duration_s.unwrap_or(natural_end_s);
-        Ok(MissionPlan { dt_s, ticks: to_tick(duration_s).max(1), vehicles, kind })
+        Ok(MissionPlan {
+            dt_s,
+            ticks: to_tick(duration_s).max(1),
+            vehicles,
+            kind,
+        })
     }
 }
 
-fn formation_plan(m: &FormationMission, to_tick: &dyn Fn(f64) -> u64) -> Result<FormationPlan, PlanError> {
-    let slot_offsets = m
-        .formation
-        .offsets()
-        .map_err(|e| PlanError { key: "mission.formation".into(), reason: e.to_string() })?;
+fn formation_plan(
+    m: &FormationMission,
+    to_tick: &dyn Fn(f64) -> u64,
+) -> Result<FormationPlan, PlanError> {
+    let slot_offsets = m.formation.offsets().map_err(|e| PlanError {
+        key: "mission.formation".into(),
+        reason: e.to_string(),
+    })?;
     let area_a = vec2(m.area_a[0], m.area_a[1]);
-    let group_path = group_polyline(area_a, &m.group_path)
-        .ok_or_else(|| PlanError { key: "mission.group_path".into(), reason: "needs at least two distinct points".into() })?;
+    let group_path = group_polyline(area_a, &m.group_path).ok_or_else(|| PlanError {
+        key: "mission.group_path".into(),
+        reason: "needs at least two distinct points".into(),
+    })?;
     Ok(FormationPlan {
         starts: m.start_positions.iter().map(|p| vec2(p[0], p[1])).collect(),
         start_radius_m: m.start_radius_m,
@@ -230,16 +291,29 @@ pub fn group_polyline(start: Vec2, g: &GroupPath) -> Option<Polyline> {
 
 fn follow_plan(m: &FollowPathMission, cruise_mps: f64) -> Result<FollowPlan, PlanError> {
     let to_vec = |p: &[f64; 2]| vec2(p[0], p[1]);
-    let bad_path = |reason: &str| PlanError { key: "mission.path".into(), reason: reason.into() };
+    let bad_path = |reason: &str| PlanError {
+        key: "mission.path".into(),
+        reason: reason.into(),
+    };
     let path = match &m.path {
-        PathSpec::Circle { centre, radius_m, turn } => Path::circle(to_vec(centre), *radius_m, *turn),
+        PathSpec::Circle {
+            centre,
+            radius_m,
+            turn,
+        } => Path::circle(to_vec(centre), *radius_m, *turn),
         PathSpec::Line { from, to } => Path::line(to_vec(from), to_vec(to)),
         PathSpec::Polyline { points } => Path::Polyline(
-            Polyline::new(points.iter().map(to_vec).collect()).ok_or_else(|| bad_path("needs at least two distinct vertices"))?,
+            Polyline::new(points.iter().map(to_vec).collect())
+                .ok_or_else(|| bad_path("needs at least two distinct vertices"))?,
         ),
-        PathSpec::Sine { pieces, max_chord_m } => {
+        PathSpec::Sine {
+            pieces,
+            max_chord_m,
+        } => {
             let points: Vec<Vec2> = pieces.iter().flat_map(|p| p.sample(*max_chord_m)).collect();
-            Path::Polyline(Polyline::new(points).ok_or_else(|| bad_path("the pieces span no distance"))?)
+            Path::Polyline(
+                Polyline::new(points).ok_or_else(|| bad_path("the pieces span no distance"))?,
+            )
         }
     };
     Ok(FollowPlan {
@@ -266,7 +340,9 @@ mod tests {
     fn paper_plan_has_six_vehicles_and_a_group_path_from_area_a() {
         let plan = MissionPlan::from_config(&Config::paper()).unwrap();
         assert_eq!(plan.vehicles, 6);
-        let PlanKind::Formation(f) = &plan.kind else { panic!("paper scenario is a formation mission") };
+        let PlanKind::Formation(f) = &plan.kind else {
+            panic!("paper scenario is a formation mission")
+        };
         assert_eq!(f.group_path.points()[0], vec2(1062.0, 1062.0));
         let end = f.group_path.point_at(f.group_path.length_m()).0;
         assert!((end.x - 4500.0).abs() < 1e-9);

@@ -15,7 +15,11 @@ const POLYLINE_SEARCH_WINDOW_M: f64 = 600.0;
 #[derive(Debug, Clone, PartialEq)]
 pub enum Path {
     /// Loiter circle flown in direction `turn`.
-    Circle { centre: Vec2, radius_m: f64, turn: Turn },
+    Circle {
+        centre: Vec2,
+        radius_m: f64,
+        turn: Turn,
+    },
     /// Straight line from `from` through `to`; beyond `to` it continues as a ray so that a vehicle
     /// that overshoots keeps a defined reference.
     Line { from: Vec2, to: Vec2 },
@@ -59,7 +63,11 @@ pub enum ReferenceKind {
 
 impl Path {
     pub fn circle(centre: Vec2, radius_m: f64, turn: Turn) -> Path {
-        Path::Circle { centre, radius_m, turn }
+        Path::Circle {
+            centre,
+            radius_m,
+            turn,
+        }
     }
 
     pub fn line(from: Vec2, to: Vec2) -> Path {
@@ -78,7 +86,11 @@ impl Path {
     /// Point and unit tangent at arc length `s` (beyond the end, extrapolated along the last tangent).
     pub fn point_at(&self, s_m: f64) -> (Vec2, Vec2) {
         match self {
-            Path::Circle { centre, radius_m, turn } => {
+            Path::Circle {
+                centre,
+                radius_m,
+                turn,
+            } => {
                 let angle = turn.sign() * s_m / radius_m;
                 let radial = unit(angle);
                 let tangent = turn.sign() * Vec2::new(-radial.y, radial.x);
@@ -95,21 +107,39 @@ impl Path {
     /// Closest point to `p`. `hint_s_m` is the previous answer; polylines search near it.
     pub fn closest(&self, p: &Vec2, hint_s_m: Option<f64>) -> Closest {
         match self {
-            Path::Circle { centre, radius_m, turn } => {
+            Path::Circle {
+                centre,
+                radius_m,
+                turn,
+            } => {
                 let offset = p - centre;
                 let d = offset.norm();
                 // At the exact centre every point is closest; pick angle 0 so the answer is defined.
-                let radial = if d > 0.0 { offset / d } else { Vec2::new(1.0, 0.0) };
+                let radial = if d > 0.0 {
+                    offset / d
+                } else {
+                    Vec2::new(1.0, 0.0)
+                };
                 let angle = radial.y.atan2(radial.x);
                 let s = (turn.sign() * angle).rem_euclid(std::f64::consts::TAU) * radius_m;
                 let tangent = turn.sign() * Vec2::new(-radial.y, radial.x);
-                Closest { s_m: s, point: centre + *radius_m * radial, tangent, distance_m: (d - radius_m).abs() }
+                Closest {
+                    s_m: s,
+                    point: centre + *radius_m * radial,
+                    tangent,
+                    distance_m: (d - radius_m).abs(),
+                }
             }
             Path::Line { from, to } => {
                 let dir = line_direction(from, to);
                 let s = (p - from).dot(&dir);
                 let point = from + s * dir;
-                Closest { s_m: s, point, tangent: dir, distance_m: (p - point).norm() }
+                Closest {
+                    s_m: s,
+                    point,
+                    tangent: dir,
+                    distance_m: (p - point).norm(),
+                }
             }
             Path::Polyline(poly) => poly.closest(p, hint_s_m),
         }
@@ -120,16 +150,29 @@ impl Path {
     pub fn reference(&self, p: &Vec2, lookahead_m: f64, hint_s_m: Option<f64>) -> Reference {
         let closest = self.closest(p, hint_s_m);
         if closest.distance_m >= lookahead_m {
-            return Reference { point: closest.point, s_m: closest.s_m, kind: ReferenceKind::Capture, closest };
+            return Reference {
+                point: closest.point,
+                s_m: closest.s_m,
+                kind: ReferenceKind::Capture,
+                closest,
+            };
         }
         match self {
-            Path::Circle { centre, radius_m, turn } => {
-                circle_reference(centre, *radius_m, *turn, p, lookahead_m, closest)
-            }
+            Path::Circle {
+                centre,
+                radius_m,
+                turn,
+            } => circle_reference(centre, *radius_m, *turn, p, lookahead_m, closest),
             Path::Line { .. } => {
-                let ahead = (lookahead_m * lookahead_m - closest.distance_m * closest.distance_m).sqrt();
+                let ahead =
+                    (lookahead_m * lookahead_m - closest.distance_m * closest.distance_m).sqrt();
                 let s = closest.s_m + ahead;
-                Reference { point: self.point_at(s).0, s_m: s, kind: ReferenceKind::OnLookahead, closest }
+                Reference {
+                    point: self.point_at(s).0,
+                    s_m: s,
+                    kind: ReferenceKind::OnLookahead,
+                    closest,
+                }
             }
             Path::Polyline(poly) => poly.reference(p, lookahead_m, closest),
         }
@@ -146,7 +189,14 @@ fn line_direction(from: &Vec2, to: &Vec2) -> Vec2 {
     }
 }
 
-fn circle_reference(centre: &Vec2, radius: f64, turn: Turn, p: &Vec2, lookahead: f64, closest: Closest) -> Reference {
+fn circle_reference(
+    centre: &Vec2,
+    radius: f64,
+    turn: Turn,
+    p: &Vec2,
+    lookahead: f64,
+    closest: Closest,
+) -> Reference {
     let offset = p - centre;
     let d = offset.norm();
     let bearing = offset.y.atan2(offset.x);
@@ -154,14 +204,25 @@ fn circle_reference(centre: &Vec2, radius: f64, turn: Turn, p: &Vec2, lookahead:
         let angle = bearing + turn.sign() * std::f64::consts::FRAC_PI_2;
         let point = centre + radius * unit(angle);
         let s = (turn.sign() * angle).rem_euclid(std::f64::consts::TAU) * radius;
-        return Reference { point, s_m: s, kind: ReferenceKind::InsideLookahead, closest };
+        return Reference {
+            point,
+            s_m: s,
+            kind: ReferenceKind::InsideLookahead,
+            closest,
+        };
     }
     // Law of cosines in the triangle centre–vehicle–reference: the reference sits at angle ±α from
     // the vehicle's bearing; the sign of the direction of travel picks the crossing ahead.
-    let cos_alpha = ((d * d + radius * radius - lookahead * lookahead) / (2.0 * d * radius)).clamp(-1.0, 1.0);
+    let cos_alpha =
+        ((d * d + radius * radius - lookahead * lookahead) / (2.0 * d * radius)).clamp(-1.0, 1.0);
     let angle = bearing + turn.sign() * cos_alpha.acos();
     let s = (turn.sign() * angle).rem_euclid(std::f64::consts::TAU) * radius;
-    Reference { point: centre + radius * unit(angle), s_m: s, kind: ReferenceKind::OnLookahead, closest }
+    Reference {
+        point: centre + radius * unit(angle),
+        s_m: s,
+        kind: ReferenceKind::OnLookahead,
+        closest,
+    }
 }
 
 /// A piecewise-linear path with cumulative arc lengths.
@@ -193,7 +254,10 @@ impl Polyline {
             total += (w[1] - w[0]).norm();
             cumulative_m.push(total);
         }
-        Some(Polyline { points: kept, cumulative_m })
+        Some(Polyline {
+            points: kept,
+            cumulative_m,
+        })
     }
 
     pub fn points(&self) -> &[Vec2] {
@@ -201,12 +265,18 @@ impl Polyline {
     }
 
     pub fn length_m(&self) -> f64 {
-        *self.cumulative_m.last().expect("a polyline has at least two vertices")
+        *self
+            .cumulative_m
+            .last()
+            .expect("a polyline has at least two vertices")
     }
 
     /// Returns a copy moved by `offset` (a formation slot follows the group path this way).
     pub fn translated(&self, offset: Vec2) -> Polyline {
-        Polyline { points: self.points.iter().map(|p| p + offset).collect(), cumulative_m: self.cumulative_m.clone() }
+        Polyline {
+            points: self.points.iter().map(|p| p + offset).collect(),
+            cumulative_m: self.cumulative_m.clone(),
+        }
     }
 
     fn segment_count(&self) -> usize {
@@ -235,7 +305,10 @@ impl Polyline {
     fn closest(&self, p: &Vec2, hint_s_m: Option<f64>) -> Closest {
         let last = self.segment_count() - 1;
         let (first_seg, last_seg) = match hint_s_m {
-            Some(h) => (self.segment_at(h - POLYLINE_SEARCH_WINDOW_M), self.segment_at(h + POLYLINE_SEARCH_WINDOW_M)),
+            Some(h) => (
+                self.segment_at(h - POLYLINE_SEARCH_WINDOW_M),
+                self.segment_at(h + POLYLINE_SEARCH_WINDOW_M),
+            ),
             None => (0, last),
         };
         let mut best: Option<Closest> = None;
@@ -248,7 +321,12 @@ impl Polyline {
             let point = a + t * dir;
             let distance_m = (p - point).norm();
             if best.is_none_or(|b| distance_m < b.distance_m) {
-                best = Some(Closest { s_m: s0 + t, point, tangent: dir, distance_m });
+                best = Some(Closest {
+                    s_m: s0 + t,
+                    point,
+                    tangent: dir,
+                    distance_m,
+                });
             }
         }
         best.expect("a polyline has at least one segment")
@@ -262,15 +340,29 @@ impl Polyline {
         let mut i = self.segment_at(closest.s_m);
         loop {
             let (a, dir, s0, len) = self.segment(i);
-            let t_from = if i == self.segment_at(closest.s_m) { closest.s_m - s0 } else { 0.0 };
+            let t_from = if i == self.segment_at(closest.s_m) {
+                closest.s_m - s0
+            } else {
+                0.0
+            };
             let t_to = if i == last { f64::INFINITY } else { len };
             if let Some(t) = ray_circle_exit(&a, &dir, p, lookahead_m, t_from, t_to) {
                 let s = s0 + t;
-                return Reference { point: a + t * dir, s_m: s, kind: ReferenceKind::OnLookahead, closest };
+                return Reference {
+                    point: a + t * dir,
+                    s_m: s,
+                    kind: ReferenceKind::OnLookahead,
+                    closest,
+                };
             }
             if i == last {
                 // Unreachable in exact arithmetic (a ray always leaves a disc); fall back to capture.
-                return Reference { point: closest.point, s_m: closest.s_m, kind: ReferenceKind::Capture, closest };
+                return Reference {
+                    point: closest.point,
+                    s_m: closest.s_m,
+                    kind: ReferenceKind::Capture,
+                    closest,
+                };
             }
             i += 1;
         }
@@ -341,7 +433,10 @@ mod tests {
         let r = path.reference(&p, 60.0, None);
         assert_eq!(r.kind, ReferenceKind::OnLookahead);
         assert!(((r.point - p).norm() - 60.0).abs() < 1e-9);
-        assert!(r.point.y > 0.0, "counter-clockwise travel from (400, 0) goes to +y");
+        assert!(
+            r.point.y > 0.0,
+            "counter-clockwise travel from (400, 0) goes to +y"
+        );
         let cw = Path::circle(vec2(0.0, 0.0), 400.0, Turn::Cw).reference(&p, 60.0, None);
         assert!(cw.point.y < 0.0);
     }
@@ -362,11 +457,22 @@ mod tests {
         let pts: Vec<Vec2> = (0..=100).map(|i| vec2(i as f64 * 10.0, 0.0)).collect();
         let poly = Path::Polyline(Polyline::new(pts).unwrap());
         let line = Path::line(vec2(0.0, 0.0), vec2(1000.0, 0.0));
-        for &(x, y) in &[(5.0, 3.0), (500.0, -40.0), (999.0, 10.0), (1200.0, 5.0), (-50.0, 20.0)] {
+        for &(x, y) in &[
+            (5.0, 3.0),
+            (500.0, -40.0),
+            (999.0, 10.0),
+            (1200.0, 5.0),
+            (-50.0, 20.0),
+        ] {
             let p = vec2(x, y);
             let a = poly.reference(&p, 60.0, None);
             let b = line.reference(&p, 60.0, None);
-            assert!((a.point - b.point).norm() < 1e-9, "at {p:?}: {:?} vs {:?}", a.point, b.point);
+            assert!(
+                (a.point - b.point).norm() < 1e-9,
+                "at {p:?}: {:?} vs {:?}",
+                a.point,
+                b.point
+            );
         }
     }
 
@@ -380,7 +486,14 @@ mod tests {
 
     #[test]
     fn sine_piece_sampling_respects_chord_bound_and_endpoints() {
-        let piece = SinePiece { x_from: 1462.0, x_to: 3000.0, a: 400.0, k: 0.005, m: 1.0, b: 204.0 };
+        let piece = SinePiece {
+            x_from: 1462.0,
+            x_to: 3000.0,
+            a: 400.0,
+            k: 0.005,
+            m: 1.0,
+            b: 204.0,
+        };
         let pts = piece.sample(2.0);
         assert_eq!(pts.first().unwrap().x, 1462.0);
         assert_eq!(pts.last().unwrap().x, 3000.0);

@@ -18,13 +18,19 @@ pub enum RunError {
     #[error("{0}")]
     Plan(#[from] PlanError),
     #[error("run directory {path}: {source} (check that the parent exists and is writable, or pass --out DIR)")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{0}")]
     Runtime(String),
 }
 
 pub(crate) fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
-    move |source| RunError::Io { path: path.to_path_buf(), source }
+    move |source| RunError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// The roles of one fleet, built from a configuration.
@@ -40,9 +46,16 @@ impl Fleet {
         let plan = MissionPlan::from_config(config)?;
         let plant = Plant::new(&plan, config);
         let coordinator = coordinator_for(config, &plan);
-        let settings = VehicleSettings::from_plan(&plan, &config.control, config.error_feedback);
-        let vehicles = (0..plan.vehicles as u32).map(|id| Vehicle::new(id, settings.clone())).collect();
-        Ok(Fleet { plan, plant, coordinator, vehicles })
+        let settings = VehicleSettings::from_config(&plan, &config);
+        let vehicles = (0..plan.vehicles as u32)
+            .map(|id| Vehicle::new(id, settings.clone()))
+            .collect();
+        Ok(Fleet {
+            plan,
+            plant,
+            coordinator,
+            vehicles,
+        })
     }
 }
 
@@ -51,7 +64,13 @@ pub fn coordinator_for(config: &Config, plan: &MissionPlan) -> Coordinator {
         Mission::Formation(m) => m.assignment,
         Mission::FollowPath(_) => Default::default(),
     };
-    Coordinator::new(plan, cost, config.updates)
+    Coordinator::new(
+        plan,
+        cost,
+        config.updates,
+        config.strategy,
+        config.error_feedback.min_speed_mps,
+    )
 }
 
 pub fn epsilon_of(config: &Config) -> f64 {
@@ -86,7 +105,14 @@ pub struct RunFigures<'a> {
 pub fn assemble_summary(config: &Config, plan: &MissionPlan, f: RunFigures) -> Summary {
     let sim_time_s = f.recorder.ticks_recorded as f64 * plan.dt_s;
     let group_path = match &plan.kind {
-        PlanKind::Formation(p) => decimate(&p.group_path.points().iter().map(|v| [v.x, v.y]).collect::<Vec<_>>(), 2000),
+        PlanKind::Formation(p) => decimate(
+            &p.group_path
+                .points()
+                .iter()
+                .map(|v| [v.x, v.y])
+                .collect::<Vec<_>>(),
+            2000,
+        ),
         PlanKind::Follow(_) => Vec::new(),
     };
     Summary {
@@ -98,7 +124,11 @@ pub fn assemble_summary(config: &Config, plan: &MissionPlan, f: RunFigures) -> S
         ticks: f.recorder.ticks_recorded,
         sim_time_s,
         wall_time_s: f.wall_time_s,
-        real_time_factor: if f.wall_time_s > 0.0 { sim_time_s / f.wall_time_s } else { 0.0 },
+        real_time_factor: if f.wall_time_s > 0.0 {
+            sim_time_s / f.wall_time_s
+        } else {
+            0.0
+        },
         completed: f.completed,
         assignments: f.assignments,
         stages: f.recorder.stats.stages(),
@@ -123,10 +153,16 @@ pub fn write_summary(run_dir: &Path, summary: &Summary) -> Result<(), RunError> 
 pub fn run_inprocess(config: &Config, run_dir: &Path) -> Result<Summary, RunError> {
     prepare_run_dir(config, run_dir)?;
     let started = Instant::now();
-    let Fleet { plan, mut plant, coordinator, vehicles } = Fleet::build(config)?;
+    let Fleet {
+        plan,
+        mut plant,
+        coordinator,
+        vehicles,
+    } = Fleet::build(config)?;
     let mut recorder = Recorder::create(run_dir, epsilon_of(config)).map_err(io_error(run_dir))?;
     let mut link = InProcessLink::new(coordinator, vehicles);
-    run_lockstep(&mut plant, &mut link, &mut recorder, plan.ticks, |_| true).map_err(|e| RunError::Runtime(e.to_string()))?;
+    run_lockstep(&mut plant, &mut link, &mut recorder, plan.ticks, |_| true)
+        .map_err(|e| RunError::Runtime(e.to_string()))?;
     let summary = assemble_summary(
         config,
         &plan,

@@ -16,7 +16,9 @@ pub struct LatencyRecorder {
 impl Default for LatencyRecorder {
     fn default() -> Self {
         let h = || Histogram::new_with_bounds(1, HIGHEST_NS, 3).expect("static bounds are valid");
-        LatencyRecorder { histograms: [h(), h(), h()] }
+        LatencyRecorder {
+            histograms: [h(), h(), h()],
+        }
     }
 }
 
@@ -38,7 +40,10 @@ impl LatencyRecorder {
         let mut out = BTreeMap::new();
         for class in MessageClass::ALL {
             let h = &self.histograms[class as usize];
-            let b: Vec<(u64, u64)> = h.iter_recorded().map(|v| (v.value_iterated_to(), v.count_at_value())).collect();
+            let b: Vec<(u64, u64)> = h
+                .iter_recorded()
+                .map(|v| (v.value_iterated_to(), v.count_at_value()))
+                .collect();
             out.insert(class.name().to_string(), b);
         }
         LatencyBuckets(out)
@@ -48,7 +53,8 @@ impl LatencyRecorder {
         for class in MessageClass::ALL {
             if let Some(b) = buckets.0.get(class.name()) {
                 for &(value, count) in b {
-                    self.histograms[class as usize].saturating_record_n(value.clamp(1, HIGHEST_NS), count);
+                    self.histograms[class as usize]
+                        .saturating_record_n(value.clamp(1, HIGHEST_NS), count);
                 }
             }
         }
@@ -90,7 +96,11 @@ mod tests {
         merged.merge(&a.buckets());
         let s = merged.summary()["coordination"];
         assert_eq!(s.samples, 1000);
-        assert!((s.p50 as f64 - 500_000.0).abs() / 500_000.0 < 0.002, "p50 {}", s.p50);
+        assert!(
+            (s.p50 as f64 - 500_000.0).abs() / 500_000.0 < 0.002,
+            "p50 {}",
+            s.p50
+        );
         assert!(s.p50 <= s.p99 && s.p99 <= s.p999 && s.p999 <= s.max);
         assert!((s.max as f64 - 1_000_000.0).abs() / 1e6 < 0.002);
     }

@@ -11,7 +11,11 @@ pub enum MessageClass {
 }
 
 impl MessageClass {
-    pub const ALL: [MessageClass; 3] = [MessageClass::Coordination, MessageClass::SensorActuator, MessageClass::Clock];
+    pub const ALL: [MessageClass; 3] = [
+        MessageClass::Coordination,
+        MessageClass::SensorActuator,
+        MessageClass::Clock,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -70,14 +74,37 @@ pub struct ClassSummary {
 }
 
 impl Ledger {
-    pub fn summary(&self, vehicles: usize, sim_time_s: f64) -> std::collections::BTreeMap<String, ClassSummary> {
-        let per = |x: u64| if vehicles > 0 && sim_time_s > 0.0 { x as f64 / (vehicles as f64 * sim_time_s) } else { 0.0 };
+    pub fn summary(
+        &self,
+        vehicles: usize,
+        sim_time_s: f64,
+    ) -> std::collections::BTreeMap<String, ClassSummary> {
+        let per = |x: u64| {
+            if vehicles > 0 && sim_time_s > 0.0 {
+                x as f64 / (vehicles as f64 * sim_time_s)
+            } else {
+                0.0
+            }
+        };
         MessageClass::ALL
             .iter()
             .map(|&class| {
                 let c = self.get(class);
-                let bytes_per_s = if sim_time_s > 0.0 { c.bytes as f64 / sim_time_s } else { 0.0 };
-                (class.name().to_string(), ClassSummary { count: c.count, bytes: c.bytes, per_vehicle_per_s: per(c.count), bytes_per_s, lost: c.lost })
+                let bytes_per_s = if sim_time_s > 0.0 {
+                    c.bytes as f64 / sim_time_s
+                } else {
+                    0.0
+                };
+                (
+                    class.name().to_string(),
+                    ClassSummary {
+                        count: c.count,
+                        bytes: c.bytes,
+                        per_vehicle_per_s: per(c.count),
+                        bytes_per_s,
+                        lost: c.lost,
+                    },
+                )
             })
             .collect()
     }

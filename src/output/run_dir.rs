@@ -14,7 +14,9 @@ pub const CONFIG_TOML: &str = "config.toml";
 /// `runs/<scenario>-<UTC date-time>-<pid>` under `base`: unique, sortable, readable.
 pub fn default_run_dir(base: &Path, scenario: &str, unix_time_s: u64, pid: u32) -> PathBuf {
     let (y, mo, d, h, mi, s) = civil_from_unix(unix_time_s);
-    base.join(format!("{scenario}-{y:04}{mo:02}{d:02}-{h:02}{mi:02}{s:02}-{pid}"))
+    base.join(format!(
+        "{scenario}-{y:04}{mo:02}{d:02}-{h:02}{mi:02}{s:02}-{pid}"
+    ))
 }
 
 /// UTC calendar date and time of a Unix timestamp (Howard Hinnant's days-from-civil inverse).
@@ -43,7 +45,11 @@ pub struct Recorder {
 impl Recorder {
     pub fn create(run_dir: &Path, epsilon_m: f64) -> io::Result<Recorder> {
         let file = File::create(run_dir.join(TELEMETRY_CSV))?;
-        Ok(Recorder { writer: TelemetryWriter::new(BufWriter::new(file))?, stats: StatsAccumulator::new(epsilon_m), ticks_recorded: 0 })
+        Ok(Recorder {
+            writer: TelemetryWriter::new(BufWriter::new(file))?,
+            stats: StatsAccumulator::new(epsilon_m),
+            ticks_recorded: 0,
+        })
     }
 }
 

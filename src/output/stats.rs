@@ -70,7 +70,10 @@ impl StatsAccumulator {
             formation_sum_error: 0.0,
             formation: FormationStats::default(),
             formation_sum_pair: 0.0,
-            loose: LooseCouplingStats { epsilon_m, ..Default::default() },
+            loose: LooseCouplingStats {
+                epsilon_m,
+                ..Default::default()
+            },
             transfer_rows: Vec::new(),
         }
     }
@@ -79,7 +82,13 @@ impl StatsAccumulator {
     pub fn add_tick(&mut self, rows: &[TelemetryRow]) {
         self.transfer_rows.clear();
         for r in rows {
-            let acc = self.stages.entry((r.vehicle, r.stage)).or_insert_with(|| StageAccumulator { t_start_s: r.t_s, ..Default::default() });
+            let acc = self
+                .stages
+                .entry((r.vehicle, r.stage))
+                .or_insert_with(|| StageAccumulator {
+                    t_start_s: r.t_s,
+                    ..Default::default()
+                });
             acc.t_end_s = r.t_s;
             acc.samples += 1;
             acc.sum_error += r.tracking_error_m;
@@ -90,7 +99,8 @@ impl StatsAccumulator {
                 Stage::Transfer => {
                     self.formation.samples += 1;
                     self.formation_sum_error += r.tracking_error_m;
-                    self.formation.max_position_error_m = self.formation.max_position_error_m.max(r.tracking_error_m);
+                    self.formation.max_position_error_m =
+                        self.formation.max_position_error_m.max(r.tracking_error_m);
                     self.transfer_rows.push(*r);
                 }
                 Stage::ServeA | Stage::ServeB => {
@@ -107,11 +117,13 @@ impl StatsAccumulator {
         for i in 0..t.len() {
             for j in i + 1..t.len() {
                 let actual = (vec2(t[i].x_m, t[i].y_m) - vec2(t[j].x_m, t[j].y_m)).norm();
-                let desired = (vec2(t[i].vp_x_m, t[i].vp_y_m) - vec2(t[j].vp_x_m, t[j].vp_y_m)).norm();
+                let desired =
+                    (vec2(t[i].vp_x_m, t[i].vp_y_m) - vec2(t[j].vp_x_m, t[j].vp_y_m)).norm();
                 let e = (actual - desired).abs();
                 self.formation.pair_samples += 1;
                 self.formation_sum_pair += e;
-                self.formation.max_relative_distance_error_m = self.formation.max_relative_distance_error_m.max(e);
+                self.formation.max_relative_distance_error_m =
+                    self.formation.max_relative_distance_error_m.max(e);
             }
         }
     }

@@ -63,5 +63,7 @@ pub fn decimate(points: &[[f64; 2]], max_points: usize) -> Vec<[f64; 2]> {
         return points.to_vec();
     }
     let step = (points.len() - 1) as f64 / (max_points - 1) as f64;
-    (0..max_points).map(|i| points[((i as f64 * step).round() as usize).min(points.len() - 1)]).collect()
+    (0..max_points)
+        .map(|i| points[((i as f64 * step).round() as usize).min(points.len() - 1)])
+        .collect()
 }

@@ -3,7 +3,8 @@
 use crate::core::mission::Stage;
 use std::io::{self, Write};
 
-pub const TELEMETRY_HEADER: &str = "t_s,vehicle,stage,x_m,y_m,z_m,heading_rad,speed_mps,lat_accel_mps2,along_accel_mps2,\
+pub const TELEMETRY_HEADER: &str =
+    "t_s,vehicle,stage,x_m,y_m,z_m,heading_rad,speed_mps,lat_accel_mps2,along_accel_mps2,\
 ref_x_m,ref_y_m,vp_x_m,vp_y_m,tracking_error_m,airspeed_mps";
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,7 +38,10 @@ pub struct TelemetryWriter<W: Write> {
 impl<W: Write> TelemetryWriter<W> {
     pub fn new(mut out: W) -> io::Result<Self> {
         writeln!(out, "{TELEMETRY_HEADER}")?;
-        Ok(TelemetryWriter { out, line: String::with_capacity(256) })
+        Ok(TelemetryWriter {
+            out,
+            line: String::with_capacity(256),
+        })
     }
 
     pub fn write(&mut self, r: &TelemetryRow) -> io::Result<()> {

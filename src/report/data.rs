@@ -485,7 +485,7 @@ impl Collector {
     }
 
     fn wants(&self, vehicle: usize) -> bool {
-        self.stride.is_none_or(|s| vehicle % s == 0)
+        self.stride.is_none_or(|s| vehicle.is_multiple_of(s))
     }
 
     fn push_error(&mut self, vehicle: usize, t_s: f64, error_m: f64) {
@@ -513,7 +513,7 @@ impl Collector {
         let tracks = self
             .tracks
             .into_iter()
-            .filter(|(v, _)| v % stride == 0)
+            .filter(|(v, _)| v.is_multiple_of(stride))
             .take(MAX_PLOTTED_VEHICLES)
             .map(|(vehicle, mut samples)| {
                 samples.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));

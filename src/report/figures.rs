@@ -426,7 +426,7 @@ pub fn serve_circles(data: &RunData) -> Vec<ServeCircle> {
             let Some(&[sx, sy]) = a.slots.get(slot) else {
                 continue;
             };
-            if !plotted(vehicle) || !(sx.is_finite() && sy.is_finite()) {
+            if !(plotted(vehicle) && sx.is_finite() && sy.is_finite()) {
                 continue;
             }
             let radius = observed
@@ -792,7 +792,7 @@ fn draw_assignment(data: &RunData, event: usize) -> DrawResult<String> {
         .pairs
         .iter()
         .copied()
-        .filter(|[v, _]| !many || v % stride == 0)
+        .filter(|[v, _]| !many || v.is_multiple_of(stride))
         .collect();
     let title = format!(
         "Assignment {} at t = {} s: total leg length {} m{}",
@@ -890,6 +890,9 @@ struct Line {
     points: Vec<Point>,
 }
 
+/// A line ready to draw: label, always listed, style, decimated pieces.
+type PreparedLine = (Option<String>, bool, ShapeStyle, Vec<Vec<Point>>);
+
 struct TimePlot<'a> {
     title: String,
     y_desc: &'a str,
@@ -913,7 +916,7 @@ fn draw_time_plot(data: &RunData, plot_spec: TimePlot<'_>) -> DrawResult<String>
         .iter()
         .filter_map(|f| f.t_s.filter(|t| t.is_finite()).map(|t| (t, f.label())))
         .collect();
-    let prepared: Vec<(Option<String>, bool, ShapeStyle, Vec<Vec<Point>>)> = plot_spec
+    let prepared: Vec<PreparedLine> = plot_spec
         .lines
         .into_iter()
         .map(|l| {
@@ -1279,10 +1282,13 @@ pub fn latency_histogram_svg(data: &RunData) -> Result<Option<String>, ReportErr
         .map_err(plot_error("latency_histogram.svg"))
 }
 
+/// `(lower ns, upper ns, count)` of one histogram bucket.
+type Bar = (f64, f64, f64);
+
 fn draw_latency_histogram(data: &RunData) -> DrawResult<String> {
     let hist = &data.summary.latency_histogram_ns;
     // Bars span (previous bucket's upper bound, this upper bound]; the first starts at half.
-    let bars: Vec<(String, Vec<(f64, f64, f64)>)> = hist
+    let bars: Vec<(String, Vec<Bar>)> = hist
         .iter()
         .map(|(class, buckets)| {
             let mut sorted: Vec<[f64; 2]> = buckets
@@ -1326,6 +1332,8 @@ fn draw_latency_histogram(data: &RunData) -> DrawResult<String> {
             .configure_mesh()
             .x_desc("latency (ns, log)")
             .y_desc("messages per bucket (log)")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
             .label_style((FONT, 14))
             .axis_desc_style((FONT, 16))
             .bold_line_style(RGBColor(215, 215, 215))

@@ -58,12 +58,18 @@ impl Table {
         Table { html }
     }
 
-    /// Cells are escaped here; the first is left-aligned.
+    /// Cells are escaped here; the first and every non-numeric one are left-aligned.
     fn row<S: AsRef<str>>(&mut self, cells: &[S]) {
         self.html.push_str("<tr>");
         for (i, c) in cells.iter().enumerate() {
-            let class = if i == 0 { " class=\"l\"" } else { "" };
-            let _ = write!(self.html, "<td{class}>{}</td>", escape(c.as_ref()));
+            let c = c.as_ref();
+            let numeric = c == "—" || c.parse::<f64>().is_ok();
+            let class = if i == 0 || !numeric {
+                " class=\"l\""
+            } else {
+                ""
+            };
+            let _ = write!(self.html, "<td{class}>{}</td>", escape(c));
         }
         self.html.push_str("</tr>\n");
     }
@@ -104,11 +110,11 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
     let s = &data.summary;
     let scenario = s.scenario_name();
     let mut h = String::new();
-    let _ = write!(
+    let _ = writeln!(
         h,
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
          <title>uavbs run: {}</title><style>{STYLE}</style></head><body>\n\
-         <h1>uavbs run report: {}</h1>\n<p class=\"note\">Run directory <code>{}</code>.</p>\n",
+         <h1>uavbs run report: {}</h1>\n<p class=\"note\">Run directory <code>{}</code>.</p>",
         escape(&scenario),
         escape(&scenario),
         escape(run_name)
@@ -131,14 +137,14 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
     ]);
     h.push_str(&t.finish());
     if let serde_json::Value::Object(_) = &s.scenario {
-        let _ = write!(
+        let _ = writeln!(
             h,
-            "<details><summary>scenario as recorded</summary><pre>{}</pre></details>\n",
+            "<details><summary>scenario as recorded</summary><pre>{}</pre></details>",
             escape(&serde_json::to_string_pretty(&s.scenario).unwrap_or_default())
         );
     }
     if let Some(note) = data.sampling_note() {
-        let _ = write!(h, "<p class=\"note\">Figures: {}.</p>\n", escape(&note));
+        let _ = writeln!(h, "<p class=\"note\">Figures: {}.</p>", escape(&note));
     }
 
     h.push_str("<h2>Trajectories</h2>\n");
@@ -152,10 +158,10 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
         h.push_str("<p class=\"note\">No assignment events in this run.</p>\n");
     }
     for (k, a) in s.assignments.iter().enumerate() {
-        let _ = write!(
+        let _ = writeln!(
             h,
             "<h3>Assignment {} at t = {} s</h3>\n<p>Total leg length <b>{} m</b>, cost <b>{}</b>, \
-             {} vehicles, {} slots.</p>\n",
+             {} vehicles, {} slots.</p>",
             k + 1,
             number(a.t_s, 1),
             number(a.total_distance_m, 1),
@@ -190,9 +196,9 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
         }
         h.push_str(&t.finish());
         if pairs.len() > MAX_PLOTTED_VEHICLES {
-            let _ = write!(
+            let _ = writeln!(
                 h,
-                "<p class=\"note\">First {MAX_PLOTTED_VEHICLES} of {} pairs listed.</p>\n",
+                "<p class=\"note\">First {MAX_PLOTTED_VEHICLES} of {} pairs listed.</p>",
                 pairs.len()
             );
         }
@@ -400,9 +406,9 @@ fn stage_tables(h: &mut String, data: &RunData) {
     }
     h.push_str(&t.finish());
     if skipped > 0 {
-        let _ = write!(
+        let _ = writeln!(
             h,
-            "<p class=\"note\">First {MAX_PLOTTED_VEHICLES} vehicles listed; {skipped} more stage entries omitted.</p>\n"
+            "<p class=\"note\">First {MAX_PLOTTED_VEHICLES} vehicles listed; {skipped} more stage entries omitted.</p>"
         );
     }
 }
@@ -466,9 +472,9 @@ fn energy_tables(h: &mut String, data: &RunData) {
     }
     h.push_str(&t.finish());
     if n > MAX_PLOTTED_VEHICLES {
-        let _ = write!(
+        let _ = writeln!(
             h,
-            "<p class=\"note\">First {MAX_PLOTTED_VEHICLES} of {n} vehicles listed.</p>\n"
+            "<p class=\"note\">First {MAX_PLOTTED_VEHICLES} of {n} vehicles listed.</p>"
         );
     }
 }
@@ -481,10 +487,10 @@ pub fn comparison_html(
     figures: &[(String, String)],
 ) -> String {
     let mut h = String::new();
-    let _ = write!(
+    let _ = writeln!(
         h,
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{}</title>\
-         <style>{STYLE}</style></head><body>\n<h1>{}</h1>\n",
+         <style>{STYLE}</style></head><body>\n<h1>{}</h1>",
         escape(title),
         escape(title)
     );
@@ -495,10 +501,10 @@ pub fn comparison_html(
     h.push_str(&t.finish());
     for (name, _) in figures {
         let name = escape(name);
-        let _ = write!(
+        let _ = writeln!(
             h,
             "<figure><a href=\"{name}\"><img src=\"{name}\" alt=\"{name}\"></a>\
-             <figcaption>{name}</figcaption></figure>\n"
+             <figcaption>{name}</figcaption></figure>"
         );
     }
     h.push_str("</body></html>\n");

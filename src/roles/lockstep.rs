@@ -56,7 +56,11 @@ pub fn run_lockstep<L: PlantLink, S: TickSink>(
         let tick = plant.tick();
         link.begin_tick(tick, plant.t_s());
         if tick >= next_sync {
-            let clock = ClockMsg { header: Header::new(PLANT_ID, syncs, tick), t_s: plant.t_s(), flags: 0 };
+            let clock = ClockMsg {
+                header: Header::new(PLANT_ID, syncs, tick),
+                t_s: plant.t_s(),
+                flags: 0,
+            };
             next_sync = link.sync_coordinator(&clock).map_err(LockstepError::Link)?;
             syncs += 1;
         }

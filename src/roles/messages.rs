@@ -36,7 +36,13 @@ pub struct Header {
 
 impl Header {
     pub fn new(sender: u32, seq: u64, tick: u64) -> Header {
-        Header { version: PROTOCOL_VERSION, sender, seq, tick, send_ns: 0 }
+        Header {
+            version: PROTOCOL_VERSION,
+            sender,
+            seq,
+            tick,
+            send_ns: 0,
+        }
     }
 }
 
@@ -133,19 +139,39 @@ impl VirtualPointMsg {
             speed_mps: 0.0,
         };
         match *law {
-            VpLaw::Loiter { centre, radius_m, turn, stage } => {
+            VpLaw::Loiter {
+                centre,
+                radius_m,
+                turn,
+                stage,
+            } => {
                 m.law = LAW_LOITER;
                 m.stage = stage.code();
-                (m.point_x_m, m.point_y_m, m.radius_m, m.turn) = (centre.x, centre.y, radius_m, turn.sign() as i32);
+                (m.point_x_m, m.point_y_m, m.radius_m, m.turn) =
+                    (centre.x, centre.y, radius_m, turn.sign() as i32);
             }
-            VpLaw::GoTo { from, centre, radius_m, turn } => {
+            VpLaw::GoTo {
+                from,
+                centre,
+                radius_m,
+                turn,
+            } => {
                 m.law = LAW_GOTO;
-                (m.point_x_m, m.point_y_m, m.radius_m, m.turn) = (centre.x, centre.y, radius_m, turn.sign() as i32);
+                (m.point_x_m, m.point_y_m, m.radius_m, m.turn) =
+                    (centre.x, centre.y, radius_m, turn.sign() as i32);
                 (m.from_x_m, m.from_y_m) = (from.x, from.y);
             }
-            VpLaw::Track { offset, t_start_s, s_start_m, speed_mps, end_radius_m, turn } => {
+            VpLaw::Track {
+                offset,
+                t_start_s,
+                s_start_m,
+                speed_mps,
+                end_radius_m,
+                turn,
+            } => {
                 m.law = LAW_TRACK;
-                (m.point_x_m, m.point_y_m, m.radius_m, m.turn) = (offset.x, offset.y, end_radius_m, turn.sign() as i32);
+                (m.point_x_m, m.point_y_m, m.radius_m, m.turn) =
+                    (offset.x, offset.y, end_radius_m, turn.sign() as i32);
                 (m.t_start_s, m.s_start_m, m.speed_mps) = (t_start_s, s_start_m, speed_mps);
             }
             VpLaw::Follow => m.law = LAW_FOLLOW,
@@ -155,8 +181,16 @@ impl VirtualPointMsg {
 
     /// The law this message carries, or why it cannot be applied.
     pub fn decode(&self) -> Result<VpLaw, &'static str> {
-        let numbers =
-            [self.point_x_m, self.point_y_m, self.from_x_m, self.from_y_m, self.radius_m, self.t_start_s, self.s_start_m, self.speed_mps];
+        let numbers = [
+            self.point_x_m,
+            self.point_y_m,
+            self.from_x_m,
+            self.from_y_m,
+            self.radius_m,
+            self.t_start_s,
+            self.s_start_m,
+            self.speed_mps,
+        ];
         if numbers.iter().any(|v| !v.is_finite()) {
             return Err("non-finite number");
         }
@@ -170,10 +204,22 @@ impl VirtualPointMsg {
             LAW_LOITER | LAW_GOTO if self.radius_m <= 0.0 => Err("radius must be positive"),
             LAW_LOITER => {
                 let stage = Stage::from_code(self.stage).ok_or("unknown stage")?;
-                Ok(VpLaw::Loiter { centre: point, radius_m: self.radius_m, turn, stage })
+                Ok(VpLaw::Loiter {
+                    centre: point,
+                    radius_m: self.radius_m,
+                    turn,
+                    stage,
+                })
             }
-            LAW_GOTO => Ok(VpLaw::GoTo { from: vec2(self.from_x_m, self.from_y_m), centre: point, radius_m: self.radius_m, turn }),
-            LAW_TRACK if self.radius_m <= 0.0 || self.speed_mps < 0.0 => Err("track law needs radius > 0 and speed ≥ 0"),
+            LAW_GOTO => Ok(VpLaw::GoTo {
+                from: vec2(self.from_x_m, self.from_y_m),
+                centre: point,
+                radius_m: self.radius_m,
+                turn,
+            }),
+            LAW_TRACK if self.radius_m <= 0.0 || self.speed_mps < 0.0 => {
+                Err("track law needs radius > 0 and speed ≥ 0")
+            }
             LAW_TRACK => Ok(VpLaw::Track {
                 offset: point,
                 t_start_s: self.t_start_s,
@@ -216,9 +262,26 @@ mod tests {
     #[test]
     fn every_law_round_trips_through_the_wire_format() {
         let laws = [
-            VpLaw::Loiter { centre: vec2(1.0, 2.0), radius_m: 100.0, turn: Turn::Cw, stage: Stage::ServeB },
-            VpLaw::GoTo { from: vec2(-5.0, 3.0), centre: vec2(1.0, 2.0), radius_m: 400.0, turn: Turn::Ccw },
-            VpLaw::Track { offset: vec2(1500.0, 0.0), t_start_s: 600.0, s_start_m: 12.0, speed_mps: 30.0, end_radius_m: 100.0, turn: Turn::Ccw },
+            VpLaw::Loiter {
+                centre: vec2(1.0, 2.0),
+                radius_m: 100.0,
+                turn: Turn::Cw,
+                stage: Stage::ServeB,
+            },
+            VpLaw::GoTo {
+                from: vec2(-5.0, 3.0),
+                centre: vec2(1.0, 2.0),
+                radius_m: 400.0,
+                turn: Turn::Ccw,
+            },
+            VpLaw::Track {
+                offset: vec2(1500.0, 0.0),
+                t_start_s: 600.0,
+                s_start_m: 12.0,
+                speed_mps: 30.0,
+                end_radius_m: 100.0,
+                turn: Turn::Ccw,
+            },
             VpLaw::Follow,
         ];
         for law in laws {
@@ -229,13 +292,33 @@ mod tests {
 
     #[test]
     fn corrupted_laws_are_refused() {
-        let law = VpLaw::Loiter { centre: vec2(1.0, 2.0), radius_m: 100.0, turn: Turn::Cw, stage: Stage::Start };
+        let law = VpLaw::Loiter {
+            centre: vec2(1.0, 2.0),
+            radius_m: 100.0,
+            turn: Turn::Cw,
+            stage: Stage::Start,
+        };
         let good = VirtualPointMsg::encode(Header::new(COORDINATOR_ID, 0, 0), 0, &law);
-        assert!(VirtualPointMsg { point_x_m: f64::NAN, ..good }.decode().is_err());
-        assert!(VirtualPointMsg { radius_m: -1.0, ..good }.decode().is_err());
+        assert!(VirtualPointMsg {
+            point_x_m: f64::NAN,
+            ..good
+        }
+        .decode()
+        .is_err());
+        assert!(VirtualPointMsg {
+            radius_m: -1.0,
+            ..good
+        }
+        .decode()
+        .is_err());
         assert!(VirtualPointMsg { law: 77, ..good }.decode().is_err());
         assert!(VirtualPointMsg { turn: 0, ..good }.decode().is_err());
-        assert!(VirtualPointMsg { stage: 1000, ..good }.decode().is_err());
+        assert!(VirtualPointMsg {
+            stage: 1000,
+            ..good
+        }
+        .decode()
+        .is_err());
     }
 }
 
@@ -248,4 +331,43 @@ pub struct ReadyMsg {
     /// [`COORDINATOR_ID`] or a vehicle id.
     pub id: u32,
     pub _reserved: u32,
+}
+
+/// A vehicle's state as it tells its peers (baseline strategies only: the tight virtual
+/// structure's position reports to the coordinator, the leader's broadcast, consensus exchanges).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct PeerStateMsg {
+    pub header: Header,
+    pub from: u32,
+    /// 1 while the sender tracks a moving virtual point along the group path (its offset and
+    /// state then say where the formation centre is), 0 otherwise.
+    pub tracking: u32,
+    pub t_s: f64,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub vx_mps: f64,
+    pub vy_mps: f64,
+    /// The sender's slot offset from the formation centre (what followers and neighbours
+    /// subtract to recover the centre it implies).
+    pub offset_x_m: f64,
+    pub offset_y_m: f64,
+}
+
+impl PeerStateMsg {
+    pub fn is_valid(&self) -> bool {
+        self.header.version == PROTOCOL_VERSION
+            && self.header.sender == self.from
+            && [
+                self.t_s,
+                self.x_m,
+                self.y_m,
+                self.vx_mps,
+                self.vy_mps,
+                self.offset_x_m,
+                self.offset_y_m,
+            ]
+            .iter()
+            .all(|v| v.is_finite())
+    }
 }

@@ -43,18 +43,43 @@ impl Plant {
                     AirframeState::level(s + vec2(f.start_radius_m, 0.0), z, heading, v)
                 })
                 .collect(),
-            PlanKind::Follow(f) => vec![AirframeState::level(f.initial_position, z, f.initial_heading_rad, f.initial_speed_mps)],
+            PlanKind::Follow(f) => vec![AirframeState::level(
+                f.initial_position,
+                z,
+                f.initial_heading_rad,
+                f.initial_speed_mps,
+            )],
         };
-        Plant::with_states(plan.dt_s, &config.airframe, config.energy, config.scenario.seed, initial)
+        Plant::with_states(
+            plan.dt_s,
+            &config.airframe,
+            config.energy,
+            config.scenario.seed,
+            initial,
+        )
     }
 
-    pub fn with_states(dt_s: f64, params: &AirframeParams, energy: EnergyParams, seed: u64, initial: Vec<AirframeState>) -> Plant {
+    pub fn with_states(
+        dt_s: f64,
+        params: &AirframeParams,
+        energy: EnergyParams,
+        seed: u64,
+        initial: Vec<AirframeState>,
+    ) -> Plant {
         let n = initial.len();
         let airframes = initial
             .into_iter()
             .enumerate()
             // Each airframe gets its own turbulence stream, derived from the run seed.
-            .map(|(i, s)| Airframe::new(params, s, seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(i as u64)).with_energy(energy))
+            .map(|(i, s)| {
+                Airframe::new(
+                    params,
+                    s,
+                    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                        .wrapping_add(i as u64),
+                )
+                .with_energy(energy)
+            })
             .collect();
         Plant {
             dt_s,
@@ -110,8 +135,14 @@ impl Plant {
     /// command is for another tick, an unknown vehicle, or carries non-finite numbers.
     pub fn actuate(&mut self, cmd: &CommandMsg) -> bool {
         let index = cmd.vehicle as usize;
-        let finite = [cmd.lat_accel_mps2, cmd.along_accel_mps2].iter().all(|v| v.is_finite());
-        if index >= self.airframes.len() || cmd.header.tick != self.tick || !finite || cmd.header.sender != cmd.vehicle {
+        let finite = [cmd.lat_accel_mps2, cmd.along_accel_mps2]
+            .iter()
+            .all(|v| v.is_finite());
+        if index >= self.airframes.len()
+            || cmd.header.tick != self.tick
+            || !finite
+            || cmd.header.sender != cmd.vehicle
+        {
             self.rejected_commands += 1;
             return false;
         }
@@ -138,8 +169,15 @@ impl Plant {
                 }
             };
             let s = *self.airframes[i].state();
-            let stage = cmd.and_then(|c| Stage::from_code(c.stage)).unwrap_or(Stage::Spare);
-            let actuation = cmd.map(|c| Actuation { lat_accel_mps2: c.lat_accel_mps2, along_accel_mps2: c.along_accel_mps2 }).unwrap_or_default();
+            let stage = cmd
+                .and_then(|c| Stage::from_code(c.stage))
+                .unwrap_or(Stage::Spare);
+            let actuation = cmd
+                .map(|c| Actuation {
+                    lat_accel_mps2: c.lat_accel_mps2,
+                    along_accel_mps2: c.along_accel_mps2,
+                })
+                .unwrap_or_default();
             rows.push(TelemetryRow {
                 t_s,
                 vehicle: i as u32,

@@ -1,11 +1,12 @@
 //! The vehicle role: one UAV-BS's onboard controller (direction controller + error controller).
 //! It knows its own state and its virtual-point law, nothing of the other vehicles.
+use crate::core::config::{Config, Strategy};
 use crate::core::error_feedback::{hold_speed_accel, track_accel, ErrorFeedbackParams};
-use crate::core::geometry::Vec2;
+use crate::core::geometry::{vec2, Vec2};
 use crate::core::guidance::guide;
-use crate::core::mission::{track_point, MissionPlan, PlanKind, Stage, VpLaw};
+use crate::core::mission::{track_point, MissionPlan, MovingPoint, PlanKind, Stage, VpLaw};
 use crate::core::path::Path;
-use crate::roles::messages::{CommandMsg, Header, StateMsg, VirtualPointMsg};
+use crate::roles::messages::{CommandMsg, Header, PeerStateMsg, StateMsg, VirtualPointMsg};
 use std::borrow::Cow;
 use std::sync::Arc;
 
@@ -21,12 +22,19 @@ pub struct VehicleSettings {
     pub group_path: Option<Arc<Path>>,
     /// The path of a single-vehicle mission (Follow law).
     pub follow_path: Option<Path>,
+    pub strategy: Strategy,
+    pub vehicles: u32,
 }
 
 impl VehicleSettings {
-    pub fn from_plan(plan: &MissionPlan, control: &crate::core::config::Control, error_feedback: ErrorFeedbackParams) -> Self {
+    pub fn from_config(plan: &MissionPlan, config: &Config) -> Self {
+        let (control, error_feedback) = (&config.control, config.error_feedback);
         let (group_path, follow_path, join_tolerance_m) = match &plan.kind {
-            PlanKind::Formation(f) => (Some(Arc::new(Path::Polyline(f.group_path.clone()))), None, f.join_tolerance_m),
+            PlanKind::Formation(f) => (
+                Some(Arc::new(Path::Polyline(f.group_path.clone()))),
+                None,
+                f.join_tolerance_m,
+            ),
             PlanKind::Follow(f) => (None, Some(f.path.clone()), control.lookahead_m),
         };
         VehicleSettings {
@@ -37,6 +45,8 @@ impl VehicleSettings {
             join_tolerance_m,
             group_path,
             follow_path,
+            strategy: config.strategy,
+            vehicles: plan.vehicles as u32,
         }
     }
 }
@@ -63,14 +73,36 @@ pub struct Vehicle {
     /// Arc length of the last closest point, keeping polyline searches local.
     path_hint_s_m: Option<f64>,
     seq: u64,
-    /// Virtual-point updates refused because they failed validation.
+    /// Virtual-point updates (and peer states) refused because they failed validation.
     pub rejected_updates: u64,
+    /// Latest state heard from each neighbour (baseline strategies), in id order.
+    peers: Vec<(u32, Option<PeerStateMsg>)>,
+    /// The state this vehicle tells its peers after its last control step, if its strategy talks.
+    outbox: Option<PeerStateMsg>,
+    peer_seq: u64,
 }
 
 impl Vehicle {
     pub fn new(id: u32, settings: VehicleSettings) -> Vehicle {
         let law = settings.follow_path.as_ref().map(|_| VpLaw::Follow);
-        Vehicle { id, settings, law, leg: Leg::Circle, path_hint_s_m: None, seq: 0, rejected_updates: 0 }
+        let peers = settings
+            .strategy
+            .neighbours(id, settings.vehicles)
+            .into_iter()
+            .map(|j| (j, None))
+            .collect();
+        Vehicle {
+            id,
+            settings,
+            law,
+            leg: Leg::Circle,
+            path_hint_s_m: None,
+            seq: 0,
+            rejected_updates: 0,
+            peers,
+            outbox: None,
+            peer_seq: 0,
+        }
     }
 
     pub fn id(&self) -> u32 {
@@ -91,15 +123,44 @@ impl Vehicle {
             Ok(law) => self.set_law(law),
             Err(reason) => {
                 self.rejected_updates += 1;
-                tracing::warn!(vehicle = self.id, reason, "dropped an invalid virtual-point update");
+                tracing::warn!(
+                    vehicle = self.id,
+                    reason,
+                    "dropped an invalid virtual-point update"
+                );
             }
         }
     }
 
+    /// The channels this vehicle listens to for peer states (empty for the paper's strategy).
+    pub fn neighbours(&self) -> impl Iterator<Item = u32> + '_ {
+        self.peers.iter().map(|(j, _)| *j)
+    }
+
+    /// Stores a neighbour's state; anything else is counted and dropped.
+    pub fn on_peer_state(&mut self, msg: &PeerStateMsg) {
+        match self.peers.iter_mut().find(|(j, _)| *j == msg.from) {
+            Some((_, slot)) if msg.is_valid() => *slot = Some(*msg),
+            _ => self.rejected_updates += 1,
+        }
+    }
+
+    /// The state to tell peers after the last control step (consumed).
+    pub fn take_peer_state(&mut self) -> Option<PeerStateMsg> {
+        self.outbox.take()
+    }
+
     pub fn set_law(&mut self, law: VpLaw) {
-        // A periodic re-send of the law in force must not restart the leg (a joined vehicle would
-        // fall back to "joining"), so only a different law resets progress.
-        if self.law == Some(law) {
+        // A re-send of the law in force (periodic updates, or the tight virtual structure's
+        // every-step update that only moves the structure along) must not restart the leg: a
+        // joined vehicle would fall back to "joining". Only a new anchor resets progress.
+        let same_anchor = match (self.law, law) {
+            (Some(VpLaw::Track { offset: a, .. }), VpLaw::Track { offset: b, .. }) => a == b,
+            (Some(old), new) => old == new,
+            (None, _) => false,
+        };
+        if same_anchor {
+            self.law = Some(law);
             return;
         }
         self.leg = match law {
@@ -117,63 +178,234 @@ impl Vehicle {
         let velocity = state.ground_velocity();
         let t = state.t_s;
         let s = &self.settings;
-        let mut along = hold_speed_accel(&s.error_feedback, state.airspeed_mps, s.cruise_speed_mps, s.dt_s);
+        let mut along = hold_speed_accel(
+            &s.error_feedback,
+            state.airspeed_mps,
+            s.cruise_speed_mps,
+            s.dt_s,
+        );
         // (stage, desired path, offset of the path from the shared group path, virtual point,
         // tracking error when it is the distance to the virtual point rather than to the path)
-        let (stage, path, offset, vp, vp_error): (Stage, Cow<Path>, Vec2, Vec2, Option<f64>) = match self.law {
-            None => {
-                // No law yet (a vehicle that starts before the coordinator): fly straight.
-                return self.command(state.header.tick, Stage::Spare, 0.0, along, position, position, 0.0);
-            }
-            Some(VpLaw::Loiter { centre, radius_m, turn, stage }) => {
-                (stage, Cow::Owned(Path::circle(centre, radius_m, turn)), Vec2::zeros(), centre, None)
-            }
-            Some(VpLaw::Follow) => {
-                let path = s.follow_path.as_ref().expect("Follow laws exist only with a follow path");
-                (Stage::Follow, Cow::Borrowed(path), Vec2::zeros(), position, None)
-            }
-            Some(VpLaw::GoTo { from, centre, radius_m, turn }) => {
-                if self.leg == Leg::Line && (position - centre).norm() <= radius_m {
-                    self.leg = Leg::Circle;
-                    self.path_hint_s_m = None;
+        let (stage, path, offset, vp, vp_error): (Stage, Cow<Path>, Vec2, Vec2, Option<f64>) =
+            match self.law {
+                None => {
+                    // No law yet (a vehicle that starts before the coordinator): fly straight.
+                    return self.command(
+                        state.header.tick,
+                        Stage::Spare,
+                        0.0,
+                        along,
+                        position,
+                        position,
+                        0.0,
+                    );
                 }
-                match self.leg {
-                    Leg::Line => (Stage::Transit, Cow::Owned(Path::line(from, centre)), Vec2::zeros(), centre, None),
-                    _ => (Stage::ServeA, Cow::Owned(Path::circle(centre, radius_m, turn)), Vec2::zeros(), centre, None),
+                Some(VpLaw::Loiter {
+                    centre,
+                    radius_m,
+                    turn,
+                    stage,
+                }) => (
+                    stage,
+                    Cow::Owned(Path::circle(centre, radius_m, turn)),
+                    Vec2::zeros(),
+                    centre,
+                    None,
+                ),
+                Some(VpLaw::Follow) => {
+                    let path = s
+                        .follow_path
+                        .as_ref()
+                        .expect("Follow laws exist only with a follow path");
+                    (
+                        Stage::Follow,
+                        Cow::Borrowed(path),
+                        Vec2::zeros(),
+                        position,
+                        None,
+                    )
                 }
-            }
-            Some(VpLaw::Track { offset, t_start_s, s_start_m, speed_mps, end_radius_m, turn }) => {
-                let group = s.group_path.as_ref().expect("Track laws exist only with a group path");
-                let Path::Polyline(polyline) = &**group else { unreachable!("the group path is a polyline") };
-                let point = track_point(polyline, offset, t_start_s, s_start_m, speed_mps, t);
-                if point.arrived {
-                    if self.leg != Leg::Circle {
+                Some(VpLaw::GoTo {
+                    from,
+                    centre,
+                    radius_m,
+                    turn,
+                }) => {
+                    if self.leg == Leg::Line && (position - centre).norm() <= radius_m {
                         self.leg = Leg::Circle;
                         self.path_hint_s_m = None;
                     }
-                    (Stage::ServeB, Cow::Owned(Path::circle(point.position, end_radius_m, turn)), Vec2::zeros(), point.position, None)
-                } else {
-                    let distance = (position - point.position).norm();
-                    if self.leg == Leg::Joining && distance <= s.join_tolerance_m {
-                        self.leg = Leg::Tracking;
+                    match self.leg {
+                        Leg::Line => (
+                            Stage::Transit,
+                            Cow::Owned(Path::line(from, centre)),
+                            Vec2::zeros(),
+                            centre,
+                            None,
+                        ),
+                        _ => (
+                            Stage::ServeA,
+                            Cow::Owned(Path::circle(centre, radius_m, turn)),
+                            Vec2::zeros(),
+                            centre,
+                            None,
+                        ),
                     }
-                    along =
-                        track_accel(&s.error_feedback, s.lookahead_m, &position, &velocity, &point.position, &point.velocity, s.dt_s);
-                    let stage = if self.leg == Leg::Joining { Stage::Join } else { Stage::Transfer };
-                    // The slot's path is the group path moved by the offset; querying the group
-                    // path at (p − offset) spares every vehicle a copy of it.
-                    (stage, Cow::Borrowed(&**group), offset, point.position, Some(distance))
                 }
-            }
-        };
-        let guidance = guide(&path, &(position - offset), &velocity, s.lookahead_m, self.path_hint_s_m);
+                Some(VpLaw::Track {
+                    offset,
+                    t_start_s,
+                    s_start_m,
+                    speed_mps,
+                    end_radius_m,
+                    turn,
+                }) => {
+                    let group = s
+                        .group_path
+                        .as_ref()
+                        .expect("Track laws exist only with a group path");
+                    let Path::Polyline(polyline) = &**group else {
+                        unreachable!("the group path is a polyline")
+                    };
+                    let mut point =
+                        track_point(polyline, offset, t_start_s, s_start_m, speed_mps, t);
+                    self.blend_with_peers(&mut point, offset, t);
+                    if point.arrived {
+                        if self.leg != Leg::Circle {
+                            self.leg = Leg::Circle;
+                            self.path_hint_s_m = None;
+                        }
+                        (
+                            Stage::ServeB,
+                            Cow::Owned(Path::circle(point.position, end_radius_m, turn)),
+                            Vec2::zeros(),
+                            point.position,
+                            None,
+                        )
+                    } else {
+                        let distance = (position - point.position).norm();
+                        if self.leg == Leg::Joining && distance <= s.join_tolerance_m {
+                            self.leg = Leg::Tracking;
+                        }
+                        along = track_accel(
+                            &s.error_feedback,
+                            s.lookahead_m,
+                            &position,
+                            &velocity,
+                            &point.position,
+                            &point.velocity,
+                            s.dt_s,
+                        );
+                        let stage = if self.leg == Leg::Joining {
+                            Stage::Join
+                        } else {
+                            Stage::Transfer
+                        };
+                        // The slot's path is the group path moved by the offset; querying the group
+                        // path at (p − offset) spares every vehicle a copy of it.
+                        (
+                            stage,
+                            Cow::Borrowed(&**group),
+                            offset,
+                            point.position,
+                            Some(distance),
+                        )
+                    }
+                }
+            };
+        let guidance = guide(
+            &path,
+            &(position - offset),
+            &velocity,
+            s.lookahead_m,
+            self.path_hint_s_m,
+        );
         self.path_hint_s_m = Some(guidance.reference.closest.s_m);
         let error = vp_error.unwrap_or(guidance.reference.closest.distance_m);
-        self.command(state.header.tick, stage, guidance.lat_accel_mps2, along, guidance.reference.point + offset, vp, error)
+        if self.settings.strategy.broadcasts(self.id) {
+            self.outbox = Some(self.peer_state(state, vp_error.is_some().then_some(offset)));
+        }
+        self.command(
+            state.header.tick,
+            stage,
+            guidance.lat_accel_mps2,
+            along,
+            guidance.reference.point + offset,
+            vp,
+            error,
+        )
+    }
+
+    fn peer_state(&mut self, state: &StateMsg, tracking_offset: Option<Vec2>) -> PeerStateMsg {
+        let header = Header::new(self.id, self.peer_seq, state.header.tick);
+        self.peer_seq += 1;
+        let offset = tracking_offset.unwrap_or_else(Vec2::zeros);
+        PeerStateMsg {
+            header,
+            from: self.id,
+            tracking: u32::from(tracking_offset.is_some()),
+            t_s: state.t_s,
+            x_m: state.x_m,
+            y_m: state.y_m,
+            vx_mps: state.ground_vx_mps,
+            vy_mps: state.ground_vy_mps,
+            offset_x_m: offset.x,
+            offset_y_m: offset.y,
+        }
+    }
+
+    /// Baseline strategies replace or blend the law's virtual point with what peers say:
+    /// leader–follower holds the slot offset to the leader's (extrapolated) position; consensus
+    /// blends with the formation centre the neighbours imply. Peer states are one step old, so
+    /// each is extrapolated to `t` with its velocity.
+    fn blend_with_peers(&self, point: &mut MovingPoint, offset: Vec2, t: f64) {
+        if point.arrived {
+            return;
+        }
+        let implied_centres = self
+            .peers
+            .iter()
+            .filter_map(|(_, p)| p.filter(|p| p.tracking == 1))
+            .map(|p| {
+                let velocity = vec2(p.vx_mps, p.vy_mps);
+                (
+                    vec2(p.x_m, p.y_m) + velocity * (t - p.t_s) - vec2(p.offset_x_m, p.offset_y_m),
+                    velocity,
+                )
+            });
+        match self.settings.strategy {
+            Strategy::LeaderFollower { .. } => {
+                if let Some((centre, velocity)) = implied_centres.last() {
+                    point.position = centre + offset;
+                    point.velocity = velocity;
+                }
+            }
+            Strategy::Consensus { weight, .. } => {
+                let (mut sum, mut n) = (Vec2::zeros(), 0usize);
+                for (centre, _) in implied_centres {
+                    sum += centre;
+                    n += 1;
+                }
+                if n > 0 {
+                    let consensus = sum / n as f64 + offset;
+                    point.position = (1.0 - weight) * point.position + weight * consensus;
+                }
+            }
+            Strategy::LooseCoupling | Strategy::TightVirtualStructure { .. } => {}
+        }
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn command(&mut self, tick: u64, stage: Stage, lat: f64, along: f64, reference: Vec2, vp: Vec2, error: f64) -> CommandMsg {
+    fn command(
+        &mut self,
+        tick: u64,
+        stage: Stage,
+        lat: f64,
+        along: f64,
+        reference: Vec2,
+        vp: Vec2,
+        error: f64,
+    ) -> CommandMsg {
         let header = Header::new(self.id, self.seq, tick);
         self.seq += 1;
         CommandMsg {

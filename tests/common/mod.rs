@@ -28,10 +28,16 @@ impl TickSink for CollectRows {
 /// Flies `config` in process and returns its telemetry (state at the start of each step joined
 /// with the command flown over it), vehicle rows of one tick adjacent.
 pub fn fly(config: &Config) -> Vec<TelemetryRow> {
-    let Fleet { plan, mut plant, coordinator, vehicles } = Fleet::build(config).expect("a validated config compiles to a plan");
+    let Fleet {
+        plan,
+        mut plant,
+        coordinator,
+        vehicles,
+    } = Fleet::build(config).expect("a validated config compiles to a plan");
     let mut link = InProcessLink::new(coordinator, vehicles);
     let mut sink = CollectRows::default();
-    run_lockstep(&mut plant, &mut link, &mut sink, plan.ticks, |_| true).expect("the in-process engine cannot fail");
+    run_lockstep(&mut plant, &mut link, &mut sink, plan.ticks, |_| true)
+        .expect("the in-process engine cannot fail");
     sink.0
 }
 
@@ -65,7 +71,8 @@ impl Follow<'_> {
     }
 
     pub fn validated(&self) -> Validated {
-        config::parse("follow.toml", &self.toml()).unwrap_or_else(|e| panic!("{e}\n{}", self.toml()))
+        config::parse("follow.toml", &self.toml())
+            .unwrap_or_else(|e| panic!("{e}\n{}", self.toml()))
     }
 
     pub fn fly(&self) -> Vec<TelemetryRow> {
@@ -91,21 +98,31 @@ pub fn vp(r: &TelemetryRow) -> Vec2 {
 
 /// The rows of one vehicle, in time order.
 pub fn of_vehicle(rows: &[TelemetryRow], vehicle: u32) -> Vec<TelemetryRow> {
-    rows.iter().filter(|r| r.vehicle == vehicle).copied().collect()
+    rows.iter()
+        .filter(|r| r.vehicle == vehicle)
+        .copied()
+        .collect()
 }
 
 /// Time of the first row of `vehicle` in `stage`.
 pub fn stage_start(rows: &[TelemetryRow], vehicle: u32, stage: Stage) -> Option<f64> {
-    rows.iter().find(|r| r.vehicle == vehicle && r.stage == stage).map(|r| r.t_s)
+    rows.iter()
+        .find(|r| r.vehicle == vehicle && r.stage == stage)
+        .map(|r| r.t_s)
 }
 
 /// Time of the last row of `vehicle` in `stage`.
 pub fn stage_end(rows: &[TelemetryRow], vehicle: u32, stage: Stage) -> Option<f64> {
-    rows.iter().rev().find(|r| r.vehicle == vehicle && r.stage == stage).map(|r| r.t_s)
+    rows.iter()
+        .rev()
+        .find(|r| r.vehicle == vehicle && r.stage == stage)
+        .map(|r| r.t_s)
 }
 
 pub fn mean(values: impl IntoIterator<Item = f64>) -> f64 {
-    let (sum, n) = values.into_iter().fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+    let (sum, n) = values
+        .into_iter()
+        .fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
     assert!(n > 0, "mean of no values");
     sum / n as f64
 }
@@ -128,5 +145,8 @@ pub fn assert_rel(what: &str, measured: f64, theory: f64, rel: f64) {
 /// lo ≤ value ≤ hi.
 #[track_caller]
 pub fn assert_within(what: &str, value: f64, lo: f64, hi: f64) {
-    assert!(value >= lo && value <= hi, "{what}: {value} outside [{lo}, {hi}]");
+    assert!(
+        value >= lo && value <= hi,
+        "{what}: {value} outside [{lo}, {hi}]"
+    );
 }

@@ -16,6 +16,8 @@ use crate::core::geometry::Vec2;
 const NEAREST_COLS: usize = 32;
 /// Nearest vehicles per slot added to the first graph, so that every slot is well connected.
 const NEAREST_ROWS: usize = 10;
+/// Violated pairs added to the graph per row and certificate round.
+const MAX_ADDED_PER_ROW: usize = 16;
 /// Growth of the graph beyond which a bounded solve gives up (edges as a fraction of all pairs).
 const EDGE_BUDGET_FRACTION: f64 = 0.25;
 /// A bounded solve gives up when the forward neighbour lists reach fewer than this fraction of
@@ -259,40 +261,50 @@ fn dual_violations(
     for (r, p) in rows.iter().enumerate() {
         let threshold = state.u[r] - tolerance;
         let full_row = check_all || state.dual_changed_rows[r];
-        // Branch-free pass first (vectorises): graph edges already satisfy the condition, so a
-        // row is certified when no pair at all goes below the threshold.
-        let lowest = if full_row {
+        // Quick pass first: graph edges already satisfy the condition, so a row is certified
+        // when no pair at all goes below the threshold. d − v < u − tol ⇔ d < t with
+        // t = u + v − tol, tested as t > 0 ∧ d² < t²: no square root, and the OR reduction
+        // vectorises.
+        let below = |x: f64, y: f64, v: f64| {
+            let t = threshold + v;
+            let (dx, dy) = (p.x - x, p.y - y);
+            (t > 0.0) & (dx * dx + dy * dy < t * t)
+        };
+        let any_below = if full_row {
             cols.x
                 .iter()
                 .zip(&cols.y)
                 .zip(&state.v)
-                .fold(f64::INFINITY, |low, ((&x, &y), &v)| {
-                    low.min(distance(*p, x, y) - v)
-                })
+                .fold(false, |any, ((&x, &y), &v)| any | below(x, y, v))
         } else {
-            changed_cols.iter().fold(f64::INFINITY, |low, &c| {
-                low.min(distance(*p, cols.x[c], cols.y[c]) - state.v[c])
+            changed_cols.iter().fold(false, |any, &c| {
+                any | below(cols.x[c], cols.y[c], state.v[c])
             })
         };
-        if lowest >= threshold {
+        if !any_below {
             continue;
         }
         for &c in &adjacency[r] {
             in_row[c as usize] = r;
         }
-        let is_violation = |c: usize| {
-            in_row[c] != r && distance(*p, cols.x[c], cols.y[c]) - state.v[c] < threshold
+        let violation = |c: usize| {
+            let reduced = distance(*p, cols.x[c], cols.y[c]) - state.v[c] - state.u[r];
+            (in_row[c] != r && reduced < -tolerance).then_some((reduced, c))
         };
-        let new_cols: Vec<usize> = if full_row {
-            (0..m).filter(|&c| is_violation(c)).collect()
+        let mut found: Vec<(f64, usize)> = if full_row {
+            (0..m).filter_map(violation).collect()
         } else {
-            changed_cols
-                .iter()
-                .copied()
-                .filter(|&c| is_violation(c))
-                .collect()
+            changed_cols.iter().filter_map(|&c| violation(c)).collect()
         };
-        if !new_cols.is_empty() {
+        // Only the most negative few: once they are in, the duals move and most of the rest
+        // stop being violated, so adding everything would bloat the graph for nothing.
+        if found.len() > MAX_ADDED_PER_ROW {
+            found.select_nth_unstable_by(MAX_ADDED_PER_ROW - 1, |a, b| a.0.total_cmp(&b.0));
+            found.truncate(MAX_ADDED_PER_ROW);
+        }
+        if !found.is_empty() {
+            let mut new_cols: Vec<usize> = found.into_iter().map(|(_, c)| c).collect();
+            new_cols.sort_unstable();
             violations.push((r, new_cols));
         }
     }

@@ -10,12 +10,19 @@
 //! unassigned, with more slots than vehicles some slots stay empty; `min(vehicles, slots)` pairs
 //! are returned either way.
 //!
-//! Solvers ([`AssignmentSolver`]): `Lsap` is the `lsap` crate (a port of scipy's
-//! `linear_sum_assignment`) on the dense cost matrix and is the reference; `Fast` (the default)
-//! exploits the geometry: it solves on a sparse candidate graph of near neighbours and proves the
-//! result optimal for the complete problem with the dual variables, growing the graph where the
-//! proof fails. Both return an exact optimum; they can differ only in which of several equally
-//! good assignments they pick.
+//! Solvers ([`AssignmentSolver`]), all exact:
+//! - `Lsap`: the `lsap` crate (a port of scipy's `linear_sum_assignment`) on the dense matrix;
+//!   the reference.
+//! - `Sparse`: exploits the geometry. It solves on a sparse graph of near neighbours (shortest
+//!   augmenting paths over a heap) and proves the result optimal for the complete problem with
+//!   the dual variables (no pair may have a negative reduced cost); pairs that fail join the
+//!   graph and the solve resumes.
+//! - `Fast` (the default): `Sparse` where the geometry suits it, `Lsap` where it does not
+//!   (vehicles bunched together or far from the slots, so that a sparse graph would need most
+//!   pairs). On vehicles and slots spread over the same area it is several times faster than
+//!   scipy (see `bench/scipy/`).
+//!
+//! Solvers can differ only in which of several equally good assignments they return.
 mod bottleneck;
 mod geometric;
 mod sparse;
@@ -26,11 +33,13 @@ use serde::{Deserialize, Serialize};
 
 pub use sparse::{solve_sparse, SparseGraph, SparseSolution};
 
-/// Zeng–Zhang fixed-wing power model, blade-profile/parasite term: P = c1·v³ + c2/v (W, v in m/s).
-/// From Zeng & Zhang, "Energy-efficient UAV communication with trajectory optimization", IEEE TWC
-/// 2017. Kept here so the assignment does not depend on the energy module.
+/// Zeng–Zhang fixed-wing level-flight power P(v, 0) = c1·v³ + c2/v (W, v in m/s): c1 (kg/m)
+/// scales the parasite-drag term. From Zeng & Zhang, "Energy-efficient UAV communication with
+/// trajectory optimization", IEEE TWC 2017. Kept here so that the assignment does not depend on
+/// the energy module.
 pub const ZENG_ZHANG_C1: f64 = 9.26e-4;
-/// Zeng–Zhang fixed-wing power model, induced term c2 (see [`ZENG_ZHANG_C1`]).
+/// Zeng–Zhang fixed-wing level-flight power, induced-drag coefficient c2 (W·m/s, so that c2/v
+/// is in watts; see [`ZENG_ZHANG_C1`]).
 pub const ZENG_ZHANG_C2: f64 = 2250.0;
 
 /// Power in watts of steady straight level flight at `speed_mps` (Zeng–Zhang P(v, 0)).
@@ -82,11 +91,6 @@ pub enum AssignmentSolver {
     /// detected from the neighbour lists or from the graph outgrowing a quarter of all pairs).
     #[default]
     Fast,
-}
-
-impl AssignmentSolver {
-    /// Nothing can be wrong with a unit enum; present for symmetry with the other config parts.
-    pub fn check(&self, _key: &str, _problems: &mut Problems) {}
 }
 
 /// The result of [`assign`].

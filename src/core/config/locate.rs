@@ -3,7 +3,9 @@
 use super::Problem;
 
 pub(super) fn attach_lines(text: &str, problems: &mut [Problem]) {
-    let Ok(doc) = text.parse::<toml_edit::ImDocument<String>>() else { return };
+    let Ok(doc) = text.parse::<toml_edit::ImDocument<String>>() else {
+        return;
+    };
     for problem in problems.iter_mut() {
         problem.line = line_of_key(&doc, text, &problem.key);
     }
@@ -16,7 +18,9 @@ fn line_of_key(doc: &toml_edit::ImDocument<String>, text: &str, key: &str) -> Op
         let (name, indices) = split_indices(part);
         let next = match item {
             toml_edit::Item::Table(t) => t.get(name),
-            toml_edit::Item::Value(toml_edit::Value::InlineTable(t)) => t.get(name).map(|_| &item[name]),
+            toml_edit::Item::Value(toml_edit::Value::InlineTable(t)) => {
+                t.get(name).map(|_| &item[name])
+            }
             toml_edit::Item::ArrayOfTables(_) => None,
             _ => None,
         }?;

@@ -18,17 +18,27 @@ pub const PAPER_HEXAGON_TOML: &str = include_str!("../../../config/paper-hexagon
 pub enum ConfigError {
     /// Not TOML, an unknown key, or a value of the wrong type (toml's message names line and key).
     #[error("{source_name}: {message}")]
-    Syntax { source_name: String, message: String },
+    Syntax {
+        source_name: String,
+        message: String,
+    },
     /// Parsed, but values are out of range or inconsistent.
     #[error("{source_name}: {} invalid value(s):\n{}", .problems.len(), list(.problems))]
-    Invalid { source_name: String, problems: Vec<Problem> },
+    Invalid {
+        source_name: String,
+        problems: Vec<Problem>,
+    },
     /// A `--set key=value` could not be applied.
     #[error("--set {assignment}: {reason}")]
     Override { assignment: String, reason: String },
 }
 
 fn list(problems: &[Problem]) -> String {
-    problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n")
+    problems
+        .iter()
+        .map(|p| format!("  {p}"))
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 /// A configuration that passed validation, with the warnings it raised.
@@ -40,18 +50,30 @@ pub struct Validated {
 
 /// Parses and validates `text`. `source_name` (a file name) prefixes every message.
 pub fn parse(source_name: &str, text: &str) -> Result<Validated, ConfigError> {
-    let config: Config = toml::from_str(text)
-        .map_err(|e| ConfigError::Syntax { source_name: source_name.to_string(), message: e.to_string().trim_end().to_string() })?;
+    let config: Config = toml::from_str(text).map_err(|e| ConfigError::Syntax {
+        source_name: source_name.to_string(),
+        message: e.to_string().trim_end().to_string(),
+    })?;
     let mut problems = validate::check(&config);
     locate::attach_lines(text, &mut problems.0);
     if problems.has_errors() {
-        return Err(ConfigError::Invalid { source_name: source_name.to_string(), problems: problems.0 });
+        return Err(ConfigError::Invalid {
+            source_name: source_name.to_string(),
+            problems: problems.0,
+        });
     }
-    Ok(Validated { config, warnings: problems.0 })
+    Ok(Validated {
+        config,
+        warnings: problems.0,
+    })
 }
 
 /// Parses `text` after applying `key.path=value` overrides.
-pub fn parse_with_overrides(source_name: &str, text: &str, overrides: &[String]) -> Result<Validated, ConfigError> {
+pub fn parse_with_overrides(
+    source_name: &str,
+    text: &str,
+    overrides: &[String],
+) -> Result<Validated, ConfigError> {
     let text = apply_overrides(text, overrides)?;
     parse(source_name, &text)
 }
@@ -64,6 +86,8 @@ pub fn to_toml(config: &Config) -> String {
 impl Config {
     /// The paper scenario.
     pub fn paper() -> Config {
-        parse("paper-hexagon.toml (built in)", PAPER_HEXAGON_TOML).expect("the built-in scenario is valid").config
+        parse("paper-hexagon.toml (built in)", PAPER_HEXAGON_TOML)
+            .expect("the built-in scenario is valid")
+            .config
     }
 }

@@ -9,27 +9,39 @@ pub fn apply_overrides(text: &str, overrides: &[String]) -> Result<String, Confi
     if overrides.is_empty() {
         return Ok(text.to_string());
     }
-    let mut doc: toml_edit::DocumentMut = text
-        .parse()
-        .map_err(|e: toml_edit::TomlError| ConfigError::Override { assignment: "(base config)".into(), reason: e.to_string() })?;
+    let mut doc: toml_edit::DocumentMut =
+        text.parse()
+            .map_err(|e: toml_edit::TomlError| ConfigError::Override {
+                assignment: "(base config)".into(),
+                reason: e.to_string(),
+            })?;
     for assignment in overrides {
-        let fail = |reason: String| ConfigError::Override { assignment: assignment.clone(), reason };
+        let fail = |reason: String| ConfigError::Override {
+            assignment: assignment.clone(),
+            reason,
+        };
         let (key, raw) = assignment
             .split_once('=')
             .ok_or_else(|| fail("expected KEY=VALUE, for example mission.assign_at_s=90".into()))?;
         let key = key.trim();
         let parts: Vec<&str> = key.split('.').collect();
         if parts.iter().any(|p| p.is_empty() || p.contains('[')) {
-            return Err(fail(format!("`{key}` is not a dotted key path like control.lookahead_m")));
+            return Err(fail(format!(
+                "`{key}` is not a dotted key path like control.lookahead_m"
+            )));
         }
         let value = parse_value(raw.trim());
         let (last, tables) = parts.split_last().expect("split always yields one part");
         let mut table = doc.as_table_mut() as &mut dyn toml_edit::TableLike;
         for part in tables {
-            let entry = table.entry(part).or_insert(toml_edit::Item::Table(toml_edit::Table::new()));
-            table = entry
-                .as_table_like_mut()
-                .ok_or_else(|| fail(format!("`{part}` holds a value, not a table, so `{key}` cannot be set")))?;
+            let entry = table
+                .entry(part)
+                .or_insert(toml_edit::Item::Table(toml_edit::Table::new()));
+            table = entry.as_table_like_mut().ok_or_else(|| {
+                fail(format!(
+                    "`{part}` holds a value, not a table, so `{key}` cannot be set"
+                ))
+            })?;
         }
         table.insert(last, toml_edit::Item::Value(value));
     }
@@ -37,7 +49,8 @@ pub fn apply_overrides(text: &str, overrides: &[String]) -> Result<String, Confi
 }
 
 fn parse_value(raw: &str) -> toml_edit::Value {
-    raw.parse::<toml_edit::Value>().unwrap_or_else(|_| toml_edit::Value::from(raw))
+    raw.parse::<toml_edit::Value>()
+        .unwrap_or_else(|_| toml_edit::Value::from(raw))
 }
 
 #[cfg(test)]
@@ -49,7 +62,12 @@ mod tests {
         let text = "[a]\nx = 1\n";
         let out = apply_overrides(
             text,
-            &["a.x=2.5".into(), "a.name=realistic".into(), "b.c.list=[1, 2]".into(), "a.flag=true".into()],
+            &[
+                "a.x=2.5".into(),
+                "a.name=realistic".into(),
+                "b.c.list=[1, 2]".into(),
+                "a.flag=true".into(),
+            ],
         )
         .unwrap();
         let v: toml::Value = toml::from_str(&out).unwrap();

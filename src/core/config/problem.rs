@@ -14,12 +14,29 @@ pub struct Problem {
 }
 
 impl Problem {
-    pub fn error(key: impl Into<String>, value: impl fmt::Display, allowed: impl Into<String>) -> Self {
-        Problem { key: key.into(), value: value.to_string(), allowed: allowed.into(), line: None, warning: false }
+    pub fn error(
+        key: impl Into<String>,
+        value: impl fmt::Display,
+        allowed: impl Into<String>,
+    ) -> Self {
+        Problem {
+            key: key.into(),
+            value: value.to_string(),
+            allowed: allowed.into(),
+            line: None,
+            warning: false,
+        }
     }
 
-    pub fn warning(key: impl Into<String>, value: impl fmt::Display, allowed: impl Into<String>) -> Self {
-        Problem { warning: true, ..Problem::error(key, value, allowed) }
+    pub fn warning(
+        key: impl Into<String>,
+        value: impl fmt::Display,
+        allowed: impl Into<String>,
+    ) -> Self {
+        Problem {
+            warning: true,
+            ..Problem::error(key, value, allowed)
+        }
     }
 }
 
@@ -27,8 +44,16 @@ impl fmt::Display for Problem {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let kind = if self.warning { "warning" } else { "error" };
         match self.line {
-            Some(line) => write!(f, "{kind}: line {line}: `{}` = {}: {}", self.key, self.value, self.allowed),
-            None => write!(f, "{kind}: `{}` = {}: {}", self.key, self.value, self.allowed),
+            Some(line) => write!(
+                f,
+                "{kind}: line {line}: `{}` = {}: {}",
+                self.key, self.value, self.allowed
+            ),
+            None => write!(
+                f,
+                "{kind}: `{}` = {}: {}",
+                self.key, self.value, self.allowed
+            ),
         }
     }
 }
@@ -45,7 +70,11 @@ impl Problems {
     /// Reports `key` unless `value` is finite and strictly positive.
     pub fn positive(&mut self, key: &str, value: f64) {
         if !(value.is_finite() && value > 0.0) {
-            self.push(Problem::error(key, value, "must be a finite number greater than 0"));
+            self.push(Problem::error(
+                key,
+                value,
+                "must be a finite number greater than 0",
+            ));
         }
     }
 
@@ -66,7 +95,11 @@ impl Problems {
     /// Reports `key` unless `lo ≤ value ≤ hi`.
     pub fn within(&mut self, key: &str, value: f64, lo: f64, hi: f64) {
         if !(value.is_finite() && value >= lo && value <= hi) {
-            self.push(Problem::error(key, value, format!("must be between {lo} and {hi}")));
+            self.push(Problem::error(
+                key,
+                value,
+                format!("must be between {lo} and {hi}"),
+            ));
         }
     }
 

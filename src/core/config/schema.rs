@@ -24,6 +24,8 @@ pub struct Config {
     pub mission: Mission,
     #[serde(default)]
     pub updates: UpdatePolicy,
+    #[serde(default)]
+    pub strategy: Strategy,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -58,7 +60,12 @@ pub struct Control {
 
 impl Default for Control {
     fn default() -> Self {
-        Control { dt_s: 1.0, lookahead_m: 60.0, cruise_speed_mps: 30.0, altitude_m: 50.0 }
+        Control {
+            dt_s: 1.0,
+            lookahead_m: 60.0,
+            cruise_speed_mps: 30.0,
+            altitude_m: 50.0,
+        }
     }
 }
 
@@ -218,4 +225,109 @@ pub enum UpdatePolicy {
     Event,
     /// Additionally re-send every vehicle's current law at `rate_hz`.
     Periodic { rate_hz: f64 },
+}
+
+/// How the formation is held together, and so what the fleet sends (issue 4's comparison).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Strategy {
+    /// The paper: virtual-point laws sent only when they change; vehicles extrapolate.
+    #[default]
+    LooseCoupling,
+    /// Classical virtual structure: every vehicle reports its position every control step, the
+    /// coordinator answers with every virtual point every step, and slows the structure by
+    /// `feedback_per_m` × mean position error (the structure waits for stragglers).
+    TightVirtualStructure {
+        #[serde(default = "default_structure_feedback")]
+        feedback_per_m: f64,
+    },
+    /// The leader broadcasts its state every step; followers hold their slot offset to it.
+    LeaderFollower {
+        #[serde(default)]
+        leader: u32,
+    },
+    /// Every vehicle broadcasts its state to its neighbours every step; each blends its virtual
+    /// point with the formation centre its neighbours imply (weight in [0, 1]).
+    Consensus {
+        #[serde(default)]
+        graph: ConsensusGraph,
+        #[serde(default = "default_consensus_weight")]
+        weight: f64,
+    },
+}
+
+fn default_structure_feedback() -> f64 {
+    0.01
+}
+fn default_consensus_weight() -> f64 {
+    0.5
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ConsensusGraph {
+    /// Each vehicle talks to the two with adjacent ids.
+    #[default]
+    Ring,
+    /// Each vehicle talks to every other.
+    Complete,
+}
+
+impl Strategy {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Strategy::LooseCoupling => "loose_coupling",
+            Strategy::TightVirtualStructure { .. } => "tight_virtual_structure",
+            Strategy::LeaderFollower { .. } => "leader_follower",
+            Strategy::Consensus {
+                graph: ConsensusGraph::Ring,
+                ..
+            } => "consensus_ring",
+            Strategy::Consensus {
+                graph: ConsensusGraph::Complete,
+                ..
+            } => "consensus_complete",
+        }
+    }
+
+    /// Vehicles whose state messages vehicle `id` listens to.
+    pub fn neighbours(&self, id: u32, vehicles: u32) -> Vec<u32> {
+        match *self {
+            Strategy::LooseCoupling | Strategy::TightVirtualStructure { .. } => Vec::new(),
+            Strategy::LeaderFollower { leader } => {
+                if id == leader {
+                    Vec::new()
+                } else {
+                    vec![leader]
+                }
+            }
+            Strategy::Consensus {
+                graph: ConsensusGraph::Complete,
+                ..
+            } => (0..vehicles).filter(|&j| j != id).collect(),
+            Strategy::Consensus {
+                graph: ConsensusGraph::Ring,
+                ..
+            } => {
+                let mut n = vec![(id + vehicles - 1) % vehicles, (id + 1) % vehicles];
+                n.sort_unstable();
+                n.dedup();
+                n.retain(|&j| j != id);
+                n
+            }
+        }
+    }
+
+    /// Whether vehicle `id` publishes its state every step, and whether the coordinator listens.
+    pub fn broadcasts(&self, id: u32) -> bool {
+        match *self {
+            Strategy::LooseCoupling => false,
+            Strategy::TightVirtualStructure { .. } | Strategy::Consensus { .. } => true,
+            Strategy::LeaderFollower { leader } => id == leader,
+        }
+    }
+
+    pub fn coordinator_listens(&self) -> bool {
+        matches!(self, Strategy::TightVirtualStructure { .. })
+    }
 }

@@ -8,7 +8,11 @@ use crate::core::geometry::vec2;
 pub(super) fn check(config: &Config) -> Problems {
     let mut p = Problems::default();
     if config.scenario.name.trim().is_empty() {
-        p.push(Problem::error("scenario.name", "\"\"", "must name the scenario (it names the run directory)"));
+        p.push(Problem::error(
+            "scenario.name",
+            "\"\"",
+            "must name the scenario (it names the run directory)",
+        ));
     }
     if let Some(d) = config.scenario.duration_s {
         p.positive("scenario.duration_s", d);
@@ -22,6 +26,26 @@ pub(super) fn check(config: &Config) -> Problems {
     config.airframe.check("airframe", &mut p);
     if let UpdatePolicy::Periodic { rate_hz } = config.updates {
         p.positive("updates.rate_hz", rate_hz);
+    }
+    match config.strategy {
+        Strategy::TightVirtualStructure { feedback_per_m } => {
+            p.non_negative("strategy.feedback_per_m", feedback_per_m)
+        }
+        Strategy::Consensus { weight, .. } => p.within("strategy.weight", weight, 0.0, 1.0),
+        Strategy::LeaderFollower { leader } => {
+            let n = match &config.mission {
+                Mission::Formation(m) => m.start_positions.len(),
+                Mission::FollowPath(_) => 1,
+            };
+            if leader as usize >= n {
+                p.push(Problem::error(
+                    "strategy.leader",
+                    leader,
+                    format!("must be a vehicle id below the fleet size {n}"),
+                ));
+            }
+        }
+        Strategy::LooseCoupling => {}
     }
     match &config.mission {
         Mission::Formation(m) => check_formation(m, c, &mut p),
@@ -48,14 +72,22 @@ fn warn_lookahead_vs_radius(key: &str, radius_m: f64, control: &Control, p: &mut
 
 fn check_point(key: &str, point: &[f64; 2], p: &mut Problems) {
     if !(point[0].is_finite() && point[1].is_finite()) {
-        p.push(Problem::error(key, format!("[{}, {}]", point[0], point[1]), "must be two finite coordinates [x, y] in metres"));
+        p.push(Problem::error(
+            key,
+            format!("[{}, {}]", point[0], point[1]),
+            "must be two finite coordinates [x, y] in metres",
+        ));
     }
 }
 
 fn check_formation(m: &FormationMission, control: &Control, p: &mut Problems) {
     const KEY: &str = "mission";
     if m.start_positions.is_empty() {
-        p.push(Problem::error("mission.start_positions", "[]", "must list one [x, y] start per vehicle"));
+        p.push(Problem::error(
+            "mission.start_positions",
+            "[]",
+            "must list one [x, y] start per vehicle",
+        ));
     }
     for (i, s) in m.start_positions.iter().enumerate() {
         check_point(&format!("{KEY}.start_positions[{i}]"), s, p);
@@ -73,8 +105,12 @@ fn check_formation(m: &FormationMission, control: &Control, p: &mut Problems) {
     p.positive("mission.group_speed_mps", m.group_speed_mps);
     p.positive("mission.join_tolerance_m", m.join_tolerance_m);
     p.non_negative("mission.serve_b_duration_s", m.serve_b_duration_s);
-    p.non_negative("mission.loose_coupling_epsilon_m", m.loose_coupling_epsilon_m);
-    if m.transfer_at_s.is_finite() && m.assign_at_s.is_finite() && m.transfer_at_s <= m.assign_at_s {
+    p.non_negative(
+        "mission.loose_coupling_epsilon_m",
+        m.loose_coupling_epsilon_m,
+    );
+    if m.transfer_at_s.is_finite() && m.assign_at_s.is_finite() && m.transfer_at_s <= m.assign_at_s
+    {
         p.push(Problem::error(
             "mission.transfer_at_s",
             m.transfer_at_s,
@@ -86,7 +122,9 @@ fn check_formation(m: &FormationMission, control: &Control, p: &mut Problems) {
     m.formation.check("mission.formation", p);
     m.assignment.check("mission.assignment", p);
     check_group_path("mission.group_path", &m.group_path, p);
-    let Ok(offsets) = m.formation.offsets() else { return };
+    let Ok(offsets) = m.formation.offsets() else {
+        return;
+    };
     if m.start_positions.len() > offsets.len() && m.surplus == SurplusPolicy::Reject {
         p.push(Problem::error(
             "mission.start_positions",
@@ -98,7 +136,10 @@ fn check_formation(m: &FormationMission, control: &Control, p: &mut Problems) {
         ));
     }
     // Eq. 2: circles of neighbouring slots must not overlap, in both serving areas.
-    for (key, radius) in [("mission.serve_radius_m", m.serve_radius_m), ("mission.serve_b_radius_m", m.serve_b_radius_m)] {
+    for (key, radius) in [
+        ("mission.serve_radius_m", m.serve_radius_m),
+        ("mission.serve_b_radius_m", m.serve_b_radius_m),
+    ] {
         if !(radius.is_finite() && radius > 0.0) {
             continue;
         }
@@ -127,16 +168,31 @@ fn check_group_path(key: &str, g: &GroupPath, p: &mut Problems) {
             "{}",
             "needs `pieces` (y = a·sin(k·x) + m·x + b) or `points` ([x, y] vertices)",
         )),
-        (false, false) => p.push(Problem::error(key, "pieces and points", "give either `pieces` or `points`, not both")),
+        (false, false) => p.push(Problem::error(
+            key,
+            "pieces and points",
+            "give either `pieces` or `points`, not both",
+        )),
         _ => {}
     }
     for (i, piece) in g.pieces.iter().enumerate() {
         let piece_key = format!("{key}.pieces[{i}]");
-        for (name, v) in [("x_from", piece.x_from), ("x_to", piece.x_to), ("a", piece.a), ("k", piece.k), ("m", piece.m), ("b", piece.b)] {
+        for (name, v) in [
+            ("x_from", piece.x_from),
+            ("x_to", piece.x_to),
+            ("a", piece.a),
+            ("k", piece.k),
+            ("m", piece.m),
+            ("b", piece.b),
+        ] {
             p.finite(&format!("{piece_key}.{name}"), v);
         }
         if piece.x_to <= piece.x_from {
-            p.push(Problem::error(format!("{piece_key}.x_to"), piece.x_to, format!("must be greater than x_from = {}", piece.x_from)));
+            p.push(Problem::error(
+                format!("{piece_key}.x_to"),
+                piece.x_to,
+                format!("must be greater than x_from = {}", piece.x_from),
+            ));
         }
     }
     for (i, point) in g.points.iter().enumerate() {
@@ -153,7 +209,9 @@ fn check_follow(m: &FollowPathMission, control: &Control, p: &mut Problems) {
     }
     p.positive("mission.duration_s", m.duration_s);
     match &m.path {
-        PathSpec::Circle { centre, radius_m, .. } => {
+        PathSpec::Circle {
+            centre, radius_m, ..
+        } => {
             check_point("mission.path.centre", centre, p);
             p.positive("mission.path.radius_m", *radius_m);
             warn_lookahead_vs_radius("mission.path.radius_m", *radius_m, control, p);
@@ -162,19 +220,38 @@ fn check_follow(m: &FollowPathMission, control: &Control, p: &mut Problems) {
             check_point("mission.path.from", from, p);
             check_point("mission.path.to", to, p);
             if vec2(from[0], from[1]) == vec2(to[0], to[1]) {
-                p.push(Problem::error("mission.path.to", format!("{to:?}"), "must differ from mission.path.from"));
+                p.push(Problem::error(
+                    "mission.path.to",
+                    format!("{to:?}"),
+                    "must differ from mission.path.from",
+                ));
             }
         }
         PathSpec::Polyline { points } => {
             if points.len() < 2 {
-                p.push(Problem::error("mission.path.points", points.len(), "needs at least two distinct vertices"));
+                p.push(Problem::error(
+                    "mission.path.points",
+                    points.len(),
+                    "needs at least two distinct vertices",
+                ));
             }
             for (i, point) in points.iter().enumerate() {
                 check_point(&format!("mission.path.points[{i}]"), point, p);
             }
         }
-        PathSpec::Sine { pieces, max_chord_m } => {
-            check_group_path("mission.path", &GroupPath { pieces: pieces.clone(), points: vec![], max_chord_m: *max_chord_m }, p);
+        PathSpec::Sine {
+            pieces,
+            max_chord_m,
+        } => {
+            check_group_path(
+                "mission.path",
+                &GroupPath {
+                    pieces: pieces.clone(),
+                    points: vec![],
+                    max_chord_m: *max_chord_m,
+                },
+                p,
+            );
         }
     }
 }

@@ -52,7 +52,13 @@ pub struct Capacity {
 impl Capacity {
     /// Every one of `processes` processes both publishes and subscribes once on the channel.
     pub fn all_to_all(processes: usize, buffer: usize) -> Self {
-        Self { publishers: processes, subscribers: processes, nodes: processes, buffer, history: 0 }
+        Self {
+            publishers: processes,
+            subscribers: processes,
+            nodes: processes,
+            buffer,
+            history: 0,
+        }
     }
 
     /// Reports the first field out of range, naming the channel.
@@ -113,7 +119,10 @@ pub struct Stamped<T> {
 /// CLOCK_MONOTONIC in nanoseconds: comparable between processes on one machine, unlike
 /// `std::time::Instant`, which cannot be sent.
 pub fn monotonic_ns() -> u64 {
-    let mut now = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut now = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: `now` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
     let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut now) };
     debug_assert_eq!(rc, 0);
@@ -182,23 +191,37 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Sender<T> {
             ),
             None => None,
         };
-        Ok(Self { service, publisher, notifier, created_ns, stats: SenderStats::default() })
+        Ok(Self {
+            service,
+            publisher,
+            notifier,
+            created_ns,
+            stats: SenderStats::default(),
+        })
     }
 
     /// Sends a copy of `value`; returns how many receivers it reached. Never blocks: a full
     /// receiver buffer drops its oldest sample (that receiver counts it as lost).
     pub fn send(&mut self, value: &T) -> Result<usize> {
-        let mut sample = self.publisher.loan_uninit().map_err(|e| send_error(&self.service, e))?;
+        let mut sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| send_error(&self.service, e))?;
         *sample.user_header_mut() = WireHeader {
             seq: self.stats.sent,
             sender_created_ns: self.created_ns,
             sent_at_ns: monotonic_ns(),
         };
-        let reached = sample.write_payload(*value).send().map_err(|e| send_error(&self.service, e))?;
+        let reached = sample
+            .write_payload(*value)
+            .send()
+            .map_err(|e| send_error(&self.service, e))?;
         self.stats.sent += 1;
         self.stats.deliveries += reached as u64;
         if let Some(notifier) = &self.notifier {
-            notifier.notify().map_err(|e| send_error(&self.service, e))?;
+            notifier
+                .notify()
+                .map_err(|e| send_error(&self.service, e))?;
         }
         Ok(reached)
     }
@@ -297,7 +320,11 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
             Err(e) => {
                 let detail = format!("{e:?}");
                 let hint = hint_for(&detail);
-                return Err(IpcError::Receive { service: self.service.clone(), detail, hint });
+                return Err(IpcError::Receive {
+                    service: self.service.clone(),
+                    detail,
+                    hint,
+                });
             }
         };
         let header = *sample.user_header();
@@ -306,7 +333,11 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
         // Release the shared-memory sample before the bookkeeping.
         drop(sample);
         self.account(origin, &header);
-        Ok(Some(Stamped { value, seq: header.seq, sent_at_ns: header.sent_at_ns }))
+        Ok(Some(Stamped {
+            value,
+            seq: header.seq,
+            sent_at_ns: header.sent_at_ns,
+        }))
     }
 
     /// Calls `f` with every buffered value, oldest first; returns how many there were.
@@ -323,7 +354,11 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
     /// `peer_deaths` is current).
     pub fn stats(&self) -> ReceiverStats {
         self.absorb_events();
-        ReceiverStats { received: self.received, lost: self.lost, peer_deaths: self.peer_deaths.get() }
+        ReceiverStats {
+            received: self.received,
+            lost: self.lost,
+            peer_deaths: self.peer_deaths.get(),
+        }
     }
 
     /// Full service name (`uavbs/{run}/{channel}`).
@@ -347,7 +382,10 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
                     // were overwritten.
                     self.lost += header.seq;
                 }
-                self.senders.push(SenderTrack { origin, last_seq: header.seq });
+                self.senders.push(SenderTrack {
+                    origin,
+                    last_seq: header.seq,
+                });
             }
         }
     }
@@ -457,19 +495,33 @@ fn service_name(service: &str) -> Result<ServiceName> {
 fn service_error(service: &str, pattern: &'static str, e: impl Debug) -> IpcError {
     let detail = format!("{e:?}");
     let hint = hint_for(&detail);
-    IpcError::Service { service: service.to_owned(), pattern, detail, hint }
+    IpcError::Service {
+        service: service.to_owned(),
+        pattern,
+        detail,
+        hint,
+    }
 }
 
 fn port_error(service: &str, port: &'static str, e: impl Debug) -> IpcError {
     let detail = format!("{e:?}");
     let hint = hint_for(&detail);
-    IpcError::Port { service: service.to_owned(), port, detail, hint }
+    IpcError::Port {
+        service: service.to_owned(),
+        port,
+        detail,
+        hint,
+    }
 }
 
 fn send_error(service: &str, e: impl Debug) -> IpcError {
     let detail = format!("{e:?}");
     let hint = hint_for(&detail);
-    IpcError::Send { service: service.to_owned(), detail, hint }
+    IpcError::Send {
+        service: service.to_owned(),
+        detail,
+        hint,
+    }
 }
 
 #[cfg(test)]
@@ -480,11 +532,29 @@ mod tests {
     fn capacity_check_names_channel_field_and_range() {
         let ok = Capacity::all_to_all(8, 16);
         ok.check("vp").unwrap();
-        let err = Capacity { nodes: 0, ..ok }.check("vp").unwrap_err().to_string();
-        assert!(err.contains("\"vp\"") && err.contains("capacity.nodes = 0") && err.contains("1..="), "{err}");
-        let err = Capacity { history: 17, ..ok }.check("vp").unwrap_err().to_string();
-        assert!(err.contains("capacity.history = 17") && err.contains("buffer (16)"), "{err}");
-        let err = Capacity { buffer: MAX_CAPACITY + 1, ..ok }.check("vp").unwrap_err().to_string();
+        let err = Capacity { nodes: 0, ..ok }
+            .check("vp")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("\"vp\"") && err.contains("capacity.nodes = 0") && err.contains("1..="),
+            "{err}"
+        );
+        let err = Capacity { history: 17, ..ok }
+            .check("vp")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("capacity.history = 17") && err.contains("buffer (16)"),
+            "{err}"
+        );
+        let err = Capacity {
+            buffer: MAX_CAPACITY + 1,
+            ..ok
+        }
+        .check("vp")
+        .unwrap_err()
+        .to_string();
         assert!(err.contains("capacity.buffer"), "{err}");
     }
 

@@ -10,7 +10,10 @@ use iceoryx2::waitset::WaitSetRunResult;
 use super::channel::{open_event, open_pubsub, Capacity, Receiver, Sender};
 use super::error::{hint_for, IpcError, Result};
 use super::scope::RunScope;
-use super::wait::{latch_termination, poll, termination_latched, PollResult, ReadyMask, WaitMode, WaitOutcome, Waitable};
+use super::wait::{
+    latch_termination, poll, termination_latched, PollResult, ReadyMask, WaitMode, WaitOutcome,
+    Waitable,
+};
 
 /// epoll takes its timeout as an i32 of milliseconds; longer waits are done in slices.
 const MAX_WAIT_SLICE: Duration = Duration::from_secs(3600);
@@ -62,18 +65,38 @@ impl Endpoint {
             allowed: format!("iceoryx2 rejected it ({e:?}); use a shorter role name"),
         })?;
         let config = scope.iceoryx_config()?;
-        let node = NodeBuilder::new().name(&iceoryx_name).config(&config).create::<ipc::Service>().map_err(|e| {
-            let detail = format!("{e:?}");
-            let hint = hint_for(&detail);
-            IpcError::Node { node: node_name.clone(), detail, hint }
-        })?;
+        let node = NodeBuilder::new()
+            .name(&iceoryx_name)
+            .config(&config)
+            .create::<ipc::Service>()
+            .map_err(|e| {
+                let detail = format!("{e:?}");
+                let hint = hint_for(&detail);
+                IpcError::Node {
+                    node: node_name.clone(),
+                    detail,
+                    hint,
+                }
+            })?;
         let wait_error = |e: &dyn Debug| {
             let detail = format!("{e:?}");
             let hint = hint_for(&detail);
-            IpcError::Wait { node: node_name.clone(), detail, hint }
+            IpcError::Wait {
+                node: node_name.clone(),
+                detail,
+                hint,
+            }
         };
-        let probe = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| wait_error(&e))?;
-        let endpoint = Self { scope: scope.clone(), node_name, mode, node, probe };
+        let probe = WaitSetBuilder::new()
+            .create::<ipc::Service>()
+            .map_err(|e| wait_error(&e))?;
+        let endpoint = Self {
+            scope: scope.clone(),
+            node_name,
+            mode,
+            node,
+            probe,
+        };
         // The first check installs iceoryx2's handlers: do it now, so that a SIGTERM between
         // here and the first wait is reported instead of killing the process.
         endpoint.termination_requested();
@@ -136,7 +159,10 @@ impl Endpoint {
     /// [`WaitMode::Spin`] polls the buffers.
     pub fn wait_any(&self, receivers: &[&dyn Waitable], timeout: Duration) -> Result<WaitOutcome> {
         if receivers.len() > ReadyMask::CAPACITY {
-            return Err(IpcError::TooManyReceivers { count: receivers.len(), max: ReadyMask::CAPACITY });
+            return Err(IpcError::TooManyReceivers {
+                count: receivers.len(),
+                max: ReadyMask::CAPACITY,
+            });
         }
         if self.termination_requested() {
             return Ok(WaitOutcome::Terminated);
@@ -164,8 +190,9 @@ impl Endpoint {
         }
         // On a WaitSet without attachments iceoryx2 checks its signal slot first and reports a
         // termination request; otherwise it fails with `NoAttachments`, which means "none".
-        if let Ok(WaitSetRunResult::TerminationRequest) =
-            self.probe.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::ZERO)
+        if let Ok(WaitSetRunResult::TerminationRequest) = self
+            .probe
+            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::ZERO)
         {
             latch_termination();
         }
@@ -235,10 +262,18 @@ impl Endpoint {
     fn wait_error(&self, e: &dyn Debug) -> IpcError {
         let detail = format!("{e:?}");
         let hint = hint_for(&detail);
-        IpcError::Wait { node: self.node_name.clone(), detail, hint }
+        IpcError::Wait {
+            node: self.node_name.clone(),
+            detail,
+            hint,
+        }
     }
 
-    fn wait_event(&self, receivers: &[&dyn Waitable], deadline: Option<Instant>) -> Result<WaitOutcome> {
+    fn wait_event(
+        &self,
+        receivers: &[&dyn Waitable],
+        deadline: Option<Instant>,
+    ) -> Result<WaitOutcome> {
         loop {
             let Some(slice) = remaining(deadline) else {
                 return Ok(WaitOutcome::Timeout);
@@ -303,13 +338,20 @@ impl Endpoint {
                 }
             }
         }
-        Ok(if self.termination_requested() { WaitOutcome::Terminated } else { WaitOutcome::Timeout })
+        Ok(if self.termination_requested() {
+            WaitOutcome::Terminated
+        } else {
+            WaitOutcome::Timeout
+        })
     }
 }
 
 impl Debug for Endpoint {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_struct("Endpoint").field("node", &self.node_name).field("mode", &self.mode).finish()
+        f.debug_struct("Endpoint")
+            .field("node", &self.node_name)
+            .field("mode", &self.mode)
+            .finish()
     }
 }
 

@@ -69,7 +69,9 @@ mod error;
 mod scope;
 mod wait;
 
-pub use channel::{monotonic_ns, Capacity, Receiver, ReceiverStats, Sender, SenderStats, Stamped, MAX_CAPACITY};
+pub use channel::{
+    monotonic_ns, Capacity, Receiver, ReceiverStats, Sender, SenderStats, Stamped, MAX_CAPACITY,
+};
 pub use endpoint::{Endpoint, PeerScan};
 pub use error::{IpcError, Result};
 pub use scope::{new_run_id, RunScope, MAX_CHANNEL_LEN, MAX_ROLE_LEN, MAX_RUN_ID_LEN};

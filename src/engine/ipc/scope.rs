@@ -4,8 +4,8 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use iceoryx2::prelude::{Config, FileName};
 use iceoryx2::prelude::SemanticString;
+use iceoryx2::prelude::{Config, FileName};
 
 use super::error::{IpcError, Result};
 
@@ -36,7 +36,9 @@ impl RunScope {
 
     /// A scope with a fresh id from [`new_run_id`].
     pub fn fresh() -> Self {
-        Self { run_id: new_run_id() }
+        Self {
+            run_id: new_run_id(),
+        }
     }
 
     /// The run id as given.
@@ -75,13 +77,12 @@ impl RunScope {
     /// this run's prefix.
     pub(crate) fn iceoryx_config(&self) -> Result<Config> {
         let mut config = Config::global_config().clone();
-        config.global.prefix = FileName::new(self.iceoryx_prefix().as_bytes()).map_err(|e| {
-            IpcError::InvalidName {
+        config.global.prefix =
+            FileName::new(self.iceoryx_prefix().as_bytes()).map_err(|e| IpcError::InvalidName {
                 what: "iceoryx2 prefix",
                 value: self.iceoryx_prefix(),
                 allowed: format!("iceoryx2 rejected it ({e:?}); use a shorter run id"),
-            }
-        })?;
+            })?;
         Ok(config)
     }
 
@@ -97,7 +98,10 @@ impl RunScope {
         let prefix = self.iceoryx_prefix();
         let root = Config::global_config().global.root_path().to_string();
         let mut removed = 0;
-        for dir in [std::path::PathBuf::from("/dev/shm"), std::path::PathBuf::from(root)] {
+        for dir in [
+            std::path::PathBuf::from("/dev/shm"),
+            std::path::PathBuf::from(root),
+        ] {
             removed += remove_prefixed(&dir, &prefix, 0)?;
         }
         Ok(removed)
@@ -178,7 +182,11 @@ fn is_token_char(c: char) -> bool {
 fn check_token(what: &'static str, value: &str, max_len: usize) -> Result<()> {
     let allowed = || format!("use 1 to {max_len} characters out of A-Z a-z 0-9 _ - . (no '/')");
     if value.is_empty() || value.len() > max_len || !value.chars().all(is_token_char) {
-        return Err(IpcError::InvalidName { what, value: value.to_owned(), allowed: allowed() });
+        return Err(IpcError::InvalidName {
+            what,
+            value: value.to_owned(),
+            allowed: allowed(),
+        });
     }
     Ok(())
 }
@@ -208,16 +216,25 @@ mod tests {
     #[test]
     fn names_carry_the_run_id() {
         let scope = RunScope::new("r1").unwrap();
-        assert_eq!(scope.service_name("vp/updates").unwrap(), "uavbs/r1/vp/updates");
+        assert_eq!(
+            scope.service_name("vp/updates").unwrap(),
+            "uavbs/r1/vp/updates"
+        );
         assert_eq!(scope.node_name("vehicle-3").unwrap(), "uavbs/r1/vehicle-3");
-        assert!(scope.node_name("vehicle-3").unwrap().starts_with(&scope.node_prefix()));
+        assert!(scope
+            .node_name("vehicle-3")
+            .unwrap()
+            .starts_with(&scope.node_prefix()));
     }
 
     #[test]
     fn prefix_of_one_run_does_not_match_a_longer_run_id() {
         let short = RunScope::new("a").unwrap();
         let long = RunScope::new("a-b").unwrap();
-        assert!(!long.node_name("x").unwrap().starts_with(&short.node_prefix()));
+        assert!(!long
+            .node_name("x")
+            .unwrap()
+            .starts_with(&short.node_prefix()));
     }
 
     #[test]

@@ -120,11 +120,17 @@ impl Poller {
             return Err(std::io::Error::last_os_error());
         }
         // SAFETY: `fd` is a fresh descriptor that nothing else owns.
-        Ok(Self { epoll: unsafe { OwnedFd::from_raw_fd(fd) }, registered: Vec::new() })
+        Ok(Self {
+            epoll: unsafe { OwnedFd::from_raw_fd(fd) },
+            registered: Vec::new(),
+        })
     }
 
     fn control(&self, op: libc::c_int, id: u64, fd: RawFd) -> std::io::Result<()> {
-        let mut event = libc::epoll_event { events: libc::EPOLLIN as u32, u64: id };
+        let mut event = libc::epoll_event {
+            events: libc::EPOLLIN as u32,
+            u64: id,
+        };
         // SAFETY: valid epoll descriptor and event struct; a bad `fd` only yields an error.
         if unsafe { libc::epoll_ctl(self.epoll.as_raw_fd(), op, fd, &mut event) } < 0 {
             return Err(std::io::Error::last_os_error());
@@ -157,7 +163,11 @@ impl Poller {
         }
     }
 
-    fn wait(&mut self, receivers: &[&dyn Waitable], timeout: Duration) -> std::io::Result<PollResult> {
+    fn wait(
+        &mut self,
+        receivers: &[&dyn Waitable],
+        timeout: Duration,
+    ) -> std::io::Result<PollResult> {
         for receiver in receivers {
             let (id, fd) = receiver.wait_key();
             self.register(id, fd)?;
@@ -167,16 +177,28 @@ impl Poller {
         let mut events = [libc::epoll_event { events: 0, u64: 0 }; 2 * ReadyMask::CAPACITY];
         // SAFETY: the buffer holds `events.len()` entries, and the kernel writes at most that many.
         let count = unsafe {
-            libc::epoll_wait(self.epoll.as_raw_fd(), events.as_mut_ptr(), events.len() as i32, millis)
+            libc::epoll_wait(
+                self.epoll.as_raw_fd(),
+                events.as_mut_ptr(),
+                events.len() as i32,
+                millis,
+            )
         };
         if count < 0 {
             let error = std::io::Error::last_os_error();
-            return if error.raw_os_error() == Some(libc::EINTR) { Ok(PollResult::Interrupted) } else { Err(error) };
+            return if error.raw_os_error() == Some(libc::EINTR) {
+                Ok(PollResult::Interrupted)
+            } else {
+                Err(error)
+            };
         }
         let mut mask = 0u64;
         for event in &events[..count as usize] {
             let id = event.u64;
-            match receivers.iter().position(|receiver| receiver.wait_key().0 == id) {
+            match receivers
+                .iter()
+                .position(|receiver| receiver.wait_key().0 == id)
+            {
                 Some(index) => mask |= 1 << index,
                 // A receiver waited on earlier but not now: unregister it until it is waited on
                 // again, or its pending notifications would wake every wait of this thread.
@@ -194,7 +216,9 @@ pub(crate) fn poll(receivers: &[&dyn Waitable], timeout: Duration) -> std::io::R
         if slot.is_none() {
             *slot = Some(Poller::new()?);
         }
-        slot.as_mut().expect("just created").wait(receivers, timeout)
+        slot.as_mut()
+            .expect("just created")
+            .wait(receivers, timeout)
     })
 }
 
@@ -233,7 +257,9 @@ mod tests {
         let mask = ReadyMask(0b1010_0001);
         assert_eq!(mask.iter().collect::<Vec<_>>(), vec![0, 5, 7]);
         assert_eq!(mask.count(), 3);
-        assert!(mask.contains(5) && !mask.contains(1) && !mask.contains(64) && !mask.contains(1000));
+        assert!(
+            mask.contains(5) && !mask.contains(1) && !mask.contains(64) && !mask.contains(1000)
+        );
         assert!(ReadyMask::default().is_empty());
         assert_eq!(ReadyMask(1 << 63).iter().collect::<Vec<_>>(), vec![63]);
     }

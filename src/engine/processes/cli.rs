@@ -30,14 +30,23 @@ impl CommonArgs {
             WaitArg::Event => WaitMode::Event,
             WaitArg::Spin => WaitMode::Spin,
         };
-        RoleArgs { run_id: self.run_id.clone(), run_dir: self.run_dir.clone(), wait }
+        RoleArgs {
+            run_id: self.run_id.clone(),
+            run_dir: self.run_dir.clone(),
+            wait,
+        }
     }
 }
 
 /// Logs to stderr (the launcher sends it to logs/ROLE.log); level from RUST_LOG, default info.
 pub fn init_role_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(false).try_init();
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .try_init();
 }
 
 pub fn finish(role: &str, result: Result<(), ProcessError>) -> ExitCode {

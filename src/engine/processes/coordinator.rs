@@ -1,12 +1,16 @@
 //! The coordinator process: mission timeline, assignment and virtual-point updates over iceoryx2.
 use super::report::ProcessReport;
-use super::{read_run_config, Channels, ProcessError, RoleArgs, CLOCK, CLOCK_ACK, POLL_INTERVAL, READY};
+use super::{
+    read_run_config, Channels, ProcessError, RoleArgs, CLOCK, CLOCK_ACK, POLL_INTERVAL, READY,
+};
 use crate::core::mission::MissionPlan;
 use crate::engine::ipc::{monotonic_ns, Endpoint, RunScope, Sender, WaitOutcome};
 use crate::engine::run::coordinator_for;
 use crate::output::latency::LatencyRecorder;
 use crate::output::messages::{Ledger, MessageClass};
-use crate::roles::messages::{ClockAckMsg, ClockMsg, Header, ReadyMsg, VirtualPointMsg, COORDINATOR_ID, FLAG_END_OF_RUN};
+use crate::roles::messages::{
+    ClockAckMsg, ClockMsg, Header, ReadyMsg, VirtualPointMsg, COORDINATOR_ID, FLAG_END_OF_RUN,
+};
 use std::mem::size_of;
 
 pub fn run_coordinator(args: &RoleArgs) -> Result<(), ProcessError> {
@@ -15,12 +19,15 @@ pub fn run_coordinator(args: &RoleArgs) -> Result<(), ProcessError> {
     let mut coordinator = coordinator_for(&config, &plan);
     let scope = RunScope::new(&args.run_id)?;
     let endpoint = Endpoint::with_wait_mode(&scope, "coordinator", args.wait)?;
-    let channels = Channels { vehicles: plan.vehicles };
+    let channels = Channels {
+        vehicles: plan.vehicles,
+    };
     let mut clock = endpoint.subscriber::<ClockMsg>(CLOCK, channels.one_to_one())?;
     let mut ack = endpoint.publisher::<ClockAckMsg>(CLOCK_ACK, channels.one_to_one())?;
     let mut ready = endpoint.publisher::<ReadyMsg>(READY, channels.many_to_one())?;
-    let mut vp: Vec<Sender<VirtualPointMsg>> =
-        (0..plan.vehicles as u32).map(|i| endpoint.publisher(&Channels::vp(i), channels.one_to_one())).collect::<Result<_, _>>()?;
+    let mut vp: Vec<Sender<VirtualPointMsg>> = (0..plan.vehicles as u32)
+        .map(|i| endpoint.publisher(&Channels::vp(i), channels.one_to_one()))
+        .collect::<Result<_, _>>()?;
     let mut sent = Ledger::default();
     let mut latency = LatencyRecorder::default();
     let mut updates = Vec::new();
@@ -28,7 +35,11 @@ pub fn run_coordinator(args: &RoleArgs) -> Result<(), ProcessError> {
     let mut seq = 0;
     'run: loop {
         if !started {
-            ready.send(&ReadyMsg { header: Header::new(COORDINATOR_ID, seq, 0), id: COORDINATOR_ID, _reserved: 0 })?;
+            ready.send(&ReadyMsg {
+                header: Header::new(COORDINATOR_ID, seq, 0),
+                id: COORDINATOR_ID,
+                _reserved: 0,
+            })?;
         }
         match endpoint.wait_any(&[&clock], POLL_INTERVAL)? {
             WaitOutcome::Terminated => break,
@@ -53,7 +64,12 @@ pub fn run_coordinator(args: &RoleArgs) -> Result<(), ProcessError> {
             let mut header = Header::new(COORDINATOR_ID, seq, tick.header.tick);
             seq += 1;
             header.send_ns = monotonic_ns();
-            ack.send(&ClockAckMsg { header, updates_sent: updates.len() as u32, _reserved: 0, next_tick })?;
+            ack.send(&ClockAckMsg {
+                header,
+                updates_sent: updates.len() as u32,
+                _reserved: 0,
+                next_tick,
+            })?;
             sent.count(MessageClass::Clock, size_of::<ClockAckMsg>());
         }
     }
@@ -64,6 +80,8 @@ pub fn run_coordinator(args: &RoleArgs) -> Result<(), ProcessError> {
         assignments: coordinator.assignments().to_vec(),
         ..Default::default()
     };
-    report.write(&args.run_dir).map_err(crate::engine::run::io_error(&args.run_dir))?;
+    report
+        .write(&args.run_dir)
+        .map_err(crate::engine::run::io_error(&args.run_dir))?;
     Ok(())
 }

@@ -72,11 +72,18 @@ pub fn role_bin_dir(explicit: Option<&Path>) -> Result<PathBuf, RunError> {
     if let Some(dir) = std::env::var_os("UAVBS_BIN_DIR") {
         return Ok(PathBuf::from(dir));
     }
-    let exe = std::env::current_exe().map_err(|e| RunError::Runtime(format!("cannot locate the running executable: {e}")))?;
+    let exe = std::env::current_exe()
+        .map_err(|e| RunError::Runtime(format!("cannot locate the running executable: {e}")))?;
     Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
 }
 
-fn spawn(bin_dir: &Path, binary: &str, name: &str, args: &[String], logs: &Path) -> Result<RoleProcess, RunError> {
+fn spawn(
+    bin_dir: &Path,
+    binary: &str,
+    name: &str,
+    args: &[String],
+    logs: &Path,
+) -> Result<RoleProcess, RunError> {
     let path = bin_dir.join(binary);
     if !path.exists() {
         return Err(RunError::Runtime(format!(
@@ -94,12 +101,20 @@ fn spawn(bin_dir: &Path, binary: &str, name: &str, args: &[String], logs: &Path)
         .stderr(err)
         .spawn()
         .map_err(|e| RunError::Runtime(format!("cannot start {}: {e}", path.display())))?;
-    Ok(RoleProcess { name: name.to_string(), child, status: None })
+    Ok(RoleProcess {
+        name: name.to_string(),
+        child,
+        status: None,
+    })
 }
 
 /// Runs a fleet as processes and writes the run directory (same contract as the in-process
 /// engine, plus `logs/` and `processes/`).
-pub fn run_ipc(config: &Config, run_dir: &Path, options: &LaunchOptions) -> Result<Summary, RunError> {
+pub fn run_ipc(
+    config: &Config,
+    run_dir: &Path,
+    options: &LaunchOptions,
+) -> Result<Summary, RunError> {
     prepare_run_dir(config, run_dir)?;
     let run_dir = run_dir.canonicalize().map_err(io_error(run_dir))?;
     let logs = run_dir.join("logs");
@@ -109,22 +124,57 @@ pub fn run_ipc(config: &Config, run_dir: &Path, options: &LaunchOptions) -> Resu
     let run_id = new_run_id();
     // SAFETY: installing a handler that only stores to an atomic is async-signal-safe.
     unsafe {
-        libc::signal(libc::SIGINT, on_interrupt as *const () as libc::sighandler_t);
-        libc::signal(libc::SIGTERM, on_interrupt as *const () as libc::sighandler_t);
+        libc::signal(
+            libc::SIGINT,
+            on_interrupt as *const () as libc::sighandler_t,
+        );
+        libc::signal(
+            libc::SIGTERM,
+            on_interrupt as *const () as libc::sighandler_t,
+        );
     }
-    let mut common = vec!["--run-id".to_string(), run_id.clone(), "--run-dir".to_string(), run_dir.display().to_string()];
-    common.extend(["--wait".to_string(), match options.wait { WaitMode::Event => "event", WaitMode::Spin => "spin" }.to_string()]);
+    let mut common = vec![
+        "--run-id".to_string(),
+        run_id.clone(),
+        "--run-dir".to_string(),
+        run_dir.display().to_string(),
+    ];
+    common.extend([
+        "--wait".to_string(),
+        match options.wait {
+            WaitMode::Event => "event",
+            WaitMode::Spin => "spin",
+        }
+        .to_string(),
+    ]);
     let started = Instant::now();
-    let mut children = vec![spawn(&bin_dir, "uavbs-coordinator", "coordinator", &common, &logs)?];
+    let mut children = vec![spawn(
+        &bin_dir,
+        "uavbs-coordinator",
+        "coordinator",
+        &common,
+        &logs,
+    )?];
     for id in 0..vehicles {
         let mut args = common.clone();
         args.extend(["--id".to_string(), id.to_string()]);
-        children.push(spawn(&bin_dir, "uavbs-vehicle", &format!("vehicle-{id}"), &args, &logs)?);
+        children.push(spawn(
+            &bin_dir,
+            "uavbs-vehicle",
+            &format!("vehicle-{id}"),
+            &args,
+            &logs,
+        )?);
     }
     let mut plant_args = common.clone();
     match options.mode {
         TimeMode::Lockstep => plant_args.extend(["--mode".to_string(), "lockstep".to_string()]),
-        TimeMode::Realtime { speed } => plant_args.extend(["--mode".into(), "realtime".into(), "--speed".into(), speed.to_string()]),
+        TimeMode::Realtime { speed } => plant_args.extend([
+            "--mode".into(),
+            "realtime".into(),
+            "--speed".into(),
+            speed.to_string(),
+        ]),
     }
     children.push(spawn(&bin_dir, "uavbs-plant", "plant", &plant_args, &logs)?);
     let outcome = supervise(&mut children);
@@ -145,7 +195,9 @@ fn supervise(children: &mut [RoleProcess]) -> Result<(), RunError> {
     loop {
         if INTERRUPTED.load(Ordering::SeqCst) {
             stop_all(children);
-            return Err(RunError::Runtime("interrupted: the fleet was stopped (logs/ has each process's log)".into()));
+            return Err(RunError::Runtime(
+                "interrupted: the fleet was stopped (logs/ has each process's log)".into(),
+            ));
         }
         if let Some(status) = children[plant].poll() {
             let deadline = Instant::now() + GRACE;
@@ -154,17 +206,34 @@ fn supervise(children: &mut [RoleProcess]) -> Result<(), RunError> {
             }
             stop_all(children);
             if !status.success() {
-                return Err(RunError::Runtime(format!("the plant failed ({status}); see logs/plant.log")));
+                return Err(RunError::Runtime(format!(
+                    "the plant failed ({status}); see logs/plant.log"
+                )));
             }
-            let failed: Vec<String> = children.iter_mut().filter_map(|c| c.poll().is_some_and(|s| !s.success()).then(|| c.name.clone())).collect();
+            let failed: Vec<String> = children
+                .iter_mut()
+                .filter_map(|c| {
+                    c.poll()
+                        .is_some_and(|s| !s.success())
+                        .then(|| c.name.clone())
+                })
+                .collect();
             if !failed.is_empty() {
-                return Err(RunError::Runtime(format!("processes failed: {failed:?}; see their logs/")));
+                return Err(RunError::Runtime(format!(
+                    "processes failed: {failed:?}; see their logs/"
+                )));
             }
             return Ok(());
         }
-        if let Some(name) = children.iter_mut().find_map(|c| c.poll().is_some_and(|s| !s.success()).then(|| c.name.clone())) {
+        if let Some(name) = children.iter_mut().find_map(|c| {
+            c.poll()
+                .is_some_and(|s| !s.success())
+                .then(|| c.name.clone())
+        }) {
             stop_all(children);
-            return Err(RunError::Runtime(format!("{name} failed before the run ended; see logs/{name}.log")));
+            return Err(RunError::Runtime(format!(
+                "{name} failed before the run ended; see logs/{name}.log"
+            )));
         }
         std::thread::sleep(SUPERVISE_INTERVAL);
     }
@@ -188,10 +257,16 @@ fn stop_all(children: &mut [RoleProcess]) {
 }
 
 fn merge_reports(run_dir: &Path, vehicles: usize, wall_time_s: f64) -> Result<Summary, RunError> {
-    let read = |role: &str| ProcessReport::read(run_dir, role).map_err(|e| RunError::Runtime(format!("{role} left no report ({e})")));
+    let read = |role: &str| {
+        ProcessReport::read(run_dir, role)
+            .map_err(|e| RunError::Runtime(format!("{role} left no report ({e})")))
+    };
     let plant = read("plant")?;
     let coordinator = read("coordinator")?;
-    let mut summary = plant.summary.clone().ok_or_else(|| RunError::Runtime("the plant's report has no summary".into()))?;
+    let mut summary = plant
+        .summary
+        .clone()
+        .ok_or_else(|| RunError::Runtime("the plant's report has no summary".into()))?;
     let mut sent = Ledger::default();
     let mut latency = LatencyRecorder::default();
     let mut reports = vec![plant, coordinator];
@@ -207,6 +282,9 @@ fn merge_reports(run_dir: &Path, vehicles: usize, wall_time_s: f64) -> Result<Su
     summary.assignments = reports[1].assignments.clone();
     summary.messages = sent.summary(vehicles, summary.sim_time_s);
     summary.latency_ns = Some(latency.summary());
-    tracing::info!(wall_time_s, "fleet finished (the summary's wall time is the plant's run loop)");
+    tracing::info!(
+        wall_time_s,
+        "fleet finished (the summary's wall time is the plant's run loop)"
+    );
     Ok(summary)
 }

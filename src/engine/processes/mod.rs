@@ -12,8 +12,8 @@
 //! | `clock`      | plant → coordinator         | `ClockMsg`         | every tick              |
 //! | `clock_ack`  | coordinator → plant         | `ClockAckMsg`      | every tick              |
 //! | `ready`      | coordinator, vehicles → plant | `ReadyMsg`       | until the run starts    |
-pub mod coordinator;
 pub mod cli;
+pub mod coordinator;
 pub mod launcher;
 pub mod plant;
 pub mod report;
@@ -102,12 +102,24 @@ impl Channels {
     const SLACK: usize = 2;
 
     pub fn one_to_one(&self) -> Capacity {
-        Capacity { publishers: Self::SLACK, subscribers: Self::SLACK, nodes: 2 * Self::SLACK, buffer: 16, history: 0 }
+        Capacity {
+            publishers: Self::SLACK,
+            subscribers: Self::SLACK,
+            nodes: 2 * Self::SLACK,
+            buffer: 16,
+            history: 0,
+        }
     }
 
     pub fn many_to_one(&self) -> Capacity {
         let n = self.vehicles + 1 + Self::SLACK;
-        Capacity { publishers: n, subscribers: Self::SLACK, nodes: n + Self::SLACK, buffer: 2 * n + 8, history: 0 }
+        Capacity {
+            publishers: n,
+            subscribers: Self::SLACK,
+            nodes: n + Self::SLACK,
+            buffer: 2 * n + 8,
+            history: 0,
+        }
     }
 
     pub fn state(i: u32) -> String {

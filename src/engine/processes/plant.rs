@@ -1,7 +1,10 @@
 //! The plant process: simulated time and the airframes over iceoryx2. It drives the lockstep
 //! protocol of [`crate::roles::lockstep`] through [`IpcPlantLink`].
 use super::report::ProcessReport;
-use super::{read_run_config, Channels, ProcessError, RoleArgs, TimeMode, CLOCK, CLOCK_ACK, CMD, PEER_TIMEOUT, READY};
+use super::{
+    read_run_config, Channels, ProcessError, RoleArgs, TimeMode, CLOCK, CLOCK_ACK, CMD,
+    PEER_TIMEOUT, READY,
+};
 use crate::engine::ipc::{monotonic_ns, Endpoint, Receiver, RunScope, Sender, WaitOutcome};
 use crate::engine::run::{assemble_summary, epsilon_of, io_error, Fleet, RunFigures};
 use crate::output::latency::LatencyRecorder;
@@ -9,7 +12,10 @@ use crate::output::messages::{Ledger, MessageClass};
 use crate::output::run_dir::Recorder;
 use crate::output::summary::Rejected;
 use crate::roles::lockstep::{run_lockstep, PlantLink};
-use crate::roles::messages::{ClockAckMsg, ClockMsg, CommandMsg, Header, ReadyMsg, StateMsg, COORDINATOR_ID, FLAG_END_OF_RUN, PLANT_ID};
+use crate::roles::messages::{
+    ClockAckMsg, ClockMsg, CommandMsg, Header, ReadyMsg, StateMsg, COORDINATOR_ID, FLAG_END_OF_RUN,
+    PLANT_ID,
+};
 use crate::roles::plant::Plant;
 use std::mem::size_of;
 use std::time::{Duration, Instant};
@@ -33,7 +39,8 @@ pub struct IpcPlantLink {
 
 impl IpcPlantLink {
     fn deadline_or(&self, patience: Duration) -> Instant {
-        self.tick_deadline.unwrap_or_else(|| Instant::now() + patience)
+        self.tick_deadline
+            .unwrap_or_else(|| Instant::now() + patience)
     }
 
     /// Waits for `rx` to have data; false when the deadline passed.
@@ -72,7 +79,8 @@ impl PlantLink for IpcPlantLink {
         let deadline = self.deadline_or(PEER_TIMEOUT);
         loop {
             while let Some(ack) = self.ack.try_recv()? {
-                self.latency.record(MessageClass::Clock, ack.header.send_ns, monotonic_ns());
+                self.latency
+                    .record(MessageClass::Clock, ack.header.send_ns, monotonic_ns());
                 if ack.header.tick == clock.header.tick {
                     return Ok(ack.next_tick);
                 }
@@ -97,7 +105,8 @@ impl PlantLink for IpcPlantLink {
         let mut msg = *state;
         msg.header.send_ns = monotonic_ns();
         self.states[state.vehicle as usize].send(&msg)?;
-        self.sent.count(MessageClass::SensorActuator, size_of::<StateMsg>());
+        self.sent
+            .count(MessageClass::SensorActuator, size_of::<StateMsg>());
         Ok(())
     }
 
@@ -106,7 +115,11 @@ impl PlantLink for IpcPlantLink {
         let mut missing = plant.vehicles();
         while missing > 0 {
             while let Some(cmd) = self.commands.try_recv()? {
-                self.latency.record(MessageClass::SensorActuator, cmd.header.send_ns, monotonic_ns());
+                self.latency.record(
+                    MessageClass::SensorActuator,
+                    cmd.header.send_ns,
+                    monotonic_ns(),
+                );
                 let index = cmd.vehicle as usize;
                 let fresh = index < plant.vehicles() && !plant.has_command(index);
                 if plant.actuate(&cmd) && fresh {
@@ -132,17 +145,24 @@ impl PlantLink for IpcPlantLink {
 
 pub fn run_plant(args: &RoleArgs, mode: TimeMode) -> Result<(), ProcessError> {
     let config = read_run_config(&args.run_dir)?;
-    let Fleet { plan, mut plant, .. } = Fleet::build(&config).map_err(crate::engine::run::RunError::from)?;
+    let Fleet {
+        plan, mut plant, ..
+    } = Fleet::build(&config).map_err(crate::engine::run::RunError::from)?;
     let scope = RunScope::new(&args.run_id)?;
     let endpoint = Endpoint::with_wait_mode(&scope, "plant", args.wait)?;
-    let channels = Channels { vehicles: plan.vehicles };
+    let channels = Channels {
+        vehicles: plan.vehicles,
+    };
     let mut ready = endpoint.subscriber::<ReadyMsg>(READY, channels.many_to_one())?;
     let clock = endpoint.publisher::<ClockMsg>(CLOCK, channels.one_to_one())?;
     let ack = endpoint.subscriber::<ClockAckMsg>(CLOCK_ACK, channels.one_to_one())?;
     let commands = endpoint.subscriber::<CommandMsg>(CMD, channels.many_to_one())?;
-    let states = (0..plan.vehicles as u32).map(|i| endpoint.publisher(&Channels::state(i), channels.one_to_one())).collect::<Result<Vec<_>, _>>()?;
+    let states = (0..plan.vehicles as u32)
+        .map(|i| endpoint.publisher(&Channels::state(i), channels.one_to_one()))
+        .collect::<Result<Vec<_>, _>>()?;
     wait_for_peers(&endpoint, &mut ready, plan.vehicles)?;
-    let mut recorder = Recorder::create(&args.run_dir, epsilon_of(&config)).map_err(io_error(&args.run_dir))?;
+    let mut recorder =
+        Recorder::create(&args.run_dir, epsilon_of(&config)).map_err(io_error(&args.run_dir))?;
     let mut link = IpcPlantLink {
         endpoint,
         clock,
@@ -178,7 +198,10 @@ pub fn run_plant(args: &RoleArgs, mode: TimeMode) -> Result<(), ProcessError> {
             distance_m: plant.distance_m.clone(),
             ledger: &link.sent,
             latency_ns: None,
-            rejected: Rejected { commands: plant.rejected_commands, virtual_point_updates: 0 },
+            rejected: Rejected {
+                commands: plant.rejected_commands,
+                virtual_point_updates: 0,
+            },
         },
     );
     let report = ProcessReport {
@@ -189,25 +212,39 @@ pub fn run_plant(args: &RoleArgs, mode: TimeMode) -> Result<(), ProcessError> {
         summary: Some(summary),
         ..Default::default()
     };
-    report.write(&args.run_dir).map_err(io_error(&args.run_dir))?;
+    report
+        .write(&args.run_dir)
+        .map_err(io_error(&args.run_dir))?;
     outcome.map_err(|e| ProcessError::Peer(e.to_string()))
 }
 
 /// Collects one ready message from the coordinator and from every vehicle.
-fn wait_for_peers(endpoint: &Endpoint, ready: &mut Receiver<ReadyMsg>, vehicles: usize) -> Result<(), ProcessError> {
+fn wait_for_peers(
+    endpoint: &Endpoint,
+    ready: &mut Receiver<ReadyMsg>,
+    vehicles: usize,
+) -> Result<(), ProcessError> {
     let mut vehicle_ready = vec![false; vehicles];
     let mut coordinator_ready = false;
     let deadline = Instant::now() + PEER_TIMEOUT;
     while !(coordinator_ready && vehicle_ready.iter().all(|r| *r)) {
         let left = deadline.saturating_duration_since(Instant::now());
         match endpoint.wait_any(&[&*ready], left)? {
-            WaitOutcome::Terminated => return Err(ProcessError::Peer("termination requested before the run started".into())),
+            WaitOutcome::Terminated => {
+                return Err(ProcessError::Peer(
+                    "termination requested before the run started".into(),
+                ))
+            }
             WaitOutcome::Timeout => {
                 let missing: Vec<usize> = (0..vehicles).filter(|&i| !vehicle_ready[i]).collect();
                 return Err(ProcessError::Peer(format!(
                     "peers did not start within {} s: coordinator {}, vehicles missing {:?}",
                     PEER_TIMEOUT.as_secs(),
-                    if coordinator_ready { "ready" } else { "missing" },
+                    if coordinator_ready {
+                        "ready"
+                    } else {
+                        "missing"
+                    },
                     missing
                 )));
             }
@@ -227,10 +264,26 @@ fn wait_for_peers(endpoint: &Endpoint, ready: &mut Receiver<ReadyMsg>, vehicles:
 /// Tells every process that the run is over.
 fn end_run(link: &mut IpcPlantLink, plant: &Plant) -> Result<(), ProcessError> {
     let tick = plant.tick();
-    let end = ClockMsg { header: Header::new(PLANT_ID, tick, tick), t_s: plant.t_s(), flags: u64::from(FLAG_END_OF_RUN) };
+    let end = ClockMsg {
+        header: Header::new(PLANT_ID, tick, tick),
+        t_s: plant.t_s(),
+        flags: u64::from(FLAG_END_OF_RUN),
+    };
     link.clock.send(&end)?;
     for (i, tx) in link.states.iter_mut().enumerate() {
-        let mut last = StateMsg { header: Header::new(PLANT_ID, tick, tick), vehicle: i as u32, flags: FLAG_END_OF_RUN, t_s: plant.t_s(), x_m: 0.0, y_m: 0.0, z_m: 0.0, heading_rad: 0.0, airspeed_mps: 0.0, ground_vx_mps: 0.0, ground_vy_mps: 0.0 };
+        let mut last = StateMsg {
+            header: Header::new(PLANT_ID, tick, tick),
+            vehicle: i as u32,
+            flags: FLAG_END_OF_RUN,
+            t_s: plant.t_s(),
+            x_m: 0.0,
+            y_m: 0.0,
+            z_m: 0.0,
+            heading_rad: 0.0,
+            airspeed_mps: 0.0,
+            ground_vx_mps: 0.0,
+            ground_vy_mps: 0.0,
+        };
         last.header.send_ns = monotonic_ns();
         tx.send(&last)?;
     }

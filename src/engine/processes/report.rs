@@ -31,13 +31,17 @@ impl ProcessReport {
         let path = report_path(run_dir, &self.role);
         std::fs::create_dir_all(path.parent().expect("report paths have a parent"))?;
         let tmp = path.with_extension("json.tmp");
-        std::fs::write(&tmp, serde_json::to_string_pretty(self).expect("reports are serialisable"))?;
+        std::fs::write(
+            &tmp,
+            serde_json::to_string_pretty(self).expect("reports are serialisable"),
+        )?;
         // Rename so that a reader never sees half a report.
         std::fs::rename(tmp, path)
     }
 
     pub fn read(run_dir: &Path, role: &str) -> std::io::Result<ProcessReport> {
         let text = std::fs::read_to_string(report_path(run_dir, role))?;
-        serde_json::from_str(&text).map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))
+        serde_json::from_str(&text)
+            .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))
     }
 }
