@@ -24,6 +24,8 @@ enum Command {
     /// Inspect configurations.
     #[command(subcommand)]
     Config(ConfigCommand),
+    /// Fly one scenario with every formation strategy and tabulate what each costs.
+    Compare(CompareArgs),
 }
 
 #[derive(Args)]
@@ -73,6 +75,21 @@ enum Wait {
     Spin,
 }
 
+#[derive(Args)]
+struct CompareArgs {
+    /// Scenario file (TOML). Default: the built-in paper scenario.
+    config: Option<PathBuf>,
+    /// Folder for the runs and the comparison (comparison.md/.csv/.html, cost_vs_error.svg).
+    #[arg(long, default_value = "runs/compare")]
+    out: PathBuf,
+    /// ipc (default) measures real latency between processes; inproc is faster and has none.
+    #[arg(long, value_enum, default_value_t = Engine::Ipc)]
+    engine: Engine,
+    /// Override a configuration value for every variant (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
+}
+
 #[derive(Subcommand)]
 enum ConfigCommand {
     /// Print the effective configuration with every default filled in.
@@ -119,6 +136,21 @@ fn main() -> ExitCode {
                 out: a.out,
                 engine,
                 overrides: a.overrides,
+            })
+        }
+        Command::Compare(a) => {
+            let options = uavbs::compare::CompareOptions {
+                config: a.config,
+                out: a.out,
+                ipc: matches!(a.engine, Engine::Ipc),
+                overrides: a.overrides,
+            };
+            uavbs::compare::compare(&options).map(|rows| {
+                print!(
+                    "{}",
+                    uavbs::compare::markdown(&uavbs::compare::COLUMNS, &rows)
+                );
+                println!("comparison written to {}", options.out.display());
             })
         }
         Command::Config(ConfigCommand::Show { config, overrides }) => {

@@ -10,6 +10,7 @@
 //!   calls) and the iceoryx2 runtime (one OS process per role).
 //! - [`output`]: the run directory (telemetry.csv, summary.json) and its statistics.
 pub mod cli;
+pub mod compare;
 pub mod core;
 pub mod engine;
 pub mod output;

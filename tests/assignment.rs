@@ -566,6 +566,56 @@ fn sparse_and_fast_equal_lsap_on_larger_instances() {
     }
 }
 
+#[test]
+fn degenerate_layouts_are_solved_exactly() {
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let same = |n: usize, p: Vec2| vec![p; n];
+    let line = |rng: &mut ChaCha8Rng, n: usize| -> Vec<Vec2> {
+        (0..n)
+            .map(|_| vec2(rng.gen_range(0.0..1000.0), 0.0))
+            .collect()
+    };
+    let cases: Vec<(&str, Vec<Vec2>, Vec<Vec2>)> = vec![
+        (
+            "all coincident",
+            same(150, vec2(5.0, 5.0)),
+            same(150, vec2(5.0, 5.0)),
+        ),
+        (
+            "two points",
+            same(120, vec2(0.0, 0.0)),
+            same(130, vec2(3.0, 4.0)),
+        ),
+        ("collinear", line(&mut rng, 200), line(&mut rng, 200)),
+        (
+            "collinear, rectangular",
+            line(&mut rng, 90),
+            line(&mut rng, 200),
+        ),
+        (
+            "far from the origin",
+            random_points(&mut rng, 200, 1000.0)
+                .into_iter()
+                .map(|p| p + vec2(1e9, -1e9))
+                .collect(),
+            random_points(&mut rng, 200, 1000.0)
+                .into_iter()
+                .map(|p| p + vec2(1e9, -1e9))
+                .collect(),
+        ),
+        (
+            "millimetre scale",
+            random_points(&mut rng, 200, 1e-3),
+            random_points(&mut rng, 200, 1e-3),
+        ),
+        ("single pair", vec![vec2(1.0, 1.0)], vec![vec2(-2.0, 5.0)]),
+    ];
+    for (label, positions, slots) in cases {
+        assert_solvers_agree(&positions, &slots, label);
+        assert_solvers_agree(&slots, &positions, label);
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(300))]
 

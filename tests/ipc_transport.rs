@@ -396,6 +396,63 @@ fn wait_any_reports_which_receivers_are_ready_and_times_out_when_none_is() {
 }
 
 #[test]
+fn event_wait_wakes_for_data_that_arrives_during_the_wait() {
+    let (scope, _cleanup) = fresh_scope();
+    let caps = Capacity::all_to_all(2, 8);
+    let endpoint = Endpoint::new(&scope, "sleeper").unwrap();
+
+    // A receiver that was waited on and dropped: its registration must not linger.
+    let old = endpoint.subscriber::<Msg>("gone", caps).unwrap();
+    assert_eq!(
+        endpoint
+            .wait_any(&[&old], Duration::from_millis(5))
+            .unwrap(),
+        WaitOutcome::Timeout
+    );
+    drop(old);
+
+    // A receiver with a pending notification that is not waited on must not wake the wait.
+    let mut other = endpoint.subscriber::<Msg>("other", caps).unwrap();
+    assert_eq!(
+        endpoint
+            .wait_any(&[&other], Duration::from_millis(5))
+            .unwrap(),
+        WaitOutcome::Timeout
+    );
+    let mut other_tx = endpoint.publisher::<Msg>("other", caps).unwrap();
+    other_tx.send(&Msg::new(1)).unwrap();
+
+    let mut rx = endpoint.subscriber::<Msg>("late", caps).unwrap();
+    assert_eq!(
+        endpoint
+            .wait_any(&[&rx], Duration::from_millis(20))
+            .unwrap(),
+        WaitOutcome::Timeout
+    );
+
+    let (go_tx, go_rx) = std::sync::mpsc::channel::<()>();
+    let sender_scope = scope.clone();
+    let sender = std::thread::spawn(move || {
+        let endpoint = Endpoint::new(&sender_scope, "sender").unwrap();
+        let mut tx = endpoint.publisher::<Msg>("late", caps).unwrap();
+        go_rx.recv().unwrap();
+        // Let the main thread get into epoll_wait; if it is not there yet the data is simply
+        // found before it sleeps.
+        std::thread::sleep(Duration::from_millis(50));
+        tx.send(&Msg::new(7)).unwrap()
+    });
+    go_tx.send(()).unwrap();
+    match endpoint.wait_any(&[&rx], PATIENCE).unwrap() {
+        WaitOutcome::Ready(mask) => assert_eq!(mask.iter().collect::<Vec<_>>(), vec![0]),
+        other => panic!("expected Ready, got {other:?}"),
+    }
+    assert_eq!(sender.join().unwrap(), 1);
+    assert_eq!(rx.try_recv().unwrap(), Some(Msg::new(7)));
+    // The other receiver's data was left alone.
+    assert_eq!(other.try_recv().unwrap(), Some(Msg::new(1)));
+}
+
+#[test]
 fn wait_any_takes_at_most_64_receivers() {
     let (scope, _cleanup) = fresh_scope();
     let endpoint = Endpoint::new(&scope, "many").unwrap();

@@ -274,6 +274,10 @@ fn summary_json(syn: &Synthetic) -> Value {
     json!({
         "scenario": "paper <hexagon> & \"sine\" transfer",
         "engine": "synthetic-test",
+        "mode": "lockstep",
+        "dt_s": 1.0,
+        "ticks": 996,
+        "loose_coupling": {"epsilon_m": 5.0, "serve_samples": 3600, "within_epsilon_fraction": 0.987},
         "vehicles": N,
         "sim_time_s": syn.rows[0].last().unwrap().t,
         "wall_time_s": 1.25,
@@ -303,8 +307,9 @@ fn summary_json(syn: &Synthetic) -> Value {
             "sensor_actuator": {"p50": 2900, "p99": 9100, "p999": 31000, "max": 77777},
         },
         "faults": [{
-            "t_s": FAULT_T, "kind": "kill", "target": 3,
+            "t_s": FAULT_T, "kind": "kill", "target": "vehicle", "id": 3,
             "detected_after_ms": 12.5, "recovered_after_s": 40.0,
+            "detail": "lost <at> tick 700 & re-formed",
         }],
         "message_rate": {
             "coordination": (0..60).map(|k| [k as f64 * 40.0, if k == 3 { 6.0 } else { 0.6 }]).collect::<Vec<_>>(),
@@ -627,7 +632,7 @@ fn every_figure_exists_is_well_formed_and_has_its_series() {
             "{name}: no vertical fault marker"
         );
         assert!(
-            svg.contains("fault: kill 3 @ 700.0 s"),
+            svg.contains("fault: kill vehicle 3 @ 700.0 s"),
             "{name}: no fault legend"
         );
     }
@@ -757,6 +762,11 @@ fn html_tables_carry_the_summary_numbers_and_escape_strings() {
         "<td>123456</td>",
         "<td>77777</td>",
         "<td class=\"l\">kill</td>",
+        "<td class=\"l\">vehicle 3</td>",
+        "<td class=\"l\">lost &lt;at&gt; tick 700 &amp; re-formed</td>",
+        "<td class=\"l\">mode</td><td class=\"l\">lockstep</td>",
+        "<td class=\"l\">ticks</td><td>996</td>",
+        "<td class=\"l\">within epsilon fraction</td><td>0.987</td>",
         "<td class=\"l\">700.0</td>",
         "<td>12.5</td>",
         "<td>40.0</td>",
@@ -1115,4 +1125,24 @@ fn chromium_renders_a_non_blank_report() {
     if let Ok(keep) = std::env::var("UAVBS_REPORT_SCREENSHOT") {
         std::fs::copy(&shot, keep).unwrap();
     }
+}
+
+/// Renders a real run directory: `UAVBS_REPORT_RUN_DIR=runs/X cargo test --release --test report
+/// -- --ignored render_run_dir_from_env --nocapture`. Asserts the same well-formedness as above.
+#[test]
+#[ignore = "needs UAVBS_REPORT_RUN_DIR"]
+fn render_run_dir_from_env() {
+    let Ok(dir) = std::env::var("UAVBS_REPORT_RUN_DIR") else {
+        eprintln!("SKIP: set UAVBS_REPORT_RUN_DIR");
+        return;
+    };
+    let started = std::time::Instant::now();
+    let out = render_run(Path::new(&dir)).unwrap_or_else(|e| panic!("{e}"));
+    eprintln!("rendered {dir} in {:.2} s", started.elapsed().as_secs_f64());
+    for f in &out.figures {
+        let svg = std::fs::read_to_string(f).unwrap();
+        check_xml(&svg).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        eprintln!("  {} ({} bytes)", f.display(), svg.len());
+    }
+    assert!(out.report_html.is_file());
 }

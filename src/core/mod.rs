@@ -5,6 +5,7 @@ pub mod assignment;
 pub mod config;
 pub mod energy;
 pub mod error_feedback;
+pub mod faults;
 pub mod formation;
 pub mod geometry;
 pub mod guidance;

@@ -141,6 +141,8 @@ pub fn assemble_summary(config: &Config, plan: &MissionPlan, f: RunFigures) -> S
         rejected: f.rejected,
         deadline_misses: 0,
         group_path,
+        // Filled by the fault-aware engines (engine::processes::faults).
+        faults: Vec::new(),
     }
 }
 

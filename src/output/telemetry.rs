@@ -5,7 +5,7 @@ use std::io::{self, Write};
 
 pub const TELEMETRY_HEADER: &str =
     "t_s,vehicle,stage,x_m,y_m,z_m,heading_rad,speed_mps,lat_accel_mps2,along_accel_mps2,\
-ref_x_m,ref_y_m,vp_x_m,vp_y_m,tracking_error_m,airspeed_mps";
+ref_x_m,ref_y_m,vp_x_m,vp_y_m,tracking_error_m,airspeed_mps,status";
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TelemetryRow {
@@ -26,6 +26,30 @@ pub struct TelemetryRow {
     pub vp_y_m: f64,
     pub tracking_error_m: f64,
     pub airspeed_mps: f64,
+    /// Who flies the airframe: its own controller, the plant's failsafe, or nobody (lost).
+    pub status: Status,
+}
+
+/// The `status` column: who is flying an airframe.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Status {
+    /// Its own onboard controller (a live vehicle process).
+    #[default]
+    Ok,
+    /// The controller is gone; the plant flies the configured failsafe.
+    Failsafe,
+    /// The airframe is out of the simulation (failsafe `remove`): its row keeps the last state.
+    Lost,
+}
+
+impl Status {
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Ok => "ok",
+            Status::Failsafe => "failsafe",
+            Status::Lost => "lost",
+        }
+    }
 }
 
 /// Writes rows as CSV with fixed precision, so that two engines that compute the same numbers
@@ -49,7 +73,7 @@ impl<W: Write> TelemetryWriter<W> {
         self.line.clear();
         let _ = writeln!(
             self.line,
-            "{:.3},{},{},{:.3},{:.3},{:.3},{:.6},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3},{:.3},{:.4},{:.4}",
+            "{:.3},{},{},{:.3},{:.3},{:.3},{:.6},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3},{:.3},{:.4},{:.4},{}",
             r.t_s,
             r.vehicle,
             r.stage.name(),
@@ -65,7 +89,8 @@ impl<W: Write> TelemetryWriter<W> {
             r.vp_x_m,
             r.vp_y_m,
             r.tracking_error_m,
-            r.airspeed_mps
+            r.airspeed_mps,
+            r.status.name()
         );
         self.out.write_all(self.line.as_bytes())
     }

@@ -197,8 +197,12 @@ pub struct StageStats {
     pub mean_tracking_error_m: Option<f64>,
     /// Largest tracking error, m.
     pub max_tracking_error_m: Option<f64>,
-    /// Mean lateral acceleration, m/s².
+    /// Mean lateral acceleration (of its magnitude), m/s².
     pub mean_lateral_accel_mps2: Option<f64>,
+    /// Largest lateral acceleration magnitude, m/s² (not in the contract; shown when present).
+    pub max_lateral_accel_mps2: Option<f64>,
+    /// Telemetry rows in the stage (not in the contract; shown when present).
+    pub samples: Option<f64>,
 }
 
 /// Formation quality over the transfer.
@@ -211,6 +215,8 @@ pub struct FormationStats {
     pub max_position_error_m: Option<f64>,
     /// Mean |‖p_i−p_j‖ − ‖vp_i−vp_j‖| over pairs, m.
     pub mean_relative_distance_error_m: Option<f64>,
+    /// Largest relative distance error, m (shown when present).
+    pub max_relative_distance_error_m: Option<f64>,
 }
 
 /// Traffic of one message class.
@@ -223,6 +229,8 @@ pub struct MessageStats {
     pub bytes: Option<f64>,
     /// Messages per vehicle per simulated second.
     pub per_vehicle_per_s: Option<f64>,
+    /// Payload bytes per simulated second (shown when present).
+    pub bytes_per_s: Option<f64>,
     /// Messages lost.
     pub lost: Option<f64>,
 }
@@ -231,6 +239,8 @@ pub struct MessageStats {
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(default)]
 pub struct LatencyStats {
+    /// Delivered messages measured (shown when present).
+    pub samples: Option<f64>,
     /// Median, ns.
     pub p50: Option<f64>,
     /// 99th percentile, ns.
@@ -249,18 +259,39 @@ pub struct Fault {
     pub t_s: Option<f64>,
     /// What was done (e.g. "kill").
     pub kind: String,
-    /// What it was done to (a vehicle id or a role name).
+    /// What it was done to: a role name (`vehicle`, `coordinator`, `plant`) or a vehicle id.
     pub target: Value,
+    /// Which one of the role, for `vehicle`.
+    pub id: Option<u64>,
     /// How long until the system noticed, ms.
     pub detected_after_ms: Option<f64>,
     /// How long until the formation recovered, s.
     pub recovered_after_s: Option<f64>,
+    /// What happened, in words.
+    pub detail: String,
 }
 
 impl Fault {
-    /// "kill vehicle 3"-style label for legends and tables.
+    /// "vehicle 3", "coordinator".
+    pub fn target_text(&self) -> String {
+        match self.id {
+            Some(id) => format!("{} {id}", value_text(&self.target)),
+            None => value_text(&self.target),
+        }
+    }
+
+    /// "kill vehicle 3"-style label for legends.
     pub fn label(&self) -> String {
-        format!("{} {}", self.kind, value_text(&self.target))
+        format!("{} {}", self.kind, self.target_text())
+    }
+
+    /// The vehicle the fault hit, if it hit one: `target: "vehicle", id: 3` or `target: 3`.
+    pub fn vehicle(&self) -> Option<usize> {
+        match (&self.target, self.id) {
+            (Value::String(t), Some(id)) if t == "vehicle" => Some(id as usize),
+            (Value::Number(n), _) => n.as_u64().map(|n| n as usize),
+            _ => None,
+        }
     }
 }
 
@@ -300,7 +331,31 @@ pub struct Summary {
     pub message_rate: BTreeMap<String, Vec<[f64; 2]>>,
     /// `[bucket_upper_ns, count]` per class.
     pub latency_histogram_ns: BTreeMap<String, Vec<[f64; 2]>>,
+    /// Top-level fields this report has no special place for (shown generically).
+    pub extra: BTreeMap<String, Value>,
+    /// `formation` as written, so that fields beyond the contract are shown too.
+    pub formation_raw: Value,
 }
+
+/// The top-level fields [`Summary`] decodes; the rest go to [`Summary::extra`].
+const KNOWN_FIELDS: [&str; 16] = [
+    "scenario",
+    "engine",
+    "vehicles",
+    "sim_time_s",
+    "wall_time_s",
+    "assignments",
+    "stages",
+    "formation",
+    "energy_j",
+    "distance_m",
+    "group_path",
+    "messages",
+    "latency_ns",
+    "faults",
+    "message_rate",
+    "latency_histogram_ns",
+];
 
 impl Summary {
     /// Parses `summary.json` text. Each top-level field is decoded on its own so that an error
@@ -342,6 +397,12 @@ impl Summary {
             faults: field(&map, "faults")?,
             message_rate: field(&map, "message_rate")?,
             latency_histogram_ns: field(&map, "latency_histogram_ns")?,
+            extra: map
+                .iter()
+                .filter(|(k, _)| !KNOWN_FIELDS.contains(&k.as_str()))
+                .map(|(k, v)| (k.clone(), v.clone()))
+                .collect(),
+            formation_raw: map.get("formation").cloned().unwrap_or(Value::Null),
         })
     }
 

@@ -736,10 +736,10 @@ fn draw_trajectories(
         let fault_style = FAULT_COLOR.stroke_width(3);
         let mut fault_drawn = false;
         for f in &data.summary.faults {
-            let (Some(t), Some(vehicle)) = (f.t_s, f.target.as_u64()) else {
+            let (Some(t), Some(vehicle)) = (f.t_s, f.vehicle()) else {
                 continue;
             };
-            let Some(track) = data.track(vehicle as usize) else {
+            let Some(track) = data.track(vehicle) else {
                 continue;
             };
             if let Some(s) = track

@@ -5,6 +5,8 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
+use serde_json::Value;
+
 use super::data::{value_text, RunData, Stage, MAX_PLOTTED_VEHICLES};
 use super::figures::Figure;
 
@@ -135,8 +137,13 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
         "simulated / wall-clock time".to_string(),
         number(speedup, 1),
     ]);
+    for (key, value) in &s.extra {
+        if !matches!(value, Value::Object(_) | Value::Array(_)) {
+            t.row(&[key.clone(), json_text(value)]);
+        }
+    }
     h.push_str(&t.finish());
-    if let serde_json::Value::Object(_) = &s.scenario {
+    if let Value::Object(_) = &s.scenario {
         let _ = writeln!(
             h,
             "<details><summary>scenario as recorded</summary><pre>{}</pre></details>",
@@ -218,21 +225,7 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
     ));
 
     h.push_str("<h2>Formation</h2>\n");
-    let f = &s.formation;
-    let mut t = Table::new(&["quantity", "value (m)"]);
-    t.row(&[
-        "mean position error".to_string(),
-        number(f.mean_position_error_m, 3),
-    ]);
-    t.row(&[
-        "max position error".to_string(),
-        number(f.max_position_error_m, 3),
-    ]);
-    t.row(&[
-        "mean relative distance error".to_string(),
-        number(f.mean_relative_distance_error_m, 3),
-    ]);
-    h.push_str(&t.finish());
+    h.push_str(&key_value_table(&s.formation_raw));
     h.push_str(&figures_matching(figures, &["relative_distance_error.svg"]));
 
     h.push_str("<h2>Energy and distance</h2>\n");
@@ -240,26 +233,44 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
 
     if !s.messages.is_empty() || !s.latency_ns.is_empty() {
         h.push_str("<h2>Messages and latency</h2>\n");
-        let mut t = Table::new(&["class", "messages", "bytes", "per vehicle per s", "lost"]);
+        let has_rate = s.messages.values().any(|m| m.bytes_per_s.is_some());
+        let mut headers = vec!["class", "messages", "bytes", "per vehicle per s", "lost"];
+        if has_rate {
+            headers.push("bytes per s");
+        }
+        let mut t = Table::new(&headers);
         for (class, m) in &s.messages {
-            t.row(&[
+            let mut cells = vec![
                 class.clone(),
                 number(m.count, 0),
                 number(m.bytes, 0),
                 number(m.per_vehicle_per_s, 3),
                 number(m.lost, 0),
-            ]);
+            ];
+            if has_rate {
+                cells.push(number(m.bytes_per_s, 1));
+            }
+            t.row(&cells);
         }
         h.push_str(&t.finish());
-        let mut t = Table::new(&["class", "p50 (ns)", "p99 (ns)", "p99.9 (ns)", "max (ns)"]);
+        let has_samples = s.latency_ns.values().any(|l| l.samples.is_some());
+        let mut headers = vec!["class", "p50 (ns)", "p99 (ns)", "p99.9 (ns)", "max (ns)"];
+        if has_samples {
+            headers.push("samples");
+        }
+        let mut t = Table::new(&headers);
         for (class, l) in &s.latency_ns {
-            t.row(&[
+            let mut cells = vec![
                 class.clone(),
                 number(l.p50, 0),
                 number(l.p99, 0),
                 number(l.p999, 0),
                 number(l.max, 0),
-            ]);
+            ];
+            if has_samples {
+                cells.push(number(l.samples, 0));
+            }
+            t.row(&cells);
         }
         h.push_str(&t.finish());
     }
@@ -270,21 +281,30 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
 
     if !s.faults.is_empty() {
         h.push_str("<h2>Faults</h2>\n");
-        let mut t = Table::new(&[
+        let has_detail = s.faults.iter().any(|f| !f.detail.is_empty());
+        let mut headers = vec![
             "t (s)",
             "kind",
             "target",
             "detected after (ms)",
             "recovered after (s)",
-        ]);
+        ];
+        if has_detail {
+            headers.push("what happened");
+        }
+        let mut t = Table::new(&headers);
         for fault in &s.faults {
-            t.row(&[
+            let mut cells = vec![
                 number(fault.t_s, 1),
                 fault.kind.clone(),
-                value_text(&fault.target),
+                fault.target_text(),
                 number(fault.detected_after_ms, 1),
                 number(fault.recovered_after_s, 1),
-            ]);
+            ];
+            if has_detail {
+                cells.push(fault.detail.clone());
+            }
+            t.row(&cells);
         }
         h.push_str(&t.finish());
     }
@@ -312,8 +332,51 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
         h.push_str("<h2>Other figures</h2>\n");
         h.push_str(&rest);
     }
+    let sections: Vec<(&String, &Value)> = s
+        .extra
+        .iter()
+        .filter(|(_, v)| matches!(v, Value::Object(_) | Value::Array(_)))
+        .collect();
+    if !sections.is_empty() {
+        h.push_str("<h2>Other summary fields</h2>\n");
+        for (key, value) in sections {
+            let _ = writeln!(h, "<h3>{}</h3>", escape(key));
+            h.push_str(&key_value_table(value));
+        }
+    }
     h.push_str("</body></html>\n");
     h
+}
+
+/// A JSON value as table text: integers as written, other numbers with 3 decimals.
+pub fn json_text(v: &Value) -> String {
+    match v {
+        Value::Number(n) if n.is_i64() || n.is_u64() => n.to_string(),
+        Value::Number(n) => number(n.as_f64(), 3),
+        other => value_text(other),
+    }
+}
+
+/// An object as a two-column table (nested values as compact JSON); anything else as JSON text.
+fn key_value_table(v: &Value) -> String {
+    match v {
+        Value::Object(map) if !map.is_empty() => {
+            let mut t = Table::new(&["quantity", "value"]);
+            for (k, v) in map {
+                let text = match v {
+                    Value::Object(_) | Value::Array(_) => v.to_string(),
+                    scalar => json_text(scalar),
+                };
+                t.row(&[k.replace('_', " "), text]);
+            }
+            t.finish()
+        }
+        Value::Null => "<p class=\"note\">Not in summary.json.</p>\n".to_string(),
+        other => format!(
+            "<pre>{}</pre>\n",
+            escape(&serde_json::to_string_pretty(other).unwrap_or_default())
+        ),
+    }
 }
 
 fn stage_tables(h: &mut String, data: &RunData) {
@@ -374,7 +437,10 @@ fn stage_tables(h: &mut String, data: &RunData) {
     h.push_str(&t.finish());
 
     h.push_str("<h3>Per vehicle and stage</h3>\n");
-    let mut t = Table::new(&[
+    // Columns beyond the contract appear when the engine writes them.
+    let has_max_lat = stages.iter().any(|s| s.max_lateral_accel_mps2.is_some());
+    let has_samples = stages.iter().any(|s| s.samples.is_some());
+    let mut headers = vec![
         "vehicle",
         "stage",
         "start (s)",
@@ -382,7 +448,14 @@ fn stage_tables(h: &mut String, data: &RunData) {
         "mean tracking error (m)",
         "max tracking error (m)",
         "mean lateral accel (m/s²)",
-    ]);
+    ];
+    if has_max_lat {
+        headers.push("max lateral accel (m/s²)");
+    }
+    if has_samples {
+        headers.push("samples");
+    }
+    let mut t = Table::new(&headers);
     let mut vehicles_listed: Vec<String> = Vec::new();
     let mut skipped = 0usize;
     for st in stages {
@@ -394,7 +467,7 @@ fn stage_tables(h: &mut String, data: &RunData) {
             }
             vehicles_listed.push(v.clone());
         }
-        t.row(&[
+        let mut cells = vec![
             v,
             st.name.clone(),
             number(st.t_start_s, 1),
@@ -402,7 +475,14 @@ fn stage_tables(h: &mut String, data: &RunData) {
             number(st.mean_tracking_error_m, 3),
             number(st.max_tracking_error_m, 3),
             number(st.mean_lateral_accel_mps2, 3),
-        ]);
+        ];
+        if has_max_lat {
+            cells.push(number(st.max_lateral_accel_mps2, 3));
+        }
+        if has_samples {
+            cells.push(number(st.samples, 0));
+        }
+        t.row(&cells);
     }
     h.push_str(&t.finish());
     if skipped > 0 {

@@ -1,10 +1,11 @@
 //! The coordinator role: runs the mission timeline, solves the assignment (eq. 4–10) and issues
 //! virtual-point laws. In the spirit of loose coupling it never asks where vehicles are: what it
 //! needs (the positions the assignment starts from) it derives from the laws it has issued.
-use crate::core::assignment::{assign, AssignmentCost};
+use crate::core::assignment::AssignmentCost;
 use crate::core::config::{Strategy, UpdatePolicy};
 use crate::core::geometry::{vec2, Vec2};
 use crate::core::mission::{track_point, FormationPlan, MissionPlan, PlanKind, Stage, VpLaw};
+use crate::roles::failsafe::{FleetEvent, FleetView};
 use crate::roles::messages::{Header, PeerStateMsg, VirtualPointMsg, COORDINATOR_ID};
 use serde::{Deserialize, Serialize};
 
@@ -68,6 +69,8 @@ pub struct Coordinator {
     /// Latest position report of each vehicle (tight virtual structure).
     reports: Vec<Option<PeerStateMsg>>,
     pub rejected_reports: u64,
+    /// Who is lost, and how the formation answers it (see the fault impl block below).
+    fleet: FleetView,
 }
 
 impl Coordinator {
@@ -103,6 +106,7 @@ impl Coordinator {
             min_structure_speed_mps,
             reports: vec![None; plan.vehicles],
             rejected_reports: 0,
+            fleet: FleetView::new(plan),
         }
     }
 
@@ -281,7 +285,7 @@ impl Coordinator {
             .map(|(v, law)| law.and_then(|l| l.centre()).unwrap_or(plan.starts[v]))
             .collect();
         let slots = plan.slots_a();
-        let assignment = match assign(&positions, &slots, self.cost) {
+        let assignment = match self.fleet.assign_alive(&positions, &slots, self.cost) {
             Ok(a) => a,
             Err(e) => {
                 // Inputs come from a validated plan, so this means a bug; keep flying the old laws.
@@ -292,6 +296,9 @@ impl Coordinator {
         let mut changed = Vec::new();
         for v in 0..positions.len() {
             self.slot_of[v] = assignment.slot_of(v);
+            if self.fleet.is_lost(v) {
+                continue;
+            }
             let law = match self.slot_of[v] {
                 Some(slot) => VpLaw::GoTo {
                     from: positions[v],
@@ -317,5 +324,536 @@ impl Coordinator {
             cost: assignment.cost,
         });
         changed
+    }
+}
+
+/// A coordinator's state, saved so that a restarted coordinator continues where the dead one
+/// stopped: everything it derived from the laws it issued and the fleet events it heard.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CoordinatorState {
+    pub vehicles: usize,
+    /// Index of the next mission-timeline event to run.
+    pub next_event: usize,
+    pub laws: Vec<Option<WireLaw>>,
+    pub slot_of: Vec<Option<usize>>,
+    /// The slot offsets in force (they differ from the configured ones after a re-form).
+    pub slot_offsets: Vec<[f64; 2]>,
+    pub assignments: Vec<AssignmentEvent>,
+    pub seq: u64,
+    pub lost: Vec<bool>,
+    pub last_known: Vec<Option<[f64; 2]>>,
+}
+
+/// A [`VpLaw`] in the fields of its wire format (so that a saved state round-trips exactly).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct WireLaw {
+    pub law: u32,
+    pub stage: u32,
+    pub turn: i32,
+    pub point: [f64; 2],
+    pub from: [f64; 2],
+    pub radius_m: f64,
+    pub t_start_s: f64,
+    pub s_start_m: f64,
+    pub speed_mps: f64,
+}
+
+impl WireLaw {
+    pub fn encode(law: &VpLaw) -> WireLaw {
+        let m = VirtualPointMsg::encode(Header::new(COORDINATOR_ID, 0, 0), 0, law);
+        WireLaw {
+            law: m.law,
+            stage: m.stage,
+            turn: m.turn,
+            point: [m.point_x_m, m.point_y_m],
+            from: [m.from_x_m, m.from_y_m],
+            radius_m: m.radius_m,
+            t_start_s: m.t_start_s,
+            s_start_m: m.s_start_m,
+            speed_mps: m.speed_mps,
+        }
+    }
+
+    pub fn decode(&self) -> Result<VpLaw, &'static str> {
+        VirtualPointMsg {
+            header: Header::new(COORDINATOR_ID, 0, 0),
+            vehicle: 0,
+            law: self.law,
+            stage: self.stage,
+            turn: self.turn,
+            point_x_m: self.point[0],
+            point_y_m: self.point[1],
+            from_x_m: self.from[0],
+            from_y_m: self.from[1],
+            radius_m: self.radius_m,
+            t_start_s: self.t_start_s,
+            s_start_m: self.s_start_m,
+            speed_mps: self.speed_mps,
+        }
+        .decode()
+    }
+}
+
+/// Faults: vehicles lost and rejoining, and restarting the coordinator itself. The coordinator
+/// still never asks where a vehicle is: a survivor is where its last law puts its virtual
+/// point, a lost vehicle where its virtual point was when it was lost (the plant's failsafe
+/// circles it there).
+impl Coordinator {
+    /// How the formation answers a loss (`mission.on_vehicle_loss`).
+    pub fn set_loss_policy(&mut self, policy: crate::core::faults::LossPolicy) {
+        self.fleet.policy = policy;
+    }
+
+    pub fn is_lost(&self, vehicle: usize) -> bool {
+        self.fleet.is_lost(vehicle)
+    }
+
+    /// Applies a fleet event from the plant (repeats are no-ops).
+    pub fn on_fleet_event(&mut self, tick: u64, event: FleetEvent, out: &mut Vec<VirtualPointMsg>) {
+        match event {
+            FleetEvent::Lost(v) => self.vehicle_lost(tick, v as usize, out),
+            FleetEvent::Rejoined(v) => self.vehicle_rejoined(tick, v as usize, out),
+        }
+    }
+
+    /// `vehicle`'s controller died: re-solves the assignment of the survivors over the
+    /// formation (keep the shape with a hole, or re-form; see `LossPolicy`) and issues the laws
+    /// that change: in serve a straight line to the new slot, in transfer a new offset riding
+    /// the group path from where the formation is now.
+    pub fn vehicle_lost(&mut self, tick: u64, vehicle: usize, out: &mut Vec<VirtualPointMsg>) {
+        if vehicle >= self.laws.len() || self.fleet.is_lost(vehicle) {
+            return;
+        }
+        let t_s = tick as f64 * self.dt_s;
+        self.fleet.last_known[vehicle] = Some(self.virtual_point_at(vehicle, t_s));
+        self.fleet.lost[vehicle] = true;
+        self.laws[vehicle] = None;
+        self.slot_of[vehicle] = None;
+        self.reports[vehicle] = None;
+        self.reform(tick, None, out);
+    }
+
+    /// A restarted `vehicle` took its airframe back: it gets a slot (the hole, or a place in
+    /// the re-formed polygon) and the formation re-forms around it.
+    pub fn vehicle_rejoined(&mut self, tick: u64, vehicle: usize, out: &mut Vec<VirtualPointMsg>) {
+        if vehicle >= self.laws.len() || !self.fleet.is_lost(vehicle) {
+            return;
+        }
+        self.fleet.lost[vehicle] = false;
+        self.reform(tick, Some(vehicle), out);
+    }
+
+    /// Issues every live vehicle's law again (a restarted coordinator does so once, in case the
+    /// dead one saved a law it had no time to send); vehicles ignore a law they already fly.
+    pub fn resend_laws(&mut self, tick: u64, out: &mut Vec<VirtualPointMsg>) {
+        for vehicle in 0..self.laws.len() {
+            if out.iter().any(|m| m.vehicle as usize == vehicle) {
+                continue;
+            }
+            if let Some(law) = self.laws[vehicle] {
+                self.emit(tick, vehicle, &law, out);
+            }
+        }
+    }
+
+    pub fn export_state(&self) -> CoordinatorState {
+        let slot_offsets = match &self.kind {
+            PlanKind::Formation(f) => f.slot_offsets.iter().map(|o| [o.x, o.y]).collect(),
+            PlanKind::Follow(_) => Vec::new(),
+        };
+        CoordinatorState {
+            vehicles: self.laws.len(),
+            next_event: self.next_event,
+            laws: self
+                .laws
+                .iter()
+                .map(|l| l.as_ref().map(WireLaw::encode))
+                .collect(),
+            slot_of: self.slot_of.clone(),
+            slot_offsets,
+            assignments: self.assignments.clone(),
+            seq: self.seq,
+            lost: self.fleet.lost.clone(),
+            last_known: self
+                .fleet
+                .last_known
+                .iter()
+                .map(|p| p.map(|p| [p.x, p.y]))
+                .collect(),
+        }
+    }
+
+    /// Continues from a saved state of a coordinator of the same run.
+    pub fn import_state(&mut self, state: &CoordinatorState) -> Result<(), String> {
+        let n = self.laws.len();
+        let lengths = [
+            state.laws.len(),
+            state.slot_of.len(),
+            state.lost.len(),
+            state.last_known.len(),
+        ];
+        if state.vehicles != n || lengths.iter().any(|&l| l != n) {
+            return Err(format!(
+                "the saved state is for {} vehicles, this fleet has {n}",
+                state.vehicles
+            ));
+        }
+        if state.next_event > self.timeline.len() {
+            return Err(format!(
+                "the saved state's timeline position {} is beyond the mission's {} events",
+                state.next_event,
+                self.timeline.len()
+            ));
+        }
+        let mut laws = Vec::with_capacity(n);
+        for (v, law) in state.laws.iter().enumerate() {
+            laws.push(match law {
+                Some(w) => Some(
+                    w.decode()
+                        .map_err(|e| format!("saved law of vehicle {v}: {e}"))?,
+                ),
+                None => None,
+            });
+        }
+        if let PlanKind::Formation(f) = &mut self.kind {
+            if state
+                .slot_of
+                .iter()
+                .flatten()
+                .any(|&s| s >= state.slot_offsets.len())
+            {
+                return Err("a saved slot index is beyond the saved slots".into());
+            }
+            f.slot_offsets = state
+                .slot_offsets
+                .iter()
+                .map(|o| vec2(o[0], o[1]))
+                .collect();
+        }
+        self.laws = laws;
+        self.next_event = state.next_event;
+        self.slot_of = state.slot_of.clone();
+        self.assignments = state.assignments.clone();
+        self.seq = state.seq;
+        self.fleet.lost = state.lost.clone();
+        self.fleet.last_known = state
+            .last_known
+            .iter()
+            .map(|p| p.map(|p| vec2(p[0], p[1])))
+            .collect();
+        Ok(())
+    }
+
+    /// Where `vehicle`'s virtual point is at `t_s` by its current law (or was, if lost).
+    fn virtual_point_at(&self, vehicle: usize, t_s: f64) -> Vec2 {
+        let PlanKind::Formation(plan) = &self.kind else {
+            return Vec2::zeros();
+        };
+        match self.laws[vehicle] {
+            Some(VpLaw::Loiter { centre, .. }) | Some(VpLaw::GoTo { centre, .. }) => centre,
+            Some(VpLaw::Track {
+                offset,
+                t_start_s,
+                s_start_m,
+                speed_mps,
+                ..
+            }) => {
+                track_point(
+                    &plan.group_path,
+                    offset,
+                    t_start_s,
+                    s_start_m,
+                    speed_mps,
+                    t_s,
+                )
+                .position
+            }
+            Some(VpLaw::Follow) | None => {
+                self.fleet.last_known[vehicle].unwrap_or(plan.starts[vehicle])
+            }
+        }
+    }
+
+    /// The formation centre's arc length along the group path at `t_s`, and its speed.
+    fn group_progress(&self, plan: &FormationPlan, t_s: f64) -> (f64, f64) {
+        let length = plan.group_path.length_m();
+        for v in self.fleet.alive() {
+            if let Some(VpLaw::Track {
+                t_start_s,
+                s_start_m,
+                speed_mps,
+                ..
+            }) = self.laws[v]
+            {
+                return (
+                    (s_start_m + speed_mps * (t_s - t_start_s).max(0.0)).min(length),
+                    speed_mps,
+                );
+            }
+        }
+        let transfer_tick = self
+            .timeline
+            .iter()
+            .find(|(_, e)| *e == MissionEvent::Transfer)
+            .map_or(0, |(tick, _)| *tick);
+        let s = plan.group_speed_mps * (t_s - transfer_tick as f64 * self.dt_s).max(0.0);
+        (s.min(length), plan.group_speed_mps)
+    }
+
+    /// Re-solves the live vehicles' slots after a fleet change and issues the laws that change.
+    fn reform(&mut self, tick: u64, rejoiner: Option<usize>, out: &mut Vec<VirtualPointMsg>) {
+        let t_s = tick as f64 * self.dt_s;
+        let mut plan = match &self.kind {
+            PlanKind::Formation(plan) => plan.clone(),
+            PlanKind::Follow(_) => {
+                if let Some(v) = rejoiner {
+                    self.laws[v] = Some(VpLaw::Follow);
+                    self.emit(tick, v, &VpLaw::Follow, out);
+                }
+                return;
+            }
+        };
+        let alive: Vec<usize> = self.fleet.alive().collect();
+        let configured = &self.fleet.configured_offsets;
+        let count = match self.fleet.policy {
+            crate::core::faults::LossPolicy::KeepShape => configured.len(),
+            crate::core::faults::LossPolicy::Reform => alive.len().min(configured.len()),
+        };
+        plan.slot_offsets = crate::core::faults::reformed_offsets(configured, count);
+        if let PlanKind::Formation(f) = &mut self.kind {
+            f.slot_offsets = plan.slot_offsets.clone();
+        }
+        let ran = |event: MissionEvent| {
+            self.timeline[..self.next_event]
+                .iter()
+                .any(|&(_, e)| e == event)
+        };
+        let (assigned, transferring) = (ran(MissionEvent::Assign), ran(MissionEvent::Transfer));
+        if !assigned {
+            // Before t1 every vehicle circles its start point; the assignment at t1 will see
+            // the fleet as it is then.
+            if let Some(v) = rejoiner {
+                let law = VpLaw::Loiter {
+                    centre: plan.starts[v],
+                    radius_m: plan.start_radius_m,
+                    turn: plan.turn,
+                    stage: Stage::Start,
+                };
+                self.laws[v] = Some(law);
+                self.emit(tick, v, &law, out);
+            }
+            return;
+        }
+        let positions: Vec<Vec2> = (0..self.laws.len())
+            .map(|v| {
+                if Some(v) == rejoiner || self.laws[v].is_none() {
+                    self.fleet.last_known[v].unwrap_or(plan.starts[v])
+                } else {
+                    self.virtual_point_at(v, t_s)
+                }
+            })
+            .collect();
+        let progress = transferring.then(|| self.group_progress(&plan, t_s));
+        let slots = match progress {
+            None => plan.slots_a(),
+            Some((s_now, _)) => {
+                let centre = plan.group_path.point_at(s_now).0;
+                crate::core::formation::slots_around(centre, &plan.slot_offsets)
+            }
+        };
+        let assignment = match self.fleet.assign_alive(&positions, &slots, self.cost) {
+            Ok(a) => a,
+            Err(e) => {
+                tracing::error!(error = %e, "re-assignment failed; vehicles keep their current laws");
+                return;
+            }
+        };
+        for &v in &alive {
+            let slot = assignment.slot_of(v);
+            let law = match (slot, progress) {
+                (Some(k), None) => VpLaw::GoTo {
+                    from: positions[v],
+                    centre: slots[k],
+                    radius_m: plan.serve_radius_m,
+                    turn: plan.turn,
+                },
+                (Some(k), Some((s_now, speed))) => VpLaw::Track {
+                    offset: plan.slot_offsets[k],
+                    t_start_s: t_s,
+                    s_start_m: s_now,
+                    speed_mps: speed,
+                    end_radius_m: plan.serve_b_radius_m,
+                    turn: plan.turn,
+                },
+                (None, _) => VpLaw::Loiter {
+                    centre: positions[v],
+                    radius_m: plan.start_radius_m,
+                    turn: plan.turn,
+                    stage: Stage::Spare,
+                },
+            };
+            self.slot_of[v] = slot;
+            if Some(v) != rejoiner && self.laws[v].is_some_and(|old| same_anchor(&old, &law)) {
+                continue;
+            }
+            self.laws[v] = Some(law);
+            self.emit(tick, v, &law, out);
+        }
+        self.assignments.push(AssignmentEvent {
+            t_s,
+            positions: positions.iter().map(|p| [p.x, p.y]).collect(),
+            slots: slots.iter().map(|p| [p.x, p.y]).collect(),
+            pairs: assignment.pairs.iter().map(|&(v, s)| [v, s]).collect(),
+            total_distance_m: assignment.total_distance_m,
+            cost: assignment.cost,
+        });
+    }
+}
+
+/// Whether `new` sends the vehicle where `old` already does (then it needs no update).
+fn same_anchor(old: &VpLaw, new: &VpLaw) -> bool {
+    match (old, new) {
+        (VpLaw::Track { offset: a, .. }, VpLaw::Track { offset: b, .. }) => a == b,
+        (
+            VpLaw::Loiter {
+                centre: a,
+                stage: sa,
+                ..
+            },
+            VpLaw::Loiter {
+                centre: b,
+                stage: sb,
+                ..
+            },
+        ) => a == b && sa == sb,
+        (
+            VpLaw::GoTo { centre: a, .. } | VpLaw::Loiter { centre: a, .. },
+            VpLaw::GoTo { centre: b, .. },
+        ) => a == b,
+        _ => false,
+    }
+}
+
+#[cfg(test)]
+mod fault_tests {
+    use super::*;
+    use crate::core::config::Config;
+    use crate::core::faults::LossPolicy;
+
+    fn paper() -> (MissionPlan, Coordinator) {
+        let config = Config::paper();
+        let plan = MissionPlan::from_config(&config).unwrap();
+        let c = crate::engine::run::coordinator_for(&config, &plan);
+        (plan, c)
+    }
+
+    fn run_to(c: &mut Coordinator, tick: u64) {
+        let mut out = Vec::new();
+        let mut next = 0;
+        while next <= tick {
+            next = c.on_clock(next, &mut out);
+        }
+    }
+
+    #[test]
+    fn a_loss_in_serve_re_forms_a_pentagon_and_moves_only_by_straight_lines() {
+        let (plan, mut c) = paper();
+        c.set_loss_policy(LossPolicy::Reform);
+        run_to(&mut c, 300);
+        let before: Vec<VpLaw> = c.laws().iter().map(|l| l.unwrap()).collect();
+        let mut out = Vec::new();
+        c.vehicle_lost(300, 2, &mut out);
+        let PlanKind::Formation(f) = &plan.kind else {
+            unreachable!()
+        };
+        let pentagon = crate::core::faults::reformed_offsets(&f.slot_offsets, 5);
+        let mut centres = Vec::new();
+        for v in [0, 1, 3, 4, 5] {
+            let Some(update) = out.iter().find(|m| m.vehicle == v as u32) else {
+                // A survivor already on a pentagon vertex keeps its law.
+                assert_eq!(c.laws()[v], Some(before[v]));
+                centres.push(before[v].centre().unwrap());
+                continue;
+            };
+            let Ok(VpLaw::GoTo {
+                from,
+                centre,
+                radius_m,
+                ..
+            }) = update.decode()
+            else {
+                panic!("in serve a survivor moves by a straight line: {update:?}")
+            };
+            assert_eq!(
+                from,
+                before[v].centre().unwrap(),
+                "the line starts where the vehicle circles"
+            );
+            assert_eq!(radius_m, f.serve_radius_m);
+            centres.push(centre);
+        }
+        for slot in &pentagon {
+            let target = f.area_a + slot;
+            assert!(
+                centres.iter().any(|c| (c - target).norm() < 1e-9),
+                "pentagon vertex {target:?} is taken"
+            );
+        }
+        assert!(c.laws()[2].is_none());
+        assert!(out.iter().all(|m| m.vehicle != 2));
+        assert_eq!(c.assignments().len(), 2);
+        // A repeat changes nothing.
+        let mut again = Vec::new();
+        c.vehicle_lost(301, 2, &mut again);
+        assert!(again.is_empty());
+    }
+
+    #[test]
+    fn keep_shape_leaves_the_survivors_alone_and_gives_the_hole_back_on_rejoin() {
+        let (_, mut c) = paper();
+        c.set_loss_policy(LossPolicy::KeepShape);
+        run_to(&mut c, 700);
+        let before = c.laws().to_vec();
+        let mut out = Vec::new();
+        c.vehicle_lost(700, 4, &mut out);
+        assert!(out.is_empty(), "nobody moves: {out:?}");
+        c.vehicle_rejoined(750, 4, &mut out);
+        assert_eq!(out.len(), 1);
+        assert_eq!(out[0].vehicle, 4);
+        let Ok(VpLaw::Track {
+            offset, t_start_s, ..
+        }) = out[0].decode()
+        else {
+            panic!("a track law")
+        };
+        let Some(VpLaw::Track { offset: old, .. }) = before[4] else {
+            panic!()
+        };
+        assert_eq!(offset, old, "the returning vehicle gets its own hole back");
+        assert_eq!(t_start_s, 750.0);
+    }
+
+    #[test]
+    fn a_restored_coordinator_continues_exactly_where_the_saved_one_was() {
+        let (plan, mut c) = paper();
+        run_to(&mut c, 300);
+        let mut out = Vec::new();
+        c.vehicle_lost(300, 1, &mut out);
+        let state = c.export_state();
+        let (_, mut restored) = paper();
+        restored.import_state(&state).unwrap();
+        assert_eq!(restored.export_state(), state);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let transfer = match &plan.kind {
+            PlanKind::Formation(f) => f.transfer_tick,
+            _ => unreachable!(),
+        };
+        c.on_clock(transfer, &mut a);
+        restored.on_clock(transfer, &mut b);
+        assert_eq!(a, b);
+        assert_eq!(a.len(), 5, "the transfer starts for the five survivors");
+        let mut wrong = state.clone();
+        wrong.vehicles = 3;
+        assert!(restored.import_state(&wrong).is_err());
     }
 }

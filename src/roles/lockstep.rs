@@ -20,6 +20,11 @@ pub trait PlantLink {
     /// Announces `clock` to the coordinator; returns once its updates for that tick are out,
     /// with the next tick the coordinator asked to be woken at.
     fn sync_coordinator(&mut self, clock: &ClockMsg) -> Result<u64, Self::Error>;
+    /// Whether the coordinator must be synced at this tick although it did not ask for it (the
+    /// fleet changed: a vehicle was lost or rejoined, or a restarted coordinator is back).
+    fn wants_sync(&self) -> bool {
+        false
+    }
     /// Sends one vehicle its state.
     fn send_state(&mut self, state: &StateMsg) -> Result<(), Self::Error>;
     /// Waits until every live vehicle has answered the current tick, handing each command to
@@ -55,7 +60,7 @@ pub fn run_lockstep<L: PlantLink, S: TickSink>(
     while plant.tick() < ticks && keep_going(plant.tick()) {
         let tick = plant.tick();
         link.begin_tick(tick, plant.t_s());
-        if tick >= next_sync {
+        if tick >= next_sync || link.wants_sync() {
             let clock = ClockMsg {
                 header: Header::new(PLANT_ID, syncs, tick),
                 t_s: plant.t_s(),

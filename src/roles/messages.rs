@@ -371,3 +371,91 @@ impl PeerStateMsg {
             .all(|v| v.is_finite())
     }
 }
+
+/// [`FleetEventMsg::event`]: the plant found the vehicle's process dead (its airframe flies the
+/// failsafe).
+pub const FLEET_VEHICLE_LOST: u32 = 1;
+/// [`FleetEventMsg::event`]: a restarted process of the vehicle took its airframe back.
+pub const FLEET_VEHICLE_REJOINED: u32 = 2;
+
+/// The plant tells the coordinator that the fleet changed (sent just before a clock, which the
+/// plant then sends even if the coordinator did not ask for that tick). Re-sent until a clock
+/// after it is acknowledged, so the coordinator must treat repeats as no-ops.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct FleetEventMsg {
+    pub header: Header,
+    pub vehicle: u32,
+    /// [`FLEET_VEHICLE_LOST`] or [`FLEET_VEHICLE_REJOINED`].
+    pub event: u32,
+    /// The tick at which the plant noticed the change.
+    pub noticed_tick: u64,
+}
+
+/// A restarted process (vehicle, or the coordinator with [`COORDINATOR_ID`]) announces itself
+/// to the plant, repeatedly until it hears from the plant. Unlike [`ReadyMsg`] it means "a new
+/// incarnation of this role is waiting to be taken back".
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct RejoinMsg {
+    pub header: Header,
+    pub id: u32,
+    /// The new process's pid: tells two incarnations apart.
+    pub pid: u32,
+}
+
+/// [`ControlMsg::action`].
+pub const CONTROL_KILL: u32 = 1;
+pub const CONTROL_RESTART: u32 = 2;
+/// [`ControlMsg::target`].
+pub const CONTROL_VEHICLE: u32 = 1;
+pub const CONTROL_COORDINATOR: u32 = 2;
+pub const CONTROL_PLANT: u32 = 3;
+
+/// Sender id of `uavbs fault` and of the launcher on the control channels.
+pub const CONTROL_CLIENT_ID: u32 = u32::MAX - 2;
+pub const LAUNCHER_ID: u32 = u32::MAX - 3;
+
+/// A request to the launcher (from the plant's fault schedule or from `uavbs fault`), or the
+/// launcher's report that it carried one out (then `done_ns` and `status` are set).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct ControlMsg {
+    pub header: Header,
+    /// Chosen by the requester; the launcher's report repeats it.
+    pub nonce: u64,
+    /// [`CONTROL_KILL`] or [`CONTROL_RESTART`].
+    pub action: u32,
+    /// [`CONTROL_VEHICLE`], [`CONTROL_COORDINATOR`] or [`CONTROL_PLANT`].
+    pub target: u32,
+    /// Vehicle id (ignored for the other targets).
+    pub id: u32,
+    /// Report: 0 done, otherwise a [`ControlMsg::status_text`] code.
+    pub status: u32,
+    /// Report: CLOCK_MONOTONIC when the action was complete (a killed process reaped, a
+    /// restarted one spawned).
+    pub done_ns: u64,
+    /// Report: pid of the process killed or started.
+    pub pid: u32,
+    pub _reserved: u32,
+}
+
+impl ControlMsg {
+    pub const DONE: u32 = 0;
+    pub const NOT_RUNNING: u32 = 1;
+    pub const STILL_RUNNING: u32 = 2;
+    pub const SPAWN_FAILED: u32 = 3;
+    pub const INVALID: u32 = 4;
+
+    pub fn status_text(status: u32) -> &'static str {
+        match status {
+            ControlMsg::DONE => "done",
+            ControlMsg::NOT_RUNNING => "the process is not running (nothing to kill)",
+            ControlMsg::STILL_RUNNING => {
+                "the process is still running: kill it before restarting it"
+            }
+            ControlMsg::SPAWN_FAILED => "the launcher could not start the process (see its log)",
+            _ => "invalid request (unknown action or target, or vehicle id out of range)",
+        }
+    }
+}

@@ -1,6 +1,7 @@
 //! The three roles, written once as message-driven state machines (no I/O, no clocks): the same
 //! code runs inside the in-process engine and inside each iceoryx2 process.
 pub mod coordinator;
+pub mod failsafe;
 pub mod lockstep;
 pub mod messages;
 pub mod plant;

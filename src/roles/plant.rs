@@ -3,10 +3,13 @@
 use crate::core::airframe::{Actuation, Airframe, AirframeParams, AirframeState};
 use crate::core::config::Config;
 use crate::core::energy::EnergyParams;
+use crate::core::faults::Failsafe;
 use crate::core::geometry::{vec2, Turn};
 use crate::core::mission::{MissionPlan, PlanKind, Stage};
-use crate::output::telemetry::TelemetryRow;
+use crate::output::telemetry::{Status, TelemetryRow};
+use crate::roles::failsafe::{PlantFaults, Rejections};
 use crate::roles::messages::{CommandMsg, Header, StateMsg, PLANT_ID};
+use crate::roles::vehicle::VehicleSettings;
 
 #[derive(Debug)]
 pub struct Plant {
@@ -24,6 +27,8 @@ pub struct Plant {
     /// Ticks at which a vehicle's command had not arrived and its last one was held.
     pub held_commands: u64,
     seq: u64,
+    /// Who flies each airframe, the failsafe autopilots, command validation.
+    faults: PlantFaults,
 }
 
 impl Plant {
@@ -92,6 +97,7 @@ impl Plant {
             rejected_commands: 0,
             held_commands: 0,
             seq: 0,
+            faults: PlantFaults::new(n),
         }
     }
 
@@ -135,13 +141,12 @@ impl Plant {
     /// command is for another tick, an unknown vehicle, or carries non-finite numbers.
     pub fn actuate(&mut self, cmd: &CommandMsg) -> bool {
         let index = cmd.vehicle as usize;
-        let finite = [cmd.lat_accel_mps2, cmd.along_accel_mps2]
-            .iter()
-            .all(|v| v.is_finite());
-        if index >= self.airframes.len()
-            || cmd.header.tick != self.tick
-            || !finite
-            || cmd.header.sender != cmd.vehicle
+        // Also refuses other protocol versions, replays and commands for airframes whose
+        // controller the plant has declared dead (counted by reason in `rejections`).
+        if self
+            .faults
+            .admit_command(cmd, self.tick, self.airframes.len())
+            .is_err()
         {
             self.rejected_commands += 1;
             return false;
@@ -159,19 +164,26 @@ impl Plant {
     /// last one when none arrived. Returns this tick's telemetry rows (state at the start of the
     /// step, joined with the command flown).
     pub fn advance(&mut self, rows: &mut Vec<TelemetryRow>) {
+        self.fly_failsafes();
         let t_s = self.t_s();
         for i in 0..self.airframes.len() {
+            let status = self.faults.status(i);
             let cmd = match self.pending[i].take() {
                 Some(c) => Some(c),
                 None => {
-                    self.held_commands += 1;
-                    self.last[i]
+                    if status == Status::Ok {
+                        self.held_commands += 1;
+                    }
+                    self.last[i].filter(|_| status != Status::Lost)
                 }
             };
             let s = *self.airframes[i].state();
-            let stage = cmd
-                .and_then(|c| Stage::from_code(c.stage))
-                .unwrap_or(Stage::Spare);
+            let stage = match status {
+                Status::Ok => cmd
+                    .and_then(|c| Stage::from_code(c.stage))
+                    .unwrap_or(Stage::Spare),
+                Status::Failsafe | Status::Lost => Stage::Lost,
+            };
             let actuation = cmd
                 .map(|c| Actuation {
                     lat_accel_mps2: c.lat_accel_mps2,
@@ -195,7 +207,12 @@ impl Plant {
                 vp_y_m: cmd.map_or(s.position.y, |c| c.vp_y_m),
                 tracking_error_m: cmd.map_or(0.0, |c| c.tracking_error_m),
                 airspeed_mps: s.airspeed_mps,
+                status,
             });
+            if status == Status::Lost {
+                // Out of the simulation: it neither flies nor spends energy.
+                continue;
+            }
             let report = self.airframes[i].step(actuation, self.dt_s);
             self.energy_j[i] += report.energy_j;
             self.distance_m[i] += report.distance_m;
@@ -204,5 +221,84 @@ impl Plant {
             }
         }
         self.tick += 1;
+    }
+}
+
+/// Faults: losing and reviving controllers, and the failsafe the plant flies meanwhile.
+impl Plant {
+    /// Chooses what the plant flies on an airframe whose controller died (see
+    /// [`Failsafe`]); `settings` are the run's controller settings (the `circle` failsafe is the
+    /// vehicles' own guidance law around a fixed centre), `turn` the mission's circling sense.
+    pub fn configure_failsafe(
+        &mut self,
+        failsafe: Failsafe,
+        radius_m: f64,
+        turn: Turn,
+        settings: VehicleSettings,
+    ) {
+        self.faults.configure(failsafe, radius_m, turn, settings);
+    }
+
+    /// Who flies `vehicle`'s airframe.
+    pub fn status(&self, vehicle: usize) -> Status {
+        self.faults.status(vehicle)
+    }
+
+    /// Whether `vehicle`'s own controller flies it, i.e. whether the plant waits for its command.
+    pub fn is_live(&self, vehicle: usize) -> bool {
+        self.faults.is_live(vehicle)
+    }
+
+    pub fn live_vehicles(&self) -> usize {
+        self.faults.live_count()
+    }
+
+    /// The controller of `vehicle` is dead: from this tick on the plant flies the failsafe and
+    /// stops waiting for its commands. False if it was not live.
+    pub fn mark_lost(&mut self, vehicle: usize) -> bool {
+        let Some(airframe) = self.airframes.get(vehicle) else {
+            return false;
+        };
+        let s = airframe.state();
+        let (position, heading) = (s.position, s.heading_rad);
+        self.pending[vehicle] = None;
+        self.faults.mark_lost(vehicle, position, heading)
+    }
+
+    /// A restarted controller takes `vehicle`'s airframe back (from the next command on).
+    /// False unless the airframe was flying on the failsafe.
+    pub fn revive(&mut self, vehicle: usize) -> bool {
+        self.faults.revive(vehicle)
+    }
+
+    /// Commands refused, by reason.
+    pub fn rejections(&self) -> &Rejections {
+        &self.faults.rejected
+    }
+
+    /// Runs the failsafe autopilots: each one's command becomes its airframe's command.
+    fn fly_failsafes(&mut self) {
+        for i in 0..self.airframes.len() {
+            if self.faults.status(i) != Status::Failsafe {
+                continue;
+            }
+            let s = *self.airframes[i].state();
+            let state = StateMsg {
+                header: Header::new(PLANT_ID, 0, self.tick),
+                vehicle: i as u32,
+                flags: 0,
+                t_s: self.t_s(),
+                x_m: s.position.x,
+                y_m: s.position.y,
+                z_m: s.altitude_m,
+                heading_rad: s.heading_rad,
+                airspeed_mps: s.airspeed_mps,
+                ground_vx_mps: s.ground_velocity.x,
+                ground_vy_mps: s.ground_velocity.y,
+            };
+            if let Some(pilot) = self.faults.pilot(i) {
+                self.pending[i] = Some(pilot.on_state(&state));
+            }
+        }
     }
 }

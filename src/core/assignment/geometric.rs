@@ -86,12 +86,47 @@ fn distance(a: Vec2, x: f64, y: f64) -> f64 {
     (dx * dx + dy * dy).sqrt()
 }
 
+/// What a sparse solve went through (for tests that the certificate does real work).
+#[derive(Debug, Default, Clone, PartialEq)]
+struct SolveStats {
+    /// Certificate checks against every pair (the last one passes).
+    certificate_checks: usize,
+    /// Pairs added because their reduced cost was negative.
+    violated_pairs_added: usize,
+    /// Searches that found no augmenting path and widened the neighbour lists.
+    widenings: usize,
+}
+
 /// Matches every row point to a distinct column point (rows ≤ cols) minimising the total
 /// distance; returns the column of each row, or `None` if a bounded effort gave up.
 fn solve_rows_into_cols(
     rows: &[Vec2],
     cols: &[Vec2],
     effort: Effort,
+) -> Result<Option<Vec<usize>>, AssignmentError> {
+    // Renumber both sets cell by cell, so that neighbours get nearby indices and the solver's
+    // per-row and per-column arrays are walked with locality.
+    let row_order = PointGrid::new(rows).order;
+    let col_order = PointGrid::new(cols).order;
+    let local_rows: Vec<Vec2> = row_order.iter().map(|&i| rows[i]).collect();
+    let local_cols: Vec<Vec2> = col_order.iter().map(|&i| cols[i]).collect();
+    let mut stats = SolveStats::default();
+    let Some(local) = solve_local(&local_rows, &local_cols, effort, &mut stats)? else {
+        return Ok(None);
+    };
+    let mut col_for_row = vec![0; rows.len()];
+    for (r, c) in local.into_iter().enumerate() {
+        col_for_row[row_order[r]] = col_order[c];
+    }
+    Ok(Some(col_for_row))
+}
+
+/// [`solve_rows_into_cols`] on points already in a local order.
+fn solve_local(
+    rows: &[Vec2],
+    cols: &[Vec2],
+    effort: Effort,
+    stats: &mut SolveStats,
 ) -> Result<Option<Vec<usize>>, AssignmentError> {
     let (n, m) = (rows.len(), cols.len());
     // With rows < cols an unmatched column must keep a zero dual, which releasing a matched row
@@ -154,6 +189,7 @@ fn solve_rows_into_cols(
             // The graph has no augmenting path from this row (the rows it reaches have too few
             // columns between them): widen the neighbourhood of every row the search reached.
             let reached: Vec<usize> = state.last_search_rows().to_vec();
+            stats.widenings += 1;
             // A deficiency this wide means mass must travel far (vehicles bunched or offset
             // from the slots as a whole): the graph would have to approach the dense problem.
             if effort == Effort::Bounded && reached.len() > (n / 8).max(64) {
@@ -192,6 +228,8 @@ fn solve_rows_into_cols(
             check_all,
         );
         check_all = false;
+        stats.certificate_checks += 1;
+        stats.violated_pairs_added += violations.iter().map(|(_, c)| c.len()).sum::<usize>();
         if violations.is_empty() {
             return Ok(Some(state.col_for_row));
         }
@@ -288,8 +326,12 @@ fn dual_violations(
             in_row[c as usize] = r;
         }
         let violation = |c: usize| {
+            // The square-root-free test screens; the exact reduced cost ranks the survivors.
+            if !below(cols.x[c], cols.y[c], state.v[c]) || in_row[c] == r {
+                return None;
+            }
             let reduced = distance(*p, cols.x[c], cols.y[c]) - state.v[c] - state.u[r];
-            (in_row[c] != r && reduced < -tolerance).then_some((reduced, c))
+            (reduced < -tolerance).then_some((reduced, c))
         };
         let mut found: Vec<(f64, usize)> = if full_row {
             (0..m).filter_map(violation).collect()
@@ -456,6 +498,72 @@ mod tests {
             let got_d: Vec<f64> = got.iter().map(|&i| (points[i] - q).norm()).collect();
             assert_eq!(got_d, all[..k].to_vec(), "trial {trial}");
         }
+    }
+
+    fn uniform(rng: &mut ChaCha8Rng, n: usize) -> Vec<Vec2> {
+        (0..n)
+            .map(|_| vec2(rng.gen_range(0.0..10_000.0), rng.gen_range(0.0..10_000.0)))
+            .collect()
+    }
+
+    #[test]
+    fn certificate_catches_suboptimal_sparse_solutions() {
+        // On uniform points the first sparse optimum is usually not the true one: the check
+        // must find violated pairs and the final answer must equal the dense optimum.
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let mut extra_rounds = 0;
+        for _ in 0..5 {
+            let rows = uniform(&mut rng, 600);
+            let cols = uniform(&mut rng, 600);
+            let mut stats = SolveStats::default();
+            let col_for_row = solve_local(&rows, &cols, Effort::Complete, &mut stats)
+                .unwrap()
+                .unwrap();
+            let total: f64 = col_for_row
+                .iter()
+                .enumerate()
+                .map(|(r, &c)| (rows[r] - cols[c]).norm())
+                .sum();
+            let matrix = crate::core::assignment::distance_matrix(&rows, &cols);
+            let dense = crate::core::assignment::solve_min_cost(600, 600, &matrix).unwrap();
+            let optimum = crate::core::assignment::pairs_cost(600, &matrix, &dense);
+            assert!(
+                (total - optimum).abs() <= 1e-9 * optimum,
+                "{total} vs {optimum}"
+            );
+            if stats.violated_pairs_added > 0 {
+                assert!(stats.certificate_checks >= 2, "{stats:?}");
+                extra_rounds += 1;
+            }
+        }
+        assert!(
+            extra_rounds >= 3,
+            "the certificate found violations in only {extra_rounds} of 5"
+        );
+    }
+
+    #[test]
+    fn bunched_rows_widen_the_graph_or_give_up() {
+        // 300 rows in a 50 m box against columns over 10 km: the rows' neighbour lists share a
+        // few dozen columns, so the searches get stuck and the lists must grow.
+        let mut rng = ChaCha8Rng::seed_from_u64(22);
+        let rows: Vec<Vec2> = uniform(&mut rng, 300).iter().map(|p| p * 0.005).collect();
+        let cols = uniform(&mut rng, 300);
+        let mut stats = SolveStats::default();
+        assert_eq!(
+            solve_local(&rows, &cols, Effort::Bounded, &mut stats).unwrap(),
+            None,
+            "a bounded solve gives up on a bunched fleet"
+        );
+        let mut stats = SolveStats::default();
+        let col_for_row = solve_local(&rows, &cols, Effort::Complete, &mut stats)
+            .unwrap()
+            .unwrap();
+        assert!(stats.widenings > 0, "{stats:?}");
+        let mut used = vec![false; 300];
+        assert!(col_for_row
+            .iter()
+            .all(|&c| !std::mem::replace(&mut used[c], true)));
     }
 
     #[test]

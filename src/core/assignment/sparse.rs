@@ -223,91 +223,106 @@ impl SapState {
     /// reached from `start` in `graph`; [`SapState::last_search_rows`] then lists the rows the
     /// search reached.
     pub fn augment(&mut self, graph: &SparseGraph, start: usize) -> bool {
-        for &col in &self.touched_cols {
-            self.distance[col] = f64::INFINITY;
-            self.scanned[col] = false;
+        // Plain locals instead of `self.` fields: the hot loop then keeps the slice pointers in
+        // registers rather than reloading them after every store.
+        let SapState {
+            col_for_row,
+            row_for_col,
+            u,
+            v,
+            dual_changed_rows,
+            dual_changed_cols,
+            distance,
+            predecessor,
+            scanned,
+            touched_cols,
+            scanned_rows,
+            heap,
+        } = self;
+        for &col in touched_cols.iter() {
+            distance[col] = f64::INFINITY;
+            scanned[col] = false;
         }
-        self.touched_cols.clear();
-        self.scanned_rows.clear();
-        self.heap.clear();
+        touched_cols.clear();
+        scanned_rows.clear();
+        heap.clear();
 
         // The start row's dual is set so its cheapest reduced cost is zero: that makes the
         // search valid whatever happened to the row before (fresh, released, or given new edges).
         let mut start_dual = f64::INFINITY;
         for (col, cost) in graph.edges(start) {
-            start_dual = start_dual.min(cost - self.v[col]);
+            start_dual = start_dual.min(cost - v[col]);
         }
         if !start_dual.is_finite() {
-            self.scanned_rows.push(start);
+            scanned_rows.push(start);
             return false;
         }
-        self.u[start] = start_dual;
-        self.dual_changed_rows[start] = true;
+        u[start] = start_dual;
+        dual_changed_rows[start] = true;
 
         let mut row = start;
         let mut min_val = 0.0;
         let sink = loop {
-            self.scanned_rows.push(row);
-            let row_dual = self.u[row];
+            scanned_rows.push(row);
+            let row_dual = u[row];
             let range = graph.row_start[row]..graph.row_start[row + 1];
             for (&col, &cost) in graph.col_index[range.clone()]
                 .iter()
                 .zip(&graph.cost[range])
             {
                 let col = col as usize;
-                if self.scanned[col] {
-                    continue;
-                }
-                let reduced = min_val + cost - row_dual - self.v[col];
-                if reduced < self.distance[col] {
-                    if self.distance[col] == f64::INFINITY {
-                        self.touched_cols.push(col);
+                let reduced = min_val + cost - row_dual - v[col];
+                // A scanned column's distance is final and at most `min_val`, so it fails the
+                // first test unless rounding made a reduced cost a hair negative.
+                if reduced < distance[col] && !scanned[col] {
+                    if distance[col] == f64::INFINITY {
+                        touched_cols.push(col);
                     }
-                    self.distance[col] = reduced;
-                    self.predecessor[col] = row;
-                    self.heap.push(Candidate {
+                    distance[col] = reduced;
+                    predecessor[col] = row;
+                    heap.push(Candidate {
                         distance: reduced,
-                        matched: self.row_for_col[col] != NONE,
+                        matched: row_for_col[col] != NONE,
                         col: col as u32,
                     });
                 }
             }
             let col = loop {
-                match self.heap.pop() {
+                match heap.pop() {
                     None => return false,
                     Some(c) => {
                         let col = c.col as usize;
-                        if !self.scanned[col] && c.distance == self.distance[col] {
+                        if !scanned[col] && c.distance == distance[col] {
                             break col;
                         }
                     }
                 }
             };
-            self.scanned[col] = true;
-            min_val = self.distance[col];
-            match self.row_for_col[col] {
+            scanned[col] = true;
+            min_val = distance[col];
+            match row_for_col[col] {
                 NONE => break col,
                 next => row = next,
             }
         };
 
-        self.u[start] += min_val;
-        for &r in &self.scanned_rows[1..] {
-            self.u[r] += min_val - self.distance[self.col_for_row[r]];
-            self.dual_changed_rows[r] = true;
+        u[start] += min_val;
+        for &r in &scanned_rows[1..] {
+            u[r] += min_val - distance[col_for_row[r]];
+            dual_changed_rows[r] = true;
         }
-        for &col in &self.touched_cols {
-            if self.scanned[col] {
-                self.v[col] -= min_val - self.distance[col];
-                self.dual_changed_cols[col] = true;
+        for &col in touched_cols.iter() {
+            if scanned[col] {
+                v[col] -= min_val - distance[col];
+                dual_changed_cols[col] = true;
             }
         }
 
         let mut col = sink;
         loop {
-            let r = self.predecessor[col];
-            self.row_for_col[col] = r;
-            let previous = std::mem::replace(&mut self.col_for_row[r], col);
+            let r = predecessor[col];
+            row_for_col[col] = r;
+            let previous = std::mem::replace(&mut col_for_row[r], col);
             if r == start {
                 break;
             }

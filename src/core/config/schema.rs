@@ -26,6 +26,9 @@ pub struct Config {
     pub updates: UpdatePolicy,
     #[serde(default)]
     pub strategy: Strategy,
+    /// Fault injection and failsafe behaviour (`[faults]`, see [`crate::core::faults`]).
+    #[serde(default)]
+    pub faults: crate::core::faults::FaultsConfig,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -121,6 +124,9 @@ pub struct FormationMission {
     /// ε of eq. 2: allowed |d − R| while serving.
     #[serde(default = "default_epsilon")]
     pub loose_coupling_epsilon_m: f64,
+    /// What the coordinator does with the formation when a vehicle is lost or rejoins.
+    #[serde(default)]
+    pub on_vehicle_loss: crate::core::faults::LossPolicy,
 }
 
 fn default_start_radius() -> f64 {

@@ -51,6 +51,11 @@ pub(super) fn check(config: &Config) -> Problems {
         Mission::Formation(m) => check_formation(m, c, &mut p),
         Mission::FollowPath(m) => check_follow(m, c, &mut p),
     }
+    let vehicles = match &config.mission {
+        Mission::Formation(m) => m.start_positions.len(),
+        Mission::FollowPath(_) => 1,
+    };
+    config.faults.check("faults", vehicles, c.dt_s, &mut p);
     p
 }
 

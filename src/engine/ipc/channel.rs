@@ -397,7 +397,7 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
         // A failed try_wait only means the notifications stay pending; the next wait retries.
         let _ = self.listener.try_wait(|activation| {
             if activation.id == PEER_DEAD_EVENT {
-                deaths += activation.count as u64;
+                deaths += activation.count;
             }
         });
         if deaths > 0 {

@@ -204,13 +204,14 @@ impl Endpoint {
     /// send the dead-notifier event to every listener on a channel where the dead process had a
     /// sender (counted in [`ReceiverStats::peer_deaths`](super::ReceiverStats::peer_deaths)).
     ///
-    /// Cost: `Node::list` reads the state of every iceoryx2 node on the machine, not only this
-    /// run's (≈77 ms with 500 nodes on the development machine). Rate-limit it (e.g. ≤ 1 Hz, or
-    /// when a heartbeat is overdue or `peer_deaths` moved); never call it per tick.
+    /// Cost: `Node::list` reads the state of every node of the run's iceoryx2 domain (only this
+    /// run's nodes, thanks to the per-run prefix), ≈77 ms for 500 nodes on the development
+    /// machine. Rate-limit it (e.g. ≤ 1 Hz, or when a heartbeat is overdue or `peer_deaths`
+    /// moved); never call it per tick.
     ///
     /// A dead node is reported only by the scan that finds it before its cleanup is complete.
-    /// iceoryx2 also cleans dead nodes by itself when any process creates or drops a node or
-    /// opens a service (config `global.node.cleanup-dead-nodes-on-creation` / `-on-destruction`,
+    /// iceoryx2 also cleans dead nodes of the run by itself whenever a process of the run creates
+    /// or drops a node or opens a service (config `global.node.cleanup-dead-nodes-on-creation` / `-on-destruction`,
     /// `global.service.cleanup-dead-nodes-on-open`, all on by default). A caller that must not
     /// miss a death should also compare the `alive` sets of successive scans, or rely on the
     /// launcher's `waitpid`.
@@ -306,7 +307,7 @@ impl Endpoint {
                 return WaitOutcome::Ready(ready);
             }
             spins = spins.wrapping_add(1);
-            if spins % SPIN_CHECK_EVERY == 0 {
+            if spins.is_multiple_of(SPIN_CHECK_EVERY) {
                 if self.termination_requested() {
                     return WaitOutcome::Terminated;
                 }
@@ -314,7 +315,7 @@ impl Endpoint {
                     return WaitOutcome::Timeout;
                 }
             }
-            if spins % SPIN_ABSORB_EVERY == 0 {
+            if spins.is_multiple_of(SPIN_ABSORB_EVERY) {
                 receivers.iter().for_each(|receiver| receiver.absorb());
             }
             std::hint::spin_loop();

@@ -3,8 +3,10 @@
 //! A process creates one [`Endpoint`] (one iceoryx2 node named `uavbs/{run}/{role}`), and from
 //! it [`Sender`]s and [`Receiver`]s on named channels. A channel `c` of run `r` is the
 //! publish-subscribe service `uavbs/r/c` plus the event service of the same name (iceoryx2 keeps
-//! services of different messaging patterns apart, as in its own examples); the run id in every
-//! name keeps fleets on one machine apart ([`RunScope`]).
+//! services of different messaging patterns apart, as in its own examples). The run id is in
+//! every name, and each run is also an iceoryx2 domain of its own (file prefix `uavbs_{run}_`
+//! instead of `iox2_`), so that fleets on one machine never see, list or clean up each other
+//! ([`RunScope`]).
 //!
 //! ```no_run
 //! use std::time::Duration;
@@ -46,14 +48,21 @@
 //!   each check clears. An [`Endpoint`] installs it at creation; from then on SIGTERM/SIGINT do
 //!   not end the process, SIGTSTP does not stop it, and the roles must return when
 //!   [`WaitOutcome::Terminated`] or [`Endpoint::termination_requested`] says so. Any of those
-//!   signals interrupts a WaitSet wait (iceoryx2 reports `Interrupt`, also for SIGTERM); this
-//!   module tells SIGINT/SIGTERM apart and latches them for the whole process.
+//!   signals interrupts a wait (iceoryx2's WaitSet reports `Interrupt` then, also for SIGTERM,
+//!   and `TerminationRequest` only for a signal that came before the wait); this module tells
+//!   SIGINT/SIGTERM apart from the rest and latches them for the whole process.
+//! - **Waiting.** [`WaitMode::Event`] sleeps in one epoll per thread on which each receiver
+//!   stays registered from its first wait until it is dropped. iceoryx2's WaitSet would need an
+//!   attach and a detach per receiver and call (6.6 µs per pair measured here, against ≈8 µs for
+//!   a whole one-way hop). A listener drain costs O(event-id range): iceoryx2's default range
+//!   of 256 ids makes it ≈1.5 µs, the 8 ids used here ≈0.9 µs.
 //! - **Dead processes.** A SIGKILLed process's node shows as `NodeState::Dead` in `Node::list`
 //!   within milliseconds, but nothing is announced until someone removes its stale resources
-//!   ([`Endpoint::scan_peers`], or iceoryx2 itself whenever a node is created or dropped or a
-//!   service opened). That cleanup fires the dead-notifier event on the dead process's channels
+//!   ([`Endpoint::scan_peers`], or iceoryx2 itself whenever a process of the run creates or
+//!   drops a node or opens a service). That cleanup fires the dead-notifier event on the dead process's channels
 //!   ([`ReceiverStats::peer_deaths`]). A restarted process with the same names works without
-//!   manual cleanup. `Node::list` is slow (≈77 ms for 500 nodes): rate-limit scans.
+//!   manual cleanup. `Node::list` is slow (≈77 ms for 500 nodes): rate-limit scans. A SIGKILLed
+//!   run leaves files behind; [`RunScope::remove_leftovers`] removes them after the run.
 //! - **Permissions.** iceoryx2 0.10.0 has no run-time permission setting. Unless built with its
 //!   `dev_permissions` feature (this crate does not enable it), it creates shared memory,
 //!   sockets and files owner-only (0600; directories 0750 under `/tmp/iceoryx2`), with one

@@ -9,7 +9,8 @@ use crate::engine::run::coordinator_for;
 use crate::output::latency::LatencyRecorder;
 use crate::output::messages::{Ledger, MessageClass};
 use crate::roles::messages::{
-    ClockAckMsg, ClockMsg, Header, ReadyMsg, VirtualPointMsg, COORDINATOR_ID, FLAG_END_OF_RUN,
+    ClockAckMsg, ClockMsg, Header, PeerStateMsg, ReadyMsg, VirtualPointMsg, COORDINATOR_ID,
+    FLAG_END_OF_RUN,
 };
 use std::mem::size_of;
 
@@ -28,6 +29,13 @@ pub fn run_coordinator(args: &RoleArgs) -> Result<(), ProcessError> {
     let mut vp: Vec<Sender<VirtualPointMsg>> = (0..plan.vehicles as u32)
         .map(|i| endpoint.publisher(&Channels::vp(i), channels.one_to_one()))
         .collect::<Result<_, _>>()?;
+    // Tight virtual structure: every vehicle's position report.
+    let mut reports = match coordinator.listens_to_peers() {
+        true => (0..plan.vehicles as u32)
+            .map(|i| endpoint.subscriber::<PeerStateMsg>(&Channels::peer(i), channels.fan_out()))
+            .collect::<Result<Vec<_>, _>>()?,
+        false => Vec::new(),
+    };
     let mut sent = Ledger::default();
     let mut latency = LatencyRecorder::default();
     let mut updates = Vec::new();
@@ -52,6 +60,14 @@ pub fn run_coordinator(args: &RoleArgs) -> Result<(), ProcessError> {
                 break 'run;
             }
             latency.record(MessageClass::Clock, tick.header.send_ns, monotonic_ns());
+            // Reports of the last tick were published before the vehicles' commands, hence
+            // before this clock; vehicle-id order matches the in-process engine.
+            for rx in &mut reports {
+                rx.drain(|r| {
+                    latency.record(MessageClass::Coordination, r.header.send_ns, monotonic_ns());
+                    coordinator.on_peer_state(&r);
+                })?;
+            }
             updates.clear();
             let next_tick = coordinator.on_clock(tick.header.tick, &mut updates);
             for update in &mut updates {

@@ -11,6 +11,7 @@
 //! | `vp/{i}`     | coordinator → vehicle i     | `VirtualPointMsg`  | when vehicle i's law changes |
 //! | `clock`      | plant → coordinator         | `ClockMsg`         | every tick              |
 //! | `clock_ack`  | coordinator → plant         | `ClockAckMsg`      | every tick              |
+//! | `peer/{i}`   | vehicle i → its listeners   | `PeerStateMsg`     | baseline strategies only, every tick |
 //! | `ready`      | coordinator, vehicles → plant | `ReadyMsg`       | until the run starts    |
 pub mod cli;
 pub mod coordinator;
@@ -120,6 +121,22 @@ impl Channels {
             buffer: 2 * n + 8,
             history: 0,
         }
+    }
+
+    /// A vehicle's state to its peers: the coordinator and any vehicle may listen.
+    pub fn fan_out(&self) -> Capacity {
+        let n = self.vehicles + 1 + Self::SLACK;
+        Capacity {
+            publishers: Self::SLACK,
+            subscribers: n,
+            nodes: n + Self::SLACK,
+            buffer: 16,
+            history: 0,
+        }
+    }
+
+    pub fn peer(i: u32) -> String {
+        format!("peer/{i}")
     }
 
     pub fn state(i: u32) -> String {

@@ -6,7 +6,7 @@ use crate::engine::ipc::{monotonic_ns, Endpoint, RunScope, WaitOutcome};
 use crate::output::latency::LatencyRecorder;
 use crate::output::messages::{Ledger, MessageClass};
 use crate::roles::messages::{
-    CommandMsg, Header, ReadyMsg, StateMsg, VirtualPointMsg, FLAG_END_OF_RUN,
+    CommandMsg, Header, PeerStateMsg, ReadyMsg, StateMsg, VirtualPointMsg, FLAG_END_OF_RUN,
 };
 use crate::roles::vehicle::{Vehicle, VehicleSettings};
 use std::mem::size_of;
@@ -37,6 +37,15 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
         endpoint.subscriber::<VirtualPointMsg>(&Channels::vp(id), channels.one_to_one())?;
     let mut commands = endpoint.publisher::<CommandMsg>(CMD, channels.many_to_one())?;
     let mut ready = endpoint.publisher::<ReadyMsg>(READY, channels.many_to_one())?;
+    // Baseline strategies: this vehicle's own state to its peers, and its neighbours' states.
+    let mut peer_out = match config.strategy.broadcasts(id) {
+        true => Some(endpoint.publisher::<PeerStateMsg>(&Channels::peer(id), channels.fan_out())?),
+        false => None,
+    };
+    let mut peers_in = vehicle
+        .neighbours()
+        .map(|j| endpoint.subscriber::<PeerStateMsg>(&Channels::peer(j), channels.fan_out()))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut sent = Ledger::default();
     let mut latency = LatencyRecorder::default();
     let mut started = false;
@@ -74,7 +83,22 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
                 latency.record(MessageClass::Coordination, u.header.send_ns, monotonic_ns());
                 vehicle.on_virtual_point(&u);
             })?;
+            // Neighbours published before their commands of the last tick, so they are all here;
+            // draining in neighbour-id order matches the in-process engine's order.
+            for rx in &mut peers_in {
+                rx.drain(|p| {
+                    latency.record(MessageClass::Coordination, p.header.send_ns, monotonic_ns());
+                    vehicle.on_peer_state(&p);
+                })?;
+            }
             let mut cmd = vehicle.on_state(&state);
+            if let (Some(tx), Some(mut peer)) = (peer_out.as_mut(), vehicle.take_peer_state()) {
+                peer.header.send_ns = monotonic_ns();
+                let reached = tx.send(&peer)?;
+                for _ in 0..reached {
+                    sent.count(MessageClass::Coordination, size_of::<PeerStateMsg>());
+                }
+            }
             cmd.header.send_ns = monotonic_ns();
             commands.send(&cmd)?;
             sent.count(MessageClass::SensorActuator, size_of::<CommandMsg>());

@@ -1,0 +1,331 @@
+//! `uavbs compare`: the same scenario flown with every formation strategy (and a sweep of update
+//! rates for the paper's), on the same runtime, airframes and transport, and what each costs.
+use crate::cli::CliError;
+use crate::core::config::{self, Config};
+use crate::engine::ipc::WaitMode;
+use crate::engine::processes::launcher::{run_ipc, LaunchOptions};
+use crate::engine::processes::TimeMode;
+use crate::engine::run::{run_inprocess, RunError};
+use crate::output::summary::Summary;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// One configuration to fly: a label and the overrides that select it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Variant {
+    pub label: String,
+    pub overrides: Vec<String>,
+}
+
+fn variant(label: &str, overrides: &[&str]) -> Variant {
+    Variant {
+        label: label.to_string(),
+        overrides: overrides.iter().map(|s| s.to_string()).collect(),
+    }
+}
+
+/// The strategies compared, ours first.
+pub fn default_variants() -> Vec<Variant> {
+    vec![
+        variant(
+            "loose coupling, event-driven",
+            &["updates.policy=event", "strategy.kind=loose_coupling"],
+        ),
+        variant(
+            "loose coupling, periodic 0.1 Hz",
+            &[
+                "updates.policy=periodic",
+                "updates.rate_hz=0.1",
+                "strategy.kind=loose_coupling",
+            ],
+        ),
+        variant(
+            "loose coupling, periodic 1 Hz",
+            &[
+                "updates.policy=periodic",
+                "updates.rate_hz=1.0",
+                "strategy.kind=loose_coupling",
+            ],
+        ),
+        variant(
+            "tight virtual structure",
+            &[
+                "updates.policy=event",
+                "strategy.kind=tight_virtual_structure",
+            ],
+        ),
+        variant(
+            "leader-follower",
+            &["updates.policy=event", "strategy.kind=leader_follower"],
+        ),
+        variant(
+            "consensus, ring",
+            &[
+                "updates.policy=event",
+                "strategy.kind=consensus",
+                "strategy.graph=ring",
+            ],
+        ),
+        variant(
+            "consensus, complete graph",
+            &[
+                "updates.policy=event",
+                "strategy.kind=consensus",
+                "strategy.graph=complete",
+            ],
+        ),
+    ]
+}
+
+/// A strategy "holds the formation" when its transfer-stage position error stays below this.
+pub const HOLDS_FORMATION_MAX_ERROR_M: f64 = 100.0;
+
+pub const COLUMNS: [&str; 10] = [
+    "strategy",
+    "coordination msgs/vehicle/s",
+    "coordination bytes/s",
+    "sensor+actuator msgs/vehicle/s",
+    "transfer error mean (m)",
+    "transfer error max (m)",
+    "relative distance error mean (m)",
+    "coordination latency p99 (µs)",
+    "holds formation",
+    "transfer samples",
+];
+
+/// The comparison table, one row per flown variant (pure: summaries in, text cells out).
+pub fn table_rows(results: &[(Variant, Summary)]) -> Vec<Vec<String>> {
+    results
+        .iter()
+        .map(|(v, s)| {
+            let coordination = s.messages.get("coordination").copied();
+            let sensor = s.messages.get("sensor_actuator").copied();
+            let p99 = s
+                .latency_ns
+                .as_ref()
+                .and_then(|l| l.get("coordination"))
+                .filter(|l| l.samples > 0)
+                .map(|l| l.p99 as f64 / 1e3);
+            let holds = s.formation.samples > 0
+                && s.formation.max_position_error_m < HOLDS_FORMATION_MAX_ERROR_M;
+            vec![
+                v.label.clone(),
+                format!("{:.4}", coordination.map_or(0.0, |c| c.per_vehicle_per_s)),
+                format!("{:.1}", coordination.map_or(0.0, |c| c.bytes_per_s)),
+                format!("{:.2}", sensor.map_or(0.0, |c| c.per_vehicle_per_s)),
+                format!("{:.2}", s.formation.mean_position_error_m),
+                format!("{:.2}", s.formation.max_position_error_m),
+                format!("{:.2}", s.formation.mean_relative_distance_error_m),
+                p99.map_or("n/a (in process)".to_string(), |v| format!("{v:.1}")),
+                if holds {
+                    "yes".into()
+                } else {
+                    format!("no (max error ≥ {HOLDS_FORMATION_MAX_ERROR_M} m)")
+                },
+                s.formation.samples.to_string(),
+            ]
+        })
+        .collect()
+}
+
+/// Markdown rendering of the table (printed, and pasted into the README).
+pub fn markdown(columns: &[&str], rows: &[Vec<String>]) -> String {
+    let mut out = format!(
+        "| {} |\n|{}\n",
+        columns.join(" | "),
+        "---|".repeat(columns.len())
+    );
+    for row in rows {
+        out.push_str(&format!("| {} |\n", row.join(" | ")));
+    }
+    out
+}
+
+/// Messages per vehicle per second against formation error, one point per strategy.
+pub fn cost_vs_error_svg(results: &[(Variant, Summary)]) -> Result<String, String> {
+    let points: Vec<(String, f64, f64)> = results
+        .iter()
+        .map(|(v, s)| {
+            let rate = s
+                .messages
+                .get("coordination")
+                .map_or(0.0, |c| c.per_vehicle_per_s)
+                .max(1e-4);
+            (
+                v.label.clone(),
+                rate,
+                s.formation.mean_position_error_m.max(1e-2),
+            )
+        })
+        .collect();
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 560)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let x_max = points.iter().map(|p| p.1).fold(1.0, f64::max) * 3.0;
+        let y_max = points.iter().map(|p| p.2).fold(1.0, f64::max) * 3.0;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                "Coordination traffic vs transfer formation error",
+                ("sans-serif", 22),
+            )
+            .margin(20)
+            .x_label_area_size(50)
+            .y_label_area_size(70)
+            .build_cartesian_2d((1e-4..x_max).log_scale(), (1e-2..y_max).log_scale())
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("coordination messages per vehicle per second (log)")
+            .y_desc("mean position error in transfer, m (log)")
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (i, (label, x, y)) in points.iter().enumerate() {
+            let color = Palette99::pick(i).to_rgba();
+            chart
+                .draw_series(std::iter::once(Circle::new((*x, *y), 6, color.filled())))
+                .map_err(|e| e.to_string())?
+                .label(label.clone())
+                .legend(move |(px, py)| Circle::new((px, py), 5, color.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .border_style(BLACK)
+            .background_style(WHITE.mix(0.9))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        root.present().map_err(|e| e.to_string())?;
+    }
+    Ok(svg)
+}
+
+pub struct CompareOptions {
+    pub config: Option<PathBuf>,
+    pub out: PathBuf,
+    pub ipc: bool,
+    pub overrides: Vec<String>,
+}
+
+/// Flies every variant into `out/<n>-<label>/`, writes `comparison.csv`, `comparison.md`,
+/// `cost_vs_error.svg` and `comparison.html`, and returns the table.
+pub fn compare(options: &CompareOptions) -> Result<Vec<Vec<String>>, CliError> {
+    let (name, base_text) = match &options.config {
+        Some(p) => (
+            p.display().to_string(),
+            std::fs::read_to_string(p).map_err(|source| CliError::Read {
+                path: p.clone(),
+                source,
+            })?,
+        ),
+        None => (
+            "paper-hexagon.toml (built in)".to_string(),
+            config::PAPER_HEXAGON_TOML.to_string(),
+        ),
+    };
+    std::fs::create_dir_all(&options.out).map_err(|source| CliError::Read {
+        path: options.out.clone(),
+        source,
+    })?;
+    let mut results = Vec::new();
+    for (i, v) in default_variants().into_iter().enumerate() {
+        let mut overrides = options.overrides.clone();
+        overrides.extend(v.overrides.iter().cloned());
+        let config: Config = config::parse_with_overrides(&name, &base_text, &overrides)?.config;
+        let dir = options.out.join(format!("{i}-{}", slug(&v.label)));
+        eprintln!("compare: flying {} → {}", v.label, dir.display());
+        let summary = fly(&config, &dir, options.ipc)?;
+        results.push((v, summary));
+    }
+    let rows = table_rows(&results);
+    write_outputs(&options.out, &rows, &results)?;
+    Ok(rows)
+}
+
+fn fly(config: &Config, dir: &Path, ipc: bool) -> Result<Summary, RunError> {
+    if ipc {
+        run_ipc(
+            config,
+            dir,
+            &LaunchOptions {
+                mode: TimeMode::Lockstep,
+                wait: WaitMode::Event,
+                bin_dir: None,
+            },
+        )
+    } else {
+        run_inprocess(config, dir)
+    }
+}
+
+fn write_outputs(
+    out: &Path,
+    rows: &[Vec<String>],
+    results: &[(Variant, Summary)],
+) -> Result<(), CliError> {
+    let io = |path: PathBuf| move |source| CliError::Read { path, source };
+    let csv_path = out.join("comparison.csv");
+    let mut writer = csv::Writer::from_path(&csv_path).map_err(|e| CliError::Read {
+        path: csv_path.clone(),
+        source: e.into(),
+    })?;
+    let write_err = |e: csv::Error| CliError::Read {
+        path: out.join("comparison.csv"),
+        source: e.into(),
+    };
+    writer.write_record(COLUMNS).map_err(write_err)?;
+    for row in rows {
+        writer.write_record(row).map_err(write_err)?;
+    }
+    writer.flush().map_err(io(csv_path))?;
+    let md_path = out.join("comparison.md");
+    std::fs::write(&md_path, markdown(&COLUMNS, rows)).map_err(io(md_path))?;
+    let svg = cost_vs_error_svg(results)
+        .map_err(|e| CliError::Run(RunError::Runtime(format!("plotting the comparison: {e}"))))?;
+    let svg_path = out.join("cost_vs_error.svg");
+    std::fs::write(&svg_path, &svg).map_err(io(svg_path))?;
+    crate::report::render_comparison(
+        out,
+        "Formation strategies compared",
+        &COLUMNS,
+        rows,
+        &[("cost_vs_error.svg".to_string(), svg)],
+    )
+    .map_err(|e| CliError::Run(RunError::Runtime(format!("writing comparison.html: {e}"))))?;
+    Ok(())
+}
+
+fn slug(label: &str) -> String {
+    let mut s: String = label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
+        .collect();
+    while s.contains("--") {
+        s = s.replace("--", "-");
+    }
+    s.trim_matches('-').to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slugs_are_file_names() {
+        assert_eq!(
+            slug("loose coupling, periodic 0.1 Hz"),
+            "loose-coupling-periodic-0-1-hz"
+        );
+    }
+
+    #[test]
+    fn markdown_has_a_row_per_result_and_a_separator() {
+        let md = markdown(&["a", "b"], &[vec!["1".into(), "2".into()]]);
+        assert_eq!(md, "| a | b |\n|---|---|\n| 1 | 2 |\n");
+    }
+}
