@@ -577,9 +577,15 @@ fn degenerate_layouts_are_solved_exactly() {
     };
     let cases: Vec<(&str, Vec<Vec2>, Vec<Vec2>)> = vec![
         (
+            // Above Fast's dense cut-off, so that its sparse attempt and fallback both run.
             "all coincident",
-            same(150, vec2(5.0, 5.0)),
-            same(150, vec2(5.0, 5.0)),
+            same(250, vec2(5.0, 5.0)),
+            same(250, vec2(5.0, 5.0)),
+        ),
+        (
+            "bunched fleet",
+            random_points(&mut rng, 300, 50.0),
+            random_points(&mut rng, 300, 10_000.0),
         ),
         (
             "two points",

@@ -635,15 +635,24 @@ fn draw_trajectories(
         let mut legend_entries = Vec::new();
         let total = data.tracks.len();
 
+        // The legend lists only what is visible (the zoom hides most of the scene).
         let circle_style = CIRCLE_COLOR.mix(0.8).stroke_width(1);
+        let mut shown_circles = Vec::new();
         for c in &circles {
-            for piece in visible(&circle_points(c.centre, c.radius_m), &axes) {
+            let pieces = visible(&circle_points(c.centre, c.radius_m), &axes);
+            if !pieces.is_empty() {
+                shown_circles.push(*c);
+            }
+            for piece in pieces {
                 draw_path(&mut chart, piece, circle_style)?;
             }
         }
-        if !circles.is_empty() {
+        if !shown_circles.is_empty() {
             let radii: Vec<String> = {
-                let mut r: Vec<i64> = circles.iter().map(|c| c.radius_m.round() as i64).collect();
+                let mut r: Vec<i64> = shown_circles
+                    .iter()
+                    .map(|c| c.radius_m.round() as i64)
+                    .collect();
                 r.sort_unstable();
                 r.dedup();
                 r.iter().take(4).map(|r| r.to_string()).collect()
@@ -653,20 +662,23 @@ fn draw_trajectories(
                 Mark::Line(circle_style),
             ));
         }
-        if group_path.len() >= 2 {
+        let group_pieces = visible(&group_path, &axes);
+        if !group_pieces.is_empty() {
             let style = GROUP_PATH_COLOR.mix(0.55).stroke_width(4);
-            for piece in visible(&group_path, &axes) {
+            for piece in group_pieces {
                 draw_path(&mut chart, piece, style)?;
             }
             legend_entries.push(entry("group path", Mark::Line(style)));
         }
+        let mut any_vp = false;
         for (rank, t) in data.tracks.iter().enumerate() {
             let color = vehicle_color(rank, total);
             for piece in visible(&vp(&t.samples), &axes) {
+                any_vp = true;
                 draw_path(&mut chart, piece, color.mix(0.45).stroke_width(1))?;
             }
         }
-        if !data.tracks.is_empty() {
+        if any_vp {
             legend_entries.push(entry(
                 "virtual points (light)",
                 Mark::Line(BLACK.mix(0.35).stroke_width(1)),
@@ -674,13 +686,22 @@ fn draw_trajectories(
         }
         let track_width = if total <= 10 { 2 } else { 1 };
         let mut vehicle_entries = Vec::new();
+        let mut any_start = false;
         for (rank, t) in data.tracks.iter().enumerate() {
             let color = vehicle_color(rank, total);
-            for piece in visible(&xy(&t.samples), &axes) {
+            let pieces = visible(&xy(&t.samples), &axes);
+            if !pieces.is_empty() {
+                vehicle_entries.push(entry(
+                    format!("vehicle {}", t.vehicle),
+                    Mark::Line(color.stroke_width(2)),
+                ));
+            }
+            for piece in pieces {
                 draw_path(&mut chart, piece, color.stroke_width(track_width))?;
             }
             if let Some(first) = t.samples.first() {
                 if axes.contains((first.x_m, first.y_m)) {
+                    any_start = true;
                     chart.draw_series(std::iter::once(Circle::new(
                         (first.x_m, first.y_m),
                         4,
@@ -688,10 +709,6 @@ fn draw_trajectories(
                     )))?;
                 }
             }
-            vehicle_entries.push(entry(
-                format!("vehicle {}", t.vehicle),
-                Mark::Line(color.stroke_width(2)),
-            ));
         }
         let slot_style = BLACK.stroke_width(2);
         let visible_slots: Vec<Point> = slots
@@ -703,7 +720,7 @@ fn draw_trajectories(
             chart.draw_series(visible_slots.iter().map(|p| Cross::new(*p, 5, slot_style)))?;
             legend_entries.push(entry("assignment slot", Mark::Cross(slot_style)));
         }
-        if !data.tracks.is_empty() {
+        if any_start {
             legend_entries.push(entry("start of track", Mark::Dot(BLACK.filled())));
         }
         if let Some((_, Some(focus))) = &zoom {

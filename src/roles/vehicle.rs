@@ -79,6 +79,7 @@ pub struct Vehicle {
     peers: Vec<(u32, Option<PeerStateMsg>)>,
     /// The state this vehicle tells its peers after its last control step, if its strategy talks.
     outbox: Option<PeerStateMsg>,
+    peer_inbox: Vec<PeerStateMsg>,
     peer_seq: u64,
 }
 
@@ -101,6 +102,7 @@ impl Vehicle {
             rejected_updates: 0,
             peers,
             outbox: None,
+            peer_inbox: Vec::new(),
             peer_seq: 0,
         }
     }
@@ -137,12 +139,32 @@ impl Vehicle {
         self.peers.iter().map(|(j, _)| *j)
     }
 
-    /// Stores a neighbour's state; anything else is counted and dropped.
+    /// Takes a neighbour's state; anything else is counted and dropped. It is used from the
+    /// next control step after the one it describes: over iceoryx2 a faster neighbour's state
+    /// of the current tick may already be here, and using it would make results depend on
+    /// process scheduling.
     pub fn on_peer_state(&mut self, msg: &PeerStateMsg) {
-        match self.peers.iter_mut().find(|(j, _)| *j == msg.from) {
-            Some((_, slot)) if msg.is_valid() => *slot = Some(*msg),
-            _ => self.rejected_updates += 1,
+        if msg.is_valid() && self.peers.iter().any(|(j, _)| *j == msg.from) {
+            self.peer_inbox.push(*msg);
+        } else {
+            self.rejected_updates += 1;
         }
+    }
+
+    /// Promotes the peer states that describe ticks before `tick`.
+    fn settle_peer_states(&mut self, tick: u64) {
+        let peers = &mut self.peers;
+        self.peer_inbox.retain(|m| {
+            if m.header.tick >= tick {
+                return true;
+            }
+            if let Some((_, slot)) = peers.iter_mut().find(|(j, _)| *j == m.from) {
+                if slot.is_none_or(|old| old.header.tick <= m.header.tick) {
+                    *slot = Some(*m);
+                }
+            }
+            false
+        });
     }
 
     /// The state to tell peers after the last control step (consumed).
@@ -174,6 +196,9 @@ impl Vehicle {
 
     /// One control step: state in, command out.
     pub fn on_state(&mut self, state: &StateMsg) -> CommandMsg {
+        if !self.peer_inbox.is_empty() {
+            self.settle_peer_states(state.header.tick);
+        }
         let position = state.position();
         let velocity = state.ground_velocity();
         let t = state.t_s;

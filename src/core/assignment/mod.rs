@@ -17,10 +17,10 @@
 //!   augmenting paths over a heap) and proves the result optimal for the complete problem with
 //!   the dual variables (no pair may have a negative reduced cost); pairs that fail join the
 //!   graph and the solve resumes.
-//! - `Fast` (the default): `Sparse` where the geometry suits it, `Lsap` where it does not
-//!   (vehicles bunched together or far from the slots, so that a sparse graph would need most
-//!   pairs). On vehicles and slots spread over the same area it is several times faster than
-//!   scipy (see `bench/scipy/`).
+//! - `Fast` (the default): `Lsap` for small problems (up to about 200 × 200) and where the
+//!   geometry does not suit a sparse graph (vehicles bunched together or far from the slots, so
+//!   that it would need most pairs), `Sparse` otherwise. On vehicles and slots spread over the
+//!   same area it is several times faster than scipy (see `bench/scipy/`).
 //!
 //! Solvers can differ only in which of several equally good assignments they return.
 mod bottleneck;
@@ -86,12 +86,18 @@ pub enum AssignmentSolver {
     /// Always the sparse near-neighbour graph, certified optimal by the duals against every
     /// pair and grown until the certificate holds (up to every pair if need be).
     Sparse,
-    /// `Sparse` where the geometry suits it (points of both sets intermixed, as when a fleet
-    /// reshapes in place), `Lsap` where it does not (vehicles bunched or far from the slots,
-    /// detected from the neighbour lists or from the graph outgrowing a quarter of all pairs).
+    /// `Sparse` where it pays off (problems above about 200 × 200 whose points of both sets are
+    /// intermixed, as when a fleet reshapes in place), `Lsap` otherwise (small problems, and
+    /// vehicles bunched or far from the slots, detected from the neighbour lists, from a stuck
+    /// search reaching an eighth of the rows, or from the graph outgrowing a quarter of all
+    /// pairs).
     #[default]
     Fast,
 }
+
+/// Up to this many vehicle–slot pairs (about 200 × 200) the `Fast` solver goes dense: the
+/// sparse method's set-up costs more than it saves there (measured crossover).
+const FAST_DENSE_UP_TO_PAIRS: usize = 40_000;
 
 /// The result of [`assign`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -192,7 +198,12 @@ pub fn assign_with(
                     .unwrap_or_default()
             }
             AssignmentSolver::Fast => {
-                match geometric::min_total_distance(positions, slots, geometric::Effort::Bounded)? {
+                let sparse = if positions.len() * slots.len() <= FAST_DENSE_UP_TO_PAIRS {
+                    None
+                } else {
+                    geometric::min_total_distance(positions, slots, geometric::Effort::Bounded)?
+                };
+                match sparse {
                     Some(pairs) => pairs,
                     None => {
                         let matrix = distance_matrix(positions, slots);

@@ -2,8 +2,23 @@
 //! `locate` adds the line.
 use super::schema::*;
 use super::{Problem, Problems};
-use crate::core::formation::check_loose_coupling;
-use crate::core::geometry::vec2;
+use crate::core::formation::FormationShape;
+use crate::core::geometry::{vec2, Vec2};
+use crate::core::path::SinePiece;
+use std::collections::HashMap;
+
+/// Most slots a formation may have. Validation builds the slot offsets to check eq. 2, so an
+/// unbounded count (a typo such as `sides = 1000000000000`) would exhaust memory instead of
+/// being reported; 100 000 is ten times the largest fleet the benchmarks fly.
+const MAX_SLOTS: usize = 100_000;
+
+/// Most vertices a sampled curve may have (a 2 m chord over 2000 km): beyond that, building the
+/// path would exhaust memory rather than fail.
+const MAX_PATH_VERTICES: f64 = 1e6;
+
+/// Overlapping slot pairs counted before the report says "at least": densely packed slots can
+/// overlap pairwise (N²/2 pairs), and the count only illustrates the problem.
+const MAX_OVERLAPS_COUNTED: usize = 10_000;
 
 pub(super) fn check(config: &Config) -> Problems {
     let mut p = Problems::default();
@@ -24,6 +39,7 @@ pub(super) fn check(config: &Config) -> Problems {
     p.finite("control.altitude_m", c.altitude_m);
     config.error_feedback.check("error_feedback", &mut p);
     config.airframe.check("airframe", &mut p);
+    config.energy.check("energy", &mut p);
     if let UpdatePolicy::Periodic { rate_hz } = config.updates {
         p.positive("updates.rate_hz", rate_hz);
     }
@@ -127,6 +143,14 @@ fn check_formation(m: &FormationMission, control: &Control, p: &mut Problems) {
     m.formation.check("mission.formation", p);
     m.assignment.check("mission.assignment", p);
     check_group_path("mission.group_path", &m.group_path, p);
+    if let Some((key, count)) = oversized_formation(&m.formation) {
+        p.push(Problem::error(
+            format!("mission.formation.{key}"),
+            count,
+            format!("gives more than {MAX_SLOTS} slots, more than validation and the coordinator can handle"),
+        ));
+        return;
+    }
     let Ok(offsets) = m.formation.offsets() else {
         return;
     };
@@ -148,9 +172,12 @@ fn check_formation(m: &FormationMission, control: &Control, p: &mut Problems) {
         if !(radius.is_finite() && radius > 0.0) {
             continue;
         }
-        let radii = vec![radius; offsets.len()];
-        let report = check_loose_coupling(&offsets, &radii, None, m.loose_coupling_epsilon_m);
-        if let Some(&(i, j, distance)) = report.overlapping_pairs.first() {
+        if let Some((i, j, distance, count)) = first_overlap(&offsets, radius) {
+            let count = if count >= MAX_OVERLAPS_COUNTED {
+                format!("at least {count}")
+            } else {
+                count.to_string()
+            };
             p.push(Problem::error(
                 key,
                 radius,
@@ -159,7 +186,7 @@ fn check_formation(m: &FormationMission, control: &Control, p: &mut Problems) {
                      use a radius below {:.1} m or spread the formation ({} overlapping pair(s))",
                     2.0 * radius,
                     distance / 2.0,
-                    report.overlapping_pairs.len()
+                    count
                 ),
             ));
         }
@@ -204,6 +231,90 @@ fn check_group_path(key: &str, g: &GroupPath, p: &mut Problems) {
         check_point(&format!("{key}.points[{i}]"), point, p);
     }
     p.positive(&format!("{key}.max_chord_m"), g.max_chord_m);
+    check_sampling(key, &g.pieces, g.max_chord_m, p);
+}
+
+/// Refuses a chord so short (or a curve so steep) that sampling the pieces would need more than
+/// [`MAX_PATH_VERTICES`] vertices. Mirrors the count of [`SinePiece::sample`].
+fn check_sampling(key: &str, pieces: &[SinePiece], max_chord_m: f64, p: &mut Problems) {
+    if !(max_chord_m.is_finite() && max_chord_m > 0.0) {
+        return;
+    }
+    let vertices: f64 = pieces
+        .iter()
+        .filter(|piece| piece.x_to > piece.x_from)
+        .map(|piece| {
+            let slope_bound = (piece.a * piece.k).abs() + piece.m.abs();
+            let dx_max = max_chord_m / (1.0 + slope_bound * slope_bound).sqrt();
+            ((piece.x_to - piece.x_from) / dx_max).ceil() + 1.0
+        })
+        .sum();
+    // NaN (a non-finite piece, reported above) is skipped; infinity is not.
+    if vertices > MAX_PATH_VERTICES {
+        p.push(Problem::error(
+            format!("{key}.max_chord_m"),
+            max_chord_m,
+            format!(
+                "samples the curve into {vertices:.3e} vertices, more than {MAX_PATH_VERTICES:.0e}: use a longer chord \
+                 (the default 2 m is finer than any control step flies) or a gentler curve"
+            ),
+        ));
+    }
+}
+
+/// The field and value of a formation whose slot count exceeds [`MAX_SLOTS`], found without
+/// building it (summing ring counts with saturation, as they may overflow).
+fn oversized_formation(shape: &FormationShape) -> Option<(&'static str, usize)> {
+    let (key, count) = match shape {
+        FormationShape::Polygon { sides, .. } => ("sides", *sides),
+        FormationShape::Lattice { count, .. } => ("count", *count),
+        FormationShape::Rings { counts, .. } => (
+            "counts",
+            counts.iter().fold(0usize, |sum, &n| sum.saturating_add(n)),
+        ),
+        FormationShape::Slots { .. } | FormationShape::SlotsCsv { .. } => return None,
+    };
+    (count > MAX_SLOTS).then_some((key, count))
+}
+
+/// The first pair (i, j), i < j, of circles of `radius` around `centres` that touch or overlap,
+/// their distance, and how many pairs do (counting stops at [`MAX_OVERLAPS_COUNTED`]). A grid
+/// of cell 2·radius keeps the search linear: circles meet only within neighbouring cells, and
+/// a cell holds few centres that do not overlap one another.
+fn first_overlap(centres: &[Vec2], radius: f64) -> Option<(usize, usize, f64, usize)> {
+    let cell = 2.0 * radius;
+    let key = |c: &Vec2| ((c.x / cell).floor() as i64, (c.y / cell).floor() as i64);
+    let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+    for (i, c) in centres.iter().enumerate() {
+        grid.entry(key(c)).or_default().push(i);
+    }
+    let mut first: Option<(usize, usize, f64)> = None;
+    let mut count = 0;
+    for (i, c) in centres.iter().enumerate() {
+        let (kx, ky) = key(c);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                let Some(members) = grid.get(&(kx.saturating_add(dx), ky.saturating_add(dy)))
+                else {
+                    continue;
+                };
+                for &j in members.iter().filter(|&&j| j > i) {
+                    let distance = (c - centres[j]).norm();
+                    if distance <= 2.0 * radius {
+                        count += 1;
+                        // The lowest i with an overlap comes first; among its partners, the lowest j.
+                        if first.is_none_or(|(fi, fj, _)| fi == i && j < fj) {
+                            first = Some((i, j, distance));
+                        }
+                    }
+                }
+            }
+        }
+        if count >= MAX_OVERLAPS_COUNTED && first.is_some_and(|(fi, _, _)| fi < i) {
+            break;
+        }
+    }
+    first.map(|(i, j, distance)| (i, j, distance, count))
 }
 
 fn check_follow(m: &FollowPathMission, control: &Control, p: &mut Problems) {
