@@ -249,11 +249,69 @@ fn unknown_keys_are_named_by_toml_with_their_line() {
             && message.contains(&format!("line {}", line_of(&text, "wind = "))),
         "{message}"
     );
-    // A value of the wrong type names the key and the line.
+    // Inside [mission], whose tagged enums hide positions from toml: the key's own line.
+    let text = paper_edited("assign_at_s = 60.0", "asign_at_s = 60.0");
+    let message = parse("scenario.toml", &text).unwrap_err().to_string();
+    assert!(
+        message.contains(&format!("line {}", line_of(&text, "asign_at_s"))),
+        "{message}"
+    );
+    assert!(
+        message.contains("unknown field `asign_at_s`") && message.contains("asign_at_s = 60.0"),
+        "{message}"
+    );
+    let text = paper_edited("sides = 6", "sidez = 6");
+    let message = parse("scenario.toml", &text).unwrap_err().to_string();
+    assert!(
+        message.contains(&format!("line {}", line_of(&text, "sidez")))
+            && message.contains("unknown field `sidez`"),
+        "{message}"
+    );
+    assert!(
+        message.contains("sidez = 6") && message.contains("[mission.formation]"),
+        "{message}"
+    );
+    let text = paper_edited(
+        "[mission.group_path]\n",
+        "[mission.group_path]\nmax_cord_m = 3.0\n",
+    );
+    let message = parse("scenario.toml", &text).unwrap_err().to_string();
+    assert!(
+        message.contains(&format!("line {}", line_of(&text, "max_cord_m"))),
+        "{message}"
+    );
+}
+
+#[test]
+fn values_of_the_wrong_type_are_named_with_their_line() {
+    let text = paper_edited("dt_s = 1.0", "dt_s = \"1\"");
+    let message = parse("scenario.toml", &text).unwrap_err().to_string();
+    assert!(
+        message.contains(&format!("line {}", line_of(&text, "dt_s = ")))
+            && message.contains("dt_s = \"1\""),
+        "{message}"
+    );
+    assert!(
+        message.contains("invalid type: string \"1\", expected f64"),
+        "{message}"
+    );
+    // A field of the mission: its own line, quoted.
+    let text = paper_edited("assign_at_s = 60.0", "assign_at_s = \"sixty\"");
+    let message = parse("scenario.toml", &text).unwrap_err().to_string();
+    assert!(
+        message.contains(&format!("line {}", line_of(&text, "assign_at_s = "))),
+        "{message}"
+    );
+    assert!(
+        message.contains("assign_at_s = \"sixty\"") && message.contains("expected f64"),
+        "{message}"
+    );
+    // Inside a tagged table nested in the mission (the formation shape) toml can only name the
+    // table: its header line, and the value.
     let text = paper_edited("sides = 6", "sides = \"six\"");
     let message = parse("scenario.toml", &text).unwrap_err().to_string();
     assert!(
-        message.contains(&format!("line {}", line_of(&text, "sides = ")))
+        message.contains(&format!("line {}", line_of(&text, "[mission.formation]")))
             && message.contains("\"six\""),
         "{message}"
     );
@@ -416,7 +474,7 @@ fn formations_too_large_to_build_are_refused_before_they_are_built() {
     assert!(overlap.allowed.contains("slots 0 and 1"), "{overlap:?}");
     let text = paper_edited(
         "shape = \"polygon\"\nsides = 6\nradius_m = 1500.0",
-        "shape = \"rings\"\nring_radii_m = [1500.0, 3000.0]\ncounts = [18446744073709551615, 18446744073709551615]",
+        "shape = \"rings\"\nring_radii_m = [1500.0, 3000.0, 4500.0]\ncounts = [9223372036854775807, 9223372036854775807, 9223372036854775807]",
     );
     let (found, _) = problems(&text);
     assert!(

@@ -99,9 +99,9 @@ fn synthesize() -> Synthetic {
     let path = group_path();
 
     // Per-vehicle timelines; transfer starts for everyone when the last one has served 300 s.
-    let mut transit_end = vec![0.0; N];
-    let mut entry = vec![(0.0, 0.0); N];
-    let mut entry_theta = vec![0.0; N];
+    let mut transit_end = [0.0; N];
+    let mut entry = [(0.0, 0.0); N];
+    let mut entry_theta = [0.0; N];
     for i in 0..N {
         let s = slots[best[i]];
         let d = {
@@ -120,7 +120,7 @@ fn synthesize() -> Synthetic {
 
     let mut rows = vec![Vec::new(); N];
     let mut serve_a_index = vec![0; N];
-    let mut end_of_transfer = vec![(0.0, 0.0); N];
+    let mut end_of_transfer = [(0.0, 0.0); N];
     for i in 0..N {
         let s = slots[best[i]];
         let offset = (s.0 - AREA_A.0, s.1 - AREA_A.1);
@@ -586,7 +586,7 @@ fn every_figure_exists_is_well_formed_and_has_its_series() {
     ] {
         let svg = std::fs::read_to_string(r.dir.join(name)).unwrap();
         let lines = polylines(&svg);
-        for v in 0..N {
+        for (v, stroke) in VEHICLE_STROKES.iter().enumerate() {
             assert!(
                 has_text(&svg, &format!("vehicle {v}")),
                 "{name}: legend lacks vehicle {v}"
@@ -595,7 +595,7 @@ fn every_figure_exists_is_well_formed_and_has_its_series() {
             // every sample (no decimation below 4000 points; heading breaks at wraps).
             let points: usize = lines
                 .iter()
-                .filter(|(s, o, _)| s == VEHICLE_STROKES[v] && *o == 1.0)
+                .filter(|(s, o, _)| s == stroke && *o == 1.0)
                 .map(|(_, _, n)| *n)
                 .sum::<usize>()
                 // the legend swatch is a 2-point polyline
@@ -610,10 +610,10 @@ fn every_figure_exists_is_well_formed_and_has_its_series() {
     assert!(has_text(&traj, "group path"));
     assert!(has_text(&traj, "assignment slot"));
     // Virtual points: one light polyline per vehicle.
-    for v in 0..N {
+    for stroke in VEHICLE_STROKES {
         assert!(polylines(&traj)
             .iter()
-            .any(|(s, o, _)| s == VEHICLE_STROKES[v] && (*o - 0.45).abs() < 1e-6));
+            .any(|(s, o, _)| s == stroke && (*o - 0.45).abs() < 1e-6));
     }
     // Fault marker on every time plot: a vertical red line and its label.
     for name in [
@@ -918,8 +918,10 @@ fn long_series_are_decimated_without_losing_the_peak() {
 
 #[test]
 fn large_fleets_are_sampled_and_say_so() {
-    let mut summary = Summary::default();
-    summary.vehicles = json!(120);
+    let summary = Summary {
+        vehicles: json!(120),
+        ..Summary::default()
+    };
     let rows = (0..120usize).flat_map(|v| {
         (0..30).map(move |k| {
             let th = k as f64 * 0.3;

@@ -43,14 +43,10 @@ impl PlantLink for InProcessLink {
         // Sender order, like the fixed order in which a process drains its subscriptions.
         for msg in self.peer_states.drain(..) {
             if self.coordinator.listens_to_peers() {
-                self.ledger
-                    .count(MessageClass::Coordination, size_of::<PeerStateMsg>());
                 self.coordinator.on_peer_state(&msg);
             }
             for vehicle in &mut self.vehicles {
                 if vehicle.neighbours().any(|j| j == msg.from) {
-                    self.ledger
-                        .count(MessageClass::Coordination, size_of::<PeerStateMsg>());
                     vehicle.on_peer_state(&msg);
                 }
             }
@@ -80,7 +76,20 @@ impl PlantLink for InProcessLink {
             .count(MessageClass::SensorActuator, size_of::<StateMsg>());
         if let Some(vehicle) = self.vehicles.get_mut(state.vehicle as usize) {
             self.commands.push(vehicle.on_state(state));
-            self.peer_states.extend(vehicle.take_peer_state());
+            if let Some(peer) = vehicle.take_peer_state() {
+                // Counted when sent, once per receiver, as the iceoryx2 runtime counts it.
+                let listeners = usize::from(self.coordinator.listens_to_peers())
+                    + self
+                        .vehicles
+                        .iter()
+                        .filter(|v| v.neighbours().any(|j| j == peer.from))
+                        .count();
+                for _ in 0..listeners {
+                    self.ledger
+                        .count(MessageClass::Coordination, size_of::<PeerStateMsg>());
+                }
+                self.peer_states.push(peer);
+            }
         }
         Ok(())
     }

@@ -52,7 +52,8 @@ pub struct Validated {
 pub fn parse(source_name: &str, text: &str) -> Result<Validated, ConfigError> {
     let config: Config = toml::from_str(text).map_err(|e| ConfigError::Syntax {
         source_name: source_name.to_string(),
-        message: e.to_string().trim_end().to_string(),
+        message: locate::refine_syntax_error(text, &e)
+            .unwrap_or_else(|| e.to_string().trim_end().to_string()),
     })?;
     let mut problems = validate::check(&config);
     locate::attach_lines(text, &mut problems.0);
@@ -74,8 +75,16 @@ pub fn parse_with_overrides(
     text: &str,
     overrides: &[String],
 ) -> Result<Validated, ConfigError> {
-    let text = apply_overrides(text, overrides)?;
-    parse(source_name, &text)
+    let edited = apply_overrides(text, overrides)?;
+    let mut result = parse(source_name, &edited);
+    match &mut result {
+        Ok(validated) => overrides::attribute_problems(text, overrides, &mut validated.warnings),
+        Err(ConfigError::Invalid { problems, .. }) => {
+            overrides::attribute_problems(text, overrides, problems)
+        }
+        Err(_) => {}
+    }
+    result
 }
 
 /// The effective configuration as TOML, every default written out.

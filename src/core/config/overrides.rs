@@ -48,6 +48,36 @@ pub fn apply_overrides(text: &str, overrides: &[String]) -> Result<String, Confi
     Ok(doc.to_string())
 }
 
+/// Points `problems` found in the overridden text back at their source: lines are re-read from
+/// the original `text` (an override that adds a key shifts every later line of the edited text),
+/// and a problem with a value that came from `--set` says so instead of naming a line of the
+/// file it is not in.
+pub(super) fn attribute_problems(
+    text: &str,
+    overrides: &[String],
+    problems: &mut [super::Problem],
+) {
+    if overrides.is_empty() {
+        return;
+    }
+    super::locate::attach_lines(text, problems);
+    for problem in problems.iter_mut() {
+        // The last override of a key wins, as in apply_overrides.
+        let source = overrides.iter().rev().find(|assignment| {
+            let key = assignment.split_once('=').map_or("", |(k, _)| k.trim());
+            !key.is_empty()
+                && problem
+                    .key
+                    .strip_prefix(key)
+                    .is_some_and(|rest| rest.is_empty() || rest.starts_with(['.', '[']))
+        });
+        if let Some(assignment) = source {
+            problem.line = None;
+            problem.value = format!("{} (from --set {assignment})", problem.value);
+        }
+    }
+}
+
 fn parse_value(raw: &str) -> toml_edit::Value {
     raw.parse::<toml_edit::Value>()
         .unwrap_or_else(|_| toml_edit::Value::from(raw))

@@ -15,8 +15,10 @@
 //! | `ready`      | coordinator, vehicles → plant | `ReadyMsg`       | until the run starts    |
 pub mod cli;
 pub mod coordinator;
+pub mod faults;
 pub mod launcher;
 pub mod plant;
+pub mod reference;
 pub mod report;
 pub mod vehicle;
 
