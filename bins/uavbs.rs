@@ -26,6 +26,9 @@ enum Command {
     Config(ConfigCommand),
     /// Fly one scenario with every formation strategy and tabulate what each costs.
     Compare(CompareArgs),
+    /// Benchmarks that print figures.
+    #[command(subcommand)]
+    Bench(BenchCommand),
 }
 
 #[derive(Args)]
@@ -91,6 +94,19 @@ struct CompareArgs {
 }
 
 #[derive(Subcommand)]
+enum BenchCommand {
+    /// Lockstep fleet of N real vehicle processes at 10 Hz control: ticks/s and real-time factor.
+    Fleet {
+        #[arg(long, default_value_t = 6)]
+        vehicles: usize,
+        #[arg(long, default_value_t = 5000)]
+        ticks: u64,
+        #[arg(long, value_enum, default_value_t = Wait::Event)]
+        wait: Wait,
+    },
+}
+
+#[derive(Subcommand)]
 enum ConfigCommand {
     /// Print the effective configuration with every default filled in.
     Show {
@@ -107,6 +123,9 @@ enum ConfigCommand {
 }
 
 fn main() -> ExitCode {
+    // `uavbs … | head` should end quietly, as other command-line tools do, not panic.
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread exists.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     cli::init_logging();
     // No subcommand means `run` with its defaults: the paper scenario, in process.
     let command = Cli::parse()
@@ -137,6 +156,17 @@ fn main() -> ExitCode {
                 engine,
                 overrides: a.overrides,
             })
+        }
+        Command::Bench(BenchCommand::Fleet {
+            vehicles,
+            ticks,
+            wait,
+        }) => {
+            let wait = match wait {
+                Wait::Event => WaitMode::Event,
+                Wait::Spin => WaitMode::Spin,
+            };
+            cli::bench_fleet(vehicles, ticks, wait)
         }
         Command::Compare(a) => {
             let options = uavbs::compare::CompareOptions {

@@ -131,6 +131,19 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
     Ok(())
 }
 
+pub fn bench_fleet(vehicles: usize, ticks: u64, wait: WaitMode) -> Result<(), CliError> {
+    let dir = std::env::temp_dir().join(format!("uavbs-bench-fleet-{}", std::process::id()));
+    let result = crate::bench::fleet(vehicles, ticks, wait, &dir);
+    let _ = std::fs::remove_dir_all(&dir);
+    let r = result?;
+    println!(
+        "fleet of {} vehicle processes, {} ticks at 10 Hz: {:.0} ticks/s ({:.0}× real time) over iceoryx2; \
+         in process {:.0} ticks/s; launch to results {:.2} s",
+        r.vehicles, r.ticks, r.ipc_ticks_per_s, r.ipc_real_time_factor, r.inproc_ticks_per_s, r.ipc_total_s
+    );
+    Ok(())
+}
+
 pub fn config_show(path: Option<&Path>, overrides: &[String]) -> Result<(), CliError> {
     let validated = load_config(path, overrides)?;
     print!("{}", config::to_toml(&validated.config));

@@ -9,6 +9,7 @@
 //! - [`engine`]: what moves messages between roles: an in-process engine (one thread, direct
 //!   calls) and the iceoryx2 runtime (one OS process per role).
 //! - [`output`]: the run directory (telemetry.csv, summary.json) and its statistics.
+pub mod bench;
 pub mod cli;
 pub mod compare;
 pub mod core;

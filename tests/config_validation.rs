@@ -280,6 +280,17 @@ fn unknown_keys_are_named_by_toml_with_their_line() {
         message.contains(&format!("line {}", line_of(&text, "max_cord_m"))),
         "{message}"
     );
+    // With mistakes in [control] and in [mission], the first one in the file is reported.
+    let text = paper_edited("lookahead_m = 60.0", "lookahed_m = 60.0").replacen(
+        "assign_at_s",
+        "asign_at_s",
+        1,
+    );
+    let message = parse("scenario.toml", &text).unwrap_err().to_string();
+    assert!(
+        message.contains("`lookahed_m`") && !message.contains("asign_at_s ="),
+        "{message}"
+    );
 }
 
 #[test]

@@ -286,6 +286,14 @@ fn check_reports_every_bad_field_with_its_key() {
             FormationShape::SlotsCsv { path: " ".into() },
             vec!["f.path"],
         ),
+        (
+            FormationShape::Lattice {
+                spacing_m: 100.0,
+                count: 2_000_000_000,
+            },
+            vec!["f.count"],
+        ),
+        (polygon(usize::MAX, 10.0, 0.0), vec!["f.sides"]),
     ];
     for (shape, keys) in cases {
         let mut problems = Problems::default();

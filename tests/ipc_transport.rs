@@ -431,6 +431,7 @@ fn event_wait_wakes_for_data_that_arrives_during_the_wait() {
     );
 
     let (go_tx, go_rx) = std::sync::mpsc::channel::<()>();
+    let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
     let sender_scope = scope.clone();
     let sender = std::thread::spawn(move || {
         let endpoint = Endpoint::new(&sender_scope, "sender").unwrap();
@@ -439,15 +440,19 @@ fn event_wait_wakes_for_data_that_arrives_during_the_wait() {
         // Let the main thread get into epoll_wait; if it is not there yet the data is simply
         // found before it sleeps.
         std::thread::sleep(Duration::from_millis(50));
-        tx.send(&Msg::new(7)).unwrap()
+        let reached = tx.send(&Msg::new(7)).unwrap();
+        // Samples of a publisher that is gone cannot be read any more: stay until they are.
+        done_rx.recv_timeout(PATIENCE).unwrap();
+        reached
     });
     go_tx.send(()).unwrap();
     match endpoint.wait_any(&[&rx], PATIENCE).unwrap() {
         WaitOutcome::Ready(mask) => assert_eq!(mask.iter().collect::<Vec<_>>(), vec![0]),
         other => panic!("expected Ready, got {other:?}"),
     }
-    assert_eq!(sender.join().unwrap(), 1);
     assert_eq!(rx.try_recv().unwrap(), Some(Msg::new(7)));
+    done_tx.send(()).unwrap();
+    assert_eq!(sender.join().unwrap(), 1);
     // The other receiver's data was left alone.
     assert_eq!(other.try_recv().unwrap(), Some(Msg::new(1)));
 }

@@ -548,11 +548,12 @@ const VEHICLE_STROKES: [&str; 6] = [
     "#1F77B4", "#FF7F0E", "#2CA02C", "#D62728", "#9467BD", "#8C564B",
 ];
 
-const EXPECTED_SVGS: [&str; 11] = [
+const EXPECTED_SVGS: [&str; 12] = [
     "trajectories.svg",
     "trajectories_zoom.svg",
     "assignment.svg",
     "tracking_error.svg",
+    "tracking_error_log.svg",
     "relative_distance_error.svg",
     "lateral_accel.svg",
     "heading.svg",
@@ -580,6 +581,7 @@ fn every_figure_exists_is_well_formed_and_has_its_series() {
     for name in [
         "trajectories.svg",
         "tracking_error.svg",
+        "tracking_error_log.svg",
         "lateral_accel.svg",
         "along_accel.svg",
         "heading.svg",
@@ -618,6 +620,7 @@ fn every_figure_exists_is_well_formed_and_has_its_series() {
     // Fault marker on every time plot: a vertical red line and its label.
     for name in [
         "tracking_error.svg",
+        "tracking_error_log.svg",
         "lateral_accel.svg",
         "heading.svg",
         "along_accel.svg",
@@ -766,7 +769,7 @@ fn html_tables_carry_the_summary_numbers_and_escape_strings() {
         "<td class=\"l\">lost &lt;at&gt; tick 700 &amp; re-formed</td>",
         "<td class=\"l\">mode</td><td class=\"l\">lockstep</td>",
         "<td class=\"l\">ticks</td><td>996</td>",
-        "<td class=\"l\">within epsilon fraction</td><td>0.987</td>",
+        "<td class=\"l\">within_epsilon_fraction</td><td>0.987</td>",
         "<td class=\"l\">700.0</td>",
         "<td>12.5</td>",
         "<td>40.0</td>",

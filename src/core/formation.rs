@@ -10,6 +10,9 @@ use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::f64::consts::TAU;
 
+/// Most slots a generated shape may have.
+pub const MAX_SLOTS: usize = 1_000_000;
+
 /// The shape of a formation: where its slots are relative to its centre.
 ///
 /// Config form: `formation = { shape = "polygon", sides = 6, radius_m = 1500 }` and so on.
@@ -230,6 +233,25 @@ impl FormationShape {
                         "must name a CSV file of x,y lines",
                     ));
                 }
+            }
+        }
+        // Guard the allocation: a typo such as count = 1e9 must be an error, not an abort.
+        let generated = match self {
+            FormationShape::Polygon { sides, .. } => Some(("sides", *sides)),
+            FormationShape::Lattice { count, .. } => Some(("count", *count)),
+            FormationShape::Rings { counts, .. } => Some((
+                "counts",
+                counts.iter().fold(0usize, |a, &c| a.saturating_add(c)),
+            )),
+            _ => None,
+        };
+        if let Some((field, slots)) = generated {
+            if slots > MAX_SLOTS {
+                p.push(Problem::error(
+                    field,
+                    format!("{slots} slots"),
+                    format!("at most {MAX_SLOTS} slots"),
+                ));
             }
         }
         p.0

@@ -4,6 +4,7 @@
 
 use std::error::Error;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -97,6 +98,15 @@ pub fn render_figures(data: &RunData) -> Result<Vec<Figure>, ReportError> {
             title: "Tracking error (paper Fig. 7, 10b)".into(),
             caption: format!("Tracking error per vehicle.{time_note}"),
             svg: tracking_error_svg(data)?,
+        },
+        Figure {
+            file_name: "tracking_error_log.svg".into(),
+            title: "Tracking error, log scale".into(),
+            caption: format!(
+                "The same tracking error on a logarithmic axis, so that steady stages and \
+                 transients show together.{time_note}"
+            ),
+            svg: tracking_error_log_svg(data)?,
         },
         Figure {
             file_name: "relative_distance_error.svg".into(),
@@ -310,11 +320,7 @@ fn plot_pixels(area: &DrawingArea<SVGBackend<'_>, Shift>) -> (f64, f64) {
     )
 }
 
-type Chart<'a, 'b> = ChartContext<
-    'a,
-    SVGBackend<'b>,
-    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
->;
+type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 fn build_chart<'a, 'b>(
     area: &'a DrawingArea<SVGBackend<'b>, Shift>,
@@ -352,7 +358,11 @@ fn tick_decimals(range: f64) -> usize {
     (-(range / 10.0).log10().floor()).clamp(0.0, 6.0) as usize
 }
 
-fn draw_path(chart: &mut Chart<'_, '_>, points: Vec<Point>, style: ShapeStyle) -> DrawResult<()> {
+fn draw_path<Y: Ranged<ValueType = f64>>(
+    chart: &mut ChartContext<'_, SVGBackend<'_>, Cartesian2d<RangedCoordf64, Y>>,
+    points: Vec<Point>,
+    style: ShapeStyle,
+) -> DrawResult<()> {
     if points.len() >= 2 {
         chart.draw_series(std::iter::once(PathElement::new(points, style)))?;
     }
@@ -916,6 +926,8 @@ struct TimePlot<'a> {
     lines: Vec<Line>,
     /// Floor the y axis at zero (for magnitudes).
     y_from_zero: bool,
+    /// Logarithmic y axis; values below the automatic floor are drawn at the floor.
+    log_y: bool,
     /// Extra legend entries after the lines.
     note: Option<String>,
 }
@@ -933,15 +945,24 @@ fn draw_time_plot(data: &RunData, plot_spec: TimePlot<'_>) -> DrawResult<String>
         .iter()
         .filter_map(|f| f.t_s.filter(|t| t.is_finite()).map(|t| (t, f.label())))
         .collect();
+    let log_floor = plot_spec.log_y.then(|| log_floor(&plot_spec.lines));
     let prepared: Vec<PreparedLine> = plot_spec
         .lines
         .into_iter()
         .map(|l| {
+            let points: Vec<Point> = match log_floor {
+                Some(floor) => l
+                    .points
+                    .iter()
+                    .map(|&(t, y)| (t, if y.is_finite() { y.max(floor) } else { y }))
+                    .collect(),
+                None => l.points,
+            };
             (
                 l.label,
                 l.always_listed,
                 l.style,
-                prepare_segments(&l.points, MAX_POINTS_PER_SERIES, decimate_min_max),
+                prepare_segments(&points, MAX_POINTS_PER_SERIES, decimate_min_max),
             )
         })
         .collect();
@@ -967,52 +988,48 @@ fn draw_time_plot(data: &RunData, plot_spec: TimePlot<'_>) -> DrawResult<String>
             axes.y_min = 0.0;
         }
     }
+    if let Some(floor) = log_floor {
+        axes.y_min = floor;
+        axes.y_max = if b.is_empty() {
+            floor * 10.0
+        } else {
+            (b.y_max * 1.5).max(floor * 10.0)
+        };
+    }
     with_canvas(TIME_SIZE, &plot_spec.title, |plot, legend| {
-        let mut chart = build_chart(plot, &axes, "simulated time (s)", plot_spec.y_desc)?;
-        let mut entries = Vec::new();
-        let mut shaded: Vec<Stage> = Vec::new();
-        for run in &shading {
-            let color = stage_color(run.stage).mix(0.13);
-            chart.draw_series(std::iter::once(Rectangle::new(
-                [(run.t_start_s, axes.y_min), (run.t_end_s, axes.y_max)],
-                color.filled(),
-            )))?;
-            if !shaded.contains(&run.stage) {
-                shaded.push(run.stage);
-            }
-        }
-        shaded.sort();
-        let mut vehicle_entries = Vec::new();
-        let mut fleet_entries = Vec::new();
-        for (label, always, style, segments) in prepared {
-            for s in segments {
-                draw_path(&mut chart, s, style)?;
-            }
-            match label {
-                Some(label) if always => fleet_entries.push(entry(label, Mark::Line(style))),
-                Some(label) => vehicle_entries.push(entry(label, Mark::Line(style))),
-                None => {}
-            }
-        }
+        let layers = TimeLayers {
+            axes: &axes,
+            shading: &shading,
+            faults: &faults,
+        };
+        let drawn = if log_floor.is_some() {
+            let x_decimals = tick_decimals(axes.width());
+            let x_format = |v: &f64| format!("{v:.x_decimals$}");
+            let y_format = |v: &f64| format_log_tick(*v);
+            let mut chart = ChartBuilder::on(plot)
+                .margin(MARGIN)
+                .x_label_area_size(X_LABEL_AREA)
+                .y_label_area_size(Y_LABEL_AREA)
+                .build_cartesian_2d(axes.x_min..axes.x_max, (axes.y_min..axes.y_max).log_scale())?;
+            chart
+                .configure_mesh()
+                .x_desc("simulated time (s)")
+                .y_desc(plot_spec.y_desc)
+                .x_label_formatter(&x_format)
+                .y_label_formatter(&y_format)
+                .label_style((FONT, 14))
+                .axis_desc_style((FONT, 16))
+                .bold_line_style(RGBColor(215, 215, 215))
+                .light_line_style(RGBColor(242, 242, 242))
+                .draw()?;
+            layers.draw(&mut chart, prepared)?
+        } else {
+            let mut chart = build_chart(plot, &axes, "simulated time (s)", plot_spec.y_desc)?;
+            layers.draw(&mut chart, prepared)?
+        };
+        let mut entries = drawn.fleet;
+        entries.extend(limit_vehicle_entries(drawn.vehicles));
         let fault_style = FAULT_COLOR.stroke_width(2);
-        let fault_font = (FONT, 13).into_font().color(&FAULT_COLOR);
-        for (t, label) in &faults {
-            if *t < axes.x_min || *t > axes.x_max {
-                continue;
-            }
-            draw_path(
-                &mut chart,
-                vec![(*t, axes.y_min), (*t, axes.y_max)],
-                fault_style,
-            )?;
-            chart.draw_series(std::iter::once(Text::new(
-                format!(" {label}"),
-                (*t, axes.y_max),
-                fault_font.clone(),
-            )))?;
-        }
-        entries.extend(fleet_entries);
-        entries.extend(limit_vehicle_entries(vehicle_entries));
         for (t, label) in faults.iter().take(6) {
             entries.push(entry(
                 format!("fault: {label} @ {t:.1} s"),
@@ -1025,7 +1042,7 @@ fn draw_time_plot(data: &RunData, plot_spec: TimePlot<'_>) -> DrawResult<String>
                 Mark::Text,
             ));
         }
-        for stage in shaded {
+        for stage in drawn.shaded {
             entries.push(entry(
                 format!(
                     "{} (vehicle {})",
@@ -1035,11 +1052,108 @@ fn draw_time_plot(data: &RunData, plot_spec: TimePlot<'_>) -> DrawResult<String>
                 Mark::Band(stage_color(stage).mix(0.35)),
             ));
         }
+        if let Some(floor) = log_floor {
+            entries.push(entry(
+                format!("values below {} drawn at it", format_log_tick(floor)),
+                Mark::Text,
+            ));
+        }
         if let Some(note) = &plot_spec.note {
             entries.push(entry(note.clone(), Mark::Text));
         }
         draw_legend(legend, &entries)
     })
+}
+
+/// Bottom of a logarithmic axis: the power of ten at or below the smallest positive value, but
+/// no more than five decades under the largest (zeros and round-off would stretch it forever).
+fn log_floor(lines: &[Line]) -> f64 {
+    let values = || {
+        lines
+            .iter()
+            .flat_map(|l| l.points.iter().map(|p| p.1))
+            .filter(|v| v.is_finite() && *v > 0.0)
+    };
+    let max = values().fold(f64::NEG_INFINITY, f64::max);
+    let min = values().fold(f64::INFINITY, f64::min);
+    if !max.is_finite() {
+        return 0.01;
+    }
+    10f64.powf(min.max(max * 1e-5).log10().floor())
+}
+
+fn format_log_tick(v: f64) -> String {
+    if v >= 1.0 {
+        format!("{v:.0}")
+    } else {
+        let decimals = (-v.log10().floor()).clamp(0.0, 9.0) as usize;
+        format!("{v:.decimals$}")
+    }
+}
+
+/// What a time plot draws inside its axes, shared by the linear and the logarithmic y axis.
+struct TimeLayers<'a> {
+    axes: &'a Bounds,
+    shading: &'a [StageRun],
+    faults: &'a [(f64, String)],
+}
+
+struct DrawnLayers {
+    fleet: Vec<LegendEntry>,
+    vehicles: Vec<LegendEntry>,
+    shaded: Vec<Stage>,
+}
+
+impl TimeLayers<'_> {
+    fn draw<Y: Ranged<ValueType = f64>>(
+        &self,
+        chart: &mut ChartContext<'_, SVGBackend<'_>, Cartesian2d<RangedCoordf64, Y>>,
+        prepared: Vec<PreparedLine>,
+    ) -> DrawResult<DrawnLayers> {
+        let axes = self.axes;
+        let mut shaded: Vec<Stage> = Vec::new();
+        for run in self.shading {
+            let color = stage_color(run.stage).mix(0.13);
+            chart.draw_series(std::iter::once(Rectangle::new(
+                [(run.t_start_s, axes.y_min), (run.t_end_s, axes.y_max)],
+                color.filled(),
+            )))?;
+            if !shaded.contains(&run.stage) {
+                shaded.push(run.stage);
+            }
+        }
+        shaded.sort();
+        let mut vehicles = Vec::new();
+        let mut fleet = Vec::new();
+        for (label, always, style, segments) in prepared {
+            for s in segments {
+                draw_path(chart, s, style)?;
+            }
+            match label {
+                Some(label) if always => fleet.push(entry(label, Mark::Line(style))),
+                Some(label) => vehicles.push(entry(label, Mark::Line(style))),
+                None => {}
+            }
+        }
+        let fault_style = FAULT_COLOR.stroke_width(2);
+        let fault_font = (FONT, 13).into_font().color(&FAULT_COLOR);
+        for (t, label) in self.faults {
+            if *t < axes.x_min || *t > axes.x_max {
+                continue;
+            }
+            draw_path(chart, vec![(*t, axes.y_min), (*t, axes.y_max)], fault_style)?;
+            chart.draw_series(std::iter::once(Text::new(
+                format!(" {label}"),
+                (*t, axes.y_max),
+                fault_font.clone(),
+            )))?;
+        }
+        Ok(DrawnLayers {
+            fleet,
+            vehicles,
+            shaded,
+        })
+    }
 }
 
 fn per_vehicle_lines(data: &RunData, value: impl Fn(&Sample) -> f64) -> Vec<Line> {
@@ -1064,9 +1178,7 @@ fn with_note(title: &str, data: &RunData) -> String {
     }
 }
 
-/// `tracking_error.svg`: tracking error per plotted vehicle, stages shaded; for sampled fleets
-/// also the fleet-wide mean and maximum per step.
-pub fn tracking_error_svg(data: &RunData) -> Result<String, ReportError> {
+fn tracking_error_lines(data: &RunData) -> Vec<Line> {
     let mut lines = per_vehicle_lines(data, |s| s.tracking_error_m);
     if data.sampling_note().is_some() {
         lines.push(Line {
@@ -1082,17 +1194,41 @@ pub fn tracking_error_svg(data: &RunData) -> Result<String, ReportError> {
             points: data.fleet_error.iter().map(|p| (p.t_s, p.max_m)).collect(),
         });
     }
+    lines
+}
+
+/// `tracking_error.svg`: tracking error per plotted vehicle, stages shaded; for sampled fleets
+/// also the fleet-wide mean and maximum per step.
+pub fn tracking_error_svg(data: &RunData) -> Result<String, ReportError> {
     draw_time_plot(
         data,
         TimePlot {
             title: with_note("Tracking error", data),
             y_desc: "tracking error (m)",
-            lines,
+            lines: tracking_error_lines(data),
             y_from_zero: true,
+            log_y: false,
             note: None,
         },
     )
     .map_err(plot_error("tracking_error.svg"))
+}
+
+/// `tracking_error_log.svg`: the same on a logarithmic axis, because the join transient
+/// (hundreds of metres) flattens the steady stages (below a metre) on a linear one.
+pub fn tracking_error_log_svg(data: &RunData) -> Result<String, ReportError> {
+    draw_time_plot(
+        data,
+        TimePlot {
+            title: with_note("Tracking error (log scale)", data),
+            y_desc: "tracking error (m, log)",
+            lines: tracking_error_lines(data),
+            y_from_zero: false,
+            log_y: true,
+            note: None,
+        },
+    )
+    .map_err(plot_error("tracking_error_log.svg"))
 }
 
 /// `lateral_accel.svg`: guidance acceleration per vehicle (paper Fig. 8).
@@ -1104,6 +1240,7 @@ pub fn lateral_accel_svg(data: &RunData) -> Result<String, ReportError> {
             y_desc: "lateral acceleration (m/s²)",
             lines: per_vehicle_lines(data, |s| s.lat_accel_mps2),
             y_from_zero: false,
+            log_y: false,
             note: None,
         },
     )
@@ -1119,6 +1256,7 @@ pub fn along_accel_svg(data: &RunData) -> Result<String, ReportError> {
             y_desc: "along-track acceleration (m/s²)",
             lines: per_vehicle_lines(data, |s| s.along_accel_mps2),
             y_from_zero: false,
+            log_y: false,
             note: None,
         },
     )
@@ -1165,6 +1303,7 @@ pub fn heading_svg(data: &RunData) -> Result<String, ReportError> {
             y_desc: "heading (deg, 0 = east, counter-clockwise)",
             lines,
             y_from_zero: false,
+            log_y: false,
             note: None,
         },
     )
@@ -1251,6 +1390,7 @@ pub fn relative_distance_error_svg(data: &RunData) -> Result<String, ReportError
             y_desc: "relative distance error (m)",
             lines,
             y_from_zero: true,
+            log_y: false,
             note: (!any).then(|| "no pair in transfer at the same time".to_string()),
         },
     )
@@ -1280,6 +1420,7 @@ pub fn message_rate_svg(data: &RunData) -> Result<Option<String>, ReportError> {
             y_desc: "messages per second (whole fleet)",
             lines,
             y_from_zero: true,
+            log_y: false,
             note: None,
         },
     )

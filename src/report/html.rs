@@ -128,7 +128,7 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
     t.row(&["engine".to_string(), value_text(&s.engine)]);
     t.row(&["vehicles".to_string(), data.vehicle_count.to_string()]);
     t.row(&["simulated time (s)".to_string(), number(s.sim_time_s, 1)]);
-    t.row(&["wall-clock time (s)".to_string(), number(s.wall_time_s, 1)]);
+    t.row(&["wall-clock time (s)".to_string(), number(s.wall_time_s, 3)]);
     let speedup = match (s.sim_time_s, s.wall_time_s) {
         (Some(a), Some(b)) if b > 0.0 => Some(a / b),
         _ => None,
@@ -218,6 +218,7 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
         figures,
         &[
             "tracking_error.svg",
+            "tracking_error_log.svg",
             "lateral_accel.svg",
             "heading.svg",
             "along_accel.svg",
@@ -313,6 +314,7 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
         "trajectories.svg",
         "trajectories_zoom.svg",
         "tracking_error.svg",
+        "tracking_error_log.svg",
         "lateral_accel.svg",
         "heading.svg",
         "along_accel.svg",
@@ -367,7 +369,7 @@ fn key_value_table(v: &Value) -> String {
                     Value::Object(_) | Value::Array(_) => v.to_string(),
                     scalar => json_text(scalar),
                 };
-                t.row(&[k.replace('_', " "), text]);
+                t.row(&[k.clone(), text]);
             }
             t.finish()
         }

@@ -407,6 +407,8 @@ pub struct RejoinMsg {
 /// [`ControlMsg::action`].
 pub const CONTROL_KILL: u32 = 1;
 pub const CONTROL_RESTART: u32 = 2;
+/// Launcher report only: a process ended without being told to.
+pub const CONTROL_EXITED: u32 = 3;
 /// [`ControlMsg::target`].
 pub const CONTROL_VEHICLE: u32 = 1;
 pub const CONTROL_COORDINATOR: u32 = 2;

@@ -49,7 +49,15 @@ fn line_of_key(doc: &toml_edit::ImDocument<String>, text: &str, key: &str) -> Op
 /// blames on that table's header) is then looked up by name.
 pub(super) fn refine_syntax_error(text: &str, error: &toml::de::Error) -> Option<String> {
     let doc = text.parse::<toml_edit::ImDocument<String>>().ok()?;
-    let probe = probe_mission(text, &doc);
+    // Only an error toml blamed on the mission header is the mission's; another one comes first.
+    let blames_mission = error
+        .span()
+        .is_some_and(|span| text[span.start..].starts_with("[mission]"));
+    let probe = if blames_mission {
+        probe_mission(text, &doc)
+    } else {
+        None
+    };
     let error = probe.as_ref().unwrap_or(error);
     if let Some(better) = locate_unknown_field(text, &doc, error) {
         return Some(better);

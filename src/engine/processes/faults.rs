@@ -397,6 +397,8 @@ pub struct FaultDriver {
     /// Airframes taken out of the simulation (failsafe `remove`): no restart brings them back.
     removed: Vec<bool>,
     to_revive: Vec<usize>,
+    /// Live vehicles whose process was replaced before the plant noticed the old one's death.
+    to_replace: Vec<usize>,
     /// Fleet changes not yet acknowledged by the coordinator, oldest first.
     pub pending: Vec<(FleetEvent, u64)>,
     pub coordinator: CoordinatorLink,
@@ -422,6 +424,7 @@ impl FaultDriver {
             live: vec![true; vehicles],
             removed: vec![false; vehicles],
             to_revive: Vec::new(),
+            to_replace: Vec::new(),
             pending: Vec::new(),
             coordinator: CoordinatorLink::Up,
             log: FaultLog::new(RecoveryCriteria::of(config)),
@@ -494,8 +497,25 @@ impl FaultDriver {
         true
     }
 
+    /// A new process of the live `vehicle` announced itself: the old one is dead. The plant
+    /// loses and takes back the airframe in one go before the tick's commands.
+    pub fn replace(&mut self, vehicle: usize) {
+        if self.is_live(vehicle) && !self.to_replace.contains(&vehicle) {
+            self.to_replace.push(vehicle);
+        }
+    }
+
     /// Applies the rejoins of this tick to the plant (call before collecting commands).
     pub fn apply(&mut self, plant: &mut Plant) {
+        for vehicle in std::mem::take(&mut self.to_replace) {
+            self.lose(
+                plant,
+                vehicle,
+                Some(crate::engine::ipc::monotonic_ns()),
+                "its process was replaced",
+            );
+            self.rejoin(vehicle, plant.tick());
+        }
         for vehicle in self.to_revive.drain(..) {
             plant.revive(vehicle);
         }

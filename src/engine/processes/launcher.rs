@@ -1,21 +1,42 @@
 //! The launcher: starts plant, coordinator and one vehicle process per UAV as its own direct
-//! children, supervises them, forwards Ctrl-C, and merges what they leave into one run directory.
+//! children, supervises them, forwards Ctrl-C, carries out kill/restart requests (from the
+//! plant's fault schedule and from `uavbs fault`), and merges what the processes leave into one
+//! run directory.
+//!
+//! A vehicle or the coordinator that dies does not stop the fleet (the plant flies on without
+//! it); only the plant's end does. When the plant dies, every other process notices (a
+//! dead-notifier event once the launcher has cleaned up the plant's node, or its own scan) and
+//! exits; the launcher records when each one went in `fleet.json` and reports the plant's death
+//! in `summary.json`. At start it removes what SIGKILLed fleets left behind
+//! ([`sweep_dead_runs`]).
+use super::faults::{faults_path, read_faults, read_snapshot, FleetFile, ProcessExit, Who};
 use super::report::ProcessReport;
-use super::TimeMode;
+use super::{Channels, TimeMode, CONTROL, CONTROL_DONE};
 use crate::core::config::Config;
-use crate::engine::ipc::{new_run_id, RunScope, WaitMode};
+use crate::engine::ipc::{
+    monotonic_ns, new_run_id, Endpoint, Receiver, RunScope, Sender, WaitMode, WaitOutcome,
+};
 use crate::engine::run::{io_error, prepare_run_dir, write_summary, RunError};
 use crate::output::latency::LatencyRecorder;
 use crate::output::messages::Ledger;
-use crate::output::summary::Summary;
+use crate::output::run_dir::SUMMARY_JSON;
+use crate::output::summary::{FaultRecord, Summary};
+use crate::roles::messages::{
+    ControlMsg, Header, CONTROL_COORDINATOR, CONTROL_EXITED, CONTROL_KILL, CONTROL_PLANT,
+    CONTROL_RESTART, CONTROL_VEHICLE, LAUNCHER_ID, PROTOCOL_VERSION,
+};
+use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 
 /// How long children get to exit by themselves after the run ends or after SIGTERM.
 const GRACE: Duration = Duration::from_secs(5);
 const SUPERVISE_INTERVAL: Duration = Duration::from_millis(20);
+/// Leftovers of a run are swept only once its newest file is this old (a fleet being started
+/// or torn down right now is never touched).
+const SWEEP_MIN_AGE: Duration = Duration::from_secs(5);
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
@@ -38,6 +59,10 @@ struct RoleProcess {
     name: String,
     child: Child,
     status: Option<ExitStatus>,
+    /// The launcher ended it (fault action or final stop): not worth a warning.
+    expected: bool,
+    /// Its exit has been recorded.
+    recorded: bool,
 }
 
 impl RoleProcess {
@@ -52,6 +77,15 @@ impl RoleProcess {
         if self.status.is_none() {
             // SAFETY: kill(2) on our own child's pid; an already-reaped pid only yields ESRCH.
             unsafe { libc::kill(self.child.id() as libc::pid_t, signal) };
+        }
+    }
+
+    /// SIGKILL and reap.
+    fn kill_now(&mut self) {
+        self.expected = true;
+        if self.poll().is_none() {
+            let _ = self.child.kill();
+            self.status = self.child.wait().ok();
         }
     }
 }
@@ -77,39 +111,78 @@ pub fn role_bin_dir(explicit: Option<&Path>) -> Result<PathBuf, RunError> {
     Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
 }
 
-fn spawn(
-    bin_dir: &Path,
-    binary: &str,
-    name: &str,
-    args: &[String],
-    logs: &Path,
-) -> Result<RoleProcess, RunError> {
-    let path = bin_dir.join(binary);
-    if !path.exists() {
-        return Err(RunError::Runtime(format!(
-            "{} not found: build it with `cargo build --release` (it sits next to `uavbs`), or set UAVBS_BIN_DIR",
-            path.display()
-        )));
+fn status_text(status: ExitStatus) -> String {
+    match (status.code(), status.signal()) {
+        (Some(code), _) => format!("exit {code}"),
+        (None, Some(signal)) => format!("signal {signal}"),
+        _ => status.to_string(),
     }
-    let log_path = logs.join(format!("{name}.log"));
-    let log = std::fs::File::create(&log_path).map_err(io_error(&log_path))?;
-    let err = log.try_clone().map_err(io_error(&log_path))?;
-    let child = Command::new(&path)
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(log)
-        .stderr(err)
-        .spawn()
-        .map_err(|e| RunError::Runtime(format!("cannot start {}: {e}", path.display())))?;
-    Ok(RoleProcess {
-        name: name.to_string(),
-        child,
-        status: None,
-    })
+}
+
+/// Everything the launcher needs to start (and restart) the processes of one fleet.
+struct Spawner {
+    bin_dir: PathBuf,
+    logs: PathBuf,
+    common: Vec<String>,
+    plant_args: Vec<String>,
+}
+
+impl Spawner {
+    fn binary(who: Who) -> &'static str {
+        match who {
+            Who::Vehicle(_) => "uavbs-vehicle",
+            Who::Coordinator => "uavbs-coordinator",
+            Who::Plant => "uavbs-plant",
+        }
+    }
+
+    /// Starts `who`; a restarted process appends to the log of its predecessor.
+    fn spawn(&self, who: Who, restarted: bool) -> Result<RoleProcess, RunError> {
+        let name = who.process_name();
+        let path = self.bin_dir.join(Self::binary(who));
+        if !path.exists() {
+            return Err(RunError::Runtime(format!(
+                "{} not found: build it with `cargo build --release` (it sits next to `uavbs`), or set UAVBS_BIN_DIR",
+                path.display()
+            )));
+        }
+        let mut args = match who {
+            Who::Plant => self.plant_args.clone(),
+            _ => self.common.clone(),
+        };
+        if let Who::Vehicle(id) = who {
+            args.extend(["--id".to_string(), id.to_string()]);
+        }
+        if restarted {
+            args.push("--restarted".into());
+        }
+        let log_path = self.logs.join(format!("{name}.log"));
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .truncate(false)
+            .open(&log_path)
+            .map_err(io_error(&log_path))?;
+        let err = log.try_clone().map_err(io_error(&log_path))?;
+        let child = Command::new(&path)
+            .args(&args)
+            .stdin(Stdio::null())
+            .stdout(log)
+            .stderr(err)
+            .spawn()
+            .map_err(|e| RunError::Runtime(format!("cannot start {}: {e}", path.display())))?;
+        Ok(RoleProcess {
+            name,
+            child,
+            status: None,
+            expected: false,
+            recorded: false,
+        })
+    }
 }
 
 /// Runs a fleet as processes and writes the run directory (same contract as the in-process
-/// engine, plus `logs/` and `processes/`).
+/// engine, plus `logs/`, `processes/` and `fleet.json`).
 pub fn run_ipc(
     config: &Config,
     run_dir: &Path,
@@ -119,8 +192,18 @@ pub fn run_ipc(
     let run_dir = run_dir.canonicalize().map_err(io_error(run_dir))?;
     let logs = run_dir.join("logs");
     std::fs::create_dir_all(&logs).map_err(io_error(&logs))?;
+    // A reused run directory must not resume an older run's coordinator or faults.
+    let _ = std::fs::remove_file(super::faults::snapshot_path(&run_dir));
+    let _ = std::fs::remove_file(faults_path(&run_dir));
     let bin_dir = role_bin_dir(options.bin_dir.as_deref())?;
     let vehicles = crate::core::mission::MissionPlan::from_config(config)?.vehicles;
+    let swept = sweep_dead_runs();
+    if swept > 0 {
+        tracing::info!(
+            swept,
+            "removed the iceoryx2 leftovers of fleets that were killed"
+        );
+    }
     let run_id = new_run_id();
     // SAFETY: installing a handler that only stores to an atomic is async-signal-safe.
     unsafe {
@@ -133,6 +216,17 @@ pub fn run_ipc(
             on_interrupt as *const () as libc::sighandler_t,
         );
     }
+    let scope = RunScope::new(&run_id).map_err(|e| RunError::Runtime(e.to_string()))?;
+    let ipc = |e: crate::engine::ipc::IpcError| RunError::Runtime(e.to_string());
+    // The launcher's own node: the control channels, and dead-node cleanup when a child dies.
+    // (From here on iceoryx2's signal handler reports SIGINT/SIGTERM.)
+    let endpoint = Endpoint::new(&scope, "launcher").map_err(ipc)?;
+    let requests = endpoint
+        .subscriber::<ControlMsg>(CONTROL, Channels::control())
+        .map_err(ipc)?;
+    let reports = endpoint
+        .publisher::<ControlMsg>(CONTROL_DONE, Channels::control())
+        .map_err(ipc)?;
     let mut common = vec![
         "--run-id".to_string(),
         run_id.clone(),
@@ -147,25 +241,6 @@ pub fn run_ipc(
         }
         .to_string(),
     ]);
-    let started = Instant::now();
-    let mut children = vec![spawn(
-        &bin_dir,
-        "uavbs-coordinator",
-        "coordinator",
-        &common,
-        &logs,
-    )?];
-    for id in 0..vehicles {
-        let mut args = common.clone();
-        args.extend(["--id".to_string(), id.to_string()]);
-        children.push(spawn(
-            &bin_dir,
-            "uavbs-vehicle",
-            &format!("vehicle-{id}"),
-            &args,
-            &logs,
-        )?);
-    }
     let mut plant_args = common.clone();
     match options.mode {
         TimeMode::Lockstep => plant_args.extend(["--mode".to_string(), "lockstep".to_string()]),
@@ -176,73 +251,346 @@ pub fn run_ipc(
             speed.to_string(),
         ]),
     }
-    children.push(spawn(&bin_dir, "uavbs-plant", "plant", &plant_args, &logs)?);
-    let outcome = supervise(&mut children);
-    drop(children);
-    // The processes are gone; remove anything of this run that a killed one left in /tmp.
-    if let Ok(scope) = RunScope::new(&run_id) {
-        let _ = scope.remove_leftovers();
+    let spawner = Spawner {
+        bin_dir,
+        logs,
+        common,
+        plant_args,
+    };
+    let started = Instant::now();
+    let mut children = vec![spawner.spawn(Who::Coordinator, false)?];
+    for id in 0..vehicles {
+        children.push(spawner.spawn(Who::Vehicle(id as u32), false)?);
     }
+    children.push(spawner.spawn(Who::Plant, false)?);
+    let mut supervisor = Supervisor {
+        children,
+        endpoint,
+        requests,
+        reports,
+        spawner,
+        vehicles,
+        started,
+        run_dir: run_dir.clone(),
+        fleet: FleetFile {
+            run_id: run_id.clone(),
+            launcher_pid: std::process::id(),
+            vehicles,
+            ..Default::default()
+        },
+        report_seq: 0,
+    };
+    supervisor.save_fleet();
+    let outcome = supervisor.supervise();
+    supervisor.fleet.finished = true;
+    supervisor.save_fleet();
+    let Supervisor {
+        children,
+        endpoint,
+        requests,
+        reports,
+        ..
+    } = supervisor;
+    drop(children);
+    drop((requests, reports, endpoint));
+    // The processes are gone; remove anything of this run that a killed one left in /tmp.
+    let _ = scope.remove_leftovers();
     outcome?;
-    let summary = merge_reports(&run_dir, vehicles, started.elapsed().as_secs_f64())?;
+    let summary = merge_reports(&run_dir, &run_id, vehicles, started.elapsed().as_secs_f64())?;
     write_summary(&run_dir, &summary)?;
     Ok(summary)
 }
 
-/// Waits for the plant to finish, then for the rest; stops everything on Ctrl-C or a failure.
-fn supervise(children: &mut [RoleProcess]) -> Result<(), RunError> {
-    let plant = children.len() - 1;
-    loop {
-        if INTERRUPTED.load(Ordering::SeqCst) {
-            stop_all(children);
-            return Err(RunError::Runtime(
-                "interrupted: the fleet was stopped (logs/ has each process's log)".into(),
-            ));
+struct Supervisor {
+    children: Vec<RoleProcess>,
+    endpoint: Endpoint,
+    requests: Receiver<ControlMsg>,
+    reports: Sender<ControlMsg>,
+    spawner: Spawner,
+    vehicles: usize,
+    started: Instant,
+    run_dir: PathBuf,
+    fleet: FleetFile,
+    report_seq: u64,
+}
+
+impl Supervisor {
+    fn save_fleet(&mut self) {
+        self.fleet.processes = self
+            .children
+            .iter_mut()
+            .filter_map(|c| c.poll().is_none().then(|| (c.name.clone(), c.child.id())))
+            .collect();
+        if let Err(e) = self.fleet.write(&self.run_dir) {
+            tracing::warn!(error = %e, "cannot write fleet.json");
         }
-        if let Some(status) = children[plant].poll() {
-            let deadline = Instant::now() + GRACE;
-            while Instant::now() < deadline && children.iter_mut().any(|c| c.poll().is_none()) {
-                std::thread::sleep(SUPERVISE_INTERVAL);
+    }
+
+    fn interrupted(&self) -> bool {
+        INTERRUPTED.load(Ordering::SeqCst) || self.endpoint.termination_requested()
+    }
+
+    fn index_of(&self, who: Who) -> Option<usize> {
+        let name = who.process_name();
+        self.children.iter().position(|c| c.name == name)
+    }
+
+    /// Records the exits not recorded yet; returns the plant's status if it ended.
+    fn record_exits(&mut self) -> Option<ExitStatus> {
+        let mut changed = false;
+        let mut plant = None;
+        let mut died = Vec::new();
+        for c in &mut self.children {
+            let Some(status) = c.poll() else { continue };
+            if c.name == "plant" {
+                plant = Some(status);
             }
-            stop_all(children);
-            if !status.success() {
+            if c.recorded {
+                continue;
+            }
+            c.recorded = true;
+            changed = true;
+            self.fleet.exits.push(ProcessExit {
+                name: c.name.clone(),
+                pid: c.child.id(),
+                at_ms: self.started.elapsed().as_secs_f64() * 1e3,
+                status: status_text(status),
+                expected: c.expected,
+            });
+            if !c.expected && c.name != "plant" {
+                tracing::warn!(process = %c.name, status = %status_text(status), "a process ended by itself; the fleet flies on");
+                died.push(c.name.clone());
+            }
+        }
+        for name in died {
+            if let Some(who) = Who::from_process_name(&name) {
+                self.report(0, CONTROL_EXITED, who, ControlMsg::DONE, 0);
+            }
+        }
+        if changed {
+            // Release the dead nodes' ports now, and wake their peers' dead-notifier listeners.
+            let _ = self.endpoint.scan_peers();
+            self.save_fleet();
+        }
+        plant
+    }
+
+    /// Publishes the outcome of an action (to its requester and to the plant).
+    fn report(&mut self, nonce: u64, action: u32, who: Who, status: u32, pid: u32) {
+        let (target, id) = match who {
+            Who::Vehicle(id) => (CONTROL_VEHICLE, id),
+            Who::Coordinator => (CONTROL_COORDINATOR, 0),
+            Who::Plant => (CONTROL_PLANT, 0),
+        };
+        let mut msg = ControlMsg {
+            header: Header::new(LAUNCHER_ID, self.report_seq, 0),
+            nonce,
+            action,
+            target,
+            id,
+            status,
+            done_ns: monotonic_ns(),
+            pid,
+            _reserved: 0,
+        };
+        msg.header.send_ns = msg.done_ns;
+        self.report_seq += 1;
+        if let Err(e) = self.reports.send(&msg) {
+            tracing::warn!(error = %e, "cannot report a control action");
+        }
+    }
+
+    fn handle(&mut self, request: ControlMsg) {
+        let who = match request.target {
+            CONTROL_VEHICLE if (request.id as usize) < self.vehicles => {
+                Some(Who::Vehicle(request.id))
+            }
+            CONTROL_COORDINATOR => Some(Who::Coordinator),
+            CONTROL_PLANT => Some(Who::Plant),
+            _ => None,
+        };
+        let valid = request.header.version == PROTOCOL_VERSION
+            && matches!(request.action, CONTROL_KILL | CONTROL_RESTART);
+        let Some(who) = who.filter(|_| valid) else {
+            tracing::warn!(?request, "refused an invalid control request");
+            self.report(
+                request.nonce,
+                request.action,
+                Who::Plant,
+                ControlMsg::INVALID,
+                0,
+            );
+            return;
+        };
+        let index = self.index_of(who);
+        let running = index.is_some_and(|i| self.children[i].poll().is_none());
+        match request.action {
+            CONTROL_KILL if !running => {
+                self.report(request.nonce, CONTROL_KILL, who, ControlMsg::NOT_RUNNING, 0)
+            }
+            CONTROL_KILL => {
+                let i = index.expect("running implies known");
+                let pid = self.children[i].child.id();
+                tracing::info!(process = %who.process_name(), pid, "killing (SIGKILL) on request");
+                self.children[i].kill_now();
+                self.record_exits();
+                self.report(request.nonce, CONTROL_KILL, who, ControlMsg::DONE, pid);
+            }
+            CONTROL_RESTART if running => self.report(
+                request.nonce,
+                CONTROL_RESTART,
+                who,
+                ControlMsg::STILL_RUNNING,
+                0,
+            ),
+            CONTROL_RESTART if who == Who::Plant => {
+                self.report(request.nonce, CONTROL_RESTART, who, ControlMsg::INVALID, 0)
+            }
+            _ => match self.spawner.spawn(who, true) {
+                Ok(process) => {
+                    let pid = process.child.id();
+                    tracing::info!(process = %who.process_name(), pid, "restarted on request");
+                    match index {
+                        Some(i) => self.children[i] = process,
+                        None => self.children.push(process),
+                    }
+                    self.save_fleet();
+                    self.report(request.nonce, CONTROL_RESTART, who, ControlMsg::DONE, pid);
+                }
+                Err(e) => {
+                    tracing::error!(error = %e, "restart failed");
+                    self.report(
+                        request.nonce,
+                        CONTROL_RESTART,
+                        who,
+                        ControlMsg::SPAWN_FAILED,
+                        0,
+                    );
+                }
+            },
+        }
+    }
+
+    /// Waits for the plant to finish, then for the rest; stops everything on Ctrl-C.
+    fn supervise(&mut self) -> Result<(), RunError> {
+        loop {
+            if self.interrupted() {
+                stop_all(&mut self.children);
+                self.record_exits();
+                return Err(RunError::Runtime(
+                    "interrupted: the fleet was stopped (logs/ has each process's log)".into(),
+                ));
+            }
+            let _ = self
+                .endpoint
+                .wait_any(&[&self.requests], SUPERVISE_INTERVAL);
+            let mut requests = Vec::new();
+            let _ = self.requests.drain(|r| requests.push(r));
+            for r in requests {
+                self.handle(r);
+            }
+            if let Some(status) = self.record_exits() {
+                return self.after_plant(status);
+            }
+            // Bad input (exit code 2) cannot get better by waiting: stop at once.
+            if let Some(name) = self
+                .children
+                .iter_mut()
+                .find_map(|c| (c.poll().and_then(|s| s.code()) == Some(2)).then(|| c.name.clone()))
+            {
+                stop_all(&mut self.children);
+                self.record_exits();
                 return Err(RunError::Runtime(format!(
-                    "the plant failed ({status}); see logs/plant.log"
+                    "{name} refused its input (exit code 2); see logs/{name}.log"
                 )));
             }
-            let failed: Vec<String> = children
-                .iter_mut()
-                .filter_map(|c| {
-                    c.poll()
-                        .is_some_and(|s| !s.success())
-                        .then(|| c.name.clone())
-                })
+        }
+    }
+
+    /// The plant ended: the others exit by themselves (end-of-run message, or they notice the
+    /// plant's death); whatever still runs after the grace period is stopped.
+    fn after_plant(&mut self, status: ExitStatus) -> Result<(), RunError> {
+        let plant_gone_ms = self.started.elapsed().as_secs_f64() * 1e3;
+        let deadline = Instant::now() + GRACE;
+        while Instant::now() < deadline && self.children.iter_mut().any(|c| c.poll().is_none()) {
+            std::thread::sleep(SUPERVISE_INTERVAL);
+            self.record_exits();
+        }
+        let stragglers: Vec<String> = self
+            .children
+            .iter_mut()
+            .filter(|c| c.poll().is_none())
+            .map(|c| c.name.clone())
+            .collect();
+        stop_all(&mut self.children);
+        self.record_exits();
+        if status.success() {
+            let failed: Vec<String> = self
+                .fleet
+                .exits
+                .iter()
+                .filter(|e| !e.expected && e.status != "exit 0" && e.name != "plant")
+                .map(|e| format!("{} ({})", e.name, e.status))
                 .collect();
             if !failed.is_empty() {
-                return Err(RunError::Runtime(format!(
-                    "processes failed: {failed:?}; see their logs/"
-                )));
+                tracing::warn!(
+                    ?failed,
+                    "processes ended abnormally during the run (the fleet flew on)"
+                );
             }
             return Ok(());
         }
-        if let Some(name) = children.iter_mut().find_map(|c| {
-            c.poll()
-                .is_some_and(|s| !s.success())
-                .then(|| c.name.clone())
-        }) {
-            stop_all(children);
-            return Err(RunError::Runtime(format!(
-                "{name} failed before the run ended; see logs/{name}.log"
-            )));
-        }
-        std::thread::sleep(SUPERVISE_INTERVAL);
+        // The plant died: how long the others took to notice, as this launcher measured it.
+        let others: Vec<&ProcessExit> = self
+            .fleet
+            .exits
+            .iter()
+            .filter(|e| e.at_ms >= plant_gone_ms - 1.0 && e.name != "plant")
+            .collect();
+        let slowest_ms = others
+            .iter()
+            .map(|e| e.at_ms - plant_gone_ms)
+            .fold(0.0, f64::max);
+        let killed = self
+            .fleet
+            .exits
+            .iter()
+            .any(|e| e.name == "plant" && e.expected);
+        let record = FaultRecord {
+            t_s: last_sim_time(&self.run_dir),
+            kind: if killed { "kill" } else { "died" }.into(),
+            target: "plant".into(),
+            id: None,
+            detected_after_ms: Some(slowest_ms),
+            recovered_after_s: None,
+            detail: format!(
+                "the plant ended ({}); {} other process(es) exited by themselves within {:.0} ms{}",
+                status_text(status),
+                others.len(),
+                slowest_ms,
+                if stragglers.is_empty() {
+                    String::new()
+                } else {
+                    format!("; stopped by the launcher: {stragglers:?}")
+                }
+            ),
+        };
+        record_plant_death(&self.run_dir, record.clone());
+        Err(RunError::Runtime(format!(
+            "the plant died ({}); {} (telemetry.csv holds every completed tick; summary.json says completed: false)",
+            status_text(status),
+            record.detail
+        )))
     }
 }
 
 /// SIGTERM, a grace period, then SIGKILL for whatever still runs.
 fn stop_all(children: &mut [RoleProcess]) {
-    for c in children.iter() {
-        c.signal(libc::SIGTERM);
+    for c in children.iter_mut() {
+        if c.poll().is_none() {
+            c.expected = true;
+            c.signal(libc::SIGTERM);
+        }
     }
     let deadline = Instant::now() + GRACE;
     while Instant::now() < deadline && children.iter_mut().any(|c| c.poll().is_none()) {
@@ -251,27 +599,81 @@ fn stop_all(children: &mut [RoleProcess]) {
     for c in children.iter_mut() {
         if c.poll().is_none() {
             c.signal(libc::SIGKILL);
-            let _ = c.child.wait();
+            c.status = c.child.wait().ok();
         }
     }
 }
 
-fn merge_reports(run_dir: &Path, vehicles: usize, wall_time_s: f64) -> Result<Summary, RunError> {
-    let read = |role: &str| {
-        ProcessReport::read(run_dir, role)
-            .map_err(|e| RunError::Runtime(format!("{role} left no report ({e})")))
+/// Simulated time of the last tick in telemetry.csv (0 if none).
+fn last_sim_time(run_dir: &Path) -> f64 {
+    let Ok(text) = std::fs::read_to_string(run_dir.join(crate::output::run_dir::TELEMETRY_CSV))
+    else {
+        return 0.0;
     };
-    let plant = read("plant")?;
-    let coordinator = read("coordinator")?;
+    text.lines()
+        .rev()
+        .find_map(|l| l.split(',').next()?.parse::<f64>().ok())
+        .unwrap_or(0.0)
+}
+
+/// Adds the plant's death (and the faults the plant had logged) to the summary.json that the
+/// plant wrote at the start with `completed: false`.
+fn record_plant_death(run_dir: &Path, record: FaultRecord) {
+    let path = run_dir.join(SUMMARY_JSON);
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        tracing::warn!("no summary.json to record the plant's death in");
+        return;
+    };
+    let Ok(mut summary) = serde_json::from_str::<Summary>(&text) else {
+        return;
+    };
+    summary.completed = false;
+    summary.faults = read_faults(run_dir);
+    summary.faults.push(record);
+    if let Err(e) = std::fs::write(&path, summary.to_json()) {
+        tracing::warn!(error = %e, "cannot update summary.json");
+    }
+}
+
+fn merge_reports(
+    run_dir: &Path,
+    run_id: &str,
+    vehicles: usize,
+    wall_time_s: f64,
+) -> Result<Summary, RunError> {
+    let read = |role: &str| ProcessReport::read(run_dir, role);
+    let plant =
+        read("plant").map_err(|e| RunError::Runtime(format!("plant left no report ({e})")))?;
     let mut summary = plant
         .summary
         .clone()
         .ok_or_else(|| RunError::Runtime("the plant's report has no summary".into()))?;
     let mut sent = Ledger::default();
     let mut latency = LatencyRecorder::default();
-    let mut reports = vec![plant, coordinator];
+    let mut reports = vec![plant];
+    // A killed process leaves no report (a restarted one leaves its own).
+    let coordinator = read("coordinator").ok();
+    summary.assignments = match &coordinator {
+        Some(c) => c.assignments.clone(),
+        None => read_snapshot(run_dir, run_id)
+            .ok()
+            .flatten()
+            .map(|s| s.assignments)
+            .unwrap_or_default(),
+    };
+    reports.extend(coordinator);
+    let mut missing = Vec::new();
     for id in 0..vehicles {
-        reports.push(read(&format!("vehicle-{id}"))?);
+        match read(&format!("vehicle-{id}")) {
+            Ok(r) => reports.push(r),
+            Err(_) => missing.push(id),
+        }
+    }
+    if !missing.is_empty() {
+        tracing::info!(
+            ?missing,
+            "vehicles without a report (killed and not restarted): their messages are not counted"
+        );
     }
     for r in &reports {
         sent.merge(&r.sent);
@@ -279,7 +681,6 @@ fn merge_reports(run_dir: &Path, vehicles: usize, wall_time_s: f64) -> Result<Su
         summary.rejected.virtual_point_updates += r.rejected_updates;
         summary.deadline_misses += r.deadline_misses;
     }
-    summary.assignments = reports[1].assignments.clone();
     summary.messages = sent.summary(vehicles, summary.sim_time_s);
     summary.latency_ns = Some(latency.summary());
     tracing::info!(
@@ -287,4 +688,105 @@ fn merge_reports(run_dir: &Path, vehicles: usize, wall_time_s: f64) -> Result<Su
         "fleet finished (the summary's wall time is the plant's run loop)"
     );
     Ok(summary)
+}
+
+/// Removes what SIGKILLed fleets left in `/dev/shm` and under iceoryx2's directory: every run
+/// whose id has the launcher's format ([`new_run_id`]), none of whose iceoryx2 nodes is alive,
+/// and whose newest file is older than a few seconds. Returns how many runs it swept. Runs
+/// with ids chosen by hand are never touched (their prefix could be shared with another run).
+pub fn sweep_dead_runs() -> usize {
+    let root = PathBuf::from(
+        iceoryx2::prelude::Config::global_config()
+            .global
+            .root_path()
+            .to_string(),
+    );
+    let mut newest: std::collections::BTreeMap<String, SystemTime> = Default::default();
+    for dir in [
+        PathBuf::from("/dev/shm"),
+        root.clone(),
+        root.join("nodes"),
+        root.join("services"),
+    ] {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for entry in entries.flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let Some(id) = name
+                .strip_prefix("uavbs_")
+                .and_then(|rest| rest.split('_').next())
+            else {
+                continue;
+            };
+            if !looks_generated(id) {
+                continue;
+            }
+            let modified = entry
+                .metadata()
+                .and_then(|m| m.modified())
+                .unwrap_or_else(|_| SystemTime::now());
+            let slot = newest
+                .entry(id.to_string())
+                .or_insert(SystemTime::UNIX_EPOCH);
+            *slot = (*slot).max(modified);
+        }
+    }
+    let mut swept = 0;
+    for (id, modified) in newest {
+        if modified.elapsed().unwrap_or_default() < SWEEP_MIN_AGE {
+            continue;
+        }
+        let Ok(scope) = RunScope::new(&id) else {
+            continue;
+        };
+        if run_is_dead(&scope) && scope.remove_leftovers().is_ok() {
+            swept += 1;
+        }
+    }
+    swept
+}
+
+/// True when no node of the run is alive (cleaning up the dead ones' resources on the way).
+fn run_is_dead(scope: &RunScope) -> bool {
+    use iceoryx2::prelude::*;
+    let Ok(config) = scope.iceoryx_config() else {
+        return false;
+    };
+    let mut alive = false;
+    let listed = Node::<ipc::Service>::list(&config, |state| {
+        match state {
+            NodeState::Dead(view) => {
+                let _ = view.try_remove_stale_resources();
+            }
+            // Alive, half-created, or another user's: leave the run alone.
+            _ => alive = true,
+        }
+        CallbackProgression::Continue
+    });
+    listed.is_ok() && !alive
+}
+
+/// `{base36}-{base36}-{base36}`, the shape of [`new_run_id`].
+fn looks_generated(id: &str) -> bool {
+    let parts: Vec<&str> = id.split('-').collect();
+    parts.len() == 3
+        && parts.iter().all(|p| {
+            !p.is_empty()
+                && p.chars()
+                    .all(|c| c.is_ascii_digit() || c.is_ascii_lowercase())
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_launcher_made_run_ids_are_swept() {
+        assert!(looks_generated(&new_run_id()));
+        for id in ["my_run", "a-b", "A-b-c", "a-b-c-d", "a--b", "run.1-2-3"] {
+            assert!(!looks_generated(id), "{id}");
+        }
+    }
 }

@@ -13,6 +13,15 @@
 //! | `clock_ack`  | coordinator → plant         | `ClockAckMsg`      | every tick              |
 //! | `peer/{i}`   | vehicle i → its listeners   | `PeerStateMsg`     | baseline strategies only, every tick |
 //! | `ready`      | coordinator, vehicles → plant | `ReadyMsg`       | until the run starts    |
+//! | `fleet`      | plant → coordinator         | `FleetEventMsg`    | a vehicle lost or back  |
+//! | `rejoin`     | restarted process → plant   | `RejoinMsg`        | until the plant takes it back |
+//! | `control`    | plant, `uavbs fault` → launcher | `ControlMsg`   | a kill or restart request |
+//! | `control_done` | launcher → plant, `uavbs fault` | `ControlMsg` | each action done, each unexpected exit |
+//!
+//! Who may speak: `state/{i}`, `clock` and `fleet` admit one publisher (the plant), `vp/{i}`
+//! and `clock_ack` one (the coordinator); iceoryx2 refuses a second one. A restarted process
+//! gets the slot back because iceoryx2 removes a dead node's ports when the next node of the
+//! run is created (or when a peer scans for dead nodes).
 pub mod cli;
 pub mod coordinator;
 pub mod faults;
@@ -53,6 +62,9 @@ pub struct RoleArgs {
     pub run_id: String,
     pub run_dir: PathBuf,
     pub wait: WaitMode,
+    /// This process replaces a dead one of the same role: a vehicle announces itself on
+    /// `rejoin` to be taken back, the coordinator resumes from its snapshot.
+    pub restarted: bool,
 }
 
 /// How long a process waits for its peers before it gives up with a message (generous: a
@@ -137,6 +149,40 @@ impl Channels {
         }
     }
 
+    /// A channel only one process may publish on: iceoryx2 refuses a second publisher.
+    pub fn sole_publisher(&self) -> Capacity {
+        Capacity {
+            publishers: 1,
+            subscribers: Self::SLACK,
+            nodes: 2 * Self::SLACK,
+            buffer: 16,
+            history: 0,
+        }
+    }
+
+    /// Fleet changes, plant → coordinator: room for every vehicle to be lost and come back
+    /// while the coordinator is down.
+    pub fn fleet_events(&self) -> Capacity {
+        Capacity {
+            publishers: 1,
+            subscribers: Self::SLACK,
+            nodes: 2 * Self::SLACK,
+            buffer: 4 * self.vehicles + 8,
+            history: 0,
+        }
+    }
+
+    /// Requests to the launcher and its reports (a few `uavbs fault` clients at once).
+    pub fn control() -> Capacity {
+        Capacity {
+            publishers: 8,
+            subscribers: 8,
+            nodes: 16,
+            buffer: 64,
+            history: 0,
+        }
+    }
+
     pub fn peer(i: u32) -> String {
         format!("peer/{i}")
     }
@@ -154,3 +200,66 @@ pub const CMD: &str = "cmd";
 pub const CLOCK: &str = "clock";
 pub const CLOCK_ACK: &str = "clock_ack";
 pub const READY: &str = "ready";
+pub const FLEET: &str = "fleet";
+pub const REJOIN: &str = "rejoin";
+pub const CONTROL: &str = "control";
+pub const CONTROL_DONE: &str = "control_done";
+
+/// Notices that a peer process is gone without any traffic of its own: first from the
+/// dead-notifier events iceoryx2 emits once someone cleans up the dead node (the launcher does
+/// as soon as it reaps a child), otherwise by a node scan, at most every
+/// [`Liveness::SCAN_EVERY`] and only after [`Liveness::QUIET`] of silence, so that a busy or
+/// large fleet never lists nodes on its hot path.
+#[derive(Debug)]
+pub struct Liveness {
+    node: String,
+    last_heard: std::time::Instant,
+    last_scan: Option<std::time::Instant>,
+    seen: bool,
+}
+
+impl Liveness {
+    pub const QUIET: Duration = Duration::from_millis(1500);
+    pub const SCAN_EVERY: Duration = Duration::from_secs(2);
+
+    /// Watches the node of `role` in the endpoint's run.
+    pub fn new(endpoint: &crate::engine::ipc::Endpoint, role: &str) -> Liveness {
+        Liveness {
+            node: format!("{}{role}", endpoint.scope().node_prefix()),
+            last_heard: std::time::Instant::now(),
+            last_scan: None,
+            seen: false,
+        }
+    }
+
+    /// The peer just spoke.
+    pub fn heard(&mut self) {
+        self.last_heard = std::time::Instant::now();
+        self.seen = true;
+    }
+
+    /// Whether the peer is known to be dead; `peer_deaths` comes from a channel that only the
+    /// peer publishes on. Cheap unless a scan is due.
+    pub fn is_dead(
+        &mut self,
+        endpoint: &crate::engine::ipc::Endpoint,
+        peer_deaths: u64,
+    ) -> Result<bool, ProcessError> {
+        if peer_deaths > 0 {
+            return Ok(true);
+        }
+        let quiet = self.last_heard.elapsed() >= Self::QUIET;
+        let due = self
+            .last_scan
+            .is_none_or(|t| t.elapsed() >= Self::SCAN_EVERY);
+        if !(quiet && due) {
+            return Ok(false);
+        }
+        self.last_scan = Some(std::time::Instant::now());
+        let alive = endpoint.scan_peers()?.alive.iter().any(|n| *n == self.node);
+        // Before it was ever seen, absence means "not started yet" (processes started by hand).
+        let dead = self.seen && !alive;
+        self.seen |= alive;
+        Ok(dead)
+    }
+}

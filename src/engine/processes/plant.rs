@@ -1,24 +1,43 @@
 //! The plant process: simulated time and the airframes over iceoryx2. It drives the lockstep
-//! protocol of [`crate::roles::lockstep`] through [`IpcPlantLink`].
+//! protocol of [`crate::roles::lockstep`] through [`IpcPlantLink`], and owns the fleet's fault
+//! handling: it notices dead vehicles (a command overdue by [`POLL_INTERVAL`], then a node
+//! scan), flies their failsafe, takes restarted processes back, skips the coordinator while it
+//! is down, and asks the launcher to carry out the scheduled kills and restarts.
+use super::faults::{write_faults, CoordinatorLink, FaultDriver, Who};
+use super::reference::{configure_plant, fleet_messages, WithFaultLog};
 use super::report::ProcessReport;
 use super::{
-    read_run_config, Channels, ProcessError, RoleArgs, TimeMode, CLOCK, CLOCK_ACK, CMD,
-    PEER_TIMEOUT, READY,
+    read_run_config, Channels, ProcessError, RoleArgs, TimeMode, CLOCK, CLOCK_ACK, CMD, CONTROL,
+    CONTROL_DONE, FLEET, PEER_TIMEOUT, POLL_INTERVAL, READY, REJOIN,
 };
+use crate::core::faults::{FaultEvent, FaultKind, FaultTarget};
 use crate::engine::ipc::{monotonic_ns, Endpoint, Receiver, RunScope, Sender, WaitOutcome};
-use crate::engine::run::{assemble_summary, epsilon_of, io_error, Fleet, RunFigures};
+use crate::engine::run::{
+    assemble_summary, epsilon_of, io_error, write_summary, Fleet, RunFigures,
+};
 use crate::output::latency::LatencyRecorder;
 use crate::output::messages::{Ledger, MessageClass};
 use crate::output::run_dir::Recorder;
 use crate::output::summary::Rejected;
+use crate::roles::failsafe::Rejections;
 use crate::roles::lockstep::{run_lockstep, PlantLink};
 use crate::roles::messages::{
-    ClockAckMsg, ClockMsg, CommandMsg, Header, ReadyMsg, StateMsg, COORDINATOR_ID, FLAG_END_OF_RUN,
-    PLANT_ID,
+    ClockAckMsg, ClockMsg, CommandMsg, ControlMsg, FleetEventMsg, Header, ReadyMsg, RejoinMsg,
+    StateMsg, CONTROL_COORDINATOR, CONTROL_EXITED, CONTROL_KILL, CONTROL_PLANT, CONTROL_RESTART,
+    CONTROL_VEHICLE, COORDINATOR_ID, FLAG_END_OF_RUN, LAUNCHER_ID, PLANT_ID, PROTOCOL_VERSION,
 };
 use crate::roles::plant::Plant;
+use crate::roles::vehicle::VehicleSettings;
+use std::cell::RefCell;
 use std::mem::size_of;
+use std::path::PathBuf;
+use std::rc::Rc;
 use std::time::{Duration, Instant};
+
+/// How long the plant waits for the launcher to carry out a scheduled kill or restart.
+const CONTROL_TIMEOUT: Duration = Duration::from_secs(10);
+/// How long the plant waits for a restarted process to announce itself.
+const REJOIN_TIMEOUT: Duration = Duration::from_secs(30);
 
 /// The plant's ports and what it measures on them.
 pub struct IpcPlantLink {
@@ -27,14 +46,37 @@ pub struct IpcPlantLink {
     ack: Receiver<ClockAckMsg>,
     states: Vec<Sender<StateMsg>>,
     commands: Receiver<CommandMsg>,
+    ready: Receiver<ReadyMsg>,
+    rejoin: Receiver<RejoinMsg>,
+    fleet: Sender<FleetEventMsg>,
+    control: Sender<ControlMsg>,
+    control_done: Receiver<ControlMsg>,
     mode: TimeMode,
     /// Wall-clock start of the current tick (realtime pacing).
     run_started: Instant,
     tick_deadline: Option<Instant>,
     tick_len: f64,
+    tick: u64,
+    t_s: f64,
     pub sent: Ledger,
     pub latency: LatencyRecorder,
     pub deadline_misses: u64,
+    pub driver: Rc<RefCell<FaultDriver>>,
+    /// Control, ready and rejoin messages refused, by reason.
+    pub rejected: Rejections,
+    run_dir: PathBuf,
+    last_scan: Option<Instant>,
+    /// pid of the current process of each vehicle and of the coordinator, once it announced
+    /// itself on `rejoin` (0: the original one).
+    vehicle_pid: Vec<u32>,
+    coordinator_pid: u32,
+    /// Restarted processes heard while the plant could not take them back yet.
+    rejoined_later: Vec<RejoinMsg>,
+    fleet_seq: u64,
+    control_seq: u64,
+    /// A transport error inside `begin_tick` (which cannot return one), reported at the next
+    /// call that can.
+    failure: Option<ProcessError>,
 }
 
 impl IpcPlantLink {
@@ -43,25 +85,292 @@ impl IpcPlantLink {
             .unwrap_or_else(|| Instant::now() + patience)
     }
 
-    /// Waits for `rx` to have data; false when the deadline passed.
-    fn wait_for<T: iceoryx2::prelude::ZeroCopySend + Copy + std::fmt::Debug + 'static>(
-        endpoint: &Endpoint,
-        rx: &Receiver<T>,
-        deadline: Instant,
-    ) -> Result<bool, ProcessError> {
-        let left = deadline.saturating_duration_since(Instant::now());
-        match endpoint.wait_any(&[rx], left)? {
-            WaitOutcome::Ready(_) => Ok(true),
-            WaitOutcome::Timeout => Ok(false),
-            WaitOutcome::Terminated => Err(ProcessError::Peer("termination requested".into())),
+    fn node_of(&self, who: Who) -> String {
+        format!(
+            "{}{}",
+            self.endpoint.scope().node_prefix(),
+            who.process_name()
+        )
+    }
+
+    /// Lists the run's live nodes, at most once per [`POLL_INTERVAL`] (None: not due).
+    fn scan(&mut self) -> Result<Option<Vec<String>>, ProcessError> {
+        if self.last_scan.is_some_and(|t| t.elapsed() < POLL_INTERVAL) {
+            return Ok(None);
         }
+        self.last_scan = Some(Instant::now());
+        Ok(Some(self.endpoint.scan_peers()?.alive))
+    }
+
+    fn save_faults(&mut self) {
+        let mut driver = self.driver.borrow_mut();
+        if driver.log.take_changed() {
+            if let Err(e) = write_faults(&self.run_dir, driver.log.records()) {
+                tracing::warn!(error = %e, "cannot save the fault log");
+            }
+        }
+    }
+
+    /// Carries out one scheduled process fault through the launcher. In lockstep the fault
+    /// lands at this very tick: the plant waits until the launcher reports it done, and for a
+    /// restart until the new process has announced itself.
+    fn execute(&mut self, event: FaultEvent) -> Result<(), ProcessError> {
+        let (action, target) = match (event.kind, event.target) {
+            (FaultKind::Kill, t) => (CONTROL_KILL, t),
+            (FaultKind::Restart, t) => (CONTROL_RESTART, t),
+            _ => return Ok(()),
+        };
+        let who = Who::of(target, event.id);
+        let nonce = (u64::from(std::process::id()) << 32) | self.control_seq;
+        let mut request = ControlMsg {
+            header: Header::new(PLANT_ID, self.control_seq, self.tick),
+            nonce,
+            action,
+            target: match target {
+                FaultTarget::Vehicle => CONTROL_VEHICLE,
+                FaultTarget::Coordinator => CONTROL_COORDINATOR,
+                FaultTarget::Plant => CONTROL_PLANT,
+            },
+            id: event.id.unwrap_or(0),
+            status: 0,
+            done_ns: 0,
+            pid: 0,
+            _reserved: 0,
+        };
+        self.control_seq += 1;
+        request.header.send_ns = monotonic_ns();
+        tracing::info!(
+            tick = self.tick,
+            kind = event.kind.name(),
+            target = who.process_name(),
+            "scheduled fault"
+        );
+        self.control.send(&request)?;
+        let deadline = Instant::now() + CONTROL_TIMEOUT;
+        let reply = loop {
+            let mut mine = None;
+            let mut others = Vec::new();
+            self.control_done.drain(|m| {
+                if m.nonce == nonce {
+                    mine = Some(m)
+                } else {
+                    others.push(m)
+                }
+            })?;
+            for m in others {
+                self.on_notice(&m);
+            }
+            if let Some(m) = mine {
+                break Some(m);
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break None;
+            }
+            if let WaitOutcome::Terminated = self.endpoint.wait_any(&[&self.control_done], left)? {
+                return Err(ProcessError::Peer("termination requested".into()));
+            }
+        };
+        let mut driver = self.driver.borrow_mut();
+        let reply = match reply {
+            None => {
+                driver.log.failed(self.t_s, &event, "no launcher answered within 10 s: the fault schedule needs a fleet started with `uavbs run --engine ipc`");
+                return Ok(());
+            }
+            Some(r) if r.status != ControlMsg::DONE => {
+                driver
+                    .log
+                    .failed(self.t_s, &event, ControlMsg::status_text(r.status));
+                return Ok(());
+            }
+            Some(r) => r,
+        };
+        match event.kind {
+            FaultKind::Kill => driver
+                .log
+                .killed(self.t_s, who, "kill", Some(reply.done_ns)),
+            _ => driver.log.restarted(self.t_s, who, Some(reply.done_ns)),
+        }
+        drop(driver);
+        if event.kind == FaultKind::Restart {
+            self.await_rejoin(who, reply.pid)?;
+        }
+        Ok(())
+    }
+
+    /// Waits for the restarted `who` (process `pid`) to announce itself, and takes it back.
+    fn await_rejoin(&mut self, who: Who, pid: u32) -> Result<(), ProcessError> {
+        let deadline = Instant::now() + REJOIN_TIMEOUT;
+        loop {
+            let mut heard = Vec::new();
+            self.rejoin.drain(|m| heard.push(m))?;
+            let found = heard.iter().any(|m| m.pid == pid && who_of_id(m.id) == who);
+            for m in heard {
+                self.on_rejoin(&m);
+            }
+            if found {
+                return Ok(());
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                self.driver.borrow_mut().log.note(
+                    who,
+                    "the restarted process did not announce itself within 30 s",
+                );
+                return Ok(());
+            }
+            if let WaitOutcome::Terminated = self
+                .endpoint
+                .wait_any(&[&self.rejoin], left.min(POLL_INTERVAL))?
+            {
+                return Err(ProcessError::Peer("termination requested".into()));
+            }
+        }
+    }
+
+    /// A report of the launcher that this plant did not ask for: an action of `uavbs fault`,
+    /// or a process that ended by itself.
+    fn on_notice(&mut self, m: &ControlMsg) {
+        if m.header.version != PROTOCOL_VERSION || m.header.sender != LAUNCHER_ID {
+            self.rejected.count("control");
+            return;
+        }
+        let who = match m.target {
+            CONTROL_VEHICLE if (m.id as usize) < self.states.len() => Who::Vehicle(m.id),
+            CONTROL_COORDINATOR => Who::Coordinator,
+            CONTROL_PLANT => Who::Plant,
+            _ => {
+                self.rejected.count("control");
+                return;
+            }
+        };
+        if m.status != ControlMsg::DONE {
+            return;
+        }
+        let mut driver = self.driver.borrow_mut();
+        match m.action {
+            CONTROL_KILL => driver.log.killed(self.t_s, who, "kill", Some(m.done_ns)),
+            CONTROL_EXITED => driver.log.killed(self.t_s, who, "died", Some(m.done_ns)),
+            CONTROL_RESTART => driver.log.restarted(self.t_s, who, Some(m.done_ns)),
+            _ => self.rejected.count("control"),
+        }
+    }
+
+    /// A restarted process announced itself (from `begin_tick`, where the plant itself is out
+    /// of reach: the driver applies what needs the plant before the tick's commands).
+    fn on_rejoin(&mut self, m: &RejoinMsg) {
+        if m.header.version != PROTOCOL_VERSION || m.header.sender != m.id {
+            self.rejected.count("rejoin");
+            return;
+        }
+        let now = Some(monotonic_ns());
+        let mut driver = self.driver.borrow_mut();
+        if m.id == COORDINATOR_ID {
+            if m.pid == self.coordinator_pid {
+                return;
+            }
+            self.coordinator_pid = m.pid;
+            if driver.coordinator != CoordinatorLink::Down {
+                driver.coordinator_down(
+                    self.t_s,
+                    now,
+                    "a new coordinator process announced itself",
+                );
+            }
+            driver.coordinator_back(self.t_s, now);
+            tracing::info!(tick = self.tick, pid = m.pid, "the coordinator is back");
+            return;
+        }
+        let v = m.id as usize;
+        if v >= self.vehicle_pid.len() {
+            self.rejected.count("rejoin");
+            return;
+        }
+        if m.pid == self.vehicle_pid[v] && m.pid != 0 {
+            return;
+        }
+        self.vehicle_pid[v] = m.pid;
+        let who = Who::Vehicle(m.id);
+        if driver.is_live(v) {
+            // The plant had not noticed the old process's death yet.
+            driver.replace(v);
+            driver.log.rejoined(self.t_s, who, now);
+        } else if driver.rejoin(v, self.tick) {
+            driver.log.rejoined(self.t_s, who, now);
+        } else {
+            driver.log.note(
+                who,
+                "a restarted process announced itself, but the airframe was removed",
+            );
+        }
+        tracing::info!(
+            tick = self.tick,
+            vehicle = v,
+            pid = m.pid,
+            "vehicle taken back"
+        );
+    }
+
+    /// Drains the channels on which restarted processes announce themselves.
+    fn drain_rejoins(&mut self) -> Result<(), ProcessError> {
+        let mut heard = std::mem::take(&mut self.rejoined_later);
+        self.rejoin.drain(|m| heard.push(m))?;
+        // A vehicle started by hand without --restarted says "ready": that is a rejoin too
+        // when the plant holds its airframe on the failsafe.
+        let mut ready = Vec::new();
+        self.ready.drain(|m| ready.push(m))?;
+        for m in ready {
+            let v = m.id as usize;
+            if m.id != COORDINATOR_ID
+                && v < self.vehicle_pid.len()
+                && !self.driver.borrow().is_live(v)
+            {
+                heard.push(RejoinMsg {
+                    header: m.header,
+                    id: m.id,
+                    pid: 0,
+                });
+            }
+        }
+        for m in heard {
+            self.on_rejoin(&m);
+        }
+        Ok(())
+    }
+
+    fn drain_notices(&mut self) -> Result<(), ProcessError> {
+        let mut notices = Vec::new();
+        self.control_done.drain(|m| notices.push(m))?;
+        for m in notices {
+            self.on_notice(&m);
+        }
+        Ok(())
+    }
+
+    fn begin(&mut self, tick: u64, t_s: f64) -> Result<(), ProcessError> {
+        self.drain_notices()?;
+        let due = self.driver.borrow_mut().due(tick, t_s);
+        for event in due {
+            self.execute(event)?;
+        }
+        self.drain_rejoins()
+    }
+}
+
+fn who_of_id(id: u32) -> Who {
+    if id == COORDINATOR_ID {
+        Who::Coordinator
+    } else {
+        Who::Vehicle(id)
     }
 }
 
 impl PlantLink for IpcPlantLink {
     type Error = ProcessError;
 
-    fn begin_tick(&mut self, _tick: u64, t_s: f64) {
+    fn begin_tick(&mut self, tick: u64, t_s: f64) {
+        self.tick = tick;
+        self.t_s = t_s;
         if let TimeMode::Realtime { speed } = self.mode {
             let start = self.run_started + Duration::from_secs_f64(t_s / speed);
             if let Some(wait) = start.checked_duration_since(Instant::now()) {
@@ -69,31 +378,97 @@ impl PlantLink for IpcPlantLink {
             }
             self.tick_deadline = Some(start + Duration::from_secs_f64(self.tick_len / speed));
         }
+        if let Err(e) = self.begin(tick, t_s) {
+            self.failure.get_or_insert(e);
+        }
+        self.save_faults();
+    }
+
+    fn wants_sync(&self) -> bool {
+        self.driver.borrow().wants_sync()
     }
 
     fn sync_coordinator(&mut self, clock: &ClockMsg) -> Result<u64, ProcessError> {
+        if let Some(e) = self.failure.take() {
+            return Err(e);
+        }
+        let tick = clock.header.tick;
+        if self.driver.borrow().coordinator == CoordinatorLink::Down {
+            return Ok(tick + 1);
+        }
+        let events = fleet_messages(&self.driver.borrow().pending, self.fleet_seq, tick);
+        for mut event in events {
+            event.header.send_ns = monotonic_ns();
+            self.fleet.send(&event)?;
+            self.fleet_seq += 1;
+            self.sent
+                .count(MessageClass::Clock, size_of::<FleetEventMsg>());
+        }
         let mut msg = *clock;
         msg.header.send_ns = monotonic_ns();
         self.clock.send(&msg)?;
         self.sent.count(MessageClass::Clock, size_of::<ClockMsg>());
         let deadline = self.deadline_or(PEER_TIMEOUT);
+        let patience = Instant::now() + PEER_TIMEOUT;
         loop {
             while let Some(ack) = self.ack.try_recv()? {
                 self.latency
                     .record(MessageClass::Clock, ack.header.send_ns, monotonic_ns());
-                if ack.header.tick == clock.header.tick {
+                if ack.header.tick == tick
+                    && ack.header.sender == COORDINATOR_ID
+                    && ack.header.version == PROTOCOL_VERSION
+                {
+                    self.driver.borrow_mut().synced();
                     return Ok(ack.next_tick);
                 }
             }
-            if !Self::wait_for(&self.endpoint, &self.ack, deadline)? {
-                if self.tick_deadline.is_some() {
-                    // Late: ask again at the next tick.
-                    self.deadline_misses += 1;
-                    return Ok(clock.header.tick + 1);
+            let slice = deadline
+                .saturating_duration_since(Instant::now())
+                .min(POLL_INTERVAL);
+            let outcome = self.endpoint.wait_any(&[&self.ack, &self.rejoin], slice)?;
+            if let WaitOutcome::Terminated = outcome {
+                return Err(ProcessError::Peer("termination requested".into()));
+            }
+            if let WaitOutcome::Ready(mask) = outcome {
+                if mask.contains(1) {
+                    let mut heard = Vec::new();
+                    self.rejoin.drain(|m| heard.push(m))?;
+                    let coordinator_back = heard
+                        .iter()
+                        .any(|m| m.id == COORDINATOR_ID && m.pid != self.coordinator_pid);
+                    self.rejoined_later.extend(heard);
+                    if coordinator_back {
+                        // The one this clock went to is gone; the new one is synced next tick.
+                        self.driver.borrow_mut().coordinator_down(self.t_s, Some(monotonic_ns()), "a new coordinator announced itself while the old one owed an acknowledgement");
+                        return Ok(tick + 1);
+                    }
                 }
+                continue;
+            }
+            if self.tick_deadline.is_some_and(|d| Instant::now() >= d) {
+                // Realtime: late; ask again at the next tick.
+                self.deadline_misses += 1;
+                return Ok(tick + 1);
+            }
+            let coordinator = self.node_of(Who::Coordinator);
+            if let Some(alive) = self.scan()? {
+                if !alive.contains(&coordinator) {
+                    self.driver.borrow_mut().coordinator_down(
+                        self.t_s,
+                        Some(monotonic_ns()),
+                        &format!("no acknowledgement of tick {tick} and no coordinator node; syncs skipped until it is back"),
+                    );
+                    tracing::warn!(
+                        tick,
+                        "the coordinator is gone; vehicles fly their last laws"
+                    );
+                    self.save_faults();
+                    return Ok(tick + 1);
+                }
+            }
+            if Instant::now() >= patience {
                 return Err(ProcessError::Peer(format!(
-                    "the coordinator did not acknowledge tick {} within {} s (is it running with --run-id {}?)",
-                    clock.header.tick,
+                    "the coordinator did not acknowledge tick {tick} within {} s (is it running with --run-id {}?)",
                     PEER_TIMEOUT.as_secs(),
                     self.endpoint.scope().run_id()
                 )));
@@ -102,6 +477,9 @@ impl PlantLink for IpcPlantLink {
     }
 
     fn send_state(&mut self, state: &StateMsg) -> Result<(), ProcessError> {
+        if !self.driver.borrow().is_live(state.vehicle as usize) {
+            return Ok(());
+        }
         let mut msg = *state;
         msg.header.send_ns = monotonic_ns();
         self.states[state.vehicle as usize].send(&msg)?;
@@ -111,8 +489,14 @@ impl PlantLink for IpcPlantLink {
     }
 
     fn collect_commands(&mut self, plant: &mut Plant) -> Result<(), ProcessError> {
+        if let Some(e) = self.failure.take() {
+            return Err(e);
+        }
+        let driver = self.driver.clone();
+        driver.borrow_mut().apply(plant);
         let deadline = self.deadline_or(PEER_TIMEOUT);
-        let mut missing = plant.vehicles();
+        let patience = Instant::now() + PEER_TIMEOUT;
+        let mut missing = driver.borrow().live().count();
         while missing > 0 {
             while let Some(cmd) = self.commands.try_recv()? {
                 self.latency.record(
@@ -121,19 +505,64 @@ impl PlantLink for IpcPlantLink {
                     monotonic_ns(),
                 );
                 let index = cmd.vehicle as usize;
-                let fresh = index < plant.vehicles() && !plant.has_command(index);
+                let fresh = index < plant.vehicles()
+                    && !plant.has_command(index)
+                    && driver.borrow().is_live(index);
                 if plant.actuate(&cmd) && fresh {
                     missing -= 1;
                 }
             }
-            if missing > 0 && !Self::wait_for(&self.endpoint, &self.commands, deadline)? {
-                if self.tick_deadline.is_some() {
-                    // Realtime: the plant holds the last command of every late vehicle.
-                    self.deadline_misses += missing as u64;
-                    return Ok(());
+            if missing == 0 {
+                break;
+            }
+            let slice = deadline
+                .saturating_duration_since(Instant::now())
+                .min(POLL_INTERVAL);
+            let outcome = self
+                .endpoint
+                .wait_any(&[&self.commands, &self.rejoin], slice)?;
+            if let WaitOutcome::Terminated = outcome {
+                return Err(ProcessError::Peer("termination requested".into()));
+            }
+            if let WaitOutcome::Ready(mask) = outcome {
+                if mask.contains(1) {
+                    missing -= self.rejoins_while_collecting(plant)?;
                 }
+                continue;
+            }
+            // Overdue: a dead vehicle's node is gone from the run (or listed dead).
+            if let Some(alive) = self.scan()? {
+                let silent: Vec<usize> = driver
+                    .borrow()
+                    .live()
+                    .filter(|&v| !plant.has_command(v))
+                    .collect();
+                for v in silent {
+                    if !alive.contains(&self.node_of(Who::Vehicle(v as u32))) {
+                        driver.borrow_mut().lose(
+                            plant,
+                            v,
+                            Some(monotonic_ns()),
+                            "no command and no vehicle node",
+                        );
+                        tracing::warn!(
+                            tick = plant.tick(),
+                            vehicle = v,
+                            "vehicle lost; the plant flies its failsafe"
+                        );
+                        missing -= 1;
+                    }
+                }
+                self.save_faults();
+            }
+            if missing > 0 && self.tick_deadline.is_some_and(|d| Instant::now() >= d) {
+                // Realtime: the plant holds the last command of every late vehicle.
+                self.deadline_misses += missing as u64;
+                return Ok(());
+            }
+            if missing > 0 && self.tick_deadline.is_none() && Instant::now() >= patience {
                 return Err(ProcessError::Peer(format!(
-                    "{missing} vehicle(s) did not answer tick {} within {} s",
+                    "{missing} vehicle(s) did not answer tick {} within {} s although their processes are alive",
                     plant.tick(),
                     PEER_TIMEOUT.as_secs()
                 )));
@@ -143,72 +572,141 @@ impl PlantLink for IpcPlantLink {
     }
 }
 
+impl IpcPlantLink {
+    /// Restarted vehicles that announce themselves while the plant waits for commands: the
+    /// old process of a vehicle that owes a command is dead, so the plant stops waiting for
+    /// it and takes the new one back at the next tick. Returns how many owed a command.
+    fn rejoins_while_collecting(&mut self, plant: &mut Plant) -> Result<usize, ProcessError> {
+        let mut heard = Vec::new();
+        self.rejoin.drain(|m| heard.push(m))?;
+        let mut released = 0;
+        for m in heard {
+            let v = m.id as usize;
+            let owed = m.id != COORDINATOR_ID
+                && v < plant.vehicles()
+                && self.driver.borrow().is_live(v)
+                && !plant.has_command(v)
+                && m.pid != self.vehicle_pid[v];
+            if owed {
+                self.driver.borrow_mut().lose(
+                    plant,
+                    v,
+                    Some(monotonic_ns()),
+                    "a new process announced itself while the old one owed a command",
+                );
+                released += 1;
+            }
+            self.rejoined_later.push(m);
+        }
+        Ok(released)
+    }
+}
+
 pub fn run_plant(args: &RoleArgs, mode: TimeMode) -> Result<(), ProcessError> {
     let config = read_run_config(&args.run_dir)?;
     let Fleet {
         plan, mut plant, ..
     } = Fleet::build(&config).map_err(crate::engine::run::RunError::from)?;
+    let settings = VehicleSettings::from_config(&plan, &config);
+    configure_plant(&mut plant, &config, &settings);
     let scope = RunScope::new(&args.run_id)?;
     let endpoint = Endpoint::with_wait_mode(&scope, "plant", args.wait)?;
     let channels = Channels {
         vehicles: plan.vehicles,
     };
     let mut ready = endpoint.subscriber::<ReadyMsg>(READY, channels.many_to_one())?;
-    let clock = endpoint.publisher::<ClockMsg>(CLOCK, channels.one_to_one())?;
-    let ack = endpoint.subscriber::<ClockAckMsg>(CLOCK_ACK, channels.one_to_one())?;
+    let clock = endpoint.publisher::<ClockMsg>(CLOCK, channels.sole_publisher())?;
+    let ack = endpoint.subscriber::<ClockAckMsg>(CLOCK_ACK, channels.sole_publisher())?;
     let commands = endpoint.subscriber::<CommandMsg>(CMD, channels.many_to_one())?;
     let states = (0..plan.vehicles as u32)
-        .map(|i| endpoint.publisher(&Channels::state(i), channels.one_to_one()))
+        .map(|i| endpoint.publisher(&Channels::state(i), channels.sole_publisher()))
         .collect::<Result<Vec<_>, _>>()?;
+    let rejoin = endpoint.subscriber::<RejoinMsg>(REJOIN, channels.many_to_one())?;
+    let fleet = endpoint.publisher::<FleetEventMsg>(FLEET, channels.fleet_events())?;
+    let control = endpoint.publisher::<ControlMsg>(CONTROL, Channels::control())?;
+    let control_done = endpoint.subscriber::<ControlMsg>(CONTROL_DONE, Channels::control())?;
     wait_for_peers(&endpoint, &mut ready, plan.vehicles)?;
-    let mut recorder =
+    let recorder =
         Recorder::create(&args.run_dir, epsilon_of(&config)).map_err(io_error(&args.run_dir))?;
+    let driver = Rc::new(RefCell::new(FaultDriver::new(&config, plan.vehicles)));
     let mut link = IpcPlantLink {
         endpoint,
         clock,
         ack,
         states,
         commands,
+        ready,
+        rejoin,
+        fleet,
+        control,
+        control_done,
         mode,
         run_started: Instant::now(),
         tick_deadline: None,
         tick_len: plan.dt_s,
+        tick: 0,
+        t_s: 0.0,
         sent: Ledger::default(),
         latency: LatencyRecorder::default(),
         deadline_misses: 0,
+        driver: driver.clone(),
+        rejected: Rejections::default(),
+        run_dir: args.run_dir.clone(),
+        last_scan: None,
+        vehicle_pid: vec![0; plan.vehicles],
+        coordinator_pid: 0,
+        rejoined_later: Vec::new(),
+        fleet_seq: 0,
+        control_seq: 0,
+        failure: None,
     };
     let started = Instant::now();
-    let outcome = run_lockstep(&mut plant, &mut link, &mut recorder, plan.ticks, |_| true);
+    let figures = |link: &IpcPlantLink, plant: &Plant, recorder: &Recorder, completed: bool| {
+        let mut summary = assemble_summary(
+            &config,
+            &plan,
+            RunFigures {
+                engine: "ipc",
+                mode: mode.name(),
+                wall_time_s: started.elapsed().as_secs_f64(),
+                completed,
+                recorder,
+                assignments: Vec::new(),
+                energy_j: plant.energy_j.clone(),
+                distance_m: plant.distance_m.clone(),
+                ledger: &link.sent,
+                latency_ns: None,
+                rejected: Rejected {
+                    commands: plant.rejected_commands,
+                    virtual_point_updates: 0,
+                },
+            },
+        );
+        summary.faults = link.driver.borrow().log.records().to_vec();
+        summary
+    };
+    // Nothing lost: a run cut short at any moment leaves a summary that says so.
+    write_summary(&args.run_dir, &figures(&link, &plant, &recorder, false))?;
+    let mut sink = WithFaultLog {
+        sink: recorder,
+        driver,
+    };
+    let outcome = run_lockstep(&mut plant, &mut link, &mut sink, plan.ticks, |_| true);
     let completed = outcome.is_ok();
     if let Err(e) = &outcome {
         tracing::error!(error = %e, "the run stopped early");
     }
     end_run(&mut link, &plant)?;
-    let summary = assemble_summary(
-        &config,
-        &plan,
-        RunFigures {
-            engine: "ipc",
-            mode: mode.name(),
-            wall_time_s: started.elapsed().as_secs_f64(),
-            completed,
-            recorder: &recorder,
-            assignments: Vec::new(),
-            energy_j: plant.energy_j.clone(),
-            distance_m: plant.distance_m.clone(),
-            ledger: &link.sent,
-            latency_ns: None,
-            rejected: Rejected {
-                commands: plant.rejected_commands,
-                virtual_point_updates: 0,
-            },
-        },
-    );
+    link.save_faults();
+    let summary = figures(&link, &plant, &sink.sink, completed);
+    let mut rejected_by_reason = plant.rejections().clone();
+    rejected_by_reason.merge(&link.rejected);
     let report = ProcessReport {
         role: "plant".into(),
         sent: link.sent.clone(),
         latency: link.latency.buckets(),
         deadline_misses: link.deadline_misses,
+        rejected_by_reason,
         summary: Some(summary),
         ..Default::default()
     };

@@ -14,6 +14,9 @@ pub struct ProcessReport {
     /// One-way latency of the messages this process received.
     pub latency: LatencyBuckets,
     pub rejected_updates: u64,
+    /// Every message this process refused, by reason (version, sender, sequence, ...).
+    #[serde(default)]
+    pub rejected_by_reason: crate::roles::failsafe::Rejections,
     pub deadline_misses: u64,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub assignments: Vec<AssignmentEvent>,

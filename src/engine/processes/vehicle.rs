@@ -1,12 +1,17 @@
 //! A vehicle process: one UAV-BS's onboard controller over iceoryx2.
+use super::reference::hold_until_told;
 use super::report::ProcessReport;
-use super::{read_run_config, Channels, ProcessError, RoleArgs, CMD, POLL_INTERVAL, READY};
+use super::{
+    read_run_config, Channels, Liveness, ProcessError, RoleArgs, CMD, POLL_INTERVAL, READY, REJOIN,
+};
 use crate::core::mission::MissionPlan;
 use crate::engine::ipc::{monotonic_ns, Endpoint, RunScope, WaitOutcome};
 use crate::output::latency::LatencyRecorder;
 use crate::output::messages::{Ledger, MessageClass};
+use crate::roles::failsafe::Inbox;
 use crate::roles::messages::{
-    CommandMsg, Header, PeerStateMsg, ReadyMsg, StateMsg, VirtualPointMsg, FLAG_END_OF_RUN,
+    CommandMsg, Header, PeerStateMsg, ReadyMsg, RejoinMsg, StateMsg, VirtualPointMsg,
+    FLAG_END_OF_RUN,
 };
 use crate::roles::vehicle::{Vehicle, VehicleSettings};
 use std::mem::size_of;
@@ -32,9 +37,16 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
         vehicles: plan.vehicles,
     };
     let mut states =
-        endpoint.subscriber::<StateMsg>(&Channels::state(id), channels.one_to_one())?;
+        endpoint.subscriber::<StateMsg>(&Channels::state(id), channels.sole_publisher())?;
     let mut updates =
-        endpoint.subscriber::<VirtualPointMsg>(&Channels::vp(id), channels.one_to_one())?;
+        endpoint.subscriber::<VirtualPointMsg>(&Channels::vp(id), channels.sole_publisher())?;
+    // A restarted vehicle asks the plant to take its airframe back.
+    let mut rejoin = match args.restarted {
+        true => Some(endpoint.publisher::<RejoinMsg>(REJOIN, channels.many_to_one())?),
+        false => None,
+    };
+    let mut inbox = Inbox::new(id);
+    let mut plant = Liveness::new(&endpoint, "plant");
     let mut commands = endpoint.publisher::<CommandMsg>(CMD, channels.many_to_one())?;
     let mut ready = endpoint.publisher::<ReadyMsg>(READY, channels.many_to_one())?;
     // Baseline strategies: this vehicle's own state to its peers, and its neighbours' states.
@@ -52,11 +64,19 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
     let mut ready_seq = 0;
     'run: loop {
         if !started {
-            ready.send(&ReadyMsg {
-                header: Header::new(id, ready_seq, 0),
-                id,
-                _reserved: 0,
-            })?;
+            let header = Header::new(id, ready_seq, 0);
+            match rejoin.as_mut() {
+                Some(tx) => tx.send(&RejoinMsg {
+                    header,
+                    id,
+                    pid: std::process::id(),
+                })?,
+                None => ready.send(&ReadyMsg {
+                    header,
+                    id,
+                    _reserved: 0,
+                })?,
+            };
             ready_seq += 1;
         }
         match endpoint.wait_any(&[&states], POLL_INTERVAL)? {
@@ -64,11 +84,24 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
                 tracing::info!(vehicle = id, "termination requested");
                 break;
             }
-            WaitOutcome::Timeout => continue,
+            WaitOutcome::Timeout => {
+                // Only the plant publishes states: a dead notifier there is the plant's death.
+                if plant.is_dead(&endpoint, states.stats().peer_deaths)? {
+                    return Err(ProcessError::Peer(format!(
+                        "the plant ({}plant) is gone: it died or was killed; vehicle {id} exits",
+                        scope.node_prefix()
+                    )));
+                }
+                continue;
+            }
             WaitOutcome::Ready(_) => {}
         }
         while let Some(state) = states.try_recv()? {
+            if !inbox.admit_state(&state) {
+                continue;
+            }
             started = true;
+            plant.heard();
             if state.flags & FLAG_END_OF_RUN != 0 {
                 break 'run;
             }
@@ -81,7 +114,9 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
             // draining now applies exactly the updates the in-process engine applies.
             updates.drain(|u| {
                 latency.record(MessageClass::Coordination, u.header.send_ns, monotonic_ns());
-                vehicle.on_virtual_point(&u);
+                if inbox.admit_update(&u) {
+                    vehicle.on_virtual_point(&u);
+                }
             })?;
             // Neighbours published before their commands of the last tick, so they are all here;
             // draining in neighbour-id order matches the in-process engine's order.
@@ -90,6 +125,10 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
                     latency.record(MessageClass::Coordination, p.header.send_ns, monotonic_ns());
                     vehicle.on_peer_state(&p);
                 })?;
+            }
+            if args.restarted {
+                // Until the coordinator gives it a slot, circle where it is.
+                hold_until_told(&mut vehicle, &state, &config);
             }
             let mut cmd = vehicle.on_state(&state);
             if let (Some(tx), Some(mut peer)) = (peer_out.as_mut(), vehicle.take_peer_state()) {
@@ -108,7 +147,8 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
         role: format!("vehicle-{id}"),
         sent,
         latency: latency.buckets(),
-        rejected_updates: vehicle.rejected_updates,
+        rejected_updates: vehicle.rejected_updates + inbox.rejected.total(),
+        rejected_by_reason: inbox.rejected.clone(),
         ..Default::default()
     };
     report

@@ -1,0 +1,95 @@
+//! `uavbs bench fleet`: lockstep fleets of N real vehicle processes, ticks per second and
+//! real-time factor at 10 Hz control, with the in-process engine measured in the same run as
+//! the baseline.
+use crate::core::config::{self, Config};
+use crate::engine::ipc::WaitMode;
+use crate::engine::processes::launcher::{run_ipc, LaunchOptions};
+use crate::engine::processes::TimeMode;
+use crate::engine::run::{run_inprocess, RunError};
+use std::path::Path;
+
+/// The paper scenario scaled to `vehicles`: a regular polygon wide enough that the serving
+/// circles do not overlap (eq. 2), starts on a wider ring, 10 Hz control, `ticks` ticks.
+pub fn fleet_config(vehicles: usize, ticks: u64) -> Result<Config, config::ConfigError> {
+    let serve_radius = 400.0;
+    let sides = vehicles.max(3);
+    let radius = 1.2 * serve_radius / (std::f64::consts::PI / sides as f64).sin();
+    let starts: Vec<String> = (0..vehicles)
+        .map(|i| {
+            // Start half a turn round from the slot they will get, so nobody starts at home.
+            let angle =
+                std::f64::consts::TAU * (i as f64 + 0.5) / vehicles as f64 + std::f64::consts::PI;
+            format!(
+                "[{:.1}, {:.1}]",
+                1062.0 + (radius + 3000.0) * angle.cos(),
+                1062.0 + (radius + 3000.0) * angle.sin()
+            )
+        })
+        .collect();
+    let dt = 0.1;
+    let overrides = vec![
+        format!("mission.start_positions=[{}]", starts.join(", ")),
+        format!("mission.formation.sides={sides}"),
+        format!("mission.formation.radius_m={radius:.1}"),
+        format!("control.dt_s={dt}"),
+        format!("scenario.duration_s={}", ticks as f64 * dt),
+        format!("scenario.name=bench-fleet-{vehicles}"),
+    ];
+    Ok(config::parse_with_overrides("bench fleet", config::PAPER_HEXAGON_TOML, &overrides)?.config)
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FleetBench {
+    pub vehicles: usize,
+    pub ticks: u64,
+    /// Plant run loop only (start-up and shutdown excluded).
+    pub ipc_ticks_per_s: f64,
+    pub ipc_real_time_factor: f64,
+    /// Launch to merged run directory, start-up and shutdown of every process included.
+    pub ipc_total_s: f64,
+    pub inproc_ticks_per_s: f64,
+}
+
+pub fn fleet(
+    vehicles: usize,
+    ticks: u64,
+    wait: WaitMode,
+    work_dir: &Path,
+) -> Result<FleetBench, RunError> {
+    let config = fleet_config(vehicles, ticks).map_err(|e| RunError::Runtime(e.to_string()))?;
+    let started = std::time::Instant::now();
+    let ipc = run_ipc(
+        &config,
+        &work_dir.join("ipc"),
+        &LaunchOptions {
+            mode: TimeMode::Lockstep,
+            wait,
+            bin_dir: None,
+        },
+    )?;
+    let ipc_total_s = started.elapsed().as_secs_f64();
+    let inproc = run_inprocess(&config, &work_dir.join("inproc"))?;
+    Ok(FleetBench {
+        vehicles,
+        ticks: ipc.ticks,
+        ipc_ticks_per_s: ipc.ticks as f64 / ipc.wall_time_s,
+        ipc_real_time_factor: ipc.real_time_factor,
+        ipc_total_s,
+        inproc_ticks_per_s: inproc.ticks as f64 / inproc.wall_time_s,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scaled_fleets_validate_and_keep_circles_apart() {
+        for n in [3, 6, 100, 500] {
+            let c = fleet_config(n, 100).unwrap();
+            let plan = crate::core::mission::MissionPlan::from_config(&c).unwrap();
+            assert_eq!(plan.vehicles, n);
+            assert_eq!(plan.ticks, 100);
+        }
+    }
+}
