@@ -26,9 +26,26 @@ enum Command {
     Config(ConfigCommand),
     /// Fly one scenario with every formation strategy and tabulate what each costs.
     Compare(CompareArgs),
+    /// Regenerate the figures and report.html of a run directory from its CSV and JSON.
+    Report { run_dir: PathBuf },
     /// Benchmarks that print figures.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Kill or restart one process of a running fleet (`uavbs run --engine ipc --out DIR`).
+    Fault(FaultArgs),
+}
+
+#[derive(Args)]
+struct FaultArgs {
+    /// kill (SIGKILL) or restart (start a killed process again; it rejoins).
+    action: uavbs::engine::processes::cli::FaultAction,
+    /// vehicle, coordinator or plant.
+    role: uavbs::engine::processes::cli::FaultRole,
+    /// Vehicle id (vehicle only).
+    id: Option<u32>,
+    /// Run directory of the running fleet (the --out of its `uavbs run --engine ipc`).
+    #[arg(long)]
+    run_dir: PathBuf,
 }
 
 #[derive(Args)]
@@ -50,6 +67,9 @@ struct RunArgs {
     /// ipc engine: wait for messages on events (default) or by busy-polling (spin).
     #[arg(long, value_enum, default_value_t = Wait::Event)]
     wait: Wait,
+    /// Skip the figures and report.html (large sweeps).
+    #[arg(long)]
+    no_report: bool,
     /// Override a configuration value, e.g. --set control.lookahead_m=80 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     overrides: Vec<String>,
@@ -133,6 +153,20 @@ fn main() -> ExitCode {
         .or_else(|| Cli::parse_from(["uavbs", "run"]).command)
         .expect("`run` parses");
     let result = match command {
+        Command::Fault(a) => {
+            return match uavbs::engine::processes::cli::fault_command(
+                a.action, a.role, a.id, &a.run_dir,
+            ) {
+                Ok(done) => {
+                    println!("{done}");
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("uavbs fault: {e}");
+                    ExitCode::from(e.exit_code())
+                }
+            };
+        }
         Command::Run(a) => {
             if !(a.speed.is_finite() && a.speed > 0.0) {
                 eprintln!("uavbs: --speed {} is not a speed factor: pass a number greater than 0, e.g. --speed 10", a.speed);
@@ -155,8 +189,10 @@ fn main() -> ExitCode {
                 out: a.out,
                 engine,
                 overrides: a.overrides,
+                report: !a.no_report,
             })
         }
+        Command::Report { run_dir } => cli::report(&run_dir),
         Command::Bench(BenchCommand::Fleet {
             vehicles,
             ticks,

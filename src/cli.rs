@@ -79,6 +79,8 @@ pub struct RunOptions {
     pub out: Option<PathBuf>,
     pub engine: EngineChoice,
     pub overrides: Vec<String>,
+    /// Render figures and report.html into the run directory at the end.
+    pub report: bool,
 }
 
 pub fn run(options: &RunOptions) -> Result<(), CliError> {
@@ -97,6 +99,10 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
         )
     });
     let summary = match options.engine {
+        // A fault schedule needs the fault-aware in-process link; without one the plain engine.
+        EngineChoice::InProcess if !config.faults.is_empty() => {
+            crate::engine::processes::reference::run_inprocess_with_faults(&config, &run_dir)?
+        }
         EngineChoice::InProcess => run_inprocess(&config, &run_dir)?,
         EngineChoice::Processes { mode, wait } => run_ipc(
             &config,
@@ -128,6 +134,11 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
         summary.formation.max_position_error_m
     );
     println!("run directory: {}", run_dir.display());
+    if options.report {
+        let report = crate::report::render_run(&run_dir)
+            .map_err(|e| CliError::Run(RunError::Runtime(format!("report: {e}"))))?;
+        println!("report: {}", report.report_html.display());
+    }
     Ok(())
 }
 
@@ -140,6 +151,18 @@ pub fn bench_fleet(vehicles: usize, ticks: u64, wait: WaitMode) -> Result<(), Cl
         "fleet of {} vehicle processes, {} ticks at 10 Hz: {:.0} ticks/s ({:.0}× real time) over iceoryx2; \
          in process {:.0} ticks/s; launch to results {:.2} s",
         r.vehicles, r.ticks, r.ipc_ticks_per_s, r.ipc_real_time_factor, r.inproc_ticks_per_s, r.ipc_total_s
+    );
+    Ok(())
+}
+
+/// `uavbs report RUN_DIR`: figures and report.html from the CSV and JSON alone.
+pub fn report(run_dir: &Path) -> Result<(), CliError> {
+    let out = crate::report::render_run(run_dir)
+        .map_err(|e| CliError::Run(RunError::Runtime(format!("report: {e}"))))?;
+    println!(
+        "{} figures; report: {}",
+        out.figures.len(),
+        out.report_html.display()
     );
     Ok(())
 }

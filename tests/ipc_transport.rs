@@ -457,6 +457,51 @@ fn event_wait_wakes_for_data_that_arrives_during_the_wait() {
     assert_eq!(other.try_recv().unwrap(), Some(Msg::new(1)));
 }
 
+/// iceoryx2 behaviour that senders must know: a receiver reads a sample through its connection
+/// to the publisher, which it makes when it polls. `send` counts a receiver as reached as soon
+/// as the sample is in its queue, but if the publisher disappears before the receiver ever
+/// connected to it, the sample is gone; once connected, samples outlive their publisher.
+#[test]
+fn samples_of_a_departed_sender_are_readable_only_if_the_receiver_had_connected() {
+    let (scope, _cleanup) = fresh_scope();
+    let caps = Capacity::all_to_all(2, 8);
+    let endpoint = Endpoint::new(&scope, "reader").unwrap();
+    let mut rx = endpoint.subscriber::<Msg>("brief", caps).unwrap();
+
+    // Receiver not polled while the sender exists.
+    let reached = send_and_leave(&scope, caps, 1, None);
+    assert_eq!(reached, 1, "send reports the receiver as reached");
+    assert_eq!(
+        rx.try_recv().unwrap(),
+        None,
+        "but the sample left with its publisher"
+    );
+
+    // Receiver polled (and so connected) before the sender left.
+    let reached = send_and_leave(&scope, caps, 2, Some(&rx));
+    assert_eq!(reached, 1);
+    assert_eq!(
+        rx.try_recv().unwrap(),
+        Some(Msg::new(2)),
+        "a connected receiver keeps it"
+    );
+}
+
+/// Creates a sender on "brief", optionally lets `poll_first` connect, sends once and leaves.
+fn send_and_leave(
+    scope: &RunScope,
+    caps: Capacity,
+    index: u64,
+    poll_first: Option<&Receiver<Msg>>,
+) -> usize {
+    let sender_end = Endpoint::new(scope, "brief-sender").unwrap();
+    let mut tx = sender_end.publisher::<Msg>("brief", caps).unwrap();
+    if let Some(rx) = poll_first {
+        assert!(!rx.has_pending());
+    }
+    tx.send(&Msg::new(index)).unwrap()
+}
+
 #[test]
 fn wait_any_takes_at_most_64_receivers() {
     let (scope, _cleanup) = fresh_scope();

@@ -844,12 +844,16 @@ fn draw_assignment(data: &RunData, event: usize) -> DrawResult<String> {
         let axes = b.padded(0.08).equal_aspect(pw, ph);
         let mut chart = build_chart(plot, &axes, "x east (m)", "y north (m)")?;
         let label_font = (FONT, 14).into_font().color(&BLACK);
-        let total = shown.len();
-        for (rank, &[v, s]) in shown.iter().enumerate() {
+        // Same colour per vehicle as in the trajectory and time figures.
+        let color_of = |v: usize| match data.tracks.iter().position(|t| t.vehicle == v) {
+            Some(rank) => vehicle_color(rank, data.tracks.len()),
+            None => vehicle_color(v, a.positions.len()),
+        };
+        for &[v, s] in &shown {
             let (Some(p), Some(q)) = (a.positions.get(v), a.slots.get(s)) else {
                 continue;
             };
-            let color = vehicle_color(rank, total);
+            let color = color_of(v);
             draw_path(
                 &mut chart,
                 vec![(p[0], p[1]), (q[0], q[1])],
@@ -875,6 +879,22 @@ fn draw_assignment(data: &RunData, event: usize) -> DrawResult<String> {
                 .filter(|p| p[0].is_finite() && p[1].is_finite())
                 .map(|p| Circle::new((p[0], p[1]), 5, start_style)),
         )?;
+        // Vehicles left out of this assignment (lost ones, when the fleet re-forms).
+        let grey_font = (FONT, 14).into_font().color(&RGBColor(120, 120, 120));
+        let unassigned: Vec<usize> = (0..a.positions.len())
+            .filter(|v| !a.pairs.iter().any(|[pv, _]| pv == v))
+            .collect();
+        if !many {
+            for &v in &unassigned {
+                let p = a.positions[v];
+                if p[0].is_finite() && p[1].is_finite() {
+                    chart.draw_series(std::iter::once(
+                        EmptyElement::at((p[0], p[1]))
+                            + Text::new(format!("v{v} (unassigned)"), (8, 2), grey_font.clone()),
+                    ))?;
+                }
+            }
+        }
         chart.draw_series(
             a.slots
                 .iter()
@@ -888,19 +908,24 @@ fn draw_assignment(data: &RunData, event: usize) -> DrawResult<String> {
         entries.extend(limit_vehicle_entries(
             shown
                 .iter()
-                .enumerate()
-                .map(|(rank, [v, s])| {
+                .map(|[v, s]| {
                     let len = match (a.positions.get(*v), a.slots.get(*s)) {
                         (Some(p), Some(q)) => format!("{:.0} m", (p[0] - q[0]).hypot(p[1] - q[1])),
                         _ => "—".into(),
                     };
                     entry(
                         format!("vehicle {v} → slot {s}: {len}"),
-                        Mark::Line(vehicle_color(rank, total).stroke_width(2)),
+                        Mark::Line(color_of(*v).stroke_width(2)),
                     )
                 })
                 .collect(),
         ));
+        if !unassigned.is_empty() {
+            entries.push(entry(
+                format!("{} vehicle(s) unassigned", unassigned.len()),
+                Mark::Text,
+            ));
+        }
         draw_legend(legend, &entries)
     })
 }
@@ -989,7 +1014,8 @@ fn draw_time_plot(data: &RunData, plot_spec: TimePlot<'_>) -> DrawResult<String>
         }
     }
     if let Some(floor) = log_floor {
-        axes.y_min = floor;
+        // A little below the floor, so that its tick gets a label.
+        axes.y_min = floor / 1.5;
         axes.y_max = if b.is_empty() {
             floor * 10.0
         } else {

@@ -35,6 +35,19 @@ pub fn number(value: Option<f64>, decimals: usize) -> String {
     }
 }
 
+/// A number with `digits` significant digits (at least as many decimals as the integer part
+/// needs none), "—" when missing: for rates that range from thousandths to thousands.
+pub fn significant(value: Option<f64>, digits: i32) -> String {
+    match value {
+        Some(v) if v == 0.0 => "0".to_string(),
+        Some(v) if v.is_finite() => {
+            let decimals = (digits - 1 - v.abs().log10().floor() as i32).clamp(0, 9) as usize;
+            format!("{v:.decimals$}")
+        }
+        _ => "—".to_string(),
+    }
+}
+
 const STYLE: &str =
     "body{font-family:sans-serif;margin:2em auto;max-width:1250px;color:#222;line-height:1.4}\
 h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}\
@@ -245,15 +258,17 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
                 class.clone(),
                 number(m.count, 0),
                 number(m.bytes, 0),
-                number(m.per_vehicle_per_s, 3),
+                significant(m.per_vehicle_per_s, 3),
                 number(m.lost, 0),
             ];
             if has_rate {
-                cells.push(number(m.bytes_per_s, 1));
+                cells.push(significant(m.bytes_per_s, 3));
             }
             t.row(&cells);
         }
-        h.push_str(&t.finish());
+        if !s.messages.is_empty() {
+            h.push_str(&t.finish());
+        }
         let has_samples = s.latency_ns.values().any(|l| l.samples.is_some());
         let mut headers = vec!["class", "p50 (ns)", "p99 (ns)", "p99.9 (ns)", "max (ns)"];
         if has_samples {
@@ -273,7 +288,11 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
             }
             t.row(&cells);
         }
-        h.push_str(&t.finish());
+        if !s.latency_ns.is_empty() {
+            h.push_str(&t.finish());
+        } else {
+            h.push_str("<p class=\"note\">No latency in summary.json.</p>\n");
+        }
     }
     h.push_str(&figures_matching(
         figures,
@@ -610,5 +629,15 @@ mod tests {
         assert_eq!(number(Some(1.23456), 3), "1.235");
         assert_eq!(number(Some(f64::NAN), 1), "—");
         assert_eq!(number(None, 1), "—");
+    }
+
+    #[test]
+    fn significant_digits_follow_the_magnitude() {
+        assert_eq!(significant(Some(0.0026619), 3), "0.00266");
+        assert_eq!(significant(Some(0.1876), 3), "0.188");
+        assert_eq!(significant(Some(1200.0), 3), "1200");
+        assert_eq!(significant(Some(2.0), 3), "2.00");
+        assert_eq!(significant(Some(0.0), 3), "0");
+        assert_eq!(significant(None, 3), "—");
     }
 }

@@ -6,6 +6,9 @@
 //! vehicle–slot pair: if no pair has a negative reduced cost the sparse optimum is the optimum of
 //! the complete problem (LP duality). Pairs that fail the check join the graph and the solve
 //! resumes, so the result is always exact; only the running time depends on the geometry.
+//! Where the graph lacks a complete matching (a bunched fleet whose neighbour lists overlap),
+//! a stuck search adds, for every row it reached, the pairs leaving the reached columns with the
+//! smallest reduced cost.
 use super::sparse::{SapState, SparseGraph, NONE};
 use super::AssignmentError;
 use crate::core::geometry::Vec2;
@@ -18,51 +21,31 @@ const NEAREST_COLS: usize = 32;
 const NEAREST_ROWS: usize = 10;
 /// Violated pairs added to the graph per row and certificate round.
 const MAX_ADDED_PER_ROW: usize = 16;
-/// Growth of the graph beyond which a bounded solve gives up (edges as a fraction of all pairs).
-const EDGE_BUDGET_FRACTION: f64 = 0.25;
-/// A bounded solve gives up when the forward neighbour lists reach fewer than this fraction of
-/// the columns they could: the points are far apart or bunched, so the graph would need most of
-/// the pairs anyway (for example a fleet taking off from one spot towards a wide formation).
-const MIN_COVERAGE: f64 = 0.5;
-// A bounded solve also gives up when one augmenting search gets stuck after reaching more than
-// an eighth of the rows (see `solve_rows_into_cols`).
-
-/// How hard the sparse method tries before the caller should use a dense solver instead.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Effort {
-    /// Give up (return `None`) on instances where the sparse graph is a poor model.
-    Bounded,
-    /// Never give up: grow the graph as far as needed, up to every pair.
-    Complete,
-}
+/// Pairs added per row of a stuck search (measured: fewer means many more stuck searches on
+/// bunched fleets, more bloats the graph).
+const WIDEN_PER_ROW: usize = 32;
 
 /// Minimum total distance assignment; (position index, slot index) pairs sorted by position.
-/// `None` only with [`Effort::Bounded`], when the instance is not worth solving sparsely.
 pub(crate) fn min_total_distance(
     positions: &[Vec2],
     slots: &[Vec2],
-    effort: Effort,
-) -> Result<Option<Vec<(usize, usize)>>, AssignmentError> {
+) -> Result<Vec<(usize, usize)>, AssignmentError> {
     if positions.is_empty() || slots.is_empty() {
-        return Ok(Some(Vec::new()));
+        return Ok(Vec::new());
     }
     if positions.len() <= slots.len() {
-        let Some(col_for_row) = solve_rows_into_cols(positions, slots, effort)? else {
-            return Ok(None);
-        };
-        Ok(Some(col_for_row.into_iter().enumerate().collect()))
+        let col_for_row = solve_rows_into_cols(positions, slots)?;
+        Ok(col_for_row.into_iter().enumerate().collect())
     } else {
         // Every slot gets a vehicle: match slots (rows) to vehicles (columns) and flip.
-        let Some(vehicle_for_slot) = solve_rows_into_cols(slots, positions, effort)? else {
-            return Ok(None);
-        };
+        let vehicle_for_slot = solve_rows_into_cols(slots, positions)?;
         let mut pairs: Vec<(usize, usize)> = vehicle_for_slot
             .into_iter()
             .enumerate()
             .map(|(slot, vehicle)| (vehicle, slot))
             .collect();
         pairs.sort_unstable();
-        Ok(Some(pairs))
+        Ok(pairs)
     }
 }
 
@@ -98,12 +81,8 @@ struct SolveStats {
 }
 
 /// Matches every row point to a distinct column point (rows ≤ cols) minimising the total
-/// distance; returns the column of each row, or `None` if a bounded effort gave up.
-fn solve_rows_into_cols(
-    rows: &[Vec2],
-    cols: &[Vec2],
-    effort: Effort,
-) -> Result<Option<Vec<usize>>, AssignmentError> {
+/// distance; returns the column of each row.
+fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, AssignmentError> {
     // Renumber both sets cell by cell, so that neighbours get nearby indices and the solver's
     // per-row and per-column arrays are walked with locality.
     let row_order = PointGrid::new(rows).order;
@@ -111,44 +90,31 @@ fn solve_rows_into_cols(
     let local_rows: Vec<Vec2> = row_order.iter().map(|&i| rows[i]).collect();
     let local_cols: Vec<Vec2> = col_order.iter().map(|&i| cols[i]).collect();
     let mut stats = SolveStats::default();
-    let Some(local) = solve_local(&local_rows, &local_cols, effort, &mut stats)? else {
-        return Ok(None);
-    };
+    let local = solve_local(&local_rows, &local_cols, &mut stats)?;
     let mut col_for_row = vec![0; rows.len()];
     for (r, c) in local.into_iter().enumerate() {
         col_for_row[row_order[r]] = col_order[c];
     }
-    Ok(Some(col_for_row))
+    Ok(col_for_row)
 }
 
 /// [`solve_rows_into_cols`] on points already in a local order.
 fn solve_local(
     rows: &[Vec2],
     cols: &[Vec2],
-    effort: Effort,
     stats: &mut SolveStats,
-) -> Result<Option<Vec<usize>>, AssignmentError> {
+) -> Result<Vec<usize>, AssignmentError> {
     let (n, m) = (rows.len(), cols.len());
     // With rows < cols an unmatched column must keep a zero dual, which releasing a matched row
     // would break: such problems restart from scratch when the graph grows.
     let square = n == m;
     let col_grid = PointGrid::new(cols);
     let col_points = PointColumns::new(cols);
-    let mut nearest_count = vec![NEAREST_COLS.min(m); n];
     let mut adjacency: Vec<Vec<u32>> = Vec::with_capacity(n);
     let mut scratch = Vec::new();
-    let mut covered = vec![false; m];
-    for (r, p) in rows.iter().enumerate() {
-        col_grid.nearest(*p, nearest_count[r], &mut scratch);
-        for &c in &scratch {
-            covered[c] = true;
-        }
+    for p in rows {
+        col_grid.nearest(*p, NEAREST_COLS.min(m), &mut scratch);
         adjacency.push(scratch.iter().map(|&c| c as u32).collect());
-    }
-    let reachable = (n * NEAREST_COLS).min(m) as f64;
-    let coverage = covered.iter().filter(|&&c| c).count() as f64 / reachable;
-    if effort == Effort::Bounded && coverage < MIN_COVERAGE {
-        return Ok(None);
     }
     let row_grid = PointGrid::new(rows);
     for (c, p) in cols.iter().enumerate() {
@@ -161,17 +127,14 @@ fn solve_local(
         list.sort_unstable();
         list.dedup();
     }
-    let edge_budget = (EDGE_BUDGET_FRACTION * n as f64 * m as f64) as usize;
 
     let mut state = SapState::new(n, m);
     let mut fresh = true;
     let mut check_all = true;
     let mut in_row = vec![usize::MAX; m];
+    let mut in_tree = vec![false; m];
     loop {
         let graph = build_graph(rows, &col_points, &adjacency);
-        if effort == Effort::Bounded && graph.edge_count() > edge_budget {
-            return Ok(None);
-        }
         if fresh {
             state = SapState::new(n, m);
             state.reduce_rows(&graph);
@@ -186,36 +149,56 @@ fn solve_local(
             }
         }
         if let Some(stuck_row) = stuck {
-            // The graph has no augmenting path from this row (the rows it reaches have too few
-            // columns between them): widen the neighbourhood of every row the search reached.
-            let reached: Vec<usize> = state.last_search_rows().to_vec();
+            // The graph has no augmenting path from this row: the rows the search reached (R)
+            // have too few columns between them. Give each row of R the pairs leaving R's
+            // columns with the smallest reduced cost, the ones the dense method would follow.
             stats.widenings += 1;
-            // A deficiency this wide means mass must travel far (vehicles bunched or offset
-            // from the slots as a whole): the graph would have to approach the dense problem.
-            if effort == Effort::Bounded && reached.len() > (n / 8).max(64) {
-                return Ok(None);
+            let reached: Vec<usize> = state.last_search_rows().to_vec();
+            for &c in state.last_search_cols() {
+                in_tree[c] = true;
             }
-            let mut added_any = false;
-            for r in reached {
-                if adjacency[r].len() == m {
+            let (mut added_any, mut any_negative) = (false, false);
+            for &r in &reached {
+                for &c in &adjacency[r] {
+                    in_row[c as usize] = r;
+                }
+                let p = rows[r];
+                let mut found: Vec<(f64, usize)> = (0..m)
+                    .filter(|&c| !in_tree[c] && in_row[c] != r)
+                    .map(|c| {
+                        let reduced =
+                            distance(p, col_points.x[c], col_points.y[c]) - state.u[r] - state.v[c];
+                        (reduced, c)
+                    })
+                    .collect();
+                if found.len() > WIDEN_PER_ROW {
+                    found.select_nth_unstable_by(WIDEN_PER_ROW - 1, |a, b| a.0.total_cmp(&b.0));
+                    found.truncate(WIDEN_PER_ROW);
+                }
+                if found.is_empty() {
                     continue;
                 }
-                nearest_count[r] = (nearest_count[r] * 2).min(m);
-                col_grid.nearest(rows[r], nearest_count[r], &mut scratch);
-                scratch.sort_unstable();
-                let before = adjacency[r].len();
-                merge_sorted(&mut adjacency[r], &scratch);
-                added_any |= adjacency[r].len() > before;
-                if square && breaks_dual_feasibility(&state, r, rows[r], &col_points, &scratch) {
+                added_any = true;
+                let negative = found.iter().any(|&(reduced, _)| reduced < 0.0);
+                any_negative |= negative;
+                let mut new_cols: Vec<usize> = found.into_iter().map(|(_, c)| c).collect();
+                new_cols.sort_unstable();
+                merge_sorted(&mut adjacency[r], &new_cols);
+                if square && negative {
                     state.release_row(r);
                 }
+            }
+            for &c in state.last_search_cols() {
+                in_tree[c] = false;
             }
             if !added_any {
                 return Err(AssignmentError::SolverFailed(format!(
                     "row {stuck_row} has no augmenting path in the complete graph"
                 )));
             }
-            fresh |= !square;
+            // New pairs that keep every reduced cost non-negative leave the state valid as it
+            // is; otherwise a rectangular problem starts again (see `square`).
+            fresh |= !square && any_negative;
             continue;
         }
 
@@ -231,7 +214,7 @@ fn solve_local(
         stats.certificate_checks += 1;
         stats.violated_pairs_added += violations.iter().map(|(_, c)| c.len()).sum::<usize>();
         if violations.is_empty() {
-            return Ok(Some(state.col_for_row));
+            return Ok(state.col_for_row);
         }
         for (r, new_cols) in violations {
             merge_sorted(&mut adjacency[r], &new_cols);
@@ -241,20 +224,6 @@ fn solve_local(
         }
         fresh |= !square;
     }
-}
-
-/// Whether some edge from `row` to `new_cols` has a negative reduced cost under the current duals,
-/// so that the row's matched edge can no longer be trusted.
-fn breaks_dual_feasibility(
-    state: &SapState,
-    row: usize,
-    p: Vec2,
-    cols: &PointColumns,
-    new_cols: &[usize],
-) -> bool {
-    new_cols
-        .iter()
-        .any(|&c| distance(p, cols.x[c], cols.y[c]) - state.u[row] - state.v[c] < 0.0)
 }
 
 /// Merges the sorted, deduplicated `extra` column indices into the sorted `list`.
@@ -516,9 +485,7 @@ mod tests {
             let rows = uniform(&mut rng, 600);
             let cols = uniform(&mut rng, 600);
             let mut stats = SolveStats::default();
-            let col_for_row = solve_local(&rows, &cols, Effort::Complete, &mut stats)
-                .unwrap()
-                .unwrap();
+            let col_for_row = solve_local(&rows, &cols, &mut stats).unwrap();
             let total: f64 = col_for_row
                 .iter()
                 .enumerate()
@@ -543,27 +510,27 @@ mod tests {
     }
 
     #[test]
-    fn bunched_rows_widen_the_graph_or_give_up() {
+    fn bunched_rows_widen_the_graph() {
         // 300 rows in a 50 m box against columns over 10 km: the rows' neighbour lists share a
-        // few dozen columns, so the searches get stuck and the lists must grow.
+        // few dozen columns, so the searches get stuck and the graph must grow.
         let mut rng = ChaCha8Rng::seed_from_u64(22);
         let rows: Vec<Vec2> = uniform(&mut rng, 300).iter().map(|p| p * 0.005).collect();
         let cols = uniform(&mut rng, 300);
         let mut stats = SolveStats::default();
-        assert_eq!(
-            solve_local(&rows, &cols, Effort::Bounded, &mut stats).unwrap(),
-            None,
-            "a bounded solve gives up on a bunched fleet"
-        );
-        let mut stats = SolveStats::default();
-        let col_for_row = solve_local(&rows, &cols, Effort::Complete, &mut stats)
-            .unwrap()
-            .unwrap();
+        let col_for_row = solve_local(&rows, &cols, &mut stats).unwrap();
         assert!(stats.widenings > 0, "{stats:?}");
-        let mut used = vec![false; 300];
-        assert!(col_for_row
+        let total: f64 = col_for_row
             .iter()
-            .all(|&c| !std::mem::replace(&mut used[c], true)));
+            .enumerate()
+            .map(|(r, &c)| (rows[r] - cols[c]).norm())
+            .sum();
+        let matrix = crate::core::assignment::distance_matrix(&rows, &cols);
+        let dense = crate::core::assignment::solve_min_cost(300, 300, &matrix).unwrap();
+        let optimum = crate::core::assignment::pairs_cost(300, &matrix, &dense);
+        assert!(
+            (total - optimum).abs() <= 1e-9 * optimum,
+            "{total} vs {optimum}"
+        );
     }
 
     #[test]

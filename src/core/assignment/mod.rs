@@ -16,11 +16,11 @@
 //! - `Sparse`: exploits the geometry. It solves on a sparse graph of near neighbours (shortest
 //!   augmenting paths over a heap) and proves the result optimal for the complete problem with
 //!   the dual variables (no pair may have a negative reduced cost); pairs that fail join the
-//!   graph and the solve resumes.
-//! - `Fast` (the default): `Lsap` for small problems (up to about 200 × 200) and where the
-//!   geometry does not suit a sparse graph (vehicles bunched together or far from the slots, so
-//!   that it would need most pairs), `Sparse` otherwise. On vehicles and slots spread over the
-//!   same area it is several times faster than scipy (see `bench/scipy/`).
+//!   graph and the solve resumes. Fastest on vehicles and slots spread over the same area
+//!   (10–25× faster than scipy at 4000–10,000 points, see `bench/scipy/`); on a fleet bunched
+//!   far from its slots it is about as fast as the dense method at 1000 points and 2–3× faster
+//!   at 2000–4000.
+//! - `Fast` (the default): `Lsap` up to about 200 × 200 pairs, `Sparse` above.
 //!
 //! Solvers can differ only in which of several equally good assignments they return.
 mod bottleneck;
@@ -86,11 +86,8 @@ pub enum AssignmentSolver {
     /// Always the sparse near-neighbour graph, certified optimal by the duals against every
     /// pair and grown until the certificate holds (up to every pair if need be).
     Sparse,
-    /// `Sparse` where it pays off (problems above about 200 × 200 whose points of both sets are
-    /// intermixed, as when a fleet reshapes in place), `Lsap` otherwise (small problems, and
-    /// vehicles bunched or far from the slots, detected from the neighbour lists, from a stuck
-    /// search reaching an eighth of the rows, or from the graph outgrowing a quarter of all
-    /// pairs).
+    /// `Lsap` up to about 200 × 200 pairs, where the sparse set-up costs more than it saves,
+    /// `Sparse` above.
     #[default]
     Fast,
 }
@@ -193,22 +190,13 @@ pub fn assign_with(
                 let matrix = distance_matrix(positions, slots);
                 solve_min_cost(positions.len(), slots.len(), &matrix)?
             }
-            AssignmentSolver::Sparse => {
-                geometric::min_total_distance(positions, slots, geometric::Effort::Complete)?
-                    .unwrap_or_default()
-            }
+            AssignmentSolver::Sparse => geometric::min_total_distance(positions, slots)?,
             AssignmentSolver::Fast => {
-                let sparse = if positions.len() * slots.len() <= FAST_DENSE_UP_TO_PAIRS {
-                    None
+                if positions.len() * slots.len() <= FAST_DENSE_UP_TO_PAIRS {
+                    let matrix = distance_matrix(positions, slots);
+                    solve_min_cost(positions.len(), slots.len(), &matrix)?
                 } else {
-                    geometric::min_total_distance(positions, slots, geometric::Effort::Bounded)?
-                };
-                match sparse {
-                    Some(pairs) => pairs,
-                    None => {
-                        let matrix = distance_matrix(positions, slots);
-                        solve_min_cost(positions.len(), slots.len(), &matrix)?
-                    }
+                    geometric::min_total_distance(positions, slots)?
                 }
             }
         },

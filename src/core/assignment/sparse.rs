@@ -331,6 +331,12 @@ impl SapState {
         true
     }
 
+    /// Columns reached by the last call to [`SapState::augment`] (all of them scanned when it
+    /// failed).
+    pub fn last_search_cols(&self) -> &[usize] {
+        &self.touched_cols
+    }
+
     /// Rows reached by the last call to [`SapState::augment`].
     pub fn last_search_rows(&self) -> &[usize] {
         &self.scanned_rows

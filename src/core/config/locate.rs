@@ -65,11 +65,14 @@ pub(super) fn refine_syntax_error(text: &str, error: &toml::de::Error) -> Option
     probe.map(|e| e.to_string().trim_end().to_string())
 }
 
+// Read only for the errors their deserialisation raises.
+#[allow(dead_code)]
 #[derive(serde::Deserialize)]
 struct FormationProbe {
     mission: super::schema::FormationMission,
 }
 
+#[allow(dead_code)]
 #[derive(serde::Deserialize)]
 struct FollowProbe {
     mission: super::schema::FollowPathMission,

@@ -83,7 +83,8 @@ fn warn_lookahead_vs_radius(key: &str, radius_m: f64, control: &Control, p: &mut
             radius_m,
             format!(
                 "control.lookahead_m = {} exceeds 2 × this radius: no reference point lies on the circle near it, \
-                 so the vehicle circles wider than asked; use a radius ≥ {} or a shorter look-ahead",
+                 so guidance aims a quarter turn ahead instead and, at coarse control steps \
+                 or within a bank limit, the vehicle circles wider than asked; use a radius ≥ {} or a shorter look-ahead",
                 control.lookahead_m,
                 control.lookahead_m / 2.0
             ),

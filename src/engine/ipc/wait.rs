@@ -152,17 +152,12 @@ impl Poller {
             Err(e) => return Err(e),
         }
         self.registered.push((id, fd));
-        eprintln!(
-            "DBG register id={id} fd={fd} epoll={}",
-            self.epoll.as_raw_fd()
-        );
         Ok(())
     }
 
     fn deregister(&mut self, id: u64) {
         if let Some(position) = self.registered.iter().position(|&(known, _)| known == id) {
             let (_, fd) = self.registered.swap_remove(position);
-            eprintln!("DBG deregister id={id} fd={fd}");
             // Fails only if the fd is already gone, which removed the registration as well.
             let _ = self.control(libc::EPOLL_CTL_DEL, id, fd);
         }
@@ -189,10 +184,6 @@ impl Poller {
                 millis,
             )
         };
-        eprintln!(
-            "DBG epoll_wait({millis}ms) -> {count} registered={:?}",
-            self.registered
-        );
         if count < 0 {
             let error = std::io::Error::last_os_error();
             return if error.raw_os_error() == Some(libc::EINTR) {

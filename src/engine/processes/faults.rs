@@ -87,23 +87,27 @@ pub struct RecoveryCriteria {
     pub transfer_error_m: f64,
     pub serve_radius_m: f64,
     pub serve_b_radius_m: f64,
+    /// Circling the start point is in order only before the assignment is due.
+    pub assign_at_s: f64,
 }
 
 impl RecoveryCriteria {
     pub fn of(config: &Config) -> Self {
-        let (epsilon_m, serve_radius_m, serve_b_radius_m) = match &config.mission {
+        let (epsilon_m, serve_radius_m, serve_b_radius_m, assign_at_s) = match &config.mission {
             Mission::Formation(m) => (
                 m.loose_coupling_epsilon_m,
                 m.serve_radius_m,
                 m.serve_b_radius_m,
+                m.assign_at_s,
             ),
-            Mission::FollowPath(_) => (10.0, 0.0, 0.0),
+            Mission::FollowPath(_) => (10.0, 0.0, 0.0, f64::INFINITY),
         };
         RecoveryCriteria {
             epsilon_m,
             transfer_error_m: config.faults.recovery_error_m,
             serve_radius_m,
             serve_b_radius_m,
+            assign_at_s,
         }
     }
 
@@ -114,6 +118,7 @@ impl RecoveryCriteria {
         for r in rows.iter().filter(|r| r.status == Status::Ok) {
             any = true;
             let ok = match r.stage {
+                Stage::Start if r.t_s >= self.assign_at_s => false,
                 Stage::ServeA | Stage::ServeB | Stage::Start | Stage::Spare | Stage::Follow => {
                     r.tracking_error_m <= self.epsilon_m
                 }
@@ -744,6 +749,7 @@ mod tests {
             transfer_error_m: 30.0,
             serve_radius_m: 400.0,
             serve_b_radius_m: 100.0,
+            assign_at_s: 60.0,
         }
     }
 

@@ -14,7 +14,7 @@ use super::report::ProcessReport;
 use super::{Channels, TimeMode, CONTROL, CONTROL_DONE};
 use crate::core::config::Config;
 use crate::engine::ipc::{
-    monotonic_ns, new_run_id, Endpoint, Receiver, RunScope, Sender, WaitMode, WaitOutcome,
+    monotonic_ns, new_run_id, Endpoint, Receiver, RunScope, Sender, WaitMode,
 };
 use crate::engine::run::{io_error, prepare_run_dir, write_summary, RunError};
 use crate::output::latency::LatencyRecorder;
@@ -357,7 +357,7 @@ impl Supervisor {
                 status: status_text(status),
                 expected: c.expected,
             });
-            if !c.expected && c.name != "plant" {
+            if !c.expected && c.name != "plant" && !status.success() {
                 tracing::warn!(process = %c.name, status = %status_text(status), "a process ended by itself; the fleet flies on");
                 died.push(c.name.clone());
             }
@@ -376,7 +376,9 @@ impl Supervisor {
     }
 
     /// Publishes the outcome of an action (to its requester and to the plant).
-    fn report(&mut self, nonce: u64, action: u32, who: Who, status: u32, pid: u32) {
+    /// `at_ns`: when the action took effect (a kill: just before SIGKILL; a restart: just
+    /// before the spawn).
+    fn report_at(&mut self, nonce: u64, action: u32, who: Who, status: u32, pid: u32, at_ns: u64) {
         let (target, id) = match who {
             Who::Vehicle(id) => (CONTROL_VEHICLE, id),
             Who::Coordinator => (CONTROL_COORDINATOR, 0),
@@ -389,15 +391,19 @@ impl Supervisor {
             target,
             id,
             status,
-            done_ns: monotonic_ns(),
+            done_ns: at_ns,
             pid,
             _reserved: 0,
         };
-        msg.header.send_ns = msg.done_ns;
+        msg.header.send_ns = monotonic_ns();
         self.report_seq += 1;
         if let Err(e) = self.reports.send(&msg) {
             tracing::warn!(error = %e, "cannot report a control action");
         }
+    }
+
+    fn report(&mut self, nonce: u64, action: u32, who: Who, status: u32, pid: u32) {
+        self.report_at(nonce, action, who, status, pid, monotonic_ns());
     }
 
     fn handle(&mut self, request: ControlMsg) {
@@ -432,9 +438,10 @@ impl Supervisor {
                 let i = index.expect("running implies known");
                 let pid = self.children[i].child.id();
                 tracing::info!(process = %who.process_name(), pid, "killing (SIGKILL) on request");
+                let at = monotonic_ns();
                 self.children[i].kill_now();
+                self.report_at(request.nonce, CONTROL_KILL, who, ControlMsg::DONE, pid, at);
                 self.record_exits();
-                self.report(request.nonce, CONTROL_KILL, who, ControlMsg::DONE, pid);
             }
             CONTROL_RESTART if running => self.report(
                 request.nonce,
@@ -446,18 +453,25 @@ impl Supervisor {
             CONTROL_RESTART if who == Who::Plant => {
                 self.report(request.nonce, CONTROL_RESTART, who, ControlMsg::INVALID, 0)
             }
-            _ => match self.spawner.spawn(who, true) {
-                Ok(process) => {
+            _ => match (monotonic_ns(), self.spawner.spawn(who, true)) {
+                (at, Ok(process)) => {
                     let pid = process.child.id();
                     tracing::info!(process = %who.process_name(), pid, "restarted on request");
                     match index {
                         Some(i) => self.children[i] = process,
                         None => self.children.push(process),
                     }
+                    self.report_at(
+                        request.nonce,
+                        CONTROL_RESTART,
+                        who,
+                        ControlMsg::DONE,
+                        pid,
+                        at,
+                    );
                     self.save_fleet();
-                    self.report(request.nonce, CONTROL_RESTART, who, ControlMsg::DONE, pid);
                 }
-                Err(e) => {
+                (_, Err(e)) => {
                     tracing::error!(error = %e, "restart failed");
                     self.report(
                         request.nonce,
@@ -519,8 +533,7 @@ impl Supervisor {
         let stragglers: Vec<String> = self
             .children
             .iter_mut()
-            .filter(|c| c.poll().is_none())
-            .map(|c| c.name.clone())
+            .filter_map(|c| c.poll().is_none().then(|| c.name.clone()))
             .collect();
         stop_all(&mut self.children);
         self.record_exits();

@@ -321,10 +321,15 @@ impl IpcPlantLink {
         self.ready.drain(|m| ready.push(m))?;
         for m in ready {
             let v = m.id as usize;
-            if m.id != COORDINATOR_ID
-                && v < self.vehicle_pid.len()
-                && !self.driver.borrow().is_live(v)
+            if m.id == COORDINATOR_ID {
+                continue;
+            }
+            if v >= self.vehicle_pid.len()
+                || m.header.version != PROTOCOL_VERSION
+                || m.header.sender != m.id
             {
+                self.rejected.count("ready");
+            } else if !self.driver.borrow().is_live(v) {
                 heard.push(RejoinMsg {
                     header: m.header,
                     id: m.id,

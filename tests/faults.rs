@@ -1,0 +1,1171 @@
+//! Issue 5: faults, restarts and bad input. The fleet keeps flying and loses nothing.
+//!
+//! The first half flies fault schedules in process (the reference: a kill is "the role leaves
+//! the link at tick k") and checks what the formation does. The second half runs real process
+//! fleets with real signals: the same schedules give byte-identical telemetry over iceoryx2,
+//! `uavbs fault` works against a running fleet, the plant's death takes every process down,
+//! a SIGKILLed fleet leaves nothing that stops the next launch, a second publisher is refused,
+//! corrupted messages are counted and ignored. No wall-clock asserts, except bounds the
+//! programs measure themselves (the launcher's exit timestamps); every child is killed even when
+//! an assertion fails.
+//!
+//! The soak test (`cargo test --release --test faults -- --ignored soak --nocapture`) kills
+//! random vehicles across many process fleets and prints survived/total.
+mod common;
+
+use common::CollectRows;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+use uavbs::core::config::{self, Config, Mission, PAPER_HEXAGON_TOML};
+use uavbs::core::faults::reformed_offsets;
+use uavbs::core::geometry::{vec2, Vec2};
+use uavbs::core::mission::Stage;
+use uavbs::engine::processes::reference::{FaultyInProcessLink, WithFaultLog};
+use uavbs::engine::run::Fleet;
+use uavbs::output::summary::FaultRecord;
+use uavbs::output::telemetry::{Status, TelemetryRow};
+use uavbs::roles::coordinator::AssignmentEvent;
+use uavbs::roles::lockstep::run_lockstep;
+
+/// The recovery bounds this issue states (simulated seconds from the fault until the formation
+/// is back in order, see `engine::processes::faults`): a loss while serving re-forms within a
+/// minute, a loss in transfer within three (the survivors ride to their new offsets on the
+/// moving structure), a coordinator restart within two.
+const SERVE_RECOVERY_S: f64 = 60.0;
+const TRANSFER_RECOVERY_S: f64 = 180.0;
+const RESTART_RECOVERY_S: f64 = 120.0;
+
+fn paper_text(extra: &str, overrides: &[&str]) -> String {
+    let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    let text = config::apply_overrides(PAPER_HEXAGON_TOML, &overrides).unwrap();
+    format!("{text}\n{extra}")
+}
+
+fn paper_config(extra: &str, overrides: &[&str]) -> Config {
+    let text = paper_text(extra, overrides);
+    config::parse("faults.toml", &text)
+        .unwrap_or_else(|e| panic!("{e}\n{text}"))
+        .config
+}
+
+fn kill(t_s: f64, target: &str, id: Option<u32>) -> String {
+    let id = id.map(|i| format!("id = {i}\n")).unwrap_or_default();
+    format!("[[faults.events]]\nt_s = {t_s:?}\nkind = \"kill\"\ntarget = \"{target}\"\n{id}\n")
+}
+
+fn restart(t_s: f64, target: &str, id: Option<u32>) -> String {
+    kill(t_s, target, id).replace("\"kill\"", "\"restart\"")
+}
+
+struct Flight {
+    rows: Vec<TelemetryRow>,
+    faults: Vec<FaultRecord>,
+    assignments: Vec<AssignmentEvent>,
+    coordination: u64,
+    energy_j: Vec<f64>,
+}
+
+/// Flies `config` in process with its fault schedule.
+fn fly(config: &Config) -> Flight {
+    let fleet = Fleet::build(config).unwrap();
+    let ticks = fleet.plan.ticks;
+    let (mut link, mut plant) = FaultyInProcessLink::new(config, fleet);
+    let mut sink = WithFaultLog {
+        sink: CollectRows::default(),
+        driver: link.driver.clone(),
+    };
+    let killed = link.plant_killed.clone();
+    run_lockstep(&mut plant, &mut link, &mut sink, ticks, |_| !killed.get()).unwrap();
+    let faults = link.driver.borrow().log.records().to_vec();
+    Flight {
+        rows: sink.sink.0,
+        faults,
+        assignments: link.coordinator().assignments().to_vec(),
+        coordination: link
+            .ledger()
+            .get(uavbs::output::messages::MessageClass::Coordination)
+            .count,
+        energy_j: plant.energy_j.clone(),
+    }
+}
+
+fn at(rows: &[TelemetryRow], t_s: f64) -> Vec<TelemetryRow> {
+    rows.iter()
+        .filter(|r| (r.t_s - t_s).abs() < 1e-9)
+        .copied()
+        .collect()
+}
+
+fn formation(config: &Config) -> (Vec2, Vec<Vec2>, f64, f64) {
+    let Mission::Formation(m) = &config.mission else {
+        panic!("a formation mission")
+    };
+    (
+        vec2(m.area_a[0], m.area_a[1]),
+        m.formation.offsets().unwrap(),
+        m.serve_radius_m,
+        m.loose_coupling_epsilon_m,
+    )
+}
+
+/// Eq. 2 over the live vehicles of one tick: |d − R| ≤ ε (the tracking error while serving)
+/// and circle centres more than 2R apart.
+fn eq2_holds(rows: &[TelemetryRow], radius: f64, epsilon: f64) -> bool {
+    let live: Vec<&TelemetryRow> = rows.iter().filter(|r| r.status == Status::Ok).collect();
+    let serving = live
+        .iter()
+        .all(|r| matches!(r.stage, Stage::ServeA | Stage::ServeB) && r.tracking_error_m <= epsilon);
+    let apart = live.iter().enumerate().all(|(i, a)| {
+        live[i + 1..]
+            .iter()
+            .all(|b| (vec2(a.vp_x_m, a.vp_y_m) - vec2(b.vp_x_m, b.vp_y_m)).norm() > 2.0 * radius)
+    });
+    serving && apart && !live.is_empty()
+}
+
+#[test]
+fn a_vehicle_lost_while_serving_leaves_a_regular_pentagon_of_survivors() {
+    let config = paper_config(
+        &kill(300.0, "vehicle", Some(2)),
+        &["mission.on_vehicle_loss=reform"],
+    );
+    let f = fly(&config);
+    // The lost airframe circles on the failsafe from the tick it was lost.
+    for r in f.rows.iter().filter(|r| r.vehicle == 2 && r.t_s >= 300.0) {
+        assert_eq!(
+            (r.stage, r.status),
+            (Stage::Lost, Status::Failsafe),
+            "{r:?}"
+        );
+    }
+    // The survivors were re-assigned (eq. 4–10 over five vehicles) to the pentagon's vertices.
+    assert_eq!(f.assignments.len(), 2);
+    let solved = &f.assignments[1];
+    assert_eq!(
+        solved.pairs.iter().map(|p| p[0]).collect::<Vec<_>>(),
+        vec![0, 1, 3, 4, 5]
+    );
+    let (centre, offsets, radius, epsilon) = formation(&config);
+    let pentagon: Vec<Vec2> = reformed_offsets(&offsets, 5)
+        .iter()
+        .map(|o| centre + o)
+        .collect();
+    let tick = at(&f.rows, 400.0);
+    for r in tick.iter().filter(|r| r.vehicle != 2) {
+        let vp = vec2(r.vp_x_m, r.vp_y_m);
+        assert!(
+            pentagon.iter().any(|p| (p - vp).norm() < 1e-3),
+            "vehicle {} circles {vp:?}, not a pentagon vertex",
+            r.vehicle
+        );
+    }
+    // Eq. 2 holds again within the bound, and from then on until the transfer.
+    let record = &f.faults[0];
+    assert_eq!(
+        (record.kind.as_str(), record.target.as_str(), record.id),
+        ("kill", "vehicle", Some(2))
+    );
+    let recovered = record.recovered_after_s.expect("the formation recovers");
+    assert!(
+        recovered > 0.0 && recovered <= SERVE_RECOVERY_S,
+        "recovered after {recovered} s"
+    );
+    for t in (300 + recovered as u64)..600 {
+        assert!(
+            eq2_holds(&at(&f.rows, t as f64), radius, epsilon),
+            "eq. 2 broken at t = {t}"
+        );
+    }
+    // The run completes: every survivor serves the new area at the end.
+    let last = f.rows.last().unwrap().t_s;
+    for r in at(&f.rows, last).iter().filter(|r| r.vehicle != 2) {
+        assert_eq!(r.stage, Stage::ServeB, "{r:?}");
+    }
+}
+
+#[test]
+fn keep_shape_moves_nobody_and_the_formation_is_in_order_at_once() {
+    let config = paper_config(
+        &kill(300.0, "vehicle", Some(2)),
+        &["mission.on_vehicle_loss=keep_shape"],
+    );
+    let f = fly(&config);
+    // Only the three law changes of the 6 (then 5) vehicles: nothing was re-sent.
+    assert_eq!(f.coordination, 6 + 6 + 5);
+    assert_eq!(f.faults[0].recovered_after_s, Some(0.0));
+    let (centre, offsets, _, _) = formation(&config);
+    let hole = centre + offsets[f.assignments[0].pairs.iter().find(|p| p[0] == 2).unwrap()[1]];
+    for r in at(&f.rows, 500.0).iter().filter(|r| r.vehicle != 2) {
+        assert!(
+            (vec2(r.vp_x_m, r.vp_y_m) - hole).norm() > 1.0,
+            "nobody fills the hole"
+        );
+    }
+}
+
+#[test]
+fn a_vehicle_lost_in_transfer_is_replaced_by_new_offsets_on_the_moving_structure() {
+    let config = paper_config(
+        &kill(800.0, "vehicle", Some(4)),
+        &["mission.on_vehicle_loss=reform"],
+    );
+    let f = fly(&config);
+    let record = &f.faults[0];
+    let recovered = record
+        .recovered_after_s
+        .expect("the formation recovers in transfer");
+    assert!(
+        recovered <= TRANSFER_RECOVERY_S,
+        "recovered after {recovered} s"
+    );
+    // The new virtual points are the pentagon around the formation centre, which keeps moving.
+    let (_, offsets, _, _) = formation(&config);
+    let pentagon = reformed_offsets(&offsets, 5);
+    let tick = at(&f.rows, 900.0);
+    let vps: Vec<Vec2> = tick
+        .iter()
+        .filter(|r| r.vehicle != 4)
+        .map(|r| vec2(r.vp_x_m, r.vp_y_m))
+        .collect();
+    let centre = vps.iter().sum::<Vec2>() / vps.len() as f64;
+    for vp in &vps {
+        assert!(
+            pentagon.iter().any(|o| (centre + o - vp).norm() < 1e-3),
+            "{vp:?} is not a pentagon vertex around {centre:?}"
+        );
+    }
+    let later = at(&f.rows, 1000.0);
+    let centre_later = later
+        .iter()
+        .filter(|r| r.vehicle != 4)
+        .map(|r| vec2(r.vp_x_m, r.vp_y_m))
+        .sum::<Vec2>()
+        / 5.0;
+    assert!(
+        (centre_later - centre).norm() > 1000.0,
+        "the structure keeps moving along the group path"
+    );
+    for r in at(&f.rows, f.rows.last().unwrap().t_s)
+        .iter()
+        .filter(|r| r.vehicle != 4)
+    {
+        assert_eq!(r.stage, Stage::ServeB);
+    }
+}
+
+#[test]
+fn a_restarted_vehicle_gets_a_slot_back_and_the_hexagon_re_forms() {
+    let schedule = kill(200.0, "vehicle", Some(1)) + &restart(260.0, "vehicle", Some(1));
+    let config = paper_config(&schedule, &["mission.on_vehicle_loss=reform"]);
+    let f = fly(&config);
+    let of1: Vec<&TelemetryRow> = f.rows.iter().filter(|r| r.vehicle == 1).collect();
+    assert!(of1
+        .iter()
+        .filter(|r| r.t_s >= 200.0 && r.t_s < 260.0)
+        .all(|r| r.status == Status::Failsafe));
+    assert!(of1
+        .iter()
+        .filter(|r| r.t_s >= 260.0)
+        .all(|r| r.status == Status::Ok));
+    // Pentagon after the loss, hexagon again after the restart.
+    assert_eq!(f.assignments.len(), 3);
+    assert_eq!(f.assignments[1].pairs.len(), 5);
+    assert_eq!(f.assignments[2].pairs.len(), 6);
+    let (centre, offsets, radius, epsilon) = formation(&config);
+    for r in at(&f.rows, 590.0) {
+        assert!(
+            offsets
+                .iter()
+                .any(|o| (centre + o - vec2(r.vp_x_m, r.vp_y_m)).norm() < 1e-3),
+            "{r:?}"
+        );
+    }
+    let restart = f.faults.iter().find(|r| r.kind == "restart").unwrap();
+    let recovered = restart.recovered_after_s.expect("the hexagon re-forms");
+    assert!(recovered <= RESTART_RECOVERY_S, "{recovered}");
+    assert!(eq2_holds(&at(&f.rows, 590.0), radius, epsilon));
+}
+
+#[test]
+fn thirty_seconds_without_coordinator_keep_the_formation_and_the_restart_resumes_it() {
+    // Down across the start of the transfer (due at 600 s): the structure waits in area A.
+    let schedule = kill(580.0, "coordinator", None) + &restart(610.0, "coordinator", None);
+    let config = paper_config(&schedule, &[]);
+    let f = fly(&config);
+    let reference = fly(&paper_config("", &[]));
+    let (_, _, radius, epsilon) = formation(&config);
+    for t in 580..610 {
+        // Loose coupling: circling fixed centres needs nobody; the formation stays in order.
+        assert!(
+            eq2_holds(&at(&f.rows, t as f64), radius, epsilon),
+            "t = {t}"
+        );
+    }
+    // Up to the outage the run is the reference run, and the restart resets nothing: no new
+    // assignment, no vehicle sent back to its start, the transfer starts at the restart.
+    let before = |rows: &[TelemetryRow]| {
+        rows.iter()
+            .filter(|r| r.t_s < 600.0)
+            .copied()
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(before(&f.rows), before(&reference.rows));
+    assert_eq!(f.assignments, reference.assignments);
+    assert!(f
+        .rows
+        .iter()
+        .filter(|r| r.t_s > 60.0)
+        .all(|r| r.stage != Stage::Start));
+    let first_join = f.rows.iter().find(|r| r.stage == Stage::Join).unwrap().t_s;
+    assert_eq!(first_join, 610.0);
+    // Formation error stays bounded: no larger than the reference transfer's.
+    let max_error = |rows: &[TelemetryRow]| {
+        rows.iter()
+            .filter(|r| r.stage == Stage::Transfer)
+            .map(|r| r.tracking_error_m)
+            .fold(0.0, f64::max)
+    };
+    assert!(
+        max_error(&f.rows) <= max_error(&reference.rows) + 1.0,
+        "{} vs {}",
+        max_error(&f.rows),
+        max_error(&reference.rows)
+    );
+    let restart = f
+        .faults
+        .iter()
+        .find(|r| r.kind == "restart" && r.target == "coordinator")
+        .unwrap();
+    assert!(
+        restart
+            .recovered_after_s
+            .is_some_and(|s| s <= RESTART_RECOVERY_S),
+        "{restart:?}"
+    );
+    for r in at(&f.rows, f.rows.last().unwrap().t_s) {
+        assert_eq!(r.stage, Stage::ServeB);
+    }
+}
+
+#[test]
+fn each_failsafe_flies_what_it_says() {
+    let lost_rows = |failsafe: &str| {
+        let config = paper_config(
+            &kill(300.0, "vehicle", Some(3)),
+            &[&format!("faults.failsafe={failsafe}")],
+        );
+        let f = fly(&config);
+        (
+            f.rows
+                .into_iter()
+                .filter(|r| r.vehicle == 3 && r.t_s >= 300.0)
+                .collect::<Vec<_>>(),
+            f.energy_j[3],
+        )
+    };
+    // circle: a 150 m circle around a point beside the airframe.
+    let (rows, _) = lost_rows("circle");
+    let points: Vec<Vec2> = rows
+        .iter()
+        .filter(|r| r.t_s > 400.0)
+        .map(|r| vec2(r.x_m, r.y_m))
+        .collect();
+    let centre = points.iter().sum::<Vec2>() / points.len() as f64;
+    let radii: Vec<f64> = points.iter().map(|p| (p - centre).norm()).collect();
+    let (lo, hi) = (
+        radii.iter().cloned().fold(f64::MAX, f64::min),
+        radii.iter().cloned().fold(0.0, f64::max),
+    );
+    assert!(
+        lo > 140.0 && hi < 160.0,
+        "circle radius between {lo} and {hi}"
+    );
+    assert!(rows
+        .iter()
+        .all(|r| r.status == Status::Failsafe && r.stage == Stage::Lost));
+    // hold_last: the last command was the serve circle's: it keeps circling at that curvature.
+    let (rows, _) = lost_rows("hold_last");
+    let lat: Vec<f64> = rows.iter().map(|r| r.lat_accel_mps2).collect();
+    assert!(
+        lat.windows(2).all(|w| w[0] == w[1]),
+        "the same command every tick"
+    );
+    assert!((lat[0] - 30.0f64.powi(2) / 400.0).abs() < 0.1, "{}", lat[0]);
+    // remove: the airframe is out of the simulation and spends nothing more.
+    let (rows, energy) = lost_rows("remove");
+    assert!(rows.iter().all(|r| r.status == Status::Lost));
+    assert!(
+        rows.windows(2)
+            .all(|w| (w[0].x_m, w[0].y_m) == (w[1].x_m, w[1].y_m)),
+        "frozen"
+    );
+    let (_, energy_flying) = lost_rows("circle");
+    assert!(
+        energy < 0.5 * energy_flying,
+        "{energy} J vs {energy_flying} J"
+    );
+}
+
+#[test]
+fn dropped_updates_stall_an_event_driven_fleet_and_periodic_re_sends_heal_it() {
+    let drop = "[[faults.events]]\nt_s = 55.0\nkind = \"drop_updates\"\ntarget = \"coordinator\"\nduration_s = 10.0\nfraction = 1.0\n";
+    let event_driven = fly(&paper_config(drop, &[]));
+    // The assignment's laws (t = 60 s) were lost: nobody leaves its start circle until the
+    // transfer's laws (t = 600 s) arrive; the formation never serves area A.
+    assert!(event_driven
+        .rows
+        .iter()
+        .filter(|r| r.t_s < 600.0)
+        .all(|r| r.stage == Stage::Start));
+    assert!(event_driven
+        .rows
+        .iter()
+        .all(|r| r.stage != Stage::Transit && r.stage != Stage::ServeA));
+    assert_eq!(event_driven.faults[0].kind, "drop_updates");
+    let stalled = event_driven.faults[0]
+        .recovered_after_s
+        .expect("the transfer's laws gather the fleet at last");
+    assert!(stalled > 545.0, "{stalled}");
+    let periodic = fly(&paper_config(
+        drop,
+        &["updates.policy=periodic", "updates.rate_hz=0.1"],
+    ));
+    // The next re-send after the window (t = 70 s) carries the laws.
+    let first_transit = periodic
+        .rows
+        .iter()
+        .find(|r| r.stage == Stage::Transit)
+        .unwrap()
+        .t_s;
+    assert_eq!(first_transit, 70.0);
+    let healed = periodic.faults[0].recovered_after_s.unwrap();
+    assert!(healed < 120.0, "{healed}");
+    assert!(at(&periodic.rows, periodic.rows.last().unwrap().t_s)
+        .iter()
+        .all(|r| r.stage == Stage::ServeB));
+}
+
+#[test]
+fn delayed_updates_arrive_late_but_arrive() {
+    let delay = "[[faults.events]]\nt_s = 55.0\nkind = \"delay_updates\"\ntarget = \"vehicle\"\nid = 0\nduration_s = 10.0\nfraction = 1.0\ndelay_s = 20.0\n";
+    let f = fly(&paper_config(delay, &[]));
+    let transit = |v: u32| {
+        f.rows
+            .iter()
+            .find(|r| r.vehicle == v && r.stage == Stage::Transit)
+            .unwrap()
+            .t_s
+    };
+    assert_eq!(transit(0), 80.0, "vehicle 0's assignment arrives 20 s late");
+    assert_eq!(transit(1), 60.0, "the others are not delayed");
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 12, ..Default::default() })]
+
+    /// Any single loss (any vehicle, any time, with or without a restart, either policy):
+    /// the run completes and every live vehicle ends serving the new area within ε.
+    #[test]
+    fn any_single_loss_ends_with_the_survivors_serving(vehicle in 0u32..6, t in 1u32..1100, back in proptest::option::of(1u32..200), reform in proptest::bool::ANY) {
+        let mut schedule = kill(t as f64, "vehicle", Some(vehicle));
+        if let Some(after) = back {
+            schedule += &restart((t + after) as f64, "vehicle", Some(vehicle));
+        }
+        let policy = if reform { "mission.on_vehicle_loss=reform" } else { "mission.on_vehicle_loss=keep_shape" };
+        let config = paper_config(&schedule, &[policy, "scenario.duration_s=1700"]);
+        let f = fly(&config);
+        let last = f.rows.last().unwrap().t_s;
+        proptest::prop_assert_eq!(last, 1699.0);
+        let (_, _, _, epsilon) = formation(&config);
+        for r in at(&f.rows, last).iter().filter(|r| r.status == Status::Ok) {
+            proptest::prop_assert!(r.stage == Stage::ServeB && r.tracking_error_m <= epsilon, "{:?}", r);
+        }
+        proptest::prop_assert!(f.rows.iter().all(|r| r.x_m.is_finite() && r.y_m.is_finite()));
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Real processes.
+
+const UAVBS: &str = env!("CARGO_BIN_EXE_uavbs");
+const GENEROUS: Duration = Duration::from_secs(240);
+
+/// Kills the child on drop, so that a failed assertion leaves no process behind (the launcher
+/// kills its own children when it goes).
+struct Guard(Option<Child>);
+
+impl Guard {
+    fn wait_output(mut self, timeout: Duration) -> Output {
+        let mut child = self.0.take().unwrap();
+        let deadline = Instant::now() + timeout;
+        loop {
+            if child.try_wait().unwrap().is_some() {
+                return child.wait_with_output().unwrap();
+            }
+            if Instant::now() > deadline {
+                let _ = child.kill();
+                let out = child.wait_with_output().unwrap();
+                panic!(
+                    "timed out after {timeout:?}: stderr {}",
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    fn pid(&self) -> u32 {
+        self.0.as_ref().unwrap().id()
+    }
+}
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Some(c) = self.0.as_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Kills every process listed in a run's fleet.json on drop (for tests that SIGKILL the
+/// launcher, whose children would otherwise outlive it).
+struct FleetGuard(PathBuf);
+
+impl Drop for FleetGuard {
+    fn drop(&mut self) {
+        if let Ok(fleet) = uavbs::engine::processes::faults::FleetFile::read(&self.0) {
+            for pid in fleet.processes.values() {
+                sigkill(*pid);
+            }
+        }
+    }
+}
+
+fn sigkill(pid: u32) {
+    // SAFETY: kill(2) with a pid this test started (directly or through its launcher).
+    unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+}
+
+fn launch(args: &[&str]) -> Guard {
+    let child = Command::new(UAVBS)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("uavbs starts");
+    Guard(Some(child))
+}
+
+fn uavbs(args: &[&str]) -> Output {
+    Command::new(UAVBS).args(args).output().unwrap()
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+fn write_config(dir: &Path, text: &str) -> PathBuf {
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Waits until the fleet in `run_dir` is flying (its plant has written telemetry).
+fn wait_until_flying(run_dir: &Path) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while Instant::now() < deadline {
+        let rows = std::fs::read_to_string(run_dir.join("telemetry.csv"))
+            .map(|t| t.lines().count())
+            .unwrap_or(0);
+        if rows > 20 && run_dir.join("fleet.json").exists() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    panic!("the fleet in {} did not start", run_dir.display());
+}
+
+fn faults_of(s: &serde_json::Value) -> Vec<FaultRecord> {
+    serde_json::from_value(s["faults"].clone()).unwrap()
+}
+
+#[test]
+fn process_fleet_loses_vehicles_in_serve_and_in_transfer_like_the_reference() {
+    let tmp = tempfile::tempdir().unwrap();
+    let schedule = kill(300.0, "vehicle", Some(2)) + &kill(800.0, "vehicle", Some(4));
+    let path = write_config(
+        tmp.path(),
+        &paper_text(&schedule, &["mission.on_vehicle_loss=reform"]),
+    );
+    let (inproc, ipc) = (tmp.path().join("inproc"), tmp.path().join("ipc"));
+    let p = path.to_str().unwrap();
+    assert!(launch(&["run", p, "--out", inproc.to_str().unwrap()])
+        .wait_output(GENEROUS)
+        .status
+        .success());
+    let out = launch(&["run", p, "--engine", "ipc", "--out", ipc.to_str().unwrap()])
+        .wait_output(GENEROUS);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // The kills land at their ticks: the process fleet flies the reference, byte for byte.
+    let (a, b) = (
+        std::fs::read(inproc.join("telemetry.csv")).unwrap(),
+        std::fs::read(ipc.join("telemetry.csv")).unwrap(),
+    );
+    assert!(a == b, "telemetry differs between engines");
+    let (sa, sb) = (summary(&inproc), summary(&ipc));
+    assert_eq!(sa["assignments"], sb["assignments"]);
+    assert_eq!(
+        sb["assignments"].as_array().unwrap().len(),
+        3,
+        "assigned, re-assigned twice"
+    );
+    assert_eq!(sb["completed"], true);
+    let (fa, fb) = (faults_of(&sa), faults_of(&sb));
+    assert_eq!(fb.len(), 2);
+    for (x, y) in fa.iter().zip(&fb) {
+        assert_eq!(
+            (x.t_s, &x.kind, &x.target, x.id, x.recovered_after_s),
+            (y.t_s, &y.kind, &y.target, y.id, y.recovered_after_s)
+        );
+        // Detected through iceoryx2: a command overdue by 100 ms, then a node scan.
+        let detected = y.detected_after_ms.unwrap();
+        assert!(detected > 0.0 && detected < 10_000.0, "{y:?}");
+    }
+    assert!(fb[0].recovered_after_s.unwrap() <= SERVE_RECOVERY_S);
+    assert!(fb[1].recovered_after_s.unwrap() <= TRANSFER_RECOVERY_S);
+    // Two vehicle processes are gone: their telemetry rows say who flies the airframes.
+    let text = String::from_utf8(b).unwrap();
+    let last: Vec<&str> = text.lines().rev().take(6).collect();
+    assert_eq!(last.iter().filter(|l| l.ends_with(",failsafe")).count(), 2);
+}
+
+#[test]
+fn process_fleet_restarts_a_vehicle_and_survives_thirty_seconds_without_coordinator() {
+    let tmp = tempfile::tempdir().unwrap();
+    let schedule = kill(200.0, "vehicle", Some(1))
+        + &restart(260.0, "vehicle", Some(1))
+        + &kill(580.0, "coordinator", None)
+        + &restart(610.0, "coordinator", None);
+    let path = write_config(tmp.path(), &paper_text(&schedule, &[]));
+    let (inproc, ipc) = (tmp.path().join("inproc"), tmp.path().join("ipc"));
+    let p = path.to_str().unwrap();
+    assert!(launch(&["run", p, "--out", inproc.to_str().unwrap()])
+        .wait_output(GENEROUS)
+        .status
+        .success());
+    let out = launch(&["run", p, "--engine", "ipc", "--out", ipc.to_str().unwrap()])
+        .wait_output(GENEROUS);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        std::fs::read(inproc.join("telemetry.csv")).unwrap()
+            == std::fs::read(ipc.join("telemetry.csv")).unwrap()
+    );
+    let s = summary(&ipc);
+    let faults = faults_of(&s);
+    let kinds: Vec<(&str, &str)> = faults
+        .iter()
+        .map(|f| (f.kind.as_str(), f.target.as_str()))
+        .collect();
+    assert_eq!(
+        kinds,
+        vec![
+            ("kill", "vehicle"),
+            ("restart", "vehicle"),
+            ("kill", "coordinator"),
+            ("restart", "coordinator")
+        ]
+    );
+    // The restarted processes were taken back (detected_after_ms of a restart: spawn to rejoin).
+    assert!(
+        faults.iter().all(|f| f.detected_after_ms.is_some()),
+        "{faults:?}"
+    );
+    assert!(
+        faults
+            .iter()
+            .all(|f| f.recovered_after_s.is_some_and(|r| r <= RESTART_RECOVERY_S)),
+        "{faults:?}"
+    );
+    // The restarted coordinator resumed: its report carries the assignments of the first one.
+    assert_eq!(s["assignments"], summary(&inproc)["assignments"]);
+    let log = std::fs::read_to_string(ipc.join("logs/coordinator.log")).unwrap();
+    assert!(log.contains("resumed from the snapshot"), "{log}");
+    let logs = std::fs::read_dir(ipc.join("logs")).unwrap().count();
+    assert_eq!(
+        logs, 8,
+        "a restarted process appends to its predecessor's log"
+    );
+}
+
+#[test]
+fn uavbs_fault_kills_and_restarts_processes_of_a_running_fleet() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("rt");
+    let r = run.to_str().unwrap();
+    let fleet = launch(&[
+        "run",
+        "--engine",
+        "ipc",
+        "--mode",
+        "realtime",
+        "--speed",
+        "25",
+        "--set",
+        "scenario.duration_s=400",
+        "--out",
+        r,
+    ]);
+    wait_until_flying(&run);
+    // Arguments that cannot work are refused with exit code 2 and a message that says why.
+    for (args, says) in [
+        (
+            vec!["fault", "kill", "vehicle", "--run-dir", r],
+            "needs its id",
+        ),
+        (
+            vec!["fault", "kill", "vehicle", "6", "--run-dir", r],
+            "out of range",
+        ),
+        (
+            vec!["fault", "restart", "plant", "--run-dir", r],
+            "cannot be restarted",
+        ),
+        (
+            vec!["fault", "kill", "coordinator", "3", "--run-dir", r],
+            "only `vehicle` takes an id",
+        ),
+        (
+            vec![
+                "fault",
+                "kill",
+                "vehicle",
+                "1",
+                "--run-dir",
+                tmp.path().to_str().unwrap(),
+            ],
+            "no running fleet",
+        ),
+    ] {
+        let out = uavbs(&args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(says), "{args:?}: {stderr}");
+    }
+    let out = uavbs(&["fault", "kill", "vehicle", "3", "--run-dir", r]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("killed vehicle-3"));
+    // A live process cannot be restarted; a dead one cannot be killed.
+    let out = uavbs(&["fault", "kill", "vehicle", "3", "--run-dir", r]);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    let out = uavbs(&["fault", "restart", "vehicle", "3", "--run-dir", r]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = uavbs(&["fault", "restart", "vehicle", "3", "--run-dir", r]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("still running"));
+    let out = fleet.wait_output(GENEROUS);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&run);
+    assert_eq!(s["completed"], true);
+    let faults = faults_of(&s);
+    let kill = faults
+        .iter()
+        .find(|f| f.kind == "kill" && f.id == Some(3))
+        .unwrap_or_else(|| panic!("{faults:?}"));
+    let detected = kill.detected_after_ms.unwrap();
+    assert!(detected > 0.0 && detected < 10_000.0, "{kill:?}");
+    let restart = faults
+        .iter()
+        .find(|f| f.kind == "restart" && f.id == Some(3))
+        .unwrap();
+    assert!(restart.detail.contains("taken back"), "{restart:?}");
+    // Vehicle 3 flew on its failsafe between the kill and its return, then on its own again.
+    let text = std::fs::read_to_string(run.join("telemetry.csv")).unwrap();
+    let statuses: Vec<&str> = text
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').nth(1) == Some("3"))
+        .map(|l| l.rsplit(',').next().unwrap())
+        .collect();
+    let first_failsafe = statuses.iter().position(|s| *s == "failsafe").unwrap();
+    let back = first_failsafe
+        + statuses[first_failsafe..]
+            .iter()
+            .position(|s| *s == "ok")
+            .unwrap();
+    assert!(statuses[back..].iter().all(|s| *s == "ok"));
+}
+
+#[test]
+fn when_the_plant_dies_every_process_exits_within_two_seconds() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = write_config(tmp.path(), &paper_text(&kill(300.0, "plant", None), &[]));
+    let run = tmp.path().join("run");
+    let out = launch(&[
+        "run",
+        path.to_str().unwrap(),
+        "--engine",
+        "ipc",
+        "--out",
+        run.to_str().unwrap(),
+    ])
+    .wait_output(GENEROUS);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("the plant died"), "{stderr}");
+    // The launcher's own timestamps: when the plant was reaped, when each other process went.
+    let fleet = uavbs::engine::processes::faults::FleetFile::read(&run).unwrap();
+    let plant = fleet.exits.iter().find(|e| e.name == "plant").unwrap();
+    assert_eq!(plant.status, "signal 9");
+    let others: Vec<_> = fleet.exits.iter().filter(|e| e.name != "plant").collect();
+    assert_eq!(others.len(), 7, "{:?}", fleet.exits);
+    for e in &others {
+        assert!(
+            !e.expected,
+            "{} exited by itself, not stopped by the launcher",
+            e.name
+        );
+        assert_eq!(e.status, "exit 1", "{} says why it exits", e.name);
+        assert!(
+            e.at_ms - plant.at_ms <= 2000.0,
+            "{} exited {} ms after the plant",
+            e.name,
+            e.at_ms - plant.at_ms
+        );
+    }
+    let log = std::fs::read_to_string(run.join("logs/vehicle-0.log")).unwrap();
+    assert!(
+        log.contains("the plant") && log.contains("is gone"),
+        "{log}"
+    );
+    // Nothing lost: parseable telemetry up to the last completed tick, a summary that says the
+    // run was cut short and names the plant's death.
+    let s = summary(&run);
+    assert_eq!(s["completed"], false);
+    let faults = faults_of(&s);
+    let death = faults.iter().find(|f| f.target == "plant").unwrap();
+    assert_eq!(death.kind, "kill");
+    assert!(death.detected_after_ms.unwrap() <= 2000.0);
+    let text = std::fs::read_to_string(run.join("telemetry.csv")).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!((lines.len() - 1) % 6, 0, "whole ticks only");
+    assert_eq!(lines.last().unwrap().split(',').next().unwrap(), "299.0");
+    // No orphans.
+    for e in fleet.exits {
+        // SAFETY: signal 0 only checks existence.
+        assert_ne!(
+            unsafe { libc::kill(e.pid as libc::pid_t, 0) },
+            0,
+            "{} (pid {}) still runs",
+            e.name,
+            e.pid
+        );
+    }
+}
+
+fn leftovers(run_id: &str) -> usize {
+    let prefix = format!("uavbs_{run_id}_");
+    [
+        "/dev/shm",
+        "/tmp/iceoryx2",
+        "/tmp/iceoryx2/nodes",
+        "/tmp/iceoryx2/services",
+    ]
+    .iter()
+    .filter_map(|d| std::fs::read_dir(d).ok())
+    .flat_map(|entries| entries.flatten())
+    .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+    .count()
+}
+
+#[test]
+fn a_fleet_killed_with_sigkill_leaves_nothing_that_stops_the_next_launch() {
+    let tmp = tempfile::tempdir().unwrap();
+    let doomed = tmp.path().join("doomed");
+    let launcher = launch(&[
+        "run",
+        "--engine",
+        "ipc",
+        "--mode",
+        "realtime",
+        "--speed",
+        "20",
+        "--out",
+        doomed.to_str().unwrap(),
+    ]);
+    let _cleanup = FleetGuard(doomed.clone());
+    wait_until_flying(&doomed);
+    let fleet = uavbs::engine::processes::faults::FleetFile::read(&doomed).unwrap();
+    assert_eq!(fleet.processes.len(), 8);
+    // The whole fleet at once: launcher and every process, no chance to clean anything.
+    sigkill(launcher.pid());
+    for pid in fleet.processes.values() {
+        sigkill(*pid);
+    }
+    drop(launcher);
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(
+        leftovers(&fleet.run_id) > 0,
+        "SIGKILL leaves iceoryx2 resources behind"
+    );
+    // The next launch works without manual cleanup, and sweeps the dead fleet's leftovers once
+    // they are a few seconds old.
+    std::thread::sleep(Duration::from_secs(6));
+    let (next, reference) = (tmp.path().join("next"), tmp.path().join("reference"));
+    let out =
+        launch(&["run", "--engine", "ipc", "--out", next.to_str().unwrap()]).wait_output(GENEROUS);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(launch(&["run", "--out", reference.to_str().unwrap()])
+        .wait_output(GENEROUS)
+        .status
+        .success());
+    assert!(
+        std::fs::read(next.join("telemetry.csv")).unwrap()
+            == std::fs::read(reference.join("telemetry.csv")).unwrap()
+    );
+    assert_eq!(
+        leftovers(&fleet.run_id),
+        0,
+        "the dead fleet's resources were swept"
+    );
+    // The cut-short run still has a parseable telemetry file and a summary that says so.
+    assert_eq!(summary(&doomed)["completed"], false);
+    let text = std::fs::read_to_string(doomed.join("telemetry.csv")).unwrap();
+    assert!(
+        text.lines().skip(1).all(|l| l.split(',').count() == 17),
+        "every row is whole"
+    );
+}
+
+#[test]
+fn a_rogue_publisher_is_refused_and_corrupted_messages_are_counted_and_ignored() {
+    use uavbs::engine::ipc::{Endpoint, RunScope};
+    use uavbs::engine::processes::{Channels, CMD, READY, REJOIN};
+    use uavbs::roles::messages::*;
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("rt");
+    let fleet_proc = launch(&[
+        "run",
+        "--engine",
+        "ipc",
+        "--mode",
+        "realtime",
+        "--speed",
+        "25",
+        "--set",
+        "scenario.duration_s=300",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    wait_until_flying(&run);
+    let fleet = uavbs::engine::processes::faults::FleetFile::read(&run).unwrap();
+    let scope = RunScope::new(&fleet.run_id).unwrap();
+    let rogue = Endpoint::new(&scope, "rogue").unwrap();
+    let channels = Channels {
+        vehicles: fleet.vehicles,
+    };
+    // Only the coordinator speaks on vp/i, only the plant on state/i and clock.
+    let refused = rogue.publisher::<VirtualPointMsg>(&Channels::vp(0), channels.sole_publisher());
+    assert!(
+        refused.is_err(),
+        "a second virtual-point publisher must be refused"
+    );
+    assert!(rogue
+        .publisher::<StateMsg>(&Channels::state(0), channels.sole_publisher())
+        .is_err());
+    assert!(rogue
+        .publisher::<ClockMsg>(uavbs::engine::processes::CLOCK, channels.sole_publisher())
+        .is_err());
+    // Corrupted commands on the shared command channel: each kind refused for its reason.
+    let mut cmd = rogue
+        .publisher::<CommandMsg>(CMD, channels.many_to_one())
+        .unwrap();
+    let good = CommandMsg {
+        header: Header::new(1, 0, 0),
+        vehicle: 1,
+        stage: Stage::ServeA.code(),
+        lat_accel_mps2: 1.0,
+        along_accel_mps2: 0.0,
+        ref_x_m: 0.0,
+        ref_y_m: 0.0,
+        vp_x_m: 0.0,
+        vp_y_m: 0.0,
+        tracking_error_m: 0.0,
+    };
+    const EACH: u64 = 5;
+    for k in 0..EACH {
+        cmd.send(&CommandMsg {
+            header: Header {
+                version: 99,
+                ..good.header
+            },
+            ..good
+        })
+        .unwrap();
+        cmd.send(&CommandMsg {
+            lat_accel_mps2: f64::NAN,
+            ..good
+        })
+        .unwrap();
+        cmd.send(&CommandMsg {
+            vehicle: 77,
+            header: Header::new(77, k, 0),
+            ..good
+        })
+        .unwrap();
+        cmd.send(&CommandMsg { vehicle: 2, ..good }).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let mut ready = rogue
+        .publisher::<ReadyMsg>(READY, channels.many_to_one())
+        .unwrap();
+    let mut rejoin = rogue
+        .publisher::<RejoinMsg>(REJOIN, channels.many_to_one())
+        .unwrap();
+    for k in 0..EACH {
+        ready
+            .send(&ReadyMsg {
+                header: Header::new(500, k, 0),
+                id: 500,
+                _reserved: 0,
+            })
+            .unwrap();
+        rejoin
+            .send(&RejoinMsg {
+                header: Header::new(3, k, 0),
+                id: 4,
+                pid: 1,
+            })
+            .unwrap();
+    }
+    drop((cmd, ready, rejoin, rogue));
+    let out = fleet_proc.wait_output(GENEROUS);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let plant: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("processes/plant.json")).unwrap())
+            .unwrap();
+    let reasons = &plant["rejected_by_reason"];
+    for reason in ["version", "non_finite", "out_of_range", "sender"] {
+        assert!(
+            reasons[reason].as_u64().unwrap_or(0) >= EACH,
+            "{reason}: {reasons}"
+        );
+    }
+    for reason in ["rejoin", "ready"] {
+        assert!(
+            reasons[reason].as_u64().unwrap_or(0) >= EACH,
+            "{reason}: {reasons}"
+        );
+    }
+    // Nothing was applied: no vehicle was declared lost or taken back, the run completed.
+    let s = summary(&run);
+    assert_eq!(s["completed"], true);
+    assert!(faults_of(&s).is_empty(), "{}", s["faults"]);
+    assert!(s["rejected"]["commands"].as_u64().unwrap() >= 4 * EACH);
+}
+
+/// Kills random vehicles (and sometimes restarts them) across many lockstep process fleets and
+/// prints survived/total: a run survives when it completes and every vehicle that flies itself
+/// at the end serves the new area within ε. `SOAK_RUNS` sets the number of runs (default 20).
+#[test]
+#[ignore]
+fn soak_random_vehicle_kills_across_many_runs() {
+    use rand::{Rng, SeedableRng};
+    let runs: usize = std::env::var("SOAK_RUNS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut survived, mut kills) = (0, 0);
+    for run in 0..runs {
+        let mut schedule = String::new();
+        let victims = rng.gen_range(1..=3);
+        let mut ids: Vec<u32> = (0..6).collect();
+        for _ in 0..victims {
+            let id = ids.remove(rng.gen_range(0..ids.len()));
+            let t = rng.gen_range(1..1100) as f64;
+            schedule += &kill(t, "vehicle", Some(id));
+            kills += 1;
+            if rng.gen_bool(0.5) {
+                schedule += &restart(t + rng.gen_range(5..150) as f64, "vehicle", Some(id));
+            }
+        }
+        let policy = if rng.gen_bool(0.5) {
+            "mission.on_vehicle_loss=reform"
+        } else {
+            "mission.on_vehicle_loss=keep_shape"
+        };
+        let dir = tmp.path().join(format!("run-{run}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = write_config(
+            &dir,
+            &paper_text(&schedule, &[policy, "scenario.duration_s=1700"]),
+        );
+        let out = launch(&[
+            "run",
+            path.to_str().unwrap(),
+            "--engine",
+            "ipc",
+            "--out",
+            dir.join("out").to_str().unwrap(),
+        ])
+        .wait_output(GENEROUS);
+        let ok = out.status.success() && {
+            let text = std::fs::read_to_string(dir.join("out/telemetry.csv")).unwrap();
+            let last: Vec<Vec<&str>> = text
+                .lines()
+                .rev()
+                .take(6)
+                .map(|l| l.split(',').collect())
+                .collect();
+            last.iter()
+                .filter(|f| f[16] == "ok")
+                .all(|f| f[2] == "serve_b" && f[14].parse::<f64>().unwrap() <= 10.0)
+        };
+        if ok {
+            survived += 1;
+        } else {
+            eprintln!(
+                "run {run} did not survive: {}\n{schedule}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+    }
+    println!("soak: survived {survived}/{runs} runs ({kills} vehicle kills)");
+    assert_eq!(survived, runs);
+}
