@@ -15,7 +15,11 @@ fn accounting(c: &mut Criterion) {
         b.iter(|| {
             let sent = monotonic_ns() - 12_000;
             ledger.count(black_box(MessageClass::SensorActuator), black_box(112));
-            latency.record(MessageClass::SensorActuator, black_box(sent), monotonic_ns());
+            latency.record(
+                MessageClass::SensorActuator,
+                black_box(sent),
+                monotonic_ns(),
+            );
         })
     });
     group.bench_function("clock read alone", |b| b.iter(|| black_box(monotonic_ns())));

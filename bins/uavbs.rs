@@ -31,8 +31,30 @@ enum Command {
     /// Benchmarks that print figures.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// A grid of in-process runs (every combination of --set values, times --seeds), in
+    /// parallel, one row of summary figures per run in DIR/sweep.csv.
+    Sweep(SweepArgs),
     /// Kill or restart one process of a running fleet (`uavbs run --engine ipc --out DIR`).
     Fault(FaultArgs),
+}
+
+#[derive(Args)]
+struct SweepArgs {
+    /// Scenario file (TOML). Default: the built-in paper scenario.
+    config: Option<PathBuf>,
+    /// A swept key and its values, e.g. --set control.lookahead_m=40,60,80 (repeatable: the grid
+    /// is every combination).
+    #[arg(long = "set", value_name = "KEY=V1,V2,...")]
+    sets: Vec<String>,
+    /// Seeds per grid point: the configuration's scenario.seed, seed + 1, ...
+    #[arg(long, default_value_t = 1)]
+    seeds: u64,
+    /// Sweep directory (sweep.csv and run-NNNN/). Default: runs/sweep-<UTC time>-<pid>.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Runs at a time.
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
 }
 
 #[derive(Args)]
@@ -70,6 +92,9 @@ struct RunArgs {
     /// Skip the figures and report.html (large sweeps).
     #[arg(long)]
     no_report: bool,
+    /// In-process engine: threads for the vehicles' control steps (same results for any count).
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
     /// Override a configuration value, e.g. --set control.lookahead_m=80 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     overrides: Vec<String>,
@@ -123,6 +148,32 @@ enum BenchCommand {
         ticks: u64,
         #[arg(long, value_enum, default_value_t = Wait::Event)]
         wait: Wait,
+    },
+    /// The in-process engine on the scaled polygon scenario at 10 Hz, telemetry off: ticks/s,
+    /// ns per vehicle step, real-time factor.
+    Engine {
+        #[arg(long, default_value_t = 10_000)]
+        vehicles: usize,
+        #[arg(long, default_value_t = 100)]
+        ticks: u64,
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+    },
+    /// 64 B ping-pong between two processes, raw iceoryx2 against this project's transport and
+    /// its virtual-point channel, event-driven and busy-poll: one-way p50/p99/max and ratios.
+    Ipc {
+        /// Measured pings per case and round.
+        #[arg(long, default_value_t = 50_000)]
+        iterations: u64,
+        /// Unmeasured pings before them.
+        #[arg(long, default_value_t = 2_000)]
+        warmup: u64,
+        /// Rounds (odd rounds run the cases in reverse order).
+        #[arg(long, default_value_t = 2)]
+        rounds: u64,
+        /// Internal: run as the echoing child of one case.
+        #[arg(long, hide = true, num_args = 3, value_names = ["CASE", "MODE", "RUN_ID"])]
+        child: Option<Vec<String>>,
     },
 }
 
@@ -190,9 +241,35 @@ fn main() -> ExitCode {
                 engine,
                 overrides: a.overrides,
                 report: !a.no_report,
+                threads: a.threads,
             })
         }
         Command::Report { run_dir } => cli::report(&run_dir),
+        Command::Bench(BenchCommand::Engine {
+            vehicles,
+            ticks,
+            threads,
+        }) => cli::bench_engine(vehicles, ticks, threads),
+        Command::Bench(BenchCommand::Ipc {
+            iterations,
+            warmup,
+            rounds,
+            child,
+        }) => {
+            let options = uavbs::bench_ipc::BenchIpcOptions {
+                iterations,
+                warmup,
+                rounds,
+            };
+            return match cli::bench_ipc(&options, child.as_deref()) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("uavbs bench ipc: {e}");
+                    ExitCode::from(e.exit_code())
+                }
+            };
+        }
+        Command::Sweep(a) => cli::sweep(a.config.as_deref(), &a.sets, a.seeds, a.out, a.threads),
         Command::Bench(BenchCommand::Fleet {
             vehicles,
             ticks,

@@ -4,7 +4,7 @@ use crate::core::config::{self, ConfigError, Validated, PAPER_HEXAGON_TOML};
 use crate::engine::ipc::WaitMode;
 use crate::engine::processes::launcher::{run_ipc, LaunchOptions};
 use crate::engine::processes::TimeMode;
-use crate::engine::run::{run_inprocess, RunError};
+use crate::engine::run::{run_inprocess_threads, RunError};
 use crate::output::run_dir::default_run_dir;
 use std::path::{Path, PathBuf};
 
@@ -20,6 +20,8 @@ pub enum CliError {
     Config(#[from] ConfigError),
     #[error("{0}")]
     Run(#[from] RunError),
+    #[error("{0}")]
+    Sweep(#[from] crate::sweep::SweepError),
 }
 
 impl CliError {
@@ -27,6 +29,10 @@ impl CliError {
         match self {
             CliError::Read { .. } | CliError::Config(_) => 2,
             CliError::Run(_) => 1,
+            CliError::Sweep(
+                crate::sweep::SweepError::Run { .. } | crate::sweep::SweepError::Io { .. },
+            ) => 1,
+            CliError::Sweep(_) => 2,
         }
     }
 }
@@ -57,11 +63,61 @@ pub fn load_config(path: Option<&Path>, overrides: &[String]) -> Result<Validate
             PAPER_HEXAGON_TOML.to_string(),
         ),
     };
-    let validated = config::parse_with_overrides(&name, &text, overrides)?;
+    let mut validated = config::parse_with_overrides(&name, &text, overrides)?;
+    if let Some(resolved) = resolve_slot_files(&validated.config, path)? {
+        // Validate again with the slots written out, so that eq. 2 and the slot count are
+        // checked for them too; the run directory's config.toml then carries the slots.
+        validated = config::parse(&name, &config::to_toml(&resolved))?;
+    }
     for w in &validated.warnings {
         eprintln!("{name}: {w}");
     }
     Ok(validated)
+}
+
+/// Reads a `slots_csv` formation's file (relative paths from the config file's folder) and
+/// returns the configuration with explicit slots, or None when there is nothing to read.
+fn resolve_slot_files(
+    config: &crate::core::config::Config,
+    config_path: Option<&Path>,
+) -> Result<Option<crate::core::config::Config>, CliError> {
+    use crate::core::config::Mission;
+    use crate::core::formation::{FormationError, FormationShape};
+    let Mission::Formation(m) = &config.mission else {
+        return Ok(None);
+    };
+    let FormationShape::SlotsCsv { path } = &m.formation else {
+        return Ok(None);
+    };
+    let base = config_path
+        .and_then(Path::parent)
+        .unwrap_or_else(|| Path::new("."));
+    let file = base.join(path);
+    let offsets = m
+        .formation
+        .offsets_with_reader(|_| {
+            std::fs::read_to_string(&file).map_err(|e| FormationError::CsvUnreadable {
+                path: file.display().to_string(),
+                reason: e.to_string(),
+            })
+        })
+        .map_err(|e| {
+            CliError::Config(config::ConfigError::Invalid {
+                source_name: "mission.formation.path".into(),
+                problems: vec![config::Problem::error(
+                    "mission.formation.path",
+                    path,
+                    e.to_string(),
+                )],
+            })
+        })?;
+    let mut resolved = config.clone();
+    if let Mission::Formation(m) = &mut resolved.mission {
+        m.formation = FormationShape::Slots {
+            offsets: offsets.iter().map(|o| [o.x, o.y]).collect(),
+        };
+    }
+    Ok(Some(resolved))
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -81,6 +137,8 @@ pub struct RunOptions {
     pub overrides: Vec<String>,
     /// Render figures and report.html into the run directory at the end.
     pub report: bool,
+    /// In-process engine: threads for the vehicles' control steps (results do not depend on it).
+    pub threads: usize,
 }
 
 pub fn run(options: &RunOptions) -> Result<(), CliError> {
@@ -103,7 +161,7 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
         EngineChoice::InProcess if !config.faults.is_empty() => {
             crate::engine::processes::reference::run_inprocess_with_faults(&config, &run_dir)?
         }
-        EngineChoice::InProcess => run_inprocess(&config, &run_dir)?,
+        EngineChoice::InProcess => run_inprocess_threads(&config, &run_dir, options.threads)?,
         EngineChoice::Processes { mode, wait } => run_ipc(
             &config,
             &run_dir,
@@ -155,6 +213,97 @@ pub fn bench_fleet(vehicles: usize, ticks: u64, wait: WaitMode) -> Result<(), Cl
     Ok(())
 }
 
+/// `uavbs bench engine`: the in-process engine on the scaled polygon scenario at 10 Hz, with
+/// telemetry off (statistics on), ticks per second, nanoseconds per vehicle step and real-time
+/// factor over `ticks` ticks after one warm-up tick.
+pub fn bench_engine(vehicles: usize, ticks: u64, threads: usize) -> Result<(), CliError> {
+    let r = engine_bench(vehicles, ticks, threads)?;
+    println!(
+        "in-process engine, {} vehicles, {} ticks at 10 Hz, {} thread(s): {:.1} ticks/s, {:.0} ns per vehicle step, {:.1}× real time",
+        r.vehicles, r.ticks, r.threads, r.ticks_per_s, r.ns_per_vehicle_step, r.real_time_factor
+    );
+    Ok(())
+}
+
+/// Figures of one `uavbs bench engine` measurement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EngineBench {
+    pub vehicles: usize,
+    pub ticks: u64,
+    pub threads: usize,
+    pub ticks_per_s: f64,
+    pub ns_per_vehicle_step: f64,
+    pub real_time_factor: f64,
+}
+
+/// Measures the in-process engine (see [`bench_engine`]).
+pub fn engine_bench(vehicles: usize, ticks: u64, threads: usize) -> Result<EngineBench, CliError> {
+    let config = crate::bench::fleet_config(vehicles, ticks + 1)?;
+    let recorder =
+        crate::output::run_dir::Recorder::stats_only(crate::engine::run::epsilon_of(&config));
+    let mut engine = crate::engine::run::InProcessEngine::new(&config, recorder, threads)?;
+    engine.run_ticks(1)?;
+    let started = std::time::Instant::now();
+    engine.run_ticks(ticks)?;
+    let wall_s = started.elapsed().as_secs_f64().max(1e-12);
+    Ok(EngineBench {
+        vehicles,
+        ticks,
+        threads,
+        ticks_per_s: ticks as f64 / wall_s,
+        ns_per_vehicle_step: wall_s * 1e9 / (ticks as f64 * vehicles.max(1) as f64),
+        real_time_factor: ticks as f64 * engine.plan.dt_s / wall_s,
+    })
+}
+
+/// `uavbs sweep`: runs the grid and prints where sweep.csv went.
+pub fn sweep(
+    path: Option<&Path>,
+    sets: &[String],
+    seeds: u64,
+    out: Option<PathBuf>,
+    threads: usize,
+) -> Result<(), CliError> {
+    let (config_name, config_text) = match path {
+        Some(p) => (
+            p.display().to_string(),
+            std::fs::read_to_string(p).map_err(|source| CliError::Read {
+                path: p.to_path_buf(),
+                source,
+            })?,
+        ),
+        None => (
+            "paper-hexagon.toml (built in)".to_string(),
+            PAPER_HEXAGON_TOML.to_string(),
+        ),
+    };
+    let axes = sets
+        .iter()
+        .map(|s| crate::sweep::parse_axis(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let out = out.unwrap_or_else(|| {
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0);
+        default_run_dir(Path::new("runs"), "sweep", now, std::process::id())
+    });
+    let rows = crate::sweep::run_sweep(&crate::sweep::SweepOptions {
+        config_name,
+        config_text,
+        axes,
+        seeds,
+        out: out.clone(),
+        threads,
+    })?;
+    println!(
+        "{} runs; summary: {}",
+        rows.len(),
+        out.join(crate::sweep::SWEEP_CSV).display()
+    );
+    Ok(())
+}
+
 /// `uavbs report RUN_DIR`: figures and report.html from the CSV and JSON alone.
 pub fn report(run_dir: &Path) -> Result<(), CliError> {
     let out = crate::report::render_run(run_dir)
@@ -180,5 +329,23 @@ pub fn config_check(path: &Path, overrides: &[String]) -> Result<(), CliError> {
         path.display(),
         validated.warnings.len()
     );
+    Ok(())
+}
+
+/// `uavbs bench ipc`: with `child` (`CASE MODE RUN_ID`, hidden on the command line) this process
+/// is the echoing side of one case; otherwise it measures every case and prints the table.
+pub fn bench_ipc(
+    options: &crate::bench_ipc::BenchIpcOptions,
+    child: Option<&[String]>,
+) -> Result<(), crate::bench_ipc::BenchIpcError> {
+    if let Some(child) = child {
+        let arg = |i: usize| child.get(i).map(String::as_str).unwrap_or("");
+        return crate::bench_ipc::run_child(arg(0), arg(1), arg(2));
+    }
+    print!("{}", crate::bench_ipc::preamble(options));
+    let rows = crate::bench_ipc::run(options)?;
+    print!("{}", crate::bench_ipc::table(&rows));
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!("load average after: {}", load.trim());
     Ok(())
 }

@@ -289,3 +289,57 @@ fn config_show_of_a_file_parses_back_to_the_same_config() {
         "show is idempotent"
     );
 }
+
+#[test]
+fn slots_from_a_csv_file_are_read_next_to_the_config_and_flown() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("slots.csv"),
+        "x,y\n1500,0\n750,1299\n-750,1299\n-1500,0\n-750,-1299\n750,-1299\n",
+    )
+    .unwrap();
+    let text = uavbs::core::config::PAPER_HEXAGON_TOML
+        .replace(
+            "shape = \"polygon\"",
+            "shape = \"slots_csv\"\npath = \"slots.csv\"",
+        )
+        .replace("sides = 6\n", "")
+        .replace(
+            "radius_m = 1500.0       # R, hexagon centre to vertex\n",
+            "",
+        );
+    let config = dir.path().join("csv.toml");
+    std::fs::write(&config, text).unwrap();
+    let out = dir.path().join("run");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_uavbs"))
+        .args([
+            "run",
+            config.to_str().unwrap(),
+            "--no-report",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let slots = summary["assignments"][0]["slots"].as_array().unwrap();
+    assert_eq!(slots.len(), 6);
+    assert_eq!(slots[1][0].as_f64().unwrap(), 1062.0 + 750.0);
+    // The run directory's config carries the slots themselves, so role processes need no file.
+    let effective = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    assert!(effective.contains("shape = \"slots\""), "{effective}");
+    // A missing file is a configuration error (exit code 2) naming the key.
+    std::fs::remove_file(dir.path().join("slots.csv")).unwrap();
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_uavbs"))
+        .args(["config", "check", config.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(status.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&status.stderr).contains("mission.formation.path"));
+}

@@ -471,18 +471,54 @@ fn formations_too_large_to_build_are_refused_before_they_are_built() {
     let p = assert_names(
         &text,
         "mission.formation.sides",
-        "1000000000000",
+        "1000000000000 slots",
         line_of(&text, "sides = "),
     );
-    assert!(p.allowed.contains("100000"), "{p:?}");
-    // Densely packed, heavily overlapping slots are still reported quickly, with a bounded count.
-    let text = paper_edited("sides = 6", "sides = 100000");
+    assert!(p.allowed.contains("at most 1000000 slots"), "{p:?}");
+    // At the ceiling, a million slots 9.4 mm apart overlap pairwise (≈ 10¹¹ pairs with 400 m
+    // circles, which listing would exhaust memory): reported at once, the count bounded.
+    let text = paper_edited("sides = 6", "sides = 1000000");
     let (found, _) = problems(&text);
     let overlap = found
         .iter()
         .find(|p| p.key == "mission.serve_radius_m")
         .expect("overlap reported");
-    assert!(overlap.allowed.contains("slots 0 and 1"), "{overlap:?}");
+    assert!(
+        overlap.allowed.contains("slots 0 and 1 are 0.0 m apart"),
+        "{overlap:?}"
+    );
+    assert!(overlap.allowed.contains("(at least "), "{overlap:?}");
+    // A sparse formation is counted exactly: 200 slots on a 1500 m circle, 47 m apart, with
+    // 20 m circles do not overlap; with 30 m circles each touches its neighbour: 200 pairs.
+    let ring_of_200 = |r: &str| {
+        paper_edited("sides = 6", "sides = 200")
+            .replacen(
+                "serve_radius_m = 400.0",
+                &format!("serve_radius_m = {r}"),
+                1,
+            )
+            .replacen(
+                "serve_b_radius_m = 100.0",
+                &format!("serve_b_radius_m = {r}"),
+                1,
+            )
+            .replacen("lookahead_m = 60.0", "lookahead_m = 30.0", 1)
+            .replacen("start_radius_m = 100.0", "start_radius_m = 20.0", 1)
+    };
+    parse("sparse.toml", &ring_of_200("20.0")).unwrap();
+    let (found, _) = problems(&ring_of_200("30.0"));
+    let overlap = found
+        .iter()
+        .find(|p| p.key == "mission.serve_radius_m")
+        .expect("overlap reported");
+    assert!(
+        overlap.allowed.contains("slots 0 and 1 are 47.1 m apart"),
+        "{overlap:?}"
+    );
+    assert!(
+        overlap.allowed.contains("(200 overlapping pair(s))"),
+        "{overlap:?}"
+    );
     let text = paper_edited(
         "shape = \"polygon\"\nsides = 6\nradius_m = 1500.0",
         "shape = \"rings\"\nring_radii_m = [1500.0, 3000.0, 4500.0]\ncounts = [9223372036854775807, 9223372036854775807, 9223372036854775807]",

@@ -91,6 +91,7 @@ pub fn track_accel(
     lookahead_m: f64,
     position: &Vec2,
     ground_velocity: &Vec2,
+    airspeed_mps: f64,
     virtual_point: &Vec2,
     virtual_point_velocity: &Vec2,
     dt_s: f64,
@@ -105,7 +106,9 @@ pub fn track_accel(
     let stiffness = params.gamma / lookahead_m;
     let relative_speed = speed - virtual_point_velocity.dot(&x_axis);
     let raw = -stiffness * dx - 2.0 * params.damping_ratio * stiffness.sqrt() * relative_speed;
-    within_envelope(params, raw, speed, dt_s)
+    // The error is closed in ground speed, but the envelope is the airframe's: airspeed (in a
+    // tailwind the ground speed can sit above max_speed while the aircraft can still speed up).
+    within_envelope(params, raw, airspeed_mps, dt_s)
 }
 
 /// Along-track acceleration that returns the speed to `cruise_mps` (no moving virtual point).
@@ -149,10 +152,49 @@ mod tests {
             ..Default::default()
         };
         let v = vec2(30.0, 0.0);
-        let behind = track_accel(&p, 60.0, &vec2(0.0, 0.0), &v, &vec2(30.0, 0.0), &v, 1.0);
-        let ahead = track_accel(&p, 60.0, &vec2(60.0, 0.0), &v, &vec2(30.0, 0.0), &v, 1.0);
+        let behind = track_accel(
+            &p,
+            60.0,
+            &vec2(0.0, 0.0),
+            &v,
+            30.0,
+            &vec2(30.0, 0.0),
+            &v,
+            1.0,
+        );
+        let ahead = track_accel(
+            &p,
+            60.0,
+            &vec2(60.0, 0.0),
+            &v,
+            30.0,
+            &vec2(30.0, 0.0),
+            &v,
+            1.0,
+        );
         assert!((behind - 0.5).abs() < 1e-12, "−γ·dx/L = 30/60");
         assert!((ahead + 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn envelope_uses_airspeed_not_ground_speed() {
+        let p = ErrorFeedbackParams {
+            damping_ratio: 0.0,
+            ..Default::default()
+        };
+        // 40 m/s over the ground in a 10 m/s tailwind, 300 m behind: still room to speed up.
+        let v = vec2(40.0, 0.0);
+        let a = track_accel(
+            &p,
+            60.0,
+            &vec2(0.0, 0.0),
+            &v,
+            30.0,
+            &vec2(300.0, 0.0),
+            &v,
+            1.0,
+        );
+        assert_eq!(a, p.max_accel_mps2);
     }
 
     #[test]

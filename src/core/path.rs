@@ -302,34 +302,69 @@ impl Polyline {
         (a + (s_m - s0) * dir, dir)
     }
 
-    fn closest(&self, p: &Vec2, hint_s_m: Option<f64>) -> Closest {
-        let last = self.segment_count() - 1;
-        let (first_seg, last_seg) = match hint_s_m {
-            Some(h) => (
-                self.segment_at(h - POLYLINE_SEARCH_WINDOW_M),
-                self.segment_at(h + POLYLINE_SEARCH_WINDOW_M),
-            ),
-            None => (0, last),
+    /// Closest point on segment `i` (the first and last segments extend as rays so that the path
+    /// has no "ends" to snap to).
+    fn closest_on_segment(&self, i: usize, p: &Vec2) -> Closest {
+        let (a, dir, s0, len) = self.segment(i);
+        let lo = if i == 0 { f64::NEG_INFINITY } else { 0.0 };
+        let hi = if i == self.segment_count() - 1 {
+            f64::INFINITY
+        } else {
+            len
         };
-        let mut best: Option<Closest> = None;
-        for i in first_seg..=last_seg {
-            let (a, dir, s0, len) = self.segment(i);
-            // The first and last segments extend as rays so that the path has no "ends" to snap to.
-            let lo = if i == 0 { f64::NEG_INFINITY } else { 0.0 };
-            let hi = if i == last { f64::INFINITY } else { len };
-            let t = (p - a).dot(&dir).clamp(lo, hi);
-            let point = a + t * dir;
-            let distance_m = (p - point).norm();
-            if best.is_none_or(|b| distance_m < b.distance_m) {
-                best = Some(Closest {
-                    s_m: s0 + t,
-                    point,
-                    tangent: dir,
-                    distance_m,
-                });
+        let t = (p - a).dot(&dir).clamp(lo, hi);
+        let point = a + t * dir;
+        Closest {
+            s_m: s0 + t,
+            point,
+            tangent: dir,
+            distance_m: (p - point).norm(),
+        }
+    }
+
+    /// The first (lowest-index) nearest segment among `first..=last`.
+    fn scan_closest(&self, p: &Vec2, first: usize, last: usize) -> Closest {
+        let mut best = self.closest_on_segment(first, p);
+        for i in first + 1..=last {
+            let c = self.closest_on_segment(i, p);
+            if c.distance_m < best.distance_m {
+                best = c;
             }
         }
-        best.expect("a polyline has at least one segment")
+        best
+    }
+
+    fn closest(&self, p: &Vec2, hint_s_m: Option<f64>) -> Closest {
+        let Some(h) = hint_s_m else {
+            return self.scan_closest(p, 0, self.segment_count() - 1);
+        };
+        let first = self.segment_at(h - POLYLINE_SEARCH_WINDOW_M);
+        let last = self.segment_at(h + POLYLINE_SEARCH_WINDOW_M);
+        // A vehicle moves a few metres between queries, so the nearest segment is the hint's or
+        // one of its neighbours: walking downhill from the hint visits a handful of segments
+        // where scanning the window visits hundreds (2 m segments). Forward moves need a strict
+        // decrease and backward moves allow ties, so that the walk ends on the lowest-index
+        // minimum, as the scan does. A walk that reaches the window's edge scans the window.
+        let mut i = self.segment_at(h).clamp(first, last);
+        let mut best = self.closest_on_segment(i, p);
+        while i < last {
+            let next = self.closest_on_segment(i + 1, p);
+            if next.distance_m >= best.distance_m {
+                break;
+            }
+            (i, best) = (i + 1, next);
+        }
+        while i > first {
+            let previous = self.closest_on_segment(i - 1, p);
+            if previous.distance_m > best.distance_m {
+                break;
+            }
+            (i, best) = (i - 1, previous);
+        }
+        if (i == first && first > 0) || (i == last && last < self.segment_count() - 1) {
+            return self.scan_closest(p, first, last);
+        }
+        best
     }
 
     /// First crossing of the look-ahead circle ahead of the closest point. Within L of the path the
@@ -474,6 +509,37 @@ mod tests {
                 b.point
             );
         }
+    }
+
+    #[test]
+    fn hinted_walk_equals_the_window_scan_along_a_sampled_sine() {
+        // The paper's kind of group path: a sine sampled every ≤ 2 m, flown by a point that
+        // moves 30 m a query with a cross-track offset of up to ±150 m.
+        let piece = SinePiece {
+            x_from: 0.0,
+            x_to: 20_000.0,
+            a: 800.0,
+            k: 0.0008,
+            m: 0.1,
+            b: 0.0,
+        };
+        let poly = Polyline::new(piece.sample(2.0)).unwrap();
+        let mut hint = None;
+        let mut walked = 0;
+        for step in 0..700 {
+            let x = -300.0 + step as f64 * 30.0;
+            let offset = 150.0 * (step as f64 * 0.37).sin();
+            let p = vec2(x, piece.y(x) + offset);
+            let got = poly.closest(&p, hint);
+            if let Some(h) = hint {
+                let first = poly.segment_at(h - POLYLINE_SEARCH_WINDOW_M);
+                let last = poly.segment_at(h + POLYLINE_SEARCH_WINDOW_M);
+                assert_eq!(got, poly.scan_closest(&p, first, last), "step {step}");
+                walked += 1;
+            }
+            hint = Some(got.s_m);
+        }
+        assert_eq!(walked, 699);
     }
 
     #[test]

@@ -46,7 +46,7 @@ impl Fleet {
         let plan = MissionPlan::from_config(config)?;
         let plant = Plant::new(&plan, config);
         let coordinator = coordinator_for(config, &plan);
-        let settings = VehicleSettings::from_config(&plan, &config);
+        let settings = VehicleSettings::from_config(&plan, config);
         let vehicles = (0..plan.vehicles as u32)
             .map(|id| Vehicle::new(id, settings.clone()))
             .collect();
@@ -153,38 +153,95 @@ pub fn write_summary(run_dir: &Path, summary: &Summary) -> Result<(), RunError> 
 
 /// Flies the whole mission in this process and writes the run directory.
 pub fn run_inprocess(config: &Config, run_dir: &Path) -> Result<Summary, RunError> {
+    run_inprocess_threads(config, run_dir, 1)
+}
+
+/// [`run_inprocess`] with the vehicles' control steps on `threads` threads; the results are
+/// the same for every thread count.
+pub fn run_inprocess_threads(
+    config: &Config,
+    run_dir: &Path,
+    threads: usize,
+) -> Result<Summary, RunError> {
     prepare_run_dir(config, run_dir)?;
     let started = Instant::now();
-    let Fleet {
-        plan,
-        mut plant,
-        coordinator,
-        vehicles,
-    } = Fleet::build(config)?;
-    let mut recorder = Recorder::create(run_dir, epsilon_of(config)).map_err(io_error(run_dir))?;
-    let mut link = InProcessLink::new(coordinator, vehicles);
-    run_lockstep(&mut plant, &mut link, &mut recorder, plan.ticks, |_| true)
-        .map_err(|e| RunError::Runtime(e.to_string()))?;
-    let summary = assemble_summary(
-        config,
-        &plan,
-        RunFigures {
-            engine: "inproc",
-            mode: "lockstep",
-            wall_time_s: started.elapsed().as_secs_f64(),
-            completed: true,
-            recorder: &recorder,
-            assignments: link.coordinator.assignments().to_vec(),
-            energy_j: plant.energy_j.clone(),
-            distance_m: plant.distance_m.clone(),
-            ledger: &link.ledger,
-            latency_ns: None,
-            rejected: Rejected {
-                commands: plant.rejected_commands,
-                virtual_point_updates: link.vehicles.iter().map(|v| v.rejected_updates).sum(),
-            },
-        },
-    );
+    let recorder = Recorder::with_output(run_dir, epsilon_of(config), config.output)
+        .map_err(io_error(run_dir))?;
+    let mut engine = InProcessEngine::new(config, recorder, threads)?;
+    let ticks = engine.plan.ticks;
+    engine.run_ticks(ticks)?;
+    let summary = engine.summary(config, started.elapsed().as_secs_f64());
     write_summary(run_dir, &summary)?;
     Ok(summary)
+}
+
+/// A built in-process fleet that can be flown a number of ticks at a time (runs, benchmarks).
+pub struct InProcessEngine {
+    pub plan: MissionPlan,
+    pub plant: Plant,
+    pub link: InProcessLink,
+    pub recorder: Recorder,
+}
+
+impl InProcessEngine {
+    /// Builds the fleet of `config`, recording into `recorder`, control steps on `threads` threads.
+    pub fn new(config: &Config, recorder: Recorder, threads: usize) -> Result<Self, RunError> {
+        let Fleet {
+            plan,
+            plant,
+            coordinator,
+            vehicles,
+        } = Fleet::build(config)?;
+        let link = InProcessLink::new(coordinator, vehicles)
+            .with_threads(threads)
+            .map_err(|e| RunError::Runtime(format!("--threads {threads}: {e}")))?;
+        Ok(InProcessEngine {
+            plan,
+            plant,
+            link,
+            recorder,
+        })
+    }
+
+    /// Flies `ticks` more ticks (the plant's clock may run past the mission's planned end).
+    pub fn run_ticks(&mut self, ticks: u64) -> Result<(), RunError> {
+        let until = self.plant.tick() + ticks;
+        run_lockstep(
+            &mut self.plant,
+            &mut self.link,
+            &mut self.recorder,
+            until,
+            |_| true,
+        )
+        .map_err(|e| RunError::Runtime(e.to_string()))
+    }
+
+    /// The summary of the ticks flown so far.
+    pub fn summary(&self, config: &Config, wall_time_s: f64) -> Summary {
+        assemble_summary(
+            config,
+            &self.plan,
+            RunFigures {
+                engine: "inproc",
+                mode: "lockstep",
+                wall_time_s,
+                completed: true,
+                recorder: &self.recorder,
+                assignments: self.link.coordinator.assignments().to_vec(),
+                energy_j: self.plant.energy_j.clone(),
+                distance_m: self.plant.distance_m.clone(),
+                ledger: &self.link.ledger,
+                latency_ns: None,
+                rejected: Rejected {
+                    commands: self.plant.rejected_commands,
+                    virtual_point_updates: self
+                        .link
+                        .vehicles
+                        .iter()
+                        .map(|v| v.rejected_updates)
+                        .sum(),
+                },
+            },
+        )
+    }
 }

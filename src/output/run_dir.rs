@@ -1,5 +1,6 @@
 //! The run directory: where a run's files go, and the recorder that fills telemetry.csv while the
 //! run goes on.
+use crate::output::options::OutputConfig;
 use crate::output::stats::StatsAccumulator;
 use crate::output::telemetry::{TelemetryRow, TelemetryWriter};
 use crate::roles::lockstep::TickSink;
@@ -37,19 +38,44 @@ fn civil_from_unix(t: u64) -> (i64, u32, u32, u32, u32, u32) {
 
 /// Writes telemetry.csv tick by tick and accumulates the run's statistics.
 pub struct Recorder {
-    writer: TelemetryWriter<BufWriter<File>>,
+    /// None: statistics only (benchmarks; no run directory).
+    writer: Option<TelemetryWriter<BufWriter<File>>>,
+    output: OutputConfig,
     pub stats: StatsAccumulator,
     pub ticks_recorded: u64,
 }
 
 impl Recorder {
+    /// Writes every tick's rows.
     pub fn create(run_dir: &Path, epsilon_m: f64) -> io::Result<Recorder> {
+        Recorder::with_output(run_dir, epsilon_m, OutputConfig::default())
+    }
+
+    /// Writes the rows of the ticks `output` selects; the statistics see every tick.
+    pub fn with_output(
+        run_dir: &Path,
+        epsilon_m: f64,
+        output: OutputConfig,
+    ) -> io::Result<Recorder> {
         let file = File::create(run_dir.join(TELEMETRY_CSV))?;
         Ok(Recorder {
-            writer: TelemetryWriter::new(BufWriter::new(file))?,
+            writer: Some(TelemetryWriter::new(BufWriter::new(file))?),
+            output,
             stats: StatsAccumulator::new(epsilon_m),
             ticks_recorded: 0,
         })
+    }
+
+    /// Accumulates statistics and writes nothing.
+    pub fn stats_only(epsilon_m: f64) -> Recorder {
+        Recorder {
+            writer: None,
+            output: OutputConfig {
+                telemetry_every_ticks: 0,
+            },
+            stats: StatsAccumulator::new(epsilon_m),
+            ticks_recorded: 0,
+        }
     }
 }
 
@@ -57,10 +83,15 @@ impl TickSink for Recorder {
     type Error = io::Error;
 
     fn on_tick(&mut self, rows: &[TelemetryRow]) -> io::Result<()> {
-        for r in rows {
-            self.writer.write(r)?;
+        if let Some(writer) = &mut self.writer {
+            if self.output.writes_tick(self.ticks_recorded) {
+                for r in rows {
+                    writer.write(r)?;
+                }
+                // Flushed per written tick so that a crashed or interrupted run keeps its rows.
+                writer.flush()?;
+            }
         }
-        self.writer.flush()?;
         self.stats.add_tick(rows);
         self.ticks_recorded += 1;
         Ok(())

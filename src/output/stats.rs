@@ -5,7 +5,6 @@ use crate::core::geometry::vec2;
 use crate::core::mission::Stage;
 use crate::output::telemetry::TelemetryRow;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 
 /// One entry of `stages` in summary.json.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -42,6 +41,101 @@ pub struct LooseCouplingStats {
     pub within_epsilon_fraction: f64,
 }
 
+/// Up to this many vehicles in transfer, the relative distance error is measured over every pair
+/// (the paper's definition; O(N²) per tick).
+pub const ALL_PAIRS_UP_TO: usize = 64;
+/// Beyond [`ALL_PAIRS_UP_TO`], each vehicle is paired with the vehicles of its this many nearest
+/// slots (by desired position), which keeps the statistic linear in N. Neighbouring slots are the
+/// pairs a formation error shows up in first; far pairs mostly repeat the position errors.
+pub const NEAREST_SLOTS: usize = 8;
+
+/// Each row's `k` nearest rows by desired (virtual-point) position, as deduplicated index pairs
+/// (i < j) in ascending order. A uniform grid over the desired positions, searched ring by ring,
+/// keeps it O(N·k) for spread-out formations.
+pub fn nearest_slot_pairs(rows: &[TelemetryRow], k: usize) -> Vec<(u32, u32)> {
+    let n = rows.len();
+    if n < 2 || k == 0 {
+        return Vec::new();
+    }
+    let (mut min_x, mut min_y, mut max_x, mut max_y) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for r in rows {
+        min_x = min_x.min(r.vp_x_m);
+        min_y = min_y.min(r.vp_y_m);
+        max_x = max_x.max(r.vp_x_m);
+        max_y = max_y.max(r.vp_y_m);
+    }
+    // About one slot per cell for a filled area; a ring formation leaves most cells empty.
+    let span = (max_x - min_x).max(max_y - min_y).max(1e-9);
+    let side = ((n as f64).sqrt().ceil() as usize).clamp(1, 4096);
+    let cell = span / side as f64 * (1.0 + 1e-9);
+    let cell_of = |r: &TelemetryRow| {
+        (
+            (((r.vp_x_m - min_x) / cell) as usize).min(side - 1),
+            (((r.vp_y_m - min_y) / cell) as usize).min(side - 1),
+        )
+    };
+    // Counting sort of the rows by cell.
+    let mut start = vec![0u32; side * side + 1];
+    for r in rows {
+        let (cx, cy) = cell_of(r);
+        start[cy * side + cx + 1] += 1;
+    }
+    for c in 0..side * side {
+        start[c + 1] += start[c];
+    }
+    let mut fill = start.clone();
+    let mut members = vec![0u32; n];
+    for (i, r) in rows.iter().enumerate() {
+        let (cx, cy) = cell_of(r);
+        let slot = &mut fill[cy * side + cx];
+        members[*slot as usize] = i as u32;
+        *slot += 1;
+    }
+    let k = k.min(n - 1);
+    let mut pairs = Vec::with_capacity(n * k);
+    let mut best: Vec<(f64, u32)> = Vec::with_capacity(k + 1);
+    for (i, r) in rows.iter().enumerate() {
+        let (cx, cy) = cell_of(r);
+        best.clear();
+        for ring in 0..side {
+            // Cells on ring `ring` and beyond are at least (ring − 1)·cell away.
+            if best.len() == k && best[k - 1].0 < ((ring as f64 - 1.0) * cell).powi(2) {
+                break;
+            }
+            let (x0, x1) = (cx as i64 - ring as i64, cx as i64 + ring as i64);
+            let (y0, y1) = (cy as i64 - ring as i64, cy as i64 + ring as i64);
+            for y in y0.max(0)..=y1.min(side as i64 - 1) {
+                for x in x0.max(0)..=x1.min(side as i64 - 1) {
+                    let on_ring = y == y0 || y == y1 || x == x0 || x == x1;
+                    if !on_ring {
+                        continue;
+                    }
+                    let c = y as usize * side + x as usize;
+                    for &j in &members[start[c] as usize..start[c + 1] as usize] {
+                        if j as usize == i {
+                            continue;
+                        }
+                        let o = &rows[j as usize];
+                        let d2 = (o.vp_x_m - r.vp_x_m).powi(2) + (o.vp_y_m - r.vp_y_m).powi(2);
+                        if best.len() < k || (d2, j) < best[k - 1] {
+                            let at = best.partition_point(|b| *b < (d2, j));
+                            best.insert(at, (d2, j));
+                            best.truncate(k);
+                        }
+                    }
+                }
+            }
+        }
+        for &(_, j) in &best {
+            let i = i as u32;
+            pairs.push((i.min(j), i.max(j)));
+        }
+    }
+    pairs.sort_unstable();
+    pairs.dedup();
+    pairs
+}
+
 #[derive(Debug, Clone, Default)]
 struct StageAccumulator {
     t_start_s: f64,
@@ -55,18 +149,24 @@ struct StageAccumulator {
 
 #[derive(Debug, Clone)]
 pub struct StatsAccumulator {
-    stages: BTreeMap<(u32, Stage), StageAccumulator>,
+    /// Per vehicle id, its stages in order of first appearance (a vehicle goes through a
+    /// handful, so a short scan beats a map lookup per row).
+    stages: Vec<Vec<(Stage, StageAccumulator)>>,
     formation_sum_error: f64,
     formation: FormationStats,
     formation_sum_pair: f64,
     loose: LooseCouplingStats,
     transfer_rows: Vec<TelemetryRow>,
+    /// Large fleets: the pairs (indices into `transfer_rows`) whose distance error is measured,
+    /// chosen for the vehicles in `pairs_for` (in row order) and reused while that set stands.
+    nearest_pairs: Vec<(u32, u32)>,
+    pairs_for: Vec<u32>,
 }
 
 impl StatsAccumulator {
     pub fn new(epsilon_m: f64) -> Self {
         StatsAccumulator {
-            stages: BTreeMap::new(),
+            stages: Vec::new(),
             formation_sum_error: 0.0,
             formation: FormationStats::default(),
             formation_sum_pair: 0.0,
@@ -75,6 +175,8 @@ impl StatsAccumulator {
                 ..Default::default()
             },
             transfer_rows: Vec::new(),
+            nearest_pairs: Vec::new(),
+            pairs_for: Vec::new(),
         }
     }
 
@@ -82,13 +184,25 @@ impl StatsAccumulator {
     pub fn add_tick(&mut self, rows: &[TelemetryRow]) {
         self.transfer_rows.clear();
         for r in rows {
-            let acc = self
-                .stages
-                .entry((r.vehicle, r.stage))
-                .or_insert_with(|| StageAccumulator {
-                    t_start_s: r.t_s,
-                    ..Default::default()
-                });
+            let vehicle = r.vehicle as usize;
+            if vehicle >= self.stages.len() {
+                self.stages.resize_with(vehicle + 1, Vec::new);
+            }
+            let seen = &mut self.stages[vehicle];
+            // Latest stage first: it is the one that continues on almost every row.
+            let acc = match seen.iter().rposition(|(stage, _)| *stage == r.stage) {
+                Some(at) => &mut seen[at].1,
+                None => {
+                    seen.push((
+                        r.stage,
+                        StageAccumulator {
+                            t_start_s: r.t_s,
+                            ..Default::default()
+                        },
+                    ));
+                    &mut seen.last_mut().expect("just pushed").1
+                }
+            };
             acc.t_end_s = r.t_s;
             acc.samples += 1;
             acc.sum_error += r.tracking_error_m;
@@ -112,27 +226,55 @@ impl StatsAccumulator {
                 _ => {}
             }
         }
-        // Relative distance error between every pair in transfer: |‖p_i − p_j‖ − ‖vp_i − vp_j‖|.
-        let t = &self.transfer_rows;
-        for i in 0..t.len() {
-            for j in i + 1..t.len() {
-                let actual = (vec2(t[i].x_m, t[i].y_m) - vec2(t[j].x_m, t[j].y_m)).norm();
-                let desired =
-                    (vec2(t[i].vp_x_m, t[i].vp_y_m) - vec2(t[j].vp_x_m, t[j].vp_y_m)).norm();
-                let e = (actual - desired).abs();
-                self.formation.pair_samples += 1;
-                self.formation_sum_pair += e;
-                self.formation.max_relative_distance_error_m =
-                    self.formation.max_relative_distance_error_m.max(e);
+        if self.transfer_rows.len() <= ALL_PAIRS_UP_TO {
+            // Relative distance error between every pair in transfer: |‖p_i − p_j‖ − ‖vp_i − vp_j‖|.
+            let n = self.transfer_rows.len();
+            for i in 0..n {
+                for j in i + 1..n {
+                    self.add_pair(i, j);
+                }
+            }
+        } else {
+            if !self.same_transfer_set() {
+                self.nearest_pairs = nearest_slot_pairs(&self.transfer_rows, NEAREST_SLOTS);
+                self.pairs_for = self.transfer_rows.iter().map(|r| r.vehicle).collect();
+            }
+            for k in 0..self.nearest_pairs.len() {
+                let (i, j) = self.nearest_pairs[k];
+                self.add_pair(i as usize, j as usize);
             }
         }
     }
 
+    fn add_pair(&mut self, i: usize, j: usize) {
+        let t = &self.transfer_rows;
+        let actual = (vec2(t[i].x_m, t[i].y_m) - vec2(t[j].x_m, t[j].y_m)).norm();
+        let desired = (vec2(t[i].vp_x_m, t[i].vp_y_m) - vec2(t[j].vp_x_m, t[j].vp_y_m)).norm();
+        let e = (actual - desired).abs();
+        self.formation.pair_samples += 1;
+        self.formation_sum_pair += e;
+        self.formation.max_relative_distance_error_m =
+            self.formation.max_relative_distance_error_m.max(e);
+    }
+
+    /// Whether this tick's transfer rows are the same vehicles as when the pairs were chosen.
+    fn same_transfer_set(&self) -> bool {
+        self.pairs_for.len() == self.transfer_rows.len()
+            && self
+                .pairs_for
+                .iter()
+                .zip(&self.transfer_rows)
+                .all(|(&v, r)| v == r.vehicle)
+    }
+
+    /// Per (vehicle, stage) in ascending order.
     pub fn stages(&self) -> Vec<StageStats> {
-        self.stages
-            .iter()
-            .map(|(&(vehicle, stage), a)| StageStats {
-                vehicle,
+        let mut out = Vec::new();
+        for (vehicle, seen) in self.stages.iter().enumerate() {
+            let mut seen: Vec<&(Stage, StageAccumulator)> = seen.iter().collect();
+            seen.sort_by_key(|(stage, _)| *stage);
+            out.extend(seen.into_iter().map(|(stage, a)| StageStats {
+                vehicle: vehicle as u32,
                 name: stage.name().to_string(),
                 t_start_s: a.t_start_s,
                 t_end_s: a.t_end_s,
@@ -141,8 +283,9 @@ impl StatsAccumulator {
                 max_tracking_error_m: a.max_error,
                 mean_lateral_accel_mps2: a.sum_abs_accel / a.samples as f64,
                 max_lateral_accel_mps2: a.max_abs_accel,
-            })
-            .collect()
+            }));
+        }
+        out
     }
 
     pub fn formation(&self) -> FormationStats {

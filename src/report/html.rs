@@ -35,11 +35,11 @@ pub fn number(value: Option<f64>, decimals: usize) -> String {
     }
 }
 
-/// A number with `digits` significant digits (at least as many decimals as the integer part
-/// needs none), "—" when missing: for rates that range from thousandths to thousands.
+/// A number with `digits` significant digits (no decimals once the integer part has them),
+/// "—" when missing: for rates that range from thousandths to thousands.
 pub fn significant(value: Option<f64>, digits: i32) -> String {
     match value {
-        Some(v) if v == 0.0 => "0".to_string(),
+        Some(0.0) => "0".to_string(),
         Some(v) if v.is_finite() => {
             let decimals = (digits - 1 - v.abs().log10().floor() as i32).clamp(0, 9) as usize;
             format!("{v:.decimals$}")

@@ -342,6 +342,7 @@ pub struct CoordinatorState {
     pub seq: u64,
     pub lost: Vec<bool>,
     pub last_known: Vec<Option<[f64; 2]>>,
+    pub goto_issued_s: Vec<Option<f64>>,
 }
 
 /// A [`VpLaw`] in the fields of its wire format (so that a saved state round-trips exactly).
@@ -402,6 +403,11 @@ impl Coordinator {
     /// How the formation answers a loss (`mission.on_vehicle_loss`).
     pub fn set_loss_policy(&mut self, policy: crate::core::faults::LossPolicy) {
         self.fleet.policy = policy;
+    }
+
+    /// The vehicles' cruise speed: where a vehicle lost in transit is, is estimated from it.
+    pub fn set_cruise_speed(&mut self, speed_mps: f64) {
+        self.fleet.cruise_speed_mps = Some(speed_mps);
     }
 
     pub fn is_lost(&self, vehicle: usize) -> bool {
@@ -480,6 +486,7 @@ impl Coordinator {
                 .iter()
                 .map(|p| p.map(|p| [p.x, p.y]))
                 .collect(),
+            goto_issued_s: self.fleet.goto_issued_s.clone(),
         }
     }
 
@@ -491,6 +498,7 @@ impl Coordinator {
             state.slot_of.len(),
             state.lost.len(),
             state.last_known.len(),
+            state.goto_issued_s.len(),
         ];
         if state.vehicles != n || lengths.iter().any(|&l| l != n) {
             return Err(format!(
@@ -541,6 +549,7 @@ impl Coordinator {
             .iter()
             .map(|p| p.map(|p| vec2(p[0], p[1])))
             .collect();
+        self.fleet.goto_issued_s = state.goto_issued_s.clone();
         Ok(())
     }
 
@@ -550,7 +559,24 @@ impl Coordinator {
             return Vec2::zeros();
         };
         match self.laws[vehicle] {
-            Some(VpLaw::Loiter { centre, .. }) | Some(VpLaw::GoTo { centre, .. }) => centre,
+            Some(VpLaw::Loiter { centre, .. }) => centre,
+            Some(VpLaw::GoTo { from, centre, .. }) => {
+                // On the line, as far as it has flown at cruise speed since the law was issued.
+                let issued = self.fleet.goto_issued_s[vehicle].unwrap_or_else(|| {
+                    self.timeline
+                        .iter()
+                        .find(|(_, e)| *e == MissionEvent::Assign)
+                        .map_or(0.0, |(tick, _)| *tick as f64 * self.dt_s)
+                });
+                let speed = self.fleet.cruise_speed_mps.unwrap_or(plan.group_speed_mps);
+                let leg = centre - from;
+                let flown = speed * (t_s - issued).max(0.0);
+                if leg.norm() <= flown || leg.norm() == 0.0 {
+                    centre
+                } else {
+                    from + leg * (flown / leg.norm())
+                }
+            }
             Some(VpLaw::Track {
                 offset,
                 t_start_s,
@@ -671,6 +697,15 @@ impl Coordinator {
         for &v in &alive {
             let slot = assignment.slot_of(v);
             let law = match (slot, progress) {
+                // Already within its circle's radius of the slot: no line to fly, circle it.
+                (Some(k), None) if (positions[v] - slots[k]).norm() <= plan.serve_radius_m => {
+                    VpLaw::Loiter {
+                        centre: slots[k],
+                        radius_m: plan.serve_radius_m,
+                        turn: plan.turn,
+                        stage: Stage::ServeA,
+                    }
+                }
                 (Some(k), None) => VpLaw::GoTo {
                     from: positions[v],
                     centre: slots[k],
@@ -695,6 +730,9 @@ impl Coordinator {
             self.slot_of[v] = slot;
             if Some(v) != rejoiner && self.laws[v].is_some_and(|old| same_anchor(&old, &law)) {
                 continue;
+            }
+            if let VpLaw::GoTo { .. } = law {
+                self.fleet.goto_issued_s[v] = Some(t_s);
             }
             self.laws[v] = Some(law);
             self.emit(tick, v, &law, out);
@@ -728,7 +766,7 @@ fn same_anchor(old: &VpLaw, new: &VpLaw) -> bool {
         ) => a == b && sa == sb,
         (
             VpLaw::GoTo { centre: a, .. } | VpLaw::Loiter { centre: a, .. },
-            VpLaw::GoTo { centre: b, .. },
+            VpLaw::GoTo { centre: b, .. } | VpLaw::Loiter { centre: b, .. },
         ) => a == b,
         _ => false,
     }

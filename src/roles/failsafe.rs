@@ -414,6 +414,12 @@ pub struct FleetView {
     pub policy: LossPolicy,
     /// The configured slot offsets (re-forming starts from these, not from an earlier re-form).
     pub configured_offsets: Vec<Vec2>,
+    /// When the fault handling issued each vehicle's current straight-line (GoTo) law; None:
+    /// the mission's assignment did, at t1.
+    pub goto_issued_s: Vec<Option<f64>>,
+    /// How fast vehicles fly a straight line (where a transiting vehicle is, is estimated from
+    /// it); None: the group speed.
+    pub cruise_speed_mps: Option<f64>,
 }
 
 impl FleetView {
@@ -427,6 +433,8 @@ impl FleetView {
             last_known: vec![None; plan.vehicles],
             policy: LossPolicy::default(),
             configured_offsets,
+            goto_issued_s: vec![None; plan.vehicles],
+            cruise_speed_mps: None,
         }
     }
 

@@ -317,6 +317,7 @@ impl Vehicle {
                             s.lookahead_m,
                             &position,
                             &velocity,
+                            state.airspeed_mps,
                             &point.position,
                             &point.velocity,
                             s.dt_s,

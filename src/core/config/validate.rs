@@ -2,15 +2,9 @@
 //! `locate` adds the line.
 use super::schema::*;
 use super::{Problem, Problems};
-use crate::core::formation::FormationShape;
 use crate::core::geometry::{vec2, Vec2};
 use crate::core::path::SinePiece;
 use std::collections::HashMap;
-
-/// Most slots a formation may have. Validation builds the slot offsets to check eq. 2, so an
-/// unbounded count (a typo such as `sides = 1000000000000`) would exhaust memory instead of
-/// being reported; 100 000 is ten times the largest fleet the benchmarks fly.
-const MAX_SLOTS: usize = 100_000;
 
 /// Most vertices a sampled curve may have (a 2 m chord over 2000 km): beyond that, building the
 /// path would exhaust memory rather than fail.
@@ -144,14 +138,6 @@ fn check_formation(m: &FormationMission, control: &Control, p: &mut Problems) {
     m.formation.check("mission.formation", p);
     m.assignment.check("mission.assignment", p);
     check_group_path("mission.group_path", &m.group_path, p);
-    if let Some((key, count)) = oversized_formation(&m.formation) {
-        p.push(Problem::error(
-            format!("mission.formation.{key}"),
-            count,
-            format!("gives more than {MAX_SLOTS} slots, more than validation and the coordinator can handle"),
-        ));
-        return;
-    }
     let Ok(offsets) = m.formation.offsets() else {
         return;
     };
@@ -261,21 +247,6 @@ fn check_sampling(key: &str, pieces: &[SinePiece], max_chord_m: f64, p: &mut Pro
             ),
         ));
     }
-}
-
-/// The field and value of a formation whose slot count exceeds [`MAX_SLOTS`], found without
-/// building it (summing ring counts with saturation, as they may overflow).
-fn oversized_formation(shape: &FormationShape) -> Option<(&'static str, usize)> {
-    let (key, count) = match shape {
-        FormationShape::Polygon { sides, .. } => ("sides", *sides),
-        FormationShape::Lattice { count, .. } => ("count", *count),
-        FormationShape::Rings { counts, .. } => (
-            "counts",
-            counts.iter().fold(0usize, |sum, &n| sum.saturating_add(n)),
-        ),
-        FormationShape::Slots { .. } | FormationShape::SlotsCsv { .. } => return None,
-    };
-    (count > MAX_SLOTS).then_some((key, count))
 }
 
 /// The first pair (i, j), i < j, of circles of `radius` around `centres` that touch or overlap,

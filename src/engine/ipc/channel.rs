@@ -157,6 +157,12 @@ pub struct ReceiverStats {
 /// Sending end of a channel. Each [`send`](Self::send) copies the value into a loaned
 /// shared-memory sample (the transport itself is zero-copy), then wakes the receivers' listeners.
 /// Owned by one thread (iceoryx2 ports are `!Send`).
+///
+/// A receiver reads samples through its connection to the sender, which it makes when it next
+/// polls (`try_recv`, `has_pending`, `wait_any`). Samples outlive a dropped sender only on
+/// receivers that had connected: a sender that is created, sends and is dropped before a
+/// receiver polls loses those samples there, although `send` counted that receiver as reached.
+/// A process that sends a last message before it exits must wait for an answer first.
 pub struct Sender<T: ZeroCopySend + Copy + Debug + 'static> {
     service: String,
     publisher: Publisher<ipc::Service, T, WireHeader>,

@@ -185,7 +185,7 @@ pub(crate) fn hint_for(detail: &str) -> &'static str {
         .iter()
         .find(|(key, _)| detail.contains(key))
         .map(|(_, hint)| *hint)
-        .unwrap_or("see the iceoryx2 error above; set RUST_LOG=debug for iceoryx2's own log")
+        .unwrap_or("see the iceoryx2 error above; IOX2_LOG_LEVEL=debug (with RUST_LOG=debug) shows iceoryx2's own log")
 }
 
 #[cfg(test)]
@@ -206,6 +206,6 @@ mod tests {
 
     #[test]
     fn unknown_errors_get_a_generic_hint() {
-        assert!(hint_for("SomethingNew").contains("RUST_LOG"));
+        assert!(hint_for("SomethingNew").contains("IOX2_LOG_LEVEL"));
     }
 }

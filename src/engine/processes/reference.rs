@@ -34,6 +34,7 @@ pub fn configure_coordinator(coordinator: &mut Coordinator, config: &Config) {
     if let Mission::Formation(m) = &config.mission {
         coordinator.set_loss_policy(m.on_vehicle_loss);
     }
+    coordinator.set_cruise_speed(config.control.cruise_speed_mps);
 }
 
 /// What the plant flies on orphaned airframes, from the configuration.

@@ -1,0 +1,355 @@
+//! Issue 5: the configuration parser and validator are fuzzed. Whatever the text, parsing
+//! returns a configuration or an error that names a key, never a panic; whatever a valid
+//! configuration says (fault schedules included), flying it never panics.
+//!
+//! The normal suite runs a few hundred cases; the long run is
+//! `cargo test --release --test fuzz_config -- --ignored` (FUZZ_CASES, default 20000).
+mod common;
+
+use proptest::prelude::*;
+use uavbs::core::config::{self, Config, PAPER_HEXAGON_TOML};
+use uavbs::engine::processes::reference::{FaultyInProcessLink, WithFaultLog};
+use uavbs::engine::run::Fleet;
+use uavbs::roles::lockstep::run_lockstep;
+
+/// Flies at most `ticks` control steps of `config`, with its fault schedule.
+fn fly_briefly(mut config: Config, ticks: u64) {
+    let dt = config.control.dt_s;
+    config.scenario.duration_s = Some(ticks as f64 * dt);
+    let Ok(fleet) = Fleet::build(&config) else {
+        return;
+    };
+    let ticks = fleet.plan.ticks.min(ticks);
+    let (mut link, mut plant) = FaultyInProcessLink::new(&config, fleet);
+    let mut sink = WithFaultLog {
+        sink: common::CollectRows::default(),
+        driver: link.driver.clone(),
+    };
+    let killed = link.plant_killed.clone();
+    run_lockstep(&mut plant, &mut link, &mut sink, ticks, |_| !killed.get()).unwrap();
+}
+
+/// Parses `text`; an error must name something the user can fix.
+fn check_text(text: &str) -> Option<Config> {
+    match config::parse("fuzz.toml", text) {
+        Ok(v) => Some(v.config),
+        Err(e) => {
+            let message = e.to_string();
+            assert!(
+                message.starts_with("fuzz.toml") && message.len() > 12,
+                "unhelpful error: {message}"
+            );
+            None
+        }
+    }
+}
+
+/// Random edits of the paper scenario's text: deletions, insertions of TOML-ish fragments,
+/// duplicated lines.
+fn mutated_text() -> impl Strategy<Value = String> {
+    let fragments = prop::sample::select(vec![
+        "[",
+        "]",
+        "=",
+        "\"",
+        "{",
+        "}",
+        ",",
+        ".",
+        "\n",
+        "-",
+        "0",
+        "1e308",
+        "-1",
+        "nan",
+        "inf",
+        "true",
+        "[[faults.events]]\n",
+        "kind = \"kill\"\n",
+        "target = \"vehicle\"\n",
+        "id = 99\n",
+        "t_s = -5\n",
+        "x",
+        " ",
+        "#",
+        "0.0",
+        "1e-300",
+    ]);
+    let edit = (
+        0usize..4,
+        any::<prop::sample::Index>(),
+        any::<prop::sample::Index>(),
+        fragments,
+    );
+    prop::collection::vec(edit, 1..6).prop_map(|edits| {
+        let mut text = PAPER_HEXAGON_TOML.to_string();
+        for (kind, at, len, fragment) in edits {
+            let at = at.index(text.len().max(1)).min(text.len());
+            let at = (0..=at)
+                .rev()
+                .find(|&i| text.is_char_boundary(i))
+                .unwrap_or(0);
+            match kind {
+                0 => {
+                    let end = (at + len.index(12)).min(text.len());
+                    let end = (end..=text.len())
+                        .find(|&i| text.is_char_boundary(i))
+                        .unwrap_or(text.len());
+                    text.replace_range(at..end, "");
+                }
+                1 | 2 => text.insert_str(at, fragment),
+                _ => {
+                    let line = text[at..].lines().next().unwrap_or("").to_string();
+                    text.insert_str(at, &format!("{line}\n"));
+                }
+            }
+        }
+        text
+    })
+}
+
+/// `--set` overrides of real keys with hostile values.
+fn overrides() -> impl Strategy<Value = Vec<String>> {
+    let keys = prop::sample::select(vec![
+        "control.dt_s",
+        "control.lookahead_m",
+        "control.cruise_speed_mps",
+        "control.altitude_m",
+        "mission.serve_radius_m",
+        "mission.start_radius_m",
+        "mission.assign_at_s",
+        "mission.transfer_at_s",
+        "mission.group_speed_mps",
+        "mission.formation.sides",
+        "mission.formation.radius_m",
+        "mission.loose_coupling_epsilon_m",
+        "mission.on_vehicle_loss",
+        "mission.surplus",
+        "faults.failsafe",
+        "faults.failsafe_radius_m",
+        "faults.recovery_error_m",
+        "scenario.duration_s",
+        "scenario.seed",
+        "updates.policy",
+        "updates.rate_hz",
+        "error_feedback.gamma",
+        "airframe.model",
+        "mission.assignment.kind",
+        "strategy.kind",
+    ]);
+    let values = prop::sample::select(vec![
+        "0",
+        "-1",
+        "1e308",
+        "-1e308",
+        "1e-300",
+        "nan",
+        "inf",
+        "-inf",
+        "\"reform\"",
+        "\"keep_shape\"",
+        "\"remove\"",
+        "\"spare\"",
+        "\"periodic\"",
+        "\"hold_last\"",
+        "\"circle\"",
+        "\"x\"",
+        "[1, 2]",
+        "{ a = 1 }",
+        "true",
+        "3",
+        "7",
+        "0.5",
+        "100000",
+        "18446744073709551615",
+    ]);
+    prop::collection::vec((keys, values).prop_map(|(k, v)| format!("{k}={v}")), 0..5)
+}
+
+/// Random `[[faults.events]]` tables, valid or not.
+fn fault_schedule() -> impl Strategy<Value = String> {
+    // Mostly plausible values, so that a good share of schedules validates and flies.
+    let kind = prop::sample::select(vec![
+        "kill",
+        "kill",
+        "restart",
+        "restart",
+        "drop_updates",
+        "delay_updates",
+        "explode",
+    ]);
+    let target = prop::sample::select(vec![
+        "vehicle",
+        "vehicle",
+        "vehicle",
+        "coordinator",
+        "plant",
+        "launcher",
+    ]);
+    let event = (
+        kind,
+        target,
+        prop::option::weighted(0.8, 0u32..7),
+        -10.0f64..1300.0,
+        prop::option::of(-5.0f64..400.0),
+        prop::option::of(-0.2f64..1.2),
+        prop::option::of(-5.0f64..60.0),
+    );
+    prop::collection::vec(event, 0..4).prop_map(|events| {
+        let mut text = String::new();
+        for (kind, target, id, t, duration, fraction, delay) in events {
+            text += &format!(
+                "[[faults.events]]\nt_s = {t:?}\nkind = \"{kind}\"\ntarget = \"{target}\"\n"
+            );
+            if let Some(id) = id {
+                text += &format!("id = {id}\n");
+            }
+            if let Some(d) = duration {
+                text += &format!("duration_s = {d:?}\n");
+            }
+            if let Some(f) = fraction {
+                text += &format!("fraction = {f:?}\n");
+            }
+            if let Some(d) = delay {
+                text += &format!("delay_s = {d:?}\n");
+            }
+            text += "\n";
+        }
+        text
+    })
+}
+
+/// Each case returns whether its input was valid (so that the suite can check that it does
+/// not only exercise the error paths).
+fn text_case(text: &str) -> bool {
+    match check_text(text) {
+        Some(config) => {
+            // Whatever validation let through flies without a panic.
+            fly_briefly(config, 30);
+            true
+        }
+        None => false,
+    }
+}
+
+fn overrides_case(sets: &[String]) -> bool {
+    match config::parse_with_overrides("fuzz.toml", PAPER_HEXAGON_TOML, sets) {
+        Ok(v) => {
+            let c = &v.config;
+            // Validation never lets a non-finite or non-positive step or speed through.
+            assert!(
+                c.control.dt_s.is_finite() && c.control.dt_s > 0.0,
+                "{sets:?}"
+            );
+            assert!(
+                c.control.cruise_speed_mps.is_finite() && c.control.cruise_speed_mps > 0.0,
+                "{sets:?}"
+            );
+            assert!(
+                c.faults.failsafe_radius_m.is_finite() && c.faults.failsafe_radius_m > 0.0,
+                "{sets:?}"
+            );
+            fly_briefly(v.config, 30);
+            true
+        }
+        Err(e) => {
+            assert!(!e.to_string().is_empty());
+            false
+        }
+    }
+}
+
+fn schedule_case(schedule: &str) -> bool {
+    let text = format!("{PAPER_HEXAGON_TOML}\n{schedule}");
+    let valid = check_text(&text);
+    if let Some(config) = valid.clone() {
+        // A schedule that validates names real vehicles, alternates kills and restarts and
+        // stays within (0, 1] for fractions: flying all of it never panics.
+        for e in &config.faults.events {
+            assert!(e.t_s.is_finite() && e.t_s >= 0.0);
+            if let Some(id) = e.id {
+                assert!(id < 6);
+            }
+            if let Some(f) = e.fraction {
+                assert!(f > 0.0 && f <= 1.0);
+            }
+        }
+        fly_briefly(config, 1300);
+    }
+    valid.is_some()
+}
+
+/// Runs `cases` cases of `strategy` through `case`; returns how many inputs were valid.
+fn run<S: Strategy>(strategy: S, cases: u32, case: impl Fn(S::Value) -> bool) -> u32 {
+    let valid = std::cell::Cell::new(0);
+    let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig {
+        cases,
+        ..ProptestConfig::default()
+    });
+    runner
+        .run(&strategy, |input| {
+            if case(input) {
+                valid.set(valid.get() + 1);
+            }
+            Ok(())
+        })
+        .unwrap();
+    valid.get()
+}
+
+#[test]
+fn mutated_texts_parse_or_fail_with_a_message() {
+    let valid = run(mutated_text(), 300, |t| text_case(&t));
+    // Both paths are exercised: some edits leave a valid file (a comment, a blank), most not.
+    assert!(valid > 0 && valid < 300, "{valid} of 300 valid");
+}
+
+#[test]
+fn hostile_overrides_never_panic() {
+    let valid = run(overrides(), 300, |s| overrides_case(&s));
+    assert!(valid > 15 && valid < 300, "{valid} of 300 valid");
+}
+
+#[test]
+fn random_fault_schedules_validate_and_fly() {
+    let valid = run(fault_schedule(), 80, |s| schedule_case(&s));
+    assert!(valid > 8 && valid < 80, "{valid} of 80 valid");
+}
+
+fn long_cases() -> u32 {
+    std::env::var("FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20_000)
+}
+
+#[test]
+#[ignore]
+fn long_fuzz_of_texts_overrides_and_schedules() {
+    let n = long_cases();
+    let texts = run(mutated_text(), n, |t| text_case(&t));
+    let sets = run(overrides(), n, |s| overrides_case(&s));
+    let schedules = run(fault_schedule(), n / 20, |s| schedule_case(&s));
+    println!(
+        "valid inputs: texts {texts}/{n}, overrides {sets}/{n}, schedules {schedules}/{}",
+        n / 20
+    );
+}
+
+#[test]
+fn invalid_schedules_are_refused_with_the_key_and_the_fix() {
+    let cases = [
+        ("[[faults.events]]\nt_s = 10.0\nkind = \"kill\"\ntarget = \"vehicle\"\n", "faults.events[0].id"),
+        ("[[faults.events]]\nt_s = 10.0\nkind = \"kill\"\ntarget = \"vehicle\"\nid = 6\n", "vehicles 0..6"),
+        ("[[faults.events]]\nt_s = 10.0\nkind = \"restart\"\ntarget = \"coordinator\"\n", "kill it at an earlier time"),
+        ("[[faults.events]]\nt_s = 10.0\nkind = \"drop_updates\"\ntarget = \"coordinator\"\nduration_s = 5.0\nfraction = 2.0\n", "(0, 1]"),
+        ("[[faults.events]]\nt_s = 10.0\nkind = \"explode\"\ntarget = \"vehicle\"\n", "kind"),
+        ("[faults]\nfailsafe = \"parachute\"\n", "failsafe"),
+    ];
+    for (schedule, says) in cases {
+        let err = config::parse("paper.toml", &format!("{PAPER_HEXAGON_TOML}\n{schedule}"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(says), "{schedule}\n→ {err}");
+    }
+}

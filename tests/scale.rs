@@ -1,0 +1,232 @@
+//! Issue 7, engine at scale: thread count does not change results, telemetry thinning keeps the
+//! statistics, sweeps write one row per run, and the nearest-slot pairs are the true k nearest.
+use rand::{Rng, SeedableRng};
+use std::path::Path;
+use uavbs::core::config::{self, Config, PAPER_HEXAGON_TOML};
+use uavbs::engine::run::run_inprocess_threads;
+use uavbs::output::run_dir::{SUMMARY_JSON, TELEMETRY_CSV};
+use uavbs::output::stats::nearest_slot_pairs;
+use uavbs::output::summary::Summary;
+use uavbs::output::telemetry::{Status, TelemetryRow};
+use uavbs::sweep::{run_sweep, SweepAxis, SweepOptions, SUMMARY_COLUMNS, SWEEP_CSV};
+
+fn paper(overrides: &[&str]) -> Config {
+    let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    config::parse_with_overrides("paper", PAPER_HEXAGON_TOML, &overrides)
+        .unwrap()
+        .config
+}
+
+/// Runs `config` on `threads` threads; returns telemetry.csv and the summary without its
+/// wall-clock figures.
+fn fly(config: &Config, threads: usize, dir: &Path) -> (String, Summary) {
+    let mut summary = run_inprocess_threads(config, dir, threads).unwrap();
+    summary.wall_time_s = 0.0;
+    summary.real_time_factor = 0.0;
+    (
+        std::fs::read_to_string(dir.join(TELEMETRY_CSV)).unwrap(),
+        summary,
+    )
+}
+
+#[test]
+fn thread_count_does_not_change_telemetry_or_summary() {
+    let scaled = uavbs::bench::fleet_config(80, 400).unwrap();
+    let cases = [
+        ("paper", paper(&[])),
+        (
+            "consensus ring (peer states every step)",
+            paper(&["strategy.kind=consensus", "strategy.graph=ring"]),
+        ),
+        ("80 vehicles", scaled),
+    ];
+    for (name, config) in cases {
+        let one = tempfile::tempdir().unwrap();
+        let two = tempfile::tempdir().unwrap();
+        let (t1, s1) = fly(&config, 1, one.path());
+        let (t2, s2) = fly(&config, 2, two.path());
+        assert!(t1.lines().count() > 1000, "{name}: telemetry has rows");
+        assert!(
+            t1 == t2,
+            "{name}: telemetry differs between 1 and 2 threads"
+        );
+        assert_eq!(s1, s2, "{name}");
+        assert!(s1.messages["sensor_actuator"].count > 0, "{name}");
+    }
+}
+
+#[test]
+fn thinned_telemetry_keeps_every_tenth_tick_and_the_same_statistics() {
+    let full_dir = tempfile::tempdir().unwrap();
+    let thin_dir = tempfile::tempdir().unwrap();
+    let (full, full_summary) = fly(&paper(&[]), 1, full_dir.path());
+    let (thin, thin_summary) = fly(
+        &paper(&["output.telemetry_every_ticks=10"]),
+        1,
+        thin_dir.path(),
+    );
+    let vehicles = full_summary.vehicles;
+    let full_lines: Vec<&str> = full.lines().collect();
+    let expected: Vec<&str> = std::iter::once(full_lines[0])
+        .chain(
+            full_lines[1..]
+                .chunks(vehicles)
+                .step_by(10)
+                .flatten()
+                .copied(),
+        )
+        .collect();
+    let thin_lines: Vec<&str> = thin.lines().collect();
+    assert_eq!(thin_lines, expected);
+    let ticks = full_summary.ticks as usize;
+    assert_eq!(thin_lines.len() - 1, ticks.div_ceil(10) * vehicles);
+    assert_eq!(full_summary.stages, thin_summary.stages);
+    assert_eq!(full_summary.formation, thin_summary.formation);
+    assert_eq!(full_summary.loose_coupling, thin_summary.loose_coupling);
+    assert_eq!(full_summary.energy_j, thin_summary.energy_j);
+
+    let off_dir = tempfile::tempdir().unwrap();
+    let (off, off_summary) = fly(
+        &paper(&["output.telemetry_every_ticks=0"]),
+        1,
+        off_dir.path(),
+    );
+    assert_eq!(off.lines().collect::<Vec<_>>(), vec![full_lines[0]]);
+    assert_eq!(full_summary.formation, off_summary.formation);
+}
+
+#[test]
+fn sweep_writes_one_row_per_run_with_the_swept_values_and_each_runs_figures() {
+    let out = tempfile::tempdir().unwrap();
+    let axes = vec![
+        SweepAxis {
+            key: "control.lookahead_m".to_string(),
+            values: vec!["50".to_string(), "80".to_string()],
+        },
+        SweepAxis {
+            key: "updates.policy".to_string(),
+            values: vec!["event".to_string()],
+        },
+    ];
+    let text = PAPER_HEXAGON_TOML.to_string();
+    let rows = run_sweep(&SweepOptions {
+        config_name: "paper".to_string(),
+        config_text: text,
+        axes,
+        seeds: 2,
+        out: out.path().to_path_buf(),
+        threads: 2,
+    })
+    .unwrap();
+    assert_eq!(rows.len(), 4);
+    let mut reader = csv::Reader::from_path(out.path().join(SWEEP_CSV)).unwrap();
+    let header: Vec<String> = reader.headers().unwrap().iter().map(String::from).collect();
+    let mut expected_header = vec![
+        "run".to_string(),
+        "control.lookahead_m".to_string(),
+        "updates.policy".to_string(),
+        "seed".to_string(),
+    ];
+    expected_header.extend(SUMMARY_COLUMNS.iter().map(|c| c.to_string()));
+    assert_eq!(header, expected_header);
+    let records: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+    assert_eq!(records.len(), 4);
+    let base_seed = paper(&[]).scenario.seed;
+    for (i, r) in records.iter().enumerate() {
+        assert_eq!(r[0], i.to_string());
+        assert_eq!(&r[1], ["50", "50", "80", "80"][i]);
+        assert_eq!(r[3].parse::<u64>().unwrap(), base_seed + (i as u64 % 2));
+        // The figures are the run's own summary.json (which is written to 15 significant digits).
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1.0);
+        let run_dir = Path::new(&r[header.len() - 1]);
+        let summary: Summary =
+            serde_json::from_str(&std::fs::read_to_string(run_dir.join(SUMMARY_JSON)).unwrap())
+                .unwrap();
+        let mean_position: f64 = r[4].parse().unwrap();
+        assert!(close(
+            mean_position,
+            summary.formation.mean_position_error_m
+        ));
+        assert!(mean_position > 0.0);
+        let fraction: f64 = r[7].parse().unwrap();
+        assert!(close(
+            fraction,
+            summary.loose_coupling.within_epsilon_fraction
+        ));
+        assert!(fraction > 0.5 && fraction <= 1.0);
+        let config_toml = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
+        let lookahead = config::parse_with_overrides("run", &config_toml, &[])
+            .unwrap()
+            .config
+            .control
+            .lookahead_m;
+        assert_eq!(lookahead, [50.0, 50.0, 80.0, 80.0][i]);
+    }
+    // A different look-ahead flies differently.
+    assert_ne!(records[0][4], records[2][4]);
+}
+
+fn row(vehicle: u32, x: f64, y: f64) -> TelemetryRow {
+    TelemetryRow {
+        t_s: 0.0,
+        vehicle,
+        stage: uavbs::core::mission::Stage::Transfer,
+        x_m: x,
+        y_m: y,
+        z_m: 100.0,
+        heading_rad: 0.0,
+        speed_mps: 30.0,
+        lat_accel_mps2: 0.0,
+        along_accel_mps2: 0.0,
+        ref_x_m: x,
+        ref_y_m: y,
+        vp_x_m: x,
+        vp_y_m: y,
+        tracking_error_m: 0.0,
+        airspeed_mps: 30.0,
+        status: Status::Ok,
+    }
+}
+
+#[test]
+fn nearest_slot_pairs_are_the_brute_force_k_nearest() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    for (n, k, clustered) in [
+        (200, 8, false),
+        (500, 5, true),
+        (70, 8, false),
+        (9, 8, false),
+    ] {
+        let rows: Vec<TelemetryRow> = (0..n)
+            .map(|i| {
+                let (x, y) = if clustered && i % 2 == 0 {
+                    (rng.gen_range(0.0..50.0), rng.gen_range(0.0..50.0))
+                } else {
+                    (rng.gen_range(0.0..20_000.0), rng.gen_range(0.0..3_000.0))
+                };
+                row(i as u32, x, y)
+            })
+            .collect();
+        let mut brute = Vec::new();
+        for (i, a) in rows.iter().enumerate() {
+            let mut d: Vec<(f64, usize)> = rows
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(j, b)| {
+                    (
+                        (a.vp_x_m - b.vp_x_m).powi(2) + (a.vp_y_m - b.vp_y_m).powi(2),
+                        j,
+                    )
+                })
+                .collect();
+            d.sort_by(|p, q| p.partial_cmp(q).unwrap());
+            for &(_, j) in d.iter().take(k) {
+                brute.push((i.min(j) as u32, i.max(j) as u32));
+            }
+        }
+        brute.sort_unstable();
+        brute.dedup();
+        assert_eq!(nearest_slot_pairs(&rows, k), brute, "n {n}, k {k}");
+    }
+}
