@@ -379,10 +379,9 @@ impl<M: Probe> Side<M> for RawSide<'_, '_, M> {
                             deadline - now,
                         )
                         .map_err(raw("waiting"))?;
-                    if matches!(
-                        run,
-                        WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
-                    ) {
+                    // Any non-fatal signal (SIGCHLD, SIGCONT, ...) interrupts the wait: wait
+                    // again, as the project's transport does; only SIGINT/SIGTERM end it.
+                    if matches!(run, WaitSetRunResult::TerminationRequest) {
                         return Err(BenchIpcError::Protocol("terminated by a signal".into()));
                     }
                 }

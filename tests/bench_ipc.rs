@@ -81,7 +81,8 @@ fn bench_ipc_prints_every_case_with_ordered_figures() {
             );
         }
     }
-    assert_eq!(stdout.matches("target ").count(), 2, "{stdout}");
+    let verdicts = stdout.lines().filter(|l| l.starts_with("target ")).count();
+    assert_eq!(verdicts, 2, "{stdout}");
 }
 
 #[test]

@@ -67,6 +67,13 @@ impl ErrorFeedbackParams {
     }
 }
 
+/// A position and a ground velocity (of the vehicle, or of its virtual point).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    pub position: Vec2,
+    pub velocity: Vec2,
+}
+
 /// Position error to the virtual point in the vehicle frame (eq. 13–14): (dx along the ground
 /// velocity, dy to the left). dz = 0 at constant altitude.
 pub fn vehicle_frame_error(
@@ -89,13 +96,14 @@ pub fn vehicle_frame_error(
 pub fn track_accel(
     params: &ErrorFeedbackParams,
     lookahead_m: f64,
-    position: &Vec2,
-    ground_velocity: &Vec2,
+    vehicle: &Motion,
     airspeed_mps: f64,
-    virtual_point: &Vec2,
-    virtual_point_velocity: &Vec2,
+    virtual_point: &Motion,
     dt_s: f64,
 ) -> f64 {
+    let (position, ground_velocity) = (&vehicle.position, &vehicle.velocity);
+    let (virtual_point, virtual_point_velocity) =
+        (&virtual_point.position, &virtual_point.velocity);
     let (dx, _) = vehicle_frame_error(position, ground_velocity, virtual_point);
     let speed = ground_velocity.norm();
     let x_axis = if speed > 0.0 {
@@ -155,21 +163,29 @@ mod tests {
         let behind = track_accel(
             &p,
             60.0,
-            &vec2(0.0, 0.0),
-            &v,
+            &Motion {
+                position: vec2(0.0, 0.0),
+                velocity: v,
+            },
             30.0,
-            &vec2(30.0, 0.0),
-            &v,
+            &Motion {
+                position: vec2(30.0, 0.0),
+                velocity: v,
+            },
             1.0,
         );
         let ahead = track_accel(
             &p,
             60.0,
-            &vec2(60.0, 0.0),
-            &v,
+            &Motion {
+                position: vec2(60.0, 0.0),
+                velocity: v,
+            },
             30.0,
-            &vec2(30.0, 0.0),
-            &v,
+            &Motion {
+                position: vec2(30.0, 0.0),
+                velocity: v,
+            },
             1.0,
         );
         assert!((behind - 0.5).abs() < 1e-12, "−γ·dx/L = 30/60");
@@ -187,11 +203,15 @@ mod tests {
         let a = track_accel(
             &p,
             60.0,
-            &vec2(0.0, 0.0),
-            &v,
+            &Motion {
+                position: vec2(0.0, 0.0),
+                velocity: v,
+            },
             30.0,
-            &vec2(300.0, 0.0),
-            &v,
+            &Motion {
+                position: vec2(300.0, 0.0),
+                velocity: v,
+            },
             1.0,
         );
         assert_eq!(a, p.max_accel_mps2);

@@ -203,7 +203,7 @@ impl Coordinator {
         }
         self.advance_structure(t_s);
         if let Some(every) = self.resend_every_ticks {
-            if tick % every == 0 {
+            if tick.is_multiple_of(every) {
                 let already: Vec<u32> = out[before..].iter().map(|m| m.vehicle).collect();
                 for vehicle in 0..self.laws.len() {
                     if let Some(law) = self.laws[vehicle] {
@@ -294,20 +294,20 @@ impl Coordinator {
             }
         };
         let mut changed = Vec::new();
-        for v in 0..positions.len() {
+        for (v, &position) in positions.iter().enumerate() {
             self.slot_of[v] = assignment.slot_of(v);
             if self.fleet.is_lost(v) {
                 continue;
             }
             let law = match self.slot_of[v] {
                 Some(slot) => VpLaw::GoTo {
-                    from: positions[v],
+                    from: position,
                     centre: slots[slot],
                     radius_m: plan.serve_radius_m,
                     turn: plan.turn,
                 },
                 None => VpLaw::Loiter {
-                    centre: positions[v],
+                    centre: position,
                     radius_m: plan.start_radius_m,
                     turn: plan.turn,
                     stage: Stage::Spare,
@@ -697,15 +697,14 @@ impl Coordinator {
         for &v in &alive {
             let slot = assignment.slot_of(v);
             let law = match (slot, progress) {
-                // Already within its circle's radius of the slot: no line to fly, circle it.
-                (Some(k), None) if (positions[v] - slots[k]).norm() <= plan.serve_radius_m => {
-                    VpLaw::Loiter {
-                        centre: slots[k],
-                        radius_m: plan.serve_radius_m,
-                        turn: plan.turn,
-                        stage: Stage::ServeA,
-                    }
-                }
+                // Already at the slot (a vehicle coming back to its own hole): a line of no
+                // length gives guidance nothing to follow, so it circles the slot at once.
+                (Some(k), None) if (positions[v] - slots[k]).norm() < 1.0 => VpLaw::Loiter {
+                    centre: slots[k],
+                    radius_m: plan.serve_radius_m,
+                    turn: plan.turn,
+                    stage: Stage::ServeA,
+                },
                 (Some(k), None) => VpLaw::GoTo {
                     from: positions[v],
                     centre: slots[k],

@@ -1,7 +1,7 @@
 //! The vehicle role: one UAV-BS's onboard controller (direction controller + error controller).
 //! It knows its own state and its virtual-point law, nothing of the other vehicles.
 use crate::core::config::{Config, Strategy};
-use crate::core::error_feedback::{hold_speed_accel, track_accel, ErrorFeedbackParams};
+use crate::core::error_feedback::{hold_speed_accel, track_accel, ErrorFeedbackParams, Motion};
 use crate::core::geometry::{vec2, Vec2};
 use crate::core::guidance::guide;
 use crate::core::mission::{track_point, MissionPlan, MovingPoint, PlanKind, Stage, VpLaw};
@@ -315,11 +315,12 @@ impl Vehicle {
                         along = track_accel(
                             &s.error_feedback,
                             s.lookahead_m,
-                            &position,
-                            &velocity,
+                            &Motion { position, velocity },
                             state.airspeed_mps,
-                            &point.position,
-                            &point.velocity,
+                            &Motion {
+                                position: point.position,
+                                velocity: point.velocity,
+                            },
                             s.dt_s,
                         );
                         let stage = if self.leg == Leg::Joining {
@@ -388,7 +389,7 @@ impl Vehicle {
         if point.arrived {
             return;
         }
-        let implied_centres = self
+        let mut implied_centres = self
             .peers
             .iter()
             .filter_map(|(_, p)| p.filter(|p| p.tracking == 1))
@@ -401,7 +402,7 @@ impl Vehicle {
             });
         match self.settings.strategy {
             Strategy::LeaderFollower { .. } => {
-                if let Some((centre, velocity)) = implied_centres.last() {
+                if let Some((centre, velocity)) = implied_centres.next_back() {
                     point.position = centre + offset;
                     point.velocity = velocity;
                 }

@@ -83,6 +83,11 @@ impl RunScope {
                 value: self.iceoryx_prefix(),
                 allowed: format!("iceoryx2 rejected it ({e:?}); use a shorter run id"),
             })?;
+        // Opening a service would otherwise list every node of the run to clean up dead ones
+        // (≈77 ms with 500 nodes), once per service: the plant of a 500-vehicle fleet opens
+        // over a thousand. Dead nodes are still cleaned when a node is created or dropped, and
+        // by `Endpoint::scan_peers`, which the roles call when a peer goes quiet.
+        config.global.service.cleanup_dead_nodes_on_open = false;
         Ok(config)
     }
 

@@ -256,7 +256,7 @@ impl Liveness {
             return Ok(false);
         }
         self.last_scan = Some(std::time::Instant::now());
-        let alive = endpoint.scan_peers()?.alive.iter().any(|n| *n == self.node);
+        let alive = endpoint.scan_peers()?.alive.contains(&self.node);
         // Before it was ever seen, absence means "not started yet" (processes started by hand).
         let dead = self.seen && !alive;
         self.seen |= alive;
