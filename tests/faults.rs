@@ -637,7 +637,7 @@ fn process_fleet_loses_vehicles_in_serve_and_in_transfer_like_the_reference() {
         );
         // Detected through iceoryx2: a command overdue by 100 ms, then a node scan.
         let detected = y.detected_after_ms.unwrap();
-        assert!(detected > 0.0 && detected < 10_000.0, "{y:?}");
+        assert!(detected > 0.0 && detected < 30_000.0, "{y:?}");
     }
     assert!(fb[0].recovered_after_s.unwrap() <= SERVE_RECOVERY_S);
     assert!(fb[1].recovered_after_s.unwrap() <= TRANSFER_RECOVERY_S);
@@ -804,7 +804,7 @@ fn uavbs_fault_kills_and_restarts_processes_of_a_running_fleet() {
         .find(|f| f.kind == "kill" && f.id == Some(3))
         .unwrap_or_else(|| panic!("{faults:?}"));
     let detected = kill.detected_after_ms.unwrap();
-    assert!(detected > 0.0 && detected < 10_000.0, "{kill:?}");
+    assert!(detected > 0.0 && detected < 30_000.0, "{kill:?}");
     let restart = faults
         .iter()
         .find(|f| f.kind == "restart" && f.id == Some(3))

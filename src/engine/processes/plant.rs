@@ -337,6 +337,9 @@ impl IpcPlantLink {
                 });
             }
         }
+        // The launcher reports a restart before the new process exists, so every restart notice
+        // that belongs to these announcements is readable now.
+        self.drain_notices()?;
         for m in heard {
             self.on_rejoin(&m);
         }
