@@ -47,10 +47,10 @@ pub fn init_logging() {
         .try_init();
 }
 
-/// Reads and validates a configuration (the built-in paper scenario when `path` is None), with
-/// overrides applied; prints warnings to stderr.
-pub fn load_config(path: Option<&Path>, overrides: &[String]) -> Result<Validated, CliError> {
-    let (name, text) = match path {
+/// The name and text of a configuration file, or of the built-in paper scenario when `path` is
+/// None.
+pub fn config_text(path: Option<&Path>) -> Result<(String, String), CliError> {
+    Ok(match path {
         Some(p) => (
             p.display().to_string(),
             std::fs::read_to_string(p).map_err(|source| CliError::Read {
@@ -62,7 +62,13 @@ pub fn load_config(path: Option<&Path>, overrides: &[String]) -> Result<Validate
             "paper-hexagon.toml (built in)".to_string(),
             PAPER_HEXAGON_TOML.to_string(),
         ),
-    };
+    })
+}
+
+/// Reads and validates a configuration (the built-in paper scenario when `path` is None), with
+/// overrides applied; prints warnings to stderr.
+pub fn load_config(path: Option<&Path>, overrides: &[String]) -> Result<Validated, CliError> {
+    let (name, text) = config_text(path)?;
     let mut validated = config::parse_with_overrides(&name, &text, overrides)?;
     if let Some(resolved) = resolve_slot_files(&validated.config, path)? {
         // Validate again with the slots written out, so that eq. 2 and the slot count are
@@ -264,19 +270,7 @@ pub fn sweep(
     out: Option<PathBuf>,
     threads: usize,
 ) -> Result<(), CliError> {
-    let (config_name, config_text) = match path {
-        Some(p) => (
-            p.display().to_string(),
-            std::fs::read_to_string(p).map_err(|source| CliError::Read {
-                path: p.to_path_buf(),
-                source,
-            })?,
-        ),
-        None => (
-            "paper-hexagon.toml (built in)".to_string(),
-            PAPER_HEXAGON_TOML.to_string(),
-        ),
-    };
+    let (config_name, config_text) = config_text(path)?;
     let axes = sets
         .iter()
         .map(|s| crate::sweep::parse_axis(s))

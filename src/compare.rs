@@ -209,19 +209,7 @@ pub struct CompareOptions {
 /// Flies every variant into `out/<n>-<label>/`, writes `comparison.csv`, `comparison.md`,
 /// `cost_vs_error.svg` and `comparison.html`, and returns the table.
 pub fn compare(options: &CompareOptions) -> Result<Vec<Vec<String>>, CliError> {
-    let (name, base_text) = match &options.config {
-        Some(p) => (
-            p.display().to_string(),
-            std::fs::read_to_string(p).map_err(|source| CliError::Read {
-                path: p.clone(),
-                source,
-            })?,
-        ),
-        None => (
-            "paper-hexagon.toml (built in)".to_string(),
-            config::PAPER_HEXAGON_TOML.to_string(),
-        ),
-    };
+    let (name, base_text) = crate::cli::config_text(options.config.as_deref())?;
     std::fs::create_dir_all(&options.out).map_err(|source| CliError::Read {
         path: options.out.clone(),
         source,

@@ -1105,20 +1105,45 @@ fn a_rogue_publisher_is_refused_and_corrupted_messages_are_counted_and_ignored()
     assert!(s["rejected"]["commands"].as_u64().unwrap() >= 4 * EACH);
 }
 
-/// Kills random vehicles (and sometimes restarts them) across many lockstep process fleets and
-/// prints survived/total: a run survives when it completes and every vehicle that flies itself
-/// at the end serves the new area within ε. `SOAK_RUNS` sets the number of runs (default 20).
+/// Whether the run in `dir` survived: it completed, and every vehicle that flies itself at the
+/// end serves the new area within ε.
+fn survived(out: &Output, dir: &Path) -> bool {
+    out.status.success() && {
+        let text = std::fs::read_to_string(dir.join("telemetry.csv")).unwrap();
+        let last: Vec<Vec<&str>> = text
+            .lines()
+            .rev()
+            .take(6)
+            .map(|l| l.split(',').collect())
+            .collect();
+        last.iter()
+            .filter(|f| f[16] == "ok")
+            .all(|f| f[2] == "serve_b" && f[14].parse::<f64>().unwrap() <= 10.0)
+    }
+}
+
+/// Kills random vehicles across many process fleets and prints survived/total. Two kinds of
+/// runs: lockstep fleets whose `[faults]` schedule kills (and sometimes restarts) 1–3 random
+/// vehicles at random times (`SOAK_RUNS`, default 20), and realtime fleets (100× real time)
+/// whose vehicle processes the test itself SIGKILLs at random wall-clock moments, restarting
+/// some with `uavbs fault restart` (`SOAK_ASYNC_RUNS`, default 5). A run survives when it
+/// completes and every vehicle that flies itself at the end serves the new area within ε.
+///
+/// `SOAK_RUNS=30 SOAK_ASYNC_RUNS=10 cargo test --release --test faults -- --ignored soak --nocapture`
 #[test]
 #[ignore]
 fn soak_random_vehicle_kills_across_many_runs() {
     use rand::{Rng, SeedableRng};
-    let runs: usize = std::env::var("SOAK_RUNS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(20);
+    let env = |name: &str, default: usize| {
+        std::env::var(name)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(default)
+    };
+    let (runs, async_runs) = (env("SOAK_RUNS", 20), env("SOAK_ASYNC_RUNS", 5));
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
     let tmp = tempfile::tempdir().unwrap();
-    let (mut survived, mut kills) = (0, 0);
+    let (mut ok_runs, mut kills) = (0, 0);
     for run in 0..runs {
         let mut schedule = String::new();
         let victims = rng.gen_range(1..=3);
@@ -1143,29 +1168,18 @@ fn soak_random_vehicle_kills_across_many_runs() {
             &dir,
             &paper_text(&schedule, &[policy, "scenario.duration_s=1700"]),
         );
+        let out_dir = dir.join("out");
         let out = launch(&[
             "run",
             path.to_str().unwrap(),
             "--engine",
             "ipc",
             "--out",
-            dir.join("out").to_str().unwrap(),
+            out_dir.to_str().unwrap(),
         ])
         .wait_output(GENEROUS);
-        let ok = out.status.success() && {
-            let text = std::fs::read_to_string(dir.join("out/telemetry.csv")).unwrap();
-            let last: Vec<Vec<&str>> = text
-                .lines()
-                .rev()
-                .take(6)
-                .map(|l| l.split(',').collect())
-                .collect();
-            last.iter()
-                .filter(|f| f[16] == "ok")
-                .all(|f| f[2] == "serve_b" && f[14].parse::<f64>().unwrap() <= 10.0)
-        };
-        if ok {
-            survived += 1;
+        if survived(&out, &out_dir) {
+            ok_runs += 1;
         } else {
             eprintln!(
                 "run {run} did not survive: {}\n{schedule}",
@@ -1173,6 +1187,66 @@ fn soak_random_vehicle_kills_across_many_runs() {
             );
         }
     }
-    println!("soak: survived {survived}/{runs} runs ({kills} vehicle kills)");
-    assert_eq!(survived, runs);
+    let (mut async_ok, mut async_kills) = (0, 0);
+    for run in 0..async_runs {
+        let dir = tmp.path().join(format!("async-{run}"));
+        let d = dir.to_str().unwrap().to_string();
+        let fleet = launch(&[
+            "run",
+            "--engine",
+            "ipc",
+            "--mode",
+            "realtime",
+            "--speed",
+            "100",
+            "--set",
+            "scenario.duration_s=1700",
+            "--out",
+            &d,
+        ]);
+        let _cleanup = FleetGuard(dir.clone());
+        wait_until_flying(&dir);
+        let mut ids: Vec<u32> = (0..6).collect();
+        for _ in 0..rng.gen_range(1..=3) {
+            std::thread::sleep(Duration::from_millis(rng.gen_range(200..3000)));
+            let id = ids.remove(rng.gen_range(0..ids.len()));
+            let name = format!("vehicle-{id}");
+            let Some(pid) = uavbs::engine::processes::faults::FleetFile::read(&dir)
+                .ok()
+                .and_then(|f| f.processes.get(&name).copied())
+            else {
+                continue;
+            };
+            sigkill(pid);
+            async_kills += 1;
+            if rng.gen_bool(0.5) {
+                std::thread::sleep(Duration::from_millis(rng.gen_range(100..1500)));
+                let out = uavbs(&[
+                    "fault",
+                    "restart",
+                    "vehicle",
+                    &id.to_string(),
+                    "--run-dir",
+                    &d,
+                ]);
+                assert!(
+                    out.status.success(),
+                    "{}",
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+        }
+        let out = fleet.wait_output(GENEROUS);
+        if survived(&out, &dir) {
+            async_ok += 1;
+        } else {
+            eprintln!(
+                "async run {run} did not survive: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+    }
+    println!("soak: scheduled kills survived {ok_runs}/{runs} runs ({kills} vehicle kills)");
+    println!("soak: SIGKILLs at random moments survived {async_ok}/{async_runs} runs ({async_kills} vehicle kills)");
+    assert_eq!((ok_runs, async_ok), (runs, async_runs));
 }
