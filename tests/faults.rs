@@ -995,6 +995,28 @@ fn a_rogue_publisher_is_refused_and_corrupted_messages_are_counted_and_ignored()
     wait_until_flying(&run);
     let fleet = uavbs::engine::processes::faults::FleetFile::read(&run).unwrap();
     let scope = RunScope::new(&fleet.run_id).unwrap();
+    // The run's IPC resources are the owner's only (iceoryx2's one exception: the small
+    // per-domain management segment, `…global_mgmt`, which it creates world-writable).
+    let prefix = format!("uavbs_{}_", fleet.run_id);
+    let mut checked = 0;
+    for dir in [
+        "/dev/shm",
+        "/tmp/iceoryx2",
+        "/tmp/iceoryx2/nodes",
+        "/tmp/iceoryx2/services",
+    ] {
+        for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if !name.starts_with(&prefix) || name.ends_with("global_mgmt") {
+                continue;
+            }
+            let mode =
+                std::os::unix::fs::PermissionsExt::mode(&entry.metadata().unwrap().permissions());
+            assert_eq!(mode & 0o077, 0, "{dir}/{name} has mode {mode:o}");
+            checked += 1;
+        }
+    }
+    assert!(checked > 20, "only {checked} files of the run found");
     let rogue = Endpoint::new(&scope, "rogue").unwrap();
     let channels = Channels {
         vehicles: fleet.vehicles,

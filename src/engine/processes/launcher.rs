@@ -524,7 +524,13 @@ impl Supervisor {
     /// The plant ended: the others exit by themselves (end-of-run message, or they notice the
     /// plant's death); whatever still runs after the grace period is stopped.
     fn after_plant(&mut self, status: ExitStatus) -> Result<(), RunError> {
-        let plant_gone_ms = self.started.elapsed().as_secs_f64() * 1e3;
+        let plant_gone_ms = self
+            .fleet
+            .exits
+            .iter()
+            .rev()
+            .find(|e| e.name == "plant")
+            .map_or(self.started.elapsed().as_secs_f64() * 1e3, |e| e.at_ms);
         let deadline = Instant::now() + GRACE;
         while Instant::now() < deadline && self.children.iter_mut().any(|c| c.poll().is_none()) {
             std::thread::sleep(SUPERVISE_INTERVAL);
@@ -558,7 +564,7 @@ impl Supervisor {
             .fleet
             .exits
             .iter()
-            .filter(|e| e.at_ms >= plant_gone_ms - 1.0 && e.name != "plant")
+            .filter(|e| e.at_ms >= plant_gone_ms && e.name != "plant" && !e.expected)
             .collect();
         let slowest_ms = others
             .iter()
@@ -577,8 +583,7 @@ impl Supervisor {
             detected_after_ms: Some(slowest_ms),
             recovered_after_s: None,
             detail: format!(
-                "the plant ended ({}); {} other process(es) exited by themselves within {:.0} ms{}",
-                status_text(status),
+                "{} other process(es) exited by themselves within {:.0} ms of the plant's end{}",
                 others.len(),
                 slowest_ms,
                 if stragglers.is_empty() {
