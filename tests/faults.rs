@@ -13,9 +13,10 @@
 //! random vehicles across many process fleets and prints survived/total.
 mod common;
 
+use common::process::launch;
 use common::CollectRows;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 use uavbs::core::config::{self, Config, Mission, PAPER_HEXAGON_TOML};
 use uavbs::core::faults::reformed_offsets;
@@ -493,44 +494,6 @@ proptest::proptest! {
 const UAVBS: &str = env!("CARGO_BIN_EXE_uavbs");
 const GENEROUS: Duration = Duration::from_secs(240);
 
-/// Kills the child on drop, so that a failed assertion leaves no process behind (the launcher
-/// kills its own children when it goes).
-struct Guard(Option<Child>);
-
-impl Guard {
-    fn wait_output(mut self, timeout: Duration) -> Output {
-        let mut child = self.0.take().unwrap();
-        let deadline = Instant::now() + timeout;
-        loop {
-            if child.try_wait().unwrap().is_some() {
-                return child.wait_with_output().unwrap();
-            }
-            if Instant::now() > deadline {
-                let _ = child.kill();
-                let out = child.wait_with_output().unwrap();
-                panic!(
-                    "timed out after {timeout:?}: stderr {}",
-                    String::from_utf8_lossy(&out.stderr)
-                );
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-
-    fn pid(&self) -> u32 {
-        self.0.as_ref().unwrap().id()
-    }
-}
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if let Some(c) = self.0.as_mut() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
 /// Kills every process listed in a run's fleet.json on drop (for tests that SIGKILL the
 /// launcher, whose children would otherwise outlive it).
 struct FleetGuard(PathBuf);
@@ -548,16 +511,6 @@ impl Drop for FleetGuard {
 fn sigkill(pid: u32) {
     // SAFETY: kill(2) with a pid this test started (directly or through its launcher).
     unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
-}
-
-fn launch(args: &[&str]) -> Guard {
-    let child = Command::new(UAVBS)
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("uavbs starts");
-    Guard(Some(child))
 }
 
 fn uavbs(args: &[&str]) -> Output {

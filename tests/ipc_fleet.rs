@@ -1,57 +1,17 @@
 //! The distributed runtime with real processes: the launcher spawns plant, coordinator and one
 //! process per vehicle. No wall-clock asserts; every child is cleaned up by the launcher (and the
 //! launcher itself is killed on drop if a test fails while it runs).
+mod common;
+
+use common::process::launch;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 const UAVBS: &str = env!("CARGO_BIN_EXE_uavbs");
 
 fn bin(name: &str) -> PathBuf {
     Path::new(UAVBS).parent().unwrap().join(name)
-}
-
-/// Kills the child on drop, so that a failed assertion leaves no process behind.
-struct Guard(Option<Child>);
-
-impl Guard {
-    fn wait_output(mut self, timeout: Duration) -> Output {
-        let mut child = self.0.take().unwrap();
-        let deadline = Instant::now() + timeout;
-        loop {
-            if child.try_wait().unwrap().is_some() {
-                return child.wait_with_output().unwrap();
-            }
-            if Instant::now() > deadline {
-                let _ = child.kill();
-                let out = child.wait_with_output().unwrap();
-                panic!(
-                    "timed out after {timeout:?}: stderr {}",
-                    String::from_utf8_lossy(&out.stderr)
-                );
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-}
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if let Some(c) = self.0.as_mut() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-fn launch(args: &[&str]) -> Guard {
-    let child = Command::new(UAVBS)
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("uavbs starts");
-    Guard(Some(child))
 }
 
 fn summary(dir: &Path) -> serde_json::Value {

@@ -3,6 +3,8 @@
 // Each test crate uses a different subset of these helpers.
 #![allow(dead_code)]
 
+pub mod process;
+
 use std::convert::Infallible;
 use uavbs::core::config::{self, Config, Validated, PAPER_HEXAGON_TOML};
 use uavbs::core::geometry::{vec2, Vec2};

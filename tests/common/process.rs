@@ -1,0 +1,52 @@
+//! Real processes in tests: a child killed on drop, so that a failed assertion leaves no
+//! process behind (the launcher kills its own children when it goes).
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+pub struct Guard(Option<Child>);
+
+impl Guard {
+    /// Waits for the child's exit and output; kills it and fails the test after `timeout`.
+    pub fn wait_output(mut self, timeout: Duration) -> Output {
+        let mut child = self.0.take().unwrap();
+        let deadline = Instant::now() + timeout;
+        loop {
+            if child.try_wait().unwrap().is_some() {
+                return child.wait_with_output().unwrap();
+            }
+            if Instant::now() > deadline {
+                let _ = child.kill();
+                let out = child.wait_with_output().unwrap();
+                panic!(
+                    "timed out after {timeout:?}: stderr {}",
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.0.as_ref().unwrap().id()
+    }
+}
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Some(c) = self.0.as_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Starts `uavbs ARGS` with piped output.
+pub fn launch(args: &[&str]) -> Guard {
+    let child = Command::new(env!("CARGO_BIN_EXE_uavbs"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("uavbs starts");
+    Guard(Some(child))
+}
