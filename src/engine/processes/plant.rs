@@ -38,6 +38,8 @@ use std::time::{Duration, Instant};
 const CONTROL_TIMEOUT: Duration = Duration::from_secs(10);
 /// How long the plant waits for a restarted process to announce itself.
 const REJOIN_TIMEOUT: Duration = Duration::from_secs(30);
+/// How often the plant reads the channels on which restarted processes and the launcher speak.
+const ANNOUNCEMENT_POLL: Duration = Duration::from_millis(5);
 
 /// The plant's ports and what it measures on them.
 pub struct IpcPlantLink {
@@ -77,6 +79,7 @@ pub struct IpcPlantLink {
     /// A transport error inside `begin_tick` (which cannot return one), reported at the next
     /// call that can.
     failure: Option<ProcessError>,
+    last_announcements: Option<Instant>,
 }
 
 impl IpcPlantLink {
@@ -356,12 +359,22 @@ impl IpcPlantLink {
     }
 
     fn begin(&mut self, tick: u64, t_s: f64) -> Result<(), ProcessError> {
-        self.drain_notices()?;
         let due = self.driver.borrow_mut().due(tick, t_s);
-        for event in due {
-            self.execute(event)?;
+        // Announcements and the launcher's reports are rare: look at most every
+        // ANNOUNCEMENT_POLL (they are not part of the lockstep protocol; the schedule's own
+        // restarts are waited for in `execute`), so that a fast lockstep tick stays cheap.
+        let poll = self
+            .last_announcements
+            .is_none_or(|t| t.elapsed() >= ANNOUNCEMENT_POLL);
+        if poll || !due.is_empty() || !self.rejoined_later.is_empty() {
+            self.last_announcements = Some(Instant::now());
+            self.drain_notices()?;
+            for event in due {
+                self.execute(event)?;
+            }
+            self.drain_rejoins()?;
         }
-        self.drain_rejoins()
+        Ok(())
     }
 }
 
@@ -667,6 +680,7 @@ pub fn run_plant(args: &RoleArgs, mode: TimeMode) -> Result<(), ProcessError> {
         fleet_seq: 0,
         control_seq: 0,
         failure: None,
+        last_announcements: None,
     };
     let started = Instant::now();
     let figures = |link: &IpcPlantLink, plant: &Plant, recorder: &Recorder, completed: bool| {
