@@ -1,6 +1,7 @@
 //! One tick of the in-process engine (every vehicle's control step, the plant's integration and
-//! the statistics; telemetry off) on the scaled polygon scenario at N = 1000 and 10,000.
-//! `cargo bench --bench engine_tick`; prints ns per vehicle step besides criterion's time per tick.
+//! the statistics; telemetry off) on the scaled polygon scenario at N = 1000 and 10,000, and at
+//! 10,000 on two threads. `cargo bench --bench engine_tick`; prints ns per vehicle step and the
+//! real-time factor at 10 Hz besides criterion's time per tick.
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::time::{Duration, Instant};
 use uavbs::bench::fleet_config;
@@ -10,11 +11,11 @@ use uavbs::output::run_dir::Recorder;
 /// Ticks flown before measuring, so that vehicles have laws and path hints as in a run.
 const WARM_UP_TICKS: u64 = 20;
 
-fn engine(vehicles: usize) -> InProcessEngine {
+fn engine(vehicles: usize, threads: usize) -> InProcessEngine {
     // Long enough that the benchmark never flies past the planned mission.
     let config = fleet_config(vehicles, 100_000).expect("the scaled scenario is valid");
     let recorder = Recorder::stats_only(epsilon_of(&config));
-    let mut engine = InProcessEngine::new(&config, recorder, 1).expect("the fleet builds");
+    let mut engine = InProcessEngine::new(&config, recorder, threads).expect("the fleet builds");
     engine
         .run_ticks(WARM_UP_TICKS)
         .expect("in-process ticks cannot fail");
@@ -27,9 +28,14 @@ fn engine_tick(c: &mut Criterion) {
         .sample_size(10)
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(5));
-    for vehicles in [1000, 10_000] {
-        let mut e = engine(vehicles);
-        group.bench_function(format!("{vehicles} vehicles"), |b| {
+    for (vehicles, threads) in [(1000, 1), (10_000, 1), (10_000, 2)] {
+        let mut e = engine(vehicles, threads);
+        let name = if threads == 1 {
+            format!("{vehicles} vehicles")
+        } else {
+            format!("{vehicles} vehicles, {threads} threads")
+        };
+        group.bench_function(&name, |b| {
             b.iter_custom(|ticks| {
                 let started = Instant::now();
                 e.run_ticks(ticks).expect("in-process ticks cannot fail");
@@ -39,8 +45,10 @@ fn engine_tick(c: &mut Criterion) {
         let ticks = 20;
         let started = Instant::now();
         e.run_ticks(ticks).expect("in-process ticks cannot fail");
-        let ns = started.elapsed().as_secs_f64() * 1e9 / (ticks as f64 * vehicles as f64);
-        println!("engine_tick/{vehicles} vehicles: {ns:.0} ns per vehicle step");
+        let wall_s = started.elapsed().as_secs_f64();
+        let ns = wall_s * 1e9 / (ticks as f64 * vehicles as f64);
+        let real_time = ticks as f64 * e.plan.dt_s / wall_s;
+        println!("engine_tick/{name}: {ns:.0} ns per vehicle step, {real_time:.1}× real time");
     }
     group.finish();
 }

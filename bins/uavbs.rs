@@ -36,6 +36,9 @@ enum Command {
     Sweep(SweepArgs),
     /// Kill or restart one process of a running fleet (`uavbs run --engine ipc --out DIR`).
     Fault(FaultArgs),
+    /// Terminal dashboard of a running fleet (`uavbs run --engine ipc --out DIR`): map, stage,
+    /// per-vehicle error and message rates. It only reads RUN_DIR; q quits.
+    Live { run_dir: PathBuf },
 }
 
 #[derive(Args)]
@@ -98,6 +101,10 @@ struct RunArgs {
     /// Override a configuration value, e.g. --set control.lookahead_m=80 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     overrides: Vec<String>,
+    /// ipc engine: a live terminal dashboard of the fleet while it flies (map, stage, error
+    /// and message rates per vehicle), e.g. with --mode realtime --speed 20. q closes it.
+    #[arg(long)]
+    live: bool,
 }
 
 #[derive(Clone, Copy, ValueEnum, Default)]
@@ -242,9 +249,11 @@ fn main() -> ExitCode {
                 overrides: a.overrides,
                 report: !a.no_report,
                 threads: a.threads,
+                live: a.live,
             })
         }
         Command::Report { run_dir } => cli::report(&run_dir),
+        Command::Live { run_dir } => cli::live(&run_dir),
         Command::Bench(BenchCommand::Engine {
             vehicles,
             ticks,

@@ -11,6 +11,15 @@ use std::path::Path;
 /// The paper scenario scaled to `vehicles`: a regular polygon wide enough that the serving
 /// circles do not overlap (eq. 2), starts on a wider ring, 10 Hz control, `ticks` ticks.
 pub fn fleet_config(vehicles: usize, ticks: u64) -> Result<Config, config::ConfigError> {
+    fleet_config_with(vehicles, ticks, &[])
+}
+
+/// [`fleet_config`] with further `key=value` overrides applied after its own (e.g. a strategy).
+pub fn fleet_config_with(
+    vehicles: usize,
+    ticks: u64,
+    extra_overrides: &[&str],
+) -> Result<Config, config::ConfigError> {
     let serve_radius = 400.0;
     let sides = vehicles.max(3);
     let radius = 1.2 * serve_radius / (std::f64::consts::PI / sides as f64).sin();
@@ -27,7 +36,7 @@ pub fn fleet_config(vehicles: usize, ticks: u64) -> Result<Config, config::Confi
         })
         .collect();
     let dt = 0.1;
-    let overrides = vec![
+    let mut overrides = vec![
         format!("mission.start_positions=[{}]", starts.join(", ")),
         format!("mission.formation.sides={sides}"),
         format!("mission.formation.radius_m={radius:.1}"),
@@ -35,6 +44,7 @@ pub fn fleet_config(vehicles: usize, ticks: u64) -> Result<Config, config::Confi
         format!("scenario.duration_s={}", ticks as f64 * dt),
         format!("scenario.name=bench-fleet-{vehicles}"),
     ];
+    overrides.extend(extra_overrides.iter().map(|o| o.to_string()));
     Ok(config::parse_with_overrides("bench fleet", config::PAPER_HEXAGON_TOML, &overrides)?.config)
 }
 

@@ -22,6 +22,9 @@ pub enum CliError {
     Run(#[from] RunError),
     #[error("{0}")]
     Sweep(#[from] crate::sweep::SweepError),
+    /// `--live` / `uavbs live` asked for something the live view cannot do.
+    #[error("{0}")]
+    Live(String),
 }
 
 impl CliError {
@@ -33,6 +36,7 @@ impl CliError {
                 crate::sweep::SweepError::Run { .. } | crate::sweep::SweepError::Io { .. },
             ) => 1,
             CliError::Sweep(_) => 2,
+            CliError::Live(_) => 2,
         }
     }
 }
@@ -145,6 +149,79 @@ pub struct RunOptions {
     pub report: bool,
     /// In-process engine: threads for the vehicles' control steps (results do not depend on it).
     pub threads: usize,
+    /// ipc engine: show the live terminal dashboard while the fleet flies (instead of the
+    /// progress bar).
+    pub live: bool,
+}
+
+/// The live view running on its own thread beside the launcher.
+struct LiveThread {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: std::thread::JoinHandle<std::io::Result<crate::live::LiveExit>>,
+}
+
+impl LiveThread {
+    fn start(run_dir: &Path, speed: Option<f64>) -> Result<LiveThread, CliError> {
+        use std::io::IsTerminal;
+        if !std::io::stdout().is_terminal() {
+            return Err(CliError::Live(
+                "--live needs a terminal on stdout: run it in a terminal (or drop --live; `uavbs live RUN_DIR` attaches later)".into(),
+            ));
+        }
+        // The dashboard owns the terminal: no progress bar under it.
+        crate::output::progress::suppress(true);
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (dir, flag) = (run_dir.to_path_buf(), stop.clone());
+        let thread = std::thread::Builder::new()
+            .name("live".into())
+            .spawn(move || {
+                let exit = crate::live::run_dashboard(&dir, speed, &flag)?;
+                match exit {
+                    // Ctrl-C in raw mode is a key, not a signal: hand it to the launcher's handler.
+                    // SAFETY: raise(3) on this process; the launcher handles SIGINT by stopping the fleet.
+                    crate::live::LiveExit::Interrupt => unsafe {
+                        libc::raise(libc::SIGINT);
+                    },
+                    crate::live::LiveExit::Quit => {
+                        eprintln!("live view closed; the run goes on (Ctrl-C stops it)")
+                    }
+                    crate::live::LiveExit::Stopped => {}
+                }
+                Ok(exit)
+            })
+            .map_err(|e| CliError::Live(format!("cannot start the live view: {e}")))?;
+        Ok(LiveThread { stop, thread })
+    }
+
+    /// Closes the view (the run is over) and gives the terminal back.
+    fn finish(self) {
+        self.stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        match self.thread.join() {
+            Ok(Err(e)) => tracing::warn!(error = %e, "the live view failed"),
+            Err(_) => tracing::warn!("the live view panicked"),
+            Ok(Ok(_)) => {}
+        }
+    }
+}
+
+/// `uavbs live RUN_DIR`: the dashboard of a running (or finished) run directory, until q.
+pub fn live(run_dir: &Path) -> Result<(), CliError> {
+    use std::io::IsTerminal;
+    if !run_dir.join(crate::output::run_dir::CONFIG_TOML).exists() {
+        return Err(CliError::Live(format!(
+            "{} is not a run directory (no config.toml): pass the --out of a `uavbs run --engine ipc`",
+            run_dir.display()
+        )));
+    }
+    if !std::io::stdout().is_terminal() {
+        return Err(CliError::Live(
+            "uavbs live needs a terminal on stdout".into(),
+        ));
+    }
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    crate::live::run_dashboard(run_dir, None, &stop)
+        .map_err(|e| CliError::Live(format!("live view: {e}")))?;
+    Ok(())
 }
 
 pub fn run(options: &RunOptions) -> Result<(), CliError> {
@@ -162,21 +239,43 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
             std::process::id(),
         )
     });
+    let live = match (options.live, &options.engine) {
+        (false, _) => None,
+        (true, EngineChoice::Processes { mode, .. }) => {
+            let speed = match mode {
+                TimeMode::Realtime { speed } => Some(*speed),
+                TimeMode::Lockstep => None,
+            };
+            Some(LiveThread::start(&run_dir, speed)?)
+        }
+        (true, EngineChoice::InProcess) => {
+            return Err(CliError::Live(
+                "--live needs --engine ipc (best with --mode realtime --speed S): the in-process engine has no processes to watch".into(),
+            ))
+        }
+    };
     let summary = match options.engine {
         // A fault schedule needs the fault-aware in-process link; without one the plain engine.
         EngineChoice::InProcess if !config.faults.is_empty() => {
             crate::engine::processes::reference::run_inprocess_with_faults(&config, &run_dir)?
         }
         EngineChoice::InProcess => run_inprocess_threads(&config, &run_dir, options.threads)?,
-        EngineChoice::Processes { mode, wait } => run_ipc(
-            &config,
-            &run_dir,
-            &LaunchOptions {
-                mode,
-                wait,
-                bin_dir: None,
-            },
-        )?,
+        EngineChoice::Processes { mode, wait } => {
+            let outcome = run_ipc(
+                &config,
+                &run_dir,
+                &LaunchOptions {
+                    mode,
+                    wait,
+                    bin_dir: None,
+                },
+            );
+            // Give the terminal back before anything is printed, errors included.
+            if let Some(live) = live {
+                live.finish();
+            }
+            outcome?
+        }
     };
     if summary.engine == "ipc" {
         let m = &summary.messages;

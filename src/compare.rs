@@ -80,7 +80,7 @@ pub fn default_variants() -> Vec<Variant> {
 /// A strategy "holds the formation" when its transfer-stage position error stays below this.
 pub const HOLDS_FORMATION_MAX_ERROR_M: f64 = 100.0;
 
-pub const COLUMNS: [&str; 10] = [
+pub const COLUMNS: [&str; 15] = [
     "strategy",
     "coordination msgs/vehicle/s",
     "coordination bytes/s",
@@ -91,40 +91,116 @@ pub const COLUMNS: [&str; 10] = [
     "coordination latency p99 (µs)",
     "holds formation",
     "transfer samples",
+    "loss: vehicle killed",
+    "loss: detected after (ms)",
+    "loss: in order again after (s)",
+    "loss: transfer error max (m)",
+    "loss: holds formation",
 ];
 
+/// One variant flown twice: as configured, and with one vehicle process killed.
+#[derive(Debug, Clone)]
+pub struct Flown {
+    pub variant: Variant,
+    pub summary: Summary,
+    pub loss: LossRun,
+}
+
+/// The run with one vehicle lost: which one, and what the fleet made of it.
+#[derive(Debug, Clone)]
+pub struct LossRun {
+    /// The vehicle killed: the leader under leader–follower, vehicle 0 otherwise.
+    pub vehicle: u32,
+    pub is_leader: bool,
+    pub t_s: f64,
+    pub summary: Summary,
+}
+
+/// Which vehicle the loss run kills, and when: halfway between the assignment and the start of
+/// the transfer (time to notice, re-form and settle before the formation moves), or at a third
+/// of the run for missions without those stages.
+pub fn loss_event(config: &Config) -> Result<(u32, bool, f64), RunError> {
+    let plan = crate::core::mission::MissionPlan::from_config(config)?;
+    let t_s = match &plan.kind {
+        crate::core::mission::PlanKind::Formation(f) => {
+            0.5 * (f.assign_tick + f.transfer_tick) as f64 * plan.dt_s
+        }
+        crate::core::mission::PlanKind::Follow(_) => plan.ticks as f64 * plan.dt_s / 3.0,
+    };
+    Ok(match config.strategy {
+        config::Strategy::LeaderFollower { leader } => (leader, true, t_s),
+        _ => (0, false, t_s),
+    })
+}
+
+/// The `[[faults.events]]` table that kills `vehicle` at `t_s`.
+pub fn kill_event_toml(vehicle: u32, t_s: f64) -> String {
+    format!("\n[[faults.events]]\nt_s = {t_s:?}\nkind = \"kill\"\ntarget = \"vehicle\"\nid = {vehicle}\n")
+}
+
+fn holds_formation(s: &Summary) -> bool {
+    s.formation.samples > 0 && s.formation.max_position_error_m < HOLDS_FORMATION_MAX_ERROR_M
+}
+
+fn holds_text(s: &Summary) -> String {
+    match holds_formation(s) {
+        true => "yes".into(),
+        false => format!("no (max error ≥ {HOLDS_FORMATION_MAX_ERROR_M} m)"),
+    }
+}
+
 /// The comparison table, one row per flown variant (pure: summaries in, text cells out).
-pub fn table_rows(results: &[(Variant, Summary)]) -> Vec<Vec<String>> {
+pub fn table_rows(results: &[Flown]) -> Vec<Vec<String>> {
     results
         .iter()
-        .map(|(v, s)| {
-            let coordination = s.messages.get("coordination").copied();
-            let sensor = s.messages.get("sensor_actuator").copied();
-            let p99 = s
-                .latency_ns
-                .as_ref()
-                .and_then(|l| l.get("coordination"))
-                .filter(|l| l.samples > 0)
-                .map(|l| l.p99 as f64 / 1e3);
-            let holds = s.formation.samples > 0
-                && s.formation.max_position_error_m < HOLDS_FORMATION_MAX_ERROR_M;
-            vec![
-                v.label.clone(),
-                format!("{:.4}", coordination.map_or(0.0, |c| c.per_vehicle_per_s)),
-                format!("{:.1}", coordination.map_or(0.0, |c| c.bytes_per_s)),
-                format!("{:.2}", sensor.map_or(0.0, |c| c.per_vehicle_per_s)),
-                format!("{:.2}", s.formation.mean_position_error_m),
-                format!("{:.2}", s.formation.max_position_error_m),
-                format!("{:.2}", s.formation.mean_relative_distance_error_m),
-                p99.map_or("n/a (in process)".to_string(), |v| format!("{v:.1}")),
-                if holds {
-                    "yes".into()
-                } else {
-                    format!("no (max error ≥ {HOLDS_FORMATION_MAX_ERROR_M} m)")
-                },
-                s.formation.samples.to_string(),
-            ]
-        })
+        .map(
+            |Flown {
+                 variant: v,
+                 summary: s,
+                 loss,
+             }| {
+                let coordination = s.messages.get("coordination").copied();
+                let sensor = s.messages.get("sensor_actuator").copied();
+                let p99 = s
+                    .latency_ns
+                    .as_ref()
+                    .and_then(|l| l.get("coordination"))
+                    .filter(|l| l.samples > 0)
+                    .map(|l| l.p99 as f64 / 1e3);
+                let kill = loss
+                    .summary
+                    .faults
+                    .iter()
+                    .find(|f| f.kind == "kill" && f.id == Some(loss.vehicle));
+                let mut row = vec![
+                    v.label.clone(),
+                    format!("{:.4}", coordination.map_or(0.0, |c| c.per_vehicle_per_s)),
+                    format!("{:.1}", coordination.map_or(0.0, |c| c.bytes_per_s)),
+                    format!("{:.2}", sensor.map_or(0.0, |c| c.per_vehicle_per_s)),
+                    format!("{:.2}", s.formation.mean_position_error_m),
+                    format!("{:.2}", s.formation.max_position_error_m),
+                    format!("{:.2}", s.formation.mean_relative_distance_error_m),
+                    p99.map_or("n/a (in process)".to_string(), |v| format!("{v:.1}")),
+                    holds_text(s),
+                    s.formation.samples.to_string(),
+                ];
+                row.extend([
+                    format!(
+                        "v{}{} at {:.0} s",
+                        loss.vehicle,
+                        if loss.is_leader { " (leader)" } else { "" },
+                        loss.t_s
+                    ),
+                    kill.and_then(|k| k.detected_after_ms)
+                        .map_or("not detected".into(), |ms| format!("{ms:.0}")),
+                    kill.and_then(|k| k.recovered_after_s)
+                        .map_or("never".into(), |s| format!("{s:.1}")),
+                    format!("{:.2}", loss.summary.formation.max_position_error_m),
+                    holds_text(&loss.summary),
+                ]);
+                row
+            },
+        )
         .collect()
 }
 
@@ -142,21 +218,27 @@ pub fn markdown(columns: &[&str], rows: &[Vec<String>]) -> String {
 }
 
 /// Messages per vehicle per second against formation error, one point per strategy.
-pub fn cost_vs_error_svg(results: &[(Variant, Summary)]) -> Result<String, String> {
+pub fn cost_vs_error_svg(results: &[Flown]) -> Result<String, String> {
     let points: Vec<(String, f64, f64)> = results
         .iter()
-        .map(|(v, s)| {
-            let rate = s
-                .messages
-                .get("coordination")
-                .map_or(0.0, |c| c.per_vehicle_per_s)
-                .max(1e-4);
-            (
-                v.label.clone(),
-                rate,
-                s.formation.mean_position_error_m.max(1e-2),
-            )
-        })
+        .map(
+            |Flown {
+                 variant: v,
+                 summary: s,
+                 ..
+             }| {
+                let rate = s
+                    .messages
+                    .get("coordination")
+                    .map_or(0.0, |c| c.per_vehicle_per_s)
+                    .max(1e-4);
+                (
+                    v.label.clone(),
+                    rate,
+                    s.formation.mean_position_error_m.max(1e-2),
+                )
+            },
+        )
         .collect();
     let mut svg = String::new();
     {
@@ -206,8 +288,10 @@ pub struct CompareOptions {
     pub overrides: Vec<String>,
 }
 
-/// Flies every variant into `out/<n>-<label>/`, writes `comparison.csv`, `comparison.md`,
-/// `cost_vs_error.svg` and `comparison.html`, and returns the table.
+/// Flies every variant into `out/<n>-<label>/`, and again with one vehicle process killed into
+/// `out/<n>-<label>-loss/` (always over processes: a kill needs them), writes
+/// `comparison.csv`, `comparison.md`, `cost_vs_error.svg` and `comparison.html`, and returns
+/// the table.
 pub fn compare(options: &CompareOptions) -> Result<Vec<Vec<String>>, CliError> {
     let (name, base_text) = crate::cli::config_text(options.config.as_deref())?;
     std::fs::create_dir_all(&options.out).map_err(|source| CliError::Read {
@@ -222,7 +306,26 @@ pub fn compare(options: &CompareOptions) -> Result<Vec<Vec<String>>, CliError> {
         let dir = options.out.join(format!("{i}-{}", slug(&v.label)));
         eprintln!("compare: flying {} → {}", v.label, dir.display());
         let summary = fly(&config, &dir, options.ipc)?;
-        results.push((v, summary));
+        let (vehicle, is_leader, t_s) = loss_event(&config)?;
+        let loss_text = format!("{base_text}{}", kill_event_toml(vehicle, t_s));
+        let loss_config = config::parse_with_overrides(&name, &loss_text, &overrides)?.config;
+        let loss_dir = options.out.join(format!("{i}-{}-loss", slug(&v.label)));
+        eprintln!(
+            "compare: flying {} with vehicle {vehicle} killed at {t_s:.0} s → {}",
+            v.label,
+            loss_dir.display()
+        );
+        let loss = LossRun {
+            vehicle,
+            is_leader,
+            t_s,
+            summary: fly(&loss_config, &loss_dir, true)?,
+        };
+        results.push(Flown {
+            variant: v,
+            summary,
+            loss,
+        });
     }
     let rows = table_rows(&results);
     write_outputs(&options.out, &rows, &results)?;
@@ -245,11 +348,7 @@ fn fly(config: &Config, dir: &Path, ipc: bool) -> Result<Summary, RunError> {
     }
 }
 
-fn write_outputs(
-    out: &Path,
-    rows: &[Vec<String>],
-    results: &[(Variant, Summary)],
-) -> Result<(), CliError> {
+fn write_outputs(out: &Path, rows: &[Vec<String>], results: &[Flown]) -> Result<(), CliError> {
     let io = |path: PathBuf| move |source| CliError::Read { path, source };
     let csv_path = out.join("comparison.csv");
     let mut writer = csv::Writer::from_path(&csv_path).map_err(|e| CliError::Read {

@@ -15,6 +15,7 @@ pub mod cli;
 pub mod compare;
 pub mod core;
 pub mod engine;
+pub mod live;
 pub mod output;
 pub mod report;
 pub mod roles;

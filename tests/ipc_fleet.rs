@@ -146,22 +146,25 @@ fn fleet_runs_one_real_process_per_vehicle_and_two_fleets_stay_apart() {
     ]);
     let fast = launch(&["run", "--engine", "ipc", "--out", b.to_str().unwrap()]);
     let deadline = Instant::now() + Duration::from_secs(60);
-    let mut seen = 0;
+    // The launcher starts the coordinator, the vehicles, then the plant: count once all are up
+    // (the realtime fleet flies for seconds after that).
+    let mut seen = (0, 0, 0);
     while Instant::now() < deadline {
-        seen = count_processes("uavbs-vehicle", &a.canonicalize().unwrap_or(a.clone()));
-        if seen == 6 {
+        let dir = a.canonicalize().unwrap_or(a.clone());
+        seen = (
+            count_processes("uavbs-vehicle", &dir),
+            count_processes("uavbs-plant", &dir),
+            count_processes("uavbs-coordinator", &dir),
+        );
+        if seen == (6, 1, 1) {
             break;
         }
         std::thread::sleep(Duration::from_millis(50));
     }
-    assert_eq!(seen, 6, "one vehicle process per UAV of the fleet");
     assert_eq!(
-        count_processes("uavbs-plant", &a.canonicalize().unwrap()),
-        1
-    );
-    assert_eq!(
-        count_processes("uavbs-coordinator", &a.canonicalize().unwrap()),
-        1
+        seen,
+        (6, 1, 1),
+        "(vehicle, plant, coordinator) processes: one vehicle process per UAV of the fleet"
     );
     let out_fast = fast.wait_output(GENEROUS);
     assert!(

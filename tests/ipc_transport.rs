@@ -457,6 +457,95 @@ fn event_wait_wakes_for_data_that_arrives_during_the_wait() {
     assert_eq!(other.try_recv().unwrap(), Some(Msg::new(1)));
 }
 
+/// Data that arrives without a wake-up (here: from a sender that never notifies, as iceoryx2
+/// 0.10 sometimes leaves a listener) is found at the end of the wait slice, reported Ready, and
+/// counted as a missed wake-up, instead of reported as a timeout.
+#[test]
+fn data_without_a_wake_up_is_found_when_the_wait_slice_ends() {
+    let (scope, _cleanup) = fresh_scope();
+    let caps = Capacity::all_to_all(2, 8);
+    let endpoint = Endpoint::new(&scope, "receiver").unwrap();
+    let mut rx = endpoint.subscriber::<Msg>("silent", caps).unwrap();
+    let (created_tx, created_rx) = std::sync::mpsc::channel::<()>();
+    let (waiting_tx, waiting_rx) = std::sync::mpsc::channel::<()>();
+    let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
+    let sender_scope = scope.clone();
+    let sender = std::thread::spawn(move || {
+        let endpoint = Endpoint::with_wait_mode(&sender_scope, "sender", WaitMode::Spin).unwrap();
+        let mut tx = endpoint.publisher::<Msg>("silent", caps).unwrap();
+        created_tx.send(()).unwrap();
+        waiting_rx.recv_timeout(PATIENCE).unwrap();
+        // Long enough for the receiver to be blocked in epoll by then.
+        std::thread::sleep(Duration::from_millis(300));
+        assert_eq!(tx.send(&Msg::new(3)).unwrap(), 1);
+        done_rx.recv_timeout(PATIENCE).unwrap();
+    });
+    created_rx.recv_timeout(PATIENCE).unwrap();
+    // Polling connects the receiver to the sender (samples of a sender it never polled are not
+    // readable); then one wait slice that no notification can end early.
+    assert_eq!(rx.try_recv().unwrap(), None);
+    waiting_tx.send(()).unwrap();
+    match endpoint.wait_any(&[&rx], Duration::from_secs(2)).unwrap() {
+        WaitOutcome::Ready(mask) => assert_eq!(mask.iter().collect::<Vec<_>>(), vec![0]),
+        other => panic!("the sample was there at the end of the slice, got {other:?}"),
+    }
+    assert_eq!(rx.try_recv().unwrap(), Some(Msg::new(3)));
+    assert_eq!(rx.stats().missed_wakeups, 1);
+    done_tx.send(()).unwrap();
+    sender.join().unwrap();
+}
+
+/// A sender created while its receiver is being created must still wake that receiver:
+/// iceoryx2 0.10 connects a notifier to a listener once, when it sees the listener list
+/// change, and would skip for good a listener caught half-built. Many senders are created
+/// here while a receiver is being created; every delivery must come with a wake-up.
+#[test]
+fn senders_created_during_their_receivers_creation_still_wake_it() {
+    const SENDERS: usize = 60;
+    const ROUNDS: usize = 20;
+    let caps = Capacity::all_to_all(SENDERS + 1, 2 * SENDERS);
+    let mut missed = 0;
+    for round in 0..ROUNDS {
+        let (scope, _cleanup) = fresh_scope();
+        let receiver_scope = scope.clone();
+        let (go_tx, go_rx) = std::sync::mpsc::channel::<()>();
+        let (made_tx, made_rx) = std::sync::mpsc::channel::<()>();
+        let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
+        let receiver = std::thread::spawn(move || {
+            let endpoint = Endpoint::new(&receiver_scope, "receiver").unwrap();
+            go_rx.recv().unwrap();
+            // Somewhere inside the senders' burst of creations.
+            std::thread::sleep(Duration::from_micros(200 + 100 * round as u64));
+            let mut rx = endpoint.subscriber::<Msg>("race", caps).unwrap();
+            made_tx.send(()).unwrap();
+            let mut got = 0;
+            while got < SENDERS {
+                if recv_within(&endpoint, &mut rx).is_none() {
+                    break;
+                }
+                got += 1;
+            }
+            done_rx.recv().unwrap();
+            got
+        });
+        let endpoint = Endpoint::new(&scope, "sender").unwrap();
+        go_tx.send(()).unwrap();
+        let mut senders: Vec<_> = (0..SENDERS)
+            .map(|_| endpoint.publisher::<Msg>("race", caps).unwrap())
+            .collect();
+        made_rx.recv_timeout(PATIENCE).unwrap();
+        // The receiver's listener is complete once its creation returned.
+        for (i, tx) in senders.iter_mut().enumerate() {
+            assert_eq!(tx.send(&Msg::new(i as u64)).unwrap(), 1);
+            let stats = tx.stats();
+            missed += stats.deliveries - stats.wakeups;
+        }
+        done_tx.send(()).unwrap();
+        assert_eq!(receiver.join().unwrap(), SENDERS, "round {round}");
+    }
+    assert_eq!(missed, 0, "deliveries without a wake-up");
+}
+
 /// iceoryx2 behaviour that senders must know: a receiver reads a sample through its connection
 /// to the publisher, which it makes when it polls. `send` counts a receiver as reached as soon
 /// as the sample is in its queue, but if the publisher disappears before the receiver ever

@@ -3,6 +3,8 @@
 //! assignment, circle them (r = 400 m), transfer along a sine-shaped group path and circle the new
 //! slots (r = 100 m).
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::f64::consts::{PI, TAU};
 use std::fmt::Write as _;
@@ -638,6 +640,18 @@ fn every_figure_exists_is_well_formed_and_has_its_series() {
             svg.contains("fault: kill vehicle 3 @ 700.0 s"),
             "{name}: no fault legend"
         );
+        assert!(
+            has_text(&svg, "kill v3"),
+            "{name}: the marker names the vehicle"
+        );
+        // Stage shading is the fleet's timeline, not one vehicle's.
+        assert!(!svg.contains("(vehicle 0)"), "{name}");
+        if name != "message_rate.svg" && name != "relative_distance_error.svg" {
+            assert!(
+                svg.contains("transfer (fleet)"),
+                "{name}: fleet stage legend"
+            );
+        }
     }
     // Relative distance error: one line per pair (15 for 6 vehicles).
     let rel = std::fs::read_to_string(r.dir.join("relative_distance_error.svg")).unwrap();
@@ -1150,4 +1164,94 @@ fn render_run_dir_from_env() {
         eprintln!("  {} ({} bytes)", f.display(), svg.len());
     }
     assert!(out.report_html.is_file());
+}
+
+/// The paper scenario flown by both engines (lockstep): the runtime figures' data in
+/// summary.json is exact, and both engines count the same messages at the same simulated times.
+#[test]
+fn runtime_figures_are_exact_and_the_engines_agree_on_the_message_rate() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (inproc, ipc) = (tmp.path().join("inproc"), tmp.path().join("ipc"));
+    let runs: [(&Path, &[&str]); 2] = [
+        (&inproc, &[]),
+        (&ipc, &["--engine", "ipc", "--mode", "lockstep"]),
+    ];
+    for (dir, extra) in runs {
+        let mut args = vec!["run", "--out", dir.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let out = common::process::launch(&args).wait_output(std::time::Duration::from_secs(300));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let read = |dir: &Path| -> Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+    };
+    let (a, b) = (read(&inproc), read(&ipc));
+    for s in [&a, &b] {
+        let bin_s = s["message_rate_bin_s"].as_f64().unwrap();
+        assert_eq!(bin_s, 1.0, "the paper run is short enough for 1 s bins");
+        let sim_time_s = s["sim_time_s"].as_f64().unwrap();
+        for class in ["coordination", "sensor_actuator", "clock"] {
+            let series = s["message_rate"][class].as_array().unwrap();
+            assert_eq!(series.len() as f64, (sim_time_s / bin_s).ceil(), "{class}");
+            let integral: f64 = series.iter().map(|p| p[1].as_f64().unwrap() * bin_s).sum();
+            let count = s["messages"][class]["count"].as_f64().unwrap();
+            assert!(
+                count > 0.0 && (integral - count).abs() < 1e-6,
+                "{class}: {integral} vs {count}"
+            );
+        }
+        // 6 vehicles · 1 state + 1 command per tick of dt: constant sensor traffic.
+        let dt = s["dt_s"].as_f64().unwrap();
+        let steady = 2.0 * 6.0 / dt;
+        let sa = s["message_rate"]["sensor_actuator"].as_array().unwrap();
+        assert!(sa
+            .iter()
+            .all(|p| (p[1].as_f64().unwrap() - steady).abs() < 1e-6));
+    }
+    assert_eq!(
+        a["message_rate"], b["message_rate"],
+        "message rate differs between engines"
+    );
+    assert!(
+        a.get("latency_histogram_ns").is_none(),
+        "no transport, no latency"
+    );
+    // Lockstep delivers every message it counts: the histogram holds one sample per message.
+    for class in ["coordination", "sensor_actuator", "clock"] {
+        let buckets = b["latency_histogram_ns"][class].as_array().unwrap();
+        let in_buckets: u64 = buckets.iter().map(|p| p[1].as_u64().unwrap()).sum();
+        assert_eq!(
+            in_buckets,
+            b["latency_ns"][class]["samples"].as_u64().unwrap(),
+            "{class}"
+        );
+        assert_eq!(
+            in_buckets,
+            b["messages"][class]["count"].as_u64().unwrap(),
+            "{class}"
+        );
+        let bounds: Vec<u64> = buckets.iter().map(|p| p[0].as_u64().unwrap()).collect();
+        assert!(
+            bounds.windows(2).all(|w| w[0] < w[1]),
+            "{class}: {bounds:?}"
+        );
+    }
+    // And the report draws both figures from it.
+    for (dir, figure) in [
+        (&inproc, "message_rate.svg"),
+        (&ipc, "message_rate.svg"),
+        (&ipc, "latency_histogram.svg"),
+    ] {
+        let svg =
+            std::fs::read_to_string(dir.join(figure)).unwrap_or_else(|e| panic!("{figure}: {e}"));
+        check_xml(&svg).unwrap();
+        assert!(
+            has_text(&svg, "sensor_actuator"),
+            "{figure} has the class legend"
+        );
+    }
 }

@@ -32,6 +32,15 @@ fn fly(config: &Config, threads: usize, dir: &Path) -> (String, Summary) {
 #[test]
 fn thread_count_does_not_change_telemetry_or_summary() {
     let scaled = uavbs::bench::fleet_config(80, 400).unwrap();
+    // Enough vehicles that the control steps and the airframes really are split across
+    // threads (small fleets stay on one), flown past the assignment into transit.
+    let big = uavbs::bench::fleet_config(400, 700).unwrap();
+    let big_consensus = uavbs::bench::fleet_config_with(
+        400,
+        300,
+        &["strategy.kind=consensus", "strategy.graph=ring"],
+    )
+    .unwrap();
     let cases = [
         ("paper", paper(&[])),
         (
@@ -39,6 +48,11 @@ fn thread_count_does_not_change_telemetry_or_summary() {
             paper(&["strategy.kind=consensus", "strategy.graph=ring"]),
         ),
         ("80 vehicles", scaled),
+        ("400 vehicles (parallel control steps and airframes)", big),
+        (
+            "400 vehicles, consensus ring (parallel, peer states heard)",
+            big_consensus,
+        ),
     ];
     for (name, config) in cases {
         let one = tempfile::tempdir().unwrap();

@@ -185,6 +185,10 @@ pub struct Airframe {
     params: AirframeParams,
     energy: EnergyParams,
     state: AirframeState,
+    /// unit(state.heading_rad) while the heading has not moved since it was taken: a step needs
+    /// it at its end (the air velocity) and the next step at its start (the arc), so one
+    /// sin_cos serves both. None while a step is under way.
+    heading_unit: Option<Vec2>,
     wind: WindField,
 }
 
@@ -205,11 +209,13 @@ impl Airframe {
             let limit = params.bank_limit_rad();
             state.bank_rad = finite_or_zero(state.bank_rad).max(-limit).min(limit);
         }
-        state.ground_velocity = state.air_velocity() + wind.current(state.heading_rad);
+        let heading_unit = unit(state.heading_rad);
+        state.ground_velocity = state.airspeed_mps * heading_unit + wind.current(state.heading_rad);
         Airframe {
             params: *params,
             energy: EnergyParams::default(),
             state,
+            heading_unit: Some(heading_unit),
             wind,
         }
     }
@@ -252,8 +258,10 @@ impl Airframe {
             FidelityModel::Realistic => self.step_realistic(lat, along, dt_s, &mut report),
         };
         self.state.heading_rad = wrap_pi(self.state.heading_rad);
+        let heading_unit = unit(self.state.heading_rad);
+        self.heading_unit = Some(heading_unit);
         self.state.ground_velocity =
-            self.state.air_velocity() + self.wind.current(self.state.heading_rad);
+            self.state.airspeed_mps * heading_unit + self.wind.current(self.state.heading_rad);
         report.applied = Actuation {
             lat_accel_mps2: applied_lat,
             along_accel_mps2: (self.state.airspeed_mps - start_speed) / dt_s,
@@ -318,8 +326,11 @@ impl Airframe {
             } = segment;
             let speed1 = speed0 + accel * duration;
             let heading = self.state.heading_rad;
+            // Taken: the heading moves below.
+            let heading_unit = self.heading_unit.take().unwrap_or_else(|| unit(heading));
             self.state.position +=
-                arc_displacement(heading, speed0, accel, turn_rate, duration) + wind * duration;
+                arc_displacement_from(heading_unit, speed0, accel, turn_rate, duration)
+                    + wind * duration;
             report.distance_m +=
                 ground_path_length(heading, speed0, accel, turn_rate, duration, wind);
             report.energy_j += segment_energy_j(&self.energy, speed0, speed1, turn_rate, duration);
@@ -348,8 +359,14 @@ struct Segment {
 }
 
 /// Splits `duration` at the instant the airspeed reaches a limit: accelerate up to the limit,
-/// then hold it. Zero-length segments are dropped.
-fn speed_segments(speed0: f64, accel: f64, duration: f64, params: &AirframeParams) -> Vec<Segment> {
+/// then hold it. Zero-length segments are dropped. (Not a Vec: this runs in every airframe
+/// step, and a heap allocation would cost as much as the step's arithmetic.)
+fn speed_segments(
+    speed0: f64,
+    accel: f64,
+    duration: f64,
+    params: &AirframeParams,
+) -> impl Iterator<Item = Segment> {
     let (min, max) = (params.min_airspeed_mps, params.max_airspeed_mps);
     let end = speed0 + accel * duration;
     let limit = if accel > 0.0 && end > max {
@@ -359,35 +376,39 @@ fn speed_segments(speed0: f64, accel: f64, duration: f64, params: &AirframeParam
     } else {
         None
     };
-    let Some(limit) = limit else {
-        return vec![Segment {
-            speed0,
-            accel,
-            duration,
-        }];
+    let segments = match limit {
+        None => [
+            Some(Segment {
+                speed0,
+                accel,
+                duration,
+            }),
+            None,
+        ],
+        Some(limit) => {
+            let reach = ((limit - speed0) / accel).max(0.0).min(duration);
+            [
+                Some(Segment {
+                    speed0,
+                    accel,
+                    duration: reach,
+                })
+                .filter(|s| s.duration > 0.0),
+                Some(Segment {
+                    speed0: limit,
+                    accel: 0.0,
+                    duration: duration - reach,
+                })
+                .filter(|s| s.duration > 0.0),
+            ]
+        }
     };
-    let reach = ((limit - speed0) / accel).max(0.0).min(duration);
-    [
-        Segment {
-            speed0,
-            accel,
-            duration: reach,
-        },
-        Segment {
-            speed0: limit,
-            accel: 0.0,
-            duration: duration - reach,
-        },
-    ]
-    .into_iter()
-    .filter(|s| s.duration > 0.0)
-    .collect()
+    segments.into_iter().flatten()
 }
 
 /// Mean airspeed over `duration` starting at `speed0` with along-track acceleration `accel`.
 fn mean_speed_over(speed0: f64, accel: f64, duration: f64, params: &AirframeParams) -> f64 {
     let path: f64 = speed_segments(speed0, accel, duration, params)
-        .iter()
         .map(|s| (s.speed0 + 0.5 * s.accel * s.duration) * s.duration)
         .sum();
     path / duration
@@ -402,48 +423,96 @@ pub fn arc_displacement(
     turn_rate: f64,
     duration: f64,
 ) -> Vec2 {
+    arc_displacement_from(unit(heading), speed0, accel, turn_rate, duration)
+}
+
+/// [`arc_displacement`] with the initial heading given as its unit vector (cos, sin).
+fn arc_displacement_from(
+    heading_unit: Vec2,
+    speed0: f64,
+    accel: f64,
+    turn_rate: f64,
+    duration: f64,
+) -> Vec2 {
     let theta = turn_rate * duration;
-    let (c0, s0) = arc_moment0(theta);
-    let (c1, s1) = arc_moment1(theta);
+    let ((c0, s0), (c1, s1)) = arc_moments(theta);
     // In the frame of the initial heading: x along it, y to its left.
     let along = speed0 * duration * c0 + accel * duration * duration * c1;
     let left = speed0 * duration * s0 + accel * duration * duration * s1;
-    let (sin_h, cos_h) = heading.sin_cos();
+    let (cos_h, sin_h) = (heading_unit.x, heading_unit.y);
     vec2(along * cos_h - left * sin_h, along * sin_h + left * cos_h)
 }
 
-/// Below this |θ| the moments use their Taylor series: the closed forms lose digits to
-/// cancellation (≈ 1e-16/θ² relative), the series' first omitted term is ≈ θ⁸ ≤ 1e-16.
-const SERIES_BELOW: f64 = 1e-2;
+/// Below this |θ| the moments use their Taylor series, above it their closed forms. The closed
+/// forms lose digits to cancellation (≈ 1e-16/θ² relative: 2e-15 at the switch, 1e-12 at
+/// θ = 0.01); the series to θ¹² is exact to rounding (first omitted term ≈ θ¹⁴/14! ≤ 1e-18
+/// here) and, without a sin_cos and four divisions, cheaper. At 10 Hz a vehicle turns well
+/// under 0.25 rad per step, so the closed forms are the rare case.
+const SERIES_BELOW: f64 = 0.25;
 
-/// ∫₀¹ (cos θu, sin θu) du = (sin θ/θ, (1 − cos θ)/θ).
-fn arc_moment0(theta: f64) -> (f64, f64) {
-    if theta.abs() < SERIES_BELOW {
-        let t2 = theta * theta;
-        (
-            1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0)),
-            theta / 2.0 * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0 * (1.0 - t2 / 56.0))),
-        )
-    } else {
-        let (s, c) = theta.sin_cos();
-        (s / theta, (1.0 - c) / theta)
-    }
+/// Taylor coefficients in θ² (k = 0..6) of the four moments: sin θ/θ = Σ (−1)ᵏθ²ᵏ/(2k+1)!,
+/// (1 − cos θ)/θ = θ·Σ (−1)ᵏθ²ᵏ/(2k+2)!, ∫u cos θu = Σ (−1)ᵏθ²ᵏ/((2k)!(2k+2)) and
+/// ∫u sin θu = θ·Σ (−1)ᵏθ²ᵏ/((2k+1)!(2k+3)); each the correctly rounded f64 of the fraction.
+const MOMENT_SERIES: [[f64; 7]; 4] = [
+    [
+        1.0,
+        -0.16666666666666666,
+        0.008333333333333333,
+        -0.0001984126984126984,
+        2.7557319223985893e-06,
+        -2.505210838544172e-08,
+        1.6059043836821613e-10,
+    ],
+    [
+        0.5,
+        -0.041666666666666664,
+        0.001388888888888889,
+        -2.48015873015873e-05,
+        2.755731922398589e-07,
+        -2.08767569878681e-09,
+        1.1470745597729725e-11,
+    ],
+    [
+        0.5,
+        -0.125,
+        0.006944444444444444,
+        -0.00017361111111111112,
+        2.48015873015873e-06,
+        -2.296443268665491e-08,
+        1.4911969277048643e-10,
+    ],
+    [
+        0.3333333333333333,
+        -0.03333333333333333,
+        0.0011904761904761906,
+        -2.2045855379188714e-05,
+        2.505210838544172e-07,
+        -1.9270852604185937e-09,
+        1.0706029224547743e-11,
+    ],
+];
+
+/// Horner evaluation of Σ cₖ·xᵏ.
+fn horner(coefficients: &[f64; 7], x: f64) -> f64 {
+    coefficients.iter().rev().fold(0.0, |sum, c| sum * x + c)
 }
 
+/// The arc's moments: ∫₀¹ (cos θu, sin θu) du = (sin θ/θ, (1 − cos θ)/θ) and
 /// ∫₀¹ u·(cos θu, sin θu) du = ((θ sin θ + cos θ − 1)/θ², (sin θ − θ cos θ)/θ²).
-fn arc_moment1(theta: f64) -> (f64, f64) {
+fn arc_moments(theta: f64) -> ((f64, f64), (f64, f64)) {
+    let t2 = theta * theta;
     if theta.abs() < SERIES_BELOW {
-        let t2 = theta * theta;
-        (
-            0.5 - t2 / 8.0 + t2 * t2 / 144.0 - t2 * t2 * t2 / 5760.0,
-            theta / 3.0 - theta * t2 / 30.0 + theta * t2 * t2 / 840.0
-                - theta * t2 * t2 * t2 / 45360.0,
-        )
-    } else {
-        let (s, c) = theta.sin_cos();
-        let t2 = theta * theta;
-        ((theta * s + c - 1.0) / t2, (s - theta * c) / t2)
+        let [c0, s0, c1, s1] = &MOMENT_SERIES;
+        return (
+            (horner(c0, t2), theta * horner(s0, t2)),
+            (horner(c1, t2), theta * horner(s1, t2)),
+        );
     }
+    let (s, c) = theta.sin_cos();
+    (
+        (s / theta, (1.0 - c) / theta),
+        ((theta * s + c - 1.0) / t2, (s - theta * c) / t2),
+    )
 }
 
 /// Nodes and weights of 5-point Gauss–Legendre quadrature on [−1, 1].
@@ -509,26 +578,60 @@ mod tests {
         }
     }
 
+    /// The closed forms in f64, whatever θ.
+    fn closed_moments(theta: f64) -> [f64; 4] {
+        let (s, c) = theta.sin_cos();
+        let t2 = theta * theta;
+        [
+            s / theta,
+            (1.0 - c) / theta,
+            (theta * s + c - 1.0) / t2,
+            (s - theta * c) / t2,
+        ]
+    }
+
+    fn moments(theta: f64) -> [f64; 4] {
+        let ((c0, s0), (c1, s1)) = arc_moments(theta);
+        [c0, s0, c1, s1]
+    }
+
     #[test]
     fn series_and_closed_forms_agree_at_the_switch() {
         for theta in [SERIES_BELOW * (1.0 - 1e-12), -SERIES_BELOW * (1.0 - 1e-12)] {
-            let (s, c) = theta.sin_cos();
-            let t2 = theta * theta;
-            let m0 = arc_moment0(theta);
-            let m1 = arc_moment1(theta);
-            assert!((m0.0 - s / theta).abs() < 1e-15 && (m0.1 - (1.0 - c) / theta).abs() < 1e-15);
-            assert!((m1.0 - (theta * s + c - 1.0) / t2).abs() < 1e-12);
-            assert!((m1.1 - (s - theta * c) / t2).abs() < 1e-12);
+            for (series, closed) in moments(theta).into_iter().zip(closed_moments(theta)) {
+                assert!(
+                    (series - closed).abs() <= 4e-15 * closed.abs(),
+                    "θ = {theta}: {series} vs {closed}"
+                );
+            }
         }
-        assert_eq!(arc_moment0(0.0), (1.0, 0.0));
-        assert_eq!(arc_moment1(0.0), (0.5, 0.0));
+        assert_eq!(moments(0.0), [1.0, 0.0, 0.5, 0.0]);
+    }
+
+    #[test]
+    fn series_agrees_with_the_closed_forms_within_their_cancellation_error() {
+        // Below the switch the closed forms lose up to ≈ 1e-15/θ² relative; the series must sit
+        // within that of them everywhere, and within rounding where they are still good.
+        for k in 1..=250 {
+            let theta = k as f64 * 1e-3;
+            let bound = 4e-15 + 2e-15 / (theta * theta);
+            for (series, closed) in moments(theta).into_iter().zip(closed_moments(theta)) {
+                assert!(
+                    (series - closed).abs() <= bound * closed.abs(),
+                    "θ = {theta}: {series} vs {closed}"
+                );
+            }
+            let negated = moments(-theta);
+            let m = moments(theta);
+            assert_eq!(negated, [m[0], -m[1], m[2], -m[3]], "odd and even parts");
+        }
     }
 
     #[test]
     fn speed_limit_splits_the_segment_where_the_limit_is_reached() {
         let p = AirframeParams::default();
         // 40 m/s + 3 m/s² reaches 42 after 2/3 s.
-        let segs = speed_segments(40.0, 3.0, 1.0, &p);
+        let segs: Vec<Segment> = speed_segments(40.0, 3.0, 1.0, &p).collect();
         assert_eq!(segs.len(), 2);
         assert!((segs[0].duration - 2.0 / 3.0).abs() < 1e-15);
         assert_eq!(
@@ -540,14 +643,14 @@ mod tests {
             }
         );
         assert_eq!(
-            speed_segments(30.0, 3.0, 1.0, &p),
+            speed_segments(30.0, 3.0, 1.0, &p).collect::<Vec<_>>(),
             vec![Segment {
                 speed0: 30.0,
                 accel: 3.0,
                 duration: 1.0
             }]
         );
-        let at_min = speed_segments(18.0, -3.0, 1.0, &p);
+        let at_min: Vec<Segment> = speed_segments(18.0, -3.0, 1.0, &p).collect();
         assert_eq!(
             at_min,
             vec![Segment {

@@ -18,7 +18,13 @@ pub fn unit(heading_rad: f64) -> Vec2 {
 /// Wraps an angle to (−π, π].
 pub fn wrap_pi(angle: f64) -> f64 {
     let two_pi = std::f64::consts::TAU;
-    let mut a = angle % two_pi;
+    // fmod returns its argument unchanged below the modulus; skipping the call there (every
+    // airframe step wraps a heading that is almost always in range) saves a libm call per step.
+    let mut a = if angle.abs() < two_pi {
+        angle
+    } else {
+        angle % two_pi
+    };
     if a <= -std::f64::consts::PI {
         a += two_pi;
     } else if a > std::f64::consts::PI {
@@ -77,6 +83,35 @@ mod tests {
         assert!((wrap_pi(-3.0 * PI) - PI).abs() < 1e-12);
         assert!((wrap_pi(0.5) - 0.5).abs() < 1e-15);
         assert!((wrap_pi(-0.5 - 2.0 * PI) + 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn wrap_pi_equals_the_plain_fmod_form_bit_for_bit() {
+        fn reference(angle: f64) -> f64 {
+            let two_pi = std::f64::consts::TAU;
+            let mut a = angle % two_pi;
+            if a <= -std::f64::consts::PI {
+                a += two_pi;
+            } else if a > std::f64::consts::PI {
+                a -= two_pi;
+            }
+            a
+        }
+        let tau = std::f64::consts::TAU;
+        let mut cases = vec![
+            0.0,
+            -0.0,
+            tau,
+            -tau,
+            tau.next_down(),
+            (-tau).next_up(),
+            1e300,
+        ];
+        cases.extend((-2000..2000).map(|k| k as f64 * 0.00731));
+        for a in cases {
+            assert_eq!(wrap_pi(a).to_bits(), reference(a).to_bits(), "{a}");
+        }
+        assert!(wrap_pi(f64::NAN).is_nan() && wrap_pi(f64::INFINITY).is_nan());
     }
 
     #[test]

@@ -4,38 +4,50 @@
 //! With η the signed angle from the ground velocity to the line of sight, the commanded lateral
 //! acceleration is a = 2V²/L₁·sin η, where L₁ is the distance to the reference point (L whenever
 //! the path is within reach). Positive a turns left (counter-clockwise).
-use crate::core::geometry::{signed_angle, Vec2};
-use crate::core::path::{Path, Reference};
+use crate::core::geometry::{cross, signed_angle, Vec2};
+use crate::core::path::{Aim, Path};
 
 /// What one guidance step computed, kept for telemetry and tests.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GuidanceOutput {
     pub lat_accel_mps2: f64,
-    pub eta_rad: f64,
-    pub reference: Reference,
+    pub aim: Aim,
 }
 
-/// Lateral acceleration from eq. 11. When the reference lies behind (|η| > 90°) sin η would
-/// shrink and the vehicle would ease off exactly when it most needs to turn, so the demand is held
-/// at its maximum 2V²/L₁ in the direction of η.
+/// Lateral acceleration from eq. 11, and η. When the reference lies behind (|η| > 90°) sin η
+/// would shrink and the vehicle would ease off exactly when it most needs to turn, so the demand
+/// is held at its maximum 2V²/L₁ in the direction of η.
 pub fn lateral_accel(
     ground_velocity: &Vec2,
     position: &Vec2,
     reference_point: &Vec2,
 ) -> (f64, f64) {
+    let accel = lateral_accel_mps2(ground_velocity, position, reference_point);
     let line_of_sight = reference_point - position;
-    let l1 = line_of_sight.norm();
-    let speed_sq = ground_velocity.norm_squared();
-    if l1 == 0.0 || speed_sq == 0.0 {
+    if line_of_sight.norm_squared() == 0.0 || ground_velocity.norm_squared() == 0.0 {
         return (0.0, 0.0);
     }
-    let eta = signed_angle(ground_velocity, &line_of_sight);
-    let sin_eta = if eta.abs() > std::f64::consts::FRAC_PI_2 {
-        eta.signum()
+    (accel, signed_angle(ground_velocity, &line_of_sight))
+}
+
+/// Eq. 11 without the angle: sin η = (v × los)/(V·L₁), so a = 2V²/L₁·sin η = 2V·(v × los)/L₁²;
+/// and |η| > 90° exactly when v · los < 0. No atan2, no sin, one square root (they were a
+/// third of a control step).
+fn lateral_accel_mps2(ground_velocity: &Vec2, position: &Vec2, reference_point: &Vec2) -> f64 {
+    let line_of_sight = reference_point - position;
+    let l1_sq = line_of_sight.norm_squared();
+    let speed_sq = ground_velocity.norm_squared();
+    if l1_sq == 0.0 || speed_sq == 0.0 {
+        return 0.0;
+    }
+    let cross_vl = cross(ground_velocity, &line_of_sight);
+    if ground_velocity.dot(&line_of_sight) < 0.0 {
+        // Held at 2V²/L₁ in the direction of η (atan2 of a signed zero keeps its sign, as
+        // signum does).
+        2.0 * speed_sq / l1_sq.sqrt() * cross_vl.signum()
     } else {
-        eta.sin()
-    };
-    (2.0 * speed_sq / l1 * sin_eta, eta)
+        2.0 * speed_sq.sqrt() * cross_vl / l1_sq
+    }
 }
 
 /// One guidance step against a path. `hint_s_m` is the previous reference's closest-point arc
@@ -47,12 +59,10 @@ pub fn guide(
     lookahead_m: f64,
     hint_s_m: Option<f64>,
 ) -> GuidanceOutput {
-    let reference = path.reference(position, lookahead_m, hint_s_m);
-    let (lat_accel_mps2, eta_rad) = lateral_accel(ground_velocity, position, &reference.point);
+    let aim = path.aim(position, lookahead_m, hint_s_m);
     GuidanceOutput {
-        lat_accel_mps2,
-        eta_rad,
-        reference,
+        lat_accel_mps2: lateral_accel_mps2(ground_velocity, position, &aim.point),
+        aim,
     }
 }
 
@@ -72,7 +82,9 @@ mod tests {
         for &(radius, lookahead) in &[(400.0, 60.0), (100.0, 60.0), (1000.0, 200.0)] {
             let path = Path::circle(vec2(0.0, 0.0), radius, Turn::Ccw);
             let out = guide(&path, &vec2(radius, 0.0), &vec2(0.0, 30.0), lookahead, None);
-            assert!((out.eta_rad.sin() - lookahead / (2.0 * radius)).abs() < 1e-12);
+            let position = vec2(radius, 0.0);
+            let (_, eta) = lateral_accel(&vec2(0.0, 30.0), &position, &out.aim.point);
+            assert!((eta.sin() - lookahead / (2.0 * radius)).abs() < 1e-12);
             assert!(
                 (out.lat_accel_mps2 - 900.0 / radius).abs() < 1e-9,
                 "R={radius} L={lookahead}"
@@ -85,6 +97,31 @@ mod tests {
         let (a, eta) = lateral_accel(&vec2(30.0, 0.0), &vec2(0.0, 0.0), &vec2(-60.0, 1.0));
         assert!(eta > std::f64::consts::FRAC_PI_2);
         assert!((a - 2.0 * 900.0 / (3601.0f64).sqrt()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn angle_free_accel_equals_eq_11_with_the_signed_angle() {
+        // Eq. 11 as written, with η from atan2: the angle-free form must agree to rounding.
+        let v = vec2(24.0, -18.0);
+        let p = vec2(3.0, 4.0);
+        for l1 in [0.5, 60.0, 4000.0] {
+            for k in 0..720 {
+                let bearing = k as f64 * 0.5f64.to_radians() + 0.001;
+                let reference = p + l1 * crate::core::geometry::unit(bearing);
+                let eta = signed_angle(&v, &(reference - p));
+                let sin_eta = if eta.abs() > std::f64::consts::FRAC_PI_2 {
+                    eta.signum()
+                } else {
+                    eta.sin()
+                };
+                let expected = 2.0 * 900.0 / l1 * sin_eta;
+                let (a, _) = lateral_accel(&v, &p, &reference);
+                assert!(
+                    (a - expected).abs() <= 1e-13 * (2.0 * 900.0 / l1),
+                    "L1 {l1}, bearing {bearing}: {a} vs {expected}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -47,6 +47,19 @@ pub struct Reference {
     pub closest: Closest,
 }
 
+/// What guidance steers by: the reference point of [`Path::reference`] and the distance to the
+/// path, without the arc lengths that only polylines need (on a circle each costs an atan2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Aim {
+    pub point: Vec2,
+    pub kind: ReferenceKind,
+    /// Distance from the query point to the path (to its closest point).
+    pub distance_m: f64,
+    /// Polylines: the arc length of the closest point, the hint for the next query. None for
+    /// circles and lines, whose queries need no hint.
+    pub hint_s_m: Option<f64>,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ReferenceKind {
     /// The path crosses the circle of radius L around the vehicle: the Park–Deyst–How point.
@@ -162,7 +175,16 @@ impl Path {
                 centre,
                 radius_m,
                 turn,
-            } => circle_reference(centre, *radius_m, *turn, p, lookahead_m, closest),
+            } => {
+                // The point `aim` steers by, with its arc length added.
+                let aim = circle_aim(centre, *radius_m, *turn, p, lookahead_m);
+                Reference {
+                    point: aim.point,
+                    s_m: circle_arc_length(centre, *radius_m, *turn, &aim.point),
+                    kind: aim.kind,
+                    closest,
+                }
+            }
             Path::Line { .. } => {
                 let ahead =
                     (lookahead_m * lookahead_m - closest.distance_m * closest.distance_m).sqrt();
@@ -177,6 +199,92 @@ impl Path {
             Path::Polyline(poly) => poly.reference(p, lookahead_m, closest),
         }
     }
+
+    /// What guidance needs of [`Path::reference`]: the same reference point and distance, and
+    /// the hint for the next query (polylines only). Circles are answered without a single
+    /// angle (the reference direction is the bearing rotated by the triangle's angle, whose
+    /// sine and cosine come from the side lengths), which makes them several times cheaper.
+    pub fn aim(&self, p: &Vec2, lookahead_m: f64, hint_s_m: Option<f64>) -> Aim {
+        match self {
+            Path::Circle {
+                centre,
+                radius_m,
+                turn,
+            } => circle_aim(centre, *radius_m, *turn, p, lookahead_m),
+            Path::Line { .. } => {
+                let r = self.reference(p, lookahead_m, hint_s_m);
+                Aim {
+                    point: r.point,
+                    kind: r.kind,
+                    distance_m: r.closest.distance_m,
+                    hint_s_m: None,
+                }
+            }
+            Path::Polyline(_) => {
+                let r = self.reference(p, lookahead_m, hint_s_m);
+                Aim {
+                    point: r.point,
+                    kind: r.kind,
+                    distance_m: r.closest.distance_m,
+                    hint_s_m: Some(r.closest.s_m),
+                }
+            }
+        }
+    }
+}
+
+/// Arc length of the circle point `point` (on the circle), from angle 0 in the direction of travel.
+fn circle_arc_length(centre: &Vec2, radius: f64, turn: Turn, point: &Vec2) -> f64 {
+    let radial = point - centre;
+    let angle = radial.y.atan2(radial.x);
+    (turn.sign() * angle).rem_euclid(std::f64::consts::TAU) * radius
+}
+
+/// Reference point of a circle (see [`Path::reference`] and [`ReferenceKind`]) from vectors
+/// and side lengths only.
+fn circle_aim(centre: &Vec2, radius: f64, turn: Turn, p: &Vec2, lookahead: f64) -> Aim {
+    let offset = p - centre;
+    let d_sq = offset.norm_squared();
+    let d = d_sq.sqrt();
+    // At the exact centre every point is closest; bearing 0 keeps the answer defined.
+    let radial = if d > 0.0 {
+        offset / d
+    } else {
+        Vec2::new(1.0, 0.0)
+    };
+    let distance_m = (d - radius).abs();
+    // A quarter turn from the radial, in the direction of travel.
+    let ahead = turn.sign() * Vec2::new(-radial.y, radial.x);
+    let (point, kind) = if distance_m >= lookahead {
+        (centre + radius * radial, ReferenceKind::Capture)
+    } else if d + radius < lookahead || d == 0.0 {
+        (centre + radius * ahead, ReferenceKind::InsideLookahead)
+    } else {
+        // Triangle centre–vehicle–reference with sides d, R, L: the reference sits at angle α
+        // from the vehicle's bearing, ahead in the direction of travel, at
+        // centre + R·(cos α·radial + sin α·ahead). cos α = (d² + R² − L²)/(2dR) (law of
+        // cosines) and sin α = √((L² − (d − R)²)·((d + R)² − L²))/(2dR), the factored form of
+        // 1 − cos²α, which keeps its digits when α is small. With radial = offset/d the
+        // factors R/(2dR·d) = 1/(2d²) are shared: one division, no angle.
+        let (gap, span) = (d - radius, d + radius);
+        let sin_numerator =
+            ((lookahead - gap) * (lookahead + gap) * (span - lookahead) * (span + lookahead))
+                .max(0.0)
+                .sqrt();
+        let cos_numerator = d_sq + radius * radius - lookahead * lookahead;
+        let scale = 0.5 / d_sq;
+        let ahead_of_offset = turn.sign() * Vec2::new(-offset.y, offset.x);
+        (
+            centre + (cos_numerator * scale) * offset + (sin_numerator * scale) * ahead_of_offset,
+            ReferenceKind::OnLookahead,
+        )
+    };
+    Aim {
+        point,
+        kind,
+        distance_m,
+        hint_s_m: None,
+    }
 }
 
 fn line_direction(from: &Vec2, to: &Vec2) -> Vec2 {
@@ -186,42 +294,6 @@ fn line_direction(from: &Vec2, to: &Vec2) -> Vec2 {
         d / n
     } else {
         Vec2::new(1.0, 0.0)
-    }
-}
-
-fn circle_reference(
-    centre: &Vec2,
-    radius: f64,
-    turn: Turn,
-    p: &Vec2,
-    lookahead: f64,
-    closest: Closest,
-) -> Reference {
-    let offset = p - centre;
-    let d = offset.norm();
-    let bearing = offset.y.atan2(offset.x);
-    if d + radius < lookahead || d == 0.0 {
-        let angle = bearing + turn.sign() * std::f64::consts::FRAC_PI_2;
-        let point = centre + radius * unit(angle);
-        let s = (turn.sign() * angle).rem_euclid(std::f64::consts::TAU) * radius;
-        return Reference {
-            point,
-            s_m: s,
-            kind: ReferenceKind::InsideLookahead,
-            closest,
-        };
-    }
-    // Law of cosines in the triangle centre–vehicle–reference: the reference sits at angle ±α from
-    // the vehicle's bearing; the sign of the direction of travel picks the crossing ahead.
-    let cos_alpha =
-        ((d * d + radius * radius - lookahead * lookahead) / (2.0 * d * radius)).clamp(-1.0, 1.0);
-    let angle = bearing + turn.sign() * cos_alpha.acos();
-    let s = (turn.sign() * angle).rem_euclid(std::f64::consts::TAU) * radius;
-    Reference {
-        point: centre + radius * unit(angle),
-        s_m: s,
-        kind: ReferenceKind::OnLookahead,
-        closest,
     }
 }
 

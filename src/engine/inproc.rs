@@ -10,6 +10,7 @@ use crate::roles::plant::Plant;
 use crate::roles::vehicle::Vehicle;
 use std::convert::Infallible;
 use std::mem::size_of;
+use std::sync::Arc;
 
 /// Carries messages between the roles by calling them.
 pub struct InProcessLink {
@@ -20,17 +21,26 @@ pub struct InProcessLink {
     /// This tick's states, in the order sent; the vehicles answer them all in `collect_commands`
     /// (they are independent within a tick: peer states only act from the next one).
     states: Vec<StateMsg>,
+    /// The commands of parallel control steps, in state order (kept to reuse its allocation).
     commands: Vec<CommandMsg>,
-    /// Each control step's command and peer state (kept to reuse its allocation).
+    /// Each parallel control step's command and peer state, when anyone hears peer states.
     answers: Vec<(CommandMsg, Option<PeerStateMsg>)>,
     /// Peer states sent during the last tick, delivered before the next one (as over iceoryx2,
     /// where a vehicle publishes them before its command).
     peer_states: Vec<PeerStateMsg>,
     /// For each sender, the vehicles that listen to its peer states, in id order.
     listeners: Vec<Vec<u32>>,
+    /// Whether any peer state is ever delivered (to the coordinator or a vehicle). When none
+    /// is, sending one is a no-op (delivered and counted zero times), so parallel steps skip
+    /// collecting them.
+    peers_heard: bool,
     /// Runs the control steps on several threads; None: on this one.
-    pool: Option<rayon::ThreadPool>,
+    pool: Option<Arc<rayon::ThreadPool>>,
 }
+
+/// Below this many states a tick's control steps run on the calling thread: handing work to
+/// the pool costs microseconds, a control step tens of nanoseconds.
+const PARALLEL_MIN_STATES: usize = 256;
 
 impl InProcessLink {
     pub fn new(coordinator: Coordinator, vehicles: Vec<Vehicle>) -> Self {
@@ -45,6 +55,7 @@ impl InProcessLink {
         for l in &mut listeners {
             l.dedup();
         }
+        let peers_heard = coordinator.listens_to_peers() || listeners.iter().any(|l| !l.is_empty());
         InProcessLink {
             coordinator,
             vehicles,
@@ -55,6 +66,7 @@ impl InProcessLink {
             answers: Vec::new(),
             peer_states: Vec::new(),
             listeners,
+            peers_heard,
             pool: None,
         }
     }
@@ -64,61 +76,145 @@ impl InProcessLink {
     /// and peer states are handed on in vehicle order.
     pub fn with_threads(mut self, threads: usize) -> Result<Self, rayon::ThreadPoolBuildError> {
         self.pool = if threads > 1 {
-            Some(
+            Some(Arc::new(
                 rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)
                     .build()?,
-            )
+            ))
         } else {
             None
         };
         Ok(self)
     }
 
-    /// Answers this tick's states: commands into `self.commands`, peer states queued, in the
-    /// order the states were sent.
-    fn control_steps(&mut self) {
+    /// The pool the control steps run on (None: one thread), to share with the plant
+    /// ([`Plant::set_thread_pool`]).
+    pub fn thread_pool(&self) -> Option<Arc<rayon::ThreadPool>> {
+        self.pool.clone()
+    }
+
+    /// Answers this tick's states in the order they were sent: each command to the plant,
+    /// each peer state queued for the next tick.
+    fn control_steps(&mut self, plant: &mut Plant) {
         let vehicles = self.vehicles.len();
         // A state for an unknown vehicle has no one to answer it.
         self.states.retain(|s| (s.vehicle as usize) < vehicles);
-        let in_order = self.states.windows(2).all(|w| w[0].vehicle < w[1].vehicle);
-        let mut answers = std::mem::take(&mut self.answers);
-        answers.clear();
-        match &self.pool {
-            Some(pool) if in_order => {
-                use rayon::prelude::*;
-                // Strictly increasing ids: each vehicle is borrowed once, in disjoint chunks.
-                let states = &self.states;
-                let vehicles = &mut self.vehicles;
-                pool.install(|| {
-                    let mut refs = select_mut(vehicles, states);
-                    answers.par_extend(
-                        refs.par_iter_mut()
-                            .zip(states.par_iter())
-                            .map(|(v, s)| (v.on_state(s), v.take_peer_state())),
-                    );
-                });
+        match self.pool.clone() {
+            Some(pool)
+                if self.states.len() >= PARALLEL_MIN_STATES
+                    && self.states.windows(2).all(|w| w[0].vehicle < w[1].vehicle) =>
+            {
+                self.parallel_control_steps(&pool, plant)
             }
-            _ => answers.extend(self.states.iter().map(|s| {
-                let v = &mut self.vehicles[s.vehicle as usize];
-                (v.on_state(s), v.take_peer_state())
-            })),
-        }
-        self.states.clear();
-        for &(command, peer) in &answers {
-            self.commands.push(command);
-            if let Some(peer) = peer {
-                // Counted when sent, once per receiver, as the iceoryx2 runtime counts it.
-                let listeners = usize::from(self.coordinator.listens_to_peers())
-                    + self.listeners.get(peer.from as usize).map_or(0, Vec::len);
-                for _ in 0..listeners {
-                    self.ledger
-                        .count(MessageClass::Coordination, size_of::<PeerStateMsg>());
+            _ => {
+                let mut states = std::mem::take(&mut self.states);
+                for s in states.drain(..) {
+                    let v = &mut self.vehicles[s.vehicle as usize];
+                    let command = v.on_state(&s);
+                    let peer = v.take_peer_state();
+                    self.hand_over(&command, plant);
+                    if let Some(peer) = peer {
+                        self.send_peer_state(peer);
+                    }
                 }
-                self.peer_states.push(peer);
+                self.states = states;
             }
         }
-        self.answers = answers;
+    }
+
+    /// The control steps of states with strictly increasing ids, on the pool; the commands
+    /// and peer states are then handed on in state order, as on one thread.
+    fn parallel_control_steps(&mut self, pool: &rayon::ThreadPool, plant: &mut Plant) {
+        use rayon::prelude::*;
+        let states = &self.states;
+        let vehicles = &mut self.vehicles;
+        let mut outputs = StepOutputs {
+            peers_heard: self.peers_heard,
+            commands: std::mem::take(&mut self.commands),
+            answers: std::mem::take(&mut self.answers),
+        };
+        pool.install(|| {
+            // Strictly increasing ids: each vehicle is borrowed once. When every vehicle has a
+            // state, the i-th state is vehicle i's and the vehicles split without a list.
+            if states.len() == vehicles.len() {
+                outputs.run(vehicles.par_iter_mut(), states);
+            } else {
+                let mut refs = select_mut(vehicles, states);
+                outputs.run(refs.par_iter_mut().map(|v| &mut **v), states);
+            }
+        });
+        self.states.clear();
+        let StepOutputs {
+            commands, answers, ..
+        } = outputs;
+        for command in &commands {
+            self.hand_over(command, plant);
+        }
+        for (command, peer) in &answers {
+            self.hand_over(command, plant);
+            if let Some(peer) = peer {
+                self.send_peer_state(*peer);
+            }
+        }
+        (self.commands, self.answers) = (commands, answers);
+    }
+
+    fn hand_over(&mut self, command: &CommandMsg, plant: &mut Plant) {
+        self.ledger
+            .count(MessageClass::SensorActuator, size_of::<CommandMsg>());
+        plant.actuate(command);
+    }
+
+    fn send_peer_state(&mut self, peer: PeerStateMsg) {
+        // Counted when sent, once per receiver, as the iceoryx2 runtime counts it.
+        let listeners = usize::from(self.coordinator.listens_to_peers())
+            + self.listeners.get(peer.from as usize).map_or(0, Vec::len);
+        for _ in 0..listeners {
+            self.ledger
+                .count(MessageClass::Coordination, size_of::<PeerStateMsg>());
+        }
+        self.peer_states.push(peer);
+    }
+}
+
+/// Where parallel control steps put their answers (buffers kept between ticks).
+struct StepOutputs {
+    peers_heard: bool,
+    /// The commands, when nobody hears peer states.
+    commands: Vec<CommandMsg>,
+    /// The commands and peer states, when somebody does.
+    answers: Vec<(CommandMsg, Option<PeerStateMsg>)>,
+}
+
+impl StepOutputs {
+    /// Runs the i-th vehicle's control step on the i-th state, in parallel, keeping the order.
+    fn run<'a>(
+        &mut self,
+        vehicles: impl rayon::iter::IndexedParallelIterator<Item = &'a mut Vehicle>,
+        states: &[StateMsg],
+    ) {
+        use rayon::prelude::*;
+        /// Control steps per task: enough to amortise rayon's hand-off.
+        const MIN_STEPS_PER_TASK: usize = 128;
+        self.commands.clear();
+        self.answers.clear();
+        let steps = vehicles
+            .zip(states.par_iter())
+            .with_min_len(MIN_STEPS_PER_TASK);
+        if self.peers_heard {
+            self.answers.par_extend(steps.map(|(v, s)| {
+                let command = v.on_state(s);
+                (command, v.take_peer_state())
+            }));
+        } else {
+            self.commands.par_extend(steps.map(|(v, s)| {
+                let command = v.on_state(s);
+                // Nobody hears it (see `InProcessLink::peers_heard`): dropped, as sending it
+                // would be.
+                let _ = v.take_peer_state();
+                command
+            }));
+        }
     }
 }
 
@@ -141,7 +237,8 @@ fn select_mut<'a>(vehicles: &'a mut [Vehicle], states: &[StateMsg]) -> Vec<&'a m
 impl PlantLink for InProcessLink {
     type Error = Infallible;
 
-    fn begin_tick(&mut self, _tick: u64, _t_s: f64) {
+    fn begin_tick(&mut self, _tick: u64, t_s: f64) {
+        self.ledger.at(t_s);
         // Sender order, like the fixed order in which a process drains its subscriptions.
         for msg in self.peer_states.drain(..) {
             if self.coordinator.listens_to_peers() {
@@ -179,12 +276,7 @@ impl PlantLink for InProcessLink {
     }
 
     fn collect_commands(&mut self, plant: &mut Plant) -> Result<(), Infallible> {
-        self.control_steps();
-        for cmd in self.commands.drain(..) {
-            self.ledger
-                .count(MessageClass::SensorActuator, size_of::<CommandMsg>());
-            plant.actuate(&cmd);
-        }
+        self.control_steps(plant);
         Ok(())
     }
 }

@@ -3,6 +3,7 @@ use crate::core::config::{to_toml, Config, Mission};
 use crate::core::mission::{MissionPlan, PlanError, PlanKind};
 use crate::engine::inproc::InProcessLink;
 use crate::output::messages::Ledger;
+use crate::output::progress::RunProgress;
 use crate::output::run_dir::{Recorder, CONFIG_TOML, SUMMARY_JSON};
 use crate::output::summary::{decimate, LatencySummary, Rejected, Summary};
 use crate::roles::coordinator::{AssignmentEvent, Coordinator};
@@ -32,6 +33,10 @@ pub(crate) fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> RunError +
         source,
     }
 }
+
+/// How often the in-process engine moves its progress bar (a clock read per update; indicatif
+/// limits the redraws).
+pub const PROGRESS_EVERY_TICKS: u64 = 32;
 
 /// The roles of one fleet, built from a configuration.
 pub struct Fleet {
@@ -137,7 +142,11 @@ pub fn assemble_summary(config: &Config, plan: &MissionPlan, f: RunFigures) -> S
         energy_j: f.energy_j,
         distance_m: f.distance_m,
         messages: f.ledger.summary(plan.vehicles, sim_time_s),
+        message_rate: f.ledger.rate().series(sim_time_s),
+        message_rate_bin_s: Some(f.ledger.rate().bin_s),
         latency_ns: f.latency_ns,
+        // Filled by the engines with a transport (the launcher's merge of the processes').
+        latency_histogram_ns: BTreeMap::new(),
         rejected: f.rejected,
         deadline_misses: 0,
         group_path,
@@ -169,7 +178,9 @@ pub fn run_inprocess_threads(
         .map_err(io_error(run_dir))?;
     let mut engine = InProcessEngine::new(config, recorder, threads)?;
     let ticks = engine.plan.ticks;
-    engine.run_ticks(ticks)?;
+    let mut progress = RunProgress::new(ticks as f64 * engine.plan.dt_s);
+    engine.run_ticks_reporting(ticks, &mut progress)?;
+    progress.finish();
     let summary = engine.summary(config, started.elapsed().as_secs_f64());
     write_summary(run_dir, &summary)?;
     Ok(summary)
@@ -188,13 +199,15 @@ impl InProcessEngine {
     pub fn new(config: &Config, recorder: Recorder, threads: usize) -> Result<Self, RunError> {
         let Fleet {
             plan,
-            plant,
+            mut plant,
             coordinator,
             vehicles,
         } = Fleet::build(config)?;
         let link = InProcessLink::new(coordinator, vehicles)
             .with_threads(threads)
             .map_err(|e| RunError::Runtime(format!("--threads {threads}: {e}")))?;
+        // The plant integrates the airframes on the same threads.
+        plant.set_thread_pool(link.thread_pool());
         Ok(InProcessEngine {
             plan,
             plant,
@@ -205,13 +218,29 @@ impl InProcessEngine {
 
     /// Flies `ticks` more ticks (the plant's clock may run past the mission's planned end).
     pub fn run_ticks(&mut self, ticks: u64) -> Result<(), RunError> {
+        self.run_ticks_reporting(ticks, &mut RunProgress::hidden(0.0))
+    }
+
+    /// [`InProcessEngine::run_ticks`], moving `progress` along every
+    /// [`PROGRESS_EVERY_TICKS`] ticks.
+    pub fn run_ticks_reporting(
+        &mut self,
+        ticks: u64,
+        progress: &mut RunProgress,
+    ) -> Result<(), RunError> {
         let until = self.plant.tick() + ticks;
+        let dt_s = self.plan.dt_s;
         run_lockstep(
             &mut self.plant,
             &mut self.link,
             &mut self.recorder,
             until,
-            |_| true,
+            |tick| {
+                if tick % PROGRESS_EVERY_TICKS == 0 {
+                    progress.update(tick as f64 * dt_s);
+                }
+                true
+            },
         )
         .map_err(|e| RunError::Runtime(e.to_string()))
     }

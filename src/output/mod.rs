@@ -2,6 +2,7 @@
 pub mod latency;
 pub mod messages;
 pub mod options;
+pub mod progress;
 pub mod run_dir;
 pub mod stats;
 pub mod summary;

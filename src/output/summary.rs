@@ -27,6 +27,17 @@ pub struct Summary {
     pub messages: BTreeMap<String, ClassSummary>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub latency_ns: Option<BTreeMap<String, LatencySummary>>,
+    /// Messages per second per class over simulated time, `[bin centre s, msgs/s]`, one point
+    /// per bin of [`Summary::message_rate_bin_s`] (whole fleet; integrates to `messages`' counts).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub message_rate: BTreeMap<String, Vec<[f64; 2]>>,
+    /// Width of the bins of `message_rate`, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub message_rate_bin_s: Option<f64>,
+    /// One-way latency per class, `[bucket upper bound ns, messages]` in log-spaced buckets
+    /// (engines with a transport only; the counts add up to `latency_ns`' samples).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub latency_histogram_ns: BTreeMap<String, Vec<[u64; 2]>>,
     pub rejected: Rejected,
     /// Realtime mode: vehicle commands (and coordinator acknowledgements) that missed their tick.
     pub deadline_misses: u64,

@@ -285,6 +285,15 @@ impl Fault {
         format!("{} {}", self.kind, self.target_text())
     }
 
+    /// "kill v3"-style label for the marker on a plot (short: it sits beside a line);
+    /// "kill coordinator" for the other roles.
+    pub fn marker_label(&self) -> String {
+        match self.vehicle() {
+            Some(v) => format!("{} v{v}", self.kind),
+            None => self.label(),
+        }
+    }
+
     /// The vehicle the fault hit, if it hit one: `target: "vehicle", id: 3` or `target: 3`.
     pub fn vehicle(&self) -> Option<usize> {
         match (&self.target, self.id) {
@@ -338,7 +347,7 @@ pub struct Summary {
 }
 
 /// The top-level fields [`Summary`] decodes; the rest go to [`Summary::extra`].
-const KNOWN_FIELDS: [&str; 16] = [
+const KNOWN_FIELDS: [&str; 17] = [
     "scenario",
     "engine",
     "vehicles",
@@ -354,6 +363,8 @@ const KNOWN_FIELDS: [&str; 16] = [
     "latency_ns",
     "faults",
     "message_rate",
+    // The bin width of `message_rate` (its points say it too).
+    "message_rate_bin_s",
     "latency_histogram_ns",
 ];
 
@@ -718,28 +729,58 @@ pub struct StageRun {
 
 /// Splits a track into runs of equal stage.
 pub fn stage_runs(samples: &[Sample]) -> Vec<StageRun> {
+    runs_of(samples.iter().map(|s| (s.t_s, s.stage)))
+}
+
+/// Runs of equal stage in a `(t_s, stage)` sequence (indices count its items).
+fn runs_of(points: impl Iterator<Item = (f64, Stage)>) -> Vec<StageRun> {
     let mut runs: Vec<StageRun> = Vec::new();
-    for (i, s) in samples.iter().enumerate() {
+    for (i, (t_s, stage)) in points.enumerate() {
         match runs.last_mut() {
-            Some(run) if run.stage == s.stage => {
+            Some(run) if run.stage == stage => {
                 run.end = i + 1;
-                run.t_end_s = s.t_s;
+                run.t_end_s = t_s;
             }
             _ => {
                 if let Some(run) = runs.last_mut() {
-                    run.t_end_s = s.t_s;
+                    run.t_end_s = t_s;
                 }
                 runs.push(StageRun {
-                    stage: s.stage,
+                    stage,
                     first: i,
                     end: i + 1,
-                    t_start_s: s.t_s,
-                    t_end_s: s.t_s,
+                    t_start_s: t_s,
+                    t_end_s: t_s,
                 });
             }
         }
     }
     runs
+}
+
+/// The fleet's stage timeline: at each sample time, the stage most of the vehicles are in
+/// (vehicles that are lost vote only when all are; a tie goes to the later stage of the
+/// mission, so that the timeline moves on when half the fleet has). Indices count the
+/// distinct sample times.
+pub fn fleet_stage_runs(tracks: &[VehicleTrack]) -> Vec<StageRun> {
+    let mut votes: BTreeMap<i64, (f64, BTreeMap<Stage, usize>)> = BTreeMap::new();
+    for track in tracks {
+        for s in &track.samples {
+            let slot = votes
+                .entry(time_key(s.t_s))
+                .or_insert_with(|| (s.t_s, BTreeMap::new()));
+            *slot.1.entry(s.stage).or_default() += 1;
+        }
+    }
+    runs_of(votes.into_values().map(|(t_s, stages)| {
+        let flying = stages.iter().filter(|(s, _)| **s != Stage::Lost);
+        let winner = flying
+            .max_by_key(|(s, n)| (**n, **s))
+            .or_else(|| stages.iter().next())
+            .map(|(s, _)| *s)
+            .unwrap_or(Stage::Other);
+        (t_s, winner)
+    }))
 }
 
 #[cfg(test)]
@@ -762,6 +803,39 @@ mod tests {
             vp_y_m: 0.0,
             tracking_error_m: t_s,
         }
+    }
+
+    #[test]
+    fn the_fleet_timeline_follows_the_majority_of_the_flying_vehicles() {
+        let track = |vehicle: usize, stages: &[Stage]| VehicleTrack {
+            vehicle,
+            samples: stages
+                .iter()
+                .enumerate()
+                .map(|(k, &st)| sample(k as f64, st))
+                .collect(),
+        };
+        use Stage::*;
+        let tracks = [
+            track(0, &[Start, Transit, Transit, ServeA, ServeA]),
+            track(1, &[Start, Start, Transit, Transit, Lost]),
+            track(2, &[Start, Start, ServeA, ServeA, Lost]),
+        ];
+        let runs = fleet_stage_runs(&tracks);
+        let got: Vec<(Stage, f64, f64)> = runs
+            .iter()
+            .map(|r| (r.stage, r.t_start_s, r.t_end_s))
+            .collect();
+        // t=1: 2 of 3 still start; t=2: 2 in transit; t=4: the only one still flying.
+        assert_eq!(
+            got,
+            vec![(Start, 0.0, 2.0), (Transit, 2.0, 3.0), (ServeA, 3.0, 4.0)]
+        );
+        let lost = [track(0, &[Lost, Lost])];
+        assert_eq!(fleet_stage_runs(&lost)[0].stage, Lost);
+        // A tie goes to the later stage.
+        let tie = [track(0, &[Transit]), track(1, &[ServeA])];
+        assert_eq!(fleet_stage_runs(&tie)[0].stage, ServeA);
     }
 
     #[test]

@@ -8,7 +8,9 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::data::{stage_runs, time_key, RunData, Sample, Stage, StageRun, VehicleTrack};
+use super::data::{
+    fleet_stage_runs, stage_runs, time_key, RunData, Sample, Stage, StageRun, VehicleTrack,
+};
 use super::series::{
     circle_points, clip_polyline, decimate_min_max, decimate_stride, median, prepare_segments,
     Bounds, Point, MAX_POINTS_PER_SERIES,
@@ -86,11 +88,7 @@ pub fn render_figures(data: &RunData) -> Result<Vec<Figure>, ReportError> {
         });
     }
     let time_note = format!(
-        " Shading: stages of vehicle {}; red lines: faults.{note}{decimation}",
-        data.tracks
-            .first()
-            .map(|t| t.vehicle.to_string())
-            .unwrap_or_else(|| "—".into())
+        " Shading: the fleet's stage (the one most vehicles are in); red lines: faults.{note}{decimation}"
     );
     figures.extend([
         Figure {
@@ -958,17 +956,17 @@ struct TimePlot<'a> {
 }
 
 fn draw_time_plot(data: &RunData, plot_spec: TimePlot<'_>) -> DrawResult<String> {
-    let shading: Vec<StageRun> = data
-        .tracks
-        .first()
-        .map(|t| stage_runs(&t.samples))
-        .unwrap_or_default();
-    let shading_vehicle = data.tracks.first().map(|t| t.vehicle);
-    let faults: Vec<(f64, String)> = data
+    let shading: Vec<StageRun> = fleet_stage_runs(&data.tracks);
+    // (time, legend label, marker label)
+    let faults: Vec<(f64, String, String)> = data
         .summary
         .faults
         .iter()
-        .filter_map(|f| f.t_s.filter(|t| t.is_finite()).map(|t| (t, f.label())))
+        .filter_map(|f| {
+            f.t_s
+                .filter(|t| t.is_finite())
+                .map(|t| (t, f.label(), f.marker_label()))
+        })
         .collect();
     let log_floor = plot_spec.log_y.then(|| log_floor(&plot_spec.lines));
     let prepared: Vec<PreparedLine> = plot_spec
@@ -1056,7 +1054,7 @@ fn draw_time_plot(data: &RunData, plot_spec: TimePlot<'_>) -> DrawResult<String>
         let mut entries = drawn.fleet;
         entries.extend(limit_vehicle_entries(drawn.vehicles));
         let fault_style = FAULT_COLOR.stroke_width(2);
-        for (t, label) in faults.iter().take(6) {
+        for (t, label, _) in faults.iter().take(6) {
             entries.push(entry(
                 format!("fault: {label} @ {t:.1} s"),
                 Mark::Line(fault_style),
@@ -1070,11 +1068,7 @@ fn draw_time_plot(data: &RunData, plot_spec: TimePlot<'_>) -> DrawResult<String>
         }
         for stage in drawn.shaded {
             entries.push(entry(
-                format!(
-                    "{} (vehicle {})",
-                    stage.as_str(),
-                    shading_vehicle.map(|v| v.to_string()).unwrap_or_default()
-                ),
+                format!("{} (fleet)", stage.as_str()),
                 Mark::Band(stage_color(stage).mix(0.35)),
             ));
         }
@@ -1121,7 +1115,7 @@ fn format_log_tick(v: f64) -> String {
 struct TimeLayers<'a> {
     axes: &'a Bounds,
     shading: &'a [StageRun],
-    faults: &'a [(f64, String)],
+    faults: &'a [(f64, String, String)],
 }
 
 struct DrawnLayers {
@@ -1163,7 +1157,7 @@ impl TimeLayers<'_> {
         }
         let fault_style = FAULT_COLOR.stroke_width(2);
         let fault_font = (FONT, 13).into_font().color(&FAULT_COLOR);
-        for (t, label) in self.faults {
+        for (t, _, label) in self.faults {
             if *t < axes.x_min || *t > axes.x_max {
                 continue;
             }

@@ -10,6 +10,14 @@ use crate::output::telemetry::{Status, TelemetryRow};
 use crate::roles::failsafe::{PlantFaults, Rejections};
 use crate::roles::messages::{CommandMsg, Header, StateMsg, PLANT_ID};
 use crate::roles::vehicle::VehicleSettings;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+/// Below this many airframes a tick is integrated on the calling thread: handing work to the
+/// pool costs microseconds, an airframe step tens of nanoseconds.
+const PARALLEL_MIN_AIRFRAMES: usize = 256;
+/// Airframe steps per parallel task: enough to amortise rayon's hand-off.
+const MIN_STEPS_PER_TASK: usize = 128;
 
 #[derive(Debug)]
 pub struct Plant {
@@ -29,6 +37,9 @@ pub struct Plant {
     seq: u64,
     /// Who flies each airframe, the failsafe autopilots, command validation.
     faults: PlantFaults,
+    /// Integrates the airframes on several threads; None: on this one. Results do not depend
+    /// on it (each airframe's step reads only its own state and command).
+    pool: Option<Arc<rayon::ThreadPool>>,
 }
 
 impl Plant {
@@ -98,7 +109,14 @@ impl Plant {
             held_commands: 0,
             seq: 0,
             faults: PlantFaults::new(n),
+            pool: None,
         }
+    }
+
+    /// Integrates the airframes on `pool` from now on (None: on the calling thread); the
+    /// results are the same.
+    pub fn set_thread_pool(&mut self, pool: Option<Arc<rayon::ThreadPool>>) {
+        self.pool = pool;
     }
 
     pub fn tick(&self) -> u64 {
@@ -119,9 +137,16 @@ impl Plant {
 
     /// The navigation sensor reading of `vehicle` at the current tick.
     pub fn sense(&mut self, vehicle: usize) -> StateMsg {
+        let msg = self.state_msg(vehicle, self.seq);
+        self.seq += 1;
+        msg
+    }
+
+    /// `vehicle`'s state at the current tick as a message with sequence number `seq`.
+    fn state_msg(&self, vehicle: usize, seq: u64) -> StateMsg {
         let s = self.airframes[vehicle].state();
-        let msg = StateMsg {
-            header: Header::new(PLANT_ID, self.seq, self.tick),
+        StateMsg {
+            header: Header::new(PLANT_ID, seq, self.tick),
             vehicle: vehicle as u32,
             flags: 0,
             t_s: self.t_s(),
@@ -132,9 +157,7 @@ impl Plant {
             airspeed_mps: s.airspeed_mps,
             ground_vx_mps: s.ground_velocity.x,
             ground_vy_mps: s.ground_velocity.y,
-        };
-        self.seq += 1;
-        msg
+        }
     }
 
     /// Takes a vehicle's command for the current tick. Returns false (and counts it) when the
@@ -165,62 +188,125 @@ impl Plant {
     /// step, joined with the command flown).
     pub fn advance(&mut self, rows: &mut Vec<TelemetryRow>) {
         self.fly_failsafes();
-        let t_s = self.t_s();
-        for i in 0..self.airframes.len() {
-            let status = self.faults.status(i);
-            let cmd = match self.pending[i].take() {
-                Some(c) => Some(c),
-                None => {
-                    if status == Status::Ok {
-                        self.held_commands += 1;
-                    }
-                    self.last[i].filter(|_| status != Status::Lost)
-                }
-            };
-            let s = *self.airframes[i].state();
-            let stage = match status {
-                Status::Ok => cmd
-                    .and_then(|c| Stage::from_code(c.stage))
-                    .unwrap_or(Stage::Spare),
-                Status::Failsafe | Status::Lost => Stage::Lost,
-            };
-            let actuation = cmd
-                .map(|c| Actuation {
-                    lat_accel_mps2: c.lat_accel_mps2,
-                    along_accel_mps2: c.along_accel_mps2,
-                })
-                .unwrap_or_default();
-            rows.push(TelemetryRow {
-                t_s,
-                vehicle: i as u32,
-                stage,
-                x_m: s.position.x,
-                y_m: s.position.y,
-                z_m: s.altitude_m,
-                heading_rad: s.heading_rad,
-                speed_mps: s.ground_velocity.norm(),
-                lat_accel_mps2: actuation.lat_accel_mps2,
-                along_accel_mps2: actuation.along_accel_mps2,
-                ref_x_m: cmd.map_or(s.position.x, |c| c.ref_x_m),
-                ref_y_m: cmd.map_or(s.position.y, |c| c.ref_y_m),
-                vp_x_m: cmd.map_or(s.position.x, |c| c.vp_x_m),
-                vp_y_m: cmd.map_or(s.position.y, |c| c.vp_y_m),
-                tracking_error_m: cmd.map_or(0.0, |c| c.tracking_error_m),
-                airspeed_mps: s.airspeed_mps,
-                status,
-            });
-            if status == Status::Lost {
-                // Out of the simulation: it neither flies nor spends energy.
-                continue;
-            }
-            let report = self.airframes[i].step(actuation, self.dt_s);
-            self.energy_j[i] += report.energy_j;
-            self.distance_m[i] += report.distance_m;
-            if cmd.is_some() {
-                self.last[i] = cmd;
+        let tick = TickContext {
+            t_s: self.t_s(),
+            dt_s: self.dt_s,
+            faults: &self.faults,
+            held: AtomicU64::new(0),
+        };
+        let airframes = (
+            &mut self.airframes,
+            &mut self.pending,
+            &mut self.last,
+            &mut self.energy_j,
+            &mut self.distance_m,
+        );
+        match &self.pool {
+            Some(pool) if airframes.0.len() >= PARALLEL_MIN_AIRFRAMES => pool.install(|| {
+                use rayon::prelude::*;
+                // Rows are collected in vehicle order whatever the split.
+                rows.par_extend(
+                    airframes
+                        .into_par_iter()
+                        .with_min_len(MIN_STEPS_PER_TASK)
+                        .enumerate()
+                        .map(|(i, v)| tick.step(i, v)),
+                );
+            }),
+            _ => {
+                let (airframes, pending, last, energy_j, distance_m) = airframes;
+                rows.extend(
+                    airframes
+                        .iter_mut()
+                        .zip(pending)
+                        .zip(last)
+                        .zip(energy_j)
+                        .zip(distance_m)
+                        .enumerate()
+                        .map(|(i, ((((a, p), l), e), d))| tick.step(i, (a, p, l, e, d))),
+                );
             }
         }
+        self.held_commands += tick.held.into_inner();
         self.tick += 1;
+    }
+}
+
+/// One airframe's share of a tick: its airframe, pending and last command, energy and distance.
+type AirframeSlots<'a> = (
+    &'a mut Airframe,
+    &'a mut Option<CommandMsg>,
+    &'a mut Option<CommandMsg>,
+    &'a mut f64,
+    &'a mut f64,
+);
+
+/// What every airframe's step of one tick reads (shared by the threads).
+struct TickContext<'a> {
+    t_s: f64,
+    dt_s: f64,
+    faults: &'a PlantFaults,
+    /// Commands held this tick (a count, so the order of the additions does not matter).
+    held: AtomicU64,
+}
+
+impl TickContext<'_> {
+    /// Flies vehicle `i` through the tick; returns its telemetry row.
+    fn step(&self, i: usize, slots: AirframeSlots) -> TelemetryRow {
+        let (airframe, pending, last, energy_j, distance_m) = slots;
+        let status = self.faults.status(i);
+        let cmd = match pending.take() {
+            Some(c) => Some(c),
+            None => {
+                if status == Status::Ok {
+                    self.held.fetch_add(1, Ordering::Relaxed);
+                }
+                last.filter(|_| status != Status::Lost)
+            }
+        };
+        let s = *airframe.state();
+        let stage = match status {
+            Status::Ok => cmd
+                .and_then(|c| Stage::from_code(c.stage))
+                .unwrap_or(Stage::Spare),
+            Status::Failsafe | Status::Lost => Stage::Lost,
+        };
+        let actuation = cmd
+            .map(|c| Actuation {
+                lat_accel_mps2: c.lat_accel_mps2,
+                along_accel_mps2: c.along_accel_mps2,
+            })
+            .unwrap_or_default();
+        let row = TelemetryRow {
+            t_s: self.t_s,
+            vehicle: i as u32,
+            stage,
+            x_m: s.position.x,
+            y_m: s.position.y,
+            z_m: s.altitude_m,
+            heading_rad: s.heading_rad,
+            speed_mps: s.ground_velocity.norm(),
+            lat_accel_mps2: actuation.lat_accel_mps2,
+            along_accel_mps2: actuation.along_accel_mps2,
+            ref_x_m: cmd.map_or(s.position.x, |c| c.ref_x_m),
+            ref_y_m: cmd.map_or(s.position.y, |c| c.ref_y_m),
+            vp_x_m: cmd.map_or(s.position.x, |c| c.vp_x_m),
+            vp_y_m: cmd.map_or(s.position.y, |c| c.vp_y_m),
+            tracking_error_m: cmd.map_or(0.0, |c| c.tracking_error_m),
+            airspeed_mps: s.airspeed_mps,
+            status,
+        };
+        if status == Status::Lost {
+            // Out of the simulation: it neither flies nor spends energy.
+            return row;
+        }
+        let report = airframe.step(actuation, self.dt_s);
+        *energy_j += report.energy_j;
+        *distance_m += report.distance_m;
+        if cmd.is_some() {
+            *last = cmd;
+        }
+        row
     }
 }
 
@@ -282,20 +368,7 @@ impl Plant {
             if self.faults.status(i) != Status::Failsafe {
                 continue;
             }
-            let s = *self.airframes[i].state();
-            let state = StateMsg {
-                header: Header::new(PLANT_ID, 0, self.tick),
-                vehicle: i as u32,
-                flags: 0,
-                t_s: self.t_s(),
-                x_m: s.position.x,
-                y_m: s.position.y,
-                z_m: s.altitude_m,
-                heading_rad: s.heading_rad,
-                airspeed_mps: s.airspeed_mps,
-                ground_vx_mps: s.ground_velocity.x,
-                ground_vy_mps: s.ground_velocity.y,
-            };
+            let state = self.state_msg(i, 0);
             if let Some(pilot) = self.faults.pilot(i) {
                 self.pending[i] = Some(pilot.on_state(&state));
             }

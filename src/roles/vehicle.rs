@@ -347,8 +347,9 @@ impl Vehicle {
             s.lookahead_m,
             self.path_hint_s_m,
         );
-        self.path_hint_s_m = Some(guidance.reference.closest.s_m);
-        let error = vp_error.unwrap_or(guidance.reference.closest.distance_m);
+        // Only polyline queries take a hint (circles and lines leave it None).
+        self.path_hint_s_m = guidance.aim.hint_s_m;
+        let error = vp_error.unwrap_or(guidance.aim.distance_m);
         if self.settings.strategy.broadcasts(self.id) {
             self.outbox = Some(self.peer_state(state, vp_error.is_some().then_some(offset)));
         }
@@ -357,7 +358,7 @@ impl Vehicle {
             stage,
             guidance.lat_accel_mps2,
             along,
-            guidance.reference.point + offset,
+            guidance.aim.point + offset,
             vp,
             error,
         )

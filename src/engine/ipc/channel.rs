@@ -136,6 +136,9 @@ pub struct SenderStats {
     pub sent: u64,
     /// Sum over sends of the receivers each reached (a send to 3 receivers adds 3).
     pub deliveries: u64,
+    /// Sum over sends of the listeners woken (event mode; equals `deliveries` unless a
+    /// receiver is being created or died).
+    pub wakeups: u64,
 }
 
 /// Counters of a [`Receiver`].
@@ -152,6 +155,9 @@ pub struct ReceiverStats {
     /// Dead-notifier events seen on this channel: a process with a sender on this channel died
     /// and someone (e.g. [`Endpoint::scan_peers`](super::Endpoint::scan_peers)) cleaned it up.
     pub peer_deaths: u64,
+    /// Waits that timed out although data had arrived: the sender's wake-up was lost (see
+    /// `Endpoint::wait_any`); each was recovered at the end of its wait slice.
+    pub missed_wakeups: u64,
 }
 
 /// Sending end of a channel. Each [`send`](Self::send) copies the value into a loaned
@@ -177,7 +183,7 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Sender<T> {
     pub(crate) fn create(
         service: String,
         pubsub: &PubSubFactory<ipc::Service, T, WireHeader>,
-        event: Option<&EventFactory<ipc::Service>>,
+        event: Option<EventFactory<ipc::Service>>,
     ) -> Result<Self> {
         // Taken before the publisher exists, so that any receiver with an earlier creation time
         // was registered before this sender's first sample.
@@ -188,13 +194,7 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Sender<T> {
             .create()
             .map_err(|e| port_error(&service, "publisher", e))?;
         let notifier = match event {
-            Some(event) => Some(
-                event
-                    .notifier_builder()
-                    .default_event_id(SAMPLE_EVENT)
-                    .create()
-                    .map_err(|e| port_error(&service, "notifier", e))?,
-            ),
+            Some(event) => Some(new_notifier(&service, &event)?),
             None => None,
         };
         Ok(Self {
@@ -224,11 +224,13 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Sender<T> {
             .map_err(|e| send_error(&self.service, e))?;
         self.stats.sent += 1;
         self.stats.deliveries += reached as u64;
-        if let Some(notifier) = &self.notifier {
-            notifier
-                .notify()
-                .map_err(|e| send_error(&self.service, e))?;
-        }
+        let Some(notifier) = &self.notifier else {
+            return Ok(reached);
+        };
+        let woken = notifier
+            .notify()
+            .map_err(|e| send_error(&self.service, e))?;
+        self.stats.wakeups += woken as u64;
         Ok(reached)
     }
 
@@ -275,6 +277,7 @@ pub struct Receiver<T: ZeroCopySend + Copy + Debug + 'static> {
     lost: u64,
     /// A `Cell` because `wait_any` sees receivers only through `&dyn Waitable`.
     peer_deaths: Cell<u64>,
+    missed_wakeups: Cell<u64>,
 }
 
 impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
@@ -310,6 +313,7 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
             received: 0,
             lost: 0,
             peer_deaths: Cell::new(0),
+            missed_wakeups: Cell::new(0),
         })
     }
 
@@ -364,6 +368,7 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
             received: self.received,
             lost: self.lost,
             peer_deaths: self.peer_deaths.get(),
+            missed_wakeups: self.missed_wakeups.get(),
         }
     }
 
@@ -439,6 +444,10 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> WaitTarget for Receiver<T> {
     fn absorb(&self) {
         self.absorb_events();
     }
+
+    fn missed_wakeup(&self) {
+        self.missed_wakeups.set(self.missed_wakeups.get() + 1);
+    }
 }
 
 impl<T: ZeroCopySend + Copy + Debug + 'static> Waitable for Receiver<T> {
@@ -451,6 +460,17 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Waitable for Receiver<T> {
     fn service(&self) -> &str {
         &self.service
     }
+}
+
+fn new_notifier(
+    service: &str,
+    event: &EventFactory<ipc::Service>,
+) -> Result<Notifier<ipc::Service>> {
+    event
+        .notifier_builder()
+        .default_event_id(SAMPLE_EVENT)
+        .create()
+        .map_err(|e| port_error(service, "notifier", e))
 }
 
 pub(crate) fn open_pubsub<T: ZeroCopySend + Copy + Debug + 'static>(

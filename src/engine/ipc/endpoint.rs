@@ -133,7 +133,7 @@ impl Endpoint {
             WaitMode::Event => Some(open_event(&self.node, &service, &caps)?),
             WaitMode::Spin => None,
         };
-        Sender::create(service, &pubsub, event.as_ref())
+        Sender::create(service, &pubsub, event)
     }
 
     /// A receiver on `channel`, opening or creating the channel with `caps`; its buffer holds
@@ -210,10 +210,9 @@ impl Endpoint {
     /// moved); never call it per tick.
     ///
     /// A dead node is reported only by the scan that finds it before its cleanup is complete.
-    /// iceoryx2 also cleans dead nodes of the run by itself whenever a process of the run creates
-    /// or drops a node or opens a service (config `global.node.cleanup-dead-nodes-on-creation` / `-on-destruction`,
-    /// `global.service.cleanup-dead-nodes-on-open`, all on by default). A caller that must not
-    /// miss a death should also compare the `alive` sets of successive scans, or rely on the
+    /// This is the only dead-node cleanup of a run: iceoryx2's own (on node creation and
+    /// destruction and on service open) is off, see [`RunScope`]. A caller that must not miss
+    /// a death should also compare the `alive` sets of successive scans, or rely on the
     /// launcher's `waitpid`.
     pub fn scan_peers(&self) -> Result<PeerScan> {
         let prefix = self.scope.node_prefix();
@@ -285,6 +284,26 @@ impl Endpoint {
                     if self.termination_requested() {
                         return Ok(WaitOutcome::Terminated);
                     }
+                }
+                PollResult::Woken(woken) if woken.is_empty() => {
+                    // Timed out. iceoryx2 0.10 coalesces wake-ups: a notifier sends no datagram
+                    // while the listener is marked "notified". A listener drain that races
+                    // with a notifier can consume its datagram yet leave the mark set; from
+                    // then on no notifier sends, and epoll never fires. Draining resets the
+                    // mark, so every timeout drains every receiver; one that has data now had
+                    // its wake-up lost (a lockstep fleet once crawled at one tick per 100 ms
+                    // slice for the rest of its run).
+                    for receiver in receivers {
+                        receiver.absorb();
+                    }
+                    let ready = pending(receivers);
+                    for index in ready.iter() {
+                        receivers[index].missed_wakeup();
+                    }
+                    if !ready.is_empty() {
+                        return Ok(WaitOutcome::Ready(ready));
+                    }
+                    continue;
                 }
                 PollResult::Woken(woken) => {
                     for index in woken.iter() {

@@ -85,9 +85,14 @@ impl RunScope {
             })?;
         // Opening a service would otherwise list every node of the run to clean up dead ones
         // (≈77 ms with 500 nodes), once per service: the plant of a 500-vehicle fleet opens
-        // over a thousand. Dead nodes are still cleaned when a node is created or dropped, and
-        // by `Endpoint::scan_peers`, which the roles call when a peer goes quiet.
+        // over a thousand.
         config.global.service.cleanup_dead_nodes_on_open = false;
+        // The same list runs when a node is created or dropped: O(N) per process, O(N²) per
+        // fleet (a 500-vehicle fleet took 15 s longer to start and 25 s to shut down).
+        // Dead nodes of a run appear only when one of its processes is killed, and then the
+        // launcher's waitpid, or a role that misses a peer, calls `Endpoint::scan_peers`.
+        config.global.node.cleanup_dead_nodes_on_creation = false;
+        config.global.node.cleanup_dead_nodes_on_destruction = false;
         Ok(config)
     }
 
@@ -266,6 +271,16 @@ mod tests {
         unique.sort();
         unique.dedup();
         assert_eq!(unique.len(), ids.len());
+    }
+
+    #[test]
+    fn iceoryx_cleanup_scans_are_off() {
+        // Each of them lists every node of the run: O(N²) per fleet (see iceoryx_config).
+        let config = RunScope::new("r").unwrap().iceoryx_config().unwrap();
+        assert!(!config.global.service.cleanup_dead_nodes_on_open);
+        assert!(!config.global.node.cleanup_dead_nodes_on_creation);
+        assert!(!config.global.node.cleanup_dead_nodes_on_destruction);
+        assert_eq!(config.global.prefix.as_bytes(), b"uavbs_r_");
     }
 
     #[test]

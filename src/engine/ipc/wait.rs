@@ -80,6 +80,8 @@ pub(crate) mod sealed {
         fn wait_key(&self) -> (u64, RawFd);
         /// Consume the listener's pending notifications (and count dead-peer events).
         fn absorb(&self);
+        /// A wait timed out although this receiver had data.
+        fn missed_wakeup(&self);
     }
 }
 

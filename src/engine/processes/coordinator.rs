@@ -11,11 +11,11 @@ use super::faults::{read_snapshot, write_snapshot, SnapshotRule};
 use super::reference::configure_coordinator;
 use super::report::ProcessReport;
 use super::{
-    read_run_config, Channels, Liveness, ProcessError, RoleArgs, CLOCK, CLOCK_ACK, FLEET,
+    read_run_config, Channels, Heard, Liveness, ProcessError, RoleArgs, CLOCK, CLOCK_ACK, FLEET,
     POLL_INTERVAL, READY, REJOIN,
 };
 use crate::core::mission::MissionPlan;
-use crate::engine::ipc::{monotonic_ns, Endpoint, IpcError, RunScope, Sender, WaitOutcome};
+use crate::engine::ipc::{monotonic_ns, Endpoint, IpcError, RunScope, Sender};
 use crate::engine::run::coordinator_for;
 use crate::output::latency::LatencyRecorder;
 use crate::output::messages::{Ledger, MessageClass};
@@ -80,9 +80,10 @@ pub fn run_coordinator(args: &RoleArgs) -> Result<(), ProcessError> {
             .update_faults(config.control.dt_s, config.scenario.seed),
     );
     let mut inbox = CoordinatorInbox::default();
-    let mut plant = Liveness::new(&endpoint, "plant");
+    let mut plant = Liveness::new(&endpoint, "plant", 0);
     let mut sent = Ledger::default();
     let mut latency = LatencyRecorder::default();
+    let mut live = crate::live::snapshot::LiveWriter::new(&args.run_dir, "coordinator");
     let mut updates = Vec::new();
     let mut started = false;
     let mut resend = args.restarted;
@@ -103,18 +104,11 @@ pub fn run_coordinator(args: &RoleArgs) -> Result<(), ProcessError> {
                 })?,
             };
         }
-        match endpoint.wait_any(&[&clock], POLL_INTERVAL)? {
-            WaitOutcome::Terminated => break,
-            WaitOutcome::Timeout => {
-                if plant.is_dead(&endpoint, clock.stats().peer_deaths)? {
-                    return Err(ProcessError::Peer(format!(
-                        "the plant ({}plant) is gone: it died or was killed; the coordinator exits",
-                        scope.node_prefix()
-                    )));
-                }
-                continue;
-            }
-            WaitOutcome::Ready(_) => {}
+        // Only the plant publishes the clock: a dead notifier there is the plant's death.
+        match plant.wait_on(&endpoint, &clock, "the coordinator")? {
+            Heard::Terminated => break,
+            Heard::Nothing => continue,
+            Heard::Data => {}
         }
         while let Some(tick) = clock.try_recv()? {
             if !inbox.admit_clock(&tick) {
@@ -126,6 +120,7 @@ pub fn run_coordinator(args: &RoleArgs) -> Result<(), ProcessError> {
                 break 'run;
             }
             latency.record(MessageClass::Clock, tick.header.send_ns, monotonic_ns());
+            sent.at(tick.t_s);
             // Reports of the last tick were published before the vehicles' commands, hence
             // before this clock; vehicle-id order matches the in-process engine.
             for rx in &mut reports {
@@ -176,6 +171,7 @@ pub fn run_coordinator(args: &RoleArgs) -> Result<(), ProcessError> {
                 next_tick: next_tick.min(network.next_release()),
             })?;
             sent.count(MessageClass::Clock, size_of::<ClockAckMsg>());
+            live.tick(tick.t_s, &sent);
         }
     }
     let report = ProcessReport {

@@ -281,7 +281,11 @@ pub fn run_ipc(
         report_seq: 0,
     };
     supervisor.save_fleet();
+    let plan = crate::core::mission::MissionPlan::from_config(config)?;
+    let progress =
+        crate::output::progress::TelemetryProgress::watch(&run_dir, plan.ticks as f64 * plan.dt_s);
     let outcome = supervisor.supervise();
+    drop(progress);
     supervisor.fleet.finished = true;
     supervisor.save_fleet();
     let Supervisor {
@@ -338,6 +342,7 @@ impl Supervisor {
     /// Records the exits not recorded yet; returns the plant's status if it ended.
     fn record_exits(&mut self) -> Option<ExitStatus> {
         let mut changed = false;
+        let mut killed = false;
         let mut plant = None;
         let mut died = Vec::new();
         for c in &mut self.children {
@@ -350,6 +355,7 @@ impl Supervisor {
             }
             c.recorded = true;
             changed = true;
+            killed |= !status.success();
             self.fleet.exits.push(ProcessExit {
                 name: c.name.clone(),
                 pid: c.child.id(),
@@ -367,9 +373,13 @@ impl Supervisor {
                 self.report(0, CONTROL_EXITED, who, ControlMsg::DONE, 0);
             }
         }
-        if changed {
+        if killed {
             // Release the dead nodes' ports now, and wake their peers' dead-notifier listeners.
+            // Only for deaths: a process that exits by itself drops its node, and a scan per
+            // exit (≈77 ms with 500 nodes) made a 500-vehicle fleet take 30 s to shut down.
             let _ = self.endpoint.scan_peers();
+        }
+        if changed {
             self.save_fleet();
         }
         plant
@@ -700,7 +710,10 @@ fn merge_reports(
         summary.deadline_misses += r.deadline_misses;
     }
     summary.messages = sent.summary(vehicles, summary.sim_time_s);
+    summary.message_rate = sent.rate().series(summary.sim_time_s);
+    summary.message_rate_bin_s = Some(sent.rate().bin_s);
     summary.latency_ns = Some(latency.summary());
+    summary.latency_histogram_ns = latency.histogram();
     tracing::info!(
         wall_time_s,
         "fleet finished (the summary's wall time is the plant's run loop)"

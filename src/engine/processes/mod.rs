@@ -73,6 +73,21 @@ pub const PEER_TIMEOUT: Duration = Duration::from_secs(60);
 /// How often an idle process re-announces itself or looks for dead peers.
 pub const POLL_INTERVAL: Duration = Duration::from_millis(100);
 
+/// What [`Liveness::wait_on`] saw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Heard {
+    /// The channel has data.
+    Data,
+    /// Nothing yet; the peer is not known to be dead.
+    Nothing,
+    /// SIGINT or SIGTERM arrived.
+    Terminated,
+}
+/// Longest single wait of the plant for a tick's answers. A wake-up that iceoryx2 loses (see
+/// `Endpoint::wait_any`) then costs at most this, not a whole [`POLL_INTERVAL`]; the checks
+/// for dead peers still wait for a whole [`POLL_INTERVAL`] of silence.
+pub const ANSWER_SLICE: Duration = Duration::from_millis(2);
+
 #[derive(Debug, thiserror::Error)]
 pub enum ProcessError {
     #[error("{0}")]
@@ -210,25 +225,58 @@ pub const CONTROL_DONE: &str = "control_done";
 /// as soon as it reaps a child), otherwise by a node scan, at most every
 /// [`Liveness::SCAN_EVERY`] and only after [`Liveness::QUIET`] of silence, so that a busy or
 /// large fleet never lists nodes on its hot path.
+///
+/// A scan lists every node of the run (≈77 ms with 500 nodes), so the watchers of one fleet must
+/// not scan together: with every vehicle scanning every 2 s, a 500-vehicle fleet spent more
+/// than both cores on scans while it started and never began to fly. A few "sentinel"
+/// watchers scan at [`Self::SCAN_EVERY`], one after another (their quiet periods are
+/// staggered by index); the first to find the peer dead removes its node, and iceoryx2 then
+/// tells every other watcher through the dead-notifier event, which costs them nothing. The
+/// other watchers scan only as a backstop, every [`Self::BACKSTOP_EVERY`].
 #[derive(Debug)]
 pub struct Liveness {
     node: String,
     last_heard: std::time::Instant,
     last_scan: Option<std::time::Instant>,
     seen: bool,
+    quiet: Duration,
+    scan_every: Duration,
 }
 
 impl Liveness {
+    /// Silence after which the first watcher scans.
     pub const QUIET: Duration = Duration::from_millis(1500);
+    /// Extra silence per watcher index, so that watchers scan one after another.
+    pub const STAGGER: Duration = Duration::from_millis(20);
+    /// Interval between the scans of a sentinel.
     pub const SCAN_EVERY: Duration = Duration::from_secs(2);
+    /// Watchers with an index below this are sentinels.
+    pub const SENTINELS: usize = 4;
+    /// Interval between the scans of the other watchers.
+    pub const BACKSTOP_EVERY: Duration = Duration::from_secs(30);
 
-    /// Watches the node of `role` in the endpoint's run.
-    pub fn new(endpoint: &crate::engine::ipc::Endpoint, role: &str) -> Liveness {
+    /// Watches the node of `role` in the endpoint's run, as watcher number `index` (0, 1, ...;
+    /// each watcher of one peer should have its own).
+    pub fn new(endpoint: &crate::engine::ipc::Endpoint, role: &str, index: usize) -> Liveness {
+        let node = format!("{}{role}", endpoint.scope().node_prefix());
+        Self::watching(node, index, std::time::Instant::now())
+    }
+
+    fn watching(node: String, index: usize, now: std::time::Instant) -> Liveness {
+        let sentinel = index < Self::SENTINELS;
+        let slot = (index % 64) as u32;
         Liveness {
-            node: format!("{}{role}", endpoint.scope().node_prefix()),
-            last_heard: std::time::Instant::now(),
-            last_scan: None,
+            node,
+            last_heard: now,
+            // A backstop's first scan, too, waits a whole interval: at start-up every watcher
+            // is quiet at once.
+            last_scan: (!sentinel).then_some(now),
             seen: false,
+            quiet: Self::QUIET + Self::STAGGER * slot,
+            scan_every: match sentinel {
+                true => Self::SCAN_EVERY,
+                false => Self::BACKSTOP_EVERY,
+            },
         }
     }
 
@@ -248,11 +296,7 @@ impl Liveness {
         if peer_deaths > 0 {
             return Ok(true);
         }
-        let quiet = self.last_heard.elapsed() >= Self::QUIET;
-        let due = self
-            .last_scan
-            .is_none_or(|t| t.elapsed() >= Self::SCAN_EVERY);
-        if !(quiet && due) {
+        if !self.scan_due(std::time::Instant::now()) {
             return Ok(false);
         }
         self.last_scan = Some(std::time::Instant::now());
@@ -261,5 +305,102 @@ impl Liveness {
         let dead = self.seen && !alive;
         self.seen |= alive;
         Ok(dead)
+    }
+
+    /// Waits up to [`POLL_INTERVAL`] on `rx`, a channel that only the watched peer publishes
+    /// on (so that its dead-notifier events mean the peer's death); fails once the peer is
+    /// known to be gone, naming it and `watcher`, which then exits.
+    pub fn wait_on<T>(
+        &mut self,
+        endpoint: &crate::engine::ipc::Endpoint,
+        rx: &crate::engine::ipc::Receiver<T>,
+        watcher: &str,
+    ) -> Result<Heard, ProcessError>
+    where
+        T: iceoryx2::prelude::ZeroCopySend + Copy + std::fmt::Debug + 'static,
+    {
+        use crate::engine::ipc::WaitOutcome;
+        match endpoint.wait_any(&[rx], POLL_INTERVAL)? {
+            WaitOutcome::Terminated => Ok(Heard::Terminated),
+            WaitOutcome::Ready(_) => Ok(Heard::Data),
+            WaitOutcome::Timeout if self.is_dead(endpoint, rx.stats().peer_deaths)? => {
+                Err(ProcessError::Peer(format!(
+                    "{} is gone: it died or was killed; {watcher} exits",
+                    self.node
+                )))
+            }
+            WaitOutcome::Timeout => Ok(Heard::Nothing),
+        }
+    }
+
+    fn scan_due(&self, now: std::time::Instant) -> bool {
+        let quiet = now.duration_since(self.last_heard) >= self.quiet;
+        quiet
+            && self
+                .last_scan
+                .is_none_or(|t| now.duration_since(t) >= self.scan_every)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Liveness;
+    use std::time::{Duration, Instant};
+
+    /// Scans per second that `watchers` watchers of a silent peer make, over `span`.
+    fn scans_per_s(watchers: usize, span: Duration) -> f64 {
+        let start = Instant::now();
+        let mut all: Vec<Liveness> = (0..watchers)
+            .map(|i| Liveness::watching(format!("uavbs/r/w{i}"), i, start))
+            .collect();
+        let step = Duration::from_millis(10);
+        let mut scans = 0;
+        let mut t = start;
+        while t < start + span {
+            t += step;
+            for w in &mut all {
+                if w.scan_due(t) {
+                    w.last_scan = Some(t);
+                    scans += 1;
+                }
+            }
+        }
+        scans as f64 / span.as_secs_f64()
+    }
+
+    #[test]
+    fn scans_of_a_silent_peer_do_not_grow_with_the_fleet() {
+        // 4 sentinels every 2 s, the rest every 30 s: 500 watchers make ≈ 2 + 496/30 ≈ 18.5
+        // scans/s, not the 250/s of "everyone every 2 s" that kept a 500-vehicle fleet from
+        // starting.
+        let small = scans_per_s(7, Duration::from_secs(120));
+        let large = scans_per_s(501, Duration::from_secs(120));
+        assert!((small - (4.0 / 2.0 + 3.0 / 30.0)).abs() < 0.2, "{small}");
+        assert!((large - (4.0 / 2.0 + 497.0 / 30.0)).abs() < 1.0, "{large}");
+    }
+
+    #[test]
+    fn no_scan_before_the_quiet_period_and_sentinels_scan_one_after_another() {
+        let start = Instant::now();
+        let first = Liveness::watching("a".into(), 0, start);
+        let second = Liveness::watching("b".into(), 1, start);
+        let backstop = Liveness::watching("c".into(), Liveness::SENTINELS, start);
+        let at = |ms: u64| start + Duration::from_millis(ms);
+        assert!(!first.scan_due(at(1499)));
+        assert!(first.scan_due(at(1500)));
+        assert!(!second.scan_due(at(1500)));
+        assert!(second.scan_due(at(1520)));
+        // A backstop waits a whole interval even for its first scan.
+        assert!(!backstop.scan_due(at(29_999)));
+        assert!(backstop.scan_due(at(30_000)));
+    }
+
+    #[test]
+    fn hearing_the_peer_postpones_the_scan() {
+        let start = Instant::now();
+        let mut w = Liveness::watching("a".into(), 0, start);
+        w.last_heard = start + Duration::from_secs(1);
+        assert!(!w.scan_due(start + Duration::from_millis(2400)));
+        assert!(w.scan_due(start + Duration::from_millis(2500)));
     }
 }

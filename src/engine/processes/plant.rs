@@ -7,8 +7,8 @@ use super::faults::{write_faults, CoordinatorLink, FaultDriver, Who};
 use super::reference::{configure_plant, fleet_messages, WithFaultLog};
 use super::report::ProcessReport;
 use super::{
-    read_run_config, Channels, ProcessError, RoleArgs, TimeMode, CLOCK, CLOCK_ACK, CMD, CONTROL,
-    CONTROL_DONE, FLEET, PEER_TIMEOUT, POLL_INTERVAL, READY, REJOIN,
+    read_run_config, Channels, ProcessError, RoleArgs, TimeMode, ANSWER_SLICE, CLOCK, CLOCK_ACK,
+    CMD, CONTROL, CONTROL_DONE, FLEET, PEER_TIMEOUT, POLL_INTERVAL, READY, REJOIN,
 };
 use crate::core::faults::{FaultEvent, FaultKind, FaultTarget};
 use crate::engine::ipc::{monotonic_ns, Endpoint, Receiver, RunScope, Sender, WaitOutcome};
@@ -62,6 +62,7 @@ pub struct IpcPlantLink {
     t_s: f64,
     pub sent: Ledger,
     pub latency: LatencyRecorder,
+    live: crate::live::snapshot::LiveWriter,
     pub deadline_misses: u64,
     pub driver: Rc<RefCell<FaultDriver>>,
     /// Control, ready and rejoin messages refused, by reason.
@@ -392,6 +393,8 @@ impl PlantLink for IpcPlantLink {
     fn begin_tick(&mut self, tick: u64, t_s: f64) {
         self.tick = tick;
         self.t_s = t_s;
+        self.sent.at(t_s);
+        self.live.tick(t_s, &self.sent);
         if let TimeMode::Realtime { speed } = self.mode {
             let start = self.run_started + Duration::from_secs_f64(t_s / speed);
             if let Some(wait) = start.checked_duration_since(Instant::now()) {
@@ -430,7 +433,8 @@ impl PlantLink for IpcPlantLink {
         self.clock.send(&msg)?;
         self.sent.count(MessageClass::Clock, size_of::<ClockMsg>());
         let deadline = self.deadline_or(PEER_TIMEOUT);
-        let patience = Instant::now() + PEER_TIMEOUT;
+        let waiting_since = Instant::now();
+        let patience = waiting_since + PEER_TIMEOUT;
         loop {
             while let Some(ack) = self.ack.try_recv()? {
                 self.latency
@@ -445,7 +449,7 @@ impl PlantLink for IpcPlantLink {
             }
             let slice = deadline
                 .saturating_duration_since(Instant::now())
-                .min(POLL_INTERVAL);
+                .min(ANSWER_SLICE);
             let outcome = self.endpoint.wait_any(&[&self.ack, &self.rejoin], slice)?;
             if let WaitOutcome::Terminated = outcome {
                 return Err(ProcessError::Peer("termination requested".into()));
@@ -470,6 +474,9 @@ impl PlantLink for IpcPlantLink {
                 // Realtime: late; ask again at the next tick.
                 self.deadline_misses += 1;
                 return Ok(tick + 1);
+            }
+            if waiting_since.elapsed() < POLL_INTERVAL {
+                continue;
             }
             let coordinator = self.node_of(Who::Coordinator);
             if let Some(alive) = self.scan()? {
@@ -516,7 +523,8 @@ impl PlantLink for IpcPlantLink {
         let driver = self.driver.clone();
         driver.borrow_mut().apply(plant);
         let deadline = self.deadline_or(PEER_TIMEOUT);
-        let patience = Instant::now() + PEER_TIMEOUT;
+        let waiting_since = Instant::now();
+        let patience = waiting_since + PEER_TIMEOUT;
         let mut missing = driver.borrow().live().count();
         while missing > 0 {
             while let Some(cmd) = self.commands.try_recv()? {
@@ -538,7 +546,7 @@ impl PlantLink for IpcPlantLink {
             }
             let slice = deadline
                 .saturating_duration_since(Instant::now())
-                .min(POLL_INTERVAL);
+                .min(ANSWER_SLICE);
             let outcome = self
                 .endpoint
                 .wait_any(&[&self.commands, &self.rejoin], slice)?;
@@ -549,6 +557,10 @@ impl PlantLink for IpcPlantLink {
                 if mask.contains(1) {
                     missing -= self.rejoins_while_collecting(plant)?;
                 }
+                continue;
+            }
+            let realtime_late = self.tick_deadline.is_some_and(|d| Instant::now() >= d);
+            if waiting_since.elapsed() < POLL_INTERVAL && !realtime_late {
                 continue;
             }
             // Overdue: a dead vehicle's node is gone from the run (or listed dead).
@@ -631,6 +643,7 @@ pub fn run_plant(args: &RoleArgs, mode: TimeMode) -> Result<(), ProcessError> {
     let settings = VehicleSettings::from_config(&plan, &config);
     configure_plant(&mut plant, &config, &settings);
     let scope = RunScope::new(&args.run_id)?;
+    let opening = Instant::now();
     let endpoint = Endpoint::with_wait_mode(&scope, "plant", args.wait)?;
     let channels = Channels {
         vehicles: plan.vehicles,
@@ -646,7 +659,15 @@ pub fn run_plant(args: &RoleArgs, mode: TimeMode) -> Result<(), ProcessError> {
     let fleet = endpoint.publisher::<FleetEventMsg>(FLEET, channels.fleet_events())?;
     let control = endpoint.publisher::<ControlMsg>(CONTROL, Channels::control())?;
     let control_done = endpoint.subscriber::<ControlMsg>(CONTROL_DONE, Channels::control())?;
+    let opened_ms = opening.elapsed().as_secs_f64() * 1e3;
     wait_for_peers(&endpoint, &mut ready, plan.vehicles)?;
+    // Start-up cost at scale is a figure users ask for (bench fleet prints the tick rate only).
+    tracing::info!(
+        vehicles = plan.vehicles,
+        channels_open_ms = opened_ms,
+        all_ready_ms = opening.elapsed().as_secs_f64() * 1e3,
+        "every peer is ready"
+    );
     let recorder =
         Recorder::create(&args.run_dir, epsilon_of(&config)).map_err(io_error(&args.run_dir))?;
     let driver = Rc::new(RefCell::new(FaultDriver::new(&config, plan.vehicles)));
@@ -669,6 +690,7 @@ pub fn run_plant(args: &RoleArgs, mode: TimeMode) -> Result<(), ProcessError> {
         t_s: 0.0,
         sent: Ledger::default(),
         latency: LatencyRecorder::default(),
+        live: crate::live::snapshot::LiveWriter::new(&args.run_dir, "plant"),
         deadline_misses: 0,
         driver: driver.clone(),
         rejected: Rejections::default(),
@@ -719,6 +741,11 @@ pub fn run_plant(args: &RoleArgs, mode: TimeMode) -> Result<(), ProcessError> {
         tracing::error!(error = %e, "the run stopped early");
     }
     end_run(&mut link, &plant)?;
+    let missed_wakeups = link.commands.stats().missed_wakeups + link.ack.stats().missed_wakeups;
+    if missed_wakeups > 0 {
+        // Each cost one ANSWER_SLICE; a count that grows with the run would show a regression.
+        tracing::info!(missed_wakeups, "wake-ups lost by iceoryx2 and recovered");
+    }
     link.save_faults();
     let summary = figures(&link, &plant, &sink.sink, completed);
     let mut rejected_by_reason = plant.rejections().clone();

@@ -2,10 +2,10 @@
 use super::reference::hold_until_told;
 use super::report::ProcessReport;
 use super::{
-    read_run_config, Channels, Liveness, ProcessError, RoleArgs, CMD, POLL_INTERVAL, READY, REJOIN,
+    read_run_config, Channels, Heard, Liveness, ProcessError, RoleArgs, CMD, READY, REJOIN,
 };
 use crate::core::mission::MissionPlan;
-use crate::engine::ipc::{monotonic_ns, Endpoint, RunScope, WaitOutcome};
+use crate::engine::ipc::{monotonic_ns, Endpoint, RunScope};
 use crate::output::latency::LatencyRecorder;
 use crate::output::messages::{Ledger, MessageClass};
 use crate::roles::failsafe::Inbox;
@@ -32,6 +32,7 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
     }
     let mut vehicle = Vehicle::new(id, VehicleSettings::from_config(&plan, &config));
     let scope = RunScope::new(&args.run_id)?;
+    let opening = std::time::Instant::now();
     let endpoint = Endpoint::with_wait_mode(&scope, &format!("vehicle-{id}"), args.wait)?;
     let channels = Channels {
         vehicles: plan.vehicles,
@@ -46,7 +47,8 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
         false => None,
     };
     let mut inbox = Inbox::new(id);
-    let mut plant = Liveness::new(&endpoint, "plant");
+    // The coordinator is watcher 0.
+    let mut plant = Liveness::new(&endpoint, "plant", id as usize + 1);
     let mut commands = endpoint.publisher::<CommandMsg>(CMD, channels.many_to_one())?;
     let mut ready = endpoint.publisher::<ReadyMsg>(READY, channels.many_to_one())?;
     // Baseline strategies: this vehicle's own state to its peers, and its neighbours' states.
@@ -58,8 +60,13 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
         .neighbours()
         .map(|j| endpoint.subscriber::<PeerStateMsg>(&Channels::peer(j), channels.fan_out()))
         .collect::<Result<Vec<_>, _>>()?;
+    tracing::debug!(
+        ms = opening.elapsed().as_secs_f64() * 1e3,
+        "node and channels open"
+    );
     let mut sent = Ledger::default();
     let mut latency = LatencyRecorder::default();
+    let mut live = crate::live::snapshot::LiveWriter::new(&args.run_dir, &format!("vehicle-{id}"));
     let mut started = false;
     let mut ready_seq = 0;
     'run: loop {
@@ -79,22 +86,14 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
             };
             ready_seq += 1;
         }
-        match endpoint.wait_any(&[&states], POLL_INTERVAL)? {
-            WaitOutcome::Terminated => {
+        // Only the plant publishes states: a dead notifier there is the plant's death.
+        match plant.wait_on(&endpoint, &states, &format!("vehicle {id}"))? {
+            Heard::Terminated => {
                 tracing::info!(vehicle = id, "termination requested");
                 break;
             }
-            WaitOutcome::Timeout => {
-                // Only the plant publishes states: a dead notifier there is the plant's death.
-                if plant.is_dead(&endpoint, states.stats().peer_deaths)? {
-                    return Err(ProcessError::Peer(format!(
-                        "the plant ({}plant) is gone: it died or was killed; vehicle {id} exits",
-                        scope.node_prefix()
-                    )));
-                }
-                continue;
-            }
-            WaitOutcome::Ready(_) => {}
+            Heard::Nothing => continue,
+            Heard::Data => {}
         }
         while let Some(state) = states.try_recv()? {
             if !inbox.admit_state(&state) {
@@ -110,6 +109,7 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
                 state.header.send_ns,
                 monotonic_ns(),
             );
+            sent.at(state.t_s);
             // Every update for this tick was published before the plant sent this state, so
             // draining now applies exactly the updates the in-process engine applies.
             updates.drain(|u| {
@@ -141,6 +141,7 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
             cmd.header.send_ns = monotonic_ns();
             commands.send(&cmd)?;
             sent.count(MessageClass::SensorActuator, size_of::<CommandMsg>());
+            live.tick(state.t_s, &sent);
         }
     }
     let report = ProcessReport {
