@@ -457,6 +457,34 @@ fn event_wait_wakes_for_data_that_arrives_during_the_wait() {
     assert_eq!(other.try_recv().unwrap(), Some(Msg::new(1)));
 }
 
+/// `wait_any_yielding` returns data that is there or arrives while it yields, and otherwise
+/// waits like `wait_any` (here: times out).
+#[test]
+fn yielding_wait_takes_ready_data_and_otherwise_times_out() {
+    let (scope, _cleanup) = fresh_scope();
+    let caps = Capacity::all_to_all(2, 8);
+    let endpoint = Endpoint::new(&scope, "both").unwrap();
+    let mut rx = endpoint.subscriber::<Msg>("y", caps).unwrap();
+    let mut tx = endpoint.publisher::<Msg>("y", caps).unwrap();
+    let spin = Duration::from_micros(50);
+    assert_eq!(
+        endpoint
+            .wait_any_yielding(&[&rx], Duration::from_millis(20), spin)
+            .unwrap(),
+        WaitOutcome::Timeout
+    );
+    tx.send(&Msg::new(5)).unwrap();
+    match endpoint
+        .wait_any_yielding(&[&rx], Duration::from_millis(20), spin)
+        .unwrap()
+    {
+        WaitOutcome::Ready(mask) => assert_eq!(mask.iter().collect::<Vec<_>>(), vec![0]),
+        other => panic!("expected Ready, got {other:?}"),
+    }
+    assert_eq!(rx.try_recv().unwrap(), Some(Msg::new(5)));
+    assert_eq!(rx.stats().missed_wakeups, 0);
+}
+
 /// Data that arrives without a wake-up (here: from a sender that never notifies, as iceoryx2
 /// 0.10 sometimes leaves a listener) is found at the end of the wait slice, reported Ready, and
 /// counted as a missed wake-up, instead of reported as a timeout.

@@ -113,6 +113,29 @@ fn compare_flies_every_strategy_over_processes_and_reports_each() {
             "{:?}",
             row
         );
+        // The same strategy with one vehicle process killed: the leader under leader–follower.
+        let killed = &row[col("loss: vehicle killed")];
+        let leader = row[0].starts_with("leader");
+        assert!(killed.starts_with("v0"), "{killed}");
+        assert_eq!(killed.contains("(leader)"), leader, "{killed}");
+        let detected: f64 = row[col("loss: detected after (ms)")].parse().unwrap();
+        assert!(detected > 0.0 && detected < 60_000.0, "{detected}");
+        let loss_max: f64 = row[col("loss: transfer error max (m)")].parse().unwrap();
+        assert_eq!(
+            &row[col("loss: holds formation")] == "yes",
+            loss_max < uavbs::compare::HOLDS_FORMATION_MAX_ERROR_M,
+            "{:?}",
+            row
+        );
+        let recovered = &row[col("loss: in order again after (s)")];
+        if row[0] == *"loose coupling, event-driven" {
+            // The paper's strategy re-forms the survivors and serves again.
+            let s: f64 = recovered.parse().unwrap();
+            assert!(s > 0.0 && s < 300.0, "{s}");
+            assert!(loss_max < uavbs::compare::HOLDS_FORMATION_MAX_ERROR_M);
+        } else {
+            assert!(recovered == "never" || recovered.parse::<f64>().is_ok(), "{recovered}");
+        }
     }
     for file in ["comparison.md", "comparison.html", "cost_vs_error.svg"] {
         assert!(

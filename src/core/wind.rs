@@ -88,37 +88,44 @@ struct DrydenState {
     longitudinal: f64,
     /// Lateral states: v_gust = σ·(lateral[0] + √3·lateral[1])/2 (see `lateral_gust`).
     lateral: [f64; 2],
+    /// The white noise driving the filters.
+    rng: ChaCha8Rng,
 }
 
 /// Generator of the wind seen by one vehicle.
 #[derive(Debug, Clone)]
 pub struct WindField {
     mean: Vec2,
-    dryden: Option<DrydenState>,
-    rng: ChaCha8Rng,
+    /// Boxed, with its random-number generator (≈ 300 bytes of buffered output): steady air
+    /// then costs a fleet of thousands no memory traffic for turbulence it does not have.
+    dryden: Option<Box<DrydenState>>,
 }
 
 impl WindField {
     /// Creates the field. With turbulence, the filter states are drawn from their stationary
     /// distribution using `seed`.
     pub fn new(params: &WindParams, seed: u64) -> Self {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let dryden = match params.turbulence {
             Turbulence::None => None,
             Turbulence::Dryden {
                 sigma_mps,
                 length_scale_m,
-            } => Some(DrydenState {
-                sigma_mps,
-                length_scale_m,
-                longitudinal: rng.sample(StandardNormal),
-                lateral: [rng.sample(StandardNormal), rng.sample(StandardNormal)],
-            }),
+            } => {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                let longitudinal = rng.sample(StandardNormal);
+                let lateral = [rng.sample(StandardNormal), rng.sample(StandardNormal)];
+                Some(Box::new(DrydenState {
+                    sigma_mps,
+                    length_scale_m,
+                    longitudinal,
+                    lateral,
+                    rng,
+                }))
+            }
         };
         WindField {
             mean: params.mean(),
             dryden,
-            rng,
         }
     }
 
@@ -157,9 +164,9 @@ impl WindField {
             return;
         }
         let noise: [f64; 3] = [
-            self.rng.sample(StandardNormal),
-            self.rng.sample(StandardNormal),
-            self.rng.sample(StandardNormal),
+            d.rng.sample(StandardNormal),
+            d.rng.sample(StandardNormal),
+            d.rng.sample(StandardNormal),
         ];
         let step = DiscreteDryden::new(theta);
         d.longitudinal =

@@ -108,11 +108,17 @@ impl InProcessLink {
             }
             _ => {
                 let mut states = std::mem::take(&mut self.states);
+                // Every state is answered by one command, counted at once.
+                self.ledger.count_n(
+                    MessageClass::SensorActuator,
+                    size_of::<CommandMsg>(),
+                    states.len(),
+                );
                 for s in states.drain(..) {
                     let v = &mut self.vehicles[s.vehicle as usize];
                     let command = v.on_state(&s);
                     let peer = v.take_peer_state();
-                    self.hand_over(&command, plant);
+                    plant.actuate(&command);
                     if let Some(peer) = peer {
                         self.send_peer_state(peer);
                     }
@@ -147,11 +153,17 @@ impl InProcessLink {
         let StepOutputs {
             commands, answers, ..
         } = outputs;
+        // The commands are counted at once (counts within a tick do not depend on their order).
+        self.ledger.count_n(
+            MessageClass::SensorActuator,
+            size_of::<CommandMsg>(),
+            commands.len() + answers.len(),
+        );
         for command in &commands {
-            self.hand_over(command, plant);
+            plant.actuate(command);
         }
         for (command, peer) in &answers {
-            self.hand_over(command, plant);
+            plant.actuate(command);
             if let Some(peer) = peer {
                 self.send_peer_state(*peer);
             }
@@ -159,20 +171,15 @@ impl InProcessLink {
         (self.commands, self.answers) = (commands, answers);
     }
 
-    fn hand_over(&mut self, command: &CommandMsg, plant: &mut Plant) {
-        self.ledger
-            .count(MessageClass::SensorActuator, size_of::<CommandMsg>());
-        plant.actuate(command);
-    }
-
     fn send_peer_state(&mut self, peer: PeerStateMsg) {
         // Counted when sent, once per receiver, as the iceoryx2 runtime counts it.
         let listeners = usize::from(self.coordinator.listens_to_peers())
             + self.listeners.get(peer.from as usize).map_or(0, Vec::len);
-        for _ in 0..listeners {
-            self.ledger
-                .count(MessageClass::Coordination, size_of::<PeerStateMsg>());
-        }
+        self.ledger.count_n(
+            MessageClass::Coordination,
+            size_of::<PeerStateMsg>(),
+            listeners,
+        );
         self.peer_states.push(peer);
     }
 }
@@ -272,6 +279,18 @@ impl PlantLink for InProcessLink {
         self.ledger
             .count(MessageClass::SensorActuator, size_of::<StateMsg>());
         self.states.push(*state);
+        Ok(())
+    }
+
+    fn send_states(&mut self, plant: &mut Plant) -> Result<(), Infallible> {
+        let before = self.states.len();
+        plant.sense_all(&mut self.states);
+        // One count per state, as `send_state` makes, in one addition.
+        self.ledger.count_n(
+            MessageClass::SensorActuator,
+            size_of::<StateMsg>(),
+            self.states.len() - before,
+        );
         Ok(())
     }
 

@@ -230,19 +230,24 @@ impl InProcessEngine {
     ) -> Result<(), RunError> {
         let until = self.plant.tick() + ticks;
         let dt_s = self.plan.dt_s;
-        run_lockstep(
-            &mut self.plant,
-            &mut self.link,
-            &mut self.recorder,
-            until,
-            |tick| {
+        let pool = self.link.thread_pool();
+        let (plant, link, recorder) = (&mut self.plant, &mut self.link, &mut self.recorder);
+        let mut run = move || {
+            run_lockstep(plant, link, recorder, until, |tick| {
                 if tick % PROGRESS_EVERY_TICKS == 0 {
                     progress.update(tick as f64 * dt_s);
                 }
                 true
-            },
-        )
-        .map_err(|e| RunError::Runtime(e.to_string()))
+            })
+            .map_err(|e| RunError::Runtime(e.to_string()))
+        };
+        match pool {
+            // The tick loop runs on one of the pool's threads, so that the parallel parts of a
+            // tick start there without a hand-off and `--threads N` means N threads, not a
+            // waiting caller plus N workers competing for the cores.
+            Some(pool) => pool.install(run),
+            None => run(),
+        }
     }
 
     /// The summary of the ticks flown so far.

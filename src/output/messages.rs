@@ -161,11 +161,32 @@ impl Ledger {
         }
     }
 
+    /// Counts `n` messages of `bytes` each, as `n` calls of [`Ledger::count`] would (one
+    /// addition instead of one per message: a tick of a large fleet sends thousands).
+    #[inline]
+    pub fn count_n(&mut self, class: MessageClass, bytes: usize, n: usize) {
+        if n == 0 {
+            return;
+        }
+        let c = &mut self.counts[class as usize];
+        c.count += n as u64;
+        c.bytes += (bytes * n) as u64;
+        match self.rate.counts[class as usize].get_mut(self.bin) {
+            Some(count) => *count += n as u64,
+            None => self.count_slow_n(class, n as u64),
+        }
+    }
+
     #[cold]
     fn count_slow(&mut self, class: MessageClass) {
+        self.count_slow_n(class, 1);
+    }
+
+    #[cold]
+    fn count_slow_n(&mut self, class: MessageClass, n: u64) {
         let c = &mut self.rate.counts[class as usize];
         c.resize(self.bin + 1, 0);
-        c[self.bin] += 1;
+        c[self.bin] += n;
     }
 
     /// Sets the simulated time of the messages counted from now on (once per tick: the
@@ -336,6 +357,24 @@ mod tests {
     }
 
     proptest! {
+        #[test]
+        fn counting_n_at_once_equals_counting_one_by_one(
+            counts in proptest::collection::vec((0u64..3000, 0usize..3, 0usize..50, 1usize..200), 1..60),
+        ) {
+            let mut counts = counts;
+            counts.sort();
+            let (mut one_by_one, mut batched) = (Ledger::default(), Ledger::default());
+            for &(second, class, n, bytes) in &counts {
+                one_by_one.at(second as f64);
+                batched.at(second as f64);
+                for _ in 0..n {
+                    one_by_one.count(MessageClass::ALL[class], bytes);
+                }
+                batched.count_n(MessageClass::ALL[class], bytes, n);
+            }
+            prop_assert_eq!(one_by_one, batched);
+        }
+
         #[test]
         fn the_rate_series_integrates_to_the_count(
             ticks in proptest::collection::vec((0u64..40_000, 0usize..3, 1u8..4), 1..300),

@@ -149,9 +149,13 @@ struct StageAccumulator {
 
 #[derive(Debug, Clone)]
 pub struct StatsAccumulator {
-    /// Per vehicle id, its stages in order of first appearance (a vehicle goes through a
-    /// handful, so a short scan beats a map lookup per row).
-    stages: Vec<Vec<(Stage, StageAccumulator)>>,
+    /// Per vehicle id, the stage of its last row and its accumulator (None before its first
+    /// row). Inline and in id order, so that a tick's rows, which come in id order, stream
+    /// through it: the stage continues on almost every row.
+    current: Vec<Option<(Stage, StageAccumulator)>>,
+    /// Per vehicle id, the accumulators of its other stages (a handful: a short scan beats a
+    /// map lookup, and it happens only when a vehicle changes stage).
+    earlier: Vec<Vec<(Stage, StageAccumulator)>>,
     formation_sum_error: f64,
     formation: FormationStats,
     formation_sum_pair: f64,
@@ -166,7 +170,8 @@ pub struct StatsAccumulator {
 impl StatsAccumulator {
     pub fn new(epsilon_m: f64) -> Self {
         StatsAccumulator {
-            stages: Vec::new(),
+            current: Vec::new(),
+            earlier: Vec::new(),
             formation_sum_error: 0.0,
             formation: FormationStats::default(),
             formation_sum_pair: 0.0,
@@ -185,24 +190,15 @@ impl StatsAccumulator {
         self.transfer_rows.clear();
         for r in rows {
             let vehicle = r.vehicle as usize;
-            if vehicle >= self.stages.len() {
-                self.stages.resize_with(vehicle + 1, Vec::new);
+            if vehicle >= self.current.len() {
+                self.current.resize_with(vehicle + 1, || None);
+                self.earlier.resize_with(vehicle + 1, Vec::new);
             }
-            let seen = &mut self.stages[vehicle];
-            // Latest stage first: it is the one that continues on almost every row.
-            let acc = match seen.iter().rposition(|(stage, _)| *stage == r.stage) {
-                Some(at) => &mut seen[at].1,
-                None => {
-                    seen.push((
-                        r.stage,
-                        StageAccumulator {
-                            t_start_s: r.t_s,
-                            ..Default::default()
-                        },
-                    ));
-                    &mut seen.last_mut().expect("just pushed").1
-                }
-            };
+            let current = &mut self.current[vehicle];
+            if current.as_ref().is_none_or(|(stage, _)| *stage != r.stage) {
+                Self::switch_stage(current, &mut self.earlier[vehicle], r);
+            }
+            let (_, acc) = current.as_mut().expect("set by switch_stage");
             acc.t_end_s = r.t_s;
             acc.samples += 1;
             acc.sum_error += r.tracking_error_m;
@@ -246,6 +242,29 @@ impl StatsAccumulator {
         }
     }
 
+    /// Makes `r`'s stage the vehicle's current one: the previous current stage is put aside,
+    /// and the new one resumes its accumulator if the vehicle was in it before.
+    #[cold]
+    fn switch_stage(
+        current: &mut Option<(Stage, StageAccumulator)>,
+        earlier: &mut Vec<(Stage, StageAccumulator)>,
+        r: &TelemetryRow,
+    ) {
+        let resumed = match earlier.iter().position(|(stage, _)| *stage == r.stage) {
+            Some(at) => earlier.swap_remove(at),
+            None => (
+                r.stage,
+                StageAccumulator {
+                    t_start_s: r.t_s,
+                    ..Default::default()
+                },
+            ),
+        };
+        if let Some(previous) = current.replace(resumed) {
+            earlier.push(previous);
+        }
+    }
+
     fn add_pair(&mut self, i: usize, j: usize) {
         let t = &self.transfer_rows;
         let actual = (vec2(t[i].x_m, t[i].y_m) - vec2(t[j].x_m, t[j].y_m)).norm();
@@ -270,8 +289,9 @@ impl StatsAccumulator {
     /// Per (vehicle, stage) in ascending order.
     pub fn stages(&self) -> Vec<StageStats> {
         let mut out = Vec::new();
-        for (vehicle, seen) in self.stages.iter().enumerate() {
-            let mut seen: Vec<&(Stage, StageAccumulator)> = seen.iter().collect();
+        for (vehicle, (current, earlier)) in self.current.iter().zip(&self.earlier).enumerate() {
+            let mut seen: Vec<&(Stage, StageAccumulator)> =
+                earlier.iter().chain(current.as_ref()).collect();
             seen.sort_by_key(|(stage, _)| *stage);
             out.extend(seen.into_iter().map(|(stage, a)| StageStats {
                 vehicle: vehicle as u32,
@@ -305,5 +325,89 @@ impl StatsAccumulator {
             l.within_epsilon_fraction = l.within_epsilon as f64 / l.serve_samples as f64;
         }
         l
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::output::telemetry::Status;
+    use proptest::prelude::*;
+
+    fn row(t_s: f64, vehicle: u32, stage: Stage, error: f64, lat: f64) -> TelemetryRow {
+        TelemetryRow {
+            t_s,
+            vehicle,
+            stage,
+            x_m: 0.0,
+            y_m: 0.0,
+            z_m: 0.0,
+            heading_rad: 0.0,
+            speed_mps: 0.0,
+            lat_accel_mps2: lat,
+            along_accel_mps2: 0.0,
+            ref_x_m: 0.0,
+            ref_y_m: 0.0,
+            vp_x_m: 0.0,
+            vp_y_m: 0.0,
+            tracking_error_m: error,
+            airspeed_mps: 0.0,
+            status: Status::Ok,
+        }
+    }
+
+    const STAGES: [Stage; 4] = [Stage::Transit, Stage::ServeA, Stage::Join, Stage::Spare];
+
+    proptest! {
+        /// Vehicles that go back and forth between stages: every (vehicle, stage) entry equals
+        /// the brute-force figures over that vehicle's rows in that stage, in time order.
+        #[test]
+        fn stage_statistics_equal_brute_force_per_vehicle_and_stage(
+            ticks in proptest::collection::vec(
+                proptest::collection::vec((0usize..4, 0.0..50.0_f64, -5.0..5.0_f64), 3),
+                1..40,
+            ),
+        ) {
+            let mut stats = StatsAccumulator::new(10.0);
+            let mut all = Vec::new();
+            for (k, tick) in ticks.iter().enumerate() {
+                let rows: Vec<TelemetryRow> = tick
+                    .iter()
+                    .enumerate()
+                    .map(|(v, &(s, e, a))| row(k as f64 * 0.1, v as u32, STAGES[s], e, a))
+                    .collect();
+                stats.add_tick(&rows);
+                all.extend(rows);
+            }
+            let mut expected = Vec::new();
+            for vehicle in 0..3u32 {
+                let mut stages: Vec<Stage> = all
+                    .iter()
+                    .filter(|r| r.vehicle == vehicle)
+                    .map(|r| r.stage)
+                    .collect();
+                stages.sort();
+                stages.dedup();
+                for stage in stages {
+                    let rows: Vec<&TelemetryRow> = all
+                        .iter()
+                        .filter(|r| r.vehicle == vehicle && r.stage == stage)
+                        .collect();
+                    let n = rows.len() as f64;
+                    expected.push(StageStats {
+                        vehicle,
+                        name: stage.name().to_string(),
+                        t_start_s: rows[0].t_s,
+                        t_end_s: rows[rows.len() - 1].t_s,
+                        samples: rows.len() as u64,
+                        mean_tracking_error_m: rows.iter().map(|r| r.tracking_error_m).sum::<f64>() / n,
+                        max_tracking_error_m: rows.iter().map(|r| r.tracking_error_m).fold(0.0, f64::max),
+                        mean_lateral_accel_mps2: rows.iter().map(|r| r.lat_accel_mps2.abs()).sum::<f64>() / n,
+                        max_lateral_accel_mps2: rows.iter().map(|r| r.lat_accel_mps2.abs()).fold(0.0, f64::max),
+                    });
+                }
+            }
+            prop_assert_eq!(stats.stages(), expected);
+        }
     }
 }

@@ -27,6 +27,15 @@ pub trait PlantLink {
     }
     /// Sends one vehicle its state.
     fn send_state(&mut self, state: &StateMsg) -> Result<(), Self::Error>;
+    /// Senses every vehicle and sends each its state, in vehicle order. A link that hands the
+    /// states on in one batch (the in-process one) overrides this to sense them all at once.
+    fn send_states(&mut self, plant: &mut Plant) -> Result<(), Self::Error> {
+        for vehicle in 0..plant.vehicles() {
+            let state = plant.sense(vehicle);
+            self.send_state(&state)?;
+        }
+        Ok(())
+    }
     /// Waits until every live vehicle has answered the current tick, handing each command to
     /// `plant.actuate`.
     fn collect_commands(&mut self, plant: &mut Plant) -> Result<(), Self::Error>;
@@ -69,10 +78,7 @@ pub fn run_lockstep<L: PlantLink, S: TickSink>(
             next_sync = link.sync_coordinator(&clock).map_err(LockstepError::Link)?;
             syncs += 1;
         }
-        for vehicle in 0..plant.vehicles() {
-            let state = plant.sense(vehicle);
-            link.send_state(&state).map_err(LockstepError::Link)?;
-        }
+        link.send_states(plant).map_err(LockstepError::Link)?;
         link.collect_commands(plant).map_err(LockstepError::Link)?;
         rows.clear();
         plant.advance(&mut rows);

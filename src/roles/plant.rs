@@ -142,6 +142,28 @@ impl Plant {
         msg
     }
 
+    /// The navigation sensor reading of every vehicle at the current tick, in vehicle order,
+    /// appended to `states`: the same messages as [`Plant::sense`] called for each vehicle in
+    /// turn (on the thread pool when there is one and the fleet is large).
+    pub fn sense_all(&mut self, states: &mut Vec<StateMsg>) {
+        let first_seq = self.seq;
+        let n = self.airframes.len();
+        match &self.pool {
+            Some(pool) if n >= PARALLEL_MIN_AIRFRAMES => pool.install(|| {
+                use rayon::prelude::*;
+                let this = &*self;
+                states.par_extend(
+                    (0..n)
+                        .into_par_iter()
+                        .with_min_len(MIN_STEPS_PER_TASK)
+                        .map(|i| this.state_msg(i, first_seq + i as u64)),
+                );
+            }),
+            _ => states.extend((0..n).map(|i| self.state_msg(i, first_seq + i as u64))),
+        }
+        self.seq += n as u64;
+    }
+
     /// `vehicle`'s state at the current tick as a message with sequence number `seq`.
     fn state_msg(&self, vehicle: usize, seq: u64) -> StateMsg {
         let s = self.airframes[vehicle].state();

@@ -450,3 +450,16 @@ impl Vehicle {
         }
     }
 }
+#[cfg(test)]
+mod size_probe_tmp {
+    #[test]
+    fn sizes() {
+        use std::mem::size_of;
+        eprintln!("SIZES vehicle {} settings {} airframe {} params {} energy {} wind {} cmd {} state {} row {} peer {}",
+            size_of::<super::Vehicle>(), size_of::<super::VehicleSettings>(),
+            size_of::<crate::core::airframe::Airframe>(), size_of::<crate::core::airframe::AirframeParams>(),
+            size_of::<crate::core::energy::EnergyParams>(), size_of::<crate::core::wind::WindField>(),
+            size_of::<crate::roles::messages::CommandMsg>(), size_of::<crate::roles::messages::StateMsg>(),
+            size_of::<crate::output::telemetry::TelemetryRow>(), size_of::<crate::roles::messages::PeerStateMsg>());
+    }
+}

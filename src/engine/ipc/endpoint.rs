@@ -157,6 +157,32 @@ impl Endpoint {
     /// [`WaitMode::Event`] sleeps in epoll on the receivers' event listeners (each receiver is
     /// registered with its thread's epoll on its first wait and stays so until dropped);
     /// [`WaitMode::Spin`] polls the buffers.
+    /// Like [`wait_any`](Self::wait_any), but first yields the CPU for up to `spin` while
+    /// checking the buffers, so that an answer due within microseconds (the other processes of
+    /// a lockstep tick, running on this core or the other) is taken without this process
+    /// falling asleep and being woken again.
+    pub fn wait_any_yielding(
+        &self,
+        receivers: &[&dyn Waitable],
+        timeout: Duration,
+        spin: Duration,
+    ) -> Result<WaitOutcome> {
+        if !spin.is_zero() && self.mode == WaitMode::Event {
+            let until = Instant::now() + spin.min(timeout);
+            loop {
+                let ready = pending(receivers);
+                if !ready.is_empty() {
+                    return Ok(WaitOutcome::Ready(ready));
+                }
+                if Instant::now() >= until {
+                    break;
+                }
+                std::thread::yield_now();
+            }
+        }
+        self.wait_any(receivers, timeout)
+    }
+
     pub fn wait_any(&self, receivers: &[&dyn Waitable], timeout: Duration) -> Result<WaitOutcome> {
         if receivers.len() > ReadyMask::CAPACITY {
             return Err(IpcError::TooManyReceivers {

@@ -87,6 +87,12 @@ pub enum Heard {
 /// `Endpoint::wait_any`) then costs at most this, not a whole [`POLL_INTERVAL`]; the checks
 /// for dead peers still wait for a whole [`POLL_INTERVAL`] of silence.
 pub const ANSWER_SLICE: Duration = Duration::from_millis(2);
+/// How long the plant yields the CPU, checking for commands, before it sleeps: the vehicles of
+/// a lockstep tick answer within tens of microseconds, and a sleep costs the plant a wake-up
+/// (on these VMs an inter-processor interrupt, half of the plant's time at N = 6). Measured with
+/// `uavbs bench fleet --vehicles 6`, 4 interleaved runs each on a loaded machine: 0 µs → 8,220
+/// ticks/s (median), 20 µs → 10,460, 40 µs → 10,370, 80 µs → 10,730.
+pub const ANSWER_SPIN: Duration = Duration::from_micros(50);
 
 #[derive(Debug, thiserror::Error)]
 pub enum ProcessError {
@@ -324,8 +330,9 @@ impl Liveness {
             WaitOutcome::Terminated => Ok(Heard::Terminated),
             WaitOutcome::Ready(_) => Ok(Heard::Data),
             WaitOutcome::Timeout if self.is_dead(endpoint, rx.stats().peer_deaths)? => {
+                let role = self.node.rsplit('/').next().unwrap_or("peer");
                 Err(ProcessError::Peer(format!(
-                    "{} is gone: it died or was killed; {watcher} exits",
+                    "the {role} ({}) is gone: it died or was killed; {watcher} exits",
                     self.node
                 )))
             }

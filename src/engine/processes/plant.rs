@@ -7,8 +7,8 @@ use super::faults::{write_faults, CoordinatorLink, FaultDriver, Who};
 use super::reference::{configure_plant, fleet_messages, WithFaultLog};
 use super::report::ProcessReport;
 use super::{
-    read_run_config, Channels, ProcessError, RoleArgs, TimeMode, ANSWER_SLICE, CLOCK, CLOCK_ACK,
-    CMD, CONTROL, CONTROL_DONE, FLEET, PEER_TIMEOUT, POLL_INTERVAL, READY, REJOIN,
+    read_run_config, Channels, ProcessError, RoleArgs, TimeMode, ANSWER_SLICE, ANSWER_SPIN, CLOCK,
+    CLOCK_ACK, CMD, CONTROL, CONTROL_DONE, FLEET, PEER_TIMEOUT, POLL_INTERVAL, READY, REJOIN,
 };
 use crate::core::faults::{FaultEvent, FaultKind, FaultTarget};
 use crate::engine::ipc::{monotonic_ns, Endpoint, Receiver, RunScope, Sender, WaitOutcome};
@@ -547,9 +547,11 @@ impl PlantLink for IpcPlantLink {
             let slice = deadline
                 .saturating_duration_since(Instant::now())
                 .min(ANSWER_SLICE);
-            let outcome = self
-                .endpoint
-                .wait_any(&[&self.commands, &self.rejoin], slice)?;
+            let outcome = self.endpoint.wait_any_yielding(
+                &[&self.commands, &self.rejoin],
+                slice,
+                ANSWER_SPIN,
+            )?;
             if let WaitOutcome::Terminated = outcome {
                 return Err(ProcessError::Peer("termination requested".into()));
             }

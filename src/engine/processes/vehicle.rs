@@ -144,6 +144,10 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
             live.tick(state.t_s, &sent);
         }
     }
+    let missed_wakeups = states.stats().missed_wakeups;
+    if missed_wakeups > 0 {
+        tracing::info!(missed_wakeups, "wake-ups lost by iceoryx2 and recovered");
+    }
     let report = ProcessReport {
         role: format!("vehicle-{id}"),
         sent,
