@@ -170,13 +170,14 @@ enum BenchCommand {
     /// its virtual-point channel, event-driven and busy-poll: one-way p50/p99/max and ratios.
     Ipc {
         /// Measured pings per case and round.
-        #[arg(long, default_value_t = 50_000)]
+        #[arg(long, default_value_t = 10_000)]
         iterations: u64,
         /// Unmeasured pings before them.
-        #[arg(long, default_value_t = 2_000)]
+        #[arg(long, default_value_t = 1_000)]
         warmup: u64,
-        /// Rounds (odd rounds run the cases in reverse order).
-        #[arg(long, default_value_t = 2)]
+        /// Rounds (odd rounds run the cases in reverse order). Many short rounds spread the
+        /// drifting load of a shared machine over every case alike.
+        #[arg(long, default_value_t = 10)]
         rounds: u64,
         /// Internal: run as the echoing child of one case.
         #[arg(long, hide = true, num_args = 3, value_names = ["CASE", "MODE", "RUN_ID"])]

@@ -446,7 +446,8 @@ impl Side<VirtualPointMsg> for VirtualPointSide {
             .count(MessageClass::Coordination, size_of::<VirtualPointMsg>());
         let mut update = *message;
         update.header.send_ns = monotonic_ns();
-        self.channel.send(&update)
+        self.channel.tx.send_at(&update, update.header.send_ns)?;
+        Ok(())
     }
 
     fn recv(&mut self, timeout: Duration) -> Result<Option<VirtualPointMsg>> {

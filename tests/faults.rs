@@ -13,7 +13,7 @@
 //! random vehicles across many process fleets and prints survived/total.
 mod common;
 
-use common::process::launch;
+use common::process::{launch, launch_realtime};
 use common::CollectRows;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -670,19 +670,7 @@ fn uavbs_fault_kills_and_restarts_processes_of_a_running_fleet() {
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("rt");
     let r = run.to_str().unwrap();
-    let fleet = launch(&[
-        "run",
-        "--engine",
-        "ipc",
-        "--mode",
-        "realtime",
-        "--speed",
-        "25",
-        "--set",
-        "scenario.duration_s=400",
-        "--out",
-        r,
-    ]);
+    let fleet = launch_realtime("25", &["--set", "scenario.duration_s=400", "--out", r]);
     wait_until_flying(&run);
     // Arguments that cannot work are refused with exit code 2 and a message that says why.
     for (args, says) in [
@@ -866,17 +854,7 @@ fn leftovers(run_id: &str) -> usize {
 fn a_fleet_killed_with_sigkill_leaves_nothing_that_stops_the_next_launch() {
     let tmp = tempfile::tempdir().unwrap();
     let doomed = tmp.path().join("doomed");
-    let launcher = launch(&[
-        "run",
-        "--engine",
-        "ipc",
-        "--mode",
-        "realtime",
-        "--speed",
-        "20",
-        "--out",
-        doomed.to_str().unwrap(),
-    ]);
+    let launcher = launch_realtime("20", &["--out", doomed.to_str().unwrap()]);
     let _cleanup = FleetGuard(doomed.clone());
     wait_until_flying(&doomed);
     let fleet = uavbs::engine::processes::faults::FleetFile::read(&doomed).unwrap();
@@ -932,19 +910,15 @@ fn a_rogue_publisher_is_refused_and_corrupted_messages_are_counted_and_ignored()
     use uavbs::roles::messages::*;
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("rt");
-    let fleet_proc = launch(&[
-        "run",
-        "--engine",
-        "ipc",
-        "--mode",
-        "realtime",
-        "--speed",
+    let fleet_proc = launch_realtime(
         "25",
-        "--set",
-        "scenario.duration_s=300",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
+        &[
+            "--set",
+            "scenario.duration_s=300",
+            "--out",
+            run.to_str().unwrap(),
+        ],
+    );
     wait_until_flying(&run);
     let fleet = uavbs::engine::processes::faults::FleetFile::read(&run).unwrap();
     let scope = RunScope::new(&fleet.run_id).unwrap();
@@ -1166,19 +1140,7 @@ fn soak_random_vehicle_kills_across_many_runs() {
     for run in 0..async_runs {
         let dir = tmp.path().join(format!("async-{run}"));
         let d = dir.to_str().unwrap().to_string();
-        let fleet = launch(&[
-            "run",
-            "--engine",
-            "ipc",
-            "--mode",
-            "realtime",
-            "--speed",
-            "100",
-            "--set",
-            "scenario.duration_s=1700",
-            "--out",
-            &d,
-        ]);
+        let fleet = launch_realtime("100", &["--set", "scenario.duration_s=1700", "--out", &d]);
         let _cleanup = FleetGuard(dir.clone());
         wait_until_flying(&dir);
         let mut ids: Vec<u32> = (0..6).collect();

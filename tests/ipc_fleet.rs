@@ -3,7 +3,7 @@
 //! launcher itself is killed on drop if a test fails while it runs).
 mod common;
 
-use common::process::launch;
+use common::process::{launch, launch_realtime};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -133,17 +133,7 @@ fn fleet_runs_one_real_process_per_vehicle_and_two_fleets_stay_apart() {
     let tmp = tempfile::tempdir().unwrap();
     let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
     // A realtime fleet lives long enough to be counted; a lockstep one runs beside it.
-    let slow = launch(&[
-        "run",
-        "--engine",
-        "ipc",
-        "--mode",
-        "realtime",
-        "--speed",
-        "100",
-        "--out",
-        a.to_str().unwrap(),
-    ]);
+    let slow = launch_realtime("100", &["--out", a.to_str().unwrap()]);
     let fast = launch(&["run", "--engine", "ipc", "--out", b.to_str().unwrap()]);
     let deadline = Instant::now() + Duration::from_secs(60);
     // The launcher starts the coordinator, the vehicles, then the plant: count once all are up

@@ -25,18 +25,8 @@ fn screen(d: &Dashboard) -> String {
 fn the_dashboard_follows_a_realtime_fleet_from_its_run_directory() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
-    let run = common::process::launch(&[
-        "run",
-        "--engine",
-        "ipc",
-        "--mode",
-        "realtime",
-        "--speed",
-        "100",
-        "--no-report",
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let run =
+        common::process::launch_realtime("100", &["--no-report", "--out", dir.to_str().unwrap()]);
     let mut d = Dashboard::for_run(&dir, Some(100.0));
     let mut times = Vec::new();
     let mut rates_seen = Vec::new();

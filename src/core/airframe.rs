@@ -20,6 +20,7 @@
 //! air-relative velocity and acceleration, since drag depends on the airflow; with no wind it is the
 //! paper's ground-frame formula.
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 use crate::core::config::{Problem, Problems};
 use crate::core::energy::{segment_energy_j, EnergyParams, STANDARD_GRAVITY_MPS2};
@@ -179,11 +180,20 @@ pub struct StepReport {
     pub applied: Actuation,
 }
 
+/// What airframes of one type share: parameters and energy coefficients.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Model {
+    params: AirframeParams,
+    energy: EnergyParams,
+}
+
 /// One simulated airframe: parameters, state and its own wind generator.
 #[derive(Debug, Clone)]
 pub struct Airframe {
-    params: AirframeParams,
-    energy: EnergyParams,
+    /// Shared by the airframes made with [`Airframe::new_like`]: a fleet of thousands then
+    /// streams only the states through the caches each tick, not thousands of copies of
+    /// the same ≈ 110 bytes.
+    model: Arc<Model>,
     state: AirframeState,
     /// unit(state.heading_rad) while the heading has not moved since it was taken: a step needs
     /// it at its end (the air velocity) and the next step at its start (the arc), so one
@@ -198,6 +208,21 @@ impl Airframe {
     /// `initial.ground_velocity` is recomputed from the air velocity and the wind. `seed` seeds the
     /// turbulence. Energy uses the default Zeng–Zhang coefficients (see [`Airframe::with_energy`]).
     pub fn new(params: &AirframeParams, initial: AirframeState, seed: u64) -> Self {
+        let model = Model {
+            params: *params,
+            energy: EnergyParams::default(),
+        };
+        Airframe::with_model(Arc::new(model), initial, seed)
+    }
+
+    /// Another airframe of this one's type (its parameters and energy coefficients, shared),
+    /// starting at `initial` with turbulence seed `seed`, as [`Airframe::new`] makes it.
+    pub fn new_like(&self, initial: AirframeState, seed: u64) -> Self {
+        Airframe::with_model(self.model.clone(), initial, seed)
+    }
+
+    fn with_model(model: Arc<Model>, initial: AirframeState, seed: u64) -> Self {
+        let params = &model.params;
         let wind = WindField::new(&params.wind, seed);
         let mut state = initial;
         state.airspeed_mps = state
@@ -212,8 +237,7 @@ impl Airframe {
         let heading_unit = unit(state.heading_rad);
         state.ground_velocity = state.airspeed_mps * heading_unit + wind.current(state.heading_rad);
         Airframe {
-            params: *params,
-            energy: EnergyParams::default(),
+            model,
             state,
             heading_unit: Some(heading_unit),
             wind,
@@ -222,7 +246,7 @@ impl Airframe {
 
     /// Replaces the energy-model coefficients used by [`Airframe::step`].
     pub fn with_energy(mut self, energy: EnergyParams) -> Self {
-        self.energy = energy;
+        Arc::make_mut(&mut self.model).energy = energy;
         self
     }
 
@@ -233,7 +257,7 @@ impl Airframe {
 
     /// Parameters in use.
     pub fn params(&self) -> &AirframeParams {
-        &self.params
+        &self.model.params
     }
 
     /// Advances one control step of `dt_s` seconds with `command` held constant. Non-finite
@@ -244,13 +268,13 @@ impl Airframe {
             return StepReport::default();
         }
         let lat = finite_or_zero(command.lat_accel_mps2);
-        let max_along = self.params.max_along_accel_mps2;
+        let max_along = self.model.params.max_along_accel_mps2;
         let along = finite_or_zero(command.along_accel_mps2)
             .max(-max_along)
             .min(max_along);
         let start_speed = self.state.airspeed_mps;
         let mut report = StepReport::default();
-        let applied_lat = match self.params.model {
+        let applied_lat = match self.model.params.model {
             FidelityModel::Ideal => {
                 self.step_ideal(lat, along, dt_s, &mut report);
                 lat
@@ -285,11 +309,11 @@ impl Airframe {
     /// Returns the lateral acceleration the roll loop steers to (after the bank limit).
     fn step_realistic(&mut self, lat: f64, along: f64, dt_s: f64, report: &mut StepReport) -> f64 {
         let g = STANDARD_GRAVITY_MPS2;
-        let limit = self.params.bank_limit_rad();
+        let limit = self.model.params.bank_limit_rad();
         let bank_command = (lat / g).atan().max(-limit).min(limit);
-        let substeps = self.params.substeps.max(1);
+        let substeps = self.model.params.substeps.max(1);
         let h = dt_s / f64::from(substeps);
-        let tau = self.params.roll_time_constant_s;
+        let tau = self.model.params.roll_time_constant_s;
         // Exact solution of τ·ḃ = b_c − b over h: b(h) = b_c + (b0 − b_c)·e^{−h/τ}, and its mean
         // over the substep b_c + (b0 − b_c)·(τ/h)(1 − e^{−h/τ}).
         let (decay, mean_weight) = if tau > 0.0 {
@@ -303,7 +327,7 @@ impl Airframe {
             let mean_bank = bank_command + (bank0 - bank_command) * mean_weight;
             // The substep's turn rate: the coordinated-turn rate at the mean bank and mean airspeed
             // of the substep, held constant over its arc.
-            let mean_speed = mean_speed_over(self.state.airspeed_mps, along, h, &self.params);
+            let mean_speed = mean_speed_over(self.state.airspeed_mps, along, h, &self.model.params);
             let turn_rate = g * mean_bank.tan() / mean_speed;
             self.fly(along, turn_rate, h, report);
             self.state.bank_rad = bank_command + (bank0 - bank_command) * decay;
@@ -318,7 +342,8 @@ impl Airframe {
     fn fly(&mut self, along: f64, turn_rate: f64, duration: f64, report: &mut StepReport) -> f64 {
         let wind = self.wind.current(self.state.heading_rad);
         let mut air_path = 0.0;
-        for segment in speed_segments(self.state.airspeed_mps, along, duration, &self.params) {
+        for segment in speed_segments(self.state.airspeed_mps, along, duration, &self.model.params)
+        {
             let Segment {
                 speed0,
                 accel,
@@ -333,7 +358,8 @@ impl Airframe {
                     + wind * duration;
             report.distance_m +=
                 ground_path_length(heading, speed0, accel, turn_rate, duration, wind);
-            report.energy_j += segment_energy_j(&self.energy, speed0, speed1, turn_rate, duration);
+            report.energy_j +=
+                segment_energy_j(&self.model.energy, speed0, speed1, turn_rate, duration);
             air_path += 0.5 * (speed0 + speed1) * duration;
             self.state.heading_rad = heading + turn_rate * duration;
             self.state.airspeed_mps = speed1;

@@ -211,15 +211,7 @@ impl Path {
                 radius_m,
                 turn,
             } => circle_aim(centre, *radius_m, *turn, p, lookahead_m),
-            Path::Line { .. } => {
-                let r = self.reference(p, lookahead_m, hint_s_m);
-                Aim {
-                    point: r.point,
-                    kind: r.kind,
-                    distance_m: r.closest.distance_m,
-                    hint_s_m: None,
-                }
-            }
+            Path::Line { from, to } => line_aim(from, to, p, lookahead_m),
             Path::Polyline(_) => {
                 let r = self.reference(p, lookahead_m, hint_s_m);
                 Aim {
@@ -230,6 +222,29 @@ impl Path {
                 }
             }
         }
+    }
+}
+
+/// [`Path::reference`] of a line, with the arithmetic of [`Path::closest`] and
+/// [`Path::point_at`] (so the same digits) but the direction computed once: a vehicle in
+/// transit asks this every control step, and the direction's square root and division were
+/// a good part of it.
+fn line_aim(from: &Vec2, to: &Vec2, p: &Vec2, lookahead: f64) -> Aim {
+    let dir = line_direction(from, to);
+    let s = (p - from).dot(&dir);
+    let closest = from + s * dir;
+    let distance_m = (p - closest).norm();
+    let (point, kind) = if distance_m >= lookahead {
+        (closest, ReferenceKind::Capture)
+    } else {
+        let ahead = (lookahead * lookahead - distance_m * distance_m).sqrt();
+        (from + (s + ahead) * dir, ReferenceKind::OnLookahead)
+    };
+    Aim {
+        point,
+        kind,
+        distance_m,
+        hint_s_m: None,
     }
 }
 
@@ -532,6 +547,27 @@ impl SinePiece {
 mod tests {
     use super::*;
     use crate::core::geometry::vec2;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The line's fast `aim` is `reference` to the last bit (runs must not change).
+        #[test]
+        fn line_aim_equals_the_reference_bit_for_bit(
+            fx in -5e3..5e3_f64, fy in -5e3..5e3_f64, tx in -5e3..5e3_f64, ty in -5e3..5e3_f64,
+            px in -6e3..6e3_f64, py in -6e3..6e3_f64, lookahead in 1.0..500.0_f64,
+            degenerate in proptest::bool::ANY,
+        ) {
+            let to = if degenerate { vec2(fx, fy) } else { vec2(tx, ty) };
+            let path = Path::line(vec2(fx, fy), to);
+            let p = vec2(px, py);
+            let r = path.reference(&p, lookahead, None);
+            let aim = path.aim(&p, lookahead, None);
+            prop_assert_eq!(aim.point, r.point);
+            prop_assert_eq!(aim.kind, r.kind);
+            prop_assert_eq!(aim.distance_m, r.closest.distance_m);
+            prop_assert_eq!(aim.hint_s_m, None);
+        }
+    }
 
     #[test]
     fn circle_reference_is_at_lookahead_distance_and_ahead() {

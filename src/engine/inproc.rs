@@ -25,6 +25,9 @@ pub struct InProcessLink {
     commands: Vec<CommandMsg>,
     /// Each parallel control step's command and peer state, when anyone hears peer states.
     answers: Vec<(CommandMsg, Option<PeerStateMsg>)>,
+    /// Peer states of this tick's control steps on one thread, before they are sent (kept to
+    /// reuse its allocation).
+    peers_sent: Vec<PeerStateMsg>,
     /// Peer states sent during the last tick, delivered before the next one (as over iceoryx2,
     /// where a vehicle publishes them before its command).
     peer_states: Vec<PeerStateMsg>,
@@ -64,6 +67,7 @@ impl InProcessLink {
             states: Vec::new(),
             commands: Vec::new(),
             answers: Vec::new(),
+            peers_sent: Vec::new(),
             peer_states: Vec::new(),
             listeners,
             peers_heard,
@@ -124,6 +128,68 @@ impl InProcessLink {
                     }
                 }
                 self.states = states;
+            }
+        }
+    }
+
+    /// Senses every vehicle and runs its control step on the reading right away, handing on
+    /// commands and peer states in vehicle order: what `send_states` followed by
+    /// `collect_commands` do, without a buffer of states between them (a tick of a large
+    /// fleet then streams through the caches once less). Needs one vehicle per airframe.
+    fn answer_every_vehicle(&mut self, plant: &mut Plant) {
+        let n = self.vehicles.len();
+        // Every vehicle is sent its state and answers with one command.
+        self.ledger
+            .count_n(MessageClass::SensorActuator, size_of::<StateMsg>(), n);
+        self.ledger
+            .count_n(MessageClass::SensorActuator, size_of::<CommandMsg>(), n);
+        match self.pool.clone() {
+            Some(pool) if n >= PARALLEL_MIN_STATES => {
+                use rayon::prelude::*;
+                let sensor = plant.sensor();
+                let vehicles = &mut self.vehicles;
+                let mut outputs = StepOutputs {
+                    peers_heard: self.peers_heard,
+                    commands: std::mem::take(&mut self.commands),
+                    answers: std::mem::take(&mut self.answers),
+                };
+                pool.install(|| {
+                    outputs.run_with(
+                        vehicles
+                            .par_iter_mut()
+                            .enumerate()
+                            .map(|(i, v)| (v, sensor.state(i))),
+                    )
+                });
+                let StepOutputs {
+                    commands, answers, ..
+                } = outputs;
+                for command in &commands {
+                    plant.actuate(command);
+                }
+                for (command, peer) in &answers {
+                    plant.actuate(command);
+                    if let Some(peer) = peer {
+                        self.send_peer_state(*peer);
+                    }
+                }
+                (self.commands, self.answers) = (commands, answers);
+            }
+            _ => {
+                let vehicles = &mut self.vehicles;
+                let mut peers = std::mem::take(&mut self.peers_sent);
+                plant.sense_and_actuate(|state| {
+                    let v = &mut vehicles[state.vehicle as usize];
+                    let command = v.on_state(state);
+                    if let Some(peer) = v.take_peer_state() {
+                        peers.push(peer);
+                    }
+                    command
+                });
+                for peer in peers.drain(..) {
+                    self.send_peer_state(peer);
+                }
+                self.peers_sent = peers;
             }
         }
     }
@@ -201,21 +267,29 @@ impl StepOutputs {
         states: &[StateMsg],
     ) {
         use rayon::prelude::*;
+        self.run_with(vehicles.zip(states.par_iter().copied()));
+    }
+
+    /// Runs each vehicle's control step on the state paired with it, in parallel, keeping the
+    /// order.
+    fn run_with<'a>(
+        &mut self,
+        steps: impl rayon::iter::IndexedParallelIterator<Item = (&'a mut Vehicle, StateMsg)>,
+    ) {
+        use rayon::prelude::*;
         /// Control steps per task: enough to amortise rayon's hand-off.
         const MIN_STEPS_PER_TASK: usize = 128;
         self.commands.clear();
         self.answers.clear();
-        let steps = vehicles
-            .zip(states.par_iter())
-            .with_min_len(MIN_STEPS_PER_TASK);
+        let steps = steps.with_min_len(MIN_STEPS_PER_TASK);
         if self.peers_heard {
             self.answers.par_extend(steps.map(|(v, s)| {
-                let command = v.on_state(s);
+                let command = v.on_state(&s);
                 (command, v.take_peer_state())
             }));
         } else {
             self.commands.par_extend(steps.map(|(v, s)| {
-                let command = v.on_state(s);
+                let command = v.on_state(&s);
                 // Nobody hears it (see `InProcessLink::peers_heard`): dropped, as sending it
                 // would be.
                 let _ = v.take_peer_state();
@@ -283,6 +357,11 @@ impl PlantLink for InProcessLink {
     }
 
     fn send_states(&mut self, plant: &mut Plant) -> Result<(), Infallible> {
+        if self.states.is_empty() && plant.vehicles() == self.vehicles.len() {
+            // Every vehicle answers at once, so `collect_commands` finds no state left.
+            self.answer_every_vehicle(plant);
+            return Ok(());
+        }
         let before = self.states.len();
         plant.sense_all(&mut self.states);
         // One count per state, as `send_state` makes, in one addition.

@@ -51,9 +51,9 @@ impl Fleet {
         let plan = MissionPlan::from_config(config)?;
         let plant = Plant::new(&plan, config);
         let coordinator = coordinator_for(config, &plan);
-        let settings = VehicleSettings::from_config(&plan, config);
+        let settings = std::sync::Arc::new(VehicleSettings::from_config(&plan, config));
         let vehicles = (0..plan.vehicles as u32)
-            .map(|id| Vehicle::new(id, settings.clone()))
+            .map(|id| Vehicle::with_shared_settings(id, settings.clone()))
             .collect();
         Ok(Fleet {
             plan,

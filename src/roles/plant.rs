@@ -83,20 +83,20 @@ impl Plant {
         initial: Vec<AirframeState>,
     ) -> Plant {
         let n = initial.len();
-        let airframes = initial
-            .into_iter()
-            .enumerate()
-            // Each airframe gets its own turbulence stream, derived from the run seed.
-            .map(|(i, s)| {
-                Airframe::new(
-                    params,
-                    s,
-                    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-                        .wrapping_add(i as u64),
-                )
-                .with_energy(energy)
-            })
-            .collect();
+        // Each airframe gets its own turbulence stream, derived from the run seed.
+        let seed_of = |i: usize| {
+            seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                .wrapping_add(i as u64)
+        };
+        let mut airframes: Vec<Airframe> = Vec::with_capacity(n);
+        for (i, s) in initial.into_iter().enumerate() {
+            // All of the fleet's airframes share the first one's parameters.
+            let airframe = match airframes.first() {
+                Some(first) => first.new_like(s, seed_of(i)),
+                None => Airframe::new(params, s, seed_of(i)).with_energy(energy),
+            };
+            airframes.push(airframe);
+        }
         Plant {
             dt_s,
             tick: 0,
@@ -162,6 +162,29 @@ impl Plant {
             _ => states.extend((0..n).map(|i| self.state_msg(i, first_seq + i as u64))),
         }
         self.seq += n as u64;
+    }
+
+    /// Reserves the sequence numbers of one reading of every vehicle, as [`Plant::sense_all`]
+    /// takes them, and returns the reader of those states (to read them where they are used,
+    /// from several threads, instead of through a buffer).
+    pub fn sensor(&mut self) -> Sensor<'_> {
+        let first_seq = self.seq;
+        self.seq += self.airframes.len() as u64;
+        Sensor {
+            plant: self,
+            first_seq,
+        }
+    }
+
+    /// Senses every vehicle in turn and actuates the command `control` answers its state
+    /// with: the same as [`Plant::sense_all`] followed by [`Plant::actuate`] of each answer in
+    /// vehicle order (a reading depends on no command of the current tick), in one pass.
+    pub fn sense_and_actuate(&mut self, mut control: impl FnMut(&StateMsg) -> CommandMsg) {
+        for vehicle in 0..self.airframes.len() {
+            let state = self.sense(vehicle);
+            let command = control(&state);
+            self.actuate(&command);
+        }
     }
 
     /// `vehicle`'s state at the current tick as a message with sequence number `seq`.
@@ -251,6 +274,26 @@ impl Plant {
         }
         self.held_commands += tick.held.into_inner();
         self.tick += 1;
+    }
+}
+
+/// The navigation sensor readings of one tick (see [`Plant::sensor`]).
+pub struct Sensor<'a> {
+    plant: &'a Plant,
+    first_seq: u64,
+}
+
+impl Sensor<'_> {
+    /// Vehicle `vehicle`'s reading: the message [`Plant::sense_all`] would have put at index
+    /// `vehicle`.
+    pub fn state(&self, vehicle: usize) -> StateMsg {
+        self.plant
+            .state_msg(vehicle, self.first_seq + vehicle as u64)
+    }
+
+    /// How many vehicles there are.
+    pub fn vehicles(&self) -> usize {
+        self.plant.airframes.len()
     }
 }
 

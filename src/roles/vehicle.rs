@@ -67,7 +67,9 @@ enum Leg {
 #[derive(Debug)]
 pub struct Vehicle {
     id: u32,
-    settings: VehicleSettings,
+    /// Shared by the fleet: one copy instead of one per vehicle keeps a tick's working set
+    /// small (thousands of vehicles stream through the caches every tick).
+    settings: Arc<VehicleSettings>,
     law: Option<VpLaw>,
     leg: Leg,
     /// Arc length of the last closest point, keeping polyline searches local.
@@ -85,6 +87,11 @@ pub struct Vehicle {
 
 impl Vehicle {
     pub fn new(id: u32, settings: VehicleSettings) -> Vehicle {
+        Vehicle::with_shared_settings(id, Arc::new(settings))
+    }
+
+    /// [`Vehicle::new`] with settings shared with other vehicles of the fleet.
+    pub fn with_shared_settings(id: u32, settings: Arc<VehicleSettings>) -> Vehicle {
         let law = settings.follow_path.as_ref().map(|_| VpLaw::Follow);
         let peers = settings
             .strategy
@@ -448,18 +455,5 @@ impl Vehicle {
             vp_y_m: vp.y,
             tracking_error_m: error,
         }
-    }
-}
-#[cfg(test)]
-mod size_probe_tmp {
-    #[test]
-    fn sizes() {
-        use std::mem::size_of;
-        eprintln!("SIZES vehicle {} settings {} airframe {} params {} energy {} wind {} cmd {} state {} row {} peer {}",
-            size_of::<super::Vehicle>(), size_of::<super::VehicleSettings>(),
-            size_of::<crate::core::airframe::Airframe>(), size_of::<crate::core::airframe::AirframeParams>(),
-            size_of::<crate::core::energy::EnergyParams>(), size_of::<crate::core::wind::WindField>(),
-            size_of::<crate::roles::messages::CommandMsg>(), size_of::<crate::roles::messages::StateMsg>(),
-            size_of::<crate::output::telemetry::TelemetryRow>(), size_of::<crate::roles::messages::PeerStateMsg>());
     }
 }

@@ -41,6 +41,16 @@ impl Drop for Guard {
 }
 
 /// Starts `uavbs ARGS` with piped output.
+/// `uavbs run --engine ipc --mode realtime --speed SPEED EXTRA...`: a fleet that flies long
+/// enough (in wall time) to be watched, counted or killed.
+pub fn launch_realtime(speed: &str, extra: &[&str]) -> Guard {
+    let mut args = vec![
+        "run", "--engine", "ipc", "--mode", "realtime", "--speed", speed,
+    ];
+    args.extend_from_slice(extra);
+    launch(&args)
+}
+
 pub fn launch(args: &[&str]) -> Guard {
     let child = Command::new(env!("CARGO_BIN_EXE_uavbs"))
         .args(args)

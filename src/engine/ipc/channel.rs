@@ -209,6 +209,12 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Sender<T> {
     /// Sends a copy of `value`; returns how many receivers it reached. Never blocks: a full
     /// receiver buffer drops its oldest sample (that receiver counts it as lost).
     pub fn send(&mut self, value: &T) -> Result<usize> {
+        self.send_at(value, monotonic_ns())
+    }
+
+    /// [`send`](Self::send) with the send time the caller already read (and stamped into the
+    /// value's own header): one clock read per message instead of two on the hot paths.
+    pub fn send_at(&mut self, value: &T, sent_at_ns: u64) -> Result<usize> {
         let mut sample = self
             .publisher
             .loan_uninit()
@@ -216,7 +222,7 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Sender<T> {
         *sample.user_header_mut() = WireHeader {
             seq: self.stats.sent,
             sender_created_ns: self.created_ns,
-            sent_at_ns: monotonic_ns(),
+            sent_at_ns,
         };
         let reached = sample
             .write_payload(*value)

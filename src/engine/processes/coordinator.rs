@@ -158,7 +158,7 @@ pub fn run_coordinator(args: &RoleArgs) -> Result<(), ProcessError> {
             for update in &mut updates {
                 update.header.send_ns = monotonic_ns();
                 if let Some(tx) = vp.get_mut(update.vehicle as usize) {
-                    tx.send(update)?;
+                    tx.send_at(update, update.header.send_ns)?;
                 }
             }
             let mut header = Header::new(COORDINATOR_ID, seq, now);

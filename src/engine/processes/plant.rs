@@ -510,7 +510,7 @@ impl PlantLink for IpcPlantLink {
         }
         let mut msg = *state;
         msg.header.send_ns = monotonic_ns();
-        self.states[state.vehicle as usize].send(&msg)?;
+        self.states[state.vehicle as usize].send_at(&msg, msg.header.send_ns)?;
         self.sent
             .count(MessageClass::SensorActuator, size_of::<StateMsg>());
         Ok(())

@@ -139,7 +139,7 @@ pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
                 }
             }
             cmd.header.send_ns = monotonic_ns();
-            commands.send(&cmd)?;
+            commands.send_at(&cmd, cmd.header.send_ns)?;
             sent.count(MessageClass::SensorActuator, size_of::<CommandMsg>());
             live.tick(state.t_s, &sent);
         }
