@@ -253,3 +253,46 @@ fn role_binaries_refuse_bad_arguments_with_exit_code_2() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("out of range"));
 }
+
+/// A fleet of 150 vehicle processes starts, flies and shuts down, and every count is exact.
+/// Before the liveness scans were staggered and iceoryx2's own node scans turned off, a fleet
+/// of 200 took over a minute to start (and 500 never did): this would then fail on its
+/// deadline rather than pass slowly.
+#[test]
+fn a_fleet_of_150_vehicle_processes_flies_with_exact_counts() {
+    const VEHICLES: usize = 150;
+    const TICKS: u64 = 40;
+    let tmp = tempfile::tempdir().unwrap();
+    let config = uavbs::bench::fleet_config(VEHICLES, TICKS).unwrap();
+    let file = tmp.path().join("fleet.toml");
+    std::fs::write(&file, uavbs::core::config::to_toml(&config)).unwrap();
+    let dir = tmp.path().join("run");
+    let out = launch(&[
+        "run",
+        "--engine",
+        "ipc",
+        "--no-report",
+        "--out",
+        dir.to_str().unwrap(),
+        file.to_str().unwrap(),
+    ])
+    .wait_output(GENEROUS);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s = summary(&dir);
+    assert_eq!(s["completed"], true);
+    assert_eq!(s["ticks"], TICKS);
+    // Every vehicle's state each tick, and its command back.
+    assert_eq!(
+        s["messages"]["sensor_actuator"]["count"],
+        2 * VEHICLES as u64 * TICKS
+    );
+    let reports = std::fs::read_dir(dir.join("processes"))
+        .unwrap()
+        .filter(|e| {
+            let name = e.as_ref().unwrap().file_name();
+            name.to_string_lossy().starts_with("vehicle-")
+        })
+        .count();
+    assert_eq!(reports, VEHICLES);
+    check_run(&dir, true);
+}
