@@ -457,6 +457,35 @@ fn event_wait_wakes_for_data_that_arrives_during_the_wait() {
     assert_eq!(other.try_recv().unwrap(), Some(Msg::new(1)));
 }
 
+/// Asking whether data is pending takes the oldest sample out of shared memory (one pass
+/// instead of two on the way to its use); asking again, or waiting, must neither lose nor
+/// repeat it, and the order stays.
+#[test]
+fn pending_checks_neither_lose_nor_repeat_samples() {
+    let (scope, _cleanup) = fresh_scope();
+    let caps = Capacity::all_to_all(2, 8);
+    let endpoint = Endpoint::new(&scope, "both").unwrap();
+    let mut rx = endpoint.subscriber::<Msg>("p", caps).unwrap();
+    let mut tx = endpoint.publisher::<Msg>("p", caps).unwrap();
+    assert!(!rx.has_pending());
+    for i in 0..3 {
+        tx.send(&Msg::new(i)).unwrap();
+    }
+    assert!(rx.has_pending());
+    assert!(rx.has_pending());
+    assert!(matches!(
+        endpoint
+            .wait_any(&[&rx], Duration::from_millis(10))
+            .unwrap(),
+        WaitOutcome::Ready(_)
+    ));
+    let got: Vec<u64> = std::iter::from_fn(|| rx.try_recv().unwrap().map(|m| m.index)).collect();
+    assert_eq!(got, vec![0, 1, 2]);
+    assert!(!rx.has_pending());
+    let stats = rx.stats();
+    assert_eq!((stats.received, stats.lost), (3, 0));
+}
+
 /// `wait_any_yielding` returns data that is there or arrives while it yields, and otherwise
 /// waits like `wait_any` (here: times out).
 #[test]
