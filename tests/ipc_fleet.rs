@@ -277,7 +277,11 @@ fn a_fleet_of_150_vehicle_processes_flies_with_exact_counts() {
         file.to_str().unwrap(),
     ])
     .wait_output(GENEROUS);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let s = summary(&dir);
     assert_eq!(s["completed"], true);
     assert_eq!(s["ticks"], TICKS);

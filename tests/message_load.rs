@@ -134,7 +134,10 @@ fn compare_flies_every_strategy_over_processes_and_reports_each() {
             assert!(s > 0.0 && s < 300.0, "{s}");
             assert!(loss_max < uavbs::compare::HOLDS_FORMATION_MAX_ERROR_M);
         } else {
-            assert!(recovered == "never" || recovered.parse::<f64>().is_ok(), "{recovered}");
+            assert!(
+                recovered == "never" || recovered.parse::<f64>().is_ok(),
+                "{recovered}"
+            );
         }
     }
     for file in ["comparison.md", "comparison.html", "cost_vs_error.svg"] {

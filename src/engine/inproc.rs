@@ -146,13 +146,9 @@ impl InProcessLink {
         match self.pool.clone() {
             Some(pool) if n >= PARALLEL_MIN_STATES => {
                 use rayon::prelude::*;
+                let mut outputs = self.take_outputs();
                 let sensor = plant.sensor();
                 let vehicles = &mut self.vehicles;
-                let mut outputs = StepOutputs {
-                    peers_heard: self.peers_heard,
-                    commands: std::mem::take(&mut self.commands),
-                    answers: std::mem::take(&mut self.answers),
-                };
                 pool.install(|| {
                     outputs.run_with(
                         vehicles
@@ -161,19 +157,7 @@ impl InProcessLink {
                             .map(|(i, v)| (v, sensor.state(i))),
                     )
                 });
-                let StepOutputs {
-                    commands, answers, ..
-                } = outputs;
-                for command in &commands {
-                    plant.actuate(command);
-                }
-                for (command, peer) in &answers {
-                    plant.actuate(command);
-                    if let Some(peer) = peer {
-                        self.send_peer_state(*peer);
-                    }
-                }
-                (self.commands, self.answers) = (commands, answers);
+                self.apply_outputs(plant, outputs);
             }
             _ => {
                 let vehicles = &mut self.vehicles;
@@ -198,13 +182,9 @@ impl InProcessLink {
     /// and peer states are then handed on in state order, as on one thread.
     fn parallel_control_steps(&mut self, pool: &rayon::ThreadPool, plant: &mut Plant) {
         use rayon::prelude::*;
+        let mut outputs = self.take_outputs();
         let states = &self.states;
         let vehicles = &mut self.vehicles;
-        let mut outputs = StepOutputs {
-            peers_heard: self.peers_heard,
-            commands: std::mem::take(&mut self.commands),
-            answers: std::mem::take(&mut self.answers),
-        };
         pool.install(|| {
             // Strictly increasing ids: each vehicle is borrowed once. When every vehicle has a
             // state, the i-th state is vehicle i's and the vehicles split without a list.
@@ -216,15 +196,30 @@ impl InProcessLink {
             }
         });
         self.states.clear();
-        let StepOutputs {
-            commands, answers, ..
-        } = outputs;
         // The commands are counted at once (counts within a tick do not depend on their order).
         self.ledger.count_n(
             MessageClass::SensorActuator,
             size_of::<CommandMsg>(),
-            commands.len() + answers.len(),
+            outputs.commands.len() + outputs.answers.len(),
         );
+        self.apply_outputs(plant, outputs);
+    }
+
+    /// The buffers of a parallel step, reused from the last tick.
+    fn take_outputs(&mut self) -> StepOutputs {
+        StepOutputs {
+            peers_heard: self.peers_heard,
+            commands: std::mem::take(&mut self.commands),
+            answers: std::mem::take(&mut self.answers),
+        }
+    }
+
+    /// Actuates a parallel step's commands in vehicle order, sends its peer states, and keeps
+    /// the buffers for the next tick.
+    fn apply_outputs(&mut self, plant: &mut Plant, outputs: StepOutputs) {
+        let StepOutputs {
+            commands, answers, ..
+        } = outputs;
         for command in &commands {
             plant.actuate(command);
         }

@@ -331,28 +331,13 @@ impl StatsAccumulator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::output::telemetry::Status;
     use proptest::prelude::*;
 
     fn row(t_s: f64, vehicle: u32, stage: Stage, error: f64, lat: f64) -> TelemetryRow {
         TelemetryRow {
-            t_s,
-            vehicle,
-            stage,
-            x_m: 0.0,
-            y_m: 0.0,
-            z_m: 0.0,
-            heading_rad: 0.0,
-            speed_mps: 0.0,
             lat_accel_mps2: lat,
-            along_accel_mps2: 0.0,
-            ref_x_m: 0.0,
-            ref_y_m: 0.0,
-            vp_x_m: 0.0,
-            vp_y_m: 0.0,
             tracking_error_m: error,
-            airspeed_mps: 0.0,
-            status: Status::Ok,
+            ..TelemetryRow::blank(t_s, vehicle, stage)
         }
     }
 

@@ -30,6 +30,32 @@ pub struct TelemetryRow {
     pub status: Status,
 }
 
+impl TelemetryRow {
+    /// A row of `vehicle` at `t_s` in `stage`, every figure 0, flown by its own controller: the
+    /// starting point of rows built by hand (tests, tools) with struct-update syntax.
+    pub fn blank(t_s: f64, vehicle: u32, stage: Stage) -> TelemetryRow {
+        TelemetryRow {
+            t_s,
+            vehicle,
+            stage,
+            x_m: 0.0,
+            y_m: 0.0,
+            z_m: 0.0,
+            heading_rad: 0.0,
+            speed_mps: 0.0,
+            lat_accel_mps2: 0.0,
+            along_accel_mps2: 0.0,
+            ref_x_m: 0.0,
+            ref_y_m: 0.0,
+            vp_x_m: 0.0,
+            vp_y_m: 0.0,
+            tracking_error_m: 0.0,
+            airspeed_mps: 0.0,
+            status: Status::Ok,
+        }
+    }
+}
+
 /// The `status` column: who is flying an airframe.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Status {

@@ -723,23 +723,13 @@ mod tests {
         status: Status,
     ) -> TelemetryRow {
         TelemetryRow {
-            t_s,
-            vehicle,
-            stage,
-            x_m: 0.0,
-            y_m: 0.0,
-            z_m: 0.0,
-            heading_rad: 0.0,
             speed_mps: 30.0,
-            lat_accel_mps2: 0.0,
-            along_accel_mps2: 0.0,
-            ref_x_m: 0.0,
-            ref_y_m: 0.0,
             vp_x_m: vp[0],
             vp_y_m: vp[1],
             tracking_error_m: error,
             airspeed_mps: 30.0,
             status,
+            ..TelemetryRow::blank(t_s, vehicle, stage)
         }
     }
 
