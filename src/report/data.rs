@@ -53,6 +53,8 @@ pub enum Stage {
     ServeB,
     /// Single-vehicle path following.
     Follow,
+    /// Circling without a slot (more vehicles than slots, or its slot was lost).
+    Spare,
     /// The vehicle stopped reporting (fault).
     Lost,
     /// A stage name this report does not know; shown as "other".
@@ -61,7 +63,7 @@ pub enum Stage {
 
 impl Stage {
     /// Every stage in mission order, for legends and tables.
-    pub const ALL: [Stage; 9] = [
+    pub const ALL: [Stage; 10] = [
         Stage::Start,
         Stage::Transit,
         Stage::ServeA,
@@ -69,6 +71,7 @@ impl Stage {
         Stage::Transfer,
         Stage::ServeB,
         Stage::Follow,
+        Stage::Spare,
         Stage::Lost,
         Stage::Other,
     ];
@@ -84,6 +87,7 @@ impl Stage {
             "transfer" => Stage::Transfer,
             "serve_b" => Stage::ServeB,
             "follow" => Stage::Follow,
+            "spare" => Stage::Spare,
             "lost" => Stage::Lost,
             _ => Stage::Other,
         }
@@ -99,6 +103,7 @@ impl Stage {
             Stage::Transfer => "transfer",
             Stage::ServeB => "serve_b",
             Stage::Follow => "follow",
+            Stage::Spare => "spare",
             Stage::Lost => "lost",
             Stage::Other => "other",
         }
@@ -844,6 +849,11 @@ mod tests {
             assert_eq!(Stage::parse(stage.as_str()), stage);
         }
         assert_eq!(Stage::parse("hover"), Stage::Other);
+        // Every stage the engines write is known to the report (a spare vehicle once showed as
+        // "other").
+        for stage in crate::core::mission::Stage::ALL {
+            assert_eq!(Stage::parse(stage.name()).as_str(), stage.name());
+        }
     }
 
     #[test]

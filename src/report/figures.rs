@@ -220,6 +220,7 @@ fn stage_color(stage: Stage) -> RGBColor {
         Stage::Transfer => RGBColor(70, 140, 230),
         Stage::ServeB => RGBColor(30, 180, 170),
         Stage::Follow => RGBColor(180, 130, 80),
+        Stage::Spare => RGBColor(120, 120, 200),
         Stage::Lost => RGBColor(230, 40, 40),
         Stage::Other => RGBColor(240, 120, 200),
     }
