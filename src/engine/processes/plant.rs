@@ -617,7 +617,10 @@ impl IpcPlantLink {
         let mut released = 0;
         for m in heard {
             let v = m.id as usize;
-            let owed = m.id != COORDINATOR_ID
+            // A forged or foreign announcement releases nothing; `on_rejoin` counts it later.
+            let genuine = m.header.version == PROTOCOL_VERSION && m.header.sender == m.id;
+            let owed = genuine
+                && m.id != COORDINATOR_ID
                 && v < plant.vehicles()
                 && self.driver.borrow().is_live(v)
                 && !plant.has_command(v)
