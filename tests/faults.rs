@@ -546,15 +546,11 @@ fn faults_of(s: &serde_json::Value) -> Vec<FaultRecord> {
     serde_json::from_value(s["faults"].clone()).unwrap()
 }
 
-#[test]
-fn process_fleet_loses_vehicles_in_serve_and_in_transfer_like_the_reference() {
-    let tmp = tempfile::tempdir().unwrap();
-    let schedule = kill(300.0, "vehicle", Some(2)) + &kill(660.0, "vehicle", Some(4));
-    let path = write_config(
-        tmp.path(),
-        &paper_text(&schedule, &["mission.on_vehicle_loss=reform"]),
-    );
-    let (inproc, ipc) = (tmp.path().join("inproc"), tmp.path().join("ipc"));
+/// Flies the config at `path` in process and over processes (into `dir/inproc`, `dir/ipc`),
+/// asserts both succeed with byte-identical telemetry, and returns the two run directories
+/// and that telemetry.
+fn fly_both_engines(dir: &Path, path: &Path) -> (PathBuf, PathBuf, Vec<u8>) {
+    let (inproc, ipc) = (dir.join("inproc"), dir.join("ipc"));
     let p = path.to_str().unwrap();
     assert!(launch(&["run", p, "--out", inproc.to_str().unwrap()])
         .wait_output(GENEROUS)
@@ -567,12 +563,24 @@ fn process_fleet_loses_vehicles_in_serve_and_in_transfer_like_the_reference() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    // The kills land at their ticks: the process fleet flies the reference, byte for byte.
-    let (a, b) = (
-        std::fs::read(inproc.join("telemetry.csv")).unwrap(),
-        std::fs::read(ipc.join("telemetry.csv")).unwrap(),
+    let telemetry = std::fs::read(ipc.join("telemetry.csv")).unwrap();
+    assert!(
+        std::fs::read(inproc.join("telemetry.csv")).unwrap() == telemetry,
+        "telemetry differs between engines"
     );
-    assert!(a == b, "telemetry differs between engines");
+    (inproc, ipc, telemetry)
+}
+
+#[test]
+fn process_fleet_loses_vehicles_in_serve_and_in_transfer_like_the_reference() {
+    let tmp = tempfile::tempdir().unwrap();
+    let schedule = kill(300.0, "vehicle", Some(2)) + &kill(660.0, "vehicle", Some(4));
+    let path = write_config(
+        tmp.path(),
+        &paper_text(&schedule, &["mission.on_vehicle_loss=reform"]),
+    );
+    // The kills land at their ticks: the process fleet flies the reference, byte for byte.
+    let (inproc, ipc, b) = fly_both_engines(tmp.path(), &path);
     let (sa, sb) = (summary(&inproc), summary(&ipc));
     assert_eq!(sa["assignments"], sb["assignments"]);
     assert_eq!(
@@ -608,23 +616,7 @@ fn process_fleet_restarts_a_vehicle_and_survives_thirty_seconds_without_coordina
         + &kill(580.0, "coordinator", None)
         + &restart(610.0, "coordinator", None);
     let path = write_config(tmp.path(), &paper_text(&schedule, &[]));
-    let (inproc, ipc) = (tmp.path().join("inproc"), tmp.path().join("ipc"));
-    let p = path.to_str().unwrap();
-    assert!(launch(&["run", p, "--out", inproc.to_str().unwrap()])
-        .wait_output(GENEROUS)
-        .status
-        .success());
-    let out = launch(&["run", p, "--engine", "ipc", "--out", ipc.to_str().unwrap()])
-        .wait_output(GENEROUS);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(
-        std::fs::read(inproc.join("telemetry.csv")).unwrap()
-            == std::fs::read(ipc.join("telemetry.csv")).unwrap()
-    );
+    let (inproc, ipc, _) = fly_both_engines(tmp.path(), &path);
     let s = summary(&ipc);
     let faults = faults_of(&s);
     let kinds: Vec<(&str, &str)> = faults

@@ -151,69 +151,40 @@ fn within_envelope(params: &ErrorFeedbackParams, accel: f64, speed_mps: f64, dt_
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::geometry::vec2;
+    use crate::core::geometry::{vec2, Vec2};
 
-    #[test]
-    fn behind_accelerates_and_ahead_slows() {
+    /// Undamped demand of a vehicle at `vehicle_x` on the x axis whose virtual point is at
+    /// `point_x`, both moving at `velocity` (L = 60 m, airspeed 30 m/s, ΔT = 1 s).
+    fn undamped_on_x_axis(
+        vehicle_x: f64,
+        point_x: f64,
+        velocity: Vec2,
+    ) -> (f64, ErrorFeedbackParams) {
         let p = ErrorFeedbackParams {
             damping_ratio: 0.0,
             ..Default::default()
         };
+        let at = |x: f64| Motion {
+            position: vec2(x, 0.0),
+            velocity,
+        };
+        let a = track_accel(&p, 60.0, &at(vehicle_x), 30.0, &at(point_x), 1.0);
+        (a, p)
+    }
+
+    #[test]
+    fn behind_accelerates_and_ahead_slows() {
         let v = vec2(30.0, 0.0);
-        let behind = track_accel(
-            &p,
-            60.0,
-            &Motion {
-                position: vec2(0.0, 0.0),
-                velocity: v,
-            },
-            30.0,
-            &Motion {
-                position: vec2(30.0, 0.0),
-                velocity: v,
-            },
-            1.0,
-        );
-        let ahead = track_accel(
-            &p,
-            60.0,
-            &Motion {
-                position: vec2(60.0, 0.0),
-                velocity: v,
-            },
-            30.0,
-            &Motion {
-                position: vec2(30.0, 0.0),
-                velocity: v,
-            },
-            1.0,
-        );
+        let (behind, _) = undamped_on_x_axis(0.0, 30.0, v);
+        let (ahead, _) = undamped_on_x_axis(60.0, 30.0, v);
         assert!((behind - 0.5).abs() < 1e-12, "−γ·dx/L = 30/60");
         assert!((ahead + 0.5).abs() < 1e-12);
     }
 
     #[test]
     fn envelope_uses_airspeed_not_ground_speed() {
-        let p = ErrorFeedbackParams {
-            damping_ratio: 0.0,
-            ..Default::default()
-        };
         // 40 m/s over the ground in a 10 m/s tailwind, 300 m behind: still room to speed up.
-        let v = vec2(40.0, 0.0);
-        let a = track_accel(
-            &p,
-            60.0,
-            &Motion {
-                position: vec2(0.0, 0.0),
-                velocity: v,
-            },
-            30.0,
-            &Motion {
-                position: vec2(300.0, 0.0),
-                velocity: v,
-            },
-            1.0,
-        );
+        let (a, p) = undamped_on_x_axis(0.0, 300.0, vec2(40.0, 0.0));
         assert_eq!(a, p.max_accel_mps2);
     }
 

@@ -183,7 +183,7 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Sender<T> {
     pub(crate) fn create(
         service: String,
         pubsub: &PubSubFactory<ipc::Service, T, WireHeader>,
-        event: Option<EventFactory<ipc::Service>>,
+        event: Option<&EventFactory<ipc::Service>>,
     ) -> Result<Self> {
         // Taken before the publisher exists, so that any receiver with an earlier creation time
         // was registered before this sender's first sample.
@@ -194,7 +194,13 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Sender<T> {
             .create()
             .map_err(|e| port_error(&service, "publisher", e))?;
         let notifier = match event {
-            Some(event) => Some(new_notifier(&service, &event)?),
+            Some(event) => Some(
+                event
+                    .notifier_builder()
+                    .default_event_id(SAMPLE_EVENT)
+                    .create()
+                    .map_err(|e| port_error(&service, "notifier", e))?,
+            ),
             None => None,
         };
         Ok(Self {
@@ -500,17 +506,6 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Waitable for Receiver<T> {
     fn service(&self) -> &str {
         &self.service
     }
-}
-
-fn new_notifier(
-    service: &str,
-    event: &EventFactory<ipc::Service>,
-) -> Result<Notifier<ipc::Service>> {
-    event
-        .notifier_builder()
-        .default_event_id(SAMPLE_EVENT)
-        .create()
-        .map_err(|e| port_error(service, "notifier", e))
 }
 
 pub(crate) fn open_pubsub<T: ZeroCopySend + Copy + Debug + 'static>(

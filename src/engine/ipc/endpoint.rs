@@ -133,7 +133,7 @@ impl Endpoint {
             WaitMode::Event => Some(open_event(&self.node, &service, &caps)?),
             WaitMode::Spin => None,
         };
-        Sender::create(service, &pubsub, event)
+        Sender::create(service, &pubsub, event.as_ref())
     }
 
     /// A receiver on `channel`, opening or creating the channel with `caps`; its buffer holds
