@@ -546,6 +546,19 @@ fn faults_of(s: &serde_json::Value) -> Vec<FaultRecord> {
     serde_json::from_value(s["faults"].clone()).unwrap()
 }
 
+/// `uavbs run PATH --engine ipc --out OUT`, to its end.
+fn fly_ipc(path: &Path, out: &Path) -> Output {
+    launch(&[
+        "run",
+        path.to_str().unwrap(),
+        "--engine",
+        "ipc",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .wait_output(GENEROUS)
+}
+
 /// Flies the config at `path` in process and over processes (into `dir/inproc`, `dir/ipc`),
 /// asserts both succeed with byte-identical telemetry, and returns the two run directories
 /// and that telemetry.
@@ -556,8 +569,7 @@ fn fly_both_engines(dir: &Path, path: &Path) -> (PathBuf, PathBuf, Vec<u8>) {
         .wait_output(GENEROUS)
         .status
         .success());
-    let out = launch(&["run", p, "--engine", "ipc", "--out", ipc.to_str().unwrap()])
-        .wait_output(GENEROUS);
+    let out = fly_ipc(path, &ipc);
     assert!(
         out.status.success(),
         "{}",
@@ -765,15 +777,7 @@ fn when_the_plant_dies_every_process_exits_within_two_seconds() {
     let tmp = tempfile::tempdir().unwrap();
     let path = write_config(tmp.path(), &paper_text(&kill(300.0, "plant", None), &[]));
     let run = tmp.path().join("run");
-    let out = launch(&[
-        "run",
-        path.to_str().unwrap(),
-        "--engine",
-        "ipc",
-        "--out",
-        run.to_str().unwrap(),
-    ])
-    .wait_output(GENEROUS);
+    let out = fly_ipc(&path, &run);
     assert_eq!(out.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("the plant died"), "{stderr}");
@@ -1110,15 +1114,7 @@ fn soak_random_vehicle_kills_across_many_runs() {
             &paper_text(&schedule, &[policy, "scenario.duration_s=1700"]),
         );
         let out_dir = dir.join("out");
-        let out = launch(&[
-            "run",
-            path.to_str().unwrap(),
-            "--engine",
-            "ipc",
-            "--out",
-            out_dir.to_str().unwrap(),
-        ])
-        .wait_output(GENEROUS);
+        let out = fly_ipc(&path, &out_dir);
         if survived(&out, &out_dir) {
             ok_runs += 1;
         } else {
