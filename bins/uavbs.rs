@@ -165,6 +165,9 @@ enum BenchCommand {
         ticks: u64,
         #[arg(long, default_value_t = 1)]
         threads: usize,
+        /// Fly the whole mission instead (--ticks ignored) and time it phase by phase.
+        #[arg(long)]
+        mission: bool,
     },
     /// 64 B ping-pong between two processes, raw iceoryx2 against this project's transport and
     /// its virtual-point channel, event-driven and busy-poll: one-way p50/p99/max and ratios.
@@ -259,7 +262,8 @@ fn main() -> ExitCode {
             vehicles,
             ticks,
             threads,
-        }) => cli::bench_engine(vehicles, ticks, threads),
+            mission,
+        }) => cli::bench_engine(vehicles, ticks, threads, mission),
         Command::Bench(BenchCommand::Ipc {
             iterations,
             warmup,

@@ -320,8 +320,31 @@ pub fn bench_fleet(vehicles: usize, ticks: u64, wait: WaitMode) -> Result<(), Cl
 
 /// `uavbs bench engine`: the in-process engine on the scaled polygon scenario at 10 Hz, with
 /// telemetry off (statistics on), ticks per second, nanoseconds per vehicle step and real-time
-/// factor over `ticks` ticks after one warm-up tick.
-pub fn bench_engine(vehicles: usize, ticks: u64, threads: usize) -> Result<(), CliError> {
+/// factor over `ticks` ticks after one warm-up tick; with `mission`, over the whole mission,
+/// phase by phase (each stage costs differently: a polyline query is not a circle's).
+pub fn bench_engine(
+    vehicles: usize,
+    ticks: u64,
+    threads: usize,
+    mission: bool,
+) -> Result<(), CliError> {
+    if mission {
+        let phases = engine_mission_bench(vehicles, threads)?;
+        println!(
+            "in-process engine, {vehicles} vehicles at 10 Hz, {threads} thread(s), whole mission:"
+        );
+        println!(
+            "{:<24} {:>7} {:>10} {:>9} {:>12}",
+            "phase", "ticks", "ticks/s", "ns/step", "× real time"
+        );
+        for p in &phases {
+            println!(
+                "{:<24} {:>7} {:>10.1} {:>9.0} {:>12.1}",
+                p.phase, p.ticks, p.ticks_per_s, p.ns_per_vehicle_step, p.real_time_factor
+            );
+        }
+        return Ok(());
+    }
     let r = engine_bench(vehicles, ticks, threads)?;
     println!(
         "in-process engine, {} vehicles, {} ticks at 10 Hz, {} thread(s): {:.1} ticks/s, {:.0} ns per vehicle step, {:.1}× real time",
@@ -344,21 +367,107 @@ pub struct EngineBench {
 /// Measures the in-process engine (see [`bench_engine`]).
 pub fn engine_bench(vehicles: usize, ticks: u64, threads: usize) -> Result<EngineBench, CliError> {
     let config = crate::bench::fleet_config(vehicles, ticks + 1)?;
-    let recorder =
-        crate::output::run_dir::Recorder::stats_only(crate::engine::run::epsilon_of(&config));
-    let mut engine = crate::engine::run::InProcessEngine::new(&config, recorder, threads)?;
+    let mut engine = bench_engine_of(&config, threads)?;
     engine.run_ticks(1)?;
     let started = std::time::Instant::now();
     engine.run_ticks(ticks)?;
-    let wall_s = started.elapsed().as_secs_f64().max(1e-12);
-    Ok(EngineBench {
-        vehicles,
+    Ok(EngineBench::timed(
+        &engine,
         ticks,
         threads,
-        ticks_per_s: ticks as f64 / wall_s,
-        ns_per_vehicle_step: wall_s * 1e9 / (ticks as f64 * vehicles.max(1) as f64),
-        real_time_factor: ticks as f64 * engine.plan.dt_s / wall_s,
-    })
+        started.elapsed().as_secs_f64(),
+    ))
+}
+
+impl EngineBench {
+    fn timed(
+        engine: &crate::engine::run::InProcessEngine,
+        ticks: u64,
+        threads: usize,
+        wall_s: f64,
+    ) -> EngineBench {
+        let wall_s = wall_s.max(1e-12);
+        let vehicles = engine.plan.vehicles;
+        EngineBench {
+            vehicles,
+            ticks,
+            threads,
+            ticks_per_s: ticks as f64 / wall_s,
+            ns_per_vehicle_step: wall_s * 1e9 / (ticks as f64 * vehicles.max(1) as f64),
+            real_time_factor: ticks as f64 * engine.plan.dt_s / wall_s,
+        }
+    }
+}
+
+/// The benchmark's engine: statistics on, telemetry off.
+fn bench_engine_of(
+    config: &crate::core::config::Config,
+    threads: usize,
+) -> Result<crate::engine::run::InProcessEngine, CliError> {
+    let recorder =
+        crate::output::run_dir::Recorder::stats_only(crate::engine::run::epsilon_of(config));
+    Ok(crate::engine::run::InProcessEngine::new(
+        config, recorder, threads,
+    )?)
+}
+
+/// The figures of one phase of a whole-mission engine benchmark.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhaseBench {
+    pub phase: &'static str,
+    pub ticks: u64,
+    pub ticks_per_s: f64,
+    pub ns_per_vehicle_step: f64,
+    pub real_time_factor: f64,
+}
+
+/// Flies the scaled polygon scenario's whole mission in process and times each phase: circling
+/// at the starts (before the assignment), transit and serving area A, the transfer along the
+/// group path, serving area B, and the whole mission.
+pub fn engine_mission_bench(vehicles: usize, threads: usize) -> Result<Vec<PhaseBench>, CliError> {
+    let mut config = crate::bench::fleet_config(vehicles, 1)?;
+    // The mission's own end: the transfer's length and area B's serving time.
+    config.scenario.duration_s = None;
+    let mut engine = bench_engine_of(&config, threads)?;
+    let plan = engine.plan.clone();
+    let crate::core::mission::PlanKind::Formation(f) = &plan.kind else {
+        unreachable!("the bench scenario is a formation")
+    };
+    let transfer_end = f.transfer_tick + (f.transfer_duration_s() / plan.dt_s).ceil() as u64;
+    let phases = [
+        ("circling at the starts", f.assign_tick),
+        ("transit, serving A", f.transfer_tick),
+        ("transfer", transfer_end.min(plan.ticks)),
+        ("serving B", plan.ticks),
+    ];
+    let mut figures = Vec::new();
+    let mut total_s = 0.0;
+    for (phase, until) in phases {
+        let ticks = until.saturating_sub(engine.plant.tick());
+        let started = std::time::Instant::now();
+        engine.run_ticks(ticks)?;
+        let wall_s = started.elapsed().as_secs_f64();
+        total_s += wall_s;
+        figures.push(PhaseBench::of(
+            phase,
+            EngineBench::timed(&engine, ticks, threads, wall_s),
+        ));
+    }
+    let whole = EngineBench::timed(&engine, engine.plant.tick(), threads, total_s);
+    figures.push(PhaseBench::of("whole mission", whole));
+    Ok(figures)
+}
+
+impl PhaseBench {
+    fn of(phase: &'static str, figures: EngineBench) -> PhaseBench {
+        PhaseBench {
+            phase,
+            ticks: figures.ticks,
+            ticks_per_s: figures.ticks_per_s,
+            ns_per_vehicle_step: figures.ns_per_vehicle_step,
+            real_time_factor: figures.real_time_factor,
+        }
+    }
 }
 
 /// `uavbs sweep`: runs the grid and prints where sweep.csv went.

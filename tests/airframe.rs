@@ -162,6 +162,30 @@ fn ideal_heading_increment_is_exactly_eq_12() {
 }
 
 #[test]
+fn ideal_heading_vector_stays_the_unit_vector_of_the_heading_over_a_long_flight() {
+    // The ideal model turns its heading vector by rotations instead of taking sin_cos of the
+    // heading: over 200,000 steps of changing turns (a day and a half at 1 Hz) it must still be
+    // unit(heading) to rounding, seen through the still-air ground velocity.
+    let mut frame = Airframe::new(&ideal(), start(0.3, V), 1);
+    let mut worst_direction: f64 = 0.0;
+    let mut worst_norm: f64 = 0.0;
+    for k in 0..200_000 {
+        let lat = 6.0 * (k as f64 * 0.013).sin() + if k % 97 == 0 { 40.0 } else { 0.0 };
+        frame.step(turn(lat), 0.1);
+        let s = frame.state();
+        let direction = s.ground_velocity / s.ground_velocity.norm();
+        let expected = vec2(s.heading_rad.cos(), s.heading_rad.sin());
+        worst_direction = worst_direction.max((direction - expected).norm());
+        worst_norm = worst_norm.max((s.ground_velocity.norm() / s.airspeed_mps - 1.0).abs());
+    }
+    assert!(
+        worst_direction < 1e-11,
+        "direction off by {worst_direction:e}"
+    );
+    assert!(worst_norm < 1e-11, "norm off by {worst_norm:e}");
+}
+
+#[test]
 fn ideal_model_has_no_bank_limit() {
     // 1000 m/s² at 30 m/s: φ = atan(33.3) = 1.5408 rad in one 1 s step; the realised lateral
     // acceleration V·φ/ΔT = 46.2 m/s² is a coordinated bank of 78.0°, far beyond any bank limit.
@@ -170,7 +194,9 @@ fn ideal_model_has_no_bank_limit() {
     assert!((frame.state().heading_rad - (1000.0_f64 / 30.0).atan()).abs() < 1e-15);
     assert_eq!(report.applied.lat_accel_mps2, 1000.0);
     let bank = (V * (1000.0_f64 / 30.0).atan() / G).atan();
-    assert!((frame.state().bank_rad - bank).abs() < 1e-15);
+    assert!((frame.coordinated_bank_rad() - bank).abs() < 1e-15);
+    // No roll dynamics: the bank state stays where it started.
+    assert_eq!(frame.state().bank_rad, 0.0);
     assert!(
         (bank.to_degrees() - 78.0).abs() < 0.05,
         "{}",

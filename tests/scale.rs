@@ -70,6 +70,69 @@ fn thread_count_does_not_change_telemetry_or_summary() {
 }
 
 #[test]
+fn a_whole_mission_of_300_vehicles_is_the_same_on_two_threads_and_measures_its_formation() {
+    // Through the transfer, where the group-path queries run and the formation statistics pair
+    // each vehicle with its nearest slots (more than 64 in transfer).
+    let mut config = uavbs::bench::fleet_config(300, 1).unwrap();
+    config.scenario.duration_s = None;
+    config.output.telemetry_every_ticks = 50;
+    let one = tempfile::tempdir().unwrap();
+    let two = tempfile::tempdir().unwrap();
+    let (t1, s1) = fly(&config, 1, one.path());
+    let (t2, s2) = fly(&config, 2, two.path());
+    assert!(t1 == t2, "telemetry differs between 1 and 2 threads");
+    assert_eq!(s1, s2);
+    let f = s1.formation;
+    let transfer: Vec<_> = s1.stages.iter().filter(|s| s.name == "transfer").collect();
+    assert_eq!(transfer.len(), 300, "every vehicle flew the transfer");
+    assert_eq!(f.samples, transfer.iter().map(|s| s.samples).sum::<u64>());
+    // Each of the 8 nearest slots makes a pair, each pair found from both ends at most: 4 to 8
+    // pairs per vehicle in transfer once all are (4.17 measured; fewer while they join).
+    assert!(
+        f.pair_samples > 3 * f.samples && f.pair_samples <= 8 * f.samples,
+        "{f:?}"
+    );
+    assert!(f.max_relative_distance_error_m.is_finite() && f.max_relative_distance_error_m > 0.0);
+}
+
+#[test]
+fn the_mission_benchmark_times_each_phase_of_the_planned_mission() {
+    let phases = uavbs::cli::engine_mission_bench(12, 1).unwrap();
+    let names: Vec<&str> = phases.iter().map(|p| p.phase).collect();
+    assert_eq!(
+        names,
+        [
+            "circling at the starts",
+            "transit, serving A",
+            "transfer",
+            "serving B",
+            "whole mission"
+        ]
+    );
+    let mut config = uavbs::bench::fleet_config(12, 1).unwrap();
+    config.scenario.duration_s = None;
+    let plan = uavbs::core::mission::MissionPlan::from_config(&config).unwrap();
+    let uavbs::core::mission::PlanKind::Formation(f) = &plan.kind else {
+        panic!("a formation")
+    };
+    // 10 Hz: 60 s of circling before the assignment, then transit and serving until 600 s.
+    assert_eq!(phases[0].ticks, 600);
+    assert_eq!(phases[1].ticks, 5400);
+    assert_eq!(
+        phases[2].ticks,
+        (f.transfer_duration_s() / plan.dt_s).ceil() as u64
+    );
+    assert_eq!(phases[..4].iter().map(|p| p.ticks).sum::<u64>(), plan.ticks);
+    assert_eq!(phases[4].ticks, plan.ticks);
+    for p in &phases {
+        assert!(
+            p.ns_per_vehicle_step > 0.0 && p.real_time_factor > 0.0,
+            "{p:?}"
+        );
+    }
+}
+
+#[test]
 fn thinned_telemetry_keeps_every_tenth_tick_and_the_same_statistics() {
     let full_dir = tempfile::tempdir().unwrap();
     let thin_dir = tempfile::tempdir().unwrap();
@@ -241,6 +304,7 @@ fn nearest_slot_pairs_are_the_brute_force_k_nearest() {
         }
         brute.sort_unstable();
         brute.dedup();
-        assert_eq!(nearest_slot_pairs(&rows, k), brute, "n {n}, k {k}");
+        let desired: Vec<[f64; 2]> = rows.iter().map(|r| [r.vp_x_m, r.vp_y_m]).collect();
+        assert_eq!(nearest_slot_pairs(&desired, k), brute, "n {n}, k {k}");
     }
 }

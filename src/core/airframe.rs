@@ -38,8 +38,9 @@ pub struct AirframeState {
     pub heading_rad: f64,
     /// Airspeed, m/s.
     pub airspeed_mps: f64,
-    /// Bank angle, rad, positive in a left (counter-clockwise) turn. In the ideal model, which has
-    /// no roll dynamics, it is the coordinated-turn bank atan(V·ψ̇/g) of the last step.
+    /// Bank angle, rad, positive in a left (counter-clockwise) turn. The ideal model has no roll
+    /// dynamics and leaves it as it started; the coordinated-turn bank of its last step is
+    /// [`Airframe::coordinated_bank_rad`].
     pub bank_rad: f64,
     /// Ground velocity = air velocity + wind, m/s.
     pub ground_velocity: Vec2,
@@ -195,10 +196,13 @@ pub struct Airframe {
     /// the same ≈ 110 bytes.
     model: Arc<Model>,
     state: AirframeState,
-    /// unit(state.heading_rad) while the heading has not moved since it was taken: a step needs
-    /// it at its end (the air velocity) and the next step at its start (the arc), so one
-    /// sin_cos serves both. None while a step is under way.
+    /// unit(state.heading_rad) (to rounding: the ideal model carries it by exact rotations)
+    /// while the heading has not moved since it was taken: a step needs it at its end (the air
+    /// velocity) and the next step at its start (the arc). None while a step is under way.
     heading_unit: Option<Vec2>,
+    /// Ideal model: the turn rate of the last step, rad/s (its coordinated bank is derived on
+    /// request, not every step: nothing in a run reads it).
+    ideal_turn_rate_rps: f64,
     wind: WindField,
 }
 
@@ -240,6 +244,7 @@ impl Airframe {
             model,
             state,
             heading_unit: Some(heading_unit),
+            ideal_turn_rate_rps: 0.0,
             wind,
         }
     }
@@ -253,6 +258,17 @@ impl Airframe {
     /// Current state.
     pub fn state(&self) -> &AirframeState {
         &self.state
+    }
+
+    /// The bank of a coordinated turn at the current turn: the realistic model's bank state;
+    /// in the ideal model atan(V·ψ̇/g) of the last step's turn rate (0 before the first).
+    pub fn coordinated_bank_rad(&self) -> f64 {
+        match self.model.params.model {
+            FidelityModel::Ideal => {
+                (self.state.airspeed_mps * self.ideal_turn_rate_rps / STANDARD_GRAVITY_MPS2).atan()
+            }
+            FidelityModel::Realistic => self.state.bank_rad,
+        }
     }
 
     /// Parameters in use.
@@ -273,16 +289,32 @@ impl Airframe {
             .max(-max_along)
             .min(max_along);
         let start_speed = self.state.airspeed_mps;
+        let start_unit = self.heading_unit;
         let mut report = StepReport::default();
-        let applied_lat = match self.model.params.model {
+        let (applied_lat, heading_unit) = match self.model.params.model {
             FidelityModel::Ideal => {
-                self.step_ideal(lat, along, dt_s, &mut report);
-                lat
+                let tan_turn = self.step_ideal(lat, along, dt_s, &mut report);
+                // The heading turned by φ = atan(t): (cos φ, sin φ) = (1, t)/√(1 + t²), so
+                // rotating the unit vector the step started with costs a square root and a
+                // division instead of a sin_cos (whose glibc version also saves and restores
+                // the rounding mode). It differs from unit(heading) by rounding only.
+                let rotated = start_unit.map(|u| {
+                    let cos_turn = 1.0 / (1.0 + tan_turn * tan_turn).sqrt();
+                    let sin_turn = tan_turn * cos_turn;
+                    vec2(
+                        u.x * cos_turn - u.y * sin_turn,
+                        u.x * sin_turn + u.y * cos_turn,
+                    )
+                });
+                (lat, rotated)
             }
-            FidelityModel::Realistic => self.step_realistic(lat, along, dt_s, &mut report),
+            FidelityModel::Realistic => {
+                let applied = self.step_realistic(lat, along, dt_s, &mut report);
+                (applied, None)
+            }
         };
         self.state.heading_rad = wrap_pi(self.state.heading_rad);
-        let heading_unit = unit(self.state.heading_rad);
+        let heading_unit = heading_unit.unwrap_or_else(|| unit(self.state.heading_rad));
         self.heading_unit = Some(heading_unit);
         self.state.ground_velocity =
             self.state.airspeed_mps * heading_unit + self.wind.current(self.state.heading_rad);
@@ -293,17 +325,20 @@ impl Airframe {
         report
     }
 
-    fn step_ideal(&mut self, lat: f64, along: f64, dt_s: f64, report: &mut StepReport) {
+    /// Returns tan φ of the step's heading change φ.
+    fn step_ideal(&mut self, lat: f64, along: f64, dt_s: f64, report: &mut StepReport) -> f64 {
         let speed = self.state.airspeed_mps;
         // Eq. 12: the heading change over the step; the arc turns at the constant rate φ/ΔT.
-        let turn = (dt_s * lat / speed).atan();
+        let tan_turn = dt_s * lat / speed;
+        let turn = tan_turn.atan();
         let turn_rate = turn / dt_s;
         let heading = self.state.heading_rad;
         let mean_speed = self.fly(along, turn_rate, dt_s, report);
         // Set the heading from φ directly so that the increment is exactly eq. 12's.
         self.state.heading_rad = heading + turn;
-        self.state.bank_rad = (self.state.airspeed_mps * turn_rate / STANDARD_GRAVITY_MPS2).atan();
+        self.ideal_turn_rate_rps = turn_rate;
         self.wind.advance(dt_s, mean_speed);
+        tan_turn
     }
 
     /// Returns the lateral acceleration the roll loop steers to (after the bank limit).
@@ -461,10 +496,19 @@ fn arc_displacement_from(
     duration: f64,
 ) -> Vec2 {
     let theta = turn_rate * duration;
-    let ((c0, s0), (c1, s1)) = arc_moments(theta);
     // In the frame of the initial heading: x along it, y to its left.
-    let along = speed0 * duration * c0 + accel * duration * duration * c1;
-    let left = speed0 * duration * s0 + accel * duration * duration * s1;
+    let (along, left) = if accel == 0.0 {
+        // Constant speed (cruise, most of a flight): the second moments would be multiplied
+        // by zero, so half the series is skipped.
+        let (c0, s0) = arc_first_moments(theta);
+        (speed0 * duration * c0, speed0 * duration * s0)
+    } else {
+        let ((c0, s0), (c1, s1)) = arc_moments(theta);
+        (
+            speed0 * duration * c0 + accel * duration * duration * c1,
+            speed0 * duration * s0 + accel * duration * duration * s1,
+        )
+    };
     let (cos_h, sin_h) = (heading_unit.x, heading_unit.y);
     vec2(along * cos_h - left * sin_h, along * sin_h + left * cos_h)
 }
@@ -541,6 +585,16 @@ fn arc_moments(theta: f64) -> ((f64, f64), (f64, f64)) {
     )
 }
 
+/// The first moments of [`arc_moments`] alone, with the same digits.
+fn arc_first_moments(theta: f64) -> (f64, f64) {
+    if theta.abs() < SERIES_BELOW {
+        let [c0, s0, _, _] = &MOMENT_SERIES;
+        return (horner(c0, theta * theta), theta * horner(s0, theta * theta));
+    }
+    let (s, c) = theta.sin_cos();
+    (s / theta, (1.0 - c) / theta)
+}
+
 /// Nodes and weights of 5-point Gauss–Legendre quadrature on [−1, 1].
 const GAUSS_LEGENDRE_5: [(f64, f64); 5] = [
     (0.0, 0.568_888_888_888_888_9),
@@ -601,6 +655,23 @@ mod tests {
             let closed = arc_displacement(heading, v0, a, w, duration);
             let numeric = simpson_displacement(heading, v0, a, w, duration);
             prop_assert!((closed - numeric).norm() < 1e-9, "{:?} vs {:?}", closed, numeric);
+        }
+
+        #[test]
+        fn constant_speed_arcs_equal_the_general_formula_bit_for_bit(
+            heading in -3.2..3.2_f64, v0 in 15.0..45.0_f64,
+            w in prop_oneof![-0.1..0.1_f64, -3.0..3.0_f64, Just(0.0)], duration in 0.001..2.0_f64
+        ) {
+            let theta = w * duration;
+            let ((c0, s0), (c1, s1)) = arc_moments(theta);
+            prop_assert_eq!(arc_first_moments(theta), (c0, s0));
+            // The general formula with a zero acceleration, term for term.
+            let along = v0 * duration * c0 + 0.0 * duration * duration * c1;
+            let left = v0 * duration * s0 + 0.0 * duration * duration * s1;
+            let (cos_h, sin_h) = (heading.cos(), heading.sin());
+            let general = vec2(along * cos_h - left * sin_h, along * sin_h + left * cos_h);
+            let fast = arc_displacement_from(vec2(cos_h, sin_h), v0, 0.0, w, duration);
+            prop_assert_eq!(fast, general);
         }
     }
 

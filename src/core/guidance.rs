@@ -5,7 +5,7 @@
 //! acceleration is a = 2V²/L₁·sin η, where L₁ is the distance to the reference point (L whenever
 //! the path is within reach). Positive a turns left (counter-clockwise).
 use crate::core::geometry::{cross, signed_angle, Vec2};
-use crate::core::path::{Aim, Path};
+use crate::core::path::{Aim, Path, PathHint};
 
 /// What one guidance step computed, kept for telemetry and tests.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,16 +50,16 @@ fn lateral_accel_mps2(ground_velocity: &Vec2, position: &Vec2, reference_point: 
     }
 }
 
-/// One guidance step against a path. `hint_s_m` is the previous reference's closest-point arc
-/// length (keeps polyline searches local).
+/// One guidance step against a path. `hint` is where the previous step's closest point was
+/// (keeps polyline searches local).
 pub fn guide(
     path: &Path,
     position: &Vec2,
     ground_velocity: &Vec2,
     lookahead_m: f64,
-    hint_s_m: Option<f64>,
+    hint: Option<PathHint>,
 ) -> GuidanceOutput {
-    let aim = path.aim(position, lookahead_m, hint_s_m);
+    let aim = path.aim(position, lookahead_m, hint);
     GuidanceOutput {
         lat_accel_mps2: lateral_accel_mps2(ground_velocity, position, &aim.point),
         aim,

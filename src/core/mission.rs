@@ -132,22 +132,40 @@ pub fn track_point(
     speed_mps: f64,
     t_s: f64,
 ) -> MovingPoint {
+    track_point_near(group, offset, t_start_s, s_start_m, speed_mps, t_s, None).0
+}
+
+/// [`track_point`], with the group-path segment found by walking from segment `near` (the
+/// answer for the previous control step: the point moves a few metres a step, while a search
+/// over the path's thousands of vertices would cost a good part of the step). Also returns the
+/// segment, the hint for the next step. The same point as [`track_point`] whatever the hint.
+pub fn track_point_near(
+    group: &Polyline,
+    offset: Vec2,
+    t_start_s: f64,
+    s_start_m: f64,
+    speed_mps: f64,
+    t_s: f64,
+    near: Option<usize>,
+) -> (MovingPoint, usize) {
     let s = s_start_m + speed_mps * (t_s - t_start_s).max(0.0);
     let end = group.length_m();
     if s >= end {
-        let (p, _) = group.point_at(end);
-        return MovingPoint {
+        let (p, _, segment) = group.point_and_segment(end, near);
+        let point = MovingPoint {
             position: p + offset,
             velocity: Vec2::zeros(),
             arrived: true,
         };
+        return (point, segment);
     }
-    let (p, tangent) = group.point_at(s);
-    MovingPoint {
+    let (p, tangent, segment) = group.point_and_segment(s, near);
+    let point = MovingPoint {
         position: p + offset,
         velocity: speed_mps * tangent,
         arrived: false,
-    }
+    };
+    (point, segment)
 }
 
 /// The mission compiled from a configuration: geometry resolved, times in ticks.
@@ -360,5 +378,30 @@ mod tests {
         assert_eq!(p.velocity, vec2(10.0, 0.0));
         let end = track_point(&group, vec2(0.0, 10.0), 5.0, 0.0, 10.0, 100.0);
         assert!(end.arrived && end.position == vec2(100.0, 10.0) && end.velocity == Vec2::zeros());
+    }
+
+    #[test]
+    fn hinted_track_point_equals_the_searched_one_whatever_the_hint() {
+        // The paper's group path (≈ 3500 vertices), flown at 30 m/s for 200 s in 0.1 s steps,
+        // with the previous step's segment, a stale one, and none.
+        let plan = MissionPlan::from_config(&crate::core::config::Config::paper()).unwrap();
+        let PlanKind::Formation(f) = &plan.kind else {
+            panic!("the paper scenario is a formation")
+        };
+        let group = &f.group_path;
+        let offset = vec2(-120.0, 35.0);
+        let mut hint = None;
+        let mut segments_seen = std::collections::BTreeSet::new();
+        for step in 0..2_000 {
+            let t = 600.0 + step as f64 * 0.1;
+            let searched = track_point(group, offset, 600.0, 0.0, 30.0, t);
+            let (walked, segment) = track_point_near(group, offset, 600.0, 0.0, 30.0, t, hint);
+            assert_eq!(walked, searched, "t {t}");
+            let (stale, _) = track_point_near(group, offset, 600.0, 0.0, 30.0, t, Some(3 * step));
+            assert_eq!(stale, searched, "t {t}, stale hint");
+            segments_seen.insert(segment);
+            hint = Some(segment);
+        }
+        assert!(segments_seen.len() > 1_000, "{}", segments_seen.len());
     }
 }

@@ -55,9 +55,19 @@ pub struct Aim {
     pub kind: ReferenceKind,
     /// Distance from the query point to the path (to its closest point).
     pub distance_m: f64,
-    /// Polylines: the arc length of the closest point, the hint for the next query. None for
-    /// circles and lines, whose queries need no hint.
-    pub hint_s_m: Option<f64>,
+    /// Polylines: where the closest point was, the hint for the next query. None for circles
+    /// and lines, whose queries need no hint.
+    pub hint: Option<PathHint>,
+}
+
+/// Where a polyline query found its closest point: the arc length (the next query searches
+/// the window around it) and the segment (where that search starts: a few segments away, where
+/// a binary search over thousands of vertices would cost more than the rest of the query). The
+/// segment only speeds the search up: the answer depends on the arc length alone.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathHint {
+    pub s_m: f64,
+    pub segment: usize,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -161,7 +171,35 @@ impl Path {
     /// The Park–Deyst–How reference point: the point of the path at distance `lookahead_m` from
     /// `p`, ahead in the direction of travel. See [`ReferenceKind`] for the cases without one.
     pub fn reference(&self, p: &Vec2, lookahead_m: f64, hint_s_m: Option<f64>) -> Reference {
-        let closest = self.closest(p, hint_s_m);
+        self.reference_near(p, lookahead_m, hint_s_m, None).0
+    }
+
+    /// [`Path::reference`], starting a polyline's search at segment `near` when given; also
+    /// returns the segment the closest point was found on (0 for circles and lines).
+    fn reference_near(
+        &self,
+        p: &Vec2,
+        lookahead_m: f64,
+        hint_s_m: Option<f64>,
+        near: Option<usize>,
+    ) -> (Reference, usize) {
+        // Polylines: the segment the closest point lies on starts the search for the reference.
+        let (closest, found_on) = match self {
+            Path::Polyline(poly) => poly.closest_with_segment(p, hint_s_m, near),
+            _ => (self.closest(p, hint_s_m), 0),
+        };
+        let reference = self.reference_of(p, lookahead_m, closest, found_on);
+        (reference, found_on)
+    }
+
+    /// The reference point for the closest point `closest` (found on segment `found_on`).
+    fn reference_of(
+        &self,
+        p: &Vec2,
+        lookahead_m: f64,
+        closest: Closest,
+        found_on: usize,
+    ) -> Reference {
         if closest.distance_m >= lookahead_m {
             return Reference {
                 point: closest.point,
@@ -196,7 +234,7 @@ impl Path {
                     closest,
                 }
             }
-            Path::Polyline(poly) => poly.reference(p, lookahead_m, closest),
+            Path::Polyline(poly) => poly.reference(p, lookahead_m, closest, found_on),
         }
     }
 
@@ -204,7 +242,7 @@ impl Path {
     /// the hint for the next query (polylines only). Circles are answered without a single
     /// angle (the reference direction is the bearing rotated by the triangle's angle, whose
     /// sine and cosine come from the side lengths), which makes them several times cheaper.
-    pub fn aim(&self, p: &Vec2, lookahead_m: f64, hint_s_m: Option<f64>) -> Aim {
+    pub fn aim(&self, p: &Vec2, lookahead_m: f64, hint: Option<PathHint>) -> Aim {
         match self {
             Path::Circle {
                 centre,
@@ -213,12 +251,20 @@ impl Path {
             } => circle_aim(centre, *radius_m, *turn, p, lookahead_m),
             Path::Line { from, to } => line_aim(from, to, p, lookahead_m),
             Path::Polyline(_) => {
-                let r = self.reference(p, lookahead_m, hint_s_m);
+                let (r, segment) = self.reference_near(
+                    p,
+                    lookahead_m,
+                    hint.map(|h| h.s_m),
+                    hint.map(|h| h.segment),
+                );
                 Aim {
                     point: r.point,
                     kind: r.kind,
                     distance_m: r.closest.distance_m,
-                    hint_s_m: Some(r.closest.s_m),
+                    hint: Some(PathHint {
+                        s_m: r.closest.s_m,
+                        segment,
+                    }),
                 }
             }
         }
@@ -244,7 +290,7 @@ fn line_aim(from: &Vec2, to: &Vec2, p: &Vec2, lookahead: f64) -> Aim {
         point,
         kind,
         distance_m,
-        hint_s_m: None,
+        hint: None,
     }
 }
 
@@ -261,18 +307,23 @@ fn circle_aim(centre: &Vec2, radius: f64, turn: Turn, p: &Vec2, lookahead: f64) 
     let offset = p - centre;
     let d_sq = offset.norm_squared();
     let d = d_sq.sqrt();
-    // At the exact centre every point is closest; bearing 0 keeps the answer defined.
-    let radial = if d > 0.0 {
-        offset / d
-    } else {
-        Vec2::new(1.0, 0.0)
+    // At the exact centre every point is closest; bearing 0 keeps the answer defined. Only the
+    // rare branches need it (the common one, on the look-ahead circle, works from `offset`), so
+    // its divisions are not paid on every step.
+    let radial = || {
+        if d > 0.0 {
+            offset / d
+        } else {
+            Vec2::new(1.0, 0.0)
+        }
     };
     let distance_m = (d - radius).abs();
-    // A quarter turn from the radial, in the direction of travel.
-    let ahead = turn.sign() * Vec2::new(-radial.y, radial.x);
     let (point, kind) = if distance_m >= lookahead {
-        (centre + radius * radial, ReferenceKind::Capture)
+        (centre + radius * radial(), ReferenceKind::Capture)
     } else if d + radius < lookahead || d == 0.0 {
+        // A quarter turn from the radial, in the direction of travel.
+        let radial = radial();
+        let ahead = turn.sign() * Vec2::new(-radial.y, radial.x);
         (centre + radius * ahead, ReferenceKind::InsideLookahead)
     } else {
         // Triangle centre–vehicle–reference with sides d, R, L: the reference sits at angle α
@@ -298,7 +349,7 @@ fn circle_aim(centre: &Vec2, radius: f64, turn: Turn, p: &Vec2, lookahead: f64) 
         point,
         kind,
         distance_m,
-        hint_s_m: None,
+        hint: None,
     }
 }
 
@@ -317,6 +368,9 @@ fn line_direction(from: &Vec2, to: &Vec2) -> Vec2 {
 pub struct Polyline {
     points: Vec<Vec2>,
     cumulative_m: Vec<f64>,
+    /// Each segment's unit direction, (b − a)/length: every closest-point and reference query
+    /// needs it for several segments, and a division per segment was a good part of a query.
+    directions: Vec<Vec2>,
 }
 
 impl Polyline {
@@ -341,10 +395,18 @@ impl Polyline {
             total += (w[1] - w[0]).norm();
             cumulative_m.push(total);
         }
-        Some(Polyline {
-            points: kept,
+        Some(Polyline::with_lengths(kept, cumulative_m))
+    }
+
+    fn with_lengths(points: Vec<Vec2>, cumulative_m: Vec<f64>) -> Polyline {
+        let directions = (0..points.len() - 1)
+            .map(|i| (points[i + 1] - points[i]) / (cumulative_m[i + 1] - cumulative_m[i]))
+            .collect();
+        Polyline {
+            points,
             cumulative_m,
-        })
+            directions,
+        }
     }
 
     pub fn points(&self) -> &[Vec2] {
@@ -360,10 +422,10 @@ impl Polyline {
 
     /// Returns a copy moved by `offset` (a formation slot follows the group path this way).
     pub fn translated(&self, offset: Vec2) -> Polyline {
-        Polyline {
-            points: self.points.iter().map(|p| p + offset).collect(),
-            cumulative_m: self.cumulative_m.clone(),
-        }
+        Polyline::with_lengths(
+            self.points.iter().map(|p| p + offset).collect(),
+            self.cumulative_m.clone(),
+        )
     }
 
     fn segment_count(&self) -> usize {
@@ -377,16 +439,29 @@ impl Polyline {
     }
 
     fn segment(&self, i: usize) -> (Vec2, Vec2, f64, f64) {
-        let a = self.points[i];
-        let b = self.points[i + 1];
         let len = self.cumulative_m[i + 1] - self.cumulative_m[i];
-        (a, (b - a) / len, self.cumulative_m[i], len)
+        (
+            self.points[i],
+            self.directions[i],
+            self.cumulative_m[i],
+            len,
+        )
     }
 
     pub fn point_at(&self, s_m: f64) -> (Vec2, Vec2) {
-        let i = self.segment_at(s_m);
+        let (point, tangent, _) = self.point_and_segment(s_m, None);
+        (point, tangent)
+    }
+
+    /// [`Polyline::point_at`] and the index of the segment it lies on, found by walking from
+    /// segment `near` when given (see [`Polyline::segment_near`]), else by binary search.
+    pub fn point_and_segment(&self, s_m: f64, near: Option<usize>) -> (Vec2, Vec2, usize) {
+        let i = match near {
+            Some(near) => self.segment_near(s_m, near),
+            None => self.segment_at(s_m),
+        };
         let (a, dir, s0, _) = self.segment(i);
-        (a + (s_m - s0) * dir, dir)
+        (a + (s_m - s0) * dir, dir, i)
     }
 
     /// Closest point on segment `i` (the first and last segments extend as rays so that the path
@@ -409,60 +484,125 @@ impl Polyline {
         }
     }
 
-    /// The first (lowest-index) nearest segment among `first..=last`.
-    fn scan_closest(&self, p: &Vec2, first: usize, last: usize) -> Closest {
-        let mut best = self.closest_on_segment(first, p);
+    /// The first (lowest-index) nearest segment among `first..=last`, and its index.
+    fn scan_closest(&self, p: &Vec2, first: usize, last: usize) -> (Closest, usize) {
+        let mut best = (self.closest_on_segment(first, p), first);
         for i in first + 1..=last {
             let c = self.closest_on_segment(i, p);
-            if c.distance_m < best.distance_m {
-                best = c;
+            if c.distance_m < best.0.distance_m {
+                best = (c, i);
             }
         }
         best
     }
 
+    /// [`Polyline::segment_at`] found by walking from segment `near` (a few segments away: the
+    /// hinted queries' case, where a binary search over thousands of vertices would cost more
+    /// than the rest of the query).
+    fn segment_near(&self, s_m: f64, near: usize) -> usize {
+        if s_m.is_nan() {
+            return self.segment_at(s_m);
+        }
+        let last = self.segment_count() - 1;
+        let mut i = near.min(last);
+        while i > 0 && self.cumulative_m[i] > s_m {
+            i -= 1;
+        }
+        while i < last && self.cumulative_m[i + 1] <= s_m {
+            i += 1;
+        }
+        i
+    }
+
     fn closest(&self, p: &Vec2, hint_s_m: Option<f64>) -> Closest {
+        self.closest_with_segment(p, hint_s_m, None).0
+    }
+
+    /// The closest point and the index of the segment it was found on; a hinted search starts
+    /// from the hint's segment found by walking from `near` when given (binary search if not).
+    fn closest_with_segment(
+        &self,
+        p: &Vec2,
+        hint_s_m: Option<f64>,
+        near: Option<usize>,
+    ) -> (Closest, usize) {
+        let segments = self.segment_count();
         let Some(h) = hint_s_m else {
-            return self.scan_closest(p, 0, self.segment_count() - 1);
+            return self.scan_closest(p, 0, segments - 1);
         };
-        let first = self.segment_at(h - POLYLINE_SEARCH_WINDOW_M);
-        let last = self.segment_at(h + POLYLINE_SEARCH_WINDOW_M);
+        // The window is [segment_at(h − W), segment_at(h + W)]. Its bounds are tested one step
+        // at a time (cumulative lengths are strictly increasing, so `i < last` is
+        // `c[i+1] ≤ h + W` and `i > first` is `c[i] > h − W`), and found by binary search only
+        // when the walk reaches one.
+        let (low, high) = (h - POLYLINE_SEARCH_WINDOW_M, h + POLYLINE_SEARCH_WINDOW_M);
+        let below_last = |i: usize| i + 1 < segments && self.cumulative_m[i + 1] <= high;
+        let above_first = |i: usize| i > 0 && self.cumulative_m[i] > low;
         // A vehicle moves a few metres between queries, so the nearest segment is the hint's or
         // one of its neighbours: walking downhill from the hint visits a handful of segments
         // where scanning the window visits hundreds (2 m segments). Forward moves need a strict
         // decrease and backward moves allow ties, so that the walk ends on the lowest-index
         // minimum, as the scan does. A walk that reaches the window's edge scans the window.
-        let mut i = self.segment_at(h).clamp(first, last);
+        let mut i = match near {
+            Some(near) => self.segment_near(h, near),
+            None => self.segment_at(h),
+        };
         let mut best = self.closest_on_segment(i, p);
-        while i < last {
+        while below_last(i) {
             let next = self.closest_on_segment(i + 1, p);
             if next.distance_m >= best.distance_m {
                 break;
             }
             (i, best) = (i + 1, next);
         }
-        while i > first {
+        while above_first(i) {
             let previous = self.closest_on_segment(i - 1, p);
             if previous.distance_m > best.distance_m {
                 break;
             }
             (i, best) = (i - 1, previous);
         }
-        if (i == first && first > 0) || (i == last && last < self.segment_count() - 1) {
-            return self.scan_closest(p, first, last);
+        if !above_first(i) || !below_last(i) {
+            let (first, last) = (self.segment_at(low), self.segment_at(high));
+            if (i == first && first > 0) || (i == last && last < segments - 1) {
+                return self.scan_closest(p, first, last);
+            }
         }
-        best
+        (best, i)
     }
 
     /// First crossing of the look-ahead circle ahead of the closest point. Within L of the path the
     /// distance from the vehicle grows along the path ahead of the closest point, so marching
     /// forward segment by segment finds it.
-    fn reference(&self, p: &Vec2, lookahead_m: f64, closest: Closest) -> Reference {
+    ///
+    /// The march starts where the circle can first be left: a point of the path within arc
+    /// length `L − d` of the closest point (d its distance from the vehicle) is within `L` of
+    /// the vehicle, so no segment that ends before `s + L − d` holds the crossing (the
+    /// margin keeps that true in rounded arithmetic). On 2 m segments and L = 60 m the march
+    /// then visits one or two segments instead of thirty.
+    /// `found_on` is the segment the closest point was found on (a start for local searches).
+    fn reference(
+        &self,
+        p: &Vec2,
+        lookahead_m: f64,
+        closest: Closest,
+        found_on: usize,
+    ) -> Reference {
         let last = self.segment_count() - 1;
-        let mut i = self.segment_at(closest.s_m);
+        let closest_segment = self.segment_near(closest.s_m, found_on);
+        let margin = 1e-6 * lookahead_m;
+        let unreachable_before = closest.s_m + (lookahead_m - closest.distance_m) - margin;
+        // Segments of a sampled curve have about the same length nearby, so the segment that
+        // far ahead is guessed from the closest one's length and walked to from there.
+        let closest_length =
+            self.cumulative_m[closest_segment + 1] - self.cumulative_m[closest_segment];
+        let segments_ahead = (unreachable_before - closest.s_m) / closest_length;
+        let guess = closest_segment.saturating_add(segments_ahead.max(0.0) as usize);
+        let mut i = self
+            .segment_near(unreachable_before, guess)
+            .max(closest_segment);
         loop {
             let (a, dir, s0, len) = self.segment(i);
-            let t_from = if i == self.segment_at(closest.s_m) {
+            let t_from = if i == closest_segment {
                 closest.s_m - s0
             } else {
                 0.0
@@ -565,7 +705,7 @@ mod tests {
             prop_assert_eq!(aim.point, r.point);
             prop_assert_eq!(aim.kind, r.kind);
             prop_assert_eq!(aim.distance_m, r.closest.distance_m);
-            prop_assert_eq!(aim.hint_s_m, None);
+            prop_assert_eq!(aim.hint, None);
         }
     }
 
@@ -642,12 +782,158 @@ mod tests {
             if let Some(h) = hint {
                 let first = poly.segment_at(h - POLYLINE_SEARCH_WINDOW_M);
                 let last = poly.segment_at(h + POLYLINE_SEARCH_WINDOW_M);
-                assert_eq!(got, poly.scan_closest(&p, first, last), "step {step}");
+                assert_eq!(got, poly.scan_closest(&p, first, last).0, "step {step}");
                 walked += 1;
             }
             hint = Some(got.s_m);
         }
         assert_eq!(walked, 699);
+    }
+
+    /// The hinted walk with its window found by binary search.
+    fn plain_closest(poly: &Polyline, p: &Vec2, hint: Option<f64>) -> Closest {
+        let Some(h) = hint else {
+            return poly.scan_closest(p, 0, poly.segment_count() - 1).0;
+        };
+        let first = poly.segment_at(h - POLYLINE_SEARCH_WINDOW_M);
+        let last = poly.segment_at(h + POLYLINE_SEARCH_WINDOW_M);
+        let mut i = poly.segment_at(h).clamp(first, last);
+        let mut best = poly.closest_on_segment(i, p);
+        while i < last {
+            let next = poly.closest_on_segment(i + 1, p);
+            if next.distance_m >= best.distance_m {
+                break;
+            }
+            (i, best) = (i + 1, next);
+        }
+        while i > first {
+            let previous = poly.closest_on_segment(i - 1, p);
+            if previous.distance_m > best.distance_m {
+                break;
+            }
+            (i, best) = (i - 1, previous);
+        }
+        if (i == first && first > 0) || (i == last && last < poly.segment_count() - 1) {
+            return poly.scan_closest(p, first, last).0;
+        }
+        best
+    }
+
+    /// The straightforward polyline queries the fast ones must equal bit for bit: the walk's
+    /// window found by binary search, the reference marched from the closest point's segment.
+    fn plain_reference(
+        poly: &Polyline,
+        p: &Vec2,
+        lookahead_m: f64,
+        hint: Option<f64>,
+    ) -> Reference {
+        let closest = plain_closest(poly, p, hint);
+        if closest.distance_m >= lookahead_m {
+            return Reference {
+                point: closest.point,
+                s_m: closest.s_m,
+                kind: ReferenceKind::Capture,
+                closest,
+            };
+        }
+        let last = poly.segment_count() - 1;
+        let start = poly.segment_at(closest.s_m);
+        for i in start..=last {
+            let (a, dir, s0, len) = poly.segment(i);
+            let t_from = if i == start { closest.s_m - s0 } else { 0.0 };
+            let t_to = if i == last { f64::INFINITY } else { len };
+            if let Some(t) = ray_circle_exit(&a, &dir, p, lookahead_m, t_from, t_to) {
+                return Reference {
+                    point: a + t * dir,
+                    s_m: s0 + t,
+                    kind: ReferenceKind::OnLookahead,
+                    closest,
+                };
+            }
+        }
+        Reference {
+            point: closest.point,
+            s_m: closest.s_m,
+            kind: ReferenceKind::Capture,
+            closest,
+        }
+    }
+
+    /// A winding sampled sine (2 m chords; lobes far narrower than the largest look-ahead).
+    fn winding_polyline() -> (SinePiece, Polyline) {
+        let piece = SinePiece {
+            x_from: 0.0,
+            x_to: 3_000.0,
+            a: 120.0,
+            k: 0.02,
+            m: 0.3,
+            b: 0.0,
+        };
+        let poly = Polyline::new(piece.sample(2.0)).unwrap();
+        (piece, poly)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(3000))]
+        #[test]
+        fn polyline_queries_equal_the_plain_search_bit_for_bit(
+            x in -200.0f64..3_200.0,
+            offset in -300.0f64..300.0,
+            lookahead in prop_oneof![Just(60.0f64), 1.0f64..400.0],
+            hint_shift in prop_oneof![Just(None), (-700.0f64..700.0).prop_map(Some)],
+        ) {
+            let (piece, poly) = winding_polyline();
+            let p = vec2(x, piece.y(x.clamp(0.0, 3_000.0)) + offset);
+            // Hints near the point's own arc length (the flown case) and anywhere in the window.
+            let own = poly.scan_closest(&p, 0, poly.segment_count() - 1).0.s_m;
+            let hint = hint_shift.map(|d| own + d);
+            let path = Path::Polyline(poly.clone());
+            let got = path.reference(&p, lookahead, hint);
+            prop_assert_eq!(got, plain_reference(&poly, &p, lookahead, hint));
+            prop_assert_eq!(path.closest(&p, hint), got.closest);
+        }
+
+        #[test]
+        fn walking_to_a_segment_equals_the_binary_search(
+            s in prop_oneof![-100.0f64..4_000.0, Just(0.0), Just(f64::NAN), Just(f64::INFINITY)],
+            near in 0usize..5_000,
+        ) {
+            let (_, poly) = winding_polyline();
+            prop_assert_eq!(poly.segment_near(s, near), poly.segment_at(s));
+        }
+    }
+
+    #[test]
+    fn polyline_queries_equal_the_plain_search_along_a_flight() {
+        // Flown like a vehicle: hints from the last answer, at the vertices' own arc lengths
+        // (where `segment_at` changes) and exactly at look-ahead distance from the path.
+        let (piece, poly) = winding_polyline();
+        let path = Path::Polyline(poly.clone());
+        let mut hint = None;
+        let mut aim_hint = None;
+        let mut on_lookahead = 0;
+        for step in 0..3_000 {
+            let x = step as f64;
+            let offset = if step % 7 == 0 {
+                60.0
+            } else {
+                40.0 * (x * 0.05).sin()
+            };
+            let p = vec2(x, piece.y(x) + offset);
+            let got = path.reference(&p, 60.0, hint);
+            assert_eq!(got, plain_reference(&poly, &p, 60.0, hint), "step {step}");
+            // Guidance's query, hinted with the segment too: the same point.
+            let aim = path.aim(&p, 60.0, aim_hint);
+            assert_eq!(
+                (aim.point, aim.distance_m, aim.kind),
+                (got.point, got.closest.distance_m, got.kind),
+                "step {step}"
+            );
+            aim_hint = aim.hint;
+            on_lookahead += usize::from(got.kind == ReferenceKind::OnLookahead);
+            hint = Some(got.closest.s_m);
+        }
+        assert!(on_lookahead > 2_000, "{on_lookahead}");
     }
 
     #[test]

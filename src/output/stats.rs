@@ -44,39 +44,44 @@ pub struct LooseCouplingStats {
 /// Up to this many vehicles in transfer, the relative distance error is measured over every pair
 /// (the paper's definition; O(N²) per tick).
 pub const ALL_PAIRS_UP_TO: usize = 64;
-/// Beyond [`ALL_PAIRS_UP_TO`], each vehicle is paired with the vehicles of its this many nearest
-/// slots (by desired position), which keeps the statistic linear in N. Neighbouring slots are the
-/// pairs a formation error shows up in first; far pairs mostly repeat the position errors.
+/// Beyond [`ALL_PAIRS_UP_TO`] vehicles in transfer, each vehicle of the formation (those that
+/// track a slot: `join` or `transfer`) is paired with the vehicles of its this many nearest
+/// slots (by desired position), and a pair counts while both are in transfer: linear in N.
+/// Neighbouring slots are the pairs a formation error shows up in first; far pairs mostly
+/// repeat the position errors. The pairs are chosen again only when the formation's members
+/// change (a loss, the end of the transfer), not as its vehicles join one by one: a vehicle's
+/// neighbours do not depend on who has caught up yet, and 10,000 vehicles do not pay a
+/// nearest-neighbour search on every tick of the join.
 pub const NEAREST_SLOTS: usize = 8;
 
-/// Each row's `k` nearest rows by desired (virtual-point) position, as deduplicated index pairs
-/// (i < j) in ascending order. A uniform grid over the desired positions, searched ring by ring,
-/// keeps it O(N·k) for spread-out formations.
-pub fn nearest_slot_pairs(rows: &[TelemetryRow], k: usize) -> Vec<(u32, u32)> {
-    let n = rows.len();
+/// Each point's `k` nearest points (desired positions), as deduplicated index pairs (i < j) in
+/// ascending order. A uniform grid over the points, searched ring by ring, keeps it O(N·k) for
+/// spread-out formations.
+pub fn nearest_slot_pairs(desired: &[[f64; 2]], k: usize) -> Vec<(u32, u32)> {
+    let n = desired.len();
     if n < 2 || k == 0 {
         return Vec::new();
     }
     let (mut min_x, mut min_y, mut max_x, mut max_y) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    for r in rows {
-        min_x = min_x.min(r.vp_x_m);
-        min_y = min_y.min(r.vp_y_m);
-        max_x = max_x.max(r.vp_x_m);
-        max_y = max_y.max(r.vp_y_m);
+    for &[x, y] in desired {
+        min_x = min_x.min(x);
+        min_y = min_y.min(y);
+        max_x = max_x.max(x);
+        max_y = max_y.max(y);
     }
     // About one slot per cell for a filled area; a ring formation leaves most cells empty.
     let span = (max_x - min_x).max(max_y - min_y).max(1e-9);
     let side = ((n as f64).sqrt().ceil() as usize).clamp(1, 4096);
     let cell = span / side as f64 * (1.0 + 1e-9);
-    let cell_of = |r: &TelemetryRow| {
+    let cell_of = |&[x, y]: &[f64; 2]| {
         (
-            (((r.vp_x_m - min_x) / cell) as usize).min(side - 1),
-            (((r.vp_y_m - min_y) / cell) as usize).min(side - 1),
+            (((x - min_x) / cell) as usize).min(side - 1),
+            (((y - min_y) / cell) as usize).min(side - 1),
         )
     };
-    // Counting sort of the rows by cell.
+    // Counting sort of the points by cell.
     let mut start = vec![0u32; side * side + 1];
-    for r in rows {
+    for r in desired {
         let (cx, cy) = cell_of(r);
         start[cy * side + cx + 1] += 1;
     }
@@ -85,7 +90,7 @@ pub fn nearest_slot_pairs(rows: &[TelemetryRow], k: usize) -> Vec<(u32, u32)> {
     }
     let mut fill = start.clone();
     let mut members = vec![0u32; n];
-    for (i, r) in rows.iter().enumerate() {
+    for (i, r) in desired.iter().enumerate() {
         let (cx, cy) = cell_of(r);
         let slot = &mut fill[cy * side + cx];
         members[*slot as usize] = i as u32;
@@ -94,7 +99,7 @@ pub fn nearest_slot_pairs(rows: &[TelemetryRow], k: usize) -> Vec<(u32, u32)> {
     let k = k.min(n - 1);
     let mut pairs = Vec::with_capacity(n * k);
     let mut best: Vec<(f64, u32)> = Vec::with_capacity(k + 1);
-    for (i, r) in rows.iter().enumerate() {
+    for (i, r) in desired.iter().enumerate() {
         let (cx, cy) = cell_of(r);
         best.clear();
         for ring in 0..side {
@@ -115,8 +120,8 @@ pub fn nearest_slot_pairs(rows: &[TelemetryRow], k: usize) -> Vec<(u32, u32)> {
                         if j as usize == i {
                             continue;
                         }
-                        let o = &rows[j as usize];
-                        let d2 = (o.vp_x_m - r.vp_x_m).powi(2) + (o.vp_y_m - r.vp_y_m).powi(2);
+                        let o = &desired[j as usize];
+                        let d2 = (o[0] - r[0]).powi(2) + (o[1] - r[1]).powi(2);
                         if best.len() < k || (d2, j) < best[k - 1] {
                             let at = best.partition_point(|b| *b < (d2, j));
                             best.insert(at, (d2, j));
@@ -160,8 +165,10 @@ pub struct StatsAccumulator {
     formation: FormationStats,
     formation_sum_pair: f64,
     loose: LooseCouplingStats,
-    transfer_rows: Vec<TelemetryRow>,
-    /// Large fleets: the pairs (indices into `transfer_rows`) whose distance error is measured,
+    /// This tick's rows (indices) in `transfer`, and in `join` or `transfer` (the formation).
+    in_transfer: Vec<u32>,
+    in_formation: Vec<u32>,
+    /// Large fleets: the pairs (indices into `in_formation`) whose distance error is measured,
     /// chosen for the vehicles in `pairs_for` (in row order) and reused while that set stands.
     nearest_pairs: Vec<(u32, u32)>,
     pairs_for: Vec<u32>,
@@ -179,7 +186,8 @@ impl StatsAccumulator {
                 epsilon_m,
                 ..Default::default()
             },
-            transfer_rows: Vec::new(),
+            in_transfer: Vec::new(),
+            in_formation: Vec::new(),
             nearest_pairs: Vec::new(),
             pairs_for: Vec::new(),
         }
@@ -187,8 +195,9 @@ impl StatsAccumulator {
 
     /// Adds one tick: the rows of every vehicle at the same time.
     pub fn add_tick(&mut self, rows: &[TelemetryRow]) {
-        self.transfer_rows.clear();
-        for r in rows {
+        self.in_transfer.clear();
+        self.in_formation.clear();
+        for (index, r) in rows.iter().enumerate() {
             let vehicle = r.vehicle as usize;
             if vehicle >= self.current.len() {
                 self.current.resize_with(vehicle + 1, || None);
@@ -211,8 +220,10 @@ impl StatsAccumulator {
                     self.formation_sum_error += r.tracking_error_m;
                     self.formation.max_position_error_m =
                         self.formation.max_position_error_m.max(r.tracking_error_m);
-                    self.transfer_rows.push(*r);
+                    self.in_transfer.push(index as u32);
+                    self.in_formation.push(index as u32);
                 }
+                Stage::Join => self.in_formation.push(index as u32),
                 Stage::ServeA | Stage::ServeB => {
                     self.loose.serve_samples += 1;
                     if r.tracking_error_m <= self.loose.epsilon_m {
@@ -222,22 +233,38 @@ impl StatsAccumulator {
                 _ => {}
             }
         }
-        if self.transfer_rows.len() <= ALL_PAIRS_UP_TO {
+        let (formation, sum_pair) = (&mut self.formation, &mut self.formation_sum_pair);
+        if self.in_transfer.len() <= ALL_PAIRS_UP_TO {
             // Relative distance error between every pair in transfer: |‖p_i − p_j‖ − ‖vp_i − vp_j‖|.
-            let n = self.transfer_rows.len();
-            for i in 0..n {
-                for j in i + 1..n {
-                    self.add_pair(i, j);
+            for (k, &i) in self.in_transfer.iter().enumerate() {
+                for &j in &self.in_transfer[k + 1..] {
+                    Self::add_pair(formation, sum_pair, &rows[i as usize], &rows[j as usize]);
                 }
             }
         } else {
-            if !self.same_transfer_set() {
-                self.nearest_pairs = nearest_slot_pairs(&self.transfer_rows, NEAREST_SLOTS);
-                self.pairs_for = self.transfer_rows.iter().map(|r| r.vehicle).collect();
+            let members = &self.in_formation;
+            let same_members = self.pairs_for.len() == members.len()
+                && self
+                    .pairs_for
+                    .iter()
+                    .zip(members)
+                    .all(|(&v, &i)| v == rows[i as usize].vehicle);
+            if !same_members {
+                let desired: Vec<[f64; 2]> = members
+                    .iter()
+                    .map(|&i| [rows[i as usize].vp_x_m, rows[i as usize].vp_y_m])
+                    .collect();
+                self.nearest_pairs = nearest_slot_pairs(&desired, NEAREST_SLOTS);
+                self.pairs_for = members.iter().map(|&i| rows[i as usize].vehicle).collect();
             }
-            for k in 0..self.nearest_pairs.len() {
-                let (i, j) = self.nearest_pairs[k];
-                self.add_pair(i as usize, j as usize);
+            for &(a, b) in &self.nearest_pairs {
+                let (a, b) = (
+                    &rows[members[a as usize] as usize],
+                    &rows[members[b as usize] as usize],
+                );
+                if a.stage == Stage::Transfer && b.stage == Stage::Transfer {
+                    Self::add_pair(formation, sum_pair, a, b);
+                }
             }
         }
     }
@@ -265,25 +292,19 @@ impl StatsAccumulator {
         }
     }
 
-    fn add_pair(&mut self, i: usize, j: usize) {
-        let t = &self.transfer_rows;
-        let actual = (vec2(t[i].x_m, t[i].y_m) - vec2(t[j].x_m, t[j].y_m)).norm();
-        let desired = (vec2(t[i].vp_x_m, t[i].vp_y_m) - vec2(t[j].vp_x_m, t[j].vp_y_m)).norm();
+    /// Adds the relative distance error of the pair (`a`, `b`) to `formation` and `sum_pair`.
+    fn add_pair(
+        formation: &mut FormationStats,
+        sum_pair: &mut f64,
+        a: &TelemetryRow,
+        b: &TelemetryRow,
+    ) {
+        let actual = (vec2(a.x_m, a.y_m) - vec2(b.x_m, b.y_m)).norm();
+        let desired = (vec2(a.vp_x_m, a.vp_y_m) - vec2(b.vp_x_m, b.vp_y_m)).norm();
         let e = (actual - desired).abs();
-        self.formation.pair_samples += 1;
-        self.formation_sum_pair += e;
-        self.formation.max_relative_distance_error_m =
-            self.formation.max_relative_distance_error_m.max(e);
-    }
-
-    /// Whether this tick's transfer rows are the same vehicles as when the pairs were chosen.
-    fn same_transfer_set(&self) -> bool {
-        self.pairs_for.len() == self.transfer_rows.len()
-            && self
-                .pairs_for
-                .iter()
-                .zip(&self.transfer_rows)
-                .all(|(&v, r)| v == r.vehicle)
+        formation.pair_samples += 1;
+        *sum_pair += e;
+        formation.max_relative_distance_error_m = formation.max_relative_distance_error_m.max(e);
     }
 
     /// Per (vehicle, stage) in ascending order.
@@ -342,6 +363,114 @@ mod tests {
     }
 
     const STAGES: [Stage; 4] = [Stage::Transit, Stage::ServeA, Stage::Join, Stage::Spare];
+
+    /// The relative distance errors of a tick by their definition, brute force: every
+    /// pair in transfer up to [`ALL_PAIRS_UP_TO`], else each formation member's
+    /// [`NEAREST_SLOTS`] nearest members by desired position, pairs with both in transfer.
+    fn pair_errors_brute_force(rows: &[TelemetryRow]) -> Vec<f64> {
+        let error = |a: &TelemetryRow, b: &TelemetryRow| {
+            let actual = (vec2(a.x_m, a.y_m) - vec2(b.x_m, b.y_m)).norm();
+            let desired = (vec2(a.vp_x_m, a.vp_y_m) - vec2(b.vp_x_m, b.vp_y_m)).norm();
+            (actual - desired).abs()
+        };
+        let transfer: Vec<&TelemetryRow> =
+            rows.iter().filter(|r| r.stage == Stage::Transfer).collect();
+        let mut pairs = Vec::new();
+        if transfer.len() <= ALL_PAIRS_UP_TO {
+            for (k, a) in transfer.iter().enumerate() {
+                for b in &transfer[k + 1..] {
+                    pairs.push((*a, *b));
+                }
+            }
+        } else {
+            let members: Vec<&TelemetryRow> = rows
+                .iter()
+                .filter(|r| matches!(r.stage, Stage::Join | Stage::Transfer))
+                .collect();
+            let mut chosen = Vec::new();
+            for (i, a) in members.iter().enumerate() {
+                let mut by_distance: Vec<(f64, usize)> = (0..members.len())
+                    .filter(|&j| j != i)
+                    .map(|j| {
+                        let b = members[j];
+                        (
+                            (a.vp_x_m - b.vp_x_m).powi(2) + (a.vp_y_m - b.vp_y_m).powi(2),
+                            j,
+                        )
+                    })
+                    .collect();
+                by_distance.sort_by(|p, q| p.partial_cmp(q).unwrap());
+                chosen.extend(
+                    by_distance
+                        .iter()
+                        .take(NEAREST_SLOTS)
+                        .map(|&(_, j)| (i.min(j), i.max(j))),
+                );
+            }
+            chosen.sort_unstable();
+            chosen.dedup();
+            pairs.extend(
+                chosen
+                    .into_iter()
+                    .map(|(i, j)| (members[i], members[j]))
+                    .filter(|(a, b)| a.stage == Stage::Transfer && b.stage == Stage::Transfer),
+            );
+        }
+        pairs.iter().map(|(a, b)| error(a, b)).collect()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// A fleet joining its formation one vehicle at a time, small and large (the nearest-slot
+        /// pairs), with vehicles outside it: the pair statistics equal the brute force.
+        #[test]
+        fn relative_distance_errors_equal_their_definition_while_a_fleet_joins(
+            vehicles in prop_oneof![2usize..40, 65usize..160],
+            seed in 0u64..1000,
+        ) {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let slots: Vec<(f64, f64)> = (0..vehicles)
+                .map(|_| (rng.gen_range(0.0..3_000.0), rng.gen_range(0.0..3_000.0)))
+                .collect();
+            let mut stats = StatsAccumulator::new(10.0);
+            let (mut samples, mut sum, mut max) = (0, 0.0, 0.0_f64);
+            let mut stage_of: Vec<Stage> = (0..vehicles)
+                .map(|_| if rng.gen_bool(0.1) { Stage::ServeA } else { Stage::Join })
+                .collect();
+            for tick in 0..12 {
+                for s in stage_of.iter_mut() {
+                    if *s == Stage::Join && rng.gen_bool(0.3) {
+                        *s = Stage::Transfer;
+                    }
+                }
+                let rows: Vec<TelemetryRow> = (0..vehicles)
+                    .map(|v| {
+                        let (x, y) = (slots[v].0 + 30.0 * tick as f64, slots[v].1);
+                        TelemetryRow {
+                            x_m: x + rng.gen_range(-5.0..5.0),
+                            y_m: y + rng.gen_range(-5.0..5.0),
+                            vp_x_m: x,
+                            vp_y_m: y,
+                            ..TelemetryRow::blank(tick as f64, v as u32, stage_of[v])
+                        }
+                    })
+                    .collect();
+                stats.add_tick(&rows);
+                for e in pair_errors_brute_force(&rows) {
+                    samples += 1;
+                    sum += e;
+                    max = max.max(e);
+                }
+            }
+            let f = stats.formation();
+            prop_assert_eq!(f.pair_samples, samples);
+            prop_assert_eq!(f.max_relative_distance_error_m, max);
+            if samples > 0 {
+                prop_assert_eq!(f.mean_relative_distance_error_m, sum / samples as f64);
+            }
+        }
+    }
 
     proptest! {
         /// Vehicles that go back and forth between stages: every (vehicle, stage) entry equals

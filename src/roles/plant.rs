@@ -320,16 +320,18 @@ impl TickContext<'_> {
     fn step(&self, i: usize, slots: AirframeSlots) -> TelemetryRow {
         let (airframe, pending, last, energy_j, distance_m) = slots;
         let status = self.faults.status(i);
-        let cmd = match pending.take() {
+        let arrived = pending.take();
+        // Borrowed, not copied: a command is a hundred bytes, read here a dozen times.
+        let cmd = match &arrived {
             Some(c) => Some(c),
             None => {
                 if status == Status::Ok {
                     self.held.fetch_add(1, Ordering::Relaxed);
                 }
-                last.filter(|_| status != Status::Lost)
+                last.as_ref().filter(|_| status != Status::Lost)
             }
         };
-        let s = *airframe.state();
+        let s = airframe.state();
         let stage = match status {
             Status::Ok => cmd
                 .and_then(|c| Stage::from_code(c.stage))
@@ -368,8 +370,8 @@ impl TickContext<'_> {
         let report = airframe.step(actuation, self.dt_s);
         *energy_j += report.energy_j;
         *distance_m += report.distance_m;
-        if cmd.is_some() {
-            *last = cmd;
+        if arrived.is_some() {
+            *last = arrived;
         }
         row
     }

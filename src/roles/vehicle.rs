@@ -4,8 +4,8 @@ use crate::core::config::{Config, Strategy};
 use crate::core::error_feedback::{hold_speed_accel, track_accel, ErrorFeedbackParams, Motion};
 use crate::core::geometry::{vec2, Vec2};
 use crate::core::guidance::guide;
-use crate::core::mission::{track_point, MissionPlan, MovingPoint, PlanKind, Stage, VpLaw};
-use crate::core::path::Path;
+use crate::core::mission::{track_point_near, MissionPlan, MovingPoint, PlanKind, Stage, VpLaw};
+use crate::core::path::{Path, PathHint};
 use crate::roles::messages::{CommandMsg, Header, PeerStateMsg, StateMsg, VirtualPointMsg};
 use std::borrow::Cow;
 use std::sync::Arc;
@@ -72,8 +72,10 @@ pub struct Vehicle {
     settings: Arc<VehicleSettings>,
     law: Option<VpLaw>,
     leg: Leg,
-    /// Arc length of the last closest point, keeping polyline searches local.
-    path_hint_s_m: Option<f64>,
+    /// Where the last closest point was, keeping polyline searches local.
+    path_hint: Option<PathHint>,
+    /// The group-path segment of the last Track law's virtual point, for the same reason.
+    track_segment: Option<usize>,
     seq: u64,
     /// Virtual-point updates (and peer states) refused because they failed validation.
     pub rejected_updates: u64,
@@ -104,7 +106,8 @@ impl Vehicle {
             settings,
             law,
             leg: Leg::Circle,
-            path_hint_s_m: None,
+            path_hint: None,
+            track_segment: None,
             seq: 0,
             rejected_updates: 0,
             peers,
@@ -198,7 +201,8 @@ impl Vehicle {
             VpLaw::Loiter { .. } | VpLaw::Follow => Leg::Circle,
         };
         self.law = Some(law);
-        self.path_hint_s_m = None;
+        self.path_hint = None;
+        self.track_segment = None;
     }
 
     /// One control step: state in, command out.
@@ -265,7 +269,7 @@ impl Vehicle {
                 }) => {
                     if self.leg == Leg::Line && (position - centre).norm() <= radius_m {
                         self.leg = Leg::Circle;
-                        self.path_hint_s_m = None;
+                        self.path_hint = None;
                     }
                     match self.leg {
                         Leg::Line => (
@@ -299,13 +303,21 @@ impl Vehicle {
                     let Path::Polyline(polyline) = &**group else {
                         unreachable!("the group path is a polyline")
                     };
-                    let mut point =
-                        track_point(polyline, offset, t_start_s, s_start_m, speed_mps, t);
+                    let (mut point, segment) = track_point_near(
+                        polyline,
+                        offset,
+                        t_start_s,
+                        s_start_m,
+                        speed_mps,
+                        t,
+                        self.track_segment,
+                    );
+                    self.track_segment = Some(segment);
                     self.blend_with_peers(&mut point, offset, t);
                     if point.arrived {
                         if self.leg != Leg::Circle {
                             self.leg = Leg::Circle;
-                            self.path_hint_s_m = None;
+                            self.path_hint = None;
                         }
                         (
                             Stage::ServeB,
@@ -352,10 +364,10 @@ impl Vehicle {
             &(position - offset),
             &velocity,
             s.lookahead_m,
-            self.path_hint_s_m,
+            self.path_hint,
         );
         // Only polyline queries take a hint (circles and lines leave it None).
-        self.path_hint_s_m = guidance.aim.hint_s_m;
+        self.path_hint = guidance.aim.hint;
         let error = vp_error.unwrap_or(guidance.aim.distance_m);
         if self.settings.strategy.broadcasts(self.id) {
             self.outbox = Some(self.peer_state(state, vp_error.is_some().then_some(offset)));
