@@ -562,9 +562,13 @@ const MOMENT_SERIES: [[f64; 7]; 4] = [
     ],
 ];
 
-/// Horner evaluation of Σ cₖ·xᵏ.
-fn horner(coefficients: &[f64; 7], x: f64) -> f64 {
-    coefficients.iter().rev().fold(0.0, |sum, c| sum * x + c)
+/// Σ cₖ·xᵏ by Estrin's scheme: (c₀ + c₁x) + x²(c₂ + c₃x) + x⁴((c₄ + c₅x) + x²c₆). Three
+/// dependent multiply-adds instead of Horner's seven: every airframe step waits on this.
+fn polynomial(coefficients: &[f64; 7], x: f64) -> f64 {
+    let [c0, c1, c2, c3, c4, c5, c6] = *coefficients;
+    let x2 = x * x;
+    let x4 = x2 * x2;
+    (c0 + c1 * x) + x2 * (c2 + c3 * x) + x4 * ((c4 + c5 * x) + x2 * c6)
 }
 
 /// The arc's moments: ∫₀¹ (cos θu, sin θu) du = (sin θ/θ, (1 − cos θ)/θ) and
@@ -574,8 +578,8 @@ fn arc_moments(theta: f64) -> ((f64, f64), (f64, f64)) {
     if theta.abs() < SERIES_BELOW {
         let [c0, s0, c1, s1] = &MOMENT_SERIES;
         return (
-            (horner(c0, t2), theta * horner(s0, t2)),
-            (horner(c1, t2), theta * horner(s1, t2)),
+            (polynomial(c0, t2), theta * polynomial(s0, t2)),
+            (polynomial(c1, t2), theta * polynomial(s1, t2)),
         );
     }
     let (s, c) = theta.sin_cos();
@@ -589,7 +593,10 @@ fn arc_moments(theta: f64) -> ((f64, f64), (f64, f64)) {
 fn arc_first_moments(theta: f64) -> (f64, f64) {
     if theta.abs() < SERIES_BELOW {
         let [c0, s0, _, _] = &MOMENT_SERIES;
-        return (horner(c0, theta * theta), theta * horner(s0, theta * theta));
+        return (
+            polynomial(c0, theta * theta),
+            theta * polynomial(s0, theta * theta),
+        );
     }
     let (s, c) = theta.sin_cos();
     (s / theta, (1.0 - c) / theta)

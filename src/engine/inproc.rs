@@ -220,9 +220,7 @@ impl InProcessLink {
         let StepOutputs {
             commands, answers, ..
         } = outputs;
-        for command in &commands {
-            plant.actuate(command);
-        }
+        plant.actuate_all(&commands);
         for (command, peer) in &answers {
             plant.actuate(command);
             if let Some(peer) = peer {

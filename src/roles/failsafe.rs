@@ -50,17 +50,33 @@ pub struct Ordering {
     last: Vec<Option<(u64, u64)>>,
 }
 
+/// The last (tick, sequence) accepted from one sender (see [`Ordering`]).
+pub type OrderSlot = Option<(u64, u64)>;
+
+/// Whether `header` comes after `last` (and if so, it becomes the last).
+pub fn admit_in_order(last: &mut OrderSlot, header: &Header) -> bool {
+    let key = (header.tick, header.seq);
+    if last.is_some_and(|last| key <= last) {
+        return false;
+    }
+    *last = Some(key);
+    true
+}
+
 impl Ordering {
     pub fn admit(&mut self, slot: usize, header: &Header) -> bool {
         if self.last.len() <= slot {
             self.last.resize(slot + 1, None);
         }
-        let key = (header.tick, header.seq);
-        if self.last[slot].is_some_and(|last| key <= last) {
-            return false;
+        admit_in_order(&mut self.last[slot], header)
+    }
+
+    /// The slots of senders `0..senders`, to admit from several threads at once (one slot each).
+    pub fn slots_mut(&mut self, senders: usize) -> &mut [OrderSlot] {
+        if self.last.len() < senders {
+            self.last.resize(senders, None);
         }
-        self.last[slot] = Some(key);
-        true
+        &mut self.last[..senders]
     }
 
     /// Forgets a sender (its next message may start anywhere).
@@ -302,6 +318,11 @@ impl PlantFaults {
         self.status.get(vehicle).copied().unwrap_or(Status::Lost)
     }
 
+    /// Who flies each airframe, by vehicle.
+    pub fn statuses(&self) -> &[Status] {
+        &self.status
+    }
+
     /// Whether the vehicle's own controller flies it (the plant waits for its command).
     pub fn is_live(&self, vehicle: usize) -> bool {
         self.status(vehicle) == Status::Ok
@@ -353,6 +374,17 @@ impl PlantFaults {
         true
     }
 
+    /// Who flies each airframe, the command-order slots of its controllers (one each, to admit
+    /// from several threads) and the rejection counts: what admitting a whole tick's commands
+    /// at once needs, borrowed apart.
+    pub fn admission(&mut self, vehicles: usize) -> (&[Status], &mut [OrderSlot], &mut Rejections) {
+        (
+            &self.status,
+            self.order.slots_mut(vehicles),
+            &mut self.rejected,
+        )
+    }
+
     /// The failsafe autopilot of `vehicle`, if it runs one.
     pub fn pilot(&mut self, vehicle: usize) -> Option<&mut Vehicle> {
         self.pilots.get_mut(vehicle).and_then(Option::as_mut)
@@ -366,32 +398,10 @@ impl PlantFaults {
         vehicles: usize,
     ) -> Result<(), &'static str> {
         let index = cmd.vehicle as usize;
-        let reason = if cmd.header.version != PROTOCOL_VERSION {
-            Some("version")
-        } else if index >= vehicles {
-            Some("out_of_range")
-        } else if cmd.header.sender != cmd.vehicle {
-            Some("sender")
-        } else if !all_finite(&[
-            cmd.lat_accel_mps2,
-            cmd.along_accel_mps2,
-            cmd.ref_x_m,
-            cmd.ref_y_m,
-            cmd.vp_x_m,
-            cmd.vp_y_m,
-            cmd.tracking_error_m,
-        ]) {
-            Some("non_finite")
-        } else if Stage::from_code(cmd.stage).is_none() {
-            Some("out_of_range")
-        } else if cmd.header.tick != tick {
-            Some("stale_tick")
-        } else if !self.is_live(index) {
-            Some("not_alive")
-        } else if !self.order.admit(index, &cmd.header) {
-            Some("sequence")
-        } else {
-            None
+        let reason = match check_command(cmd, tick, vehicles, self.status(index)) {
+            Err(reason) => Some(reason),
+            Ok(()) if !self.order.admit(index, &cmd.header) => Some("sequence"),
+            Ok(()) => None,
         };
         match reason {
             Some(reason) => {
@@ -400,6 +410,42 @@ impl PlantFaults {
             }
             None => Ok(()),
         }
+    }
+}
+
+/// What a command must be to be flown, besides coming in order: this protocol, a known vehicle
+/// sending for itself, finite numbers, a known stage, the current `tick`, and a vehicle whose
+/// controller is live (`status`). Returns the rejection reason.
+pub fn check_command(
+    cmd: &CommandMsg,
+    tick: u64,
+    vehicles: usize,
+    status: Status,
+) -> Result<(), &'static str> {
+    if cmd.header.version != PROTOCOL_VERSION {
+        Err("version")
+    } else if cmd.vehicle as usize >= vehicles {
+        Err("out_of_range")
+    } else if cmd.header.sender != cmd.vehicle {
+        Err("sender")
+    } else if !all_finite(&[
+        cmd.lat_accel_mps2,
+        cmd.along_accel_mps2,
+        cmd.ref_x_m,
+        cmd.ref_y_m,
+        cmd.vp_x_m,
+        cmd.vp_y_m,
+        cmd.tracking_error_m,
+    ]) {
+        Err("non_finite")
+    } else if Stage::from_code(cmd.stage).is_none() {
+        Err("out_of_range")
+    } else if cmd.header.tick != tick {
+        Err("stale_tick")
+    } else if status != Status::Ok {
+        Err("not_alive")
+    } else {
+        Ok(())
     }
 }
 
@@ -536,18 +582,7 @@ mod tests {
     use crate::roles::messages::COORDINATOR_ID;
 
     fn command(vehicle: u32, seq: u64, tick: u64) -> CommandMsg {
-        CommandMsg {
-            header: Header::new(vehicle, seq, tick),
-            vehicle,
-            stage: Stage::ServeA.code(),
-            lat_accel_mps2: 1.0,
-            along_accel_mps2: 0.0,
-            ref_x_m: 0.0,
-            ref_y_m: 0.0,
-            vp_x_m: 0.0,
-            vp_y_m: 0.0,
-            tracking_error_m: 0.0,
-        }
+        CommandMsg::for_test(vehicle, seq, tick)
     }
 
     #[test]

@@ -256,6 +256,25 @@ pub struct ClockAckMsg {
 }
 
 #[cfg(test)]
+impl CommandMsg {
+    /// A valid command of `vehicle` (its `seq`-th, for `tick`), for unit tests.
+    pub(crate) fn for_test(vehicle: u32, seq: u64, tick: u64) -> CommandMsg {
+        CommandMsg {
+            header: Header::new(vehicle, seq, tick),
+            vehicle,
+            stage: Stage::ServeA.code(),
+            lat_accel_mps2: 1.0,
+            along_accel_mps2: 0.0,
+            ref_x_m: 0.0,
+            ref_y_m: 0.0,
+            vp_x_m: 0.0,
+            vp_y_m: 0.0,
+            tracking_error_m: 0.0,
+        }
+    }
+}
+
+#[cfg(test)]
 mod tests {
     use super::*;
 

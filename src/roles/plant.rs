@@ -7,11 +7,11 @@ use crate::core::faults::Failsafe;
 use crate::core::geometry::{vec2, Turn};
 use crate::core::mission::{MissionPlan, PlanKind, Stage};
 use crate::output::telemetry::{Status, TelemetryRow};
-use crate::roles::failsafe::{PlantFaults, Rejections};
+use crate::roles::failsafe::{admit_in_order, check_command, PlantFaults, Rejections};
 use crate::roles::messages::{CommandMsg, Header, StateMsg, PLANT_ID};
 use crate::roles::vehicle::VehicleSettings;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 /// Below this many airframes a tick is integrated on the calling thread: handing work to the
 /// pool costs microseconds, an airframe step tens of nanoseconds.
@@ -221,6 +221,60 @@ impl Plant {
         }
         self.pending[index] = Some(*cmd);
         true
+    }
+
+    /// [`Plant::actuate`] of each of `commands` in order; on the thread pool when there is one,
+    /// the fleet is large and `commands[i]` is vehicle i's (each then touches only its own
+    /// vehicle's order and pending slots, so the order of admission does not matter; the
+    /// results are the same).
+    pub fn actuate_all(&mut self, commands: &[CommandMsg]) {
+        let n = self.airframes.len();
+        let one_each = commands.len() == n
+            && commands
+                .iter()
+                .enumerate()
+                .all(|(i, c)| c.vehicle as usize == i);
+        let pool = match &self.pool {
+            Some(pool) if one_each && n >= PARALLEL_MIN_AIRFRAMES => pool.clone(),
+            _ => {
+                for command in commands {
+                    self.actuate(command);
+                }
+                return;
+            }
+        };
+        let tick = self.tick;
+        let (status, order, rejections) = self.faults.admission(n);
+        // Rare (a controller's own commands pass), so one lock for all of them costs nothing.
+        let refused = Mutex::new(Vec::new());
+        pool.install(|| {
+            use rayon::prelude::*;
+            (commands, &mut self.pending[..], order)
+                .into_par_iter()
+                .with_min_len(MIN_STEPS_PER_TASK)
+                .enumerate()
+                .for_each(|(i, (command, pending, order))| {
+                    let verdict = check_command(command, tick, n, status[i]).and_then(|()| {
+                        admit_in_order(order, &command.header)
+                            .then_some(())
+                            .ok_or("sequence")
+                    });
+                    match verdict {
+                        Ok(()) => *pending = Some(*command),
+                        Err(reason) => refused
+                            .lock()
+                            .unwrap_or_else(|poisoned| poisoned.into_inner())
+                            .push(reason),
+                    }
+                });
+        });
+        let refused = refused
+            .into_inner()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        for reason in &refused {
+            rejections.count(reason);
+        }
+        self.rejected_commands += refused.len() as u64;
     }
 
     /// Whether every vehicle in `vehicles` has a command for the current tick.
@@ -439,6 +493,83 @@ impl Plant {
             if let Some(pilot) = self.faults.pilot(i) {
                 self.pending[i] = Some(pilot.on_state(&state));
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::geometry::vec2;
+
+    fn plant(vehicles: usize) -> Plant {
+        let initial = (0..vehicles)
+            .map(|i| AirframeState::level(vec2(i as f64 * 500.0, 0.0), 50.0, 0.0, 30.0))
+            .collect();
+        Plant::with_states(
+            0.1,
+            &AirframeParams::default(),
+            EnergyParams::default(),
+            1,
+            initial,
+        )
+    }
+
+    #[test]
+    fn admitting_a_tick_on_the_pool_equals_admitting_it_in_order() {
+        let vehicles = 700;
+        let pool = Arc::new(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(2)
+                .build()
+                .unwrap(),
+        );
+        let mut serial = plant(vehicles);
+        let mut parallel = plant(vehicles);
+        parallel.set_thread_pool(Some(pool));
+        serial.mark_lost(5);
+        parallel.mark_lost(5);
+        for tick in 0..3u64 {
+            let commands: Vec<CommandMsg> = (0..vehicles as u32)
+                .map(|v| {
+                    let mut c = CommandMsg::for_test(v, tick, tick);
+                    match (v + tick as u32) % 50 {
+                        1 => c.lat_accel_mps2 = f64::NAN,
+                        2 => c.header.tick = tick + 1,
+                        4 => c.stage = 250,
+                        _ => {}
+                    }
+                    c
+                })
+                .collect();
+            // Without a pool: one command after the other, the reference.
+            serial.actuate_all(&commands);
+            parallel.actuate_all(&commands);
+            if tick == 1 {
+                // Replayed: refused as out of sequence.
+                serial.actuate_all(&commands);
+                parallel.actuate_all(&commands);
+            }
+            assert_eq!(serial.pending, parallel.pending, "tick {tick}");
+            let (mut rows_serial, mut rows_parallel) = (Vec::new(), Vec::new());
+            serial.advance(&mut rows_serial);
+            parallel.advance(&mut rows_parallel);
+            assert_eq!(rows_serial, rows_parallel, "tick {tick}");
+        }
+        assert_eq!(serial.rejections(), parallel.rejections());
+        assert!(
+            serial.rejected_commands > 100,
+            "{}",
+            serial.rejected_commands
+        );
+        for reason in [
+            "non_finite",
+            "stale_tick",
+            "sequence",
+            "out_of_range",
+            "not_alive",
+        ] {
+            assert!(serial.rejections().get(reason) > 0, "{reason}");
         }
     }
 }
