@@ -5,7 +5,7 @@
 //! acceleration is a = 2V²/L₁·sin η, where L₁ is the distance to the reference point (L whenever
 //! the path is within reach). Positive a turns left (counter-clockwise).
 use crate::core::geometry::{cross, signed_angle, Vec2};
-use crate::core::path::{Aim, Path, PathHint};
+use crate::core::path::{Aim, Path, PathHint, ReferenceKind};
 
 /// What one guidance step computed, kept for telemetry and tests.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -34,8 +34,19 @@ pub fn lateral_accel(
 /// and |η| > 90° exactly when v · los < 0. No atan2, no sin, one square root (they were a
 /// third of a control step).
 fn lateral_accel_mps2(ground_velocity: &Vec2, position: &Vec2, reference_point: &Vec2) -> f64 {
+    let l1_sq = (reference_point - position).norm_squared();
+    lateral_accel_at(ground_velocity, position, reference_point, l1_sq)
+}
+
+/// [`lateral_accel_mps2`] with L₁² given: on the look-ahead circle it is L², known before the
+/// reference point is, so the control step does not wait on a division after finding it.
+fn lateral_accel_at(
+    ground_velocity: &Vec2,
+    position: &Vec2,
+    reference_point: &Vec2,
+    l1_sq: f64,
+) -> f64 {
     let line_of_sight = reference_point - position;
-    let l1_sq = line_of_sight.norm_squared();
     let speed_sq = ground_velocity.norm_squared();
     if l1_sq == 0.0 || speed_sq == 0.0 {
         return 0.0;
@@ -46,7 +57,8 @@ fn lateral_accel_mps2(ground_velocity: &Vec2, position: &Vec2, reference_point: 
         // signum does).
         2.0 * speed_sq / l1_sq.sqrt() * cross_vl.signum()
     } else {
-        2.0 * speed_sq.sqrt() * cross_vl / l1_sq
+        // The gain first: with L₁ = L it does not depend on the reference point.
+        (2.0 * speed_sq.sqrt() / l1_sq) * cross_vl
     }
 }
 
@@ -60,8 +72,19 @@ pub fn guide(
     hint: Option<PathHint>,
 ) -> GuidanceOutput {
     let aim = path.aim(position, lookahead_m, hint);
+    let lat_accel_mps2 = match aim.kind {
+        ReferenceKind::OnLookahead => lateral_accel_at(
+            ground_velocity,
+            position,
+            &aim.point,
+            lookahead_m * lookahead_m,
+        ),
+        ReferenceKind::Capture | ReferenceKind::InsideLookahead => {
+            lateral_accel_mps2(ground_velocity, position, &aim.point)
+        }
+    };
     GuidanceOutput {
-        lat_accel_mps2: lateral_accel_mps2(ground_velocity, position, &aim.point),
+        lat_accel_mps2,
         aim,
     }
 }
