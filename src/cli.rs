@@ -41,14 +41,57 @@ impl CliError {
     }
 }
 
-/// Logs go to stderr, level from RUST_LOG (default: warnings and errors).
+/// Logs go to stderr (or to [`log_to_file`]'s file), level from RUST_LOG (default: warnings and
+/// errors).
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,iceoryx2_bb_loggers=error"));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
-        .with_writer(std::io::stderr)
+        .with_writer(|| LogWriter)
         .try_init();
+}
+
+/// The file this process logs to instead of stderr, while the live dashboard owns the terminal
+/// (a warning printed over it would scribble on the screen until the next redraw).
+static LOG_FILE: std::sync::Mutex<Option<(PathBuf, std::fs::File)>> = std::sync::Mutex::new(None);
+
+/// Sends this process's log lines to `path` (appended) from now on; None: back to stderr.
+/// Returns the file it was writing to, if any.
+pub fn log_to_file(path: Option<&Path>) -> std::io::Result<Option<PathBuf>> {
+    let file = match path {
+        Some(p) => Some((
+            p.to_path_buf(),
+            std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(p)?,
+        )),
+        None => None,
+    };
+    let mut current = LOG_FILE.lock().unwrap_or_else(|e| e.into_inner());
+    Ok(std::mem::replace(&mut *current, file).map(|(p, _)| p))
+}
+
+/// Writes a log line to the file of [`log_to_file`] if there is one, else to stderr.
+struct LogWriter;
+
+impl std::io::Write for LogWriter {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let mut current = LOG_FILE.lock().unwrap_or_else(|e| e.into_inner());
+        match current.as_mut() {
+            Some((_, file)) => file.write(buf),
+            None => std::io::stderr().write(buf),
+        }
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        let mut current = LOG_FILE.lock().unwrap_or_else(|e| e.into_inner());
+        match current.as_mut() {
+            Some((_, file)) => file.flush(),
+            None => std::io::stderr().flush(),
+        }
+    }
 }
 
 /// The name and text of a configuration file, or of the built-in paper scenario when `path` is
@@ -246,7 +289,12 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
                 TimeMode::Realtime { speed } => Some(*speed),
                 TimeMode::Lockstep => None,
             };
-            Some(LiveThread::start(&run_dir, speed)?)
+            let live = LiveThread::start(&run_dir, speed)?;
+            let logs = run_dir.join("logs");
+            std::fs::create_dir_all(&logs).map_err(crate::engine::run::io_error(&logs))?;
+            let path = logs.join("launcher.log");
+            log_to_file(Some(&path)).map_err(crate::engine::run::io_error(&path))?;
+            Some(live)
         }
         (true, EngineChoice::InProcess) => {
             return Err(CliError::Live(
@@ -273,6 +321,15 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
             // Give the terminal back before anything is printed, errors included.
             if let Some(live) = live {
                 live.finish();
+                if let Ok(Some(path)) = log_to_file(None) {
+                    let written = std::fs::metadata(&path).map_or(0, |m| m.len());
+                    if written > 0 {
+                        eprintln!(
+                            "launcher warnings while the dashboard ran: {}",
+                            path.display()
+                        );
+                    }
+                }
             }
             outcome?
         }
@@ -550,4 +607,28 @@ pub fn bench_ipc(
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     println!("load average after: {}", load.trim());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+
+    #[test]
+    fn log_lines_go_to_the_file_while_one_is_set_and_to_stderr_after() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("launcher.log");
+        assert_eq!(log_to_file(Some(&path)).unwrap(), None);
+        LogWriter
+            .write_all(b"a warning over the dashboard\n")
+            .unwrap();
+        assert_eq!(log_to_file(None).unwrap(), Some(path.clone()));
+        LogWriter.write_all(b"after the dashboard\n").unwrap();
+        let written = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            written.contains("a warning over the dashboard\n"),
+            "{written}"
+        );
+        assert!(!written.contains("after the dashboard"), "{written}");
+    }
 }

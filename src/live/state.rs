@@ -129,6 +129,16 @@ impl Dashboard {
                 }
             }
         }
+        // A vehicle the plant flies on its failsafe has no controller process: it sends nothing,
+        // whatever the dead process's last snapshot says. A restarted one measures afresh.
+        for (id, row) in &self.vehicles {
+            if row.status != "ok" {
+                let role = format!("vehicle-{id}");
+                self.role_rates.remove(&role);
+                self.role_class_rates.remove(&role);
+                self.baseline.remove(&role);
+            }
+        }
         let mut class_rates: BTreeMap<String, f64> = BTreeMap::new();
         for by_class in self.role_class_rates.values() {
             for (class, r) in by_class {
@@ -264,5 +274,17 @@ mod tests {
         assert_eq!(d.class_rates["sensor_actuator"], 10.0);
         d.total_s = 6.0;
         assert_eq!(d.fraction(), 0.5);
+        // Vehicle 0 is killed: its last rate no longer counts, although its snapshot stays.
+        d.update(&[row(4.0, 0, "lost", "failsafe")], &snaps);
+        assert_eq!(d.vehicle_rate(0), None);
+        assert_eq!(d.class_rates.get("sensor_actuator"), Some(&0.0));
+        assert_eq!(d.class_rates["coordination"], 4.0);
+        // Restarted: two snapshots of the new process make a rate again.
+        snaps.insert("vehicle-0".to_string(), snap("vehicle-0", 5.0, 0, 0));
+        d.update(&[row(5.0, 0, "serve_a", "ok")], &snaps);
+        assert_eq!(d.vehicle_rate(0), None, "one snapshot is no rate yet");
+        snaps.insert("vehicle-0".to_string(), snap("vehicle-0", 6.0, 0, 10));
+        d.update(&[row(6.0, 0, "serve_a", "ok")], &snaps);
+        assert_eq!(d.vehicle_rate(0), Some(10.0));
     }
 }
