@@ -9,7 +9,7 @@
 //! programs measure themselves (the launcher's exit timestamps); every child is killed even when
 //! an assertion fails.
 //!
-//! The soak test (`cargo test --release --test faults -- --ignored soak --nocapture`) kills
+//! The soak test (`cargo test --profile release-tests --test faults -- --ignored soak --nocapture`) kills
 //! random vehicles across many process fleets and prints survived/total.
 mod common;
 
@@ -1074,7 +1074,7 @@ fn survived(out: &Output, dir: &Path) -> bool {
 /// some with `uavbs fault restart` (`SOAK_ASYNC_RUNS`, default 5). A run survives when it
 /// completes and every vehicle that flies itself at the end serves the new area within ε.
 ///
-/// `SOAK_RUNS=30 SOAK_ASYNC_RUNS=10 cargo test --release --test faults -- --ignored soak --nocapture`
+/// `SOAK_RUNS=30 SOAK_ASYNC_RUNS=10 cargo test --profile release-tests --test faults -- --ignored soak --nocapture`
 #[test]
 #[ignore]
 fn soak_random_vehicle_kills_across_many_runs() {

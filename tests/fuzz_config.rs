@@ -3,7 +3,7 @@
 //! configuration says (fault schedules included), flying it never panics.
 //!
 //! The normal suite runs a few hundred cases; the long run is
-//! `cargo test --release --test fuzz_config -- --ignored` (FUZZ_CASES, default 20000).
+//! `cargo test --profile release-tests --test fuzz_config -- --ignored` (FUZZ_CASES, default 20000).
 mod common;
 
 use proptest::prelude::*;

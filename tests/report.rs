@@ -1146,7 +1146,7 @@ fn chromium_renders_a_non_blank_report() {
     }
 }
 
-/// Renders a real run directory: `UAVBS_REPORT_RUN_DIR=runs/X cargo test --release --test report
+/// Renders a real run directory: `UAVBS_REPORT_RUN_DIR=runs/X cargo test --profile release-tests --test report
 /// -- --ignored render_run_dir_from_env --nocapture`. Asserts the same well-formedness as above.
 #[test]
 #[ignore = "needs UAVBS_REPORT_RUN_DIR"]
