@@ -394,10 +394,10 @@ pub fn bench_engine(
             "{:<24} {:>7} {:>10} {:>9} {:>12}",
             "phase", "ticks", "ticks/s", "ns/step", "× real time"
         );
-        for p in &phases {
+        for PhaseBench { phase, figures: f } in &phases {
             println!(
                 "{:<24} {:>7} {:>10.1} {:>9.0} {:>12.1}",
-                p.phase, p.ticks, p.ticks_per_s, p.ns_per_vehicle_step, p.real_time_factor
+                phase, f.ticks, f.ticks_per_s, f.ns_per_vehicle_step, f.real_time_factor
             );
         }
         return Ok(());
@@ -472,10 +472,7 @@ fn bench_engine_of(
 #[derive(Debug, Clone, PartialEq)]
 pub struct PhaseBench {
     pub phase: &'static str,
-    pub ticks: u64,
-    pub ticks_per_s: f64,
-    pub ns_per_vehicle_step: f64,
-    pub real_time_factor: f64,
+    pub figures: EngineBench,
 }
 
 /// Flies the scaled polygon scenario's whole mission in process and times each phase: circling
@@ -505,26 +502,16 @@ pub fn engine_mission_bench(vehicles: usize, threads: usize) -> Result<Vec<Phase
         engine.run_ticks(ticks)?;
         let wall_s = started.elapsed().as_secs_f64();
         total_s += wall_s;
-        figures.push(PhaseBench::of(
+        figures.push(PhaseBench {
             phase,
-            EngineBench::timed(&engine, ticks, threads, wall_s),
-        ));
+            figures: EngineBench::timed(&engine, ticks, threads, wall_s),
+        });
     }
-    let whole = EngineBench::timed(&engine, engine.plant.tick(), threads, total_s);
-    figures.push(PhaseBench::of("whole mission", whole));
+    figures.push(PhaseBench {
+        phase: "whole mission",
+        figures: EngineBench::timed(&engine, engine.plant.tick(), threads, total_s),
+    });
     Ok(figures)
-}
-
-impl PhaseBench {
-    fn of(phase: &'static str, figures: EngineBench) -> PhaseBench {
-        PhaseBench {
-            phase,
-            ticks: figures.ticks,
-            ticks_per_s: figures.ticks_per_s,
-            ns_per_vehicle_step: figures.ns_per_vehicle_step,
-            real_time_factor: figures.real_time_factor,
-        }
-    }
 }
 
 /// `uavbs sweep`: runs the grid and prints where sweep.csv went.

@@ -116,17 +116,20 @@ fn the_mission_benchmark_times_each_phase_of_the_planned_mission() {
         panic!("a formation")
     };
     // 10 Hz: 60 s of circling before the assignment, then transit and serving until 600 s.
-    assert_eq!(phases[0].ticks, 600);
-    assert_eq!(phases[1].ticks, 5400);
+    assert_eq!(phases[0].figures.ticks, 600);
+    assert_eq!(phases[1].figures.ticks, 5400);
     assert_eq!(
-        phases[2].ticks,
+        phases[2].figures.ticks,
         (f.transfer_duration_s() / plan.dt_s).ceil() as u64
     );
-    assert_eq!(phases[..4].iter().map(|p| p.ticks).sum::<u64>(), plan.ticks);
-    assert_eq!(phases[4].ticks, plan.ticks);
+    assert_eq!(
+        phases[..4].iter().map(|p| p.figures.ticks).sum::<u64>(),
+        plan.ticks
+    );
+    assert_eq!(phases[4].figures.ticks, plan.ticks);
     for p in &phases {
         assert!(
-            p.ns_per_vehicle_step > 0.0 && p.real_time_factor > 0.0,
+            p.figures.ns_per_vehicle_step > 0.0 && p.figures.real_time_factor > 0.0,
             "{p:?}"
         );
     }

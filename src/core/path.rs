@@ -188,27 +188,16 @@ impl Path {
             Path::Polyline(poly) => poly.closest_with_segment(p, hint_s_m, near),
             _ => (self.closest(p, hint_s_m), 0),
         };
-        let reference = self.reference_of(p, lookahead_m, closest, found_on);
-        (reference, found_on)
-    }
-
-    /// The reference point for the closest point `closest` (found on segment `found_on`).
-    fn reference_of(
-        &self,
-        p: &Vec2,
-        lookahead_m: f64,
-        closest: Closest,
-        found_on: usize,
-    ) -> Reference {
         if closest.distance_m >= lookahead_m {
-            return Reference {
+            let capture = Reference {
                 point: closest.point,
                 s_m: closest.s_m,
                 kind: ReferenceKind::Capture,
                 closest,
             };
+            return (capture, found_on);
         }
-        match self {
+        let reference = match self {
             Path::Circle {
                 centre,
                 radius_m,
@@ -235,7 +224,8 @@ impl Path {
                 }
             }
             Path::Polyline(poly) => poly.reference(p, lookahead_m, closest, found_on),
-        }
+        };
+        (reference, found_on)
     }
 
     /// What guidance needs of [`Path::reference`]: the same reference point and distance, and

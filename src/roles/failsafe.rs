@@ -54,7 +54,7 @@ pub struct Ordering {
 pub type OrderSlot = Option<(u64, u64)>;
 
 /// Whether `header` comes after `last` (and if so, it becomes the last).
-pub fn admit_in_order(last: &mut OrderSlot, header: &Header) -> bool {
+fn admit_in_order(last: &mut OrderSlot, header: &Header) -> bool {
     let key = (header.tick, header.seq);
     if last.is_some_and(|last| key <= last) {
         return false;
@@ -398,25 +398,43 @@ impl PlantFaults {
         vehicles: usize,
     ) -> Result<(), &'static str> {
         let index = cmd.vehicle as usize;
-        let reason = match check_command(cmd, tick, vehicles, self.status(index)) {
-            Err(reason) => Some(reason),
-            Ok(()) if !self.order.admit(index, &cmd.header) => Some("sequence"),
-            Ok(()) => None,
-        };
-        match reason {
-            Some(reason) => {
-                self.rejected.count(reason);
-                Err(reason)
-            }
-            None => Ok(()),
+        let status = self.status(index);
+        // An unknown vehicle has no slot (and `check_command` refuses it before any is read).
+        let mut unknown = None;
+        let slot = self
+            .order
+            .slots_mut(vehicles)
+            .get_mut(index)
+            .unwrap_or(&mut unknown);
+        let verdict = admit_command_in(cmd, tick, vehicles, status, slot);
+        if let Err(reason) = verdict {
+            self.rejected.count(reason);
         }
+        verdict
+    }
+}
+
+/// Every reason a command is refused: [`check_command`], then the order of its sender's
+/// commands (`slot`, the last one admitted from it), which it then becomes.
+pub fn admit_command_in(
+    cmd: &CommandMsg,
+    tick: u64,
+    vehicles: usize,
+    status: Status,
+    slot: &mut OrderSlot,
+) -> Result<(), &'static str> {
+    check_command(cmd, tick, vehicles, status)?;
+    if admit_in_order(slot, &cmd.header) {
+        Ok(())
+    } else {
+        Err("sequence")
     }
 }
 
 /// What a command must be to be flown, besides coming in order: this protocol, a known vehicle
 /// sending for itself, finite numbers, a known stage, the current `tick`, and a vehicle whose
 /// controller is live (`status`). Returns the rejection reason.
-pub fn check_command(
+fn check_command(
     cmd: &CommandMsg,
     tick: u64,
     vehicles: usize,

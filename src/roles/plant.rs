@@ -7,7 +7,7 @@ use crate::core::faults::Failsafe;
 use crate::core::geometry::{vec2, Turn};
 use crate::core::mission::{MissionPlan, PlanKind, Stage};
 use crate::output::telemetry::{Status, TelemetryRow};
-use crate::roles::failsafe::{admit_in_order, check_command, PlantFaults, Rejections};
+use crate::roles::failsafe::{admit_command_in, PlantFaults, Rejections};
 use crate::roles::messages::{CommandMsg, Header, StateMsg, PLANT_ID};
 use crate::roles::vehicle::VehicleSettings;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -254,12 +254,7 @@ impl Plant {
                 .with_min_len(MIN_STEPS_PER_TASK)
                 .enumerate()
                 .for_each(|(i, (command, pending, order))| {
-                    let verdict = check_command(command, tick, n, status[i]).and_then(|()| {
-                        admit_in_order(order, &command.header)
-                            .then_some(())
-                            .ok_or("sequence")
-                    });
-                    match verdict {
+                    match admit_command_in(command, tick, n, status[i], order) {
                         Ok(()) => *pending = Some(*command),
                         Err(reason) => refused
                             .lock()
