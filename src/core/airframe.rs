@@ -330,10 +330,10 @@ impl Airframe {
         let speed = self.state.airspeed_mps;
         // Eq. 12: the heading change over the step; the arc turns at the constant rate φ/ΔT.
         let tan_turn = dt_s * lat / speed;
-        let turn = tan_turn.atan();
+        let turn = atan_of_turn(tan_turn);
         let turn_rate = turn / dt_s;
         let heading = self.state.heading_rad;
-        let mean_speed = self.fly(along, turn_rate, dt_s, report);
+        let mean_speed = self.fly(along, Turning { turn_rate, turn }, dt_s, report);
         // Set the heading from φ directly so that the increment is exactly eq. 12's.
         self.state.heading_rad = heading + turn;
         self.ideal_turn_rate_rps = turn_rate;
@@ -364,7 +364,11 @@ impl Airframe {
             // of the substep, held constant over its arc.
             let mean_speed = mean_speed_over(self.state.airspeed_mps, along, h, &self.model.params);
             let turn_rate = g * mean_bank.tan() / mean_speed;
-            self.fly(along, turn_rate, h, report);
+            let turning = Turning {
+                turn_rate,
+                turn: turn_rate * h,
+            };
+            self.fly(along, turning, h, report);
             self.state.bank_rad = bank_command + (bank0 - bank_command) * decay;
             self.wind.advance(h, mean_speed);
         }
@@ -374,9 +378,11 @@ impl Airframe {
     /// Flies `duration` with along-track acceleration `along` (cut off at the airspeed limits) and
     /// constant turn rate, in the wind held at its current value: updates position, heading and
     /// airspeed, adds distance and energy to `report`, and returns the mean airspeed.
-    fn fly(&mut self, along: f64, turn_rate: f64, duration: f64, report: &mut StepReport) -> f64 {
+    fn fly(&mut self, along: f64, turning: Turning, duration: f64, report: &mut StepReport) -> f64 {
+        let Turning { turn_rate, turn } = turning;
         let wind = self.wind.current(self.state.heading_rad);
         let mut air_path = 0.0;
+        let whole = duration;
         for segment in speed_segments(self.state.airspeed_mps, along, duration, &self.model.params)
         {
             let Segment {
@@ -388,19 +394,34 @@ impl Airframe {
             let heading = self.state.heading_rad;
             // Taken: the heading moves below.
             let heading_unit = self.heading_unit.take().unwrap_or_else(|| unit(heading));
+            // A step split at a speed limit turns by the rate times each part's duration.
+            let theta = if duration == whole {
+                turn
+            } else {
+                turn_rate * duration
+            };
             self.state.position +=
-                arc_displacement_from(heading_unit, speed0, accel, turn_rate, duration)
+                arc_displacement_from(heading_unit, speed0, accel, theta, duration)
                     + wind * duration;
             report.distance_m +=
                 ground_path_length(heading, speed0, accel, turn_rate, duration, wind);
             report.energy_j +=
                 segment_energy_j(&self.model.energy, speed0, speed1, turn_rate, duration);
             air_path += 0.5 * (speed0 + speed1) * duration;
-            self.state.heading_rad = heading + turn_rate * duration;
+            self.state.heading_rad = heading + theta;
             self.state.airspeed_mps = speed1;
         }
         air_path / duration
     }
+}
+
+/// How a stretch of flight turns: the rate, and the angle turned over the whole stretch (the
+/// ideal model's eq. 12 angle itself: rate × duration would round it, and cost a division on
+/// the path every step waits on).
+#[derive(Debug, Clone, Copy)]
+struct Turning {
+    turn_rate: f64,
+    turn: f64,
 }
 
 fn finite_or_zero(x: f64) -> f64 {
@@ -484,18 +505,18 @@ pub fn arc_displacement(
     turn_rate: f64,
     duration: f64,
 ) -> Vec2 {
-    arc_displacement_from(unit(heading), speed0, accel, turn_rate, duration)
+    arc_displacement_from(unit(heading), speed0, accel, turn_rate * duration, duration)
 }
 
-/// [`arc_displacement`] with the initial heading given as its unit vector (cos, sin).
+/// [`arc_displacement`] with the initial heading given as its unit vector (cos, sin) and the
+/// turn as the angle θ turned over `duration`.
 fn arc_displacement_from(
     heading_unit: Vec2,
     speed0: f64,
     accel: f64,
-    turn_rate: f64,
+    theta: f64,
     duration: f64,
 ) -> Vec2 {
-    let theta = turn_rate * duration;
     // In the frame of the initial heading: x along it, y to its left.
     let (along, left) = if accel == 0.0 {
         // Constant speed (cruise, most of a flight): the second moments would be multiplied
@@ -602,6 +623,35 @@ fn arc_first_moments(theta: f64) -> (f64, f64) {
     (s / theta, (1.0 - c) / theta)
 }
 
+/// Below this |t| [`atan_of_turn`] sums the series (at 10 Hz a step's turn is a few
+/// hundredths of a radian; at the paper's 1 s steps it is above it and libm answers).
+const ATAN_SERIES_BELOW: f64 = 0.0625;
+
+/// atan t = t + t³·Σ (−1)ᵏt²⁽ᵏ⁻¹⁾/(2k + 1), k = 1..7, each coefficient the correctly rounded
+/// f64 of the fraction; for |t| < 1/16 the first omitted term is below t¹⁷/17 < 1e-21·|t|.
+/// The sum's rounding errors are scaled by t²/3 < 1.3e-3 before t is added: within an ulp.
+const ATAN_SERIES: [f64; 7] = [
+    -0.3333333333333333,
+    0.2,
+    -0.14285714285714285,
+    0.1111111111111111,
+    -0.09090909090909091,
+    0.07692307692307693,
+    -0.06666666666666667,
+];
+
+/// atan of a step's turn tangent (eq. 12). Every airframe step waits on it, and a call to libm
+/// costs several times the series, besides making the caller spill its registers around it.
+fn atan_of_turn(t: f64) -> f64 {
+    // Zero goes to libm too, which keeps its sign (the series would give +0 for −0).
+    if t.abs() < ATAN_SERIES_BELOW && t != 0.0 {
+        let t2 = t * t;
+        t + t * t2 * polynomial(&ATAN_SERIES, t2)
+    } else {
+        t.atan()
+    }
+}
+
 /// Nodes and weights of 5-point Gauss–Legendre quadrature on [−1, 1].
 const GAUSS_LEGENDRE_5: [(f64, f64); 5] = [
     (0.0, 0.568_888_888_888_888_9),
@@ -653,6 +703,32 @@ mod tests {
         sum * h / 3.0
     }
 
+    #[test]
+    fn the_turn_series_is_libm_atan_within_an_ulp_and_libm_above_it() {
+        // 200,001 tangents spread over the series' range, its edge, and beyond.
+        let n = 100_000;
+        let mut differing = 0;
+        for k in -n..=n {
+            let t = ATAN_SERIES_BELOW * f64::from(k) / f64::from(n);
+            let (ours, libm) = (atan_of_turn(t), t.atan());
+            let ulp = f64::EPSILON * libm.abs();
+            assert!(
+                (ours - libm).abs() <= ulp,
+                "t = {t:e}: {ours:e} vs {libm:e}"
+            );
+            differing += usize::from(ours != libm);
+        }
+        assert!(
+            differing < 20_000,
+            "{differing} of 200001 differ in the last bit"
+        );
+        for t in [0.0625, -0.0625, 0.07, 1.0, -3.0, 1e300, f64::INFINITY] {
+            assert_eq!(atan_of_turn(t), t.atan(), "t = {t}");
+        }
+        assert!(atan_of_turn(f64::NAN).is_nan());
+        assert_eq!(atan_of_turn(-0.0).to_bits(), (-0.0_f64).to_bits());
+    }
+
     proptest! {
         #[test]
         fn closed_form_arc_matches_quadrature(
@@ -677,7 +753,7 @@ mod tests {
             let left = v0 * duration * s0 + 0.0 * duration * duration * s1;
             let (cos_h, sin_h) = (heading.cos(), heading.sin());
             let general = vec2(along * cos_h - left * sin_h, along * sin_h + left * cos_h);
-            let fast = arc_displacement_from(vec2(cos_h, sin_h), v0, 0.0, w, duration);
+            let fast = arc_displacement_from(vec2(cos_h, sin_h), v0, 0.0, theta, duration);
             prop_assert_eq!(fast, general);
         }
     }

@@ -37,6 +37,27 @@ pub struct Closest {
     pub distance_m: f64,
 }
 
+/// A segment's point nearest to a query, with its squared distance: the searches compare
+/// squares and take one square root, for the answer (several segments are compared per query).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Candidate {
+    s_m: f64,
+    point: Vec2,
+    tangent: Vec2,
+    distance_sq: f64,
+}
+
+impl Candidate {
+    fn closest(self) -> Closest {
+        Closest {
+            s_m: self.s_m,
+            point: self.point,
+            tangent: self.tangent,
+            distance_m: self.distance_sq.sqrt(),
+        }
+    }
+}
+
 /// The guidance reference point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reference {
@@ -361,6 +382,9 @@ pub struct Polyline {
     /// Each segment's unit direction, (b − a)/length: every closest-point and reference query
     /// needs it for several segments, and a division per segment was a good part of a query.
     directions: Vec<Vec2>,
+    /// 1/length of each segment: the reference march guesses how many segments lie ahead with
+    /// it, and a division there held up every query on the group path.
+    inverse_lengths: Vec<f64>,
 }
 
 impl Polyline {
@@ -389,13 +413,18 @@ impl Polyline {
     }
 
     fn with_lengths(points: Vec<Vec2>, cumulative_m: Vec<f64>) -> Polyline {
-        let directions = (0..points.len() - 1)
-            .map(|i| (points[i + 1] - points[i]) / (cumulative_m[i + 1] - cumulative_m[i]))
+        let lengths = cumulative_m.windows(2).map(|c| c[1] - c[0]);
+        let directions = lengths
+            .clone()
+            .enumerate()
+            .map(|(i, length)| (points[i + 1] - points[i]) / length)
             .collect();
+        let inverse_lengths = lengths.map(|length| 1.0 / length).collect();
         Polyline {
             points,
             cumulative_m,
             directions,
+            inverse_lengths,
         }
     }
 
@@ -456,7 +485,7 @@ impl Polyline {
 
     /// Closest point on segment `i` (the first and last segments extend as rays so that the path
     /// has no "ends" to snap to).
-    fn closest_on_segment(&self, i: usize, p: &Vec2) -> Closest {
+    fn closest_on_segment(&self, i: usize, p: &Vec2) -> Candidate {
         let (a, dir, s0, len) = self.segment(i);
         let lo = if i == 0 { f64::NEG_INFINITY } else { 0.0 };
         let hi = if i == self.segment_count() - 1 {
@@ -466,11 +495,11 @@ impl Polyline {
         };
         let t = (p - a).dot(&dir).clamp(lo, hi);
         let point = a + t * dir;
-        Closest {
+        Candidate {
             s_m: s0 + t,
             point,
             tangent: dir,
-            distance_m: (p - point).norm(),
+            distance_sq: (p - point).norm_squared(),
         }
     }
 
@@ -479,11 +508,11 @@ impl Polyline {
         let mut best = (self.closest_on_segment(first, p), first);
         for i in first + 1..=last {
             let c = self.closest_on_segment(i, p);
-            if c.distance_m < best.0.distance_m {
+            if c.distance_sq < best.0.distance_sq {
                 best = (c, i);
             }
         }
-        best
+        (best.0.closest(), best.1)
     }
 
     /// [`Polyline::segment_at`] found by walking from segment `near` (a few segments away: the
@@ -536,28 +565,35 @@ impl Polyline {
             Some(near) => self.segment_near(h, near),
             None => self.segment_at(h),
         };
+        let start = i;
         let mut best = self.closest_on_segment(i, p);
         while below_last(i) {
             let next = self.closest_on_segment(i + 1, p);
-            if next.distance_m >= best.distance_m {
+            if next.distance_sq >= best.distance_sq {
                 break;
             }
             (i, best) = (i + 1, next);
         }
-        while above_first(i) {
+        // After a forward move the segment behind is the one left for being farther, so the
+        // backward walk would stop at once: it runs only when the walk has not moved.
+        let moved_forward = i != start;
+        while !moved_forward && above_first(i) {
             let previous = self.closest_on_segment(i - 1, p);
-            if previous.distance_m > best.distance_m {
+            if previous.distance_sq > best.distance_sq {
                 break;
             }
             (i, best) = (i - 1, previous);
         }
-        if !above_first(i) || !below_last(i) {
-            let (first, last) = (self.segment_at(low), self.segment_at(high));
-            if (i == first && first > 0) || (i == last && last < segments - 1) {
-                return self.scan_closest(p, first, last);
-            }
+        // The walk never passes the window's bounds, so ending where it cannot go on means
+        // ending on a bound: i is the window's first segment when !above_first(i) and its last
+        // when !below_last(i). The bounds' binary searches are left to the (rare) scan: at the
+        // path's ends, where every query stops on a bound, they were a fifth of a query.
+        let on_inner_first = !above_first(i) && i > 0;
+        let on_inner_last = !below_last(i) && i + 1 < segments;
+        if on_inner_first || on_inner_last {
+            return self.scan_closest(p, self.segment_at(low), self.segment_at(high));
         }
-        (best, i)
+        (best.closest(), i)
     }
 
     /// First crossing of the look-ahead circle ahead of the closest point. Within L of the path the
@@ -583,9 +619,8 @@ impl Polyline {
         let unreachable_before = closest.s_m + (lookahead_m - closest.distance_m) - margin;
         // Segments of a sampled curve have about the same length nearby, so the segment that
         // far ahead is guessed from the closest one's length and walked to from there.
-        let closest_length =
-            self.cumulative_m[closest_segment + 1] - self.cumulative_m[closest_segment];
-        let segments_ahead = (unreachable_before - closest.s_m) / closest_length;
+        let segments_ahead =
+            (unreachable_before - closest.s_m) * self.inverse_lengths[closest_segment];
         let guess = closest_segment.saturating_add(segments_ahead.max(0.0) as usize);
         let mut i = self
             .segment_near(unreachable_before, guess)
@@ -791,14 +826,14 @@ mod tests {
         let mut best = poly.closest_on_segment(i, p);
         while i < last {
             let next = poly.closest_on_segment(i + 1, p);
-            if next.distance_m >= best.distance_m {
+            if next.distance_sq >= best.distance_sq {
                 break;
             }
             (i, best) = (i + 1, next);
         }
         while i > first {
             let previous = poly.closest_on_segment(i - 1, p);
-            if previous.distance_m > best.distance_m {
+            if previous.distance_sq > best.distance_sq {
                 break;
             }
             (i, best) = (i - 1, previous);
@@ -806,7 +841,7 @@ mod tests {
         if (i == first && first > 0) || (i == last && last < poly.segment_count() - 1) {
             return poly.scan_closest(p, first, last).0;
         }
-        best
+        best.closest()
     }
 
     /// The straightforward polyline queries the fast ones must equal bit for bit: the walk's
@@ -870,7 +905,13 @@ mod tests {
             x in -200.0f64..3_200.0,
             offset in -300.0f64..300.0,
             lookahead in prop_oneof![Just(60.0f64), 1.0f64..400.0],
-            hint_shift in prop_oneof![Just(None), (-700.0f64..700.0).prop_map(Some)],
+            hint_shift in prop_oneof![
+                Just(None),
+                (-700.0f64..700.0).prop_map(Some),
+                Just(Some(f64::NAN)),
+                Just(Some(f64::INFINITY)),
+                Just(Some(f64::NEG_INFINITY)),
+            ],
         ) {
             let (piece, poly) = winding_polyline();
             let p = vec2(x, piece.y(x.clamp(0.0, 3_000.0)) + offset);
