@@ -25,6 +25,7 @@ use std::sync::Arc;
 use crate::core::config::{Problem, Problems};
 use crate::core::energy::{segment_energy_j, EnergyParams, STANDARD_GRAVITY_MPS2};
 use crate::core::geometry::{unit, vec2, wrap_pi, Vec2};
+use crate::core::series::polynomial;
 use crate::core::wind::{WindField, WindParams};
 
 /// Kinematic state of one vehicle.
@@ -582,15 +583,6 @@ const MOMENT_SERIES: [[f64; 7]; 4] = [
         1.0706029224547743e-11,
     ],
 ];
-
-/// Σ cₖ·xᵏ by Estrin's scheme: (c₀ + c₁x) + x²(c₂ + c₃x) + x⁴((c₄ + c₅x) + x²c₆). Three
-/// dependent multiply-adds instead of Horner's seven: every airframe step waits on this.
-fn polynomial(coefficients: &[f64; 7], x: f64) -> f64 {
-    let [c0, c1, c2, c3, c4, c5, c6] = *coefficients;
-    let x2 = x * x;
-    let x4 = x2 * x2;
-    (c0 + c1 * x) + x2 * (c2 + c3 * x) + x4 * ((c4 + c5 * x) + x2 * c6)
-}
 
 /// The arc's moments: ∫₀¹ (cos θu, sin θu) du = (sin θ/θ, (1 − cos θ)/θ) and
 /// ∫₀¹ u·(cos θu, sin θu) du = ((θ sin θ + cos θ − 1)/θ², (sin θ − θ cos θ)/θ²).

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::core::config::{Problem, Problems};
 use crate::core::geometry::Vec2;
+use crate::core::series::polynomial;
 
 /// Standard gravity, m/s².
 pub const STANDARD_GRAVITY_MPS2: f64 = 9.80665;
@@ -118,6 +119,8 @@ pub fn segment_energy_j(
     let x = (v1 - v0) / v0;
     let mean_inverse = if x == 0.0 {
         1.0 / v0
+    } else if x.abs() < LN_1P_SERIES_BELOW {
+        (1.0 + x * polynomial(&LN_1P_OVER_X_SERIES, x)) / v0
     } else {
         x.ln_1p() / (x * v0)
     };
@@ -128,6 +131,24 @@ pub fn segment_energy_j(
             + params.c2 * mean_inverse
             + params.c2 * turn_over_g * turn_over_g * mean_speed)
 }
+
+/// Below this |x| ln(1 + x)/x is summed as a series: a step's relative speed change at 10 Hz
+/// is a few thousandths, and libm's ln_1p and a second division were a tenth of an
+/// accelerating airframe step.
+const LN_1P_SERIES_BELOW: f64 = 1.0 / 128.0;
+
+/// ln(1 + x)/x = 1 + x·Σ (−1)ᵏxᵏ⁻¹/(k + 1), k = 1..7, each coefficient the correctly rounded
+/// f64 of the fraction; for |x| < 1/128 the first omitted term is below x⁸/9 < 2e-18. The
+/// sum's rounding errors are scaled by |x|/2 < 0.004 before 1 is added.
+const LN_1P_OVER_X_SERIES: [f64; 7] = [
+    -0.5,
+    0.3333333333333333,
+    -0.25,
+    0.2,
+    -0.16666666666666666,
+    0.14285714285714285,
+    -0.125,
+];
 
 #[cfg(test)]
 mod tests {
@@ -244,6 +265,39 @@ mod tests {
             let closed = segment_energy_j(&p, v0, v1, rate, duration);
             let numeric = simpson_energy(&p, v0, v1, rate, duration);
             prop_assert!((closed - numeric).abs() < 1e-8 * numeric, "{} vs {}", closed, numeric);
+        }
+    }
+
+    #[test]
+    fn the_log_mean_series_is_libm_within_rounding_and_libm_above_it() {
+        // Induced drag alone: E = T·c2·ln(V1/V0)/(V1 − V0), with ln(V1/V0) = ln_1p(x), x = ΔV/V0.
+        let p = EnergyParams {
+            c1: 0.0,
+            ..EnergyParams::default()
+        };
+        let v0 = 23.7;
+        let n = 50_000;
+        for k in -n..=n {
+            for x in [
+                LN_1P_SERIES_BELOW * f64::from(k) / f64::from(n),
+                3.0 * LN_1P_SERIES_BELOW * f64::from(k) / f64::from(n),
+            ] {
+                let v1 = v0 + x * v0;
+                let x = (v1 - v0) / v0;
+                let libm = if x == 0.0 {
+                    p.c2 / v0
+                } else {
+                    p.c2 * (x.ln_1p() / (x * v0))
+                };
+                let ours = segment_energy_j(&p, v0, v1, 0.0, 1.0);
+                assert!(
+                    (ours - libm).abs() <= 4.0 * f64::EPSILON * libm,
+                    "x = {x:e}: {ours:e} vs {libm:e}"
+                );
+                if x.abs() >= LN_1P_SERIES_BELOW {
+                    assert_eq!(ours, libm, "x = {x:e}");
+                }
+            }
         }
     }
 

@@ -11,4 +11,5 @@ pub mod geometry;
 pub mod guidance;
 pub mod mission;
 pub mod path;
+pub mod series;
 pub mod wind;
