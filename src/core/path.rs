@@ -734,6 +734,41 @@ mod tests {
         }
     }
 
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(5000))]
+        /// The circle's reference, found from side lengths only, is the intersection of the
+        /// path and the look-ahead circle ahead of the vehicle, solved with angles; from just
+        /// outside capture on the inner side to just inside it on the outer side.
+        #[test]
+        fn circle_reference_is_the_circles_intersection_ahead(
+            radius in 20.0f64..2_000.0,
+            lookahead_fraction in 0.01f64..1.99,
+            // From just inside capture on the inner side to just inside it on the outer side.
+            where_between in 0.0001f64..0.9999,
+            bearing in -3.2f64..3.2,
+            ccw in any::<bool>(),
+        ) {
+            let lookahead = lookahead_fraction * radius;
+            let (inner, outer) = ((radius - lookahead).max(0.0), radius + lookahead);
+            let inner = if lookahead > radius { (lookahead - radius) * 1.0001 } else { inner };
+            let d = inner + where_between * (outer - inner);
+            let turn = if ccw { Turn::Ccw } else { Turn::Cw };
+            let centre = vec2(123.0, -45.0);
+            let p = centre + d * unit(bearing);
+            let aim = circle_aim(&centre, radius, turn, &p, lookahead);
+            prop_assume!(aim.kind == ReferenceKind::OnLookahead);
+            let cos_alpha = (d * d + radius * radius - lookahead * lookahead) / (2.0 * d * radius);
+            let alpha = cos_alpha.clamp(-1.0, 1.0).acos();
+            let expected = centre + radius * unit(bearing + turn.sign() * alpha);
+            // acos loses digits near α = 0 and π: the tolerance follows its condition number.
+            let tolerance = 1e-9 * radius * (1.0 + 1.0 / alpha.sin().max(1e-6));
+            prop_assert!((aim.point - expected).norm() < tolerance,
+                "{:?} vs {:?}", aim.point, expected);
+            prop_assert!(((aim.point - centre).norm() - radius).abs() < 1e-9 * radius);
+            prop_assert!(((aim.point - p).norm() - lookahead).abs() < 1e-9 * radius);
+        }
+    }
+
     #[test]
     fn circle_reference_is_at_lookahead_distance_and_ahead() {
         let path = Path::circle(vec2(0.0, 0.0), 400.0, Turn::Ccw);
