@@ -620,7 +620,7 @@ fn arc_first_moments(theta: f64) -> (f64, f64) {
 const ATAN_SERIES_BELOW: f64 = 0.0625;
 
 /// atan t = t + t³·Σ (−1)ᵏt²⁽ᵏ⁻¹⁾/(2k + 1), k = 1..7, each coefficient the correctly rounded
-/// f64 of the fraction; for |t| < 1/16 the first omitted term is below t¹⁷/17 < 1e-21·|t|.
+/// f64 of the fraction; for |t| < 1/16 the first omitted term is below t¹⁷/17 < 4e-21·|t|.
 /// The sum's rounding errors are scaled by t²/3 < 1.3e-3 before t is added: within an ulp.
 const ATAN_SERIES: [f64; 7] = [
     -0.3333333333333333,

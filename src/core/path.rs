@@ -565,19 +565,22 @@ impl Polyline {
             Some(near) => self.segment_near(h, near),
             None => self.segment_at(h),
         };
-        let start = i;
         let mut best = self.closest_on_segment(i, p);
+        // The squared distance of the segment the last forward move left behind.
+        let mut behind = None;
         while below_last(i) {
             let next = self.closest_on_segment(i + 1, p);
             if next.distance_sq >= best.distance_sq {
                 break;
             }
+            behind = Some(best.distance_sq);
             (i, best) = (i + 1, next);
         }
-        // After a forward move the segment behind is the one left for being farther, so the
-        // backward walk would stop at once: it runs only when the walk has not moved.
-        let moved_forward = i != start;
-        while !moved_forward && above_first(i) {
+        // The backward walk's first test would compare that segment again and stop when it is
+        // farther, which it is after a forward move unless a distance is NaN (a non-finite
+        // query point): then the walk runs, as the plain one does.
+        let left_for_farther = behind.is_some_and(|behind| behind > best.distance_sq);
+        while !left_for_farther && above_first(i) {
             let previous = self.closest_on_segment(i - 1, p);
             if previous.distance_sq > best.distance_sq {
                 break;
@@ -737,13 +740,13 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(5000))]
         /// The circle's reference, found from side lengths only, is the intersection of the
-        /// path and the look-ahead circle ahead of the vehicle, solved with angles; from just
-        /// outside capture on the inner side to just inside it on the outer side.
+        /// path and the look-ahead circle ahead of the vehicle, solved with angles, wherever the
+        /// vehicle is strictly between the two capture distances.
         #[test]
         fn circle_reference_is_the_circles_intersection_ahead(
             radius in 20.0f64..2_000.0,
             lookahead_fraction in 0.01f64..1.99,
-            // From just inside capture on the inner side to just inside it on the outer side.
+            // Strictly between the two capture distances: |d − R| < L.
             where_between in 0.0001f64..0.9999,
             bearing in -3.2f64..3.2,
             ccw in any::<bool>(),
@@ -967,6 +970,42 @@ mod tests {
             let (_, poly) = winding_polyline();
             prop_assert_eq!(poly.segment_near(s, near), poly.segment_at(s));
         }
+    }
+
+    #[test]
+    fn polyline_queries_of_non_finite_points_equal_the_plain_search() {
+        // NaN distances defeat the walk's ordering (both comparisons are false), so the fast
+        // walk must fall back to what the plain one does. Compared through Debug, where NaN
+        // prints equal to NaN.
+        let (_, winding) = winding_polyline();
+        let corner = Polyline::new(vec![vec2(0.0, 0.0), vec2(1.0, 0.0), vec2(1.0, 1.0)]).unwrap();
+        let inf = f64::INFINITY;
+        let points = [
+            vec2(inf, 0.0),
+            vec2(-inf, 5.0),
+            vec2(0.0, inf),
+            vec2(f64::NAN, f64::NAN),
+            vec2(f64::NAN, 3.0),
+            vec2(1e308, -1e308),
+        ];
+        let hints = [None, Some(0.5), Some(1_000.0), Some(f64::NAN), Some(inf)];
+        let mut compared = 0;
+        for poly in [&corner, &winding] {
+            let path = Path::Polyline(poly.clone());
+            for p in &points {
+                for hint in hints {
+                    let got = path.reference(p, 60.0, hint);
+                    let want = plain_reference(poly, p, 60.0, hint);
+                    assert_eq!(
+                        format!("{got:?}"),
+                        format!("{want:?}"),
+                        "p {p:?} hint {hint:?}"
+                    );
+                    compared += 1;
+                }
+            }
+        }
+        assert_eq!(compared, 60);
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! rounding and several times cheaper than the libm call or closed form it replaces.
 
 /// Σ cₖ·xᵏ by Estrin's scheme: (c₀ + c₁x) + x²(c₂ + c₃x) + x⁴((c₄ + c₅x) + x²c₆). Three
-/// dependent multiply-adds instead of Horner's seven: every airframe step waits on this.
+/// dependent multiply-and-add steps instead of Horner's six: every airframe step waits on this.
 pub fn polynomial(coefficients: &[f64; 7], x: f64) -> f64 {
     let [c0, c1, c2, c3, c4, c5, c6] = *coefficients;
     let x2 = x * x;
@@ -21,7 +21,7 @@ mod tests {
         for k in -100..=100 {
             let x = f64::from(k) / 50.0;
             let horner = c.iter().rev().fold(0.0, |acc, &ck| acc * x + ck);
-            let scale: f64 = c.iter().map(|ck| (ck * x.powi(6)).abs()).sum::<f64>() + 1.0;
+            let scale: f64 = (0..7).map(|k| (c[k] * x.powi(k as i32)).abs()).sum();
             assert!(
                 (polynomial(&c, x) - horner).abs() <= 8.0 * f64::EPSILON * scale,
                 "x = {x}"
