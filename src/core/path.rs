@@ -472,13 +472,10 @@ impl Polyline {
         (point, tangent)
     }
 
-    /// [`Polyline::point_at`] and the index of the segment it lies on, found by walking from
-    /// segment `near` when given (see [`Polyline::segment_near`]), else by binary search.
+    /// [`Polyline::point_at`] and the index of the segment it lies on (see
+    /// [`Polyline::segment_from`]).
     pub fn point_and_segment(&self, s_m: f64, near: Option<usize>) -> (Vec2, Vec2, usize) {
-        let i = match near {
-            Some(near) => self.segment_near(s_m, near),
-            None => self.segment_at(s_m),
-        };
+        let i = self.segment_from(s_m, near);
         let (a, dir, s0, _) = self.segment(i);
         (a + (s_m - s0) * dir, dir, i)
     }
@@ -533,6 +530,15 @@ impl Polyline {
         i
     }
 
+    /// [`Polyline::segment_at`], walked to from segment `near` when given
+    /// ([`Polyline::segment_near`]), else by binary search.
+    fn segment_from(&self, s_m: f64, near: Option<usize>) -> usize {
+        match near {
+            Some(near) => self.segment_near(s_m, near),
+            None => self.segment_at(s_m),
+        }
+    }
+
     fn closest(&self, p: &Vec2, hint_s_m: Option<f64>) -> Closest {
         self.closest_with_segment(p, hint_s_m, None).0
     }
@@ -552,7 +558,7 @@ impl Polyline {
         // The window is [segment_at(h − W), segment_at(h + W)]. Its bounds are tested one step
         // at a time (cumulative lengths are strictly increasing, so `i < last` is
         // `c[i+1] ≤ h + W` and `i > first` is `c[i] > h − W`), and found by binary search only
-        // when the walk reaches one.
+        // when the window has to be scanned.
         let (low, high) = (h - POLYLINE_SEARCH_WINDOW_M, h + POLYLINE_SEARCH_WINDOW_M);
         let below_last = |i: usize| i + 1 < segments && self.cumulative_m[i + 1] <= high;
         let above_first = |i: usize| i > 0 && self.cumulative_m[i] > low;
@@ -561,10 +567,7 @@ impl Polyline {
         // where scanning the window visits hundreds (2 m segments). Forward moves need a strict
         // decrease and backward moves allow ties, so that the walk ends on the lowest-index
         // minimum, as the scan does. A walk that reaches the window's edge scans the window.
-        let mut i = match near {
-            Some(near) => self.segment_near(h, near),
-            None => self.segment_at(h),
-        };
+        let mut i = self.segment_from(h, near);
         let mut best = self.closest_on_segment(i, p);
         // The squared distance of the segment the last forward move left behind.
         let mut behind = None;

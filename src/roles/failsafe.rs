@@ -318,11 +318,6 @@ impl PlantFaults {
         self.status.get(vehicle).copied().unwrap_or(Status::Lost)
     }
 
-    /// Who flies each airframe, by vehicle.
-    pub fn statuses(&self) -> &[Status] {
-        &self.status
-    }
-
     /// Whether the vehicle's own controller flies it (the plant waits for its command).
     pub fn is_live(&self, vehicle: usize) -> bool {
         self.status(vehicle) == Status::Ok
