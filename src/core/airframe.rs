@@ -281,7 +281,9 @@ impl Airframe {
     /// command components count as 0. A non-positive or non-finite `dt_s` changes nothing and
     /// reports zeros.
     pub fn step(&mut self, command: Actuation, dt_s: f64) -> StepReport {
-        if !(dt_s > 0.0 && dt_s.is_finite()) {
+        // 0 < ΔT < ∞, as two comparisons: `dt_s.is_finite()` compiled to two dozen integer
+        // instructions here, on every step.
+        if !(dt_s > 0.0 && dt_s < f64::INFINITY) {
             return StepReport::default();
         }
         let lat = finite_or_zero(command.lat_accel_mps2);
@@ -343,6 +345,8 @@ impl Airframe {
     }
 
     /// Returns the lateral acceleration the roll loop steers to (after the bank limit).
+    /// Not inlined: the ideal model's step, which fleets fly, then keeps a small stack frame.
+    #[inline(never)]
     fn step_realistic(&mut self, lat: f64, along: f64, dt_s: f64, report: &mut StepReport) -> f64 {
         let g = STANDARD_GRAVITY_MPS2;
         let limit = self.model.params.bank_limit_rad();
@@ -379,40 +383,71 @@ impl Airframe {
     /// Flies `duration` with along-track acceleration `along` (cut off at the airspeed limits) and
     /// constant turn rate, in the wind held at its current value: updates position, heading and
     /// airspeed, adds distance and energy to `report`, and returns the mean airspeed.
+    #[inline(always)]
     fn fly(&mut self, along: f64, turning: Turning, duration: f64, report: &mut StepReport) -> f64 {
         let Turning { turn_rate, turn } = turning;
         let wind = self.wind.current(self.state.heading_rad);
-        let mut air_path = 0.0;
-        let whole = duration;
-        for segment in speed_segments(self.state.airspeed_mps, along, duration, &self.model.params)
-        {
-            let Segment {
+        let speed0 = self.state.airspeed_mps;
+        let params = &self.model.params;
+        // Almost every step stays within the airspeed limits: one segment, flown directly
+        // (the splitting iterator cost a twentieth of a step).
+        let air_path = if speed_limit_reached(speed0, along, duration, params).is_none() {
+            let whole = Segment {
                 speed0,
-                accel,
+                accel: along,
                 duration,
-            } = segment;
-            let speed1 = speed0 + accel * duration;
-            let heading = self.state.heading_rad;
-            // Taken: the heading moves below.
-            let heading_unit = self.heading_unit.take().unwrap_or_else(|| unit(heading));
-            // A step split at a speed limit turns by the rate times each part's duration.
-            let theta = if duration == whole {
-                turn
-            } else {
-                turn_rate * duration
             };
-            self.state.position +=
-                arc_displacement_from(heading_unit, speed0, accel, theta, duration)
-                    + wind * duration;
-            report.distance_m +=
-                ground_path_length(heading, speed0, accel, turn_rate, duration, wind);
-            report.energy_j +=
-                segment_energy_j(&self.model.energy, speed0, speed1, turn_rate, duration);
-            air_path += 0.5 * (speed0 + speed1) * duration;
-            self.state.heading_rad = heading + theta;
-            self.state.airspeed_mps = speed1;
-        }
+            // 0 + …: the loop's sum below, to the sign of a zero.
+            0.0 + self.fly_segment(whole, turn, turn_rate, wind, report)
+        } else {
+            let mut air_path = 0.0;
+            for segment in speed_segments(speed0, along, duration, params) {
+                // A step split at a speed limit turns by the rate times each part's duration.
+                let theta = if segment.duration == duration {
+                    turn
+                } else {
+                    turn_rate * segment.duration
+                };
+                air_path += self.fly_segment(segment, theta, turn_rate, wind, report);
+            }
+            air_path
+        };
         air_path / duration
+    }
+
+    /// Flies one segment of constant acceleration turning by `theta` at `turn_rate`, in the
+    /// wind `wind`; returns the air path flown.
+    #[inline(always)]
+    fn fly_segment(
+        &mut self,
+        segment: Segment,
+        theta: f64,
+        turn_rate: f64,
+        wind: Vec2,
+        report: &mut StepReport,
+    ) -> f64 {
+        let Segment {
+            speed0,
+            accel,
+            duration,
+        } = segment;
+        let speed1 = speed0 + accel * duration;
+        let heading = self.state.heading_rad;
+        // Taken: the heading moves below.
+        let heading_unit = self.heading_unit.take().unwrap_or_else(|| unit(heading));
+        self.state.position +=
+            arc_displacement_from(heading_unit, speed0, accel, theta, duration) + wind * duration;
+        // Still air (the common case) without a call: ground_path_length's own first answer.
+        report.distance_m += if wind == Vec2::zeros() {
+            (speed0 + 0.5 * accel * duration) * duration
+        } else {
+            ground_path_length(heading, speed0, accel, turn_rate, duration, wind)
+        };
+        report.energy_j +=
+            segment_energy_j(&self.model.energy, speed0, speed1, turn_rate, duration);
+        self.state.heading_rad = heading + theta;
+        self.state.airspeed_mps = speed1;
+        0.5 * (speed0 + speed1) * duration
     }
 }
 
@@ -450,16 +485,7 @@ fn speed_segments(
     duration: f64,
     params: &AirframeParams,
 ) -> impl Iterator<Item = Segment> {
-    let (min, max) = (params.min_airspeed_mps, params.max_airspeed_mps);
-    let end = speed0 + accel * duration;
-    let limit = if accel > 0.0 && end > max {
-        Some(max)
-    } else if accel < 0.0 && end < min {
-        Some(min)
-    } else {
-        None
-    };
-    let segments = match limit {
+    let segments = match speed_limit_reached(speed0, accel, duration, params) {
         None => [
             Some(Segment {
                 speed0,
@@ -489,6 +515,24 @@ fn speed_segments(
     segments.into_iter().flatten()
 }
 
+/// The airspeed limit that accelerating at `accel` from `speed0` reaches within `duration`.
+fn speed_limit_reached(
+    speed0: f64,
+    accel: f64,
+    duration: f64,
+    params: &AirframeParams,
+) -> Option<f64> {
+    let (min, max) = (params.min_airspeed_mps, params.max_airspeed_mps);
+    let end = speed0 + accel * duration;
+    if accel > 0.0 && end > max {
+        Some(max)
+    } else if accel < 0.0 && end < min {
+        Some(min)
+    } else {
+        None
+    }
+}
+
 /// Mean airspeed over `duration` starting at `speed0` with along-track acceleration `accel`.
 fn mean_speed_over(speed0: f64, accel: f64, duration: f64, params: &AirframeParams) -> f64 {
     let path: f64 = speed_segments(speed0, accel, duration, params)
@@ -511,6 +555,7 @@ pub fn arc_displacement(
 
 /// [`arc_displacement`] with the initial heading given as its unit vector (cos, sin) and the
 /// turn as the angle θ turned over `duration`.
+#[inline(always)]
 fn arc_displacement_from(
     heading_unit: Vec2,
     speed0: f64,
@@ -586,6 +631,7 @@ const MOMENT_SERIES: [[f64; 7]; 4] = [
 
 /// The arc's moments: ∫₀¹ (cos θu, sin θu) du = (sin θ/θ, (1 − cos θ)/θ) and
 /// ∫₀¹ u·(cos θu, sin θu) du = ((θ sin θ + cos θ − 1)/θ², (sin θ − θ cos θ)/θ²).
+#[inline(always)]
 fn arc_moments(theta: f64) -> ((f64, f64), (f64, f64)) {
     let t2 = theta * theta;
     if theta.abs() < SERIES_BELOW {
@@ -655,7 +701,9 @@ const GAUSS_LEGENDRE_5: [(f64, f64); 5] = [
 
 /// ∫‖V(t)·unit(heading + ωt) + wind‖ dt over the segment. In still air the integrand is the linear
 /// V(t), integrated exactly; with wind it is smooth and 5-point Gauss–Legendre is accurate to
-/// rounding at control-step lengths.
+/// rounding at control-step lengths. Not inlined: an airframe step in still air (which answers
+/// that case itself) then carries none of the five sin_cos and their registers.
+#[inline(never)]
 fn ground_path_length(
     heading: f64,
     speed0: f64,

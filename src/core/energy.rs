@@ -99,6 +99,7 @@ pub fn min_power_w(params: &EnergyParams) -> f64 {
 /// term integrates in closed form over a linear V(t):
 /// ∫V³ = T(V0³ + V0²V1 + V0V1² + V1³)/4, ∫1/V = T·ln(V1/V0)/(V1 − V0), ∫V = T(V0 + V1)/2.
 /// Non-positive speeds give `f64::INFINITY` (see [`power_w`]); a non-positive duration gives 0.
+#[inline(always)]
 pub fn segment_energy_j(
     params: &EnergyParams,
     speed0_mps: f64,
@@ -112,6 +113,19 @@ pub fn segment_energy_j(
     let (v0, v1) = (speed0_mps, speed1_mps);
     if v0.is_nan() || v1.is_nan() || v0 <= 0.0 || v1 <= 0.0 {
         return f64::INFINITY;
+    }
+    if v0 == v1 {
+        // Constant speed (cruise): the means below are v³, 1/v and v, which is what the
+        // general sums round to at v1 = v0 (c + c + c + c is 4c exactly, and a quarter of it c)
+        // unless 4c overflows; the general form then keeps its infinity.
+        let cube = v0 * v0 * v0;
+        if cube <= f64::MAX / 4.0 {
+            let turn_over_g = turn_rate_rps / params.g;
+            return duration_s
+                * (params.c1 * cube
+                    + params.c2 * (1.0 / v0)
+                    + params.c2 * turn_over_g * turn_over_g * v0);
+        }
     }
     let mean_cube = (v0 * v0 * v0 + v0 * v0 * v1 + v0 * v1 * v1 + v1 * v1 * v1) / 4.0;
     // ln(V1/V0)/(V1 − V0) = ln(1 + x)/(x·V0) with x = (V1 − V0)/V0; ln_1p keeps it accurate when
@@ -155,6 +169,41 @@ mod tests {
     use super::*;
     use crate::core::geometry::{unit, vec2};
     use proptest::prelude::*;
+
+    #[test]
+    fn constant_speed_segments_equal_the_general_sums_bit_for_bit() {
+        // The general form's arithmetic at v1 = v0 (x = 0), as it was before the shortcut.
+        fn general(p: &EnergyParams, v: f64, turn_rate: f64, duration: f64) -> f64 {
+            let mean_cube = (v * v * v + v * v * v + v * v * v + v * v * v) / 4.0;
+            let turn_over_g = turn_rate / p.g;
+            duration
+                * (p.c1 * mean_cube
+                    + p.c2 * (1.0 / v)
+                    + p.c2 * turn_over_g * turn_over_g * (0.5 * (v + v)))
+        }
+        let p = EnergyParams::default();
+        let mut speeds: Vec<f64> = (0..200_000).map(|k| 5.0 + k as f64 * 3.1e-4).collect();
+        // Odd mantissas (where 3c rounds), tiny and huge speeds, and one whose cube's quadruple
+        // overflows (the general form's infinity is kept).
+        speeds.extend([
+            f64::from_bits(30.0f64.to_bits() | 1),
+            f64::MIN_POSITIVE,
+            1e-100,
+            1e100,
+            (f64::MAX / 4.0).cbrt(),
+            (f64::MAX / 2.0).cbrt(),
+        ]);
+        for (k, &v) in speeds.iter().enumerate() {
+            let turn_rate = 0.3 * ((k % 7) as f64 - 3.0);
+            let got = segment_energy_j(&p, v, v, turn_rate, 0.1);
+            let want = general(&p, v, turn_rate, 0.1);
+            assert_eq!(
+                got.to_bits(),
+                want.to_bits(),
+                "v = {v:e}, turn rate {turn_rate}"
+            );
+        }
+    }
 
     #[test]
     fn min_power_speed_matches_closed_form_and_is_about_30() {

@@ -379,12 +379,26 @@ fn line_direction(from: &Vec2, to: &Vec2) -> Vec2 {
 pub struct Polyline {
     points: Vec<Vec2>,
     cumulative_m: Vec<f64>,
-    /// Each segment's unit direction, (b − a)/length: every closest-point and reference query
-    /// needs it for several segments, and a division per segment was a good part of a query.
-    directions: Vec<Vec2>,
-    /// 1/length of each segment: the reference march guesses how many segments lie ahead with
-    /// it, and a division there held up every query on the group path.
-    inverse_lengths: Vec<f64>,
+    /// What the queries read of each segment, side by side (see [`SegmentGeometry`]).
+    segments: Vec<SegmentGeometry>,
+}
+
+/// One segment of a [`Polyline`] as its queries read it. Kept together, a segment costs a
+/// query one bounds check and one or two cache lines instead of a check and a line in each
+/// of four arrays (a vehicle on the group path reads half a dozen segments per control step).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SegmentGeometry {
+    start: Vec2,
+    /// (b − a)/length: a division per segment was a good part of a query.
+    direction: Vec2,
+    /// The arc lengths at its ends (the polyline's cumulative lengths, the same numbers).
+    s_start_m: f64,
+    s_end_m: f64,
+    /// s_end − s_start.
+    length_m: f64,
+    /// 1/length: the reference march guesses how many segments lie ahead with it, and a
+    /// division there held up every query on the group path.
+    inverse_length: f64,
 }
 
 impl Polyline {
@@ -413,18 +427,25 @@ impl Polyline {
     }
 
     fn with_lengths(points: Vec<Vec2>, cumulative_m: Vec<f64>) -> Polyline {
-        let lengths = cumulative_m.windows(2).map(|c| c[1] - c[0]);
-        let directions = lengths
-            .clone()
-            .enumerate()
-            .map(|(i, length)| (points[i + 1] - points[i]) / length)
+        let segments = cumulative_m
+            .windows(2)
+            .zip(points.windows(2))
+            .map(|(s, ends)| {
+                let length_m = s[1] - s[0];
+                SegmentGeometry {
+                    start: ends[0],
+                    direction: (ends[1] - ends[0]) / length_m,
+                    s_start_m: s[0],
+                    s_end_m: s[1],
+                    length_m,
+                    inverse_length: 1.0 / length_m,
+                }
+            })
             .collect();
-        let inverse_lengths = lengths.map(|length| 1.0 / length).collect();
         Polyline {
             points,
             cumulative_m,
-            directions,
-            inverse_lengths,
+            segments,
         }
     }
 
@@ -448,7 +469,7 @@ impl Polyline {
     }
 
     fn segment_count(&self) -> usize {
-        self.points.len() - 1
+        self.segments.len()
     }
 
     /// Index of the segment that contains arc length `s` (clamped to the first/last segment).
@@ -458,13 +479,8 @@ impl Polyline {
     }
 
     fn segment(&self, i: usize) -> (Vec2, Vec2, f64, f64) {
-        let len = self.cumulative_m[i + 1] - self.cumulative_m[i];
-        (
-            self.points[i],
-            self.directions[i],
-            self.cumulative_m[i],
-            len,
-        )
+        let g = &self.segments[i];
+        (g.start, g.direction, g.s_start_m, g.length_m)
     }
 
     pub fn point_at(&self, s_m: f64) -> (Vec2, Vec2) {
@@ -482,6 +498,7 @@ impl Polyline {
 
     /// Closest point on segment `i` (the first and last segments extend as rays so that the path
     /// has no "ends" to snap to).
+    #[inline(always)]
     fn closest_on_segment(&self, i: usize, p: &Vec2) -> Candidate {
         let (a, dir, s0, len) = self.segment(i);
         let lo = if i == 0 { f64::NEG_INFINITY } else { 0.0 };
@@ -490,7 +507,16 @@ impl Polyline {
         } else {
             len
         };
-        let t = (p - a).dot(&dir).clamp(lo, hi);
+        // f64::clamp without its check that lo ≤ hi (true here), a compare and a branch per
+        // segment visited.
+        let along = (p - a).dot(&dir);
+        let t = if along < lo {
+            lo
+        } else if along > hi {
+            hi
+        } else {
+            along
+        };
         let point = a + t * dir;
         Candidate {
             s_m: s0 + t,
@@ -521,10 +547,10 @@ impl Polyline {
         }
         let last = self.segment_count() - 1;
         let mut i = near.min(last);
-        while i > 0 && self.cumulative_m[i] > s_m {
+        while i > 0 && self.segments[i].s_start_m > s_m {
             i -= 1;
         }
-        while i < last && self.cumulative_m[i + 1] <= s_m {
+        while i < last && self.segments[i].s_end_m <= s_m {
             i += 1;
         }
         i
@@ -560,8 +586,8 @@ impl Polyline {
         // `c[i+1] ≤ h + W` and `i > first` is `c[i] > h − W`), and found by binary search only
         // when the window has to be scanned.
         let (low, high) = (h - POLYLINE_SEARCH_WINDOW_M, h + POLYLINE_SEARCH_WINDOW_M);
-        let below_last = |i: usize| i + 1 < segments && self.cumulative_m[i + 1] <= high;
-        let above_first = |i: usize| i > 0 && self.cumulative_m[i] > low;
+        let below_last = |i: usize| i + 1 < segments && self.segments[i].s_end_m <= high;
+        let above_first = |i: usize| i > 0 && self.segments[i].s_start_m > low;
         // A vehicle moves a few metres between queries, so the nearest segment is the hint's or
         // one of its neighbours: walking downhill from the hint visits a handful of segments
         // where scanning the window visits hundreds (2 m segments). Forward moves need a strict
@@ -626,7 +652,7 @@ impl Polyline {
         // Segments of a sampled curve have about the same length nearby, so the segment that
         // far ahead is guessed from the closest one's length and walked to from there.
         let segments_ahead =
-            (unreachable_before - closest.s_m) * self.inverse_lengths[closest_segment];
+            (unreachable_before - closest.s_m) * self.segments[closest_segment].inverse_length;
         let guess = closest_segment.saturating_add(segments_ahead.max(0.0) as usize);
         let mut i = self
             .segment_near(unreachable_before, guess)

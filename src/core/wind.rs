@@ -132,7 +132,11 @@ impl WindField {
     /// The wind now, for a vehicle whose air heading is `heading_rad` (the gust components are
     /// defined relative to the heading; the constant wind is not).
     pub fn current(&self, heading_rad: f64) -> Vec2 {
-        self.mean + self.gust_body(heading_rad)
+        match self.dryden {
+            // The same sum as with a zero gust (it keeps the sign of a −0 component's zero).
+            None => self.mean + Vec2::zeros(),
+            Some(_) => self.mean + self.gust_body(heading_rad),
+        }
     }
 
     /// The gust alone (without the constant wind) in the local frame.
@@ -151,35 +155,44 @@ impl WindField {
     /// Advances the turbulence by `dt_s` for a vehicle flying through it at `airspeed_mps`.
     /// A non-positive or non-finite interval or airspeed leaves the field unchanged (frozen air:
     /// no motion through it, no change). Without turbulence it draws no random numbers.
+    #[inline]
     pub fn advance(&mut self, dt_s: f64, airspeed_mps: f64) {
-        let Some(d) = self.dryden.as_mut() else {
-            return;
-        };
-        if !(dt_s > 0.0 && airspeed_mps > 0.0 && airspeed_mps.is_finite()) {
-            return;
+        // Inlined, so that still air is told apart in the caller: an airframe step then makes
+        // no call (a call makes the caller spill every floating-point value it holds).
+        if let Some(d) = self.dryden.as_mut() {
+            advance_turbulence(d, dt_s, airspeed_mps);
         }
-        // θ = Δt/T with T = L/V: the filter's time step in units of its time constant.
-        let theta = dt_s * airspeed_mps / d.length_scale_m;
-        if theta.is_nan() {
-            return;
-        }
-        let noise: [f64; 3] = [
-            d.rng.sample(StandardNormal),
-            d.rng.sample(StandardNormal),
-            d.rng.sample(StandardNormal),
-        ];
-        let step = DiscreteDryden::new(theta);
-        d.longitudinal =
-            step.longitudinal_decay * d.longitudinal + step.longitudinal_noise * noise[0];
-        let [s1, s2] = d.lateral;
-        let [[a, b], [c, e]] = step.lateral_transition;
-        let [[l11, _], [l21, l22]] = step.lateral_noise;
-        d.lateral = [
-            a * s1 + b * s2 + l11 * noise[1],
-            c * s1 + e * s2 + l21 * noise[1] + l22 * noise[2],
-        ];
     }
+}
 
+/// [`WindField::advance`] of the turbulence `d`.
+#[inline(never)]
+fn advance_turbulence(d: &mut DrydenState, dt_s: f64, airspeed_mps: f64) {
+    if !(dt_s > 0.0 && airspeed_mps > 0.0 && airspeed_mps.is_finite()) {
+        return;
+    }
+    // θ = Δt/T with T = L/V: the filter's time step in units of its time constant.
+    let theta = dt_s * airspeed_mps / d.length_scale_m;
+    if theta.is_nan() {
+        return;
+    }
+    let noise: [f64; 3] = [
+        d.rng.sample(StandardNormal),
+        d.rng.sample(StandardNormal),
+        d.rng.sample(StandardNormal),
+    ];
+    let step = DiscreteDryden::new(theta);
+    d.longitudinal = step.longitudinal_decay * d.longitudinal + step.longitudinal_noise * noise[0];
+    let [s1, s2] = d.lateral;
+    let [[a, b], [c, e]] = step.lateral_transition;
+    let [[l11, _], [l21, l22]] = step.lateral_noise;
+    d.lateral = [
+        a * s1 + b * s2 + l11 * noise[1],
+        c * s1 + e * s2 + l21 * noise[1] + l22 * noise[2],
+    ];
+}
+
+impl WindField {
     /// Advances by `dt_s` (see [`WindField::advance`]) and returns the new wind (constant +
     /// gust) in the local frame for air heading `heading_rad`.
     pub fn sample(&mut self, dt_s: f64, airspeed_mps: f64, heading_rad: f64) -> Vec2 {

@@ -299,8 +299,14 @@ impl StatsAccumulator {
         a: &TelemetryRow,
         b: &TelemetryRow,
     ) {
-        let actual = (vec2(a.x_m, a.y_m) - vec2(b.x_m, b.y_m)).norm();
-        let desired = (vec2(a.vp_x_m, a.vp_y_m) - vec2(b.vp_x_m, b.vp_y_m)).norm();
+        // The two roots side by side, which the compiler issues as one instruction where the
+        // target has it: a large formation takes sixteen per vehicle and tick here, and they
+        // queue for the one unit that also divides. (norm() is norm_squared().sqrt().)
+        let squares = [
+            (vec2(a.x_m, a.y_m) - vec2(b.x_m, b.y_m)).norm_squared(),
+            (vec2(a.vp_x_m, a.vp_y_m) - vec2(b.vp_x_m, b.vp_y_m)).norm_squared(),
+        ];
+        let [actual, desired] = squares.map(f64::sqrt);
         let e = (actual - desired).abs();
         formation.pair_samples += 1;
         *sum_pair += e;

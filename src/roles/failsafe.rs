@@ -88,7 +88,10 @@ impl Ordering {
 }
 
 fn all_finite(values: &[f64]) -> bool {
-    values.iter().all(|v| v.is_finite())
+    // |v| < ∞ fails for ±∞ and NaN; folded without short-circuits (branch-free).
+    values
+        .iter()
+        .fold(true, |all, v| all & (v.abs() < f64::INFINITY))
 }
 
 /// Validation of what a vehicle process receives: its own state from the plant and its own
@@ -386,6 +389,7 @@ impl PlantFaults {
     }
 
     /// Validates a command for the current `tick` of a fleet of `vehicles`; returns why not.
+    #[inline(always)]
     pub fn admit_command(
         &mut self,
         cmd: &CommandMsg,
@@ -435,13 +439,25 @@ fn check_command(
     vehicles: usize,
     status: Status,
 ) -> Result<(), &'static str> {
-    if cmd.header.version != PROTOCOL_VERSION {
-        Err("version")
-    } else if cmd.vehicle as usize >= vehicles {
-        Err("out_of_range")
-    } else if cmd.header.sender != cmd.vehicle {
-        Err("sender")
-    } else if !all_finite(&[
+    // Every condition at once, without short-circuits, for the common case (every command of
+    // a healthy fleet): choosing among the reasons cost a tenth of a vehicle step.
+    let fine = (cmd.header.version == PROTOCOL_VERSION)
+        & ((cmd.vehicle as usize) < vehicles)
+        & (cmd.header.sender == cmd.vehicle)
+        & all_finite(&command_numbers(cmd))
+        & ((cmd.stage as usize) < Stage::ALL.len())
+        & (cmd.header.tick == tick)
+        & (status == Status::Ok);
+    if fine {
+        Ok(())
+    } else {
+        rejection_reason(cmd, tick, vehicles, status)
+    }
+}
+
+/// The numbers of a command, which must be finite.
+fn command_numbers(cmd: &CommandMsg) -> [f64; 7] {
+    [
         cmd.lat_accel_mps2,
         cmd.along_accel_mps2,
         cmd.ref_x_m,
@@ -449,7 +465,25 @@ fn check_command(
         cmd.vp_x_m,
         cmd.vp_y_m,
         cmd.tracking_error_m,
-    ]) {
+    ]
+}
+
+/// Why [`check_command`] refuses `cmd`: the first condition it fails, in the order listed there.
+#[cold]
+#[inline(never)]
+fn rejection_reason(
+    cmd: &CommandMsg,
+    tick: u64,
+    vehicles: usize,
+    status: Status,
+) -> Result<(), &'static str> {
+    if cmd.header.version != PROTOCOL_VERSION {
+        Err("version")
+    } else if cmd.vehicle as usize >= vehicles {
+        Err("out_of_range")
+    } else if cmd.header.sender != cmd.vehicle {
+        Err("sender")
+    } else if !all_finite(&command_numbers(cmd)) {
         Err("non_finite")
     } else if Stage::from_code(cmd.stage).is_none() {
         Err("out_of_range")
@@ -596,6 +630,64 @@ mod tests {
 
     fn command(vehicle: u32, seq: u64, tick: u64) -> CommandMsg {
         CommandMsg::for_test(vehicle, seq, tick)
+    }
+
+    #[test]
+    fn the_common_case_check_agrees_with_the_reasons_on_every_combination_of_faults() {
+        // Eight ways to spoil a command; every subset of them, each field non-finite in turn.
+        let (vehicles, tick) = (5, 7);
+        let mut checked = 0;
+        for faults in 0u32..1 << 8 {
+            for field in 0..7 {
+                let mut c = command(3, 1, tick);
+                let mut status = Status::Ok;
+                let has = |k: u32| faults & (1 << k) != 0;
+                if has(0) {
+                    c.header.version = PROTOCOL_VERSION + 1;
+                }
+                if has(1) {
+                    c.vehicle = vehicles as u32 + field;
+                }
+                if has(2) {
+                    c.header.sender = c.vehicle + 1;
+                } else {
+                    c.header.sender = c.vehicle;
+                }
+                if has(3) {
+                    let value = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY][field as usize % 3];
+                    *[
+                        &mut c.lat_accel_mps2,
+                        &mut c.along_accel_mps2,
+                        &mut c.ref_x_m,
+                        &mut c.ref_y_m,
+                        &mut c.vp_x_m,
+                        &mut c.vp_y_m,
+                        &mut c.tracking_error_m,
+                    ][field as usize] = value;
+                }
+                if has(4) {
+                    c.stage = Stage::ALL.len() as u32 + field;
+                }
+                if has(5) {
+                    c.header.tick = tick + 1;
+                }
+                if has(6) {
+                    status = Status::Failsafe;
+                }
+                if has(7) {
+                    status = Status::Lost;
+                }
+                let verdict = check_command(&c, tick, vehicles, status);
+                assert_eq!(
+                    verdict,
+                    rejection_reason(&c, tick, vehicles, status),
+                    "faults {faults:08b}, field {field}"
+                );
+                assert_eq!(verdict.is_ok(), faults == 0, "faults {faults:08b}");
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 256 * 7);
     }
 
     #[test]

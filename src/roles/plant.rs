@@ -24,10 +24,9 @@ pub struct Plant {
     dt_s: f64,
     tick: u64,
     airframes: Vec<Airframe>,
-    /// The command applied at the current tick, one per vehicle.
-    pending: Vec<Option<CommandMsg>>,
-    /// The last command each vehicle sent, held when a command is late (realtime mode).
-    last: Vec<Option<CommandMsg>>,
+    /// Each vehicle's command for the current tick and the last one it flew (held when a
+    /// command is late, in realtime mode).
+    commands: Vec<CommandSlots>,
     pub energy_j: Vec<f64>,
     pub distance_m: Vec<f64>,
     /// Commands refused (wrong vehicle id, stale tick, non-finite numbers).
@@ -101,8 +100,7 @@ impl Plant {
             dt_s,
             tick: 0,
             airframes,
-            pending: vec![None; n],
-            last: vec![None; n],
+            commands: vec![CommandSlots::default(); n],
             energy_j: vec![0.0; n],
             distance_m: vec![0.0; n],
             rejected_commands: 0,
@@ -207,6 +205,7 @@ impl Plant {
 
     /// Takes a vehicle's command for the current tick. Returns false (and counts it) when the
     /// command is for another tick, an unknown vehicle, or carries non-finite numbers.
+    #[inline(always)]
     pub fn actuate(&mut self, cmd: &CommandMsg) -> bool {
         let index = cmd.vehicle as usize;
         // Also refuses other protocol versions, replays and commands for airframes whose
@@ -219,7 +218,7 @@ impl Plant {
             self.rejected_commands += 1;
             return false;
         }
-        self.pending[index] = Some(*cmd);
+        self.commands[index].set_pending(cmd);
         true
     }
 
@@ -249,13 +248,13 @@ impl Plant {
         let refused = Mutex::new(Vec::new());
         pool.install(|| {
             use rayon::prelude::*;
-            (commands, &mut self.pending[..], order)
+            (commands, &mut self.commands[..], order)
                 .into_par_iter()
                 .with_min_len(MIN_STEPS_PER_TASK)
                 .enumerate()
-                .for_each(|(i, (command, pending, order))| {
+                .for_each(|(i, (command, slots, order))| {
                     match admit_command_in(command, tick, n, status[i], order) {
-                        Ok(()) => *pending = Some(*command),
+                        Ok(()) => slots.set_pending(command),
                         Err(reason) => refused
                             .lock()
                             .unwrap_or_else(|poisoned| poisoned.into_inner())
@@ -274,7 +273,7 @@ impl Plant {
 
     /// Whether every vehicle in `vehicles` has a command for the current tick.
     pub fn has_command(&self, vehicle: usize) -> bool {
-        self.pending[vehicle].is_some()
+        self.commands[vehicle].pending().is_some()
     }
 
     /// Integrates one control step. Every vehicle flies its command for this tick, or holds its
@@ -290,8 +289,7 @@ impl Plant {
         };
         let airframes = (
             &mut self.airframes,
-            &mut self.pending,
-            &mut self.last,
+            &mut self.commands,
             &mut self.energy_j,
             &mut self.distance_m,
         );
@@ -308,16 +306,15 @@ impl Plant {
                 );
             }),
             _ => {
-                let (airframes, pending, last, energy_j, distance_m) = airframes;
+                let (airframes, commands, energy_j, distance_m) = airframes;
                 rows.extend(
                     airframes
                         .iter_mut()
-                        .zip(pending)
-                        .zip(last)
+                        .zip(commands)
                         .zip(energy_j)
                         .zip(distance_m)
                         .enumerate()
-                        .map(|(i, ((((a, p), l), e), d))| tick.step(i, (a, p, l, e, d))),
+                        .map(|(i, (((a, c), e), d))| tick.step(i, (a, c, e, d))),
                 );
             }
         }
@@ -346,14 +343,53 @@ impl Sensor<'_> {
     }
 }
 
-/// One airframe's share of a tick: its airframe, pending and last command, energy and distance.
+/// One airframe's share of a tick: its airframe, commands, energy and distance.
 type AirframeSlots<'a> = (
     &'a mut Airframe,
-    &'a mut Option<CommandMsg>,
-    &'a mut Option<CommandMsg>,
+    &'a mut CommandSlots,
     &'a mut f64,
     &'a mut f64,
 );
+
+/// A vehicle's command for the current tick, if one arrived, and the last one it flew. Two
+/// slots that swap roles when the command of the tick is flown: a command is copied once, when
+/// it is admitted (copying it on to "last" every step was a fiftieth of a vehicle step).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct CommandSlots {
+    slots: [Option<CommandMsg>; 2],
+    /// Whether the second slot holds the last command flown (the other is the pending one).
+    last_in_second: bool,
+}
+
+impl CommandSlots {
+    fn pending_slot(&self) -> usize {
+        usize::from(!self.last_in_second)
+    }
+
+    fn pending(&self) -> Option<&CommandMsg> {
+        self.slots[self.pending_slot()].as_ref()
+    }
+
+    fn last(&self) -> Option<&CommandMsg> {
+        self.slots[usize::from(self.last_in_second)].as_ref()
+    }
+
+    fn set_pending(&mut self, command: &CommandMsg) {
+        self.slots[self.pending_slot()] = Some(*command);
+    }
+
+    fn clear_pending(&mut self) {
+        self.slots[self.pending_slot()] = None;
+    }
+
+    /// The pending command (if any) was flown: it becomes the last one, and nothing is pending.
+    fn flown(&mut self) {
+        if self.pending().is_some() {
+            self.last_in_second = !self.last_in_second;
+            self.clear_pending();
+        }
+    }
+}
 
 /// What every airframe's step of one tick reads (shared by the threads).
 struct TickContext<'a> {
@@ -367,17 +403,16 @@ struct TickContext<'a> {
 impl TickContext<'_> {
     /// Flies vehicle `i` through the tick; returns its telemetry row.
     fn step(&self, i: usize, slots: AirframeSlots) -> TelemetryRow {
-        let (airframe, pending, last, energy_j, distance_m) = slots;
+        let (airframe, commands, energy_j, distance_m) = slots;
         let status = self.faults.status(i);
-        let arrived = pending.take();
         // Borrowed, not copied: a command is a hundred bytes, read here a dozen times.
-        let cmd = match &arrived {
+        let cmd = match commands.pending() {
             Some(c) => Some(c),
             None => {
                 if status == Status::Ok {
                     self.held.fetch_add(1, Ordering::Relaxed);
                 }
-                last.as_ref().filter(|_| status != Status::Lost)
+                commands.last().filter(|_| status != Status::Lost)
             }
         };
         let s = airframe.state();
@@ -413,15 +448,15 @@ impl TickContext<'_> {
             status,
         };
         if status == Status::Lost {
-            // Out of the simulation: it neither flies nor spends energy.
+            // Out of the simulation: it neither flies nor spends energy, and a command that
+            // arrived is dropped.
+            commands.clear_pending();
             return row;
         }
         let report = airframe.step(actuation, self.dt_s);
         *energy_j += report.energy_j;
         *distance_m += report.distance_m;
-        if arrived.is_some() {
-            *last = arrived;
-        }
+        commands.flown();
         row
     }
 }
@@ -463,7 +498,7 @@ impl Plant {
         };
         let s = airframe.state();
         let (position, heading) = (s.position, s.heading_rad);
-        self.pending[vehicle] = None;
+        self.commands[vehicle].clear_pending();
         self.faults.mark_lost(vehicle, position, heading)
     }
 
@@ -486,7 +521,7 @@ impl Plant {
             }
             let state = self.state_msg(i, 0);
             if let Some(pilot) = self.faults.pilot(i) {
-                self.pending[i] = Some(pilot.on_state(&state));
+                self.commands[i].set_pending(&pilot.on_state(&state));
             }
         }
     }
@@ -508,6 +543,53 @@ mod tests {
             1,
             initial,
         )
+    }
+
+    #[test]
+    fn a_late_command_holds_the_last_one_flown_and_a_lost_vehicles_is_dropped() {
+        let mut plant = plant(2);
+        let command = |vehicle: u32, tick: u64, lat: f64| {
+            let mut c = CommandMsg::for_test(vehicle, tick, tick);
+            c.lat_accel_mps2 = lat;
+            c
+        };
+        let mut flown = Vec::new();
+        let mut tick = |plant: &mut Plant, commands: &[CommandMsg]| {
+            for c in commands {
+                assert!(plant.actuate(c));
+            }
+            let pending: Vec<bool> = (0..2).map(|v| plant.has_command(v)).collect();
+            let mut rows = Vec::new();
+            plant.advance(&mut rows);
+            flown.push((
+                pending,
+                rows.iter().map(|r| r.lat_accel_mps2).collect::<Vec<_>>(),
+            ));
+        };
+        tick(&mut plant, &[command(0, 0, 1.5), command(1, 0, -2.0)]);
+        tick(&mut plant, &[command(1, 1, -2.5)]);
+        tick(&mut plant, &[]);
+        tick(&mut plant, &[command(0, 3, 0.5), command(1, 3, 3.0)]);
+        // Vehicle 1's command of tick 4 is admitted, then its controller is declared lost.
+        assert!(plant.actuate(&command(1, 4, 9.0)));
+        assert!(plant.mark_lost(1));
+        assert!(!plant.has_command(1));
+        tick(&mut plant, &[]);
+        assert_eq!(
+            flown,
+            [
+                (vec![true, true], vec![1.5, -2.0]),
+                (vec![false, true], vec![1.5, -2.5]),
+                (vec![false, false], vec![1.5, -2.5]),
+                (vec![true, true], vec![0.5, 3.0]),
+                // Vehicle 0 holds 0.5; vehicle 1's failsafe (no autopilot configured: hold
+                // the last command) flies the last command it flew, not the dropped 9.0.
+                (vec![false, false], vec![0.5, 3.0]),
+            ]
+        );
+        assert_eq!(plant.status(1), Status::Failsafe);
+        // Held while live: vehicle 0 at ticks 1, 2 and 4, vehicle 1 at tick 2.
+        assert_eq!(plant.held_commands, 4);
     }
 
     #[test]
@@ -545,7 +627,7 @@ mod tests {
                 serial.actuate_all(&commands);
                 parallel.actuate_all(&commands);
             }
-            assert_eq!(serial.pending, parallel.pending, "tick {tick}");
+            assert_eq!(serial.commands, parallel.commands, "tick {tick}");
             let (mut rows_serial, mut rows_parallel) = (Vec::new(), Vec::new());
             serial.advance(&mut rows_serial);
             parallel.advance(&mut rows_parallel);
