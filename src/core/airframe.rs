@@ -391,26 +391,32 @@ impl Airframe {
         let params = &self.model.params;
         // Almost every step stays within the airspeed limits: one segment, flown directly
         // (the splitting iterator cost a twentieth of a step).
-        let air_path = if speed_limit_reached(speed0, along, duration, params).is_none() {
-            let whole = Segment {
-                speed0,
-                accel: along,
-                duration,
-            };
-            // 0 + …: the loop's sum below, to the sign of a zero.
-            0.0 + self.fly_segment(whole, turn, turn_rate, wind, report)
-        } else {
-            let mut air_path = 0.0;
-            for segment in speed_segments(speed0, along, duration, params) {
-                // A step split at a speed limit turns by the rate times each part's duration.
-                let theta = if segment.duration == duration {
-                    turn
-                } else {
-                    turn_rate * segment.duration
+        let air_path = match speed_limit_reached(speed0, along, duration, params) {
+            None => {
+                let whole = Segment {
+                    speed0,
+                    accel: along,
+                    duration,
                 };
-                air_path += self.fly_segment(segment, theta, turn_rate, wind, report);
+                // 0 + …: the loop's sum below, to the sign of a zero.
+                0.0 + self.fly_segment(whole, turn, turn_rate, wind, report)
             }
-            air_path
+            Some(limit) => {
+                let mut air_path = 0.0;
+                for segment in split_at_speed_limit(speed0, along, duration, limit)
+                    .into_iter()
+                    .flatten()
+                {
+                    // A step split at a speed limit turns by the rate times each part's duration.
+                    let theta = if segment.duration == duration {
+                        turn
+                    } else {
+                        turn_rate * segment.duration
+                    };
+                    air_path += self.fly_segment(segment, theta, turn_rate, wind, report);
+                }
+                air_path
+            }
         };
         air_path / duration
     }
@@ -494,25 +500,33 @@ fn speed_segments(
             }),
             None,
         ],
-        Some(limit) => {
-            let reach = ((limit - speed0) / accel).max(0.0).min(duration);
-            [
-                Some(Segment {
-                    speed0,
-                    accel,
-                    duration: reach,
-                })
-                .filter(|s| s.duration > 0.0),
-                Some(Segment {
-                    speed0: limit,
-                    accel: 0.0,
-                    duration: duration - reach,
-                })
-                .filter(|s| s.duration > 0.0),
-            ]
-        }
+        Some(limit) => split_at_speed_limit(speed0, accel, duration, limit),
     };
     segments.into_iter().flatten()
+}
+
+/// [`speed_segments`] when the airspeed reaches `limit` within `duration`.
+fn split_at_speed_limit(
+    speed0: f64,
+    accel: f64,
+    duration: f64,
+    limit: f64,
+) -> [Option<Segment>; 2] {
+    let reach = ((limit - speed0) / accel).max(0.0).min(duration);
+    [
+        Some(Segment {
+            speed0,
+            accel,
+            duration: reach,
+        })
+        .filter(|s| s.duration > 0.0),
+        Some(Segment {
+            speed0: limit,
+            accel: 0.0,
+            duration: duration - reach,
+        })
+        .filter(|s| s.duration > 0.0),
+    ]
 }
 
 /// The airspeed limit that accelerating at `accel` from `speed0` reaches within `duration`.

@@ -114,31 +114,26 @@ pub fn segment_energy_j(
     if v0.is_nan() || v1.is_nan() || v0 <= 0.0 || v1 <= 0.0 {
         return f64::INFINITY;
     }
-    if v0 == v1 {
-        // Constant speed (cruise): the means below are v³, 1/v and v, which is what the
-        // general sums round to at v1 = v0 (c + c + c + c is 4c exactly, and a quarter of it c)
-        // unless 4c overflows; the general form then keeps its infinity.
-        let cube = v0 * v0 * v0;
-        if cube <= f64::MAX / 4.0 {
-            let turn_over_g = turn_rate_rps / params.g;
-            return duration_s
-                * (params.c1 * cube
-                    + params.c2 * (1.0 / v0)
-                    + params.c2 * turn_over_g * turn_over_g * v0);
-        }
-    }
-    let mean_cube = (v0 * v0 * v0 + v0 * v0 * v1 + v0 * v1 * v1 + v1 * v1 * v1) / 4.0;
-    // ln(V1/V0)/(V1 − V0) = ln(1 + x)/(x·V0) with x = (V1 − V0)/V0; ln_1p keeps it accurate when
-    // the speed barely changes, and the x = 0 limit is 1/V0.
-    let x = (v1 - v0) / v0;
-    let mean_inverse = if x == 0.0 {
-        1.0 / v0
-    } else if x.abs() < LN_1P_SERIES_BELOW {
-        (1.0 + x * polynomial(&LN_1P_OVER_X_SERIES, x)) / v0
+    let cube = v0 * v0 * v0;
+    // Constant speed (cruise): the means are v³, 1/v and v, which is what the general sums
+    // round to at v1 = v0 (c + c + c + c is 4c exactly, and a quarter of it c) unless 4c
+    // overflows; the general form then keeps its infinity.
+    let (mean_cube, mean_inverse, mean_speed) = if v0 == v1 && cube <= f64::MAX / 4.0 {
+        (cube, 1.0 / v0, v0)
     } else {
-        x.ln_1p() / (x * v0)
+        let mean_cube = (cube + v0 * v0 * v1 + v0 * v1 * v1 + v1 * v1 * v1) / 4.0;
+        // ln(V1/V0)/(V1 − V0) = ln(1 + x)/(x·V0) with x = (V1 − V0)/V0; ln_1p keeps it
+        // accurate when the speed barely changes, and the x = 0 limit is 1/V0.
+        let x = (v1 - v0) / v0;
+        let mean_inverse = if x == 0.0 {
+            1.0 / v0
+        } else if x.abs() < LN_1P_SERIES_BELOW {
+            (1.0 + x * polynomial(&LN_1P_OVER_X_SERIES, x)) / v0
+        } else {
+            x.ln_1p() / (x * v0)
+        };
+        (mean_cube, mean_inverse, 0.5 * (v0 + v1))
     };
-    let mean_speed = 0.5 * (v0 + v1);
     let turn_over_g = turn_rate_rps / params.g;
     duration_s
         * (params.c1 * mean_cube

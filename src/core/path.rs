@@ -378,6 +378,8 @@ fn line_direction(from: &Vec2, to: &Vec2) -> Vec2 {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Polyline {
     points: Vec<Vec2>,
+    /// The arc length at each vertex. The segments hold the same numbers; this dense copy is
+    /// what the binary searches run over (an eighth of the memory per step of the search).
     cumulative_m: Vec<f64>,
     /// What the queries read of each segment, side by side (see [`SegmentGeometry`]).
     segments: Vec<SegmentGeometry>,

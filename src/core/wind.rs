@@ -163,6 +163,21 @@ impl WindField {
             advance_turbulence(d, dt_s, airspeed_mps);
         }
     }
+
+    /// Advances by `dt_s` (see [`WindField::advance`]) and returns the new wind (constant +
+    /// gust) in the local frame for air heading `heading_rad`.
+    pub fn sample(&mut self, dt_s: f64, airspeed_mps: f64, heading_rad: f64) -> Vec2 {
+        self.advance(dt_s, airspeed_mps);
+        self.current(heading_rad)
+    }
+
+    fn gust_body(&self, heading_rad: f64) -> Vec2 {
+        let (u, v) = self.gust_components();
+        if u == 0.0 && v == 0.0 {
+            return Vec2::zeros();
+        }
+        u * unit(heading_rad) + v * unit(heading_rad + std::f64::consts::FRAC_PI_2)
+    }
 }
 
 /// [`WindField::advance`] of the turbulence `d`.
@@ -190,23 +205,6 @@ fn advance_turbulence(d: &mut DrydenState, dt_s: f64, airspeed_mps: f64) {
         a * s1 + b * s2 + l11 * noise[1],
         c * s1 + e * s2 + l21 * noise[1] + l22 * noise[2],
     ];
-}
-
-impl WindField {
-    /// Advances by `dt_s` (see [`WindField::advance`]) and returns the new wind (constant +
-    /// gust) in the local frame for air heading `heading_rad`.
-    pub fn sample(&mut self, dt_s: f64, airspeed_mps: f64, heading_rad: f64) -> Vec2 {
-        self.advance(dt_s, airspeed_mps);
-        self.current(heading_rad)
-    }
-
-    fn gust_body(&self, heading_rad: f64) -> Vec2 {
-        let (u, v) = self.gust_components();
-        if u == 0.0 && v == 0.0 {
-            return Vec2::zeros();
-        }
-        u * unit(heading_rad) + v * unit(heading_rad + std::f64::consts::FRAC_PI_2)
-    }
 }
 
 /// With z the output of 1/(1 + Ts)² and the normalised states s1 = z/std(z), s2 = ż/std(ż), the

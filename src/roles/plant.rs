@@ -546,7 +546,7 @@ mod tests {
     }
 
     #[test]
-    fn a_late_command_holds_the_last_one_flown_and_a_lost_vehicles_is_dropped() {
+    fn a_late_command_holds_the_last_one_flown_and_a_lost_vehicles_command_is_dropped() {
         let mut plant = plant(2);
         let command = |vehicle: u32, tick: u64, lat: f64| {
             let mut c = CommandMsg::for_test(vehicle, tick, tick);
