@@ -83,12 +83,22 @@ pub struct Aim {
 
 /// Where a polyline query found its closest point: the arc length (the next query searches
 /// the window around it) and the segment (where that search starts: a few segments away, where
-/// a binary search over thousands of vertices would cost more than the rest of the query). The
-/// segment only speeds the search up: the answer depends on the arc length alone.
+/// a binary search over thousands of vertices would cost more than the rest of the query); and
+/// the segment its reference march started on (where the next march's start is walked to
+/// from). The segments only speed the searches up: the answer depends on the arc length alone.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PathHint {
     pub s_m: f64,
     pub segment: usize,
+    pub ahead_segment: usize,
+}
+
+/// Where a polyline query's two searches start: the closest point's, and the reference
+/// march's (None: found without a start).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct SearchStarts {
+    closest: Option<usize>,
+    ahead: Option<usize>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -192,21 +202,23 @@ impl Path {
     /// The Park–Deyst–How reference point: the point of the path at distance `lookahead_m` from
     /// `p`, ahead in the direction of travel. See [`ReferenceKind`] for the cases without one.
     pub fn reference(&self, p: &Vec2, lookahead_m: f64, hint_s_m: Option<f64>) -> Reference {
-        self.reference_near(p, lookahead_m, hint_s_m, None).0
+        self.reference_near(p, lookahead_m, hint_s_m, SearchStarts::default())
+            .0
     }
 
-    /// [`Path::reference`], starting a polyline's search at segment `near` when given; also
-    /// returns the segment the closest point was found on (0 for circles and lines).
+    /// [`Path::reference`], starting a polyline's searches at the segments `starts` when
+    /// given; also returns the segments they found (the closest point's, and the one the
+    /// reference march started on; 0 for circles and lines).
     fn reference_near(
         &self,
         p: &Vec2,
         lookahead_m: f64,
         hint_s_m: Option<f64>,
-        near: Option<usize>,
-    ) -> (Reference, usize) {
+        starts: SearchStarts,
+    ) -> (Reference, (usize, usize)) {
         // Polylines: the segment the closest point lies on starts the search for the reference.
         let (closest, found_on) = match self {
-            Path::Polyline(poly) => poly.closest_with_segment(p, hint_s_m, near),
+            Path::Polyline(poly) => poly.closest_with_segment(p, hint_s_m, starts.closest),
             _ => (self.closest(p, hint_s_m), 0),
         };
         if closest.distance_m >= lookahead_m {
@@ -216,9 +228,10 @@ impl Path {
                 kind: ReferenceKind::Capture,
                 closest,
             };
-            return (capture, found_on);
+            // No march: the last one's start stays the next one's.
+            return (capture, (found_on, starts.ahead.unwrap_or(found_on)));
         }
-        let reference = match self {
+        let (reference, ahead) = match self {
             Path::Circle {
                 centre,
                 radius_m,
@@ -226,27 +239,29 @@ impl Path {
             } => {
                 // The point `aim` steers by, with its arc length added.
                 let aim = circle_aim(centre, *radius_m, *turn, p, lookahead_m);
-                Reference {
+                let reference = Reference {
                     point: aim.point,
                     s_m: circle_arc_length(centre, *radius_m, *turn, &aim.point),
                     kind: aim.kind,
                     closest,
-                }
+                };
+                (reference, 0)
             }
             Path::Line { .. } => {
                 let ahead =
                     (lookahead_m * lookahead_m - closest.distance_m * closest.distance_m).sqrt();
                 let s = closest.s_m + ahead;
-                Reference {
+                let reference = Reference {
                     point: self.point_at(s).0,
                     s_m: s,
                     kind: ReferenceKind::OnLookahead,
                     closest,
-                }
+                };
+                (reference, 0)
             }
-            Path::Polyline(poly) => poly.reference(p, lookahead_m, closest, found_on),
+            Path::Polyline(poly) => poly.reference(p, lookahead_m, closest, found_on, starts.ahead),
         };
-        (reference, found_on)
+        (reference, (found_on, ahead))
     }
 
     /// What guidance needs of [`Path::reference`]: the same reference point and distance, and
@@ -262,12 +277,12 @@ impl Path {
             } => circle_aim(centre, *radius_m, *turn, p, lookahead_m),
             Path::Line { from, to } => line_aim(from, to, p, lookahead_m),
             Path::Polyline(_) => {
-                let (r, segment) = self.reference_near(
-                    p,
-                    lookahead_m,
-                    hint.map(|h| h.s_m),
-                    hint.map(|h| h.segment),
-                );
+                let starts = SearchStarts {
+                    closest: hint.map(|h| h.segment),
+                    ahead: hint.map(|h| h.ahead_segment),
+                };
+                let (r, (segment, ahead_segment)) =
+                    self.reference_near(p, lookahead_m, hint.map(|h| h.s_m), starts);
                 Aim {
                     point: r.point,
                     kind: r.kind,
@@ -275,6 +290,7 @@ impl Path {
                     hint: Some(PathHint {
                         s_m: r.closest.s_m,
                         segment,
+                        ahead_segment,
                     }),
                 }
             }
@@ -622,9 +638,13 @@ impl Polyline {
         // ending on a bound: i is the window's first segment when !above_first(i) and its last
         // when !below_last(i). The bounds' binary searches are left to the (rare) scan: at the
         // path's ends, where every query stops on a bound, they were a fifth of a query.
-        let on_inner_first = !above_first(i) && i > 0;
-        let on_inner_last = !below_last(i) && i + 1 < segments;
-        if on_inner_first || on_inner_last {
+        let (at_first, at_last) = (!above_first(i), !below_last(i));
+        let on_inner_first = at_first && i > 0;
+        let on_inner_last = at_last && i + 1 < segments;
+        // A window of one segment (a straight leg longer than the window) is segment i alone,
+        // which the walk has measured: a scan of it would add only the bounds' searches.
+        let window_is_segment_i = at_first && at_last;
+        if (on_inner_first || on_inner_last) && !window_is_segment_i {
             return self.scan_closest(p, self.segment_at(low), self.segment_at(high));
         }
         (best.closest(), i)
@@ -639,26 +659,31 @@ impl Polyline {
     /// the vehicle, so no segment that ends before `s + L − d` holds the crossing (the
     /// margin keeps that true in rounded arithmetic). On 2 m segments and L = 60 m the march
     /// then visits one or two segments instead of thirty.
-    /// `found_on` is the segment the closest point was found on (a start for local searches).
+    /// `found_on` is the segment the closest point was found on (a start for local searches),
+    /// `ahead_near` the segment the previous query's march started on: the reference moves a
+    /// few metres a step, so its segment is walked to from there. Also returns the segment the
+    /// march started on.
     fn reference(
         &self,
         p: &Vec2,
         lookahead_m: f64,
         closest: Closest,
         found_on: usize,
-    ) -> Reference {
+        ahead_near: Option<usize>,
+    ) -> (Reference, usize) {
         let last = self.segment_count() - 1;
         let closest_segment = self.segment_near(closest.s_m, found_on);
         let margin = 1e-6 * lookahead_m;
         let unreachable_before = closest.s_m + (lookahead_m - closest.distance_m) - margin;
-        // Segments of a sampled curve have about the same length nearby, so the segment that
-        // far ahead is guessed from the closest one's length and walked to from there.
-        let segments_ahead =
-            (unreachable_before - closest.s_m) * self.segments[closest_segment].inverse_length;
-        let guess = closest_segment.saturating_add(segments_ahead.max(0.0) as usize);
-        let mut i = self
-            .segment_near(unreachable_before, guess)
-            .max(closest_segment);
+        let start = ahead_near.unwrap_or_else(|| {
+            // Segments of a sampled curve have about the same length nearby, so the segment
+            // that far ahead is guessed from the closest one's length.
+            let segments_ahead =
+                (unreachable_before - closest.s_m) * self.segments[closest_segment].inverse_length;
+            closest_segment.saturating_add(segments_ahead.max(0.0) as usize)
+        });
+        let march_start = self.segment_near(unreachable_before, start);
+        let mut i = march_start.max(closest_segment);
         loop {
             let (a, dir, s0, len) = self.segment(i);
             let t_from = if i == closest_segment {
@@ -669,21 +694,23 @@ impl Polyline {
             let t_to = if i == last { f64::INFINITY } else { len };
             if let Some(t) = ray_circle_exit(&a, &dir, p, lookahead_m, t_from, t_to) {
                 let s = s0 + t;
-                return Reference {
+                let reference = Reference {
                     point: a + t * dir,
                     s_m: s,
                     kind: ReferenceKind::OnLookahead,
                     closest,
                 };
+                return (reference, march_start);
             }
             if i == last {
                 // Unreachable in exact arithmetic (a ray always leaves a disc); fall back to capture.
-                return Reference {
+                let capture = Reference {
                     point: closest.point,
                     s_m: closest.s_m,
                     kind: ReferenceKind::Capture,
                     closest,
                 };
+                return (capture, march_start);
             }
             i += 1;
         }
@@ -981,6 +1008,8 @@ mod tests {
                 Just(Some(f64::INFINITY)),
                 Just(Some(f64::NEG_INFINITY)),
             ],
+            // Where the hinted searches start: anywhere, even past the last segment.
+            (closest_start, ahead_start) in (0usize..2_500, 0usize..2_500),
         ) {
             let (piece, poly) = winding_polyline();
             let p = vec2(x, piece.y(x.clamp(0.0, 3_000.0)) + offset);
@@ -991,6 +1020,16 @@ mod tests {
             let got = path.reference(&p, lookahead, hint);
             prop_assert_eq!(got, plain_reference(&poly, &p, lookahead, hint));
             prop_assert_eq!(path.closest(&p, hint), got.closest);
+            // The starts only speed the searches up: the same answer from any of them.
+            let started = path.aim(&p, lookahead, hint.map(|s_m| PathHint {
+                s_m,
+                segment: closest_start,
+                ahead_segment: ahead_start,
+            }));
+            prop_assert_eq!(
+                (started.point, started.kind, started.distance_m),
+                (got.point, got.kind, got.closest.distance_m)
+            );
         }
 
         #[test]
@@ -1001,6 +1040,31 @@ mod tests {
             let (_, poly) = winding_polyline();
             prop_assert_eq!(poly.segment_near(s, near), poly.segment_at(s));
         }
+    }
+
+    #[test]
+    fn a_leg_longer_than_the_search_window_is_answered_as_the_plain_search_does() {
+        // The paper's group path starts with a 1 km straight leg from area A: there the window
+        // around a hint is that one segment, which the walk answers without a scan.
+        let mut points = vec![vec2(-3.0 * POLYLINE_SEARCH_WINDOW_M, 0.0)];
+        points.extend((0..=200).map(|k| vec2(2.0 * k as f64, 50.0 * (0.02 * k as f64).sin())));
+        let poly = Polyline::new(points).unwrap();
+        let path = Path::Polyline(poly.clone());
+        let mut compared = 0;
+        for k in 0..400 {
+            let x = -3.0 * POLYLINE_SEARCH_WINDOW_M + 5.0 * k as f64;
+            let p = vec2(x, 30.0 * (0.01 * k as f64).cos());
+            for shift in [-700.0, -50.0, 0.0, 3.0, 650.0] {
+                let hint = Some(x + 3.0 * POLYLINE_SEARCH_WINDOW_M + shift);
+                assert_eq!(
+                    path.reference(&p, 60.0, hint),
+                    plain_reference(&poly, &p, 60.0, hint),
+                    "p {p:?} hint {hint:?}"
+                );
+                compared += 1;
+            }
+        }
+        assert_eq!(compared, 2_000);
     }
 
     #[test]

@@ -23,6 +23,9 @@ const MIN_STEPS_PER_TASK: usize = 128;
 pub struct Plant {
     dt_s: f64,
     tick: u64,
+    /// tick·ΔT, kept with the tick: every reading carries it, and converting the tick to a
+    /// float for each of them was half a percent of a vehicle step's instructions.
+    t_s: f64,
     airframes: Vec<Airframe>,
     /// Each vehicle's command for the current tick and the last one it flew (held when a
     /// command is late, in realtime mode).
@@ -99,6 +102,7 @@ impl Plant {
         Plant {
             dt_s,
             tick: 0,
+            t_s: 0.0,
             airframes,
             commands: vec![CommandSlots::default(); n],
             energy_j: vec![0.0; n],
@@ -122,7 +126,7 @@ impl Plant {
     }
 
     pub fn t_s(&self) -> f64 {
-        self.tick as f64 * self.dt_s
+        self.t_s
     }
 
     pub fn vehicles(&self) -> usize {
@@ -320,6 +324,7 @@ impl Plant {
         }
         self.held_commands += tick.held.into_inner();
         self.tick += 1;
+        self.t_s = self.tick as f64 * self.dt_s;
     }
 }
 
