@@ -168,6 +168,9 @@ enum BenchCommand {
         /// Fly the whole mission instead (--ticks ignored) and time it phase by phase.
         #[arg(long)]
         mission: bool,
+        /// With --mission: fly it this many times and print each phase's fastest and median.
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=1000))]
+        repeat: u64,
     },
     /// 64 B ping-pong between two processes, raw iceoryx2 against this project's transport and
     /// its virtual-point channel, event-driven and busy-poll: one-way p50/p99/max and ratios.
@@ -263,7 +266,8 @@ fn main() -> ExitCode {
             ticks,
             threads,
             mission,
-        }) => cli::bench_engine(vehicles, ticks, threads, mission),
+            repeat,
+        }) => cli::bench_engine(vehicles, ticks, threads, mission, repeat as usize),
         Command::Bench(BenchCommand::Ipc {
             iterations,
             warmup,

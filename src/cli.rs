@@ -378,26 +378,42 @@ pub fn bench_fleet(vehicles: usize, ticks: u64, wait: WaitMode) -> Result<(), Cl
 /// `uavbs bench engine`: the in-process engine on the scaled polygon scenario at 10 Hz, with
 /// telemetry off (statistics on), ticks per second, nanoseconds per vehicle step and real-time
 /// factor over `ticks` ticks after one warm-up tick; with `mission`, over the whole mission,
-/// phase by phase (each stage costs differently: a polyline query is not a circle's).
+/// phase by phase (each stage costs differently: a polyline query is not a circle's), `repeat`
+/// times, each phase's fastest and median run.
 pub fn bench_engine(
     vehicles: usize,
     ticks: u64,
     threads: usize,
     mission: bool,
+    repeat: usize,
 ) -> Result<(), CliError> {
     if mission {
-        let phases = engine_mission_bench(vehicles, threads)?;
+        let runs = (0..repeat.max(1))
+            .map(|_| engine_mission_bench(vehicles, threads))
+            .collect::<Result<Vec<_>, _>>()?;
         println!(
-            "in-process engine, {vehicles} vehicles at 10 Hz, {threads} thread(s), whole mission:"
+            "in-process engine, {vehicles} vehicles at 10 Hz, {threads} thread(s), whole mission, \
+             fastest and median of {} run(s):",
+            runs.len()
         );
         println!(
-            "{:<24} {:>7} {:>10} {:>9} {:>12}",
-            "phase", "ticks", "ticks/s", "ns/step", "× real time"
+            "{:<24} {:>7} {:>10} {:>9} {:>12} {:>14}",
+            "phase", "ticks", "ticks/s", "ns/step", "× real time", "median ns/step"
         );
-        for PhaseBench { phase, figures: f } in &phases {
+        for PhaseSpread {
+            phase,
+            fastest: f,
+            median_ns_per_vehicle_step,
+        } in phase_spreads(&runs)
+        {
             println!(
-                "{:<24} {:>7} {:>10.1} {:>9.0} {:>12.1}",
-                phase, f.ticks, f.ticks_per_s, f.ns_per_vehicle_step, f.real_time_factor
+                "{:<24} {:>7} {:>10.1} {:>9.0} {:>12.1} {:>14.0}",
+                phase,
+                f.ticks,
+                f.ticks_per_s,
+                f.ns_per_vehicle_step,
+                f.real_time_factor,
+                median_ns_per_vehicle_step
             );
         }
         return Ok(());
@@ -473,6 +489,41 @@ fn bench_engine_of(
 pub struct PhaseBench {
     pub phase: &'static str,
     pub figures: EngineBench,
+}
+
+/// One phase over repeated mission benchmarks: its fastest run and the median time per step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhaseSpread {
+    pub phase: &'static str,
+    pub fastest: EngineBench,
+    pub median_ns_per_vehicle_step: f64,
+}
+
+/// Each phase of `runs` (results of [`engine_mission_bench`], the same phases in the same
+/// order): the fastest run and the median (of the middle two for an even count). Shared hosts
+/// vary by a tenth from one run to the next, so one run says little.
+pub fn phase_spreads(runs: &[Vec<PhaseBench>]) -> Vec<PhaseSpread> {
+    let Some(first) = runs.first() else {
+        return Vec::new();
+    };
+    (0..first.len())
+        .map(|k| {
+            let mut of_phase: Vec<&EngineBench> = runs.iter().map(|r| &r[k].figures).collect();
+            of_phase.sort_by(|a, b| a.ns_per_vehicle_step.total_cmp(&b.ns_per_vehicle_step));
+            let middle = of_phase.len() / 2;
+            let median_ns_per_vehicle_step = if of_phase.len() % 2 == 1 {
+                of_phase[middle].ns_per_vehicle_step
+            } else {
+                0.5 * (of_phase[middle - 1].ns_per_vehicle_step
+                    + of_phase[middle].ns_per_vehicle_step)
+            };
+            PhaseSpread {
+                phase: first[k].phase,
+                fastest: *of_phase[0],
+                median_ns_per_vehicle_step,
+            }
+        })
+        .collect()
 }
 
 /// Flies the scaled polygon scenario's whole mission in process and times each phase: circling

@@ -311,3 +311,43 @@ fn nearest_slot_pairs_are_the_brute_force_k_nearest() {
         assert_eq!(nearest_slot_pairs(&desired, k), brute, "n {n}, k {k}");
     }
 }
+
+#[test]
+fn repeated_mission_benchmarks_report_each_phases_fastest_run_and_median() {
+    use uavbs::cli::{phase_spreads, EngineBench, PhaseBench};
+    let run = |ns: [f64; 2]| -> Vec<PhaseBench> {
+        ["transfer", "whole mission"]
+            .iter()
+            .zip(ns)
+            .map(|(&phase, ns)| PhaseBench {
+                phase,
+                figures: EngineBench {
+                    vehicles: 10,
+                    ticks: 100,
+                    threads: 1,
+                    ticks_per_s: 1e9 / (ns * 10.0),
+                    ns_per_vehicle_step: ns,
+                    real_time_factor: 0.1 * 1e9 / (ns * 10.0),
+                },
+            })
+            .collect()
+    };
+    // The fastest transfer and the fastest whole mission come from different runs.
+    let runs = vec![
+        run([150.0, 104.0]),
+        run([141.0, 109.0]),
+        run([163.0, 101.0]),
+    ];
+    let spreads = phase_spreads(&runs);
+    assert_eq!(spreads.len(), 2);
+    assert_eq!(spreads[0].phase, "transfer");
+    assert_eq!(spreads[0].fastest, runs[1][0].figures);
+    assert_eq!(spreads[0].median_ns_per_vehicle_step, 150.0);
+    assert_eq!(spreads[1].phase, "whole mission");
+    assert_eq!(spreads[1].fastest, runs[2][1].figures);
+    assert_eq!(spreads[1].median_ns_per_vehicle_step, 104.0);
+    // An even count takes the mean of the middle two; none gives none.
+    let even = phase_spreads(&runs[..2]);
+    assert_eq!(even[1].median_ns_per_vehicle_step, 106.5);
+    assert!(phase_spreads(&[]).is_empty());
+}
