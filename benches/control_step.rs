@@ -149,5 +149,33 @@ fn airframe_step(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, vehicle_step, airframe_step);
+/// A vehicle's first query on a new path has no hint: the closest point of the paper's whole
+/// group path (4,805 segments) from each hexagon slot's start, and from far off the path.
+fn unhinted_closest_point(c: &mut Criterion) {
+    let plan = uavbs::core::mission::MissionPlan::from_config(&Config::paper()).expect("valid");
+    let uavbs::core::mission::PlanKind::Formation(f) = &plan.kind else {
+        unreachable!("the paper scenario is a formation")
+    };
+    let path = uavbs::core::path::Path::Polyline(f.group_path.clone());
+    let mut group = c.benchmark_group("unhinted_closest_point");
+    group
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(2));
+    let start = f.group_path.points()[0];
+    let queries: Vec<_> = f.slot_offsets.iter().map(|o| start + o).collect();
+    group.bench_function("paper group path, from the 6 slots", |b| {
+        b.iter(|| {
+            for q in &queries {
+                black_box(path.closest(black_box(q), None));
+            }
+        })
+    });
+    let far = vec2(-40_000.0, 25_000.0);
+    group.bench_function("paper group path, from 40 km away", |b| {
+        b.iter(|| black_box(path.closest(black_box(&far), None)))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, vehicle_step, airframe_step, unhinted_closest_point);
 criterion_main!(benches);

@@ -399,7 +399,13 @@ pub struct Polyline {
     cumulative_m: Vec<f64>,
     /// What the queries read of each segment, side by side (see [`SegmentGeometry`]).
     segments: Vec<SegmentGeometry>,
+    /// The bounding box (lower and upper corner) of each run of [`SEGMENTS_PER_BOX`] segments'
+    /// vertices: the unhinted closest-point search skips the boxes too far to hold it.
+    boxes: Vec<(Vec2, Vec2)>,
 }
+
+/// Segments per bounding box of a [`Polyline`].
+const SEGMENTS_PER_BOX: usize = 32;
 
 /// One segment of a [`Polyline`] as its queries read it. Kept together, a segment costs a
 /// query one bounds check and one or two cache lines instead of a check and a line in each
@@ -460,10 +466,23 @@ impl Polyline {
                 }
             })
             .collect();
+        let boxes = points
+            .windows(2)
+            .collect::<Vec<_>>()
+            .chunks(SEGMENTS_PER_BOX)
+            .map(|run| {
+                run.iter()
+                    .flat_map(|ends| ends.iter())
+                    .fold((run[0][0], run[0][0]), |(low, high), v| {
+                        (low.inf(v), high.sup(v))
+                    })
+            })
+            .collect();
         Polyline {
             points,
             cumulative_m,
             segments,
+            boxes,
         }
     }
 
@@ -544,6 +563,58 @@ impl Polyline {
         }
     }
 
+    /// [`Polyline::scan_closest`] over every segment, without visiting the segments of boxes
+    /// that are farther from `p` than some segment is: a vehicle's first query on a new path
+    /// has no hint, and a scan of a long path's every segment cost as much as thousands of
+    /// control steps. The same answer, lowest index among equals included.
+    fn closest_of_all(&self, p: &Vec2) -> (Closest, usize) {
+        let segments = self.segment_count();
+        // The first and last segments extend as rays, which their boxes do not bound, so the
+        // first and last boxes are always scanned; a point that is not finite has no distance
+        // to compare boxes by.
+        if self.boxes.len() <= 2 || !(p.x.is_finite() && p.y.is_finite()) {
+            return self.scan_closest(p, 0, segments - 1);
+        }
+        let box_distance_sq = |&(low, high): &(Vec2, Vec2)| {
+            let dx = (low.x - p.x).max(p.x - high.x).max(0.0);
+            let dy = (low.y - p.y).max(p.y - high.y).max(0.0);
+            dx * dx + dy * dy
+        };
+        let box_segments = |k: usize| {
+            let first = k * SEGMENTS_PER_BOX;
+            first..(first + SEGMENTS_PER_BOX).min(segments)
+        };
+        // Any segment's distance bounds the nearest one's; the nearest box's and the rays'
+        // (which no box bounds) are close to it.
+        let nearest_box = (0..self.boxes.len())
+            .min_by(|&a, &b| {
+                box_distance_sq(&self.boxes[a]).total_cmp(&box_distance_sq(&self.boxes[b]))
+            })
+            .expect("more than two boxes");
+        let bound_sq = box_segments(nearest_box)
+            .chain([0, segments - 1])
+            .map(|i| self.closest_on_segment(i, p).distance_sq)
+            .fold(f64::INFINITY, f64::min);
+        // A segment's computed nearest point can lie a rounding error outside its box: the
+        // margin keeps such a segment's box from being skipped.
+        let skip_beyond = bound_sq * (1.0 + 1e-9) + 1e-6;
+        let last_box = self.boxes.len() - 1;
+        let mut best: Option<(Candidate, usize)> = None;
+        for (k, bounds) in self.boxes.iter().enumerate() {
+            if k != 0 && k != last_box && box_distance_sq(bounds) > skip_beyond {
+                continue;
+            }
+            for i in box_segments(k) {
+                let c = self.closest_on_segment(i, p);
+                if best.is_none_or(|(b, _)| c.distance_sq < b.distance_sq) {
+                    best = Some((c, i));
+                }
+            }
+        }
+        let (best, i) = best.expect("the first box is scanned");
+        (best.closest(), i)
+    }
+
     /// The first (lowest-index) nearest segment among `first..=last`, and its index.
     fn scan_closest(&self, p: &Vec2, first: usize, last: usize) -> (Closest, usize) {
         let mut best = (self.closest_on_segment(first, p), first);
@@ -597,7 +668,7 @@ impl Polyline {
     ) -> (Closest, usize) {
         let segments = self.segment_count();
         let Some(h) = hint_s_m else {
-            return self.scan_closest(p, 0, segments - 1);
+            return self.closest_of_all(p);
         };
         // The window is [segment_at(h − W), segment_at(h + W)]. Its bounds are tested one step
         // at a time (cumulative lengths are strictly increasing, so `i < last` is
@@ -1029,6 +1100,35 @@ mod tests {
             prop_assert_eq!(
                 (started.point, started.kind, started.distance_m),
                 (got.point, got.kind, got.closest.distance_m)
+            );
+        }
+
+        #[test]
+        fn the_boxed_search_of_every_segment_equals_the_scan_bit_for_bit(
+            x in -2_000.0f64..5_000.0,
+            y in -2_000.0f64..2_000.0,
+            far in prop_oneof![Just(1.0f64), Just(1e5), Just(1e-3)],
+        ) {
+            let (_, winding) = winding_polyline();
+            // A regular 400-gon: from its centre every segment is at the same distance (ties),
+            // and the path passes each point twice from different sides.
+            let ring = Polyline::new(
+                (0..=400)
+                    .map(|k| 700.0 * unit(std::f64::consts::TAU * k as f64 / 400.0))
+                    .collect(),
+            )
+            .unwrap();
+            let p = vec2(x, y) * far;
+            for poly in [&winding, &ring] {
+                prop_assert_eq!(
+                    poly.closest_of_all(&p),
+                    poly.scan_closest(&p, 0, poly.segment_count() - 1)
+                );
+            }
+            let centre = vec2(0.0, 0.0);
+            prop_assert_eq!(
+                ring.closest_of_all(&centre),
+                ring.scan_closest(&centre, 0, ring.segment_count() - 1)
             );
         }
 
