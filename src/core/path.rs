@@ -228,8 +228,9 @@ impl Path {
                 kind: ReferenceKind::Capture,
                 closest,
             };
-            // No march: the last one's start stays the next one's.
-            return (capture, (found_on, starts.ahead.unwrap_or(found_on)));
+            // No march: the next one starts from the closest point's segment (a start kept from
+            // before a long capture leg could be far behind).
+            return (capture, (found_on, found_on));
         }
         let (reference, ahead) = match self {
             Path::Circle {
@@ -1118,8 +1119,14 @@ mod tests {
                     .collect(),
             )
             .unwrap();
+            // Just over two boxes, and a last box of one segment.
+            let short = |segments: usize| {
+                let vertex = |k: usize| vec2(40.0 * k as f64, 300.0 * (k as f64 * 0.3).sin());
+                Polyline::new((0..=segments).map(vertex).collect()).unwrap()
+            };
+            let (two_boxes, one_over) = (short(40), short(65));
             let p = vec2(x, y) * far;
-            for poly in [&winding, &ring] {
+            for poly in [&winding, &ring, &two_boxes, &one_over] {
                 prop_assert_eq!(
                     poly.closest_of_all(&p),
                     poly.scan_closest(&p, 0, poly.segment_count() - 1)
