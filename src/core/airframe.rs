@@ -443,12 +443,7 @@ impl Airframe {
         let heading_unit = self.heading_unit.take().unwrap_or_else(|| unit(heading));
         self.state.position +=
             arc_displacement_from(heading_unit, speed0, accel, theta, duration) + wind * duration;
-        // Still air (the common case) without a call: ground_path_length's own first answer.
-        report.distance_m += if wind == Vec2::zeros() {
-            (speed0 + 0.5 * accel * duration) * duration
-        } else {
-            ground_path_length(heading, speed0, accel, turn_rate, duration, wind)
-        };
+        report.distance_m += ground_path_length(heading, speed0, accel, turn_rate, duration, wind);
         report.energy_j +=
             segment_energy_j(&self.model.energy, speed0, speed1, turn_rate, duration);
         self.state.heading_rad = heading + theta;
@@ -715,9 +710,9 @@ const GAUSS_LEGENDRE_5: [(f64, f64); 5] = [
 
 /// ∫‖V(t)·unit(heading + ωt) + wind‖ dt over the segment. In still air the integrand is the linear
 /// V(t), integrated exactly; with wind it is smooth and 5-point Gauss–Legendre is accurate to
-/// rounding at control-step lengths. Not inlined: an airframe step in still air (which answers
-/// that case itself) then carries none of the five sin_cos and their registers.
-#[inline(never)]
+/// rounding at control-step lengths. Inlined, so that still air (the common case) is answered
+/// in the caller without a call.
+#[inline(always)]
 fn ground_path_length(
     heading: f64,
     speed0: f64,
@@ -727,8 +722,23 @@ fn ground_path_length(
     wind: Vec2,
 ) -> f64 {
     if wind == Vec2::zeros() {
-        return (speed0 + 0.5 * accel * duration) * duration;
+        (speed0 + 0.5 * accel * duration) * duration
+    } else {
+        windy_ground_path_length(heading, speed0, accel, turn_rate, duration, wind)
     }
+}
+
+/// [`ground_path_length`] in wind, by quadrature. Not inlined: an airframe step in still air
+/// then carries none of the five sin_cos and their registers.
+#[inline(never)]
+fn windy_ground_path_length(
+    heading: f64,
+    speed0: f64,
+    accel: f64,
+    turn_rate: f64,
+    duration: f64,
+    wind: Vec2,
+) -> f64 {
     let half = 0.5 * duration;
     GAUSS_LEGENDRE_5
         .iter()

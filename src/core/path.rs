@@ -600,32 +600,38 @@ impl Polyline {
         // margin keeps such a segment's box from being skipped.
         let skip_beyond = bound_sq * (1.0 + 1e-9) + 1e-6;
         let last_box = self.boxes.len() - 1;
-        let mut best: Option<(Candidate, usize)> = None;
-        for (k, bounds) in self.boxes.iter().enumerate() {
-            if k != 0 && k != last_box && box_distance_sq(bounds) > skip_beyond {
-                continue;
-            }
-            for i in box_segments(k) {
-                let c = self.closest_on_segment(i, p);
-                if best.is_none_or(|(b, _)| c.distance_sq < b.distance_sq) {
-                    best = Some((c, i));
-                }
-            }
-        }
-        let (best, i) = best.expect("the first box is scanned");
+        // Kept unless certainly farther (a NaN comparison keeps the box, as the scan would).
+        let farther = |k: usize| {
+            box_distance_sq(&self.boxes[k]).partial_cmp(&skip_beyond)
+                == Some(std::cmp::Ordering::Greater)
+        };
+        let kept = (0..self.boxes.len()).filter(|&k| k == 0 || k == last_box || !farther(k));
+        let (best, i) = self.first_nearest(p, kept.flat_map(box_segments));
         (best.closest(), i)
     }
 
     /// The first (lowest-index) nearest segment among `first..=last`, and its index.
     fn scan_closest(&self, p: &Vec2, first: usize, last: usize) -> (Closest, usize) {
+        let (best, i) = self.first_nearest(p, first..=last);
+        (best.closest(), i)
+    }
+
+    /// The first nearest of the segments `indices` (in the order given, at least one), and
+    /// its index: a later segment replaces the best only when strictly nearer.
+    fn first_nearest(
+        &self,
+        p: &Vec2,
+        mut indices: impl Iterator<Item = usize>,
+    ) -> (Candidate, usize) {
+        let first = indices.next().expect("at least one segment");
         let mut best = (self.closest_on_segment(first, p), first);
-        for i in first + 1..=last {
+        for i in indices {
             let c = self.closest_on_segment(i, p);
             if c.distance_sq < best.0.distance_sq {
                 best = (c, i);
             }
         }
-        (best.0.closest(), best.1)
+        best
     }
 
     /// [`Polyline::segment_at`] found by walking from segment `near` (a few segments away: the

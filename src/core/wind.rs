@@ -132,11 +132,7 @@ impl WindField {
     /// The wind now, for a vehicle whose air heading is `heading_rad` (the gust components are
     /// defined relative to the heading; the constant wind is not).
     pub fn current(&self, heading_rad: f64) -> Vec2 {
-        match self.dryden {
-            // The same sum as with a zero gust (it keeps the sign of a −0 component's zero).
-            None => self.mean + Vec2::zeros(),
-            Some(_) => self.mean + self.gust_body(heading_rad),
-        }
+        self.mean + self.gust_body(heading_rad)
     }
 
     /// The gust alone (without the constant wind) in the local frame.
@@ -171,7 +167,12 @@ impl WindField {
         self.current(heading_rad)
     }
 
+    #[inline]
     fn gust_body(&self, heading_rad: f64) -> Vec2 {
+        // Without turbulence, no gust and nothing to compute (an airframe step asks twice).
+        if self.dryden.is_none() {
+            return Vec2::zeros();
+        }
         let (u, v) = self.gust_components();
         if u == 0.0 && v == 0.0 {
             return Vec2::zeros();
