@@ -724,21 +724,24 @@ fn ground_path_length(
     if wind == Vec2::zeros() {
         (speed0 + 0.5 * accel * duration) * duration
     } else {
-        windy_ground_path_length(heading, speed0, accel, turn_rate, duration, wind)
+        let segment = Segment {
+            speed0,
+            accel,
+            duration,
+        };
+        windy_ground_path_length(heading, segment, turn_rate, wind)
     }
 }
 
 /// [`ground_path_length`] in wind, by quadrature. Not inlined: an airframe step in still air
 /// then carries none of the five sin_cos and their registers.
 #[inline(never)]
-fn windy_ground_path_length(
-    heading: f64,
-    speed0: f64,
-    accel: f64,
-    turn_rate: f64,
-    duration: f64,
-    wind: Vec2,
-) -> f64 {
+fn windy_ground_path_length(heading: f64, segment: Segment, turn_rate: f64, wind: Vec2) -> f64 {
+    let Segment {
+        speed0,
+        accel,
+        duration,
+    } = segment;
     let half = 0.5 * duration;
     GAUSS_LEGENDRE_5
         .iter()
