@@ -162,13 +162,12 @@ impl InProcessLink {
             _ => {
                 let vehicles = &mut self.vehicles;
                 let mut peers = std::mem::take(&mut self.peers_sent);
-                plant.sense_and_actuate(|state| {
+                plant.sense_and_actuate(|state, command| {
                     let v = &mut vehicles[state.vehicle as usize];
-                    let command = v.on_state(state);
+                    v.on_state_into(state, command);
                     if let Some(peer) = v.take_peer_state() {
                         peers.push(peer);
                     }
-                    command
                 });
                 for peer in peers.drain(..) {
                     self.send_peer_state(peer);

@@ -20,7 +20,7 @@ pub const PROTOCOL_VERSION: u32 = 1;
 pub const PLANT_ID: u32 = u32::MAX;
 pub const COORDINATOR_ID: u32 = u32::MAX - 1;
 
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
 pub struct Header {
     pub version: u32,
@@ -75,7 +75,7 @@ impl StateMsg {
 }
 
 /// The controller's output for one tick: actuator demands and what it computed on the way.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
 pub struct CommandMsg {
     pub header: Header,

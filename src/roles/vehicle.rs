@@ -207,6 +207,14 @@ impl Vehicle {
 
     /// One control step: state in, command out.
     pub fn on_state(&mut self, state: &StateMsg) -> CommandMsg {
+        let mut command = CommandMsg::default();
+        self.on_state_into(state, &mut command);
+        command
+    }
+
+    /// [`Vehicle::on_state`] writing the command into `command`, for a caller that keeps it
+    /// where it will read it (a copy of a command just written stalls on its stores).
+    pub fn on_state_into(&mut self, state: &StateMsg, command: &mut CommandMsg) {
         if !self.peer_inbox.is_empty() {
             self.settle_peer_states(state.header.tick);
         }
@@ -226,7 +234,7 @@ impl Vehicle {
             match self.law {
                 None => {
                     // No law yet (a vehicle that starts before the coordinator): fly straight.
-                    return self.command(
+                    *command = self.command(
                         state.header.tick,
                         Stage::Spare,
                         0.0,
@@ -235,6 +243,7 @@ impl Vehicle {
                         position,
                         0.0,
                     );
+                    return;
                 }
                 Some(VpLaw::Loiter {
                     centre,
@@ -372,7 +381,7 @@ impl Vehicle {
         if self.settings.strategy.broadcasts(self.id) {
             self.outbox = Some(self.peer_state(state, vp_error.is_some().then_some(offset)));
         }
-        self.command(
+        *command = self.command(
             state.header.tick,
             stage,
             guidance.lat_accel_mps2,
@@ -380,7 +389,7 @@ impl Vehicle {
             guidance.aim.point + offset,
             vp,
             error,
-        )
+        );
     }
 
     fn peer_state(&mut self, state: &StateMsg, tracking_offset: Option<Vec2>) -> PeerStateMsg {
