@@ -25,7 +25,7 @@ use std::sync::Arc;
 use crate::core::config::{Problem, Problems};
 use crate::core::energy::{segment_energy_j, EnergyParams, STANDARD_GRAVITY_MPS2};
 use crate::core::geometry::{unit, vec2, wrap_pi, Vec2};
-use crate::core::series::polynomial;
+use crate::core::series::Series;
 use crate::core::wind::{WindField, WindParams};
 
 /// Kinematic state of one vehicle.
@@ -599,8 +599,8 @@ const SERIES_BELOW: f64 = 0.25;
 /// Taylor coefficients in θ² (k = 0..6) of the four moments: sin θ/θ = Σ (−1)ᵏθ²ᵏ/(2k+1)!,
 /// (1 − cos θ)/θ = θ·Σ (−1)ᵏθ²ᵏ/(2k+2)!, ∫u cos θu = Σ (−1)ᵏθ²ᵏ/((2k)!(2k+2)) and
 /// ∫u sin θu = θ·Σ (−1)ᵏθ²ᵏ/((2k+1)!(2k+3)); each the correctly rounded f64 of the fraction.
-const MOMENT_SERIES: [[f64; 7]; 4] = [
-    [
+const MOMENT_SERIES: [Series; 4] = [
+    Series::new([
         1.0,
         -0.16666666666666666,
         0.008333333333333333,
@@ -608,8 +608,8 @@ const MOMENT_SERIES: [[f64; 7]; 4] = [
         2.7557319223985893e-06,
         -2.505210838544172e-08,
         1.6059043836821613e-10,
-    ],
-    [
+    ]),
+    Series::new([
         0.5,
         -0.041666666666666664,
         0.001388888888888889,
@@ -617,8 +617,8 @@ const MOMENT_SERIES: [[f64; 7]; 4] = [
         2.755731922398589e-07,
         -2.08767569878681e-09,
         1.1470745597729725e-11,
-    ],
-    [
+    ]),
+    Series::new([
         0.5,
         -0.125,
         0.006944444444444444,
@@ -626,8 +626,8 @@ const MOMENT_SERIES: [[f64; 7]; 4] = [
         2.48015873015873e-06,
         -2.296443268665491e-08,
         1.4911969277048643e-10,
-    ],
-    [
+    ]),
+    Series::new([
         0.3333333333333333,
         -0.03333333333333333,
         0.0011904761904761906,
@@ -635,7 +635,7 @@ const MOMENT_SERIES: [[f64; 7]; 4] = [
         2.505210838544172e-07,
         -1.9270852604185937e-09,
         1.0706029224547743e-11,
-    ],
+    ]),
 ];
 
 /// The arc's moments: ∫₀¹ (cos θu, sin θu) du = (sin θ/θ, (1 − cos θ)/θ) and
@@ -646,8 +646,8 @@ fn arc_moments(theta: f64) -> ((f64, f64), (f64, f64)) {
     if theta.abs() < SERIES_BELOW {
         let [c0, s0, c1, s1] = &MOMENT_SERIES;
         return (
-            (polynomial(c0, t2), theta * polynomial(s0, t2)),
-            (polynomial(c1, t2), theta * polynomial(s1, t2)),
+            (c0.at(t2), theta * s0.at(t2)),
+            (c1.at(t2), theta * s1.at(t2)),
         );
     }
     let (s, c) = theta.sin_cos();
@@ -661,10 +661,7 @@ fn arc_moments(theta: f64) -> ((f64, f64), (f64, f64)) {
 fn arc_first_moments(theta: f64) -> (f64, f64) {
     if theta.abs() < SERIES_BELOW {
         let [c0, s0, _, _] = &MOMENT_SERIES;
-        return (
-            polynomial(c0, theta * theta),
-            theta * polynomial(s0, theta * theta),
-        );
+        return (c0.at(theta * theta), theta * s0.at(theta * theta));
     }
     let (s, c) = theta.sin_cos();
     (s / theta, (1.0 - c) / theta)
@@ -677,7 +674,7 @@ const ATAN_SERIES_BELOW: f64 = 0.0625;
 /// atan t = t + t³·Σ (−1)ᵏt²⁽ᵏ⁻¹⁾/(2k + 1), k = 1..7, each coefficient the correctly rounded
 /// f64 of the fraction; for |t| < 1/16 the first omitted term is below t¹⁷/17 < 4e-21·|t|.
 /// The sum's rounding errors are scaled by t²/3 < 1.3e-3 before t is added: within an ulp.
-const ATAN_SERIES: [f64; 7] = [
+const ATAN_SERIES: Series = Series::new([
     -0.3333333333333333,
     0.2,
     -0.14285714285714285,
@@ -685,7 +682,7 @@ const ATAN_SERIES: [f64; 7] = [
     -0.09090909090909091,
     0.07692307692307693,
     -0.06666666666666667,
-];
+]);
 
 /// atan of a step's turn tangent (eq. 12). Every airframe step waits on it, and a call to libm
 /// costs several times the series, besides making the caller spill its registers around it.
@@ -693,7 +690,7 @@ fn atan_of_turn(t: f64) -> f64 {
     // Zero goes to libm too, which keeps its sign (the series would give +0 for −0).
     if t.abs() < ATAN_SERIES_BELOW && t != 0.0 {
         let t2 = t * t;
-        t + t * t2 * polynomial(&ATAN_SERIES, t2)
+        t + t * t2 * ATAN_SERIES.at(t2)
     } else {
         t.atan()
     }

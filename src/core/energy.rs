@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::core::config::{Problem, Problems};
 use crate::core::geometry::Vec2;
-use crate::core::series::polynomial;
+use crate::core::series::Series;
 
 /// Standard gravity, m/s².
 pub const STANDARD_GRAVITY_MPS2: f64 = 9.80665;
@@ -128,7 +128,7 @@ pub fn segment_energy_j(
         let mean_inverse = if x == 0.0 {
             1.0 / v0
         } else if x.abs() < LN_1P_SERIES_BELOW {
-            (1.0 + x * polynomial(&LN_1P_OVER_X_SERIES, x)) / v0
+            (1.0 + x * LN_1P_OVER_X_SERIES.at(x)) / v0
         } else {
             x.ln_1p() / (x * v0)
         };
@@ -149,7 +149,7 @@ const LN_1P_SERIES_BELOW: f64 = 1.0 / 128.0;
 /// ln(1 + x)/x = 1 + x·Σ (−1)ᵏxᵏ⁻¹/(k + 1), k = 1..7, each coefficient the correctly rounded
 /// f64 of the fraction; for |x| < 1/128 the first omitted term is below x⁸/9 < 2e-18. The
 /// sum's rounding errors are scaled by |x|/2 < 0.004 before 1 is added.
-const LN_1P_OVER_X_SERIES: [f64; 7] = [
+const LN_1P_OVER_X_SERIES: Series = Series::new([
     -0.5,
     0.3333333333333333,
     -0.25,
@@ -157,7 +157,7 @@ const LN_1P_OVER_X_SERIES: [f64; 7] = [
     -0.16666666666666666,
     0.14285714285714285,
     -0.125,
-];
+]);
 
 #[cfg(test)]
 mod tests {
