@@ -168,6 +168,23 @@ impl AirframeParams {
     }
 }
 
+/// The length of a control step: positive and finite. Checked once where it is made (a plant
+/// steps thousands of airframes with the same one every tick).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepLength(f64);
+
+impl StepLength {
+    /// None unless 0 < `dt_s` < ∞.
+    pub fn new(dt_s: f64) -> Option<Self> {
+        // Two comparisons: `dt_s.is_finite()` compiled to two dozen integer instructions.
+        (dt_s > 0.0 && dt_s < f64::INFINITY).then_some(StepLength(dt_s))
+    }
+
+    pub fn seconds(self) -> f64 {
+        self.0
+    }
+}
+
 /// What one control step did.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StepReport {
@@ -281,11 +298,16 @@ impl Airframe {
     /// command components count as 0. A non-positive or non-finite `dt_s` changes nothing and
     /// reports zeros.
     pub fn step(&mut self, command: Actuation, dt_s: f64) -> StepReport {
-        // 0 < ΔT < ∞, as two comparisons: `dt_s.is_finite()` compiled to two dozen integer
-        // instructions here, on every step.
-        if !(dt_s > 0.0 && dt_s < f64::INFINITY) {
-            return StepReport::default();
+        match StepLength::new(dt_s) {
+            Some(dt) => self.step_by(command, dt),
+            None => StepReport::default(),
         }
+    }
+
+    /// [`Airframe::step`] for a step length checked beforehand.
+    #[inline(always)]
+    pub fn step_by(&mut self, command: Actuation, dt: StepLength) -> StepReport {
+        let dt_s = dt.seconds();
         let lat = finite_or_zero(command.lat_accel_mps2);
         let max_along = self.model.params.max_along_accel_mps2;
         let along = finite_or_zero(command.along_accel_mps2)
@@ -754,6 +776,37 @@ fn windy_ground_path_length(heading: f64, segment: Segment, turn_rate: f64, wind
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn a_step_length_is_positive_and_finite_and_any_other_changes_nothing() {
+        let command = Actuation {
+            lat_accel_mps2: 2.0,
+            along_accel_mps2: 1.0,
+        };
+        let start = AirframeState::level(vec2(1.0, 2.0), 50.0, 0.3, 30.0);
+        for bad in [0.0, -0.0, -0.1, f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert_eq!(StepLength::new(bad), None, "{bad}");
+            let mut frame = Airframe::new(&AirframeParams::default(), start, 1);
+            let before = *frame.state();
+            assert_eq!(frame.step(command, bad), StepReport::default(), "{bad}");
+            assert_eq!(*frame.state(), before, "{bad}");
+        }
+        for good in [5e-324, f64::MIN_POSITIVE, 0.1, f64::MAX] {
+            assert_eq!(StepLength::new(good).map(StepLength::seconds), Some(good));
+        }
+        let (mut by_seconds, mut by_length) = (
+            Airframe::new(&AirframeParams::default(), start, 1),
+            Airframe::new(&AirframeParams::default(), start, 1),
+        );
+        let dt = StepLength::new(0.1).unwrap();
+        for _ in 0..10 {
+            assert_eq!(
+                by_seconds.step(command, 0.1),
+                by_length.step_by(command, dt)
+            );
+        }
+        assert_eq!(by_seconds.state(), by_length.state());
+    }
 
     /// Composite Simpson integration of V(t)·unit(heading + ωt): the brute-force oracle.
     fn simpson_displacement(heading: f64, v0: f64, a: f64, w: f64, duration: f64) -> Vec2 {

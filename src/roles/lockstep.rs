@@ -80,7 +80,6 @@ pub fn run_lockstep<L: PlantLink, S: TickSink>(
         }
         link.send_states(plant).map_err(LockstepError::Link)?;
         link.collect_commands(plant).map_err(LockstepError::Link)?;
-        rows.clear();
         plant.advance(&mut rows);
         sink.on_tick(&rows).map_err(LockstepError::Sink)?;
     }

@@ -1,6 +1,8 @@
 //! The plant role: the physical world. It owns simulated time and the airframes, reports each
 //! vehicle's state (its navigation sensor) and applies each vehicle's command (its actuators).
-use crate::core::airframe::{Actuation, Airframe, AirframeParams, AirframeState};
+use crate::core::airframe::{
+    Actuation, Airframe, AirframeParams, AirframeState, StepLength, StepReport,
+};
 use crate::core::config::Config;
 use crate::core::energy::EnergyParams;
 use crate::core::faults::Failsafe;
@@ -291,16 +293,20 @@ impl Plant {
     }
 
     /// Integrates one control step. Every vehicle flies its command for this tick, or holds its
-    /// last one when none arrived. Returns this tick's telemetry rows (state at the start of the
-    /// step, joined with the command flown).
+    /// last one when none arrived. Replaces `rows` with this tick's telemetry rows, row i
+    /// vehicle i's (state at the start of the step, joined with the command flown).
     pub fn advance(&mut self, rows: &mut Vec<TelemetryRow>) {
         self.fly_failsafes();
         let tick = TickContext {
             t_s: self.t_s(),
-            dt_s: self.dt_s,
+            dt: StepLength::new(self.dt_s),
             faults: &self.faults,
             held: AtomicU64::new(0),
         };
+        // The last tick's rows (the same number, in a run) are overwritten in place: a row
+        // handed back by value was copied into the vector right after its fields were stored,
+        // which stalled on the stores.
+        rows.resize(self.airframes.len(), TelemetryRow::default());
         let airframes = (
             &mut self.airframes,
             &mut self.commands,
@@ -310,26 +316,21 @@ impl Plant {
         match &self.pool {
             Some(pool) if airframes.0.len() >= PARALLEL_MIN_AIRFRAMES => pool.install(|| {
                 use rayon::prelude::*;
-                // Rows are collected in vehicle order whatever the split.
-                rows.par_extend(
-                    airframes
-                        .into_par_iter()
-                        .with_min_len(MIN_STEPS_PER_TASK)
-                        .enumerate()
-                        .map(|(i, v)| tick.step(i, v)),
-                );
+                rows.par_iter_mut()
+                    .zip(airframes.into_par_iter())
+                    .with_min_len(MIN_STEPS_PER_TASK)
+                    .enumerate()
+                    .for_each(|(i, (row, v))| tick.step(i, v, row));
             }),
             _ => {
                 let (airframes, commands, energy_j, distance_m) = airframes;
-                rows.extend(
-                    airframes
-                        .iter_mut()
-                        .zip(commands)
-                        .zip(energy_j)
-                        .zip(distance_m)
-                        .enumerate()
-                        .map(|(i, (((a, c), e), d))| tick.step(i, (a, c, e, d))),
-                );
+                rows.iter_mut()
+                    .zip(airframes)
+                    .zip(commands)
+                    .zip(energy_j)
+                    .zip(distance_m)
+                    .enumerate()
+                    .for_each(|(i, ((((row, a), c), e), d))| tick.step(i, (a, c, e, d), row));
             }
         }
         self.held_commands += tick.held.into_inner();
@@ -409,15 +410,16 @@ impl CommandSlots {
 /// What every airframe's step of one tick reads (shared by the threads).
 struct TickContext<'a> {
     t_s: f64,
-    dt_s: f64,
+    /// None when the plant's step length is not positive and finite: nothing flies.
+    dt: Option<StepLength>,
     faults: &'a PlantFaults,
     /// Commands held this tick (a count, so the order of the additions does not matter).
     held: AtomicU64,
 }
 
 impl TickContext<'_> {
-    /// Flies vehicle `i` through the tick; returns its telemetry row.
-    fn step(&self, i: usize, slots: AirframeSlots) -> TelemetryRow {
+    /// Flies vehicle `i` through the tick; writes its telemetry row.
+    fn step(&self, i: usize, slots: AirframeSlots, row: &mut TelemetryRow) {
         let (airframe, commands, energy_j, distance_m) = slots;
         let status = self.faults.status(i);
         // Borrowed, not copied: a command is a hundred bytes, read here a dozen times.
@@ -443,7 +445,7 @@ impl TickContext<'_> {
                 along_accel_mps2: c.along_accel_mps2,
             })
             .unwrap_or_default();
-        let row = TelemetryRow {
+        *row = TelemetryRow {
             t_s: self.t_s,
             vehicle: i as u32,
             stage,
@@ -466,13 +468,15 @@ impl TickContext<'_> {
             // Out of the simulation: it neither flies nor spends energy, and a command that
             // arrived is dropped.
             commands.clear_pending();
-            return row;
+            return;
         }
-        let report = airframe.step(actuation, self.dt_s);
+        let report = match self.dt {
+            Some(dt) => airframe.step_by(actuation, dt),
+            None => StepReport::default(),
+        };
         *energy_j += report.energy_j;
         *distance_m += report.distance_m;
         commands.flown();
-        row
     }
 }
 
@@ -647,6 +651,24 @@ mod tests {
                 // 2 of every 7 refused, over 20 commands.
                 assert_eq!(one_pass.rejected_commands, 6);
             }
+        }
+    }
+
+    #[test]
+    fn a_tick_replaces_whatever_rows_it_is_given() {
+        let mut reference = plant(3);
+        let mut fresh = Vec::new();
+        reference.advance(&mut fresh);
+        assert_eq!(fresh.len(), 3);
+        assert_eq!(
+            fresh.iter().map(|r| r.x_m).collect::<Vec<_>>(),
+            [0.0, 500.0, 1000.0]
+        );
+        for stale in [0, 2, 3, 7] {
+            let mut rows = vec![TelemetryRow::default(); stale];
+            let mut p = plant(3);
+            p.advance(&mut rows);
+            assert_eq!(rows, fresh, "{stale} stale rows");
         }
     }
 
