@@ -117,16 +117,16 @@ mod tests {
         assert_eq!(polynomial(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0], 2.0), 769.0);
     }
 
-    /// The sines' series (1/(2k+1)!): the tail fits under a quarter ulp up to |x| ≈ 1.78e-3.
-    const SINE: [f64; 7] = [
-        1.0,
-        -0.16666666666666666,
-        0.008333333333333333,
-        -0.0001984126984126984,
-        2.7557319223985893e-06,
-        -2.505210838544172e-08,
-        1.6059043836821613e-10,
-    ];
+    /// sin √x/√x = Σ (−1)ᵏxᵏ/(2k+1)!: the tail fits under a quarter ulp up to x ≈ 1.78e-3.
+    const SINE: [f64; 7] = {
+        let mut c = [1.0; 7];
+        let mut k = 1;
+        while k < 7 {
+            c[k] = -c[k - 1] / ((2 * k) * (2 * k + 1)) as f64;
+            k += 1;
+        }
+        c
+    };
 
     #[test]
     fn the_bound_matches_a_hand_computation() {

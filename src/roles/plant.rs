@@ -611,6 +611,15 @@ mod tests {
         assert_eq!(plant.held_commands, 4);
     }
 
+    /// Both plants hold the same commands, and fly the same tick.
+    fn assert_same_tick(a: &mut Plant, b: &mut Plant, what: &str) {
+        assert_eq!(a.commands, b.commands, "{what}");
+        let (mut rows_a, mut rows_b) = (Vec::new(), Vec::new());
+        a.advance(&mut rows_a);
+        b.advance(&mut rows_b);
+        assert_eq!(rows_a, rows_b, "{what}");
+    }
+
     #[test]
     fn sensing_and_actuating_in_one_pass_equals_sensing_all_then_actuating_each() {
         // Vehicle v's answer at tick k: a command for itself, some of them refused.
@@ -639,11 +648,11 @@ mod tests {
                     reference.actuate(&answer(state));
                 }
                 assert_eq!(sensed, states, "{vehicles} vehicles");
-                assert_eq!(one_pass.commands, reference.commands, "{vehicles} vehicles");
-                let (mut rows, mut reference_rows) = (Vec::new(), Vec::new());
-                one_pass.advance(&mut rows);
-                reference.advance(&mut reference_rows);
-                assert_eq!(rows, reference_rows, "{vehicles} vehicles");
+                assert_same_tick(
+                    &mut one_pass,
+                    &mut reference,
+                    &format!("{vehicles} vehicles"),
+                );
             }
             assert_eq!(one_pass.rejections(), reference.rejections());
             assert_eq!(one_pass.rejected_commands, reference.rejected_commands);
@@ -707,11 +716,7 @@ mod tests {
                 serial.actuate_all(&commands);
                 parallel.actuate_all(&commands);
             }
-            assert_eq!(serial.commands, parallel.commands, "tick {tick}");
-            let (mut rows_serial, mut rows_parallel) = (Vec::new(), Vec::new());
-            serial.advance(&mut rows_serial);
-            parallel.advance(&mut rows_parallel);
-            assert_eq!(rows_serial, rows_parallel, "tick {tick}");
+            assert_same_tick(&mut serial, &mut parallel, &format!("tick {tick}"));
         }
         assert_eq!(serial.rejections(), parallel.rejections());
         assert!(
