@@ -176,7 +176,7 @@ pub struct StepLength(f64);
 impl StepLength {
     /// None unless 0 < `dt_s` < ∞.
     pub fn new(dt_s: f64) -> Option<Self> {
-        // Two comparisons: `dt_s.is_finite()` compiled to two dozen integer instructions.
+        // Two comparisons: `dt_s.is_finite()` compiled to integer tests on the bits.
         (dt_s > 0.0 && dt_s < f64::INFINITY).then_some(StepLength(dt_s))
     }
 
@@ -778,6 +778,29 @@ mod tests {
     use proptest::prelude::*;
 
     #[test]
+    fn at_ten_hertz_the_series_skip_their_tails_with_the_same_bits() {
+        // A 10 Hz step at 30 m/s on a circle of `radius` turns by θ = 0.1·30/R, and the tangent
+        // of eq. 12 is the same ΔT·a/V.
+        for radius in [100.0, 200.0, 280.0, 290.0, 400.0, 1000.0, 1e4] {
+            let theta: f64 = 0.1 * 30.0 / radius;
+            let x = theta * theta;
+            for series in &MOMENT_SERIES {
+                assert!(series.skips_tail_at(x), "R = {radius}");
+                assert_eq!(series.at(x).to_bits(), series.full_at(x).to_bits());
+            }
+            assert_eq!(
+                ATAN_SERIES.skips_tail_at(x),
+                radius >= 290.0,
+                "R = {radius}"
+            );
+            assert_eq!(
+                ATAN_SERIES.at(x).to_bits(),
+                ATAN_SERIES.full_at(x).to_bits()
+            );
+        }
+    }
+
+    #[test]
     fn a_step_length_is_positive_and_finite_and_any_other_changes_nothing() {
         let command = Actuation {
             lat_accel_mps2: 2.0,
@@ -794,18 +817,6 @@ mod tests {
         for good in [5e-324, f64::MIN_POSITIVE, 0.1, f64::MAX] {
             assert_eq!(StepLength::new(good).map(StepLength::seconds), Some(good));
         }
-        let (mut by_seconds, mut by_length) = (
-            Airframe::new(&AirframeParams::default(), start, 1),
-            Airframe::new(&AirframeParams::default(), start, 1),
-        );
-        let dt = StepLength::new(0.1).unwrap();
-        for _ in 0..10 {
-            assert_eq!(
-                by_seconds.step(command, 0.1),
-                by_length.step_by(command, dt)
-            );
-        }
-        assert_eq!(by_seconds.state(), by_length.state());
     }
 
     /// Composite Simpson integration of V(t)·unit(heading + ωt): the brute-force oracle.

@@ -12,7 +12,7 @@ use crate::core::geometry::{vec2, Turn, Vec2};
 use crate::core::path::{Path, Polyline};
 
 /// What a vehicle is doing; the `stage` column of telemetry.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Stage {
     /// Circling its start point before the formation exists (t0).
     Start,
@@ -29,7 +29,6 @@ pub enum Stage {
     /// Single-vehicle path following.
     Follow,
     /// Circling without a slot (more vehicles than slots, or its slot was lost).
-    #[default]
     Spare,
     /// The vehicle's controller is gone; the plant flies its failsafe.
     Lost,

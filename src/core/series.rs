@@ -24,8 +24,9 @@ fn tail(coefficients: &[f64; 7], x: f64) -> f64 {
 }
 
 /// A polynomial of seven coefficients that skips its last three terms where they cannot
-/// change the rounded sum: at 10 Hz a step's arguments are so small that they never do, and
-/// they were a quarter of the series' work.
+/// change the rounded sum (they were a quarter of the series' work). At 10 Hz and 30 m/s that
+/// is every step for the arc moments (|θ| < 0.039), the turn's atan on circles of radius above
+/// ≈ 290 m (|t| < 0.0105), and the energy's log mean when the speed changes by under 3 mm/s.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Series {
     coefficients: [f64; 7],
@@ -40,6 +41,17 @@ impl Series {
             coefficients,
             head_alone_below: head_alone_below(&coefficients),
         }
+    }
+
+    /// Whether [`Series::at`] skips the tail at `x`.
+    pub fn skips_tail_at(&self, x: f64) -> bool {
+        x.abs() < self.head_alone_below
+    }
+
+    /// [`polynomial`] of the coefficients, every term summed: the reference for [`Series::at`].
+    #[cfg(test)]
+    pub(crate) fn full_at(&self, x: f64) -> f64 {
+        polynomial(&self.coefficients, x)
     }
 
     /// [`polynomial`] of the coefficients at `x`, bit for bit.
@@ -80,7 +92,9 @@ const fn tail_under_quarter_ulp_of_head(c: &[f64; 7], x: f64) -> bool {
     let x2 = x * x;
     let terms = c[1].abs() * x + c[2].abs() * x2 + c[3].abs() * x2 * x;
     let head_low = (c[0].abs() - 1.01 * terms) * (1.0 - 1e-9);
-    if head_low.is_nan() || head_low <= 0.0 {
+    // The margins are relative: far from the subnormals, where rounding errors are absolute,
+    // and finite (an infinite head has no binade).
+    if head_low.is_nan() || head_low < 1e-290 || head_low == f64::INFINITY {
         return false;
     }
     // 2ᵉ ≤ head_low < 2ᵉ⁺¹.
@@ -134,21 +148,22 @@ mod tests {
         // 1.01·2.756e-6·X⁴ reaches it at X ≈ 1.78e-3.
         let below = Series::new(SINE).head_alone_below;
         assert!((1.77e-3..1.79e-3).contains(&below), "{below}");
-        // A series whose head can vanish never drops its tail.
-        assert_eq!(
-            Series::new([0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0]).head_alone_below,
-            0.0
-        );
-        assert_eq!(Series::new([f64::NAN; 7]).head_alone_below, 0.0);
+        // A series whose head can vanish, is not finite or is near the subnormals never drops
+        // its tail.
+        let never = |c: [f64; 7]| Series::new(c).head_alone_below == 0.0;
+        assert!(never([0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0]));
+        assert!(never([f64::NAN; 7]));
+        assert!(never([f64::INFINITY, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
+        assert!(never([1e-300, 0.0, 0.0, 0.0, 1e-300, 0.0, 0.0]));
     }
 
     #[test]
     fn near_the_threshold_the_short_sum_is_the_full_one_bit_for_bit() {
         let series = Series::new(SINE);
         let below = series.head_alone_below;
-        // Where the tail no longer fits the short sum does differ: the bound is not vacuous.
+        // Within twice the threshold the short sum does differ: the bound is close to tight.
         let differs = (1..=1000).any(|k| {
-            let x = below * (1.0 + f64::from(k) / 10.0);
+            let x = below * (1.0 + f64::from(k) / 1000.0);
             head(&SINE, x) != polynomial(&SINE, x)
         });
         assert!(differs);

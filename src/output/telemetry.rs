@@ -7,8 +7,7 @@ pub const TELEMETRY_HEADER: &str =
     "t_s,vehicle,stage,x_m,y_m,z_m,heading_rad,speed_mps,lat_accel_mps2,along_accel_mps2,\
 ref_x_m,ref_y_m,vp_x_m,vp_y_m,tracking_error_m,airspeed_mps,status";
 
-/// One vehicle's row of a tick. (Default: a blank row, for buffers the plant overwrites.)
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TelemetryRow {
     pub t_s: f64,
     pub vehicle: u32,

@@ -75,6 +75,7 @@ impl StateMsg {
 }
 
 /// The controller's output for one tick: actuator demands and what it computed on the way.
+/// (Default: protocol version 0, which every receiver refuses; a placeholder for buffers.)
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
 pub struct CommandMsg {

@@ -186,18 +186,18 @@ impl Plant {
     pub fn sense_and_actuate(&mut self, mut control: impl FnMut(&StateMsg, &mut CommandMsg)) {
         // Each command is actuated one vehicle late, from where `control` wrote it: reading it
         // right away stalls on its stores (the checks load two fields at a time, written one
-        // at a time), which cost a fifteenth of a vehicle step. The order of admission is
-        // unchanged, and no reading depends on a command of the current tick.
-        let mut answers = [CommandMsg::default(); 2];
+        // at a time), which cost 4 % of a vehicle step. The order of admission is unchanged,
+        // and no reading depends on a command of the current tick.
+        let mut latest_two = [CommandMsg::default(); 2];
         for vehicle in 0..self.airframes.len() {
             let state = self.sense(vehicle);
-            control(&state, &mut answers[vehicle % 2]);
+            control(&state, &mut latest_two[vehicle % 2]);
             if vehicle > 0 {
-                self.actuate(&answers[(vehicle - 1) % 2]);
+                self.actuate(&latest_two[(vehicle - 1) % 2]);
             }
         }
         if let Some(last) = self.airframes.len().checked_sub(1) {
-            self.actuate(&answers[last % 2]);
+            self.actuate(&latest_two[last % 2]);
         }
     }
 
@@ -306,7 +306,10 @@ impl Plant {
         // The last tick's rows (the same number, in a run) are overwritten in place: a row
         // handed back by value was copied into the vector right after its fields were stored,
         // which stalled on the stores.
-        rows.resize(self.airframes.len(), TelemetryRow::default());
+        rows.resize(
+            self.airframes.len(),
+            TelemetryRow::blank(0.0, 0, Stage::Spare),
+        );
         let airframes = (
             &mut self.airframes,
             &mut self.commands,
@@ -657,7 +660,7 @@ mod tests {
             assert_eq!(one_pass.rejections(), reference.rejections());
             assert_eq!(one_pass.rejected_commands, reference.rejected_commands);
             if vehicles == 5 {
-                // 2 of every 7 refused, over 20 commands.
+                // Refused when (vehicle + tick) % 7 is 1 or 3: 6 of the 20 commands.
                 assert_eq!(one_pass.rejected_commands, 6);
             }
         }
@@ -674,7 +677,7 @@ mod tests {
             [0.0, 500.0, 1000.0]
         );
         for stale in [0, 2, 3, 7] {
-            let mut rows = vec![TelemetryRow::default(); stale];
+            let mut rows = vec![TelemetryRow::blank(1.0, 9, Stage::Lost); stale];
             let mut p = plant(3);
             p.advance(&mut rows);
             assert_eq!(rows, fresh, "{stale} stale rows");
