@@ -44,6 +44,7 @@ impl Series {
     }
 
     /// Whether [`Series::at`] skips the tail at `x`.
+    #[inline(always)]
     pub fn skips_tail_at(&self, x: f64) -> bool {
         x.abs() < self.head_alone_below
     }
@@ -58,7 +59,7 @@ impl Series {
     #[inline(always)]
     pub fn at(&self, x: f64) -> f64 {
         let head = head(&self.coefficients, x);
-        if x.abs() < self.head_alone_below {
+        if self.skips_tail_at(x) {
             head
         } else {
             head + tail(&self.coefficients, x)
