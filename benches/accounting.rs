@@ -3,9 +3,9 @@
 //! accounts 2N messages at the plant and vehicles.
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
+use uavbs::engine::accounting::latency::LatencyRecorder;
+use uavbs::engine::accounting::messages::{Ledger, MessageClass};
 use uavbs::engine::ipc::monotonic_ns;
-use uavbs::output::latency::LatencyRecorder;
-use uavbs::output::messages::{Ledger, MessageClass};
 
 fn accounting(c: &mut Criterion) {
     let mut ledger = Ledger::default();

@@ -12,10 +12,10 @@ use uavbs::core::geometry::vec2;
 use uavbs::core::mission::Stage;
 use uavbs::core::wind::{Turbulence, WindParams};
 use uavbs::engine::inproc::InProcessLink;
-use uavbs::engine::run::Fleet;
-use uavbs::output::telemetry::TelemetryRow;
 use uavbs::roles::lockstep::{run_lockstep, TickSink};
 use uavbs::roles::messages::StateMsg;
+use uavbs::roles::setup::Fleet;
+use uavbs::roles::telemetry::TelemetryRow;
 use uavbs::roles::vehicle::Vehicle;
 
 struct Discard;

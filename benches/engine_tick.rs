@@ -6,10 +6,11 @@
 //! `uavbs bench engine --mission` times every phase of a whole mission.
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::time::{Duration, Instant};
-use uavbs::bench::fleet_config;
+use uavbs::bench::fleet::fleet_config;
 use uavbs::core::mission::PlanKind;
-use uavbs::engine::run::{epsilon_of, InProcessEngine};
+use uavbs::fleet::run::InProcessEngine;
 use uavbs::output::run_dir::Recorder;
+use uavbs::roles::setup::epsilon_of;
 
 /// Ticks flown before measuring, so that vehicles have laws and path hints as in a run.
 const WARM_UP_TICKS: u64 = 20;

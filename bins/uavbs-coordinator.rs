@@ -1,12 +1,13 @@
 //! `uavbs-coordinator`: assignment and virtual-point updates for one fleet.
 use clap::Parser;
 use std::process::ExitCode;
-use uavbs::engine::processes::cli::{finish, init_role_logging, CommonArgs};
-use uavbs::engine::processes::coordinator::run_coordinator;
+use uavbs::cli::{finish, logging::init_role_logging, role::CommonArgs};
+use uavbs::fleet::processes::coordinator::run_coordinator;
 
 #[derive(Parser)]
 #[command(
     name = "uavbs-coordinator",
+    version,
     about = "Coordinator process of a uavbs fleet: assignment and virtual-point updates"
 )]
 struct Args {

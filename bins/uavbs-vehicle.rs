@@ -1,12 +1,13 @@
 //! `uavbs-vehicle --id N`: the onboard controller of one UAV-BS.
 use clap::Parser;
 use std::process::ExitCode;
-use uavbs::engine::processes::cli::{finish, init_role_logging, CommonArgs};
-use uavbs::engine::processes::vehicle::run_vehicle;
+use uavbs::cli::{finish, logging::init_role_logging, role::CommonArgs};
+use uavbs::fleet::processes::vehicle::run_vehicle;
 
 #[derive(Parser)]
 #[command(
     name = "uavbs-vehicle",
+    version,
     about = "Vehicle process of a uavbs fleet: one UAV-BS's onboard controller"
 )]
 struct Args {

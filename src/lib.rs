@@ -10,13 +10,12 @@
 //!   calls) and the iceoryx2 runtime (one OS process per role).
 //! - [`output`]: the run directory (telemetry.csv, summary.json) and its statistics.
 pub mod bench;
-pub mod bench_ipc;
 pub mod cli;
-pub mod compare;
 pub mod core;
 pub mod engine;
+pub mod experiments;
+pub mod fleet;
 pub mod live;
 pub mod output;
 pub mod report;
 pub mod roles;
-pub mod sweep;

@@ -608,7 +608,7 @@ proptest! {
 
 /// Step response of eq. 11–12 guidance to a 30 m parallel offset from the line y = 0 (flown in
 /// +x): the reference point is where the circle of radius L around the vehicle meets the line
-/// ahead. A stand-in for core::guidance, to document SPEC §3's integration numbers.
+/// ahead. A stand-in for core::guidance, to document docs/decisions.md §3's integration numbers.
 fn guidance_accel(position: Vec2, heading: f64, look_ahead: f64) -> f64 {
     let reach = (look_ahead * look_ahead - position.y * position.y)
         .max(0.0)
@@ -650,7 +650,7 @@ fn overshoot_forward_euler(dt: f64) -> f64 {
 fn exact_arcs_keep_the_guidance_step_response_near_theory_unlike_euler() {
     // Linear theory: ζ = 1/√2, overshoot e^{−π} = 4.3 % of 30 m = 1.30 m; the nonlinear law gives
     // 1.33 m at small steps. Measured with this stand-in: exact arcs 1.331 m at 0.01 s and 1.448 m at
-    // 1 s; forward Euler 7.95 m at 1 s (SPEC §3 quotes ≈ 7.7 m; its reference-point construction may
+    // 1 s; forward Euler 7.95 m at 1 s (docs/decisions.md §3 quotes ≈ 7.7 m; its reference-point construction may
     // differ) and 30.6 m at 2 s, more than the initial offset.
     let fine = overshoot_exact_arcs(0.01);
     let coarse = overshoot_exact_arcs(1.0);

@@ -1,24 +1,11 @@
 //! The `uavbs` binary as a user runs it: exit codes, where messages go, the run directory
 //! contract (checked by shared/tools/check_run.py) and `--set`.
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+
 use uavbs::core::config::{self, Config};
 
-fn uavbs(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_uavbs"))
-        .args(args)
-        .env_remove("RUST_LOG")
-        .output()
-        .expect("the uavbs binary runs")
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+mod common;
+use common::binaries::{check_run, stderr, stdout, uavbs};
 
 fn paper_config_path() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("config/paper-hexagon.toml")
@@ -163,32 +150,12 @@ fn run_writes_a_run_directory_that_passes_the_contract_check() {
         "header + one row per vehicle per tick"
     );
 
-    let checker = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/tools/check_run.py");
-    if !checker.is_file() {
-        println!(
-            "skipped the contract check: {} is absent (CI has shared/ beside the clone)",
-            checker.display()
+    if let Some(printed) = check_run(&run_dir, false) {
+        assert!(
+            printed.starts_with(&format!("ok: {} telemetry rows", 6 * ticks)),
+            "{printed}"
         );
-        return;
     }
-    let check = match Command::new("python3").arg(&checker).arg(&run_dir).output() {
-        Ok(check) => check,
-        Err(e) => {
-            println!("skipped the contract check: cannot run python3: {e}");
-            return;
-        }
-    };
-    assert!(
-        check.status.success(),
-        "check_run.py: {}{}",
-        stdout(&check),
-        stderr(&check)
-    );
-    assert!(
-        stdout(&check).starts_with(&format!("ok: {} telemetry rows", 6 * ticks)),
-        "{}",
-        stdout(&check)
-    );
 }
 
 #[test]

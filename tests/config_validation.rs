@@ -10,7 +10,7 @@ use uavbs::core::config::{
     PAPER_HEXAGON_TOML,
 };
 use uavbs::core::mission::MissionPlan;
-use uavbs::engine::run::Fleet;
+use uavbs::roles::setup::Fleet;
 
 /// The paper text with the first occurrence of `from` replaced by `to` (which must exist).
 fn paper_edited(from: &str, to: &str) -> String {

@@ -13,24 +13,25 @@
 //! random vehicles across many process fleets and prints survived/total.
 mod common;
 
+use common::binaries::{summary, uavbs};
 use common::process::{launch, launch_realtime};
 use common::CollectRows;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 use std::time::{Duration, Instant};
 use uavbs::core::config::{self, Config, Mission, PAPER_HEXAGON_TOML};
 use uavbs::core::faults::reformed_offsets;
 use uavbs::core::geometry::{vec2, Vec2};
 use uavbs::core::mission::Stage;
-use uavbs::engine::processes::reference::{FaultyInProcessLink, WithFaultLog};
-use uavbs::engine::run::Fleet;
-use uavbs::output::summary::FaultRecord;
-use uavbs::output::telemetry::{Status, TelemetryRow};
+use uavbs::engine::faults::FaultRecord;
+use uavbs::engine::inproc_faults::{FaultyInProcessLink, WithFaultLog};
 use uavbs::roles::coordinator::AssignmentEvent;
 use uavbs::roles::lockstep::run_lockstep;
+use uavbs::roles::setup::Fleet;
+use uavbs::roles::telemetry::{Status, TelemetryRow};
 
 /// The recovery bounds this issue states (simulated seconds from the fault until the formation
-/// is back in order, see `engine::processes::faults`): a loss while serving re-forms within a
+/// is back in order, see `engine::faults`): a loss while serving re-forms within a
 /// minute (measured 45 s in the paper scenario); a re-form in transfer within six (measured
 /// 37–296 s over kill times 620–800 s: survivors still joining their moving points at the
 /// kill, or moved to new offsets, catch up at most 10 m/s faster than the structure, so the
@@ -87,7 +88,7 @@ fn fly(config: &Config) -> Flight {
         assignments: link.coordinator().assignments().to_vec(),
         coordination: link
             .ledger()
-            .get(uavbs::output::messages::MessageClass::Coordination)
+            .get(uavbs::engine::accounting::messages::MessageClass::Coordination)
             .count,
         energy_j: plant.energy_j.clone(),
     }
@@ -491,7 +492,6 @@ proptest::proptest! {
 // ---------------------------------------------------------------------------------------
 // Real processes.
 
-const UAVBS: &str = env!("CARGO_BIN_EXE_uavbs");
 const GENEROUS: Duration = Duration::from_secs(240);
 
 /// Kills every process listed in a run's fleet.json on drop (for tests that SIGKILL the
@@ -500,7 +500,7 @@ struct FleetGuard(PathBuf);
 
 impl Drop for FleetGuard {
     fn drop(&mut self) {
-        if let Ok(fleet) = uavbs::engine::processes::faults::FleetFile::read(&self.0) {
+        if let Ok(fleet) = uavbs::fleet::processes::files::FleetFile::read(&self.0) {
             for pid in fleet.processes.values() {
                 sigkill(*pid);
             }
@@ -511,14 +511,6 @@ impl Drop for FleetGuard {
 fn sigkill(pid: u32) {
     // SAFETY: kill(2) with a pid this test started (directly or through its launcher).
     unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
-}
-
-fn uavbs(args: &[&str]) -> Output {
-    Command::new(UAVBS).args(args).output().unwrap()
-}
-
-fn summary(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
 fn write_config(dir: &Path, text: &str) -> PathBuf {
@@ -782,7 +774,7 @@ fn when_the_plant_dies_every_process_exits_within_two_seconds() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("the plant died"), "{stderr}");
     // The launcher's own timestamps: when the plant was reaped, when each other process went.
-    let fleet = uavbs::engine::processes::faults::FleetFile::read(&run).unwrap();
+    let fleet = uavbs::fleet::processes::files::FleetFile::read(&run).unwrap();
     let plant = fleet.exits.iter().find(|e| e.name == "plant").unwrap();
     assert_eq!(plant.status, "signal 9");
     let others: Vec<_> = fleet.exits.iter().filter(|e| e.name != "plant").collect();
@@ -853,7 +845,7 @@ fn a_fleet_killed_with_sigkill_leaves_nothing_that_stops_the_next_launch() {
     let launcher = launch_realtime("20", &["--out", doomed.to_str().unwrap()]);
     let _cleanup = FleetGuard(doomed.clone());
     wait_until_flying(&doomed);
-    let fleet = uavbs::engine::processes::faults::FleetFile::read(&doomed).unwrap();
+    let fleet = uavbs::fleet::processes::files::FleetFile::read(&doomed).unwrap();
     assert_eq!(fleet.processes.len(), 8);
     // The whole fleet at once: launcher and every process, no chance to clean anything.
     sigkill(launcher.pid());
@@ -902,7 +894,7 @@ fn a_fleet_killed_with_sigkill_leaves_nothing_that_stops_the_next_launch() {
 #[test]
 fn a_rogue_publisher_is_refused_and_corrupted_messages_are_counted_and_ignored() {
     use uavbs::engine::ipc::{Endpoint, RunScope};
-    use uavbs::engine::processes::{Channels, CMD, READY, REJOIN};
+    use uavbs::fleet::processes::{Channels, CMD, READY, REJOIN};
     use uavbs::roles::messages::*;
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("rt");
@@ -916,7 +908,7 @@ fn a_rogue_publisher_is_refused_and_corrupted_messages_are_counted_and_ignored()
         ],
     );
     wait_until_flying(&run);
-    let fleet = uavbs::engine::processes::faults::FleetFile::read(&run).unwrap();
+    let fleet = uavbs::fleet::processes::files::FleetFile::read(&run).unwrap();
     let scope = RunScope::new(&fleet.run_id).unwrap();
     // The run's IPC resources are the owner's only (iceoryx2's one exception: the small
     // per-domain management segment, `…global_mgmt`, which it creates world-writable).
@@ -954,7 +946,7 @@ fn a_rogue_publisher_is_refused_and_corrupted_messages_are_counted_and_ignored()
         .publisher::<StateMsg>(&Channels::state(0), channels.sole_publisher())
         .is_err());
     assert!(rogue
-        .publisher::<ClockMsg>(uavbs::engine::processes::CLOCK, channels.sole_publisher())
+        .publisher::<ClockMsg>(uavbs::fleet::processes::CLOCK, channels.sole_publisher())
         .is_err());
     // Corrupted commands on the shared command channel: each kind refused for its reason.
     let mut cmd = rogue
@@ -1136,7 +1128,7 @@ fn soak_random_vehicle_kills_across_many_runs() {
             std::thread::sleep(Duration::from_millis(rng.gen_range(200..3000)));
             let id = ids.remove(rng.gen_range(0..ids.len()));
             let name = format!("vehicle-{id}");
-            let Some(pid) = uavbs::engine::processes::faults::FleetFile::read(&dir)
+            let Some(pid) = uavbs::fleet::processes::files::FleetFile::read(&dir)
                 .ok()
                 .and_then(|f| f.processes.get(&name).copied())
             else {

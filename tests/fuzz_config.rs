@@ -8,9 +8,9 @@ mod common;
 
 use proptest::prelude::*;
 use uavbs::core::config::{self, Config, PAPER_HEXAGON_TOML};
-use uavbs::engine::processes::reference::{FaultyInProcessLink, WithFaultLog};
-use uavbs::engine::run::Fleet;
+use uavbs::engine::inproc_faults::{FaultyInProcessLink, WithFaultLog};
 use uavbs::roles::lockstep::run_lockstep;
+use uavbs::roles::setup::Fleet;
 
 /// Flies at most `ticks` control steps of `config`, with its fault schedule.
 fn fly_briefly(mut config: Config, ticks: u64) {

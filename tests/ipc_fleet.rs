@@ -3,39 +3,11 @@
 //! launcher itself is killed on drop if a test fails while it runs).
 mod common;
 
+use common::binaries::{bin, check_run, summary};
 use common::process::{launch, launch_realtime};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
-
-const UAVBS: &str = env!("CARGO_BIN_EXE_uavbs");
-
-fn bin(name: &str) -> PathBuf {
-    Path::new(UAVBS).parent().unwrap().join(name)
-}
-
-fn summary(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
-}
-
-fn check_run(dir: &Path, ipc: bool) {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/tools/check_run.py");
-    if !script.exists() {
-        eprintln!("skipping check_run.py: {} not found", script.display());
-        return;
-    }
-    let mut cmd = Command::new("python3");
-    cmd.arg(&script).arg(dir);
-    if ipc {
-        cmd.arg("--ipc");
-    }
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "check_run.py: {}",
-        String::from_utf8_lossy(&out.stdout)
-    );
-}
 
 const GENEROUS: Duration = Duration::from_secs(240);
 
@@ -263,7 +235,7 @@ fn a_fleet_of_150_vehicle_processes_flies_with_exact_counts() {
     const VEHICLES: usize = 150;
     const TICKS: u64 = 40;
     let tmp = tempfile::tempdir().unwrap();
-    let config = uavbs::bench::fleet_config(VEHICLES, TICKS).unwrap();
+    let config = uavbs::bench::fleet::fleet_config(VEHICLES, TICKS).unwrap();
     let file = tmp.path().join("fleet.toml");
     std::fs::write(&file, uavbs::core::config::to_toml(&config)).unwrap();
     let dir = tmp.path().join("run");

@@ -1,7 +1,7 @@
 //! Issue 4: message counting is exact, and every strategy is flown and reported.
 use std::process::Command;
 use uavbs::core::config::{self, PAPER_HEXAGON_TOML};
-use uavbs::engine::run::run_inprocess;
+use uavbs::fleet::run::run_inprocess;
 use uavbs::output::summary::Summary;
 
 fn fly(overrides: &[&str]) -> Summary {
@@ -97,7 +97,10 @@ fn compare_flies_every_strategy_over_processes_and_reports_each() {
     let headers = reader.headers().unwrap().clone();
     let col = |name: &str| headers.iter().position(|h| h == name).unwrap();
     let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
-    assert_eq!(rows.len(), uavbs::compare::default_variants().len());
+    assert_eq!(
+        rows.len(),
+        uavbs::experiments::compare::default_variants().len()
+    );
     for row in &rows {
         let mean: f64 = row[col("transfer error mean (m)")].parse().unwrap();
         let max: f64 = row[col("transfer error max (m)")].parse().unwrap();
@@ -109,7 +112,7 @@ fn compare_flies_every_strategy_over_processes_and_reports_each() {
         let holds = &row[col("holds formation")] == "yes";
         assert_eq!(
             holds,
-            max < uavbs::compare::HOLDS_FORMATION_MAX_ERROR_M,
+            max < uavbs::experiments::compare::HOLDS_FORMATION_MAX_ERROR_M,
             "{:?}",
             row
         );
@@ -123,7 +126,7 @@ fn compare_flies_every_strategy_over_processes_and_reports_each() {
         let loss_max: f64 = row[col("loss: transfer error max (m)")].parse().unwrap();
         assert_eq!(
             &row[col("loss: holds formation")] == "yes",
-            loss_max < uavbs::compare::HOLDS_FORMATION_MAX_ERROR_M,
+            loss_max < uavbs::experiments::compare::HOLDS_FORMATION_MAX_ERROR_M,
             "{:?}",
             row
         );
@@ -132,7 +135,7 @@ fn compare_flies_every_strategy_over_processes_and_reports_each() {
             // The paper's strategy re-forms the survivors and serves again.
             let s: f64 = recovered.parse().unwrap();
             assert!(s > 0.0 && s < 300.0, "{s}");
-            assert!(loss_max < uavbs::compare::HOLDS_FORMATION_MAX_ERROR_M);
+            assert!(loss_max < uavbs::experiments::compare::HOLDS_FORMATION_MAX_ERROR_M);
         } else {
             assert!(
                 recovered == "never" || recovered.parse::<f64>().is_ok(),

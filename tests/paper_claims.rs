@@ -7,8 +7,8 @@ use itertools::Itertools;
 use uavbs::core::config::{Config, Mission};
 use uavbs::core::geometry::{unit, vec2, Vec2};
 use uavbs::core::mission::Stage;
-use uavbs::engine::run::run_inprocess;
-use uavbs::output::telemetry::TelemetryRow;
+use uavbs::fleet::run::run_inprocess;
+use uavbs::roles::telemetry::TelemetryRow;
 
 const VEHICLES: u32 = 6;
 const REALISTIC_WINDY: [&str; 3] = [
@@ -237,7 +237,7 @@ fn the_optimal_assignment_is_not_the_identity_and_equals_brute_force() {
         panic!("the paper scenario is a formation mission")
     };
     let starts: Vec<Vec2> = m.start_positions.iter().map(|p| vec2(p[0], p[1])).collect();
-    // The hexagon built here from SPEC §2, independently of the crate's formation code:
+    // The hexagon built here from docs/decisions.md §2, independently of the crate's formation code:
     // vertex k at 1500 m and 60°·k from area A's centre.
     let area_a = vec2(1062.0, 1062.0);
     let slots: Vec<Vec2> = (0..6)

@@ -3,12 +3,12 @@
 use rand::{Rng, SeedableRng};
 use std::path::Path;
 use uavbs::core::config::{self, Config, PAPER_HEXAGON_TOML};
-use uavbs::engine::run::run_inprocess_threads;
+use uavbs::experiments::sweep::{run_sweep, SweepAxis, SweepOptions, SUMMARY_COLUMNS, SWEEP_CSV};
+use uavbs::fleet::run::run_inprocess_threads;
 use uavbs::output::run_dir::{SUMMARY_JSON, TELEMETRY_CSV};
 use uavbs::output::stats::nearest_slot_pairs;
 use uavbs::output::summary::Summary;
-use uavbs::output::telemetry::{Status, TelemetryRow};
-use uavbs::sweep::{run_sweep, SweepAxis, SweepOptions, SUMMARY_COLUMNS, SWEEP_CSV};
+use uavbs::roles::telemetry::{Status, TelemetryRow};
 
 fn paper(overrides: &[&str]) -> Config {
     let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
@@ -31,11 +31,11 @@ fn fly(config: &Config, threads: usize, dir: &Path) -> (String, Summary) {
 
 #[test]
 fn thread_count_does_not_change_telemetry_or_summary() {
-    let scaled = uavbs::bench::fleet_config(80, 400).unwrap();
+    let scaled = uavbs::bench::fleet::fleet_config(80, 400).unwrap();
     // Enough vehicles that the control steps and the airframes really are split across
     // threads (small fleets stay on one), flown past the assignment into transit.
-    let big = uavbs::bench::fleet_config(400, 700).unwrap();
-    let big_consensus = uavbs::bench::fleet_config_with(
+    let big = uavbs::bench::fleet::fleet_config(400, 700).unwrap();
+    let big_consensus = uavbs::bench::fleet::fleet_config_with(
         400,
         300,
         &["strategy.kind=consensus", "strategy.graph=ring"],
@@ -73,7 +73,7 @@ fn thread_count_does_not_change_telemetry_or_summary() {
 fn a_whole_mission_of_300_vehicles_is_the_same_on_two_threads_and_measures_its_formation() {
     // Through the transfer, where the group-path queries run and the formation statistics pair
     // each vehicle with its nearest slots (more than 64 in transfer).
-    let mut config = uavbs::bench::fleet_config(300, 1).unwrap();
+    let mut config = uavbs::bench::fleet::fleet_config(300, 1).unwrap();
     config.scenario.duration_s = None;
     config.output.telemetry_every_ticks = 50;
     let one = tempfile::tempdir().unwrap();
@@ -97,7 +97,7 @@ fn a_whole_mission_of_300_vehicles_is_the_same_on_two_threads_and_measures_its_f
 
 #[test]
 fn the_mission_benchmark_times_each_phase_of_the_planned_mission() {
-    let phases = uavbs::cli::engine_mission_bench(12, 1).unwrap();
+    let phases = uavbs::bench::engine::engine_mission_bench(12, 1).unwrap();
     let names: Vec<&str> = phases.iter().map(|p| p.phase).collect();
     assert_eq!(
         names,
@@ -109,7 +109,7 @@ fn the_mission_benchmark_times_each_phase_of_the_planned_mission() {
             "whole mission"
         ]
     );
-    let mut config = uavbs::bench::fleet_config(12, 1).unwrap();
+    let mut config = uavbs::bench::fleet::fleet_config(12, 1).unwrap();
     config.scenario.duration_s = None;
     let plan = uavbs::core::mission::MissionPlan::from_config(&config).unwrap();
     let uavbs::core::mission::PlanKind::Formation(f) = &plan.kind else {
@@ -314,7 +314,7 @@ fn nearest_slot_pairs_are_the_brute_force_k_nearest() {
 
 #[test]
 fn repeated_mission_benchmarks_report_each_phases_fastest_run_and_median() {
-    use uavbs::cli::{phase_spreads, EngineBench, PhaseBench};
+    use uavbs::bench::engine::{phase_spreads, EngineBench, PhaseBench};
     let run = |ns: [f64; 2]| -> Vec<PhaseBench> {
         ["transfer", "whole mission"]
             .iter()

@@ -1,4 +1,4 @@
-//! The guidance law and the plant against the analytic oracles of SPEC §3, flown through the
+//! The guidance law and the plant against the analytic oracles of docs/decisions.md §3, flown through the
 //! real fleet (follow_path mission, ideal airframe) and, where a tiny reference model documents a
 //! design choice, against that model.
 //!
@@ -10,7 +10,7 @@ use std::f64::consts::PI;
 use uavbs::core::geometry::{unit, vec2, Vec2};
 use uavbs::core::guidance::guide;
 use uavbs::core::path::Path;
-use uavbs::output::telemetry::TelemetryRow;
+use uavbs::roles::telemetry::TelemetryRow;
 
 const V: f64 = 30.0;
 const L: f64 = 60.0;
@@ -104,7 +104,7 @@ fn straight_line_overshoot_and_natural_frequency_match_the_second_order_theory_a
             );
         }
     }
-    // The number SPEC quotes: ≈ 1.33 m at small steps.
+    // The number docs/decisions.md §3 quotes: ≈ 1.33 m at small steps.
     let (overshoot_30, _) = overshoot_and_peak_time(&parallel_offset(0.01, 30.0, 40.0));
     assert_within(
         "30 m step overshoot at ΔT = 0.01 s (m)",
@@ -139,7 +139,7 @@ fn straight_line_overshoot_at_one_second_steps() {
     // Measured 1.448 m (4.83 %). The linearised exact-arc map at ΔT = 1 s predicts 4.3945 %
     // (the sampled plant reproduces it for a 1 m step, below); the 30 m step adds the same kind
     // of nonlinear excess as at small steps, a little larger because the first step turns by a
-    // full atan(ΔT·a/V). SPEC's "≈ 1.4 m" is this figure.
+    // full atan(ΔT·a/V). The "≈ 1.4 m" of docs/decisions.md §3 is this figure.
     let (overshoot_30, t_peak) = overshoot_and_peak_time(&parallel_offset(1.0, 30.0, 60.0));
     println!("30 m step, ΔT = 1 s: overshoot {overshoot_30:.4} m, peak at {t_peak:.3} s");
     assert_within(
@@ -195,7 +195,7 @@ fn forward_euler(dt_s: f64, offset_m: f64) -> (f64, f64) {
 
 #[test]
 fn forward_euler_distorts_the_response_where_exact_arcs_do_not() {
-    // At ΔT = 1 s: Euler 7.67 m (SPEC ≈ 7.7 m), exact arcs 1.45 m.
+    // At ΔT = 1 s: Euler 7.67 m (docs/decisions.md §3: ≈ 7.7 m), exact arcs 1.45 m.
     let (euler_1s, euler_1s_late) = forward_euler(1.0, 30.0);
     assert_within("Euler overshoot at ΔT = 1 s (m)", euler_1s, 7.5, 7.9);
     assert!(
@@ -231,7 +231,7 @@ fn forward_euler_distorts_the_response_where_exact_arcs_do_not() {
     );
 }
 
-/// Steady circling of the ideal plant around a circle of radius `r_path` (SPEC §3, derived):
+/// Steady circling of the ideal plant around a circle of radius `r_path` (docs/decisions.md §3, derived):
 /// a vehicle flying tangentially at radius r sees the reference on the path at angle α with
 /// cos α = (r² + R² − L²)/(2rR), so a(r) = (2V²/L²)·(r − R·cos α). Each step turns the heading
 /// by φ = atan(ΔT·a/V) at a constant rate, so the arcs close into a circle of radius VΔT/φ; the
@@ -327,7 +327,7 @@ fn circle_steady_state_demands_centripetal_accel_and_matches_the_discrete_fixed_
             }
         }
     }
-    // The numbers SPEC quotes for ΔT = 1 s, L = 60 (measured 0.0085 m / 2.2542 and 0.552 m / 9.226).
+    // The numbers docs/decisions.md §3 quotes for ΔT = 1 s, L = 60 (measured 0.0085 m / 2.2542 and 0.552 m / 9.226).
     let (error_400, accel_400, _) = circle_steady_state(400.0, 60.0, 1.0);
     assert!(error_400.abs() < 0.01, "R = 400 settles {error_400} m off");
     assert_within("R = 400 lateral accel at ΔT = 1 s", accel_400, 2.253, 2.255);

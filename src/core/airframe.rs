@@ -8,7 +8,7 @@
 //!   limit and reached through a first-order roll lag, integrated in `substeps` substeps.
 //!
 //! Both integrate position as exact constant-turn-rate arcs, not forward Euler: at ΔT = 1 s Euler
-//! overshoots a 30 m guidance step by ≈ 7.7 m and diverges at 2 s (SPEC §3), while exact arcs stay
+//! overshoots a 30 m guidance step by ≈ 7.7 m and diverges at 2 s (docs/decisions.md §3), while exact arcs stay
 //! near the linear theory. Within an arc the airspeed may change linearly (along-track
 //! acceleration); the arc is then integrated in closed form, ∫(V0 + at)·e^{i(ψ0 + ωt)} dt, so the
 //! speed change is exact too. When the airspeed reaches a limit inside an arc, the arc is split at

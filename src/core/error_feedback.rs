@@ -1,7 +1,7 @@
 //! Error controller (paper eq. 13–15): along-track acceleration from the position error to the
 //! virtual point, expressed in the vehicle frame.
 //!
-//! Sign convention (SPEC §1 leaves the paper's sign open): the error is e = T_trans·(P_u − P_v)
+//! Sign convention (docs/decisions.md §1 leaves the paper's sign open): the error is e = T_trans·(P_u − P_v)
 //! with x along the ground velocity, so dx > 0 means the vehicle is AHEAD of its virtual point.
 //! The stabilising law is therefore a_h = −γ·dx/L: a vehicle behind (dx < 0) accelerates, one
 //! ahead slows. A proportional law alone makes the along-track error an undamped oscillator

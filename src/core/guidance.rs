@@ -101,7 +101,7 @@ mod tests {
 
     #[test]
     fn on_circle_with_reference_on_it_demands_centripetal_accel_exactly() {
-        // SPEC §3: sin η = L/(2R) and a = V²/R exactly on the circle, tangent velocity.
+        // docs/decisions.md §3: sin η = L/(2R) and a = V²/R exactly on the circle, tangent velocity.
         for &(radius, lookahead) in &[(400.0, 60.0), (100.0, 60.0), (1000.0, 200.0)] {
             let path = Path::circle(vec2(0.0, 0.0), radius, Turn::Ccw);
             let out = guide(&path, &vec2(radius, 0.0), &vec2(0.0, 30.0), lookahead, None);

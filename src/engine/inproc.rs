@@ -1,6 +1,6 @@
 //! The in-process engine: plant, coordinator and every vehicle in one thread, messages passed by
 //! direct calls. Deterministic, and the reference the iceoryx2 runtime must match byte for byte.
-use crate::output::messages::{Ledger, MessageClass};
+use crate::engine::accounting::messages::{Ledger, MessageClass};
 use crate::roles::coordinator::Coordinator;
 use crate::roles::lockstep::PlantLink;
 use crate::roles::messages::{

@@ -1,7 +1,9 @@
-//! What moves messages between the roles. [`inproc`] calls them directly in one thread; [`ipc`]
-//! runs each role as its own OS process over iceoryx2. [`run`] is the shared front: it builds the
-//! roles from a configuration, drives them and writes the run directory.
+//! What moves messages between the roles. [`inproc`] calls them directly in one thread
+//! ([`inproc_faults`]: with a fault schedule); [`ipc`] is the iceoryx2 channel layer the role
+//! processes talk over. Both count what they move ([`accounting`]) and carry out faults with
+//! the same machinery ([`faults`]). Nothing here writes a run directory: that is the layer above.
+pub mod accounting;
+pub mod faults;
 pub mod inproc;
+pub mod inproc_faults;
 pub mod ipc;
-pub mod processes;
-pub mod run;

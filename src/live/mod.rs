@@ -7,7 +7,6 @@
 //! therefore cannot slow the fleet. Model ([`state`]) and drawing ([`view`]) are separate.
 pub mod snapshot;
 pub mod state;
-pub mod tail;
 pub mod view;
 
 use crate::output::run_dir::{CONFIG_TOML, SUMMARY_JSON, TELEMETRY_CSV};

@@ -1,7 +1,7 @@
 //! Small periodic snapshots of what each role process has sent, for the live view:
 //! `RUN_DIR/live/ROLE.json`, rewritten about every [`SNAPSHOT_EVERY`] of wall time via an
 //! atomic rename (a reader never sees half a file, and the writer never waits for a reader).
-use crate::output::messages::{Ledger, MessageClass};
+use crate::engine::accounting::messages::{Ledger, MessageClass};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -2,7 +2,7 @@
 //! every vehicle from a telemetry tail, the fleet's stage, and message rates from successive
 //! snapshots. No I/O here ([`Dashboard::refresh`] in `mod.rs` does it).
 use super::snapshot::LiveSnapshot;
-use super::tail::LiveRow;
+use crate::output::tail::LiveRow;
 use std::collections::{BTreeMap, VecDeque};
 
 /// Positions kept per vehicle for its trail on the map.
@@ -81,7 +81,7 @@ pub struct Dashboard {
     /// The run is over (the launcher marked fleet.json finished).
     pub finished: bool,
     /// Where the last refresh stopped reading telemetry.csv.
-    pub(crate) tail: super::tail::TailReader,
+    pub(crate) tail: crate::output::tail::TailReader,
 }
 
 impl Dashboard {

@@ -228,7 +228,7 @@ fn vehicle_table(d: &Dashboard) -> Table<'static> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::live::tail::LiveRow;
+    use crate::output::tail::LiveRow;
     use ratatui::backend::TestBackend;
     use ratatui::Terminal;
 

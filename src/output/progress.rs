@@ -164,7 +164,7 @@ impl TelemetryProgress {
             .name("progress".into())
             .spawn(move || {
                 while !stopped.load(Ordering::SeqCst) {
-                    if let Some(t) = crate::live::tail::last_time(&path) {
+                    if let Some(t) = super::tail::last_time(&path) {
                         progress.update(t);
                     }
                     std::thread::sleep(POLL);

@@ -1,9 +1,10 @@
 //! The run directory: where a run's files go, and the recorder that fills telemetry.csv while the
 //! run goes on.
-use crate::output::options::OutputConfig;
+use crate::core::config::OutputConfig;
 use crate::output::stats::StatsAccumulator;
-use crate::output::telemetry::{TelemetryRow, TelemetryWriter};
+use crate::output::telemetry::TelemetryWriter;
 use crate::roles::lockstep::TickSink;
+use crate::roles::telemetry::TelemetryRow;
 use std::fs::File;
 use std::io::{self, BufWriter};
 use std::path::{Path, PathBuf};

@@ -3,7 +3,7 @@
 //! error over the transfer (Fig. 10), and the loose-coupling condition of eq. 2 while serving.
 use crate::core::geometry::vec2;
 use crate::core::mission::Stage;
-use crate::output::telemetry::TelemetryRow;
+use crate::roles::telemetry::TelemetryRow;
 use serde::{Deserialize, Serialize};
 
 /// One entry of `stages` in summary.json.

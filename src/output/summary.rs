@@ -1,5 +1,7 @@
 //! summary.json: the figures of one run.
-use crate::output::messages::ClassSummary;
+use crate::engine::accounting::latency::LatencySummary;
+use crate::engine::accounting::messages::ClassSummary;
+use crate::engine::faults::FaultRecord;
 use crate::output::stats::{FormationStats, LooseCouplingStats, StageStats};
 use crate::roles::coordinator::AssignmentEvent;
 use serde::{Deserialize, Serialize};
@@ -47,42 +49,6 @@ pub struct Summary {
     /// Every injected fault and what the fleet made of it, in the order they happened.
     #[serde(default)]
     pub faults: Vec<FaultRecord>,
-}
-
-/// One entry of `faults` in summary.json.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FaultRecord {
-    /// Simulated time at which the fault took effect (the tick it was injected or noticed).
-    pub t_s: f64,
-    /// `kill`, `restart`, `drop_updates`, `delay_updates`, or `died` (a process that ended
-    /// without being told to).
-    pub kind: String,
-    /// `vehicle`, `coordinator` or `plant`.
-    pub target: String,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub id: Option<u32>,
-    /// Wall-clock time from the fault (the process reaped by the launcher) to its detection by
-    /// the fleet (the plant's dead-node scan; for the plant: the last other process's exit).
-    /// 0 in the in-process engine, which has no transport to notice it through.
-    #[serde(default)]
-    pub detected_after_ms: Option<f64>,
-    /// Simulated time from the fault until the formation was in order again: every live
-    /// vehicle serving within eq. 2's ε (and circle centres apart), or tracking its moving
-    /// virtual point within `faults.recovery_error_m`. None: not recovered before the run ended.
-    #[serde(default)]
-    pub recovered_after_s: Option<f64>,
-    /// What happened, in words (e.g. "lost at tick 300, failsafe circle; 5 survivors re-formed").
-    #[serde(default, skip_serializing_if = "String::is_empty")]
-    pub detail: String,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-pub struct LatencySummary {
-    pub samples: u64,
-    pub p50: u64,
-    pub p99: u64,
-    pub p999: u64,
-    pub max: u64,
 }
 
 /// Messages validated and dropped.

@@ -780,7 +780,7 @@ mod fault_tests {
     fn paper() -> (MissionPlan, Coordinator) {
         let config = Config::paper();
         let plan = MissionPlan::from_config(&config).unwrap();
-        let c = crate::engine::run::coordinator_for(&config, &plan);
+        let c = crate::roles::setup::coordinator_for(&config, &plan);
         (plan, c)
     }
 

@@ -8,9 +8,9 @@
 //! 2. plant → each live vehicle: state(k);
 //! 3. each vehicle → plant: command(k) (the plant waits for every live vehicle);
 //! 4. the plant records tick k and integrates to k + 1.
-use crate::output::telemetry::TelemetryRow;
 use crate::roles::messages::{ClockMsg, Header, StateMsg, PLANT_ID};
 use crate::roles::plant::Plant;
+use crate::roles::telemetry::TelemetryRow;
 
 /// The plant's view of the transport.
 pub trait PlantLink {

@@ -2,7 +2,10 @@
 //! code runs inside the in-process engine and inside each iceoryx2 process.
 pub mod coordinator;
 pub mod failsafe;
+pub mod inbox;
 pub mod lockstep;
 pub mod messages;
 pub mod plant;
+pub mod setup;
+pub mod telemetry;
 pub mod vehicle;

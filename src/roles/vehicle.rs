@@ -7,7 +7,6 @@ use crate::core::guidance::guide;
 use crate::core::mission::{track_point_near, MissionPlan, MovingPoint, PlanKind, Stage, VpLaw};
 use crate::core::path::{Path, PathHint};
 use crate::roles::messages::{CommandMsg, Header, PeerStateMsg, StateMsg, VirtualPointMsg};
-use std::borrow::Cow;
 use std::sync::Arc;
 
 /// Controller settings shared by every vehicle of a run.
@@ -62,6 +61,59 @@ enum Leg {
     Joining,
     /// Track: within the join tolerance at least once.
     Tracking,
+}
+
+/// The path a step's guidance follows.
+#[derive(Debug)]
+enum DesiredPath {
+    /// A circle or line of the law itself.
+    Own(Path),
+    /// The single-vehicle mission's path (in the settings).
+    Follow,
+    /// The shared group path, queried at the vehicle's position minus the slot's offset.
+    Group,
+}
+
+/// What the law in force asks of one control step.
+#[derive(Debug)]
+struct Target {
+    stage: Stage,
+    path: DesiredPath,
+    /// The offset of the slot's path from `path` (zero but on the moving structure).
+    offset: Vec2,
+    /// The virtual point.
+    vp: Vec2,
+    /// The tracking error when it is the distance to the virtual point rather than to the
+    /// path (while the structure moves).
+    vp_error: Option<f64>,
+    /// The error controller's along-track command, or the speed hold's.
+    along_accel_mps2: f64,
+}
+
+/// The outputs of one control step, before they are addressed as a command.
+#[derive(Debug, Clone, Copy)]
+struct Steering {
+    stage: Stage,
+    lat_accel_mps2: f64,
+    along_accel_mps2: f64,
+    /// The guidance reference point (eq. 11), in the world frame.
+    reference: Vec2,
+    vp: Vec2,
+    tracking_error_m: f64,
+}
+
+impl Steering {
+    /// Straight on at the current speed, for a vehicle without a law.
+    fn straight_ahead(state: &StateMsg, hold: f64) -> Steering {
+        Steering {
+            stage: Stage::Spare,
+            lat_accel_mps2: 0.0,
+            along_accel_mps2: hold,
+            reference: state.position(),
+            vp: state.position(),
+            tracking_error_m: 0.0,
+        }
+    }
 }
 
 #[derive(Debug)]
@@ -214,182 +266,179 @@ impl Vehicle {
 
     /// [`Vehicle::on_state`] writing the command into `command`, for a caller that keeps it
     /// where it will read it (a copy of a command just written stalls on its stores).
+    ///
+    /// One step is: what the law asks for now ([`Vehicle::target`]), the direction controller
+    /// on the desired path (eq. 11–12), and the command that carries both controllers' output.
     pub fn on_state_into(&mut self, state: &StateMsg, command: &mut CommandMsg) {
         if !self.peer_inbox.is_empty() {
             self.settle_peer_states(state.header.tick);
         }
-        let position = state.position();
-        let velocity = state.ground_velocity();
-        let t = state.t_s;
         let s = &self.settings;
-        let mut along = hold_speed_accel(
+        let hold = hold_speed_accel(
             &s.error_feedback,
             state.airspeed_mps,
             s.cruise_speed_mps,
             s.dt_s,
         );
-        // (stage, desired path, offset of the path from the shared group path, virtual point,
-        // tracking error when it is the distance to the virtual point rather than to the path)
-        let (stage, path, offset, vp, vp_error): (Stage, Cow<Path>, Vec2, Vec2, Option<f64>) =
-            match self.law {
-                None => {
-                    // No law yet (a vehicle that starts before the coordinator): fly straight.
-                    *command = self.command(
-                        state.header.tick,
-                        Stage::Spare,
-                        0.0,
-                        along,
-                        position,
-                        position,
-                        0.0,
-                    );
-                    return;
-                }
-                Some(VpLaw::Loiter {
-                    centre,
-                    radius_m,
-                    turn,
-                    stage,
-                }) => (
-                    stage,
-                    Cow::Owned(Path::circle(centre, radius_m, turn)),
-                    Vec2::zeros(),
-                    centre,
-                    None,
-                ),
-                Some(VpLaw::Follow) => {
-                    let path = s
-                        .follow_path
-                        .as_ref()
-                        .expect("Follow laws exist only with a follow path");
-                    (
-                        Stage::Follow,
-                        Cow::Borrowed(path),
-                        Vec2::zeros(),
-                        position,
-                        None,
-                    )
-                }
-                Some(VpLaw::GoTo {
-                    from,
-                    centre,
-                    radius_m,
-                    turn,
-                }) => {
-                    if self.leg == Leg::Line && (position - centre).norm() <= radius_m {
-                        self.leg = Leg::Circle;
-                        self.path_hint = None;
-                    }
-                    match self.leg {
-                        Leg::Line => (
-                            Stage::Transit,
-                            Cow::Owned(Path::line(from, centre)),
-                            Vec2::zeros(),
-                            centre,
-                            None,
-                        ),
-                        _ => (
-                            Stage::ServeA,
-                            Cow::Owned(Path::circle(centre, radius_m, turn)),
-                            Vec2::zeros(),
-                            centre,
-                            None,
-                        ),
-                    }
-                }
-                Some(VpLaw::Track {
-                    offset,
-                    t_start_s,
-                    s_start_m,
-                    speed_mps,
-                    end_radius_m,
-                    turn,
-                }) => {
-                    let group = s
-                        .group_path
-                        .as_ref()
-                        .expect("Track laws exist only with a group path");
-                    let Path::Polyline(polyline) = &**group else {
-                        unreachable!("the group path is a polyline")
-                    };
-                    let (mut point, segment) = track_point_near(
-                        polyline,
-                        offset,
-                        t_start_s,
-                        s_start_m,
-                        speed_mps,
-                        t,
-                        self.track_segment,
-                    );
-                    self.track_segment = Some(segment);
-                    self.blend_with_peers(&mut point, offset, t);
-                    if point.arrived {
-                        if self.leg != Leg::Circle {
-                            self.leg = Leg::Circle;
-                            self.path_hint = None;
-                        }
-                        (
-                            Stage::ServeB,
-                            Cow::Owned(Path::circle(point.position, end_radius_m, turn)),
-                            Vec2::zeros(),
-                            point.position,
-                            None,
-                        )
-                    } else {
-                        let distance = (position - point.position).norm();
-                        if self.leg == Leg::Joining && distance <= s.join_tolerance_m {
-                            self.leg = Leg::Tracking;
-                        }
-                        along = track_accel(
-                            &s.error_feedback,
-                            s.lookahead_m,
-                            &Motion { position, velocity },
-                            state.airspeed_mps,
-                            &Motion {
-                                position: point.position,
-                                velocity: point.velocity,
-                            },
-                            s.dt_s,
-                        );
-                        let stage = if self.leg == Leg::Joining {
-                            Stage::Join
-                        } else {
-                            Stage::Transfer
-                        };
-                        // The slot's path is the group path moved by the offset; querying the group
-                        // path at (p − offset) spares every vehicle a copy of it.
-                        (
-                            stage,
-                            Cow::Borrowed(&**group),
-                            offset,
-                            point.position,
-                            Some(distance),
-                        )
-                    }
-                }
-            };
+        let Some(target) = self.target(state, hold) else {
+            // No law yet (a vehicle that starts before the coordinator): fly straight.
+            *command = self.command(state.header.tick, Steering::straight_ahead(state, hold));
+            return;
+        };
+        let s = &self.settings;
+        let path: &Path = match &target.path {
+            DesiredPath::Own(path) => path,
+            DesiredPath::Follow => s
+                .follow_path
+                .as_ref()
+                .expect("Follow laws exist only with a follow path"),
+            DesiredPath::Group => s
+                .group_path
+                .as_deref()
+                .expect("Track laws exist only with a group path"),
+        };
         let guidance = guide(
-            &path,
-            &(position - offset),
-            &velocity,
+            path,
+            &(state.position() - target.offset),
+            &state.ground_velocity(),
             s.lookahead_m,
             self.path_hint,
         );
         // Only polyline queries take a hint (circles and lines leave it None).
         self.path_hint = guidance.aim.hint;
-        let error = vp_error.unwrap_or(guidance.aim.distance_m);
         if self.settings.strategy.broadcasts(self.id) {
-            self.outbox = Some(self.peer_state(state, vp_error.is_some().then_some(offset)));
+            let tracking_offset = target.vp_error.is_some().then_some(target.offset);
+            self.outbox = Some(self.peer_state(state, tracking_offset));
         }
-        *command = self.command(
-            state.header.tick,
+        let steering = Steering {
+            stage: target.stage,
+            lat_accel_mps2: guidance.lat_accel_mps2,
+            along_accel_mps2: target.along_accel_mps2,
+            reference: guidance.aim.point + target.offset,
+            vp: target.vp,
+            tracking_error_m: target.vp_error.unwrap_or(guidance.aim.distance_m),
+        };
+        *command = self.command(state.header.tick, steering);
+    }
+
+    /// What the law in force asks for at `state` (None: no law yet), advancing the vehicle's
+    /// progress within it (line to circle, joining to tracking). `hold` is the speed-hold
+    /// acceleration, the along-track command everywhere but on the moving structure, where the
+    /// error controller (eq. 13–15) replaces it.
+    fn target(&mut self, state: &StateMsg, hold: f64) -> Option<Target> {
+        let position = state.position();
+        let s = &self.settings;
+        let on_own_path = |stage, path, vp| Target {
             stage,
-            guidance.lat_accel_mps2,
-            along,
-            guidance.aim.point + offset,
+            path: DesiredPath::Own(path),
+            offset: Vec2::zeros(),
             vp,
-            error,
-        );
+            vp_error: None,
+            along_accel_mps2: hold,
+        };
+        Some(match self.law? {
+            VpLaw::Loiter {
+                centre,
+                radius_m,
+                turn,
+                stage,
+            } => on_own_path(stage, Path::circle(centre, radius_m, turn), centre),
+            VpLaw::Follow => Target {
+                stage: Stage::Follow,
+                path: DesiredPath::Follow,
+                offset: Vec2::zeros(),
+                vp: position,
+                vp_error: None,
+                along_accel_mps2: hold,
+            },
+            VpLaw::GoTo {
+                from,
+                centre,
+                radius_m,
+                turn,
+            } => {
+                if self.leg == Leg::Line && (position - centre).norm() <= radius_m {
+                    self.leg = Leg::Circle;
+                    self.path_hint = None;
+                }
+                match self.leg {
+                    Leg::Line => on_own_path(Stage::Transit, Path::line(from, centre), centre),
+                    _ => on_own_path(Stage::ServeA, Path::circle(centre, radius_m, turn), centre),
+                }
+            }
+            VpLaw::Track {
+                offset,
+                t_start_s,
+                s_start_m,
+                speed_mps,
+                end_radius_m,
+                turn,
+            } => {
+                let group = s
+                    .group_path
+                    .as_ref()
+                    .expect("Track laws exist only with a group path");
+                let Path::Polyline(polyline) = &**group else {
+                    unreachable!("the group path is a polyline")
+                };
+                let (mut point, segment) = track_point_near(
+                    polyline,
+                    offset,
+                    t_start_s,
+                    s_start_m,
+                    speed_mps,
+                    state.t_s,
+                    self.track_segment,
+                );
+                self.track_segment = Some(segment);
+                self.blend_with_peers(&mut point, offset, state.t_s);
+                if point.arrived {
+                    if self.leg != Leg::Circle {
+                        self.leg = Leg::Circle;
+                        self.path_hint = None;
+                    }
+                    on_own_path(
+                        Stage::ServeB,
+                        Path::circle(point.position, end_radius_m, turn),
+                        point.position,
+                    )
+                } else {
+                    let distance = (position - point.position).norm();
+                    if self.leg == Leg::Joining && distance <= s.join_tolerance_m {
+                        self.leg = Leg::Tracking;
+                    }
+                    let along_accel_mps2 = track_accel(
+                        &s.error_feedback,
+                        s.lookahead_m,
+                        &Motion {
+                            position,
+                            velocity: state.ground_velocity(),
+                        },
+                        state.airspeed_mps,
+                        &Motion {
+                            position: point.position,
+                            velocity: point.velocity,
+                        },
+                        s.dt_s,
+                    );
+                    let stage = if self.leg == Leg::Joining {
+                        Stage::Join
+                    } else {
+                        Stage::Transfer
+                    };
+                    // The slot's path is the group path moved by the offset; querying the group
+                    // path at (p − offset) spares every vehicle a copy of it.
+                    Target {
+                        stage,
+                        path: DesiredPath::Group,
+                        offset,
+                        vp: point.position,
+                        vp_error: Some(distance),
+                        along_accel_mps2,
+                    }
+                }
+            }
+        })
     }
 
     fn peer_state(&mut self, state: &StateMsg, tracking_offset: Option<Vec2>) -> PeerStateMsg {
@@ -451,30 +500,20 @@ impl Vehicle {
         }
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn command(
-        &mut self,
-        tick: u64,
-        stage: Stage,
-        lat: f64,
-        along: f64,
-        reference: Vec2,
-        vp: Vec2,
-        error: f64,
-    ) -> CommandMsg {
+    fn command(&mut self, tick: u64, steering: Steering) -> CommandMsg {
         let header = Header::new(self.id, self.seq, tick);
         self.seq += 1;
         CommandMsg {
             header,
             vehicle: self.id,
-            stage: stage.code(),
-            lat_accel_mps2: lat,
-            along_accel_mps2: along,
-            ref_x_m: reference.x,
-            ref_y_m: reference.y,
-            vp_x_m: vp.x,
-            vp_y_m: vp.y,
-            tracking_error_m: error,
+            stage: steering.stage.code(),
+            lat_accel_mps2: steering.lat_accel_mps2,
+            along_accel_mps2: steering.along_accel_mps2,
+            ref_x_m: steering.reference.x,
+            ref_y_m: steering.reference.y,
+            vp_x_m: steering.vp.x,
+            vp_y_m: steering.vp.y,
+            tracking_error_m: steering.tracking_error_m,
         }
     }
 }

@@ -3,6 +3,7 @@
 // Each test crate uses a different subset of these helpers.
 #![allow(dead_code)]
 
+pub mod binaries;
 pub mod process;
 
 use std::convert::Infallible;
@@ -10,9 +11,9 @@ use uavbs::core::config::{self, Config, Validated, PAPER_HEXAGON_TOML};
 use uavbs::core::geometry::{vec2, Vec2};
 use uavbs::core::mission::Stage;
 use uavbs::engine::inproc::InProcessLink;
-use uavbs::engine::run::Fleet;
-use uavbs::output::telemetry::TelemetryRow;
 use uavbs::roles::lockstep::{run_lockstep, TickSink};
+use uavbs::roles::setup::Fleet;
+use uavbs::roles::telemetry::TelemetryRow;
 
 /// Keeps every telemetry row in memory.
 #[derive(Default)]

@@ -1,11 +1,13 @@
 //! Scenario configuration: the TOML schema, defaults, validation and `--set` overrides.
 //! Pure: it takes text and returns values or errors; reading files is the caller's job.
 mod locate;
+mod output;
 mod overrides;
 mod problem;
 mod schema;
 mod validate;
 
+pub use output::OutputConfig;
 pub use overrides::apply_overrides;
 pub use problem::{Problem, Problems};
 pub use schema::*;

@@ -29,9 +29,9 @@ pub struct Config {
     /// Fault injection and failsafe behaviour (`[faults]`, see [`crate::core::faults`]).
     #[serde(default)]
     pub faults: crate::core::faults::FaultsConfig,
-    /// What the run writes (`[output]`, see [`crate::output::options`]).
+    /// What the run writes (`[output]`, see [`OutputConfig`](super::OutputConfig)).
     #[serde(default)]
-    pub output: crate::output::options::OutputConfig,
+    pub output: super::OutputConfig,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

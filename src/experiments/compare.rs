@@ -1,11 +1,11 @@
 //! `uavbs compare`: the same scenario flown with every formation strategy (and a sweep of update
 //! rates for the paper's), on the same runtime, airframes and transport, and what each costs.
-use crate::cli::CliError;
-use crate::core::config::{self, Config};
+use crate::core::config::{self, Config, ConfigError};
 use crate::engine::ipc::WaitMode;
-use crate::engine::processes::launcher::{run_ipc, LaunchOptions};
-use crate::engine::processes::TimeMode;
-use crate::engine::run::{run_inprocess, RunError};
+use crate::fleet::processes::launcher::{run_ipc, LaunchOptions};
+use crate::fleet::processes::TimeMode;
+use crate::fleet::run::{run_inprocess, RunError};
+use crate::fleet::scenario::{config_text, ScenarioError};
 use crate::output::summary::Summary;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -281,6 +281,36 @@ pub fn cost_vs_error_svg(results: &[Flown]) -> Result<String, String> {
     Ok(svg)
 }
 
+/// Why a comparison failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CompareError {
+    #[error("{0}")]
+    Scenario(#[from] ScenarioError),
+    #[error("{0}")]
+    Config(#[from] ConfigError),
+    #[error("{0}")]
+    Run(#[from] RunError),
+    #[error(
+        "cannot write {path}: {source} (check that the folder is writable, or pass --out DIR)"
+    )]
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{0}")]
+    Figure(String),
+}
+
+impl CompareError {
+    /// 2 for a scenario that cannot work, 1 for a run or an output that failed.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            CompareError::Scenario(_) | CompareError::Config(_) => 2,
+            CompareError::Run(_) | CompareError::Write { .. } | CompareError::Figure(_) => 1,
+        }
+    }
+}
+
 pub struct CompareOptions {
     pub config: Option<PathBuf>,
     pub out: PathBuf,
@@ -292,9 +322,9 @@ pub struct CompareOptions {
 /// `out/<n>-<label>-loss/` (always over processes: a kill needs them), writes
 /// `comparison.csv`, `comparison.md`, `cost_vs_error.svg` and `comparison.html`, and returns
 /// the table.
-pub fn compare(options: &CompareOptions) -> Result<Vec<Vec<String>>, CliError> {
-    let (name, base_text) = crate::cli::config_text(options.config.as_deref())?;
-    std::fs::create_dir_all(&options.out).map_err(|source| CliError::Read {
+pub fn compare(options: &CompareOptions) -> Result<Vec<Vec<String>>, CompareError> {
+    let (name, base_text) = config_text(options.config.as_deref())?;
+    std::fs::create_dir_all(&options.out).map_err(|source| CompareError::Write {
         path: options.out.clone(),
         source,
     })?;
@@ -348,14 +378,14 @@ fn fly(config: &Config, dir: &Path, ipc: bool) -> Result<Summary, RunError> {
     }
 }
 
-fn write_outputs(out: &Path, rows: &[Vec<String>], results: &[Flown]) -> Result<(), CliError> {
-    let io = |path: PathBuf| move |source| CliError::Read { path, source };
+fn write_outputs(out: &Path, rows: &[Vec<String>], results: &[Flown]) -> Result<(), CompareError> {
+    let io = |path: PathBuf| move |source| CompareError::Write { path, source };
     let csv_path = out.join("comparison.csv");
-    let mut writer = csv::Writer::from_path(&csv_path).map_err(|e| CliError::Read {
+    let mut writer = csv::Writer::from_path(&csv_path).map_err(|e| CompareError::Write {
         path: csv_path.clone(),
         source: e.into(),
     })?;
-    let write_err = |e: csv::Error| CliError::Read {
+    let write_err = |e: csv::Error| CompareError::Write {
         path: out.join("comparison.csv"),
         source: e.into(),
     };
@@ -367,7 +397,7 @@ fn write_outputs(out: &Path, rows: &[Vec<String>], results: &[Flown]) -> Result<
     let md_path = out.join("comparison.md");
     std::fs::write(&md_path, markdown(&COLUMNS, rows)).map_err(io(md_path))?;
     let svg = cost_vs_error_svg(results)
-        .map_err(|e| CliError::Run(RunError::Runtime(format!("plotting the comparison: {e}"))))?;
+        .map_err(|e| CompareError::Figure(format!("plotting the comparison: {e}")))?;
     let svg_path = out.join("cost_vs_error.svg");
     std::fs::write(&svg_path, &svg).map_err(io(svg_path))?;
     crate::report::render_comparison(
@@ -377,7 +407,7 @@ fn write_outputs(out: &Path, rows: &[Vec<String>], results: &[Flown]) -> Result<
         rows,
         &[("cost_vs_error.svg".to_string(), svg)],
     )
-    .map_err(|e| CliError::Run(RunError::Runtime(format!("writing comparison.html: {e}"))))?;
+    .map_err(|e| CompareError::Figure(format!("writing comparison.html: {e}")))?;
     Ok(())
 }
 

@@ -2,7 +2,7 @@
 //! number of seeds), run in parallel, summarised one row per run in `sweep.csv` — the research
 //! workflow of formation error against look-ahead, gain, update rate or wind.
 use crate::core::config::{self, Config, ConfigError};
-use crate::engine::run::{run_inprocess, RunError};
+use crate::fleet::run::{run_inprocess, RunError};
 use crate::output::summary::Summary;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -236,7 +236,7 @@ pub fn run_sweep(options: &SweepOptions) -> Result<Vec<SweepRow>, SweepError> {
                 let summary = if config.faults.is_empty() {
                     run_inprocess(config, &run_dir)
                 } else {
-                    crate::engine::processes::reference::run_inprocess_with_faults(config, &run_dir)
+                    crate::fleet::run::run_inprocess_with_faults(config, &run_dir)
                 }
                 .map_err(|source| SweepError::Run {
                     run,

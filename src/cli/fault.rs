@@ -1,68 +1,4 @@
-//! Arguments every role binary shares, and the exit-code policy (2: bad input, 1: run failed).
-use super::{ProcessError, RoleArgs};
-use crate::engine::ipc::WaitMode;
-use std::path::PathBuf;
-use std::process::ExitCode;
-
-#[derive(clap::Args, Debug, Clone)]
-pub struct CommonArgs {
-    /// Run id shared by every process of one fleet (the launcher prints it; any short name works
-    /// when starting processes by hand).
-    #[arg(long)]
-    pub run_id: String,
-    /// Run directory holding config.toml; outputs are written there.
-    #[arg(long)]
-    pub run_dir: PathBuf,
-    /// How to wait for messages: event (WaitSet, default) or spin (busy-poll, for latency experiments).
-    #[arg(long, value_enum, default_value_t = WaitArg::Event)]
-    pub wait: WaitArg,
-    /// This process replaces a dead one of the same role in a running fleet: a vehicle asks
-    /// the plant to take its airframe back, the coordinator resumes from RUN_DIR/coordinator.state.
-    #[arg(long)]
-    pub restarted: bool,
-}
-
-#[derive(clap::ValueEnum, Debug, Clone, Copy)]
-pub enum WaitArg {
-    Event,
-    Spin,
-}
-
-impl CommonArgs {
-    pub fn role_args(&self) -> RoleArgs {
-        let wait = match self.wait {
-            WaitArg::Event => WaitMode::Event,
-            WaitArg::Spin => WaitMode::Spin,
-        };
-        RoleArgs {
-            run_id: self.run_id.clone(),
-            run_dir: self.run_dir.clone(),
-            wait,
-            restarted: self.restarted,
-        }
-    }
-}
-
-/// Logs to stderr (the launcher sends it to logs/ROLE.log); level from RUST_LOG, default info.
-pub fn init_role_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_ansi(false)
-        .try_init();
-}
-
-pub fn finish(role: &str, result: Result<(), ProcessError>) -> ExitCode {
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("{role}: {e}");
-            ExitCode::from(e.exit_code())
-        }
-    }
-}
+//! `uavbs fault kill|restart ROLE [ID] --run-dir DIR` against a running fleet.
 
 /// What `uavbs fault` does.
 #[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
@@ -90,8 +26,8 @@ pub enum FaultCliError {
     Failed(String),
 }
 
-impl FaultCliError {
-    pub fn exit_code(&self) -> u8 {
+impl super::Failure for FaultCliError {
+    fn exit_code(&self) -> u8 {
         match self {
             FaultCliError::Usage(_) => 2,
             FaultCliError::Failed(_) => 1,
@@ -108,9 +44,9 @@ pub fn fault_command(
     id: Option<u32>,
     run_dir: &std::path::Path,
 ) -> Result<String, FaultCliError> {
-    use super::faults::FleetFile;
-    use super::{Channels, CONTROL, CONTROL_DONE};
     use crate::engine::ipc::{monotonic_ns, Endpoint, RunScope, WaitOutcome};
+    use crate::fleet::processes::files::FleetFile;
+    use crate::fleet::processes::{Channels, CONTROL, CONTROL_DONE};
     use crate::roles::messages::{
         ControlMsg, Header, CONTROL_CLIENT_ID, CONTROL_COORDINATOR, CONTROL_KILL, CONTROL_PLANT,
         CONTROL_RESTART, CONTROL_VEHICLE,

@@ -1,7 +1,7 @@
 //! `[output]`: what a run writes besides its statistics. Large fleets produce one telemetry row
 //! per vehicle per tick (10,000 vehicles at 10 Hz is 100,000 rows a simulated second), so scale
 //! runs thin or switch off the CSV; the statistics in summary.json always see every tick.
-use crate::core::config::Problems;
+use super::Problems;
 use serde::{Deserialize, Serialize};
 
 /// The `[output]` table of a configuration.

@@ -1,6 +1,6 @@
 //! What each role process leaves in `RUN_DIR/processes/` for the launcher to merge.
-use crate::output::latency::LatencyBuckets;
-use crate::output::messages::Ledger;
+use crate::engine::accounting::latency::LatencyBuckets;
+use crate::engine::accounting::messages::Ledger;
 use crate::output::summary::Summary;
 use crate::roles::coordinator::AssignmentEvent;
 use serde::{Deserialize, Serialize};
@@ -16,7 +16,7 @@ pub struct ProcessReport {
     pub rejected_updates: u64,
     /// Every message this process refused, by reason (version, sender, sequence, ...).
     #[serde(default)]
-    pub rejected_by_reason: crate::roles::failsafe::Rejections,
+    pub rejected_by_reason: crate::roles::inbox::Rejections,
     pub deadline_misses: u64,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub assignments: Vec<AssignmentEvent>,

@@ -9,18 +9,20 @@
 //! exits; the launcher records when each one went in `fleet.json` and reports the plant's death
 //! in `summary.json`. At start it removes what SIGKILLed fleets left behind
 //! ([`sweep_dead_runs`]).
-use super::faults::{faults_path, read_faults, read_snapshot, FleetFile, ProcessExit, Who};
+use super::files::{faults_path, read_faults, read_snapshot, FleetFile, ProcessExit};
 use super::report::ProcessReport;
 use super::{Channels, TimeMode, CONTROL, CONTROL_DONE};
 use crate::core::config::Config;
+use crate::engine::accounting::latency::LatencyRecorder;
+use crate::engine::accounting::messages::Ledger;
+use crate::engine::faults::FaultRecord;
+use crate::engine::faults::Who;
 use crate::engine::ipc::{
     monotonic_ns, new_run_id, Endpoint, Receiver, RunScope, Sender, WaitMode,
 };
-use crate::engine::run::{io_error, prepare_run_dir, write_summary, RunError};
-use crate::output::latency::LatencyRecorder;
-use crate::output::messages::Ledger;
+use crate::fleet::run::{io_error, prepare_run_dir, write_summary, RunError};
 use crate::output::run_dir::SUMMARY_JSON;
-use crate::output::summary::{FaultRecord, Summary};
+use crate::output::summary::Summary;
 use crate::roles::messages::{
     ControlMsg, Header, CONTROL_COORDINATOR, CONTROL_EXITED, CONTROL_KILL, CONTROL_PLANT,
     CONTROL_RESTART, CONTROL_VEHICLE, LAUNCHER_ID, PROTOCOL_VERSION,
@@ -193,7 +195,7 @@ pub fn run_ipc(
     let logs = run_dir.join("logs");
     std::fs::create_dir_all(&logs).map_err(io_error(&logs))?;
     // A reused run directory must not resume an older run's coordinator or faults.
-    let _ = std::fs::remove_file(super::faults::snapshot_path(&run_dir));
+    let _ = std::fs::remove_file(super::files::snapshot_path(&run_dir));
     let _ = std::fs::remove_file(faults_path(&run_dir));
     let bin_dir = role_bin_dir(options.bin_dir.as_deref())?;
     let vehicles = crate::core::mission::MissionPlan::from_config(config)?.vehicles;

@@ -2,75 +2,26 @@
 //! [`FaultDriver`] as the plant process, but a kill is "drop the role from the link at tick k"
 //! and a restart is "put a fresh one back". With the same schedule it flies the same telemetry
 //! as the process fleet, which is what the fault tests compare against.
-use super::faults::{CoordinatorLink, FaultDriver, SnapshotRule, Who};
-use crate::core::config::{Config, Mission};
+use crate::core::config::Config;
 use crate::core::faults::{FaultKind, FaultTarget};
+use crate::engine::accounting::messages::MessageClass;
+use crate::engine::faults::{CoordinatorLink, FaultDriver, SnapshotRule, Who};
 use crate::engine::inproc::InProcessLink;
-use crate::engine::run::{
-    assemble_summary, coordinator_for, epsilon_of, io_error, prepare_run_dir, write_summary, Fleet,
-    RunError, RunFigures,
-};
-use crate::output::messages::MessageClass;
-use crate::output::run_dir::Recorder;
-use crate::output::summary::{Rejected, Summary};
-use crate::output::telemetry::TelemetryRow;
 use crate::roles::coordinator::{Coordinator, CoordinatorState};
-use crate::roles::failsafe::{FleetEvent, Inbox, UpdateNetwork};
-use crate::roles::lockstep::{run_lockstep, PlantLink, TickSink};
-use crate::roles::messages::{
-    ClockAckMsg, ClockMsg, FleetEventMsg, Header, StateMsg, VirtualPointMsg, PLANT_ID,
-};
+use crate::roles::failsafe::UpdateNetwork;
+use crate::roles::inbox::Inbox;
+use crate::roles::lockstep::{PlantLink, TickSink};
+use crate::roles::messages::{ClockAckMsg, ClockMsg, FleetEventMsg, StateMsg, VirtualPointMsg};
 use crate::roles::plant::Plant;
+use crate::roles::setup::{
+    configure_coordinator, configure_plant, coordinator_for, hold_until_told, Fleet,
+};
+use crate::roles::telemetry::TelemetryRow;
 use crate::roles::vehicle::{Vehicle, VehicleSettings};
 use std::cell::{Cell, RefCell};
 use std::convert::Infallible;
 use std::mem::size_of;
-use std::path::Path;
 use std::rc::Rc;
-use std::time::Instant;
-
-/// What the coordinator does with a fleet from the configuration: its loss policy.
-pub fn configure_coordinator(coordinator: &mut Coordinator, config: &Config) {
-    if let Mission::Formation(m) = &config.mission {
-        coordinator.set_loss_policy(m.on_vehicle_loss);
-    }
-    coordinator.set_cruise_speed(config.control.cruise_speed_mps);
-}
-
-/// What the plant flies on orphaned airframes, from the configuration.
-pub fn configure_plant(plant: &mut Plant, config: &Config, settings: &VehicleSettings) {
-    let turn = match &config.mission {
-        Mission::Formation(m) => m.turn,
-        Mission::FollowPath(_) => Default::default(),
-    };
-    plant.configure_failsafe(
-        config.faults.failsafe,
-        config.faults.failsafe_radius_m,
-        turn,
-        settings.clone(),
-    );
-}
-
-/// A restarted vehicle that has no law yet circles where it is, like the plant's failsafe,
-/// until the coordinator gives it a slot.
-pub fn hold_until_told(vehicle: &mut Vehicle, state: &StateMsg, config: &Config) {
-    if vehicle.law().is_some() {
-        return;
-    }
-    let turn = match &config.mission {
-        Mission::Formation(m) => m.turn,
-        Mission::FollowPath(_) => Default::default(),
-    };
-    let radius = config.faults.failsafe_radius_m;
-    let side = crate::core::geometry::vec2(-state.heading_rad.sin(), state.heading_rad.cos())
-        * turn.sign();
-    vehicle.set_law(crate::core::mission::VpLaw::Loiter {
-        centre: state.position() + radius * side,
-        radius_m: radius,
-        turn,
-        stage: crate::core::mission::Stage::Spare,
-    });
-}
 
 /// The in-process link with faults.
 pub struct FaultyInProcessLink {
@@ -135,7 +86,7 @@ impl FaultyInProcessLink {
         &self.inner.coordinator
     }
 
-    pub fn ledger(&self) -> &crate::output::messages::Ledger {
+    pub fn ledger(&self) -> &crate::engine::accounting::messages::Ledger {
         &self.inner.ledger
     }
 
@@ -325,77 +276,4 @@ impl<S: TickSink> TickSink for WithFaultLog<S> {
         self.driver.borrow_mut().log.on_tick(rows);
         Ok(())
     }
-}
-
-/// Flies `config` in this process with its `[faults]` schedule and writes the run directory
-/// (summary.json is written at the start with `completed: false`, and again at the end).
-pub fn run_inprocess_with_faults(config: &Config, run_dir: &Path) -> Result<Summary, RunError> {
-    prepare_run_dir(config, run_dir)?;
-    let started = Instant::now();
-    let fleet = Fleet::build(config)?;
-    let plan = fleet.plan.clone();
-    let (mut link, mut plant) = FaultyInProcessLink::new(config, fleet);
-    let recorder = Recorder::create(run_dir, epsilon_of(config)).map_err(io_error(run_dir))?;
-    let figures =
-        |link: &FaultyInProcessLink, plant: &Plant, recorder: &Recorder, completed: bool| {
-            let mut summary = assemble_summary(
-                config,
-                &plan,
-                RunFigures {
-                    engine: "inproc",
-                    mode: "lockstep",
-                    wall_time_s: started.elapsed().as_secs_f64(),
-                    completed,
-                    recorder,
-                    assignments: link.coordinator().assignments().to_vec(),
-                    energy_j: plant.energy_j.clone(),
-                    distance_m: plant.distance_m.clone(),
-                    ledger: link.ledger(),
-                    latency_ns: None,
-                    rejected: Rejected {
-                        commands: plant.rejected_commands,
-                        virtual_point_updates: link.rejected_updates(),
-                    },
-                },
-            );
-            summary.faults = link.driver.borrow().log.records().to_vec();
-            summary
-        };
-    write_summary(run_dir, &figures(&link, &plant, &recorder, false))?;
-    let mut sink = WithFaultLog {
-        sink: recorder,
-        driver: link.driver.clone(),
-    };
-    let killed = link.plant_killed.clone();
-    run_lockstep(&mut plant, &mut link, &mut sink, plan.ticks, |_| {
-        !killed.get()
-    })
-    .map_err(|e| RunError::Runtime(e.to_string()))?;
-    let summary = figures(&link, &plant, &sink.sink, !killed.get());
-    write_summary(run_dir, &summary)?;
-    Ok(summary)
-}
-
-/// A clock message of the plant (for links that need to build one outside the lockstep loop).
-pub fn clock_for(tick: u64, seq: u64, t_s: f64) -> ClockMsg {
-    ClockMsg {
-        header: Header::new(PLANT_ID, seq, tick),
-        t_s,
-        flags: 0,
-    }
-}
-
-/// The fleet event messages of a set of pending changes.
-pub fn fleet_messages(
-    pending: &[(FleetEvent, u64)],
-    first_seq: u64,
-    tick: u64,
-) -> Vec<FleetEventMsg> {
-    pending
-        .iter()
-        .enumerate()
-        .map(|(k, (event, noticed))| {
-            event.encode(Header::new(PLANT_ID, first_seq + k as u64, tick), *noticed)
-        })
-        .collect()
 }

@@ -1,15 +1,18 @@
-//! Building a fleet from a configuration, running it, and writing its run directory.
-use crate::core::config::{to_toml, Config, Mission};
+//! A run in one process: the fleet built from its configuration, flown by the in-process
+//! engine (with its fault schedule when it has one), and its run directory written.
+use crate::core::config::{to_toml, Config};
 use crate::core::mission::{MissionPlan, PlanError, PlanKind};
+use crate::engine::accounting::latency::LatencySummary;
+use crate::engine::accounting::messages::Ledger;
 use crate::engine::inproc::InProcessLink;
-use crate::output::messages::Ledger;
+use crate::engine::inproc_faults::{FaultyInProcessLink, WithFaultLog};
 use crate::output::progress::RunProgress;
 use crate::output::run_dir::{Recorder, CONFIG_TOML, SUMMARY_JSON};
-use crate::output::summary::{decimate, LatencySummary, Rejected, Summary};
-use crate::roles::coordinator::{AssignmentEvent, Coordinator};
+use crate::output::summary::{decimate, Rejected, Summary};
+use crate::roles::coordinator::AssignmentEvent;
 use crate::roles::lockstep::run_lockstep;
 use crate::roles::plant::Plant;
-use crate::roles::vehicle::{Vehicle, VehicleSettings};
+use crate::roles::setup::{epsilon_of, Fleet};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -37,53 +40,6 @@ pub(crate) fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> RunError +
 /// How often the in-process engine moves its progress bar (a clock read per update; indicatif
 /// limits the redraws).
 pub const PROGRESS_EVERY_TICKS: u64 = 32;
-
-/// The roles of one fleet, built from a configuration.
-pub struct Fleet {
-    pub plan: MissionPlan,
-    pub plant: Plant,
-    pub coordinator: Coordinator,
-    pub vehicles: Vec<Vehicle>,
-}
-
-impl Fleet {
-    pub fn build(config: &Config) -> Result<Fleet, PlanError> {
-        let plan = MissionPlan::from_config(config)?;
-        let plant = Plant::new(&plan, config);
-        let coordinator = coordinator_for(config, &plan);
-        let settings = std::sync::Arc::new(VehicleSettings::from_config(&plan, config));
-        let vehicles = (0..plan.vehicles as u32)
-            .map(|id| Vehicle::with_shared_settings(id, settings.clone()))
-            .collect();
-        Ok(Fleet {
-            plan,
-            plant,
-            coordinator,
-            vehicles,
-        })
-    }
-}
-
-pub fn coordinator_for(config: &Config, plan: &MissionPlan) -> Coordinator {
-    let cost = match &config.mission {
-        Mission::Formation(m) => m.assignment,
-        Mission::FollowPath(_) => Default::default(),
-    };
-    Coordinator::new(
-        plan,
-        cost,
-        config.updates,
-        config.strategy,
-        config.error_feedback.min_speed_mps,
-    )
-}
-
-pub fn epsilon_of(config: &Config) -> f64 {
-    match &config.mission {
-        Mission::Formation(m) => m.loose_coupling_epsilon_m,
-        Mission::FollowPath(_) => 10.0,
-    }
-}
 
 /// Creates `run_dir` and writes the effective configuration into it.
 pub fn prepare_run_dir(config: &Config, run_dir: &Path) -> Result<(), RunError> {
@@ -150,7 +106,7 @@ pub fn assemble_summary(config: &Config, plan: &MissionPlan, f: RunFigures) -> S
         rejected: f.rejected,
         deadline_misses: 0,
         group_path,
-        // Filled by the fault-aware engines (engine::processes::faults).
+        // Filled by the fault-aware engines (fleet::processes::faults).
         faults: Vec::new(),
     }
 }
@@ -278,4 +234,53 @@ impl InProcessEngine {
             },
         )
     }
+}
+
+/// Flies `config` in this process with its `[faults]` schedule and writes the run directory
+/// (summary.json is written at the start with `completed: false`, and again at the end).
+pub fn run_inprocess_with_faults(config: &Config, run_dir: &Path) -> Result<Summary, RunError> {
+    prepare_run_dir(config, run_dir)?;
+    let started = Instant::now();
+    let fleet = Fleet::build(config)?;
+    let plan = fleet.plan.clone();
+    let (mut link, mut plant) = FaultyInProcessLink::new(config, fleet);
+    let recorder = Recorder::create(run_dir, epsilon_of(config)).map_err(io_error(run_dir))?;
+    let figures =
+        |link: &FaultyInProcessLink, plant: &Plant, recorder: &Recorder, completed: bool| {
+            let mut summary = assemble_summary(
+                config,
+                &plan,
+                RunFigures {
+                    engine: "inproc",
+                    mode: "lockstep",
+                    wall_time_s: started.elapsed().as_secs_f64(),
+                    completed,
+                    recorder,
+                    assignments: link.coordinator().assignments().to_vec(),
+                    energy_j: plant.energy_j.clone(),
+                    distance_m: plant.distance_m.clone(),
+                    ledger: link.ledger(),
+                    latency_ns: None,
+                    rejected: Rejected {
+                        commands: plant.rejected_commands,
+                        virtual_point_updates: link.rejected_updates(),
+                    },
+                },
+            );
+            summary.faults = link.driver.borrow().log.records().to_vec();
+            summary
+        };
+    write_summary(run_dir, &figures(&link, &plant, &recorder, false))?;
+    let mut sink = WithFaultLog {
+        sink: recorder,
+        driver: link.driver.clone(),
+    };
+    let killed = link.plant_killed.clone();
+    run_lockstep(&mut plant, &mut link, &mut sink, plan.ticks, |_| {
+        !killed.get()
+    })
+    .map_err(|e| RunError::Runtime(e.to_string()))?;
+    let summary = figures(&link, &plant, &sink.sink, !killed.get());
+    write_summary(run_dir, &summary)?;
+    Ok(summary)
 }

@@ -1,33 +1,25 @@
-//! The plant process: simulated time and the airframes over iceoryx2. It drives the lockstep
-//! protocol of [`crate::roles::lockstep`] through [`IpcPlantLink`], and owns the fleet's fault
-//! handling: it notices dead vehicles (a command overdue by [`POLL_INTERVAL`], then a node
-//! scan), flies their failsafe, takes restarted processes back, skips the coordinator while it
-//! is down, and asks the launcher to carry out the scheduled kills and restarts.
-use super::faults::{write_faults, CoordinatorLink, FaultDriver, Who};
-use super::reference::{configure_plant, fleet_messages, WithFaultLog};
-use super::report::ProcessReport;
-use super::{
-    read_run_config, Channels, ProcessError, RoleArgs, TimeMode, ANSWER_SLICE, ANSWER_SPIN, CLOCK,
-    CLOCK_ACK, CMD, CONTROL, CONTROL_DONE, FLEET, PEER_TIMEOUT, POLL_INTERVAL, READY, REJOIN,
-};
+//! [`IpcPlantLink`]: the plant's side of the lockstep protocol over iceoryx2 — states out and
+//! commands in every tick, clock syncs with the coordinator when it asks, and the fault
+//! handling that rides on it (overdue commands, node scans, failsafe, rejoins, the launcher's
+//! kills and restarts).
 use crate::core::faults::{FaultEvent, FaultKind, FaultTarget};
-use crate::engine::ipc::{monotonic_ns, Endpoint, Receiver, RunScope, Sender, WaitOutcome};
-use crate::engine::run::{
-    assemble_summary, epsilon_of, io_error, write_summary, Fleet, RunFigures,
+use crate::engine::accounting::latency::LatencyRecorder;
+use crate::engine::accounting::messages::{Ledger, MessageClass};
+use crate::engine::faults::{CoordinatorLink, FaultDriver, Who};
+use crate::engine::ipc::{monotonic_ns, Endpoint, Receiver, Sender, WaitOutcome};
+use crate::fleet::processes::files::write_faults;
+use crate::fleet::processes::{
+    ProcessError, TimeMode, ANSWER_SLICE, ANSWER_SPIN, PEER_TIMEOUT, POLL_INTERVAL,
 };
-use crate::output::latency::LatencyRecorder;
-use crate::output::messages::{Ledger, MessageClass};
-use crate::output::run_dir::Recorder;
-use crate::output::summary::Rejected;
-use crate::roles::failsafe::Rejections;
-use crate::roles::lockstep::{run_lockstep, PlantLink};
+use crate::roles::inbox::Rejections;
+use crate::roles::lockstep::PlantLink;
 use crate::roles::messages::{
     ClockAckMsg, ClockMsg, CommandMsg, ControlMsg, FleetEventMsg, Header, ReadyMsg, RejoinMsg,
     StateMsg, CONTROL_COORDINATOR, CONTROL_EXITED, CONTROL_KILL, CONTROL_PLANT, CONTROL_RESTART,
-    CONTROL_VEHICLE, COORDINATOR_ID, FLAG_END_OF_RUN, LAUNCHER_ID, PLANT_ID, PROTOCOL_VERSION,
+    CONTROL_VEHICLE, COORDINATOR_ID, LAUNCHER_ID, PLANT_ID, PROTOCOL_VERSION,
 };
 use crate::roles::plant::Plant;
-use crate::roles::vehicle::VehicleSettings;
+use crate::roles::setup::fleet_messages;
 use std::cell::RefCell;
 use std::mem::size_of;
 use std::path::PathBuf;
@@ -36,51 +28,53 @@ use std::time::{Duration, Instant};
 
 /// How long the plant waits for the launcher to carry out a scheduled kill or restart.
 const CONTROL_TIMEOUT: Duration = Duration::from_secs(10);
+
 /// How long the plant waits for a restarted process to announce itself.
 const REJOIN_TIMEOUT: Duration = Duration::from_secs(30);
+
 /// How often the plant reads the channels on which restarted processes and the launcher speak.
 const ANNOUNCEMENT_POLL: Duration = Duration::from_millis(5);
 
 /// The plant's ports and what it measures on them.
 pub struct IpcPlantLink {
-    endpoint: Endpoint,
-    clock: Sender<ClockMsg>,
-    ack: Receiver<ClockAckMsg>,
-    states: Vec<Sender<StateMsg>>,
-    commands: Receiver<CommandMsg>,
-    ready: Receiver<ReadyMsg>,
-    rejoin: Receiver<RejoinMsg>,
-    fleet: Sender<FleetEventMsg>,
-    control: Sender<ControlMsg>,
-    control_done: Receiver<ControlMsg>,
-    mode: TimeMode,
+    pub(super) endpoint: Endpoint,
+    pub(super) clock: Sender<ClockMsg>,
+    pub(super) ack: Receiver<ClockAckMsg>,
+    pub(super) states: Vec<Sender<StateMsg>>,
+    pub(super) commands: Receiver<CommandMsg>,
+    pub(super) ready: Receiver<ReadyMsg>,
+    pub(super) rejoin: Receiver<RejoinMsg>,
+    pub(super) fleet: Sender<FleetEventMsg>,
+    pub(super) control: Sender<ControlMsg>,
+    pub(super) control_done: Receiver<ControlMsg>,
+    pub(super) mode: TimeMode,
     /// Wall-clock start of the current tick (realtime pacing).
-    run_started: Instant,
-    tick_deadline: Option<Instant>,
-    tick_len: f64,
-    tick: u64,
-    t_s: f64,
+    pub(super) run_started: Instant,
+    pub(super) tick_deadline: Option<Instant>,
+    pub(super) tick_len: f64,
+    pub(super) tick: u64,
+    pub(super) t_s: f64,
     pub sent: Ledger,
     pub latency: LatencyRecorder,
-    live: crate::live::snapshot::LiveWriter,
+    pub(super) live: crate::live::snapshot::LiveWriter,
     pub deadline_misses: u64,
     pub driver: Rc<RefCell<FaultDriver>>,
     /// Control, ready and rejoin messages refused, by reason.
     pub rejected: Rejections,
-    run_dir: PathBuf,
-    last_scan: Option<Instant>,
+    pub(super) run_dir: PathBuf,
+    pub(super) last_scan: Option<Instant>,
     /// pid of the current process of each vehicle and of the coordinator, once it announced
     /// itself on `rejoin` (0: the original one).
-    vehicle_pid: Vec<u32>,
-    coordinator_pid: u32,
+    pub(super) vehicle_pid: Vec<u32>,
+    pub(super) coordinator_pid: u32,
     /// Restarted processes heard while the plant could not take them back yet.
-    rejoined_later: Vec<RejoinMsg>,
-    fleet_seq: u64,
-    control_seq: u64,
+    pub(super) rejoined_later: Vec<RejoinMsg>,
+    pub(super) fleet_seq: u64,
+    pub(super) control_seq: u64,
     /// A transport error inside `begin_tick` (which cannot return one), reported at the next
     /// call that can.
-    failure: Option<ProcessError>,
-    last_announcements: Option<Instant>,
+    pub(super) failure: Option<ProcessError>,
+    pub(super) last_announcements: Option<Instant>,
 }
 
 impl IpcPlantLink {
@@ -106,7 +100,7 @@ impl IpcPlantLink {
         Ok(Some(self.endpoint.scan_peers()?.alive))
     }
 
-    fn save_faults(&mut self) {
+    pub(super) fn save_faults(&mut self) {
         let mut driver = self.driver.borrow_mut();
         if driver.log.take_changed() {
             if let Err(e) = write_faults(&self.run_dir, driver.log.records()) {
@@ -638,206 +632,4 @@ impl IpcPlantLink {
         }
         Ok(released)
     }
-}
-
-pub fn run_plant(args: &RoleArgs, mode: TimeMode) -> Result<(), ProcessError> {
-    let config = read_run_config(&args.run_dir)?;
-    let Fleet {
-        plan, mut plant, ..
-    } = Fleet::build(&config).map_err(crate::engine::run::RunError::from)?;
-    let settings = VehicleSettings::from_config(&plan, &config);
-    configure_plant(&mut plant, &config, &settings);
-    let scope = RunScope::new(&args.run_id)?;
-    let opening = Instant::now();
-    let endpoint = Endpoint::with_wait_mode(&scope, "plant", args.wait)?;
-    let channels = Channels {
-        vehicles: plan.vehicles,
-    };
-    let mut ready = endpoint.subscriber::<ReadyMsg>(READY, channels.many_to_one())?;
-    let clock = endpoint.publisher::<ClockMsg>(CLOCK, channels.sole_publisher())?;
-    let ack = endpoint.subscriber::<ClockAckMsg>(CLOCK_ACK, channels.sole_publisher())?;
-    let commands = endpoint.subscriber::<CommandMsg>(CMD, channels.many_to_one())?;
-    let states = (0..plan.vehicles as u32)
-        .map(|i| endpoint.publisher(&Channels::state(i), channels.sole_publisher()))
-        .collect::<Result<Vec<_>, _>>()?;
-    let rejoin = endpoint.subscriber::<RejoinMsg>(REJOIN, channels.many_to_one())?;
-    let fleet = endpoint.publisher::<FleetEventMsg>(FLEET, channels.fleet_events())?;
-    let control = endpoint.publisher::<ControlMsg>(CONTROL, Channels::control())?;
-    let control_done = endpoint.subscriber::<ControlMsg>(CONTROL_DONE, Channels::control())?;
-    let opened_ms = opening.elapsed().as_secs_f64() * 1e3;
-    wait_for_peers(&endpoint, &mut ready, plan.vehicles)?;
-    // Start-up cost at scale is a figure users ask for (bench fleet prints the tick rate only).
-    tracing::info!(
-        vehicles = plan.vehicles,
-        channels_open_ms = opened_ms,
-        all_ready_ms = opening.elapsed().as_secs_f64() * 1e3,
-        "every peer is ready"
-    );
-    let recorder =
-        Recorder::create(&args.run_dir, epsilon_of(&config)).map_err(io_error(&args.run_dir))?;
-    let driver = Rc::new(RefCell::new(FaultDriver::new(&config, plan.vehicles)));
-    let mut link = IpcPlantLink {
-        endpoint,
-        clock,
-        ack,
-        states,
-        commands,
-        ready,
-        rejoin,
-        fleet,
-        control,
-        control_done,
-        mode,
-        run_started: Instant::now(),
-        tick_deadline: None,
-        tick_len: plan.dt_s,
-        tick: 0,
-        t_s: 0.0,
-        sent: Ledger::default(),
-        latency: LatencyRecorder::default(),
-        live: crate::live::snapshot::LiveWriter::new(&args.run_dir, "plant"),
-        deadline_misses: 0,
-        driver: driver.clone(),
-        rejected: Rejections::default(),
-        run_dir: args.run_dir.clone(),
-        last_scan: None,
-        vehicle_pid: vec![0; plan.vehicles],
-        coordinator_pid: 0,
-        rejoined_later: Vec::new(),
-        fleet_seq: 0,
-        control_seq: 0,
-        failure: None,
-        last_announcements: None,
-    };
-    let started = Instant::now();
-    let figures = |link: &IpcPlantLink, plant: &Plant, recorder: &Recorder, completed: bool| {
-        let mut summary = assemble_summary(
-            &config,
-            &plan,
-            RunFigures {
-                engine: "ipc",
-                mode: mode.name(),
-                wall_time_s: started.elapsed().as_secs_f64(),
-                completed,
-                recorder,
-                assignments: Vec::new(),
-                energy_j: plant.energy_j.clone(),
-                distance_m: plant.distance_m.clone(),
-                ledger: &link.sent,
-                latency_ns: None,
-                rejected: Rejected {
-                    commands: plant.rejected_commands,
-                    virtual_point_updates: 0,
-                },
-            },
-        );
-        summary.faults = link.driver.borrow().log.records().to_vec();
-        summary
-    };
-    // Nothing lost: a run cut short at any moment leaves a summary that says so.
-    write_summary(&args.run_dir, &figures(&link, &plant, &recorder, false))?;
-    let mut sink = WithFaultLog {
-        sink: recorder,
-        driver,
-    };
-    let outcome = run_lockstep(&mut plant, &mut link, &mut sink, plan.ticks, |_| true);
-    let completed = outcome.is_ok();
-    if let Err(e) = &outcome {
-        tracing::error!(error = %e, "the run stopped early");
-    }
-    end_run(&mut link, &plant)?;
-    let missed_wakeups = link.commands.stats().missed_wakeups + link.ack.stats().missed_wakeups;
-    if missed_wakeups > 0 {
-        // Each cost one ANSWER_SLICE; a count that grows with the run would show a regression.
-        tracing::info!(missed_wakeups, "wake-ups lost by iceoryx2 and recovered");
-    }
-    link.save_faults();
-    let summary = figures(&link, &plant, &sink.sink, completed);
-    let mut rejected_by_reason = plant.rejections().clone();
-    rejected_by_reason.merge(&link.rejected);
-    let report = ProcessReport {
-        role: "plant".into(),
-        sent: link.sent.clone(),
-        latency: link.latency.buckets(),
-        deadline_misses: link.deadline_misses,
-        rejected_by_reason,
-        summary: Some(summary),
-        ..Default::default()
-    };
-    report
-        .write(&args.run_dir)
-        .map_err(io_error(&args.run_dir))?;
-    outcome.map_err(|e| ProcessError::Peer(e.to_string()))
-}
-
-/// Collects one ready message from the coordinator and from every vehicle.
-fn wait_for_peers(
-    endpoint: &Endpoint,
-    ready: &mut Receiver<ReadyMsg>,
-    vehicles: usize,
-) -> Result<(), ProcessError> {
-    let mut vehicle_ready = vec![false; vehicles];
-    let mut coordinator_ready = false;
-    let deadline = Instant::now() + PEER_TIMEOUT;
-    while !(coordinator_ready && vehicle_ready.iter().all(|r| *r)) {
-        let left = deadline.saturating_duration_since(Instant::now());
-        match endpoint.wait_any(&[&*ready], left)? {
-            WaitOutcome::Terminated => {
-                return Err(ProcessError::Peer(
-                    "termination requested before the run started".into(),
-                ))
-            }
-            WaitOutcome::Timeout => {
-                let missing: Vec<usize> = (0..vehicles).filter(|&i| !vehicle_ready[i]).collect();
-                return Err(ProcessError::Peer(format!(
-                    "peers did not start within {} s: coordinator {}, vehicles missing {:?}",
-                    PEER_TIMEOUT.as_secs(),
-                    if coordinator_ready {
-                        "ready"
-                    } else {
-                        "missing"
-                    },
-                    missing
-                )));
-            }
-            WaitOutcome::Ready(_) => {}
-        }
-        ready.drain(|m| {
-            if m.id == COORDINATOR_ID {
-                coordinator_ready = true;
-            } else if let Some(r) = vehicle_ready.get_mut(m.id as usize) {
-                *r = true;
-            }
-        })?;
-    }
-    Ok(())
-}
-
-/// Tells every process that the run is over.
-fn end_run(link: &mut IpcPlantLink, plant: &Plant) -> Result<(), ProcessError> {
-    let tick = plant.tick();
-    let end = ClockMsg {
-        header: Header::new(PLANT_ID, tick, tick),
-        t_s: plant.t_s(),
-        flags: u64::from(FLAG_END_OF_RUN),
-    };
-    link.clock.send(&end)?;
-    for (i, tx) in link.states.iter_mut().enumerate() {
-        let mut last = StateMsg {
-            header: Header::new(PLANT_ID, tick, tick),
-            vehicle: i as u32,
-            flags: FLAG_END_OF_RUN,
-            t_s: plant.t_s(),
-            x_m: 0.0,
-            y_m: 0.0,
-            z_m: 0.0,
-            heading_rad: 0.0,
-            airspeed_mps: 0.0,
-            ground_vx_mps: 0.0,
-            ground_vy_mps: 0.0,
-        };
-        last.header.send_ns = monotonic_ns();
-        tx.send(&last)?;
-    }
-    Ok(())
 }

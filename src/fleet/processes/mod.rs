@@ -22,20 +22,26 @@
 //! and `clock_ack` one (the coordinator); iceoryx2 refuses a second one. A restarted process
 //! gets the slot back because iceoryx2 removes a dead node's ports when the next node of the
 //! run is created (or when a peer scans for dead nodes).
-pub mod cli;
 pub mod coordinator;
-pub mod faults;
+pub mod files;
 pub mod launcher;
 pub mod plant;
-pub mod reference;
 pub mod report;
 pub mod vehicle;
 
 use crate::core::config::{self, Config};
 use crate::engine::ipc::{Capacity, IpcError, WaitMode};
-use crate::engine::run::RunError;
+use crate::fleet::run::RunError;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
+
+/// What a role process does after one wake-up (its `step`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    Continue,
+    /// The run is over (its end, or termination requested).
+    Done,
+}
 
 /// Lockstep or paced by the wall clock.
 #[derive(Debug, Clone, Copy, PartialEq)]

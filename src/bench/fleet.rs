@@ -3,9 +3,9 @@
 //! the baseline.
 use crate::core::config::{self, Config};
 use crate::engine::ipc::WaitMode;
-use crate::engine::processes::launcher::{run_ipc, LaunchOptions};
-use crate::engine::processes::TimeMode;
-use crate::engine::run::{run_inprocess, RunError};
+use crate::fleet::processes::launcher::{run_ipc, LaunchOptions};
+use crate::fleet::processes::TimeMode;
+use crate::fleet::run::{run_inprocess, RunError};
 use std::path::Path;
 
 /// The paper scenario scaled to `vehicles`: a regular polygon wide enough that the serving

@@ -1,7 +1,6 @@
 //! One-way latency per message class, in HDR histograms (the `hdrhistogram` crate): recorded by
 //! each receiving process from the header's CLOCK_MONOTONIC send stamp, merged by the launcher.
-use crate::output::messages::MessageClass;
-use crate::output::summary::LatencySummary;
+use crate::engine::accounting::messages::MessageClass;
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -133,6 +132,16 @@ impl LatencyRecorder {
             })
             .collect()
     }
+}
+
+/// One class's one-way latency in summary.json, nanoseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct LatencySummary {
+    pub samples: u64,
+    pub p50: u64,
+    pub p99: u64,
+    pub p999: u64,
+    pub max: u64,
 }
 
 #[cfg(test)]

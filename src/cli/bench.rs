@@ -1,0 +1,84 @@
+//! `uavbs bench fleet|engine|ipc`: run a benchmark of `crate::bench` and print its figures.
+use super::CliError;
+use crate::bench::engine::{engine_mission_bench, phase_spreads, PhaseSpread};
+use crate::bench::ipc::{BenchIpcError, BenchIpcOptions};
+use crate::engine::ipc::WaitMode;
+
+pub fn bench_fleet(vehicles: usize, ticks: u64, wait: WaitMode) -> Result<(), CliError> {
+    let dir = std::env::temp_dir().join(format!("uavbs-bench-fleet-{}", std::process::id()));
+    let result = crate::bench::fleet::fleet(vehicles, ticks, wait, &dir);
+    let _ = std::fs::remove_dir_all(&dir);
+    let r = result?;
+    println!(
+        "fleet of {} vehicle processes, {} ticks at 10 Hz: {:.0} ticks/s ({:.0}× real time) over iceoryx2; \
+         in process {:.0} ticks/s; launch to results {:.2} s",
+        r.vehicles, r.ticks, r.ipc_ticks_per_s, r.ipc_real_time_factor, r.inproc_ticks_per_s, r.ipc_total_s
+    );
+    Ok(())
+}
+
+/// `uavbs bench engine`: the in-process engine on the scaled polygon scenario at 10 Hz, with
+/// telemetry off (statistics on), ticks per second, nanoseconds per vehicle step and real-time
+/// factor over `ticks` ticks after one warm-up tick; with `mission`, over the whole mission,
+/// phase by phase (each stage costs differently: a polyline query is not a circle's), `repeat`
+/// times, each phase's fastest and median run.
+pub fn bench_engine(
+    vehicles: usize,
+    ticks: u64,
+    threads: usize,
+    mission: bool,
+    repeat: usize,
+) -> Result<(), CliError> {
+    if mission {
+        let runs = (0..repeat.max(1))
+            .map(|_| engine_mission_bench(vehicles, threads))
+            .collect::<Result<Vec<_>, _>>()?;
+        println!(
+            "in-process engine, {vehicles} vehicles at 10 Hz, {threads} thread(s), whole mission, \
+             fastest and median of {} run(s):",
+            runs.len()
+        );
+        println!(
+            "{:<24} {:>7} {:>10} {:>9} {:>12} {:>14}",
+            "phase", "ticks", "ticks/s", "ns/step", "× real time", "median ns/step"
+        );
+        for PhaseSpread {
+            phase,
+            fastest: f,
+            median_ns_per_vehicle_step,
+        } in phase_spreads(&runs)
+        {
+            println!(
+                "{:<24} {:>7} {:>10.1} {:>9.0} {:>12.1} {:>14.0}",
+                phase,
+                f.ticks,
+                f.ticks_per_s,
+                f.ns_per_vehicle_step,
+                f.real_time_factor,
+                median_ns_per_vehicle_step
+            );
+        }
+        return Ok(());
+    }
+    let r = crate::bench::engine::engine_bench(vehicles, ticks, threads)?;
+    println!(
+        "in-process engine, {} vehicles, {} ticks at 10 Hz, {} thread(s): {:.1} ticks/s, {:.0} ns per vehicle step, {:.1}× real time",
+        r.vehicles, r.ticks, r.threads, r.ticks_per_s, r.ns_per_vehicle_step, r.real_time_factor
+    );
+    Ok(())
+}
+
+/// `uavbs bench ipc`: with `child` (`CASE MODE RUN_ID`, hidden on the command line) this process
+/// is the echoing side of one case; otherwise it measures every case and prints the table.
+pub fn bench_ipc(options: &BenchIpcOptions, child: Option<&[String]>) -> Result<(), BenchIpcError> {
+    if let Some(child) = child {
+        let arg = |i: usize| child.get(i).map(String::as_str).unwrap_or("");
+        return crate::bench::ipc::run_child(arg(0), arg(1), arg(2));
+    }
+    print!("{}", crate::bench::ipc::preamble(options));
+    let rows = crate::bench::ipc::run(options)?;
+    print!("{}", crate::bench::ipc::table(&rows));
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!("load average after: {}", load.trim());
+    Ok(())
+}

@@ -1,0 +1,77 @@
+//! The command line: one module per subcommand family, each turning parsed arguments into a
+//! call of the layers below and printing what it did. The binaries in `bins/` only parse
+//! arguments ([`args`]) and end through [`finish`], the one exit-code policy of every binary:
+//! 0 success, 2 input that cannot work (the user must change something), 1 a run that failed.
+pub mod args;
+pub mod bench;
+pub mod config;
+pub mod experiments;
+pub mod fault;
+pub mod logging;
+pub mod parsers;
+pub mod role;
+pub mod run;
+
+use crate::fleet::run::RunError;
+use crate::fleet::scenario::ScenarioError;
+use std::process::ExitCode;
+
+/// An error that knows how its program ends: [`finish`] prints it after the program's name and
+/// exits with its code.
+pub trait Failure: std::fmt::Display {
+    /// 2 when the user's input cannot work as given, 1 when a run or action failed.
+    fn exit_code(&self) -> u8;
+}
+
+/// How every binary ends: success, or the error on stderr as `PROGRAM: message` and its exit
+/// code.
+pub fn finish<E: Failure>(program: &str, result: Result<(), E>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{program}: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}
+
+/// Errors of the `uavbs` command line.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    #[error("{0}")]
+    Scenario(#[from] ScenarioError),
+    #[error("{0}")]
+    Run(#[from] RunError),
+    #[error("{0}")]
+    Sweep(#[from] crate::experiments::sweep::SweepError),
+    #[error("{0}")]
+    Compare(#[from] crate::experiments::compare::CompareError),
+    #[error("{0}")]
+    Fault(#[from] fault::FaultCliError),
+    #[error("{0}")]
+    BenchIpc(#[from] crate::bench::ipc::BenchIpcError),
+    /// `--live` / `uavbs live` asked for something the live view cannot do.
+    #[error("{0}")]
+    Live(String),
+}
+
+impl From<crate::core::config::ConfigError> for CliError {
+    fn from(e: crate::core::config::ConfigError) -> Self {
+        CliError::Scenario(ScenarioError::Config(e))
+    }
+}
+
+impl Failure for CliError {
+    fn exit_code(&self) -> u8 {
+        use crate::experiments::sweep::SweepError;
+        match self {
+            CliError::Scenario(_) | CliError::Live(_) => 2,
+            CliError::Run(_) => 1,
+            CliError::Sweep(SweepError::Run { .. } | SweepError::Io { .. }) => 1,
+            CliError::Sweep(_) => 2,
+            CliError::Compare(e) => e.exit_code(),
+            CliError::Fault(e) => e.exit_code(),
+            CliError::BenchIpc(e) => crate::bench::ipc::BenchIpcError::exit_code(e),
+        }
+    }
+}

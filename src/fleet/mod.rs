@@ -1,0 +1,6 @@
+//! A whole run, where the engines meet the run directory: [`run`] flies a fleet in this process
+//! and writes its run directory; [`processes`] is the fleet of OS processes (the launcher and
+//! the plant, coordinator and vehicle processes) over the iceoryx2 channel layer.
+pub mod processes;
+pub mod run;
+pub mod scenario;

@@ -1,0 +1,299 @@
+//! The coordinator process: mission timeline, assignment and virtual-point updates over iceoryx2.
+//!
+//! Restarts: after every sync that changed its state (a law, a slot, the timeline, the fleet)
+//! it saves a snapshot to `RUN_DIR/coordinator.state` (written to a temporary file and renamed,
+//! so a kill at any moment leaves the previous or the new snapshot) before it publishes the
+//! updates. Started with `--restarted`, it resumes from that snapshot, announces itself on
+//! `rejoin`, and at its first clock issues every live vehicle's law again (vehicles ignore a
+//! law they already fly), then continues the timeline from the plant's current tick. iceoryx2
+//! history cannot carry this: a publisher's history dies with its process.
+use super::files::{read_snapshot, write_snapshot};
+use super::report::ProcessReport;
+use super::{
+    read_run_config, Channels, Flow, Heard, Liveness, ProcessError, RoleArgs, CLOCK, CLOCK_ACK,
+    FLEET, POLL_INTERVAL, READY, REJOIN,
+};
+use crate::core::mission::MissionPlan;
+use crate::engine::accounting::latency::LatencyRecorder;
+use crate::engine::accounting::messages::{Ledger, MessageClass};
+use crate::engine::faults::SnapshotRule;
+use crate::engine::ipc::{monotonic_ns, Endpoint, IpcError, Receiver, RunScope, Sender};
+use crate::fleet::run::{io_error, RunError};
+use crate::live::snapshot::LiveWriter;
+use crate::roles::coordinator::Coordinator;
+use crate::roles::failsafe::UpdateNetwork;
+use crate::roles::inbox::CoordinatorInbox;
+use crate::roles::messages::{
+    ClockAckMsg, ClockMsg, FleetEventMsg, Header, PeerStateMsg, ReadyMsg, RejoinMsg,
+    VirtualPointMsg, COORDINATOR_ID, FLAG_END_OF_RUN,
+};
+use crate::roles::setup::configure_coordinator;
+use crate::roles::setup::coordinator_for;
+use std::mem::size_of;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// How long a restarted coordinator retries for the publisher slots of its dead predecessor.
+const SLOT_PATIENCE: Duration = Duration::from_secs(5);
+
+/// The coordinator process: the coordinator role, its channels and what it has counted.
+struct CoordinatorProcess {
+    run_id: String,
+    run_dir: PathBuf,
+    vehicles: usize,
+    coordinator: Coordinator,
+    snapshots: SnapshotRule,
+    endpoint: Endpoint,
+    clock: Receiver<ClockMsg>,
+    fleet: Receiver<FleetEventMsg>,
+    ack: Sender<ClockAckMsg>,
+    ready: Sender<ReadyMsg>,
+    /// A restarted coordinator announces itself on this channel.
+    rejoin: Option<Sender<RejoinMsg>>,
+    vp: Vec<Sender<VirtualPointMsg>>,
+    /// Tight virtual structure: every vehicle's position report.
+    reports: Vec<Receiver<PeerStateMsg>>,
+    network: UpdateNetwork,
+    inbox: CoordinatorInbox,
+    plant: Liveness,
+    sent: Ledger,
+    latency: LatencyRecorder,
+    live: LiveWriter,
+    updates: Vec<VirtualPointMsg>,
+    /// Whether the plant has sent a clock (until then the coordinator announces itself).
+    started: bool,
+    /// A restarted coordinator issues every live vehicle's law again at its first clock.
+    resend: bool,
+    seq: u64,
+}
+
+/// Runs the coordinator of the fleet in `args.run_dir` until the plant ends the run.
+pub fn run_coordinator(args: &RoleArgs) -> Result<(), ProcessError> {
+    let mut process = CoordinatorProcess::open(args)?;
+    while process.step()? == Flow::Continue {}
+    process.finish()
+}
+
+impl CoordinatorProcess {
+    /// Reads the run's configuration (and, restarted, the snapshot to resume from) and opens
+    /// the coordinator's node and channels.
+    fn open(args: &RoleArgs) -> Result<CoordinatorProcess, ProcessError> {
+        let config = read_run_config(&args.run_dir)?;
+        let plan = MissionPlan::from_config(&config).map_err(RunError::from)?;
+        let mut coordinator = coordinator_for(&config, &plan);
+        configure_coordinator(&mut coordinator, &config);
+        let mut snapshots = SnapshotRule::default();
+        if args.restarted {
+            match read_snapshot(&args.run_dir, &args.run_id) {
+                Ok(Some(state)) => match coordinator.import_state(&state) {
+                    Ok(()) => {
+                        tracing::info!(next_event = state.next_event, "resumed from the snapshot");
+                        snapshots.changed(&state);
+                    }
+                    Err(e) => {
+                        tracing::error!(error = %e, "the snapshot does not fit this fleet; starting afresh")
+                    }
+                },
+                Ok(None) => tracing::warn!("no snapshot of this run: starting afresh"),
+                Err(e) => tracing::error!(error = %e, "cannot read the snapshot; starting afresh"),
+            }
+        }
+        let scope = RunScope::new(&args.run_id)?;
+        let endpoint = Endpoint::with_wait_mode(&scope, "coordinator", args.wait)?;
+        let channels = Channels {
+            vehicles: plan.vehicles,
+        };
+        let clock = endpoint.subscriber::<ClockMsg>(CLOCK, channels.sole_publisher())?;
+        let fleet = endpoint.subscriber::<FleetEventMsg>(FLEET, channels.fleet_events())?;
+        let ack = sole_publisher::<ClockAckMsg>(&endpoint, CLOCK_ACK, &channels)?;
+        let ready = endpoint.publisher::<ReadyMsg>(READY, channels.many_to_one())?;
+        let rejoin = match args.restarted {
+            true => Some(endpoint.publisher::<RejoinMsg>(REJOIN, channels.many_to_one())?),
+            false => None,
+        };
+        let vp: Vec<Sender<VirtualPointMsg>> = (0..plan.vehicles as u32)
+            .map(|i| sole_publisher(&endpoint, &Channels::vp(i), &channels))
+            .collect::<Result<_, _>>()?;
+        let reports = match coordinator.listens_to_peers() {
+            true => (0..plan.vehicles as u32)
+                .map(|i| {
+                    endpoint.subscriber::<PeerStateMsg>(&Channels::peer(i), channels.fan_out())
+                })
+                .collect::<Result<Vec<_>, _>>()?,
+            false => Vec::new(),
+        };
+        let network = UpdateNetwork::new(
+            config
+                .faults
+                .update_faults(config.control.dt_s, config.scenario.seed),
+        );
+        let plant = Liveness::new(&endpoint, "plant", 0);
+        Ok(CoordinatorProcess {
+            run_id: args.run_id.clone(),
+            run_dir: args.run_dir.clone(),
+            vehicles: plan.vehicles,
+            coordinator,
+            snapshots,
+            endpoint,
+            clock,
+            fleet,
+            ack,
+            ready,
+            rejoin,
+            vp,
+            reports,
+            network,
+            inbox: CoordinatorInbox::default(),
+            plant,
+            sent: Ledger::default(),
+            latency: LatencyRecorder::default(),
+            live: LiveWriter::new(&args.run_dir, "coordinator"),
+            updates: Vec::new(),
+            started: false,
+            resend: args.restarted,
+            seq: 0,
+        })
+    }
+
+    /// One wake-up: announce itself until the run starts, wait for the plant's clock, and
+    /// answer every clock that arrived.
+    fn step(&mut self) -> Result<Flow, ProcessError> {
+        if !self.started {
+            let header = Header::new(COORDINATOR_ID, self.seq, 0);
+            match self.rejoin.as_mut() {
+                Some(tx) => tx.send(&RejoinMsg {
+                    header,
+                    id: COORDINATOR_ID,
+                    pid: std::process::id(),
+                })?,
+                None => self.ready.send(&ReadyMsg {
+                    header,
+                    id: COORDINATOR_ID,
+                    _reserved: 0,
+                })?,
+            };
+        }
+        // Only the plant publishes the clock: a dead notifier there is the plant's death.
+        match self
+            .plant
+            .wait_on(&self.endpoint, &self.clock, "the coordinator")?
+        {
+            Heard::Terminated => return Ok(Flow::Done),
+            Heard::Nothing => return Ok(Flow::Continue),
+            Heard::Data => {}
+        }
+        while let Some(tick) = self.clock.try_recv()? {
+            if !self.inbox.admit_clock(&tick) {
+                continue;
+            }
+            self.started = true;
+            self.plant.heard();
+            if tick.flags & u64::from(FLAG_END_OF_RUN) != 0 {
+                return Ok(Flow::Done);
+            }
+            self.sync(&tick)?;
+        }
+        Ok(Flow::Continue)
+    }
+
+    /// One sync the plant asked for: the peers' reports and the fleet's changes in, the
+    /// timeline advanced, the snapshot saved when it changed, the updates and the
+    /// acknowledgement (naming the next tick the coordinator needs) out.
+    fn sync(&mut self, tick: &ClockMsg) -> Result<(), ProcessError> {
+        let (coordinator, latency) = (&mut self.coordinator, &mut self.latency);
+        latency.record(MessageClass::Clock, tick.header.send_ns, monotonic_ns());
+        self.sent.at(tick.t_s);
+        // Reports of the last tick were published before the vehicles' commands, hence
+        // before this clock; vehicle-id order matches the in-process engine.
+        for rx in &mut self.reports {
+            rx.drain(|r| {
+                latency.record(MessageClass::Coordination, r.header.send_ns, monotonic_ns());
+                coordinator.on_peer_state(&r);
+            })?;
+        }
+        let updates = &mut self.updates;
+        updates.clear();
+        let now = tick.header.tick;
+        // Fleet changes were published just before this clock.
+        let mut events = Vec::new();
+        self.fleet.drain(|m| events.push(m))?;
+        for m in events {
+            if let Some(event) = self.inbox.admit_fleet_event(&m, self.vehicles) {
+                tracing::info!(tick = now, ?event, "fleet change");
+                coordinator.on_fleet_event(now, event, updates);
+            }
+        }
+        let next_tick = coordinator.on_clock(now, updates);
+        if std::mem::take(&mut self.resend) {
+            coordinator.resend_laws(now, updates);
+        }
+        let state = coordinator.export_state();
+        if self.snapshots.changed(&state) {
+            if let Err(e) = write_snapshot(&self.run_dir, &self.run_id, &state) {
+                tracing::error!(error = %e, "cannot save the snapshot; a restart would start afresh");
+            }
+        }
+        for _ in updates.iter() {
+            self.sent
+                .count(MessageClass::Coordination, size_of::<VirtualPointMsg>());
+        }
+        // Drop/delay windows: the network loses or holds some of them.
+        self.network.pass(now, updates);
+        for update in updates.iter_mut() {
+            update.header.send_ns = monotonic_ns();
+            if let Some(tx) = self.vp.get_mut(update.vehicle as usize) {
+                tx.send_at(update, update.header.send_ns)?;
+            }
+        }
+        let mut header = Header::new(COORDINATOR_ID, self.seq, now);
+        self.seq += 1;
+        header.send_ns = monotonic_ns();
+        self.ack.send(&ClockAckMsg {
+            header,
+            updates_sent: updates.len() as u32,
+            _reserved: 0,
+            next_tick: next_tick.min(self.network.next_release()),
+        })?;
+        self.sent
+            .count(MessageClass::Clock, size_of::<ClockAckMsg>());
+        self.live.tick(tick.t_s, &self.sent);
+        Ok(())
+    }
+
+    /// Writes the coordinator's report (messages, latency, assignments, rejections).
+    fn finish(self) -> Result<(), ProcessError> {
+        let report = ProcessReport {
+            role: "coordinator".into(),
+            sent: self.sent,
+            latency: self.latency.buckets(),
+            assignments: self.coordinator.assignments().to_vec(),
+            rejected_by_reason: self.inbox.rejected.clone(),
+            ..Default::default()
+        };
+        report
+            .write(&self.run_dir)
+            .map_err(io_error(&self.run_dir))?;
+        Ok(())
+    }
+}
+
+/// A publisher on a channel that admits one: a restarted coordinator may find its dead
+/// predecessor's port still registered until a scan (or iceoryx2's own cleanup) removes it.
+fn sole_publisher<T: iceoryx2::prelude::ZeroCopySend + Copy + std::fmt::Debug + 'static>(
+    endpoint: &Endpoint,
+    channel: &str,
+    channels: &Channels,
+) -> Result<Sender<T>, ProcessError> {
+    let give_up = Instant::now() + SLOT_PATIENCE;
+    loop {
+        match endpoint.publisher::<T>(channel, channels.sole_publisher()) {
+            Ok(tx) => return Ok(tx),
+            Err(e @ IpcError::Port { .. }) if Instant::now() < give_up => {
+                tracing::info!(error = %e, "publisher slot still taken; cleaning up dead nodes and retrying");
+                endpoint.scan_peers()?;
+                std::thread::sleep(POLL_INTERVAL);
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+}

@@ -1,0 +1,235 @@
+//! A vehicle process: one UAV-BS's onboard controller over iceoryx2.
+use super::report::ProcessReport;
+use super::{
+    read_run_config, Channels, Flow, Heard, Liveness, ProcessError, RoleArgs, CMD, READY, REJOIN,
+};
+use crate::core::config::{Config, ConfigError};
+use crate::core::mission::MissionPlan;
+use crate::engine::accounting::latency::LatencyRecorder;
+use crate::engine::accounting::messages::{Ledger, MessageClass};
+use crate::engine::ipc::{monotonic_ns, Endpoint, Receiver, RunScope, Sender};
+use crate::fleet::run::{io_error, RunError};
+use crate::live::snapshot::LiveWriter;
+use crate::roles::inbox::Inbox;
+use crate::roles::messages::{
+    CommandMsg, Header, PeerStateMsg, ReadyMsg, RejoinMsg, StateMsg, VirtualPointMsg,
+    FLAG_END_OF_RUN,
+};
+use crate::roles::setup::hold_until_told;
+use crate::roles::vehicle::{Vehicle, VehicleSettings};
+use std::mem::size_of;
+
+/// One vehicle process: its controller, its channels and what it has counted so far.
+struct VehicleProcess {
+    id: u32,
+    restarted: bool,
+    config: Config,
+    vehicle: Vehicle,
+    endpoint: Endpoint,
+    states: Receiver<StateMsg>,
+    updates: Receiver<VirtualPointMsg>,
+    /// A restarted vehicle asks the plant to take its airframe back on this channel.
+    rejoin: Option<Sender<RejoinMsg>>,
+    ready: Sender<ReadyMsg>,
+    commands: Sender<CommandMsg>,
+    /// Baseline strategies: this vehicle's own state to its peers, and its neighbours' states.
+    peer_out: Option<Sender<PeerStateMsg>>,
+    peers_in: Vec<Receiver<PeerStateMsg>>,
+    inbox: Inbox,
+    plant: Liveness,
+    sent: Ledger,
+    latency: LatencyRecorder,
+    live: LiveWriter,
+    /// Whether the plant has sent a state (until then the vehicle announces itself).
+    started: bool,
+    ready_seq: u64,
+}
+
+/// Runs vehicle `id` of the fleet in `args.run_dir` until the plant ends the run.
+pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
+    let mut process = VehicleProcess::open(args, id)?;
+    while process.step()? == Flow::Continue {}
+    process.finish(&args.run_dir)
+}
+
+impl VehicleProcess {
+    /// Reads the run's configuration and opens the vehicle's node and channels.
+    fn open(args: &RoleArgs, id: u32) -> Result<VehicleProcess, ProcessError> {
+        let config = read_run_config(&args.run_dir)?;
+        let plan = MissionPlan::from_config(&config).map_err(RunError::from)?;
+        if id as usize >= plan.vehicles {
+            return Err(ProcessError::Config(ConfigError::Syntax {
+                source_name: "--id".into(),
+                message: format!(
+                    "vehicle id {id} is out of range: this fleet has vehicles 0..{}",
+                    plan.vehicles
+                ),
+            }));
+        }
+        let vehicle = Vehicle::new(id, VehicleSettings::from_config(&plan, &config));
+        let scope = RunScope::new(&args.run_id)?;
+        let opening = std::time::Instant::now();
+        let endpoint = Endpoint::with_wait_mode(&scope, &format!("vehicle-{id}"), args.wait)?;
+        let channels = Channels {
+            vehicles: plan.vehicles,
+        };
+        let states =
+            endpoint.subscriber::<StateMsg>(&Channels::state(id), channels.sole_publisher())?;
+        let updates =
+            endpoint.subscriber::<VirtualPointMsg>(&Channels::vp(id), channels.sole_publisher())?;
+        let rejoin = match args.restarted {
+            true => Some(endpoint.publisher::<RejoinMsg>(REJOIN, channels.many_to_one())?),
+            false => None,
+        };
+        // The coordinator is watcher 0.
+        let plant = Liveness::new(&endpoint, "plant", id as usize + 1);
+        let commands = endpoint.publisher::<CommandMsg>(CMD, channels.many_to_one())?;
+        let ready = endpoint.publisher::<ReadyMsg>(READY, channels.many_to_one())?;
+        let peer_out = match config.strategy.broadcasts(id) {
+            true => {
+                Some(endpoint.publisher::<PeerStateMsg>(&Channels::peer(id), channels.fan_out())?)
+            }
+            false => None,
+        };
+        let peers_in = vehicle
+            .neighbours()
+            .map(|j| endpoint.subscriber::<PeerStateMsg>(&Channels::peer(j), channels.fan_out()))
+            .collect::<Result<Vec<_>, _>>()?;
+        tracing::debug!(
+            ms = opening.elapsed().as_secs_f64() * 1e3,
+            "node and channels open"
+        );
+        Ok(VehicleProcess {
+            id,
+            restarted: args.restarted,
+            config,
+            vehicle,
+            endpoint,
+            states,
+            updates,
+            rejoin,
+            ready,
+            commands,
+            peer_out,
+            peers_in,
+            inbox: Inbox::new(id),
+            plant,
+            sent: Ledger::default(),
+            latency: LatencyRecorder::default(),
+            live: LiveWriter::new(&args.run_dir, &format!("vehicle-{id}")),
+            started: false,
+            ready_seq: 0,
+        })
+    }
+
+    /// One wake-up: announce itself until the run starts, wait for the plant, and answer every
+    /// state that arrived with a command.
+    fn step(&mut self) -> Result<Flow, ProcessError> {
+        let id = self.id;
+        if !self.started {
+            let header = Header::new(id, self.ready_seq, 0);
+            match self.rejoin.as_mut() {
+                Some(tx) => tx.send(&RejoinMsg {
+                    header,
+                    id,
+                    pid: std::process::id(),
+                })?,
+                None => self.ready.send(&ReadyMsg {
+                    header,
+                    id,
+                    _reserved: 0,
+                })?,
+            };
+            self.ready_seq += 1;
+        }
+        // Only the plant publishes states: a dead notifier there is the plant's death.
+        match self
+            .plant
+            .wait_on(&self.endpoint, &self.states, &format!("vehicle {id}"))?
+        {
+            Heard::Terminated => {
+                tracing::info!(vehicle = id, "termination requested");
+                return Ok(Flow::Done);
+            }
+            Heard::Nothing => return Ok(Flow::Continue),
+            Heard::Data => {}
+        }
+        while let Some(state) = self.states.try_recv()? {
+            if !self.inbox.admit_state(&state) {
+                continue;
+            }
+            self.started = true;
+            self.plant.heard();
+            if state.flags & FLAG_END_OF_RUN != 0 {
+                return Ok(Flow::Done);
+            }
+            self.answer(&state)?;
+        }
+        Ok(Flow::Continue)
+    }
+
+    /// The control step of one admitted state: apply what arrived for this tick, compute the
+    /// command, send it (and the vehicle's own state to its peers).
+    fn answer(&mut self, state: &StateMsg) -> Result<(), ProcessError> {
+        let (vehicle, inbox, latency) = (&mut self.vehicle, &mut self.inbox, &mut self.latency);
+        latency.record(
+            MessageClass::SensorActuator,
+            state.header.send_ns,
+            monotonic_ns(),
+        );
+        self.sent.at(state.t_s);
+        // Every update for this tick was published before the plant sent this state, so
+        // draining now applies exactly the updates the in-process engine applies.
+        self.updates.drain(|u| {
+            latency.record(MessageClass::Coordination, u.header.send_ns, monotonic_ns());
+            if inbox.admit_update(&u) {
+                vehicle.on_virtual_point(&u);
+            }
+        })?;
+        // Neighbours published before their commands of the last tick, so they are all here;
+        // draining in neighbour-id order matches the in-process engine's order.
+        for rx in &mut self.peers_in {
+            rx.drain(|p| {
+                latency.record(MessageClass::Coordination, p.header.send_ns, monotonic_ns());
+                vehicle.on_peer_state(&p);
+            })?;
+        }
+        if self.restarted {
+            // Until the coordinator gives it a slot, circle where it is.
+            hold_until_told(vehicle, state, &self.config);
+        }
+        let mut cmd = vehicle.on_state(state);
+        if let (Some(tx), Some(mut peer)) = (self.peer_out.as_mut(), vehicle.take_peer_state()) {
+            peer.header.send_ns = monotonic_ns();
+            let reached = tx.send(&peer)?;
+            for _ in 0..reached {
+                self.sent
+                    .count(MessageClass::Coordination, size_of::<PeerStateMsg>());
+            }
+        }
+        cmd.header.send_ns = monotonic_ns();
+        self.commands.send_at(&cmd, cmd.header.send_ns)?;
+        self.sent
+            .count(MessageClass::SensorActuator, size_of::<CommandMsg>());
+        self.live.tick(state.t_s, &self.sent);
+        Ok(())
+    }
+
+    /// Writes the vehicle's report (messages sent, latency, rejections) into the run directory.
+    fn finish(self, run_dir: &std::path::Path) -> Result<(), ProcessError> {
+        let missed_wakeups = self.states.stats().missed_wakeups;
+        if missed_wakeups > 0 {
+            tracing::info!(missed_wakeups, "wake-ups lost by iceoryx2 and recovered");
+        }
+        let report = ProcessReport {
+            role: format!("vehicle-{}", self.id),
+            sent: self.sent,
+            latency: self.latency.buckets(),
+            rejected_updates: self.vehicle.rejected_updates + self.inbox.rejected.total(),
+            rejected_by_reason: self.inbox.rejected.clone(),
+            ..Default::default()
+        };
+        report.write(run_dir).map_err(io_error(run_dir))?;
+        Ok(())
+    }
+}

@@ -1,0 +1,96 @@
+//! Reading a scenario for a run: the TOML text of a file (or the built-in paper scenario),
+//! `--set` overrides, a `slots_csv` formation's file read relative to the scenario file, and
+//! validation. The pure parsing and checking is `crate::core::config`; this adds the files.
+use crate::core::config::{self, Config, ConfigError, Validated, PAPER_HEXAGON_TOML};
+use std::path::{Path, PathBuf};
+
+/// Why a scenario could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("cannot read {path}: {source} (check the path, or omit it to use the built-in paper scenario)")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{0}")]
+    Config(#[from] ConfigError),
+}
+
+/// The name and text of a configuration file, or of the built-in paper scenario when `path` is
+/// None.
+pub fn config_text(path: Option<&Path>) -> Result<(String, String), ScenarioError> {
+    Ok(match path {
+        Some(p) => (
+            p.display().to_string(),
+            std::fs::read_to_string(p).map_err(|source| ScenarioError::Read {
+                path: p.to_path_buf(),
+                source,
+            })?,
+        ),
+        None => (
+            "paper-hexagon.toml (built in)".to_string(),
+            PAPER_HEXAGON_TOML.to_string(),
+        ),
+    })
+}
+
+/// Reads and validates a configuration (the built-in paper scenario when `path` is None), with
+/// overrides applied; prints warnings to stderr.
+pub fn load_config(path: Option<&Path>, overrides: &[String]) -> Result<Validated, ScenarioError> {
+    let (name, text) = config_text(path)?;
+    let mut validated = config::parse_with_overrides(&name, &text, overrides)?;
+    if let Some(resolved) = resolve_slot_files(&validated.config, path)? {
+        // Validate again with the slots written out, so that eq. 2 and the slot count are
+        // checked for them too; the run directory's config.toml then carries the slots.
+        validated = config::parse(&name, &config::to_toml(&resolved))?;
+    }
+    for w in &validated.warnings {
+        eprintln!("{name}: {w}");
+    }
+    Ok(validated)
+}
+
+/// Reads a `slots_csv` formation's file (relative paths from the config file's folder) and
+/// returns the configuration with explicit slots, or None when there is nothing to read.
+fn resolve_slot_files(
+    config: &Config,
+    config_path: Option<&Path>,
+) -> Result<Option<Config>, ScenarioError> {
+    use crate::core::config::Mission;
+    use crate::core::formation::{FormationError, FormationShape};
+    let Mission::Formation(m) = &config.mission else {
+        return Ok(None);
+    };
+    let FormationShape::SlotsCsv { path } = &m.formation else {
+        return Ok(None);
+    };
+    let base = config_path
+        .and_then(Path::parent)
+        .unwrap_or_else(|| Path::new("."));
+    let file = base.join(path);
+    let offsets = m
+        .formation
+        .offsets_with_reader(|_| {
+            std::fs::read_to_string(&file).map_err(|e| FormationError::CsvUnreadable {
+                path: file.display().to_string(),
+                reason: e.to_string(),
+            })
+        })
+        .map_err(|e| {
+            ScenarioError::Config(config::ConfigError::Invalid {
+                source_name: "mission.formation.path".into(),
+                problems: vec![config::Problem::error(
+                    "mission.formation.path",
+                    path,
+                    e.to_string(),
+                )],
+            })
+        })?;
+    let mut resolved = config.clone();
+    if let Mission::Formation(m) = &mut resolved.mission {
+        m.formation = FormationShape::Slots {
+            offsets: offsets.iter().map(|o| [o.x, o.y]).collect(),
+        };
+    }
+    Ok(Some(resolved))
+}
