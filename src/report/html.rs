@@ -95,6 +95,18 @@ impl Table {
     }
 }
 
+/// The figures each section places by name ("Other figures" shows the rest).
+const TRAJECTORY_FIGURES: &[&str] = &["trajectories.svg", "trajectories_zoom.svg"];
+const TIME_SERIES_FIGURES: &[&str] = &[
+    "tracking_error.svg",
+    "tracking_error_log.svg",
+    "lateral_accel.svg",
+    "heading.svg",
+    "along_accel.svg",
+];
+const FORMATION_FIGURES: &[&str] = &["relative_distance_error.svg"];
+const MESSAGE_FIGURES: &[&str] = &["message_rate.svg", "latency_histogram.svg"];
+
 fn figure_html(f: &Figure) -> String {
     let name = escape(&f.file_name);
     format!(
@@ -120,24 +132,46 @@ fn figures_matching(figures: &[Figure], names: &[&str]) -> String {
 }
 
 /// `report.html` for a run: scenario, assignment (Table 4), stage statistics (Table 5),
-/// formation, energy and distance, messages, latency, faults, every figure.
+/// formation, energy and distance, messages, latency, faults, every figure. One function per
+/// section, in page order; a section's figures follow its tables.
 pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String {
-    let s = &data.summary;
-    let scenario = s.scenario_name();
+    let scenario = data.summary.scenario_name();
     let mut h = String::new();
+    page_head(&mut h, &scenario, run_name);
+    run_section(&mut h, data, &scenario);
+    trajectories_section(&mut h, figures);
+    assignment_section(&mut h, data, figures);
+    stage_section(&mut h, data, figures);
+    formation_section(&mut h, data, figures);
+    energy_section(&mut h, data);
+    messages_section(&mut h, data, figures);
+    faults_section(&mut h, data);
+    other_figures_section(&mut h, figures);
+    other_fields_section(&mut h, data);
+    h.push_str("</body></html>\n");
+    h
+}
+
+/// The document head (title, inline style) and the page heading.
+fn page_head(h: &mut String, scenario: &str, run_name: &str) {
     let _ = writeln!(
         h,
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
          <title>uavbs run: {}</title><style>{STYLE}</style></head><body>\n\
          <h1>uavbs run report: {}</h1>\n<p class=\"note\">Run directory <code>{}</code>.</p>",
-        escape(&scenario),
-        escape(&scenario),
+        escape(scenario),
+        escape(scenario),
         escape(run_name)
     );
+}
 
+/// "Run": scenario, engine, fleet size, simulated and wall-clock time, the summary's other
+/// scalar fields, the scenario as recorded and how the figures sample the fleet.
+fn run_section(h: &mut String, data: &RunData, scenario: &str) {
+    let s = &data.summary;
     h.push_str("<h2>Run</h2>\n");
     let mut t = Table::new(&["quantity", "value"]);
-    t.row(&["scenario", &scenario]);
+    t.row(&["scenario", scenario]);
     t.row(&["engine".to_string(), value_text(&s.engine)]);
     t.row(&["vehicles".to_string(), data.vehicle_count.to_string()]);
     t.row(&["simulated time (s)".to_string(), number(s.sim_time_s, 1)]);
@@ -166,13 +200,18 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
     if let Some(note) = data.sampling_note() {
         let _ = writeln!(h, "<p class=\"note\">Figures: {}.</p>", escape(&note));
     }
+}
 
+/// "Trajectories": the two trajectory figures.
+fn trajectories_section(h: &mut String, figures: &[Figure]) {
     h.push_str("<h2>Trajectories</h2>\n");
-    h.push_str(&figures_matching(
-        figures,
-        &["trajectories.svg", "trajectories_zoom.svg"],
-    ));
+    h.push_str(&figures_matching(figures, TRAJECTORY_FIGURES));
+}
 
+/// "Assignment (Table 4)": per event its totals and one row per vehicle–slot pair, then the
+/// assignment figures.
+fn assignment_section(h: &mut String, data: &RunData, figures: &[Figure]) {
+    let s = &data.summary;
     h.push_str("<h2>Assignment (Table 4)</h2>\n");
     if s.assignments.is_empty() {
         h.push_str("<p class=\"note\">No assignment events in this run.</p>\n");
@@ -224,81 +263,99 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
         }
     }
     h.push_str(&figures_matching(figures, &["assignment*"]));
+}
 
+/// "Stage statistics (Table 5)": the stage tables, then the time series figures.
+fn stage_section(h: &mut String, data: &RunData, figures: &[Figure]) {
     h.push_str("<h2>Stage statistics (Table 5)</h2>\n");
-    stage_tables(&mut h, data);
-    h.push_str(&figures_matching(
-        figures,
-        &[
-            "tracking_error.svg",
-            "tracking_error_log.svg",
-            "lateral_accel.svg",
-            "heading.svg",
-            "along_accel.svg",
-        ],
-    ));
+    stage_tables(h, data);
+    h.push_str(&figures_matching(figures, TIME_SERIES_FIGURES));
+}
 
+/// "Formation": the summary's formation figures, then the relative distance error figure.
+fn formation_section(h: &mut String, data: &RunData, figures: &[Figure]) {
     h.push_str("<h2>Formation</h2>\n");
-    h.push_str(&key_value_table(&s.formation_raw));
-    h.push_str(&figures_matching(figures, &["relative_distance_error.svg"]));
+    h.push_str(&key_value_table(&data.summary.formation_raw));
+    h.push_str(&figures_matching(figures, FORMATION_FIGURES));
+}
 
+/// "Energy and distance": the fleet's totals and the per-vehicle table.
+fn energy_section(h: &mut String, data: &RunData) {
     h.push_str("<h2>Energy and distance</h2>\n");
-    energy_tables(&mut h, data);
+    energy_tables(h, data);
+}
 
+/// "Messages and latency" when the summary has either: per class the traffic and the latency
+/// percentiles. The message figures follow, whether or not the tables are there.
+fn messages_section(h: &mut String, data: &RunData, figures: &[Figure]) {
+    let s = &data.summary;
     if !s.messages.is_empty() || !s.latency_ns.is_empty() {
         h.push_str("<h2>Messages and latency</h2>\n");
-        let has_rate = s.messages.values().any(|m| m.bytes_per_s.is_some());
-        let mut headers = vec!["class", "messages", "bytes", "per vehicle per s", "lost"];
-        if has_rate {
-            headers.push("bytes per s");
-        }
-        let mut t = Table::new(&headers);
-        for (class, m) in &s.messages {
-            let mut cells = vec![
-                class.clone(),
-                number(m.count, 0),
-                number(m.bytes, 0),
-                significant(m.per_vehicle_per_s, 3),
-                number(m.lost, 0),
-            ];
-            if has_rate {
-                cells.push(significant(m.bytes_per_s, 3));
-            }
-            t.row(&cells);
-        }
-        if !s.messages.is_empty() {
-            h.push_str(&t.finish());
-        }
-        let has_samples = s.latency_ns.values().any(|l| l.samples.is_some());
-        let mut headers = vec!["class", "p50 (ns)", "p99 (ns)", "p99.9 (ns)", "max (ns)"];
-        if has_samples {
-            headers.push("samples");
-        }
-        let mut t = Table::new(&headers);
-        for (class, l) in &s.latency_ns {
-            let mut cells = vec![
-                class.clone(),
-                number(l.p50, 0),
-                number(l.p99, 0),
-                number(l.p999, 0),
-                number(l.max, 0),
-            ];
-            if has_samples {
-                cells.push(number(l.samples, 0));
-            }
-            t.row(&cells);
-        }
-        if !s.latency_ns.is_empty() {
-            h.push_str(&t.finish());
-        } else {
-            h.push_str("<p class=\"note\">No latency in summary.json.</p>\n");
-        }
+        message_table(h, data);
+        latency_table(h, data);
     }
-    h.push_str(&figures_matching(
-        figures,
-        &["message_rate.svg", "latency_histogram.svg"],
-    ));
+    h.push_str(&figures_matching(figures, MESSAGE_FIGURES));
+}
 
+/// Messages, bytes, rate and losses per class (nothing when the summary has no messages).
+fn message_table(h: &mut String, data: &RunData) {
+    let s = &data.summary;
+    let has_rate = s.messages.values().any(|m| m.bytes_per_s.is_some());
+    let mut headers = vec!["class", "messages", "bytes", "per vehicle per s", "lost"];
+    if has_rate {
+        headers.push("bytes per s");
+    }
+    let mut t = Table::new(&headers);
+    for (class, m) in &s.messages {
+        let mut cells = vec![
+            class.clone(),
+            number(m.count, 0),
+            number(m.bytes, 0),
+            significant(m.per_vehicle_per_s, 3),
+            number(m.lost, 0),
+        ];
+        if has_rate {
+            cells.push(significant(m.bytes_per_s, 3));
+        }
+        t.row(&cells);
+    }
+    if !s.messages.is_empty() {
+        h.push_str(&t.finish());
+    }
+}
+
+/// Latency percentiles per class, or a note that the summary has none.
+fn latency_table(h: &mut String, data: &RunData) {
+    let s = &data.summary;
+    let has_samples = s.latency_ns.values().any(|l| l.samples.is_some());
+    let mut headers = vec!["class", "p50 (ns)", "p99 (ns)", "p99.9 (ns)", "max (ns)"];
+    if has_samples {
+        headers.push("samples");
+    }
+    let mut t = Table::new(&headers);
+    for (class, l) in &s.latency_ns {
+        let mut cells = vec![
+            class.clone(),
+            number(l.p50, 0),
+            number(l.p99, 0),
+            number(l.p999, 0),
+            number(l.max, 0),
+        ];
+        if has_samples {
+            cells.push(number(l.samples, 0));
+        }
+        t.row(&cells);
+    }
+    if !s.latency_ns.is_empty() {
+        h.push_str(&t.finish());
+    } else {
+        h.push_str("<p class=\"note\">No latency in summary.json.</p>\n");
+    }
+}
+
+/// "Faults" when the run had any: one row per fault, with what happened when recorded.
+fn faults_section(h: &mut String, data: &RunData) {
+    let s = &data.summary;
     if !s.faults.is_empty() {
         h.push_str("<h2>Faults</h2>\n");
         let has_detail = s.faults.iter().any(|f| !f.detail.is_empty());
@@ -328,20 +385,17 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
         }
         h.push_str(&t.finish());
     }
+}
 
+/// "Other figures": every figure no section above placed.
+fn other_figures_section(h: &mut String, figures: &[Figure]) {
     let placed: Vec<&str> = [
-        "trajectories.svg",
-        "trajectories_zoom.svg",
-        "tracking_error.svg",
-        "tracking_error_log.svg",
-        "lateral_accel.svg",
-        "heading.svg",
-        "along_accel.svg",
-        "relative_distance_error.svg",
-        "message_rate.svg",
-        "latency_histogram.svg",
+        TRAJECTORY_FIGURES,
+        TIME_SERIES_FIGURES,
+        FORMATION_FIGURES,
+        MESSAGE_FIGURES,
     ]
-    .to_vec();
+    .concat();
     let rest: String = figures
         .iter()
         .filter(|f| {
@@ -353,7 +407,13 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
         h.push_str("<h2>Other figures</h2>\n");
         h.push_str(&rest);
     }
-    let sections: Vec<(&String, &Value)> = s
+}
+
+/// "Other summary fields": the summary's objects and arrays the sections above do not show,
+/// one table each.
+fn other_fields_section(h: &mut String, data: &RunData) {
+    let sections: Vec<(&String, &Value)> = data
+        .summary
         .extra
         .iter()
         .filter(|(_, v)| matches!(v, Value::Object(_) | Value::Array(_)))
@@ -365,8 +425,6 @@ pub fn report_html(data: &RunData, figures: &[Figure], run_name: &str) -> String
             h.push_str(&key_value_table(value));
         }
     }
-    h.push_str("</body></html>\n");
-    h
 }
 
 /// A JSON value as table text: integers as written, other numbers with 3 decimals.

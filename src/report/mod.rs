@@ -2,9 +2,11 @@
 //! directory, plus a comparison page for `uavbs compare`.
 //!
 //! Layout: [`data`] reads the run directory into a [`RunData`] (streaming; large fleets are
-//! sampled), [`figures`] turns a `RunData` into SVG strings (pure), [`html`] turns it into the page
+//! sampled), [`analysis`] computes from it what the figures show beyond the telemetry (pure),
+//! [`figures`] turns a `RunData` into SVG strings (pure), [`html`] turns it into the page
 //! (pure). [`render_run`] and [`render_comparison`] are the only functions that touch files.
 
+pub mod analysis;
 pub mod data;
 pub mod figures;
 pub mod html;

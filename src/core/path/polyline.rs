@@ -1,41 +1,18 @@
-//! Desired paths and the two queries guidance needs from them: the closest point, and the
-//! Park–Deyst–How reference point at distance L ahead of the vehicle.
-//!
-//! Every path is parametrised by arc length `s` (metres) in its direction of travel.
-//! Circles and straight lines are solved in closed form (they are what a fleet flies most of the
-//! time, and closed forms keep one guidance step at tens of nanoseconds); everything else is a
-//! polyline, sampled finely enough from smooth curves such as the paper's eq. 16.
-use crate::core::geometry::{cross, unit, Turn, Vec2};
+//! [`Polyline`], the piecewise-linear path: the group path sampled from its curves, and every
+//! formation slot's copy of it. Its queries are the engine's hot path (every vehicle on the group
+//! path asks one per control step), so they are hinted: a closest-point walk from the previous
+//! answer within a search window, bounding boxes for the unhinted search, and a reference march
+//! that starts where the look-ahead circle can first be left. The tests hold each fast search
+//! equal, bit for bit, to the plain search it replaces.
+
+use crate::core::geometry::Vec2;
+
+use super::{Closest, Reference, ReferenceKind};
 
 /// Arc-length window searched around the previous closest point on a polyline. A vehicle moves
 /// `V·ΔT` (30 m at the paper's settings) between queries, so a few hundred metres is generous,
 /// while a global search would let the closest point jump to another lobe of a winding curve.
 const POLYLINE_SEARCH_WINDOW_M: f64 = 600.0;
-
-#[derive(Debug, Clone, PartialEq)]
-pub enum Path {
-    /// Loiter circle flown in direction `turn`.
-    Circle {
-        centre: Vec2,
-        radius_m: f64,
-        turn: Turn,
-    },
-    /// Straight line from `from` through `to`; beyond `to` it continues as a ray so that a vehicle
-    /// that overshoots keeps a defined reference.
-    Line { from: Vec2, to: Vec2 },
-    /// Piecewise-linear path; beyond its last vertex it continues along the last segment.
-    Polyline(Polyline),
-}
-
-/// The point of a path closest to a query point.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Closest {
-    pub s_m: f64,
-    pub point: Vec2,
-    /// Unit tangent in the direction of travel.
-    pub tangent: Vec2,
-    pub distance_m: f64,
-}
 
 /// A segment's point nearest to a query, with its squared distance: the searches compare
 /// squares and take one square root, for the answer (several segments are compared per query).
@@ -55,339 +32,6 @@ impl Candidate {
             tangent: self.tangent,
             distance_m: self.distance_sq.sqrt(),
         }
-    }
-}
-
-/// The guidance reference point.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Reference {
-    pub point: Vec2,
-    pub s_m: f64,
-    /// How the reference was found.
-    pub kind: ReferenceKind,
-    pub closest: Closest,
-}
-
-/// What guidance steers by: the reference point of [`Path::reference`] and the distance to the
-/// path, without the arc lengths that only polylines need (on a circle each costs an atan2).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Aim {
-    pub point: Vec2,
-    pub kind: ReferenceKind,
-    /// Distance from the query point to the path (to its closest point).
-    pub distance_m: f64,
-    /// Polylines: where the closest point was, the hint for the next query. None for circles
-    /// and lines, whose queries need no hint.
-    pub hint: Option<PathHint>,
-}
-
-/// Where a polyline query found its closest point: the arc length (the next query searches
-/// the window around it) and the segment (where that search starts: a few segments away, where
-/// a binary search over thousands of vertices would cost more than the rest of the query); and
-/// the segment its reference march started on (where the next march's start is walked to
-/// from). The segments only speed the searches up: the answer depends on the arc length alone.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PathHint {
-    pub s_m: f64,
-    pub segment: usize,
-    pub ahead_segment: usize,
-}
-
-/// Where a polyline query's two searches start: the closest point's, and the reference
-/// march's (None: found without a start).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-struct SearchStarts {
-    closest: Option<usize>,
-    ahead: Option<usize>,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ReferenceKind {
-    /// The path crosses the circle of radius L around the vehicle: the Park–Deyst–How point.
-    OnLookahead,
-    /// The vehicle is farther than L from the path: the reference is the closest path point, so the
-    /// vehicle turns to fly straight at the path until it is within L (capture). This is continuous
-    /// with the look-ahead point at distance exactly L.
-    Capture,
-    /// Circle wholly inside the look-ahead circle (L > distance + R, only possible when L > 2R):
-    /// no crossing exists; the reference is a quarter turn ahead of the vehicle's bearing from the
-    /// centre. Validation warns about L > 2R.
-    InsideLookahead,
-}
-
-impl Path {
-    pub fn circle(centre: Vec2, radius_m: f64, turn: Turn) -> Path {
-        Path::Circle {
-            centre,
-            radius_m,
-            turn,
-        }
-    }
-
-    pub fn line(from: Vec2, to: Vec2) -> Path {
-        Path::Line { from, to }
-    }
-
-    /// Length of the finite part of the path (one lap for a circle).
-    pub fn length_m(&self) -> f64 {
-        match self {
-            Path::Circle { radius_m, .. } => std::f64::consts::TAU * radius_m,
-            Path::Line { from, to } => (to - from).norm(),
-            Path::Polyline(p) => p.length_m(),
-        }
-    }
-
-    /// Point and unit tangent at arc length `s` (beyond the end, extrapolated along the last tangent).
-    pub fn point_at(&self, s_m: f64) -> (Vec2, Vec2) {
-        match self {
-            Path::Circle {
-                centre,
-                radius_m,
-                turn,
-            } => {
-                let angle = turn.sign() * s_m / radius_m;
-                let radial = unit(angle);
-                let tangent = turn.sign() * Vec2::new(-radial.y, radial.x);
-                (centre + *radius_m * radial, tangent)
-            }
-            Path::Line { from, to } => {
-                let dir = line_direction(from, to);
-                (from + s_m * dir, dir)
-            }
-            Path::Polyline(p) => p.point_at(s_m),
-        }
-    }
-
-    /// Closest point to `p`. `hint_s_m` is the previous answer; polylines search near it.
-    pub fn closest(&self, p: &Vec2, hint_s_m: Option<f64>) -> Closest {
-        match self {
-            Path::Circle {
-                centre,
-                radius_m,
-                turn,
-            } => {
-                let offset = p - centre;
-                let d = offset.norm();
-                // At the exact centre every point is closest; pick angle 0 so the answer is defined.
-                let radial = if d > 0.0 {
-                    offset / d
-                } else {
-                    Vec2::new(1.0, 0.0)
-                };
-                let angle = radial.y.atan2(radial.x);
-                let s = (turn.sign() * angle).rem_euclid(std::f64::consts::TAU) * radius_m;
-                let tangent = turn.sign() * Vec2::new(-radial.y, radial.x);
-                Closest {
-                    s_m: s,
-                    point: centre + *radius_m * radial,
-                    tangent,
-                    distance_m: (d - radius_m).abs(),
-                }
-            }
-            Path::Line { from, to } => {
-                let dir = line_direction(from, to);
-                let s = (p - from).dot(&dir);
-                let point = from + s * dir;
-                Closest {
-                    s_m: s,
-                    point,
-                    tangent: dir,
-                    distance_m: (p - point).norm(),
-                }
-            }
-            Path::Polyline(poly) => poly.closest(p, hint_s_m),
-        }
-    }
-
-    /// The Park–Deyst–How reference point: the point of the path at distance `lookahead_m` from
-    /// `p`, ahead in the direction of travel. See [`ReferenceKind`] for the cases without one.
-    pub fn reference(&self, p: &Vec2, lookahead_m: f64, hint_s_m: Option<f64>) -> Reference {
-        self.reference_near(p, lookahead_m, hint_s_m, SearchStarts::default())
-            .0
-    }
-
-    /// [`Path::reference`], starting a polyline's searches at the segments `starts` when
-    /// given; also returns the segments they found (the closest point's, and the one the
-    /// reference march started on; 0 for circles and lines).
-    fn reference_near(
-        &self,
-        p: &Vec2,
-        lookahead_m: f64,
-        hint_s_m: Option<f64>,
-        starts: SearchStarts,
-    ) -> (Reference, (usize, usize)) {
-        // Polylines: the segment the closest point lies on starts the search for the reference.
-        let (closest, found_on) = match self {
-            Path::Polyline(poly) => poly.closest_with_segment(p, hint_s_m, starts.closest),
-            _ => (self.closest(p, hint_s_m), 0),
-        };
-        if closest.distance_m >= lookahead_m {
-            let capture = Reference {
-                point: closest.point,
-                s_m: closest.s_m,
-                kind: ReferenceKind::Capture,
-                closest,
-            };
-            // No march: the next one starts from the closest point's segment (a start kept from
-            // before a long capture leg could be far behind).
-            return (capture, (found_on, found_on));
-        }
-        let (reference, ahead) = match self {
-            Path::Circle {
-                centre,
-                radius_m,
-                turn,
-            } => {
-                // The point `aim` steers by, with its arc length added.
-                let aim = circle_aim(centre, *radius_m, *turn, p, lookahead_m);
-                let reference = Reference {
-                    point: aim.point,
-                    s_m: circle_arc_length(centre, *radius_m, *turn, &aim.point),
-                    kind: aim.kind,
-                    closest,
-                };
-                (reference, 0)
-            }
-            Path::Line { .. } => {
-                let ahead =
-                    (lookahead_m * lookahead_m - closest.distance_m * closest.distance_m).sqrt();
-                let s = closest.s_m + ahead;
-                let reference = Reference {
-                    point: self.point_at(s).0,
-                    s_m: s,
-                    kind: ReferenceKind::OnLookahead,
-                    closest,
-                };
-                (reference, 0)
-            }
-            Path::Polyline(poly) => poly.reference(p, lookahead_m, closest, found_on, starts.ahead),
-        };
-        (reference, (found_on, ahead))
-    }
-
-    /// What guidance needs of [`Path::reference`]: the same reference point and distance, and
-    /// the hint for the next query (polylines only). Circles are answered without a single
-    /// angle (the reference direction is the bearing rotated by the triangle's angle, whose
-    /// sine and cosine come from the side lengths), which makes them several times cheaper.
-    pub fn aim(&self, p: &Vec2, lookahead_m: f64, hint: Option<PathHint>) -> Aim {
-        match self {
-            Path::Circle {
-                centre,
-                radius_m,
-                turn,
-            } => circle_aim(centre, *radius_m, *turn, p, lookahead_m),
-            Path::Line { from, to } => line_aim(from, to, p, lookahead_m),
-            Path::Polyline(_) => {
-                let starts = SearchStarts {
-                    closest: hint.map(|h| h.segment),
-                    ahead: hint.map(|h| h.ahead_segment),
-                };
-                let (r, (segment, ahead_segment)) =
-                    self.reference_near(p, lookahead_m, hint.map(|h| h.s_m), starts);
-                Aim {
-                    point: r.point,
-                    kind: r.kind,
-                    distance_m: r.closest.distance_m,
-                    hint: Some(PathHint {
-                        s_m: r.closest.s_m,
-                        segment,
-                        ahead_segment,
-                    }),
-                }
-            }
-        }
-    }
-}
-
-/// [`Path::reference`] of a line, with the arithmetic of [`Path::closest`] and
-/// [`Path::point_at`] (so the same digits) but the direction computed once: a vehicle in
-/// transit asks this every control step, and the direction's square root and division were
-/// a good part of it.
-fn line_aim(from: &Vec2, to: &Vec2, p: &Vec2, lookahead: f64) -> Aim {
-    let dir = line_direction(from, to);
-    let s = (p - from).dot(&dir);
-    let closest = from + s * dir;
-    let distance_m = (p - closest).norm();
-    let (point, kind) = if distance_m >= lookahead {
-        (closest, ReferenceKind::Capture)
-    } else {
-        let ahead = (lookahead * lookahead - distance_m * distance_m).sqrt();
-        (from + (s + ahead) * dir, ReferenceKind::OnLookahead)
-    };
-    Aim {
-        point,
-        kind,
-        distance_m,
-        hint: None,
-    }
-}
-
-/// Arc length of the circle point `point` (on the circle), from angle 0 in the direction of travel.
-fn circle_arc_length(centre: &Vec2, radius: f64, turn: Turn, point: &Vec2) -> f64 {
-    let radial = point - centre;
-    let angle = radial.y.atan2(radial.x);
-    (turn.sign() * angle).rem_euclid(std::f64::consts::TAU) * radius
-}
-
-/// Reference point of a circle (see [`Path::reference`] and [`ReferenceKind`]) from vectors
-/// and side lengths only.
-fn circle_aim(centre: &Vec2, radius: f64, turn: Turn, p: &Vec2, lookahead: f64) -> Aim {
-    let offset = p - centre;
-    let d_sq = offset.norm_squared();
-    let d = d_sq.sqrt();
-    // At the exact centre every point is closest; bearing 0 keeps the answer defined. Only the
-    // rare branches need it (the common one, on the look-ahead circle, works from `offset`), so
-    // its divisions are not paid on every step.
-    let radial = || {
-        if d > 0.0 {
-            offset / d
-        } else {
-            Vec2::new(1.0, 0.0)
-        }
-    };
-    let distance_m = (d - radius).abs();
-    let (point, kind) = if distance_m >= lookahead {
-        (centre + radius * radial(), ReferenceKind::Capture)
-    } else if d + radius < lookahead || d == 0.0 {
-        // A quarter turn from the radial, in the direction of travel.
-        let radial = radial();
-        let ahead = turn.sign() * Vec2::new(-radial.y, radial.x);
-        (centre + radius * ahead, ReferenceKind::InsideLookahead)
-    } else {
-        // Triangle centre–vehicle–reference with sides d, R, L: the reference sits at angle α
-        // from the vehicle's bearing, ahead in the direction of travel, at
-        // centre + R·(cos α·radial + sin α·ahead). cos α = (d² + R² − L²)/(2dR) (law of
-        // cosines) and sin α = √((L² − (d − R)²)·((d + R)² − L²))/(2dR), the factored form of
-        // 1 − cos²α, which keeps its digits when α is small. With radial = offset/d the
-        // factors R/(2dR·d) = 1/(2d²) are shared: one division, no angle.
-        let (gap, span) = (d - radius, d + radius);
-        let sin_numerator =
-            ((lookahead - gap) * (lookahead + gap) * (span - lookahead) * (span + lookahead))
-                .max(0.0)
-                .sqrt();
-        let cos_numerator = d_sq + radius * radius - lookahead * lookahead;
-        let scale = 0.5 / d_sq;
-        let ahead_of_offset = turn.sign() * Vec2::new(-offset.y, offset.x);
-        (
-            centre + (cos_numerator * scale) * offset + (sin_numerator * scale) * ahead_of_offset,
-            ReferenceKind::OnLookahead,
-        )
-    };
-    Aim {
-        point,
-        kind,
-        distance_m,
-        hint: None,
-    }
-}
-
-fn line_direction(from: &Vec2, to: &Vec2) -> Vec2 {
-    let d = to - from;
-    let n = d.norm();
-    if n > 0.0 {
-        d / n
-    } else {
-        Vec2::new(1.0, 0.0)
     }
 }
 
@@ -661,13 +305,13 @@ impl Polyline {
         }
     }
 
-    fn closest(&self, p: &Vec2, hint_s_m: Option<f64>) -> Closest {
+    pub(super) fn closest(&self, p: &Vec2, hint_s_m: Option<f64>) -> Closest {
         self.closest_with_segment(p, hint_s_m, None).0
     }
 
     /// The closest point and the index of the segment it was found on; a hinted search starts
     /// from the hint's segment found by walking from `near` when given (binary search if not).
-    fn closest_with_segment(
+    pub(super) fn closest_with_segment(
         &self,
         p: &Vec2,
         hint_s_m: Option<f64>,
@@ -741,7 +385,7 @@ impl Polyline {
     /// `ahead_near` the segment the previous query's march started on: the reference moves a
     /// few metres a step, so its segment is walked to from there. Also returns the segment the
     /// march started on.
-    fn reference(
+    pub(super) fn reference(
         &self,
         p: &Vec2,
         lookahead_m: f64,
@@ -808,131 +452,12 @@ fn ray_circle_exit(a: &Vec2, dir: &Vec2, p: &Vec2, r: f64, t_from: f64, t_to: f6
     (t_exit >= t_from && t_exit <= t_to).then_some(t_exit)
 }
 
-/// Signed cross-track offset of `p` from a path point with unit tangent (positive = left of travel).
-pub fn cross_track(closest: &Closest, p: &Vec2) -> f64 {
-    cross(&closest.tangent, &(p - closest.point))
-}
-
-/// One piece of a curve `y = a·sin(k·x) + m·x + b` for `x_from ≤ x ≤ x_to` (the form of the
-/// paper's eq. 16).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SinePiece {
-    pub x_from: f64,
-    pub x_to: f64,
-    pub a: f64,
-    pub k: f64,
-    pub m: f64,
-    pub b: f64,
-}
-
-impl SinePiece {
-    pub fn y(&self, x: f64) -> f64 {
-        self.a * (self.k * x).sin() + self.m * x + self.b
-    }
-
-    /// Samples the piece so that no chord is longer than `max_chord_m`, from x_from to x_to.
-    pub fn sample(&self, max_chord_m: f64) -> Vec<Vec2> {
-        // |dy/dx| ≤ |a·k| + |m| bounds the arc length per unit x.
-        let slope_bound = (self.a * self.k).abs() + self.m.abs();
-        let dx_max = max_chord_m / (1.0 + slope_bound * slope_bound).sqrt();
-        let span = self.x_to - self.x_from;
-        let n = (span.abs() / dx_max).ceil().max(1.0) as usize;
-        (0..=n)
-            .map(|i| {
-                let x = self.x_from + span * i as f64 / n as f64;
-                Vec2::new(x, self.y(x))
-            })
-            .collect()
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::geometry::vec2;
+    use crate::core::geometry::{unit, vec2};
+    use crate::core::path::{Path, PathHint, SinePiece};
     use proptest::prelude::*;
-
-    proptest! {
-        /// The line's fast `aim` is `reference` to the last bit (runs must not change).
-        #[test]
-        fn line_aim_equals_the_reference_bit_for_bit(
-            fx in -5e3..5e3_f64, fy in -5e3..5e3_f64, tx in -5e3..5e3_f64, ty in -5e3..5e3_f64,
-            px in -6e3..6e3_f64, py in -6e3..6e3_f64, lookahead in 1.0..500.0_f64,
-            degenerate in proptest::bool::ANY,
-        ) {
-            let to = if degenerate { vec2(fx, fy) } else { vec2(tx, ty) };
-            let path = Path::line(vec2(fx, fy), to);
-            let p = vec2(px, py);
-            let r = path.reference(&p, lookahead, None);
-            let aim = path.aim(&p, lookahead, None);
-            prop_assert_eq!(aim.point, r.point);
-            prop_assert_eq!(aim.kind, r.kind);
-            prop_assert_eq!(aim.distance_m, r.closest.distance_m);
-            prop_assert_eq!(aim.hint, None);
-        }
-    }
-
-    proptest! {
-        #![proptest_config(ProptestConfig::with_cases(5000))]
-        /// The circle's reference, found from side lengths only, is the intersection of the
-        /// path and the look-ahead circle ahead of the vehicle, solved with angles, wherever the
-        /// vehicle is strictly between the two capture distances.
-        #[test]
-        fn circle_reference_is_the_circles_intersection_ahead(
-            radius in 20.0f64..2_000.0,
-            lookahead_fraction in 0.01f64..1.99,
-            // Strictly between the two capture distances: |d − R| < L.
-            where_between in 0.0001f64..0.9999,
-            bearing in -3.2f64..3.2,
-            ccw in any::<bool>(),
-        ) {
-            let lookahead = lookahead_fraction * radius;
-            let (inner, outer) = ((radius - lookahead).max(0.0), radius + lookahead);
-            let inner = if lookahead > radius { (lookahead - radius) * 1.0001 } else { inner };
-            let d = inner + where_between * (outer - inner);
-            let turn = if ccw { Turn::Ccw } else { Turn::Cw };
-            let centre = vec2(123.0, -45.0);
-            let p = centre + d * unit(bearing);
-            let aim = circle_aim(&centre, radius, turn, &p, lookahead);
-            prop_assume!(aim.kind == ReferenceKind::OnLookahead);
-            let cos_alpha = (d * d + radius * radius - lookahead * lookahead) / (2.0 * d * radius);
-            let alpha = cos_alpha.clamp(-1.0, 1.0).acos();
-            let expected = centre + radius * unit(bearing + turn.sign() * alpha);
-            // acos loses digits near α = 0 and π: the tolerance follows its condition number.
-            let tolerance = 1e-9 * radius * (1.0 + 1.0 / alpha.sin().max(1e-6));
-            prop_assert!((aim.point - expected).norm() < tolerance,
-                "{:?} vs {:?}", aim.point, expected);
-            prop_assert!(((aim.point - centre).norm() - radius).abs() < 1e-9 * radius);
-            prop_assert!(((aim.point - p).norm() - lookahead).abs() < 1e-9 * radius);
-        }
-    }
-
-    #[test]
-    fn circle_reference_is_at_lookahead_distance_and_ahead() {
-        let path = Path::circle(vec2(0.0, 0.0), 400.0, Turn::Ccw);
-        let p = vec2(400.0, 0.0);
-        let r = path.reference(&p, 60.0, None);
-        assert_eq!(r.kind, ReferenceKind::OnLookahead);
-        assert!(((r.point - p).norm() - 60.0).abs() < 1e-9);
-        assert!(
-            r.point.y > 0.0,
-            "counter-clockwise travel from (400, 0) goes to +y"
-        );
-        let cw = Path::circle(vec2(0.0, 0.0), 400.0, Turn::Cw).reference(&p, 60.0, None);
-        assert!(cw.point.y < 0.0);
-    }
-
-    #[test]
-    fn line_reference_matches_pythagoras_and_capture_is_continuous() {
-        let path = Path::line(vec2(0.0, 0.0), vec2(1000.0, 0.0));
-        let r = path.reference(&vec2(100.0, 30.0), 60.0, None);
-        assert!((r.point.x - (100.0 + (3600.0f64 - 900.0).sqrt())).abs() < 1e-9);
-        let at_l = path.reference(&vec2(100.0, 60.0 - 1e-9), 60.0, None);
-        let beyond = path.reference(&vec2(100.0, 60.0 + 1e-9), 60.0, None);
-        assert_eq!(beyond.kind, ReferenceKind::Capture);
-        assert!((at_l.point - beyond.point).norm() < 1e-3);
-    }
 
     #[test]
     fn polyline_reference_agrees_with_line_on_a_straight_polyline() {
@@ -1247,29 +772,5 @@ mod tests {
             hint = Some(got.closest.s_m);
         }
         assert!(on_lookahead > 2_000, "{on_lookahead}");
-    }
-
-    #[test]
-    fn inside_lookahead_circle_gives_a_defined_reference() {
-        let path = Path::circle(vec2(0.0, 0.0), 20.0, Turn::Ccw);
-        let r = path.reference(&vec2(5.0, 0.0), 60.0, None);
-        assert_eq!(r.kind, ReferenceKind::InsideLookahead);
-        assert!((r.point - vec2(0.0, 20.0)).norm() < 1e-9);
-    }
-
-    #[test]
-    fn sine_piece_sampling_respects_chord_bound_and_endpoints() {
-        let piece = SinePiece {
-            x_from: 1462.0,
-            x_to: 3000.0,
-            a: 400.0,
-            k: 0.005,
-            m: 1.0,
-            b: 204.0,
-        };
-        let pts = piece.sample(2.0);
-        assert_eq!(pts.first().unwrap().x, 1462.0);
-        assert_eq!(pts.last().unwrap().x, 3000.0);
-        assert!(pts.windows(2).all(|w| (w[1] - w[0]).norm() <= 2.0 + 1e-9));
     }
 }
