@@ -12,8 +12,9 @@ use std::path::{Path, PathBuf};
 
 use itertools::Itertools;
 use serde_json::{json, Value};
+use uavbs::report::analysis::{serve_circles, zoom_focus};
 use uavbs::report::data::{Sample, Stage, Summary};
-use uavbs::report::figures::{serve_circles, tracking_error_svg, trajectories_svg, zoom_focus};
+use uavbs::report::figures::{tracking_error_svg, trajectories_svg};
 use uavbs::report::{render_comparison, render_run, ReportError, RunData};
 
 const V: f64 = 30.0;

@@ -29,7 +29,7 @@ pub enum ReportError {
         source: std::io::Error,
     },
     /// `summary.json` is not JSON or a field has the wrong shape.
-    #[error("{path}: field `{field}`: {message} (see the run-directory contract, /work/shared/tools/check_run.py)")]
+    #[error("{path}: field `{field}`: {message} (the run-directory contract: README.md, section \"The run directory\")")]
     Summary {
         /// The file.
         path: PathBuf,

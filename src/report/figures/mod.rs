@@ -13,9 +13,6 @@ mod spatial;
 mod style;
 mod time_series;
 
-// Two of the analyses the figures are drawn from, reachable beside them for the callers that
-// check a figure against its inputs (the report tests).
-pub use crate::report::analysis::{serve_circles, zoom_focus};
 pub use messages::{latency_histogram_svg, message_rate_svg};
 pub use spatial::{assignment_svg, trajectories_svg, trajectories_zoom_svg};
 pub use time_series::{
@@ -23,6 +20,7 @@ pub use time_series::{
     tracking_error_log_svg, tracking_error_svg,
 };
 
+use crate::report::analysis::zoom_focus;
 use crate::report::data::RunData;
 use crate::report::series::MAX_POINTS_PER_SERIES;
 use crate::report::ReportError;
