@@ -9,6 +9,7 @@ pub mod faults;
 pub mod formation;
 pub mod geometry;
 pub mod guidance;
+pub mod link;
 pub mod mission;
 pub mod path;
 pub mod series;
