@@ -493,7 +493,7 @@ pub struct ClassLinkSummary {
 impl ClassLinkStats {
     pub fn summary(&self) -> ClassLinkSummary {
         let ms = |q: f64| {
-            (self.delay_us.len() > 0).then(|| self.delay_us.value_at_quantile(q) as f64 * 1e-3)
+            (!self.delay_us.is_empty()).then(|| self.delay_us.value_at_quantile(q) as f64 * 1e-3)
         };
         ClassLinkSummary {
             offered: self.offered,
@@ -503,7 +503,7 @@ impl ClassLinkStats {
             bytes_offered: self.bytes_offered,
             delay_p50_ms: ms(0.5),
             delay_p99_ms: ms(0.99),
-            delay_max_ms: (self.delay_us.len() > 0).then(|| self.delay_us.max() as f64 * 1e-3),
+            delay_max_ms: (!self.delay_us.is_empty()).then(|| self.delay_us.max() as f64 * 1e-3),
         }
     }
 }
