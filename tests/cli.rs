@@ -310,3 +310,38 @@ fn slots_from_a_csv_file_are_read_next_to_the_config_and_flown() {
     assert_eq!(status.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&status.stderr).contains("mission.formation.path"));
 }
+
+#[test]
+fn report_and_live_on_a_missing_directory_exit_2_and_say_what_to_pass() {
+    let missing = tempfile::tempdir().unwrap().path().join("no-such-run");
+    for command in ["report", "live"] {
+        let out = uavbs(&[command, missing.to_str().unwrap()]);
+        assert_eq!(out.status.code(), Some(2), "{command}: {}", stderr(&out));
+        assert!(stderr(&out).contains("no-such-run"), "{}", stderr(&out));
+        assert!(stderr(&out).contains("--out"), "{}", stderr(&out));
+    }
+}
+
+#[test]
+fn completions_man_page_and_versions_are_printed() {
+    let bash = uavbs(&["completions", "bash"]);
+    assert!(bash.status.success(), "{}", stderr(&bash));
+    for word in ["run", "compare", "sweep", "--engine", "--set"] {
+        assert!(stdout(&bash).contains(word), "bash completion lacks {word}");
+    }
+    let zsh = uavbs(&["completions", "zsh"]);
+    assert!(stdout(&zsh).starts_with("#compdef uavbs"), "{}", stdout(&zsh));
+    let man = uavbs(&["manpage"]);
+    assert!(man.status.success());
+    assert!(stdout(&man).contains(".TH uavbs 1"), "{}", stdout(&man));
+    assert!(stdout(&man).contains("completions"), "the man page lists every subcommand");
+    let version = format!(" {}", env!("CARGO_PKG_VERSION"));
+    for name in ["uavbs", "uavbs-plant", "uavbs-coordinator", "uavbs-vehicle"] {
+        let out = std::process::Command::new(common::binaries::bin(name))
+            .arg("--version")
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{name}");
+        assert_eq!(stdout(&out).trim(), format!("{name}{version}"));
+    }
+}

@@ -19,25 +19,56 @@ pub struct Cli {
 #[derive(Subcommand)]
 pub enum Command {
     /// Fly a scenario and write a run directory (default: the paper scenario, in process).
+    #[command(
+        after_help = "Examples:\n  uavbs run config/paper-hexagon.toml --out runs/demo\n  uavbs run --engine ipc --mode realtime --speed 20 --live\n  uavbs run --set control.lookahead_m=80 --set airframe.model=realistic"
+    )]
     Run(RunArgs),
     /// Inspect configurations.
     #[command(subcommand)]
     Config(ConfigCommand),
     /// Fly one scenario with every formation strategy and tabulate what each costs.
+    #[command(after_help = "Example: uavbs compare --engine inproc --out runs/compare")]
     Compare(CompareArgs),
     /// Regenerate the figures and report.html of a run directory from its CSV and JSON.
-    Report { run_dir: PathBuf },
+    #[command(after_help = "Example: uavbs report runs/demo")]
+    Report {
+        /// The run directory (the --out of a `uavbs run`).
+        run_dir: PathBuf,
+    },
     /// Benchmarks that print figures.
     #[command(subcommand)]
     Bench(BenchCommand),
     /// A grid of in-process runs (every combination of --set values, times --seeds), in
     /// parallel, one row of summary figures per run in DIR/sweep.csv.
+    #[command(
+        after_help = "Example: uavbs sweep --set control.lookahead_m=40,60,80 --set error_feedback.gamma=0,1,3 --seeds 2 --threads 2"
+    )]
     Sweep(SweepArgs),
     /// Kill or restart one process of a running fleet (`uavbs run --engine ipc --out DIR`).
+    #[command(
+        after_help = "Examples:\n  uavbs fault kill vehicle 3 --run-dir runs/live\n  uavbs fault restart coordinator --run-dir runs/live"
+    )]
     Fault(FaultArgs),
     /// Terminal dashboard of a running fleet (`uavbs run --engine ipc --out DIR`): map, stage,
     /// per-vehicle error and message rates. It only reads RUN_DIR; q quits.
-    Live { run_dir: PathBuf },
+    #[command(
+        after_help = "Example: uavbs run --engine ipc --mode realtime --speed 20 --out runs/live &\n         uavbs live runs/live"
+    )]
+    Live {
+        /// The run directory of a running (or finished) fleet.
+        run_dir: PathBuf,
+    },
+    /// Print a shell completion script for SHELL on stdout.
+    #[command(
+        after_help = "Example: uavbs completions bash > ~/.local/share/bash-completion/completions/uavbs"
+    )]
+    Completions {
+        /// The shell to complete for.
+        shell: clap_complete::Shell,
+    },
+    /// Print the uavbs(1) man page (roff) on stdout.
+    #[command(after_help = "Example: uavbs manpage > uavbs.1 && man ./uavbs.1")]
+    Manpage,
 }
 
 #[derive(Args)]
@@ -133,21 +164,31 @@ pub struct CompareArgs {
 #[derive(Subcommand)]
 pub enum BenchCommand {
     /// Lockstep fleet of N real vehicle processes at 10 Hz control: ticks/s and real-time factor.
+    #[command(after_help = "Example: uavbs bench fleet --vehicles 100 --ticks 2000")]
     Fleet {
+        /// Vehicle processes to start.
         #[arg(long, default_value_t = 6)]
         vehicles: usize,
+        /// Ticks to fly (10 per simulated second).
         #[arg(long, default_value_t = 5000)]
         ticks: u64,
+        /// How the processes wait for messages.
         #[arg(long, value_enum, default_value_t = WaitArg::Event)]
         wait: WaitArg,
     },
     /// The in-process engine on the scaled polygon scenario at 10 Hz, telemetry off: ticks/s,
     /// ns per vehicle step, real-time factor.
+    #[command(
+        after_help = "Examples:\n  uavbs bench engine --vehicles 10000 --ticks 300\n  uavbs bench engine --vehicles 10000 --mission --repeat 4"
+    )]
     Engine {
+        /// Vehicles of the scaled polygon scenario.
         #[arg(long, default_value_t = 10_000)]
         vehicles: usize,
+        /// Ticks to time after one warm-up tick.
         #[arg(long, default_value_t = 100)]
         ticks: u64,
+        /// Threads for the vehicles' control steps (results are the same for any count).
         #[arg(long, default_value_t = 1)]
         threads: usize,
         /// Fly the whole mission instead (--ticks ignored) and time it phase by phase.
@@ -159,6 +200,7 @@ pub enum BenchCommand {
     },
     /// 64 B ping-pong between two processes, raw iceoryx2 against this project's transport and
     /// its virtual-point channel, event-driven and busy-poll: one-way p50/p99/max and ratios.
+    #[command(after_help = "Example: uavbs bench ipc --iterations 5000 --rounds 6")]
     Ipc {
         /// Measured pings per case and round.
         #[arg(long, default_value_t = 10_000)]
@@ -179,14 +221,22 @@ pub enum BenchCommand {
 #[derive(Subcommand)]
 pub enum ConfigCommand {
     /// Print the effective configuration with every default filled in.
+    #[command(
+        after_help = "Example: uavbs config show --set airframe.model=realistic > my-scenario.toml"
+    )]
     Show {
+        /// Scenario file (TOML). Default: the built-in paper scenario.
         config: Option<PathBuf>,
+        /// Override a configuration value, e.g. --set control.lookahead_m=80 (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
     },
     /// Validate a configuration; exit code 2 with every problem listed when it is invalid.
+    #[command(after_help = "Example: uavbs config check my-scenario.toml --set control.dt_s=0.1")]
     Check {
+        /// Scenario file (TOML).
         config: PathBuf,
+        /// Override a configuration value before checking (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
     },
@@ -262,6 +312,21 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
                 overrides: a.overrides,
             })
         }
+        Command::Completions { shell } => {
+            let mut command = <Cli as clap::CommandFactory>::command();
+            clap_complete::generate(shell, &mut command, "uavbs", &mut std::io::stdout());
+            Ok(())
+        }
+        Command::Manpage => {
+            let page = clap_mangen::Man::new(<Cli as clap::CommandFactory>::command());
+            let mut out = Vec::new();
+            page.render(&mut out)
+                .and_then(|()| std::io::Write::write_all(&mut std::io::stdout(), &out))
+                .map_err(|e| {
+                    crate::fleet::run::RunError::Runtime(format!("writing the man page: {e}"))
+                })?;
+            Ok(())
+        }
         Command::Config(ConfigCommand::Show { config, overrides }) => {
             super::config::config_show(config.as_deref(), &overrides)
         }
@@ -279,6 +344,57 @@ mod tests {
     #[test]
     fn the_command_line_is_well_formed() {
         Cli::command().debug_assert();
+    }
+
+    /// Every argument and every value of an argument says what it is for, and every command
+    /// that does something shows an example.
+    #[test]
+    fn every_argument_value_and_command_is_explained() {
+        fn visit(command: &clap::Command, path: &str, missing: &mut Vec<String>) {
+            let path = format!("{path} {}", command.get_name());
+            let leaf = command.get_subcommands().next().is_none();
+            if leaf
+                && command
+                    .get_after_help()
+                    .is_none_or(|h| !h.to_string().contains("Example"))
+            {
+                missing.push(format!("{path}: no example"));
+            }
+            for arg in command.get_arguments() {
+                if arg.is_hide_set() || ["help", "version"].contains(&arg.get_id().as_str()) {
+                    continue;
+                }
+                if arg.get_help().is_none() {
+                    missing.push(format!("{path} {}: no help", arg.get_id()));
+                }
+                // A flag's true/false are clap's own.
+                let values = match arg.get_action().takes_values() {
+                    true => arg.get_possible_values(),
+                    false => Vec::new(),
+                };
+                for value in values {
+                    if value.get_help().is_none() && !is_shell(arg) {
+                        missing.push(format!(
+                            "{path} {}={}: no help",
+                            arg.get_id(),
+                            value.get_name()
+                        ));
+                    }
+                }
+            }
+            for sub in command.get_subcommands() {
+                if sub.get_name() != "help" {
+                    visit(sub, &path, missing);
+                }
+            }
+        }
+        // Shell names are their own explanation (clap_complete does not document them).
+        fn is_shell(arg: &clap::Arg) -> bool {
+            arg.get_id() == "shell"
+        }
+        let mut missing = Vec::new();
+        visit(&Cli::command(), "", &mut missing);
+        assert!(missing.is_empty(), "unexplained:\n{}", missing.join("\n"));
     }
 
     #[test]

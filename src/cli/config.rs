@@ -23,6 +23,12 @@ pub fn config_check(path: &Path, overrides: &[String]) -> Result<(), CliError> {
 
 /// `uavbs report RUN_DIR`: figures and report.html from the CSV and JSON alone.
 pub fn report(run_dir: &Path) -> Result<(), CliError> {
+    if !run_dir.is_dir() {
+        return Err(CliError::Usage(format!(
+            "{} is not a directory: pass the run directory of a `uavbs run` (its --out)",
+            run_dir.display()
+        )));
+    }
     let out = crate::report::render_run(run_dir)
         .map_err(|e| CliError::Run(RunError::Runtime(format!("report: {e}"))))?;
     println!(

@@ -12,8 +12,11 @@ pub enum FaultAction {
 /// Which process `uavbs fault` acts on.
 #[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FaultRole {
+    /// One vehicle process (give its id).
     Vehicle,
+    /// The coordinator process.
     Coordinator,
+    /// The plant process (killing it ends the run; it cannot be restarted).
     Plant,
 }
 

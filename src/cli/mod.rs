@@ -50,9 +50,10 @@ pub enum CliError {
     Fault(#[from] fault::FaultCliError),
     #[error("{0}")]
     BenchIpc(#[from] crate::bench::ipc::BenchIpcError),
-    /// `--live` / `uavbs live` asked for something the live view cannot do.
+    /// Arguments that cannot work as given (a missing run directory, --live without a
+    /// terminal, ...): the message says what to pass instead.
     #[error("{0}")]
-    Live(String),
+    Usage(String),
 }
 
 impl From<crate::core::config::ConfigError> for CliError {
@@ -65,7 +66,7 @@ impl Failure for CliError {
     fn exit_code(&self) -> u8 {
         use crate::experiments::sweep::SweepError;
         match self {
-            CliError::Scenario(_) | CliError::Live(_) => 2,
+            CliError::Scenario(_) | CliError::Usage(_) => 2,
             CliError::Run(_) => 1,
             CliError::Sweep(SweepError::Run { .. } | SweepError::Io { .. }) => 1,
             CliError::Sweep(_) => 2,

@@ -45,7 +45,7 @@ impl LiveThread {
     fn start(run_dir: &Path, speed: Option<f64>) -> Result<LiveThread, CliError> {
         use std::io::IsTerminal;
         if !std::io::stdout().is_terminal() {
-            return Err(CliError::Live(
+            return Err(CliError::Usage(
                 "--live needs a terminal on stdout: run it in a terminal (or drop --live; `uavbs live RUN_DIR` attaches later)".into(),
             ));
         }
@@ -70,7 +70,7 @@ impl LiveThread {
                 }
                 Ok(exit)
             })
-            .map_err(|e| CliError::Live(format!("cannot start the live view: {e}")))?;
+            .map_err(|e| RunError::Runtime(format!("cannot start the live view: {e}")))?;
         Ok(LiveThread { stop, thread })
     }
 
@@ -89,19 +89,19 @@ impl LiveThread {
 pub fn live(run_dir: &Path) -> Result<(), CliError> {
     use std::io::IsTerminal;
     if !run_dir.join(crate::output::run_dir::CONFIG_TOML).exists() {
-        return Err(CliError::Live(format!(
+        return Err(CliError::Usage(format!(
             "{} is not a run directory (no config.toml): pass the --out of a `uavbs run --engine ipc`",
             run_dir.display()
         )));
     }
     if !std::io::stdout().is_terminal() {
-        return Err(CliError::Live(
+        return Err(CliError::Usage(
             "uavbs live needs a terminal on stdout".into(),
         ));
     }
     let stop = std::sync::atomic::AtomicBool::new(false);
     crate::live::run_dashboard(run_dir, None, &stop)
-        .map_err(|e| CliError::Live(format!("live view: {e}")))?;
+        .map_err(|e| RunError::Runtime(format!("live view: {e}")))?;
     Ok(())
 }
 
@@ -135,7 +135,7 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
             Some(live)
         }
         (true, EngineChoice::InProcess) => {
-            return Err(CliError::Live(
+            return Err(CliError::Usage(
                 "--live needs --engine ipc (best with --mode realtime --speed S): the in-process engine has no processes to watch".into(),
             ))
         }
