@@ -330,11 +330,18 @@ fn completions_man_page_and_versions_are_printed() {
         assert!(stdout(&bash).contains(word), "bash completion lacks {word}");
     }
     let zsh = uavbs(&["completions", "zsh"]);
-    assert!(stdout(&zsh).starts_with("#compdef uavbs"), "{}", stdout(&zsh));
+    assert!(
+        stdout(&zsh).starts_with("#compdef uavbs"),
+        "{}",
+        stdout(&zsh)
+    );
     let man = uavbs(&["manpage"]);
     assert!(man.status.success());
     assert!(stdout(&man).contains(".TH uavbs 1"), "{}", stdout(&man));
-    assert!(stdout(&man).contains("completions"), "the man page lists every subcommand");
+    assert!(
+        stdout(&man).contains("completions"),
+        "the man page lists every subcommand"
+    );
     let version = format!(" {}", env!("CARGO_PKG_VERSION"));
     for name in ["uavbs", "uavbs-plant", "uavbs-coordinator", "uavbs-vehicle"] {
         let out = std::process::Command::new(common::binaries::bin(name))
