@@ -82,17 +82,30 @@ fn a_whole_mission_of_300_vehicles_is_the_same_on_two_threads_and_measures_its_f
     let (t2, s2) = fly(&config, 2, two.path());
     assert!(t1 == t2, "telemetry differs between 1 and 2 threads");
     assert_eq!(s1, s2);
-    let f = s1.formation;
+    let f = *s1
+        .formation
+        .stage(uavbs::core::mission::Stage::Transfer)
+        .expect("the moving structure has a transfer stage");
     let transfer: Vec<_> = s1.stages.iter().filter(|s| s.name == "transfer").collect();
     assert_eq!(transfer.len(), 300, "every vehicle flew the transfer");
     assert_eq!(f.samples, transfer.iter().map(|s| s.samples).sum::<u64>());
+    // The moving structure's window adds the join to it, stage by stage.
+    let in_window: u64 = s1
+        .stages
+        .iter()
+        .filter(|s| s.name == "join" || s.name == "transfer")
+        .map(|s| s.samples)
+        .sum();
+    assert_eq!(s1.formation.moving.samples, in_window);
+    assert!(s1.formation.moving.pair_samples > f.pair_samples);
     // Each of the 8 nearest slots makes a pair, each pair found from both ends at most: 4 to 8
     // pairs per vehicle in transfer once all are (4.17 measured; fewer while they join).
     assert!(
         f.pair_samples > 3 * f.samples && f.pair_samples <= 8 * f.samples,
         "{f:?}"
     );
-    assert!(f.max_relative_distance_error_m.is_finite() && f.max_relative_distance_error_m > 0.0);
+    let max_pair_error = f.max_relative_distance_error_m.expect("pairs were measured");
+    assert!(max_pair_error.is_finite() && max_pair_error > 0.0);
 }
 
 #[test]
@@ -222,13 +235,17 @@ fn sweep_writes_one_row_per_run_with_the_swept_values_and_each_runs_figures() {
         let summary: Summary =
             serde_json::from_str(&std::fs::read_to_string(run_dir.join(SUMMARY_JSON)).unwrap())
                 .unwrap();
-        let mean_position: f64 = r[4].parse().unwrap();
+        let column = |name: &str| 4 + SUMMARY_COLUMNS.iter().position(|c| *c == name).unwrap();
+        let samples: u64 = r[column("formation_samples")].parse().unwrap();
+        assert_eq!(samples, summary.formation.moving.samples);
+        assert!(samples > 0);
+        let mean_position: f64 = r[column("formation_mean_error_m")].parse().unwrap();
         assert!(close(
             mean_position,
-            summary.formation.mean_position_error_m
+            summary.formation.moving.mean_position_error_m.unwrap()
         ));
         assert!(mean_position > 0.0);
-        let fraction: f64 = r[7].parse().unwrap();
+        let fraction: f64 = r[column("eq2_within_epsilon_fraction")].parse().unwrap();
         assert!(close(
             fraction,
             summary.loose_coupling.within_epsilon_fraction
@@ -243,7 +260,11 @@ fn sweep_writes_one_row_per_run_with_the_swept_values_and_each_runs_figures() {
         assert_eq!(lookahead, [50.0, 50.0, 80.0, 80.0][i]);
     }
     // A different look-ahead flies differently.
-    assert_ne!(records[0][4], records[2][4]);
+    let mean_error = 4 + SUMMARY_COLUMNS
+        .iter()
+        .position(|c| *c == "formation_mean_error_m")
+        .unwrap();
+    assert_ne!(records[0][mean_error], records[2][mean_error]);
 }
 
 fn row(vehicle: u32, x: f64, y: f64) -> TelemetryRow {
@@ -265,6 +286,7 @@ fn row(vehicle: u32, x: f64, y: f64) -> TelemetryRow {
         tracking_error_m: 0.0,
         airspeed_mps: 30.0,
         status: Status::Ok,
+        flown_lat_accel_mps2: 0.0,
     }
 }
 

@@ -3,6 +3,7 @@
 //! run directory.
 use super::logging::log_to_file;
 use super::CliError;
+use crate::core::mission::Stage;
 use crate::engine::ipc::WaitMode;
 use crate::fleet::processes::launcher::{run_ipc, LaunchOptions};
 use crate::fleet::processes::TimeMode;
@@ -181,15 +182,20 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
             summary.deadline_misses
         );
     }
+    let formation = &summary.formation;
+    let transfer = formation
+        .stage(Stage::Transfer)
+        .map_or_else(|| "no samples".to_string(), |f| f.position_error_text());
     println!(
-        "{}: {} vehicles, {:.0} s simulated in {:.3} s ({:.0}× real time); transfer formation error mean {:.2} m, max {:.2} m",
+        "{}: {} vehicles, {:.0} s simulated in {:.3} s ({:.0}× real time); formation error over {}: {}; transfer: {}",
         summary.scenario,
         summary.vehicles,
         summary.sim_time_s,
         summary.wall_time_s,
         summary.real_time_factor,
-        summary.formation.mean_position_error_m,
-        summary.formation.max_position_error_m
+        formation.window,
+        formation.moving.position_error_text(),
+        transfer
     );
     println!("run directory: {}", run_dir.display());
     if options.report {

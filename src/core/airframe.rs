@@ -197,6 +197,10 @@ pub struct StepReport {
     /// `along_accel_mps2`: the mean along-track acceleration achieved, (V_end − V_start)/ΔT,
     /// which includes both the acceleration and the airspeed limits.
     pub applied: Actuation,
+    /// The lateral acceleration flown, m/s²: airspeed × turn rate, averaged over the step
+    /// (positive turns left). Below the command at coarse steps: eq. 12 turns the heading by
+    /// atan(ΔT·a/V), not ΔT·a/V (≈ 3 % less on a 100 m circle at 30 m/s and ΔT = 1 s).
+    pub flown_lat_accel_mps2: f64,
 }
 
 /// What airframes of one type share: parameters and energy coefficients.
@@ -347,6 +351,8 @@ impl Airframe {
             lat_accel_mps2: applied_lat,
             along_accel_mps2: (self.state.airspeed_mps - start_speed) / dt_s,
         };
+        // `fly` summed ∫ airspeed·turn rate dt over the arcs; the mean over the step:
+        report.flown_lat_accel_mps2 /= dt_s;
         report
     }
 
@@ -440,6 +446,8 @@ impl Airframe {
                 air_path
             }
         };
+        // ∫ V·ω dt over this arc (one turn rate): divided by the step length in `step_by`.
+        report.flown_lat_accel_mps2 += turn_rate * air_path;
         air_path / duration
     }
 

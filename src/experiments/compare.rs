@@ -6,6 +6,8 @@ use crate::fleet::processes::launcher::{run_ipc, LaunchOptions};
 use crate::fleet::processes::TimeMode;
 use crate::fleet::run::{run_inprocess, RunError};
 use crate::fleet::scenario::{config_text, ScenarioError};
+use crate::core::mission::Stage;
+use crate::output::stats::{metres_or_na, FormationFigures};
 use crate::output::summary::Summary;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -138,8 +140,18 @@ pub fn kill_event_toml(vehicle: u32, t_s: f64) -> String {
     format!("\n[[faults.events]]\nt_s = {t_s:?}\nkind = \"kill\"\ntarget = \"vehicle\"\nid = {vehicle}\n")
 }
 
+/// The transfer stage's formation figures (none when no vehicle reached it).
+fn transfer_figures(s: &Summary) -> FormationFigures {
+    s.formation
+        .stage(Stage::Transfer)
+        .copied()
+        .unwrap_or_default()
+}
+
 fn holds_formation(s: &Summary) -> bool {
-    s.formation.samples > 0 && s.formation.max_position_error_m < HOLDS_FORMATION_MAX_ERROR_M
+    transfer_figures(s)
+        .max_position_error_m
+        .is_some_and(|max| max < HOLDS_FORMATION_MAX_ERROR_M)
 }
 
 fn holds_text(s: &Summary) -> String {
@@ -160,6 +172,7 @@ pub fn table_rows(results: &[Flown]) -> Vec<Vec<String>> {
                  loss,
              }| {
                 let coordination = s.messages.get("coordination").copied();
+                let transfer = transfer_figures(s);
                 let sensor = s.messages.get("sensor_actuator").copied();
                 let p99 = s
                     .latency_ns
@@ -177,12 +190,12 @@ pub fn table_rows(results: &[Flown]) -> Vec<Vec<String>> {
                     format!("{:.4}", coordination.map_or(0.0, |c| c.per_vehicle_per_s)),
                     format!("{:.1}", coordination.map_or(0.0, |c| c.bytes_per_s)),
                     format!("{:.2}", sensor.map_or(0.0, |c| c.per_vehicle_per_s)),
-                    format!("{:.2}", s.formation.mean_position_error_m),
-                    format!("{:.2}", s.formation.max_position_error_m),
-                    format!("{:.2}", s.formation.mean_relative_distance_error_m),
+                    metres_or_na(transfer.mean_position_error_m),
+                    metres_or_na(transfer.max_position_error_m),
+                    metres_or_na(transfer.mean_relative_distance_error_m),
                     p99.map_or("n/a (in process)".to_string(), |v| format!("{v:.1}")),
                     holds_text(s),
-                    s.formation.samples.to_string(),
+                    transfer.samples.to_string(),
                 ];
                 row.extend([
                     format!(
@@ -195,7 +208,7 @@ pub fn table_rows(results: &[Flown]) -> Vec<Vec<String>> {
                         .map_or("not detected".into(), |ms| format!("{ms:.0}")),
                     kill.and_then(|k| k.recovered_after_s)
                         .map_or("never".into(), |s| format!("{s:.1}")),
-                    format!("{:.2}", loss.summary.formation.max_position_error_m),
+                    metres_or_na(transfer_figures(&loss.summary).max_position_error_m),
                     holds_text(&loss.summary),
                 ]);
                 row
@@ -217,11 +230,12 @@ pub fn markdown(columns: &[&str], rows: &[Vec<String>]) -> String {
     out
 }
 
-/// Messages per vehicle per second against formation error, one point per strategy.
+/// Messages per vehicle per second against formation error, one point per strategy (none for
+/// a strategy whose vehicles never reached the transfer: it has no error to plot).
 pub fn cost_vs_error_svg(results: &[Flown]) -> Result<String, String> {
     let points: Vec<(String, f64, f64)> = results
         .iter()
-        .map(
+        .filter_map(
             |Flown {
                  variant: v,
                  summary: s,
@@ -232,11 +246,8 @@ pub fn cost_vs_error_svg(results: &[Flown]) -> Result<String, String> {
                     .get("coordination")
                     .map_or(0.0, |c| c.per_vehicle_per_s)
                     .max(1e-4);
-                (
-                    v.label.clone(),
-                    rate,
-                    s.formation.mean_position_error_m.max(1e-2),
-                )
+                let error = transfer_figures(s).mean_position_error_m?;
+                Some((v.label.clone(), rate, error.max(1e-2)))
             },
         )
         .collect();

@@ -10,8 +10,11 @@ use std::path::{Path, PathBuf};
 /// The CSV written into the sweep directory.
 pub const SWEEP_CSV: &str = "sweep.csv";
 
-/// The summary columns of `sweep.csv`, after `run`, one column per swept key, and `seed`.
-pub const SUMMARY_COLUMNS: [&str; 9] = [
+/// The summary columns of `sweep.csv`, after `run`, one column per swept key, and `seed`. The
+/// formation figures are summary.json's `formation`: over the moving structure (join +
+/// transfer), with its sample count; a figure without samples is an empty cell.
+pub const SUMMARY_COLUMNS: [&str; 10] = [
+    "formation_samples",
     "formation_mean_error_m",
     "formation_max_error_m",
     "mean_relative_distance_error_m",
@@ -165,12 +168,12 @@ pub struct SweepOptions {
 pub struct SweepRow {
     pub run: usize,
     pub point: SweepPoint,
-    pub summary_figures: [f64; 8],
+    pub summary_figures: [Option<f64>; 9],
     pub run_dir: PathBuf,
 }
 
 /// The figures of [`SUMMARY_COLUMNS`] (all but `run_dir`) from a run's summary.
-pub fn summary_figures(summary: &Summary) -> [f64; 8] {
+pub fn summary_figures(summary: &Summary) -> [Option<f64>; 9] {
     let mean = |v: &[f64]| {
         if v.is_empty() {
             0.0
@@ -178,18 +181,22 @@ pub fn summary_figures(summary: &Summary) -> [f64; 8] {
             v.iter().sum::<f64>() / v.len() as f64
         }
     };
+    let formation = &summary.formation.moving;
     [
-        summary.formation.mean_position_error_m,
-        summary.formation.max_position_error_m,
-        summary.formation.mean_relative_distance_error_m,
-        summary.loose_coupling.within_epsilon_fraction,
-        summary
-            .messages
-            .get("coordination")
-            .map_or(0.0, |c| c.per_vehicle_per_s),
-        mean(&summary.energy_j),
-        mean(&summary.distance_m),
-        summary.wall_time_s,
+        Some(formation.samples as f64),
+        formation.mean_position_error_m,
+        formation.max_position_error_m,
+        formation.mean_relative_distance_error_m,
+        Some(summary.loose_coupling.within_epsilon_fraction),
+        Some(
+            summary
+                .messages
+                .get("coordination")
+                .map_or(0.0, |c| c.per_vehicle_per_s),
+        ),
+        Some(mean(&summary.energy_j)),
+        Some(mean(&summary.distance_m)),
+        Some(summary.wall_time_s),
     ]
 }
 
@@ -283,7 +290,11 @@ fn write_csv(path: &Path, axes: &[SweepAxis], rows: &[SweepRow]) -> std::io::Res
         let record: Vec<String> = std::iter::once(r.run.to_string())
             .chain(r.point.values.iter().map(|(_, v)| v.clone()))
             .chain(std::iter::once(r.point.seed.to_string()))
-            .chain(r.summary_figures.iter().map(|f| f.to_string()))
+            .chain(
+                r.summary_figures
+                    .iter()
+                    .map(|f| f.map_or_else(String::new, |v| v.to_string())),
+            )
             .chain(std::iter::once(r.run_dir.display().to_string()))
             .collect();
         w.write_record(record)?;

@@ -21,15 +21,88 @@ pub struct StageStats {
     pub max_lateral_accel_mps2: f64,
 }
 
-/// `formation` in summary.json: over the ticks where vehicles are in the `transfer` stage.
+/// The stages a formation statistic is taken over. summary.json's `formation` is taken over
+/// [`FormationWindow::MOVING_STRUCTURE`], and per stage of it: one window, defined once, for
+/// every run and every strategy compared.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FormationWindow {
+    /// How summary.json names it (`formation.window`).
+    pub name: &'static str,
+    pub stages: &'static [Stage],
+}
+
+impl FormationWindow {
+    /// The whole time the structure moves: from the start of the transfer (`join`: catching
+    /// the moving virtual point) to its end (`transfer`: tracking it). The join is included: a
+    /// controller that never catches up never leaves it, and a window without it would be
+    /// empty for the worst runs.
+    pub const MOVING_STRUCTURE: FormationWindow = FormationWindow {
+        name: "join+transfer",
+        stages: &[Stage::Join, Stage::Transfer],
+    };
+
+    pub fn contains(&self, stage: Stage) -> bool {
+        self.stages.contains(&stage)
+    }
+}
+
+/// Formation figures over one window: position error = distance to the virtual point,
+/// relative distance error = |‖p_i − p_j‖ − ‖vp_i − vp_j‖| over pairs both in the window.
+/// Means and maxima are `null` when there are no samples, never 0.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-pub struct FormationStats {
+pub struct FormationFigures {
     pub samples: u64,
-    pub mean_position_error_m: f64,
-    pub max_position_error_m: f64,
+    pub mean_position_error_m: Option<f64>,
+    pub max_position_error_m: Option<f64>,
     pub pair_samples: u64,
-    pub mean_relative_distance_error_m: f64,
-    pub max_relative_distance_error_m: f64,
+    pub mean_relative_distance_error_m: Option<f64>,
+    pub max_relative_distance_error_m: Option<f64>,
+}
+
+/// One stage's part of `formation.stages`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct StageFormationFigures {
+    pub stage: String,
+    #[serde(flatten)]
+    pub figures: FormationFigures,
+}
+
+/// `formation` in summary.json: the figures over the window named by `window` (the moving
+/// structure, join + transfer), and the same figures per stage of it (a pair counts in a stage
+/// when both vehicles are in it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct FormationStats {
+    pub window: String,
+    #[serde(flatten)]
+    pub moving: FormationFigures,
+    pub stages: Vec<StageFormationFigures>,
+}
+
+/// `value` in metres with two decimals, or "n/a" where there were no samples.
+pub fn metres_or_na(value: Option<f64>) -> String {
+    value.map_or_else(|| "n/a".to_string(), |v| format!("{v:.2}"))
+}
+
+impl FormationFigures {
+    /// "mean 12.34 m, max 56.78 m (N samples)", or "no samples".
+    pub fn position_error_text(&self) -> String {
+        match (self.mean_position_error_m, self.max_position_error_m) {
+            (Some(mean), Some(max)) => {
+                format!("mean {mean:.2} m, max {max:.2} m ({} samples)", self.samples)
+            }
+            _ => "no samples".to_string(),
+        }
+    }
+}
+
+impl FormationStats {
+    /// The figures of `stage`, if the window has it.
+    pub fn stage(&self, stage: Stage) -> Option<&FormationFigures> {
+        self.stages
+            .iter()
+            .find(|s| s.stage == stage.name())
+            .map(|s| &s.figures)
+    }
 }
 
 /// `loose_coupling` in summary.json: eq. 2's |d − R| ≤ ε while serving (serve_a, serve_b).
@@ -152,6 +225,80 @@ struct StageAccumulator {
     max_abs_accel: f64,
 }
 
+/// Count, sum and largest value of non-negative samples.
+#[derive(Debug, Clone, Copy, Default)]
+struct SampleSum {
+    samples: u64,
+    sum: f64,
+    max: f64,
+}
+
+impl SampleSum {
+    fn add(&mut self, value: f64) {
+        self.samples += 1;
+        self.sum += value;
+        self.max = self.max.max(value);
+    }
+
+    fn mean(&self) -> Option<f64> {
+        (self.samples > 0).then(|| self.sum / self.samples as f64)
+    }
+
+    fn max(&self) -> Option<f64> {
+        (self.samples > 0).then_some(self.max)
+    }
+}
+
+/// Position and relative distance errors over one formation window.
+#[derive(Debug, Clone, Copy, Default)]
+struct FormationAccumulator {
+    position: SampleSum,
+    pairs: SampleSum,
+}
+
+impl FormationAccumulator {
+    fn figures(&self) -> FormationFigures {
+        FormationFigures {
+            samples: self.position.samples,
+            mean_position_error_m: self.position.mean(),
+            max_position_error_m: self.position.max(),
+            pair_samples: self.pairs.samples,
+            mean_relative_distance_error_m: self.pairs.mean(),
+            max_relative_distance_error_m: self.pairs.max(),
+        }
+    }
+}
+
+/// Where a tick's pair errors go: the window's accumulator and its stages'.
+struct PairSink<'a> {
+    window: FormationWindow,
+    formation: &'a mut FormationAccumulator,
+    by_stage: &'a mut [FormationAccumulator],
+}
+
+impl PairSink<'_> {
+    /// Adds the relative distance error of the pair (`a`, `b`), both in the window: to the
+    /// window, and to their stage when they share it.
+    fn add(&mut self, a: &TelemetryRow, b: &TelemetryRow) {
+        // The two roots side by side, which the compiler issues as one instruction where the
+        // target has it: a large formation takes sixteen per vehicle and tick here, and they
+        // queue for the one unit that also divides. (norm() is norm_squared().sqrt().)
+        let squares = [
+            (vec2(a.x_m, a.y_m) - vec2(b.x_m, b.y_m)).norm_squared(),
+            (vec2(a.vp_x_m, a.vp_y_m) - vec2(b.vp_x_m, b.vp_y_m)).norm_squared(),
+        ];
+        let [actual, desired] = squares.map(f64::sqrt);
+        let e = (actual - desired).abs();
+        self.formation.pairs.add(e);
+        if a.stage == b.stage {
+            if let Some(at) = self.window.stages.iter().position(|s| *s == a.stage) {
+                self.by_stage[at].pairs.add(e);
+            }
+        }
+    }
+
+}
+
 #[derive(Debug, Clone)]
 pub struct StatsAccumulator {
     /// Per vehicle id, the stage of its last row and its accumulator (None before its first
@@ -161,12 +308,12 @@ pub struct StatsAccumulator {
     /// Per vehicle id, the accumulators of its other stages (a handful: a short scan beats a
     /// map lookup, and it happens only when a vehicle changes stage).
     earlier: Vec<Vec<(Stage, StageAccumulator)>>,
-    formation_sum_error: f64,
-    formation: FormationStats,
-    formation_sum_pair: f64,
+    window: FormationWindow,
+    /// Over the whole window, and per stage of it (in the window's order).
+    formation: FormationAccumulator,
+    formation_by_stage: Vec<FormationAccumulator>,
     loose: LooseCouplingStats,
-    /// This tick's rows (indices) in `transfer`, and in `join` or `transfer` (the formation).
-    in_transfer: Vec<u32>,
+    /// This tick's rows (indices) in the formation window.
     in_formation: Vec<u32>,
     /// Large fleets: the pairs (indices into `in_formation`) whose distance error is measured,
     /// chosen for the vehicles in `pairs_for` (in row order) and reused while that set stands.
@@ -175,18 +322,22 @@ pub struct StatsAccumulator {
 }
 
 impl StatsAccumulator {
+    /// Formation statistics over [`FormationWindow::MOVING_STRUCTURE`]; eq. 2 with `epsilon_m`.
     pub fn new(epsilon_m: f64) -> Self {
+        Self::with_formation_window(epsilon_m, FormationWindow::MOVING_STRUCTURE)
+    }
+
+    pub fn with_formation_window(epsilon_m: f64, window: FormationWindow) -> Self {
         StatsAccumulator {
             current: Vec::new(),
             earlier: Vec::new(),
-            formation_sum_error: 0.0,
-            formation: FormationStats::default(),
-            formation_sum_pair: 0.0,
+            window,
+            formation: FormationAccumulator::default(),
+            formation_by_stage: vec![FormationAccumulator::default(); window.stages.len()],
             loose: LooseCouplingStats {
                 epsilon_m,
                 ..Default::default()
             },
-            in_transfer: Vec::new(),
             in_formation: Vec::new(),
             nearest_pairs: Vec::new(),
             pairs_for: Vec::new(),
@@ -195,7 +346,6 @@ impl StatsAccumulator {
 
     /// Adds one tick: the rows of every vehicle at the same time.
     pub fn add_tick(&mut self, rows: &[TelemetryRow]) {
-        self.in_transfer.clear();
         self.in_formation.clear();
         for (index, r) in rows.iter().enumerate() {
             let vehicle = r.vehicle as usize;
@@ -214,35 +364,33 @@ impl StatsAccumulator {
             acc.max_error = acc.max_error.max(r.tracking_error_m);
             acc.sum_abs_accel += r.lat_accel_mps2.abs();
             acc.max_abs_accel = acc.max_abs_accel.max(r.lat_accel_mps2.abs());
-            match r.stage {
-                Stage::Transfer => {
-                    self.formation.samples += 1;
-                    self.formation_sum_error += r.tracking_error_m;
-                    self.formation.max_position_error_m =
-                        self.formation.max_position_error_m.max(r.tracking_error_m);
-                    self.in_transfer.push(index as u32);
-                    self.in_formation.push(index as u32);
+            if let Some(at) = self.window.stages.iter().position(|s| *s == r.stage) {
+                // In join and transfer the tracking error is the distance to the virtual point.
+                self.formation.position.add(r.tracking_error_m);
+                self.formation_by_stage[at]
+                    .position
+                    .add(r.tracking_error_m);
+                self.in_formation.push(index as u32);
+            } else if matches!(r.stage, Stage::ServeA | Stage::ServeB) {
+                self.loose.serve_samples += 1;
+                if r.tracking_error_m <= self.loose.epsilon_m {
+                    self.loose.within_epsilon += 1;
                 }
-                Stage::Join => self.in_formation.push(index as u32),
-                Stage::ServeA | Stage::ServeB => {
-                    self.loose.serve_samples += 1;
-                    if r.tracking_error_m <= self.loose.epsilon_m {
-                        self.loose.within_epsilon += 1;
-                    }
-                }
-                _ => {}
             }
         }
-        let (formation, sum_pair) = (&mut self.formation, &mut self.formation_sum_pair);
-        if self.in_transfer.len() <= ALL_PAIRS_UP_TO {
-            // Relative distance error between every pair in transfer: |‖p_i − p_j‖ − ‖vp_i − vp_j‖|.
-            for (k, &i) in self.in_transfer.iter().enumerate() {
-                for &j in &self.in_transfer[k + 1..] {
-                    Self::add_pair(formation, sum_pair, &rows[i as usize], &rows[j as usize]);
+        let members = &self.in_formation;
+        let mut pairs = PairSink {
+            window: self.window,
+            formation: &mut self.formation,
+            by_stage: &mut self.formation_by_stage,
+        };
+        if members.len() <= ALL_PAIRS_UP_TO {
+            for (k, &i) in members.iter().enumerate() {
+                for &j in &members[k + 1..] {
+                    pairs.add(&rows[i as usize], &rows[j as usize]);
                 }
             }
         } else {
-            let members = &self.in_formation;
             let same_members = self.pairs_for.len() == members.len()
                 && self
                     .pairs_for
@@ -258,13 +406,10 @@ impl StatsAccumulator {
                 self.pairs_for = members.iter().map(|&i| rows[i as usize].vehicle).collect();
             }
             for &(a, b) in &self.nearest_pairs {
-                let (a, b) = (
+                pairs.add(
                     &rows[members[a as usize] as usize],
                     &rows[members[b as usize] as usize],
                 );
-                if a.stage == Stage::Transfer && b.stage == Stage::Transfer {
-                    Self::add_pair(formation, sum_pair, a, b);
-                }
             }
         }
     }
@@ -292,27 +437,6 @@ impl StatsAccumulator {
         }
     }
 
-    /// Adds the relative distance error of the pair (`a`, `b`) to `formation` and `sum_pair`.
-    fn add_pair(
-        formation: &mut FormationStats,
-        sum_pair: &mut f64,
-        a: &TelemetryRow,
-        b: &TelemetryRow,
-    ) {
-        // The two roots side by side, which the compiler issues as one instruction where the
-        // target has it: a large formation takes sixteen per vehicle and tick here, and they
-        // queue for the one unit that also divides. (norm() is norm_squared().sqrt().)
-        let squares = [
-            (vec2(a.x_m, a.y_m) - vec2(b.x_m, b.y_m)).norm_squared(),
-            (vec2(a.vp_x_m, a.vp_y_m) - vec2(b.vp_x_m, b.vp_y_m)).norm_squared(),
-        ];
-        let [actual, desired] = squares.map(f64::sqrt);
-        let e = (actual - desired).abs();
-        formation.pair_samples += 1;
-        *sum_pair += e;
-        formation.max_relative_distance_error_m = formation.max_relative_distance_error_m.max(e);
-    }
-
     /// Per (vehicle, stage) in ascending order.
     pub fn stages(&self) -> Vec<StageStats> {
         let mut out = Vec::new();
@@ -336,14 +460,20 @@ impl StatsAccumulator {
     }
 
     pub fn formation(&self) -> FormationStats {
-        let mut f = self.formation;
-        if f.samples > 0 {
-            f.mean_position_error_m = self.formation_sum_error / f.samples as f64;
+        FormationStats {
+            window: self.window.name.to_string(),
+            moving: self.formation.figures(),
+            stages: self
+                .window
+                .stages
+                .iter()
+                .zip(&self.formation_by_stage)
+                .map(|(stage, acc)| StageFormationFigures {
+                    stage: stage.name().to_string(),
+                    figures: acc.figures(),
+                })
+                .collect(),
         }
-        if f.pair_samples > 0 {
-            f.mean_relative_distance_error_m = self.formation_sum_pair / f.pair_samples as f64;
-        }
-        f
     }
 
     pub fn loose_coupling(&self) -> LooseCouplingStats {
@@ -370,29 +500,28 @@ mod tests {
 
     const STAGES: [Stage; 4] = [Stage::Transit, Stage::ServeA, Stage::Join, Stage::Spare];
 
-    /// The relative distance errors of a tick by their definition, brute force: every
-    /// pair in transfer up to [`ALL_PAIRS_UP_TO`], else each formation member's
-    /// [`NEAREST_SLOTS`] nearest members by desired position, pairs with both in transfer.
-    fn pair_errors_brute_force(rows: &[TelemetryRow]) -> Vec<f64> {
+    /// The relative distance errors of a tick by their definition, brute force, with the
+    /// stages of the two vehicles: among the members of the moving structure (join or
+    /// transfer), every pair up to [`ALL_PAIRS_UP_TO`] members, else each member's
+    /// [`NEAREST_SLOTS`] nearest members by desired position.
+    fn pair_errors_brute_force(rows: &[TelemetryRow]) -> Vec<(Stage, Stage, f64)> {
         let error = |a: &TelemetryRow, b: &TelemetryRow| {
             let actual = (vec2(a.x_m, a.y_m) - vec2(b.x_m, b.y_m)).norm();
             let desired = (vec2(a.vp_x_m, a.vp_y_m) - vec2(b.vp_x_m, b.vp_y_m)).norm();
             (actual - desired).abs()
         };
-        let transfer: Vec<&TelemetryRow> =
-            rows.iter().filter(|r| r.stage == Stage::Transfer).collect();
+        let members: Vec<&TelemetryRow> = rows
+            .iter()
+            .filter(|r| matches!(r.stage, Stage::Join | Stage::Transfer))
+            .collect();
         let mut pairs = Vec::new();
-        if transfer.len() <= ALL_PAIRS_UP_TO {
-            for (k, a) in transfer.iter().enumerate() {
-                for b in &transfer[k + 1..] {
+        if members.len() <= ALL_PAIRS_UP_TO {
+            for (k, a) in members.iter().enumerate() {
+                for b in &members[k + 1..] {
                     pairs.push((*a, *b));
                 }
             }
         } else {
-            let members: Vec<&TelemetryRow> = rows
-                .iter()
-                .filter(|r| matches!(r.stage, Stage::Join | Stage::Transfer))
-                .collect();
             let mut chosen = Vec::new();
             for (i, a) in members.iter().enumerate() {
                 let mut by_distance: Vec<(f64, usize)> = (0..members.len())
@@ -415,22 +544,31 @@ mod tests {
             }
             chosen.sort_unstable();
             chosen.dedup();
-            pairs.extend(
-                chosen
-                    .into_iter()
-                    .map(|(i, j)| (members[i], members[j]))
-                    .filter(|(a, b)| a.stage == Stage::Transfer && b.stage == Stage::Transfer),
-            );
+            pairs.extend(chosen.into_iter().map(|(i, j)| (members[i], members[j])));
         }
-        pairs.iter().map(|(a, b)| error(a, b)).collect()
+        pairs
+            .iter()
+            .map(|(a, b)| (a.stage, b.stage, error(a, b)))
+            .collect()
+    }
+
+    /// Count, mean and max of `values`, mean and max `None` when there are none.
+    fn brute_figures(values: &[f64]) -> (u64, Option<f64>, Option<f64>) {
+        if values.is_empty() {
+            return (0, None, None);
+        }
+        let sum: f64 = values.iter().sum();
+        let max = values.iter().copied().fold(0.0, f64::max);
+        (values.len() as u64, Some(sum / values.len() as f64), Some(max))
     }
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
         /// A fleet joining its formation one vehicle at a time, small and large (the nearest-slot
-        /// pairs), with vehicles outside it: the pair statistics equal the brute force.
+        /// pairs), with vehicles outside it: the position and pair statistics of the moving
+        /// structure and of each of its stages equal the brute force.
         #[test]
-        fn relative_distance_errors_equal_their_definition_while_a_fleet_joins(
+        fn formation_statistics_equal_their_definition_per_window_while_a_fleet_joins(
             vehicles in prop_oneof![2usize..40, 65usize..160],
             seed in 0u64..1000,
         ) {
@@ -440,7 +578,10 @@ mod tests {
                 .map(|_| (rng.gen_range(0.0..3_000.0), rng.gen_range(0.0..3_000.0)))
                 .collect();
             let mut stats = StatsAccumulator::new(10.0);
-            let (mut samples, mut sum, mut max) = (0, 0.0, 0.0_f64);
+            // Per window (join+transfer, join, transfer): position errors and pair errors.
+            let windows: [&[Stage]; 3] = [&[Stage::Join, Stage::Transfer], &[Stage::Join], &[Stage::Transfer]];
+            let mut positions: [Vec<f64>; 3] = Default::default();
+            let mut pair_errors: [Vec<f64>; 3] = Default::default();
             let mut stage_of: Vec<Stage> = (0..vehicles)
                 .map(|_| if rng.gen_bool(0.1) { Stage::ServeA } else { Stage::Join })
                 .collect();
@@ -458,23 +599,64 @@ mod tests {
                             y_m: y + rng.gen_range(-5.0..5.0),
                             vp_x_m: x,
                             vp_y_m: y,
+                            tracking_error_m: rng.gen_range(0.0..50.0),
                             ..TelemetryRow::blank(tick as f64, v as u32, stage_of[v])
                         }
                     })
                     .collect();
                 stats.add_tick(&rows);
-                for e in pair_errors_brute_force(&rows) {
-                    samples += 1;
-                    sum += e;
-                    max = max.max(e);
+                for (w, stages) in windows.iter().enumerate() {
+                    positions[w].extend(rows.iter().filter(|r| stages.contains(&r.stage)).map(|r| r.tracking_error_m));
+                }
+                for (a, b, e) in pair_errors_brute_force(&rows) {
+                    pair_errors[0].push(e);
+                    if a == b {
+                        pair_errors[if a == Stage::Join { 1 } else { 2 }].push(e);
+                    }
                 }
             }
             let f = stats.formation();
-            prop_assert_eq!(f.pair_samples, samples);
-            prop_assert_eq!(f.max_relative_distance_error_m, max);
-            if samples > 0 {
-                prop_assert_eq!(f.mean_relative_distance_error_m, sum / samples as f64);
+            prop_assert_eq!(f.window.as_str(), "join+transfer");
+            let stage_names: Vec<&str> = f.stages.iter().map(|s| s.stage.as_str()).collect();
+            prop_assert_eq!(stage_names, ["join", "transfer"]);
+            let figures = [f.moving, f.stages[0].figures, f.stages[1].figures];
+            for (w, got) in figures.iter().enumerate() {
+                let (samples, mean, max) = brute_figures(&positions[w]);
+                prop_assert_eq!(got.samples, samples);
+                prop_assert_eq!(got.max_position_error_m, max);
+                prop_assert_eq!(got.mean_position_error_m.is_some(), mean.is_some());
+                if let (Some(got), Some(mean)) = (got.mean_position_error_m, mean) {
+                    prop_assert!((got - mean).abs() <= 1e-9 * mean.max(1.0));
+                }
+                let (pairs, mean, max) = brute_figures(&pair_errors[w]);
+                prop_assert_eq!(got.pair_samples, pairs);
+                prop_assert_eq!(got.max_relative_distance_error_m, max);
+                prop_assert_eq!(got.mean_relative_distance_error_m.is_some(), mean.is_some());
+                if let (Some(got), Some(mean)) = (got.mean_relative_distance_error_m, mean) {
+                    prop_assert!((got - mean).abs() <= 1e-9 * mean.max(1.0));
+                }
             }
+        }
+    }
+
+    #[test]
+    fn a_window_without_samples_reports_null_not_zero() {
+        let mut stats = StatsAccumulator::new(10.0);
+        stats.add_tick(&[row(0.0, 0, Stage::Join, 400.0, 0.0), row(0.0, 1, Stage::Join, 300.0, 0.0)]);
+        let f = stats.formation();
+        let transfer = f.stage(Stage::Transfer).expect("the window has a transfer stage");
+        assert_eq!(transfer.samples, 0);
+        assert_eq!(transfer.mean_position_error_m, None);
+        assert_eq!(transfer.max_relative_distance_error_m, None);
+        assert_eq!(f.moving.samples, 2);
+        assert_eq!(f.moving.mean_position_error_m, Some(350.0));
+        assert_eq!(f.moving.max_position_error_m, Some(400.0));
+        let json = serde_json::to_value(&f).unwrap();
+        assert_eq!(json["stages"][1]["mean_position_error_m"], serde_json::Value::Null);
+        assert_eq!(json["mean_position_error_m"], 350.0);
+        let empty = serde_json::to_value(StatsAccumulator::new(10.0).formation()).unwrap();
+        for key in ["mean_position_error_m", "max_position_error_m", "mean_relative_distance_error_m"] {
+            assert_eq!(empty[key], serde_json::Value::Null, "{key}");
         }
     }
 

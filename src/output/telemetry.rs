@@ -5,7 +5,7 @@ use std::io::{self, Write};
 
 pub const TELEMETRY_HEADER: &str =
     "t_s,vehicle,stage,x_m,y_m,z_m,heading_rad,speed_mps,lat_accel_mps2,along_accel_mps2,\
-ref_x_m,ref_y_m,vp_x_m,vp_y_m,tracking_error_m,airspeed_mps,status";
+ref_x_m,ref_y_m,vp_x_m,vp_y_m,tracking_error_m,airspeed_mps,status,flown_lat_accel_mps2";
 
 /// Writes rows as CSV with fixed precision, so that two engines that compute the same numbers
 /// write the same bytes, and the file stays a reasonable size (mm, µrad, mm/s²).
@@ -49,6 +49,9 @@ impl<W: Write> TelemetryWriter<W> {
         }
         self.line.push(',');
         self.line.push_str(r.status.name());
+        // Last, after `status`: the columns before it keep their positions and their bytes.
+        self.line.push(',');
+        push_fixed(&mut self.line, r.flown_lat_accel_mps2, 4);
         self.line.push('\n');
         self.out.write_all(self.line.as_bytes())
     }

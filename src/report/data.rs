@@ -210,18 +210,45 @@ pub struct StageStats {
     pub samples: Option<f64>,
 }
 
-/// Formation quality over the transfer.
+/// Formation quality over one window of stages; `null` figures (no samples) read as `None`.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(default)]
-pub struct FormationStats {
+pub struct FormationFigures {
+    /// Rows in the window (not in the contract; shown when present).
+    pub samples: Option<f64>,
     /// Mean distance vehicle–virtual point, m.
     pub mean_position_error_m: Option<f64>,
     /// Largest distance vehicle–virtual point, m.
     pub max_position_error_m: Option<f64>,
+    /// Vehicle pairs measured (shown when present).
+    pub pair_samples: Option<f64>,
     /// Mean |‖p_i−p_j‖ − ‖vp_i−vp_j‖| over pairs, m.
     pub mean_relative_distance_error_m: Option<f64>,
     /// Largest relative distance error, m (shown when present).
     pub max_relative_distance_error_m: Option<f64>,
+}
+
+/// One stage of `formation.stages`.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(default)]
+pub struct StageFormationFigures {
+    /// Stage name (telemetry spelling).
+    pub stage: String,
+    #[serde(flatten)]
+    pub figures: FormationFigures,
+}
+
+/// `formation`: the figures over the moving structure's window (`window`, e.g.
+/// "join+transfer"; older runs: the transfer only, without a name), and per stage of it.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(default)]
+pub struct FormationStats {
+    /// The stages the top-level figures cover (not in the contract; shown when present).
+    pub window: Option<String>,
+    #[serde(flatten)]
+    pub figures: FormationFigures,
+    /// The same figures per stage of the window (not in the contract; shown when present).
+    pub stages: Vec<StageFormationFigures>,
 }
 
 /// Traffic of one message class.

@@ -272,10 +272,44 @@ fn stage_section(h: &mut String, data: &RunData, figures: &[Figure]) {
     h.push_str(&figures_matching(figures, TIME_SERIES_FIGURES));
 }
 
-/// "Formation": the summary's formation figures, then the relative distance error figure.
+/// "Formation": the summary's formation figures (one row for the window and one per stage of
+/// it, "—" where there were no samples), then the relative distance error figure.
 fn formation_section(h: &mut String, data: &RunData, figures: &[Figure]) {
     h.push_str("<h2>Formation</h2>\n");
-    h.push_str(&key_value_table(&data.summary.formation_raw));
+    let formation = &data.summary.formation;
+    match &formation.window {
+        Some(window) => {
+            let mut t = Table::new(&[
+                "window",
+                "samples",
+                "mean position error (m)",
+                "max position error (m)",
+                "pair samples",
+                "mean relative distance error (m)",
+                "max relative distance error (m)",
+            ]);
+            let rows = std::iter::once((window.as_str(), &formation.figures)).chain(
+                formation
+                    .stages
+                    .iter()
+                    .map(|s| (s.stage.as_str(), &s.figures)),
+            );
+            for (name, f) in rows {
+                t.row(&[
+                    name.to_string(),
+                    number(f.samples, 0),
+                    number(f.mean_position_error_m, 2),
+                    number(f.max_position_error_m, 2),
+                    number(f.pair_samples, 0),
+                    number(f.mean_relative_distance_error_m, 2),
+                    number(f.max_relative_distance_error_m, 2),
+                ]);
+            }
+            h.push_str(&t.finish());
+        }
+        // A summary without a named window (older runs, other tools): every field as written.
+        None => h.push_str(&key_value_table(&data.summary.formation_raw)),
+    }
     h.push_str(&figures_matching(figures, FORMATION_FIGURES));
 }
 

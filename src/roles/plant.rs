@@ -467,6 +467,7 @@ impl TickContext<'_> {
             tracking_error_m: cmd.map_or(0.0, |c| c.tracking_error_m),
             airspeed_mps: s.airspeed_mps,
             status,
+            flown_lat_accel_mps2: 0.0,
         };
         if status == Status::Lost {
             // Out of the simulation: it neither flies nor spends energy, and a command that
@@ -478,6 +479,7 @@ impl TickContext<'_> {
             Some(dt) => airframe.step_by(actuation, dt),
             None => StepReport::default(),
         };
+        row.flown_lat_accel_mps2 = report.flown_lat_accel_mps2;
         *energy_j += report.energy_j;
         *distance_m += report.distance_m;
         commands.flown();

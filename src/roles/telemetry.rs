@@ -14,6 +14,7 @@ pub struct TelemetryRow {
     pub heading_rad: f64,
     /// Ground speed.
     pub speed_mps: f64,
+    /// The commanded lateral acceleration (eq. 12's a, as the vehicle sent it).
     pub lat_accel_mps2: f64,
     pub along_accel_mps2: f64,
     pub ref_x_m: f64,
@@ -24,6 +25,9 @@ pub struct TelemetryRow {
     pub airspeed_mps: f64,
     /// Who flies the airframe: its own controller, the plant's failsafe, or nobody (lost).
     pub status: Status,
+    /// The lateral acceleration flown over the step from `t_s`: airspeed × turn rate, its mean
+    /// over the step (0 for an airframe out of the simulation).
+    pub flown_lat_accel_mps2: f64,
 }
 
 impl TelemetryRow {
@@ -48,6 +52,7 @@ impl TelemetryRow {
             tracking_error_m: 0.0,
             airspeed_mps: 0.0,
             status: Status::Ok,
+            flown_lat_accel_mps2: 0.0,
         }
     }
 }

@@ -33,6 +33,7 @@ pub(super) fn check(config: &Config) -> Problems {
     p.finite("control.altitude_m", c.altitude_m);
     config.error_feedback.check("error_feedback", &mut p);
     config.airframe.check("airframe", &mut p);
+    check_speed_envelope(config, &mut p);
     config.energy.check("energy", &mut p);
     if let UpdatePolicy::Periodic { rate_hz } = config.updates {
         p.positive("updates.rate_hz", rate_hz);
@@ -67,6 +68,139 @@ pub(super) fn check(config: &Config) -> Problems {
     };
     config.faults.check("faults", vehicles, c.dt_s, &mut p);
     p
+}
+
+/// A speed band: its two dotted keys and their values.
+struct SpeedBand<'a> {
+    min_key: &'a str,
+    min_mps: f64,
+    max_key: &'a str,
+    max_mps: f64,
+}
+
+impl SpeedBand<'_> {
+    fn is_valid(&self) -> bool {
+        self.min_mps.is_finite() && self.max_mps.is_finite() && self.min_mps <= self.max_mps
+    }
+
+    /// An error when the speed asked for at `key` lies outside the band: the limits would fly
+    /// another speed than the one asked for, silently. `consequence` says what would happen.
+    fn refuse_outside(&self, key: &str, speed_mps: f64, consequence: &str, p: &mut Problems) {
+        if !(self.is_valid() && speed_mps.is_finite() && speed_mps > 0.0) {
+            return;
+        }
+        let (bound_key, bound, fix) = if speed_mps < self.min_mps {
+            (self.min_key, self.min_mps, format!("lower {} to ≤ {speed_mps}", self.min_key))
+        } else if speed_mps > self.max_mps {
+            (self.max_key, self.max_mps, format!("raise {} to ≥ {speed_mps}", self.max_key))
+        } else {
+            return;
+        };
+        p.push(Problem::error(
+            key,
+            speed_mps,
+            format!(
+                "lies outside [{}, {}] = [{}, {}] m/s, so {consequence} {bound} m/s ({bound_key}) instead: \
+                 {fix}, or set {key} within the band",
+                self.min_key, self.max_key, self.min_mps, self.max_mps
+            ),
+        ));
+    }
+}
+
+/// Every speed limit that would change a speed the scenario asks for: the cruise speed, the
+/// formation's group speed and a follow mission's initial speed against the error controller's
+/// speed band (`error_feedback.min/max_speed_mps`) and the airframe's airspeed limits; and the
+/// controller's band and acceleration limit against the airframe's, which cut them (warnings:
+/// the run flies, but not the controller's figures). docs/fidelity.md lists them.
+fn check_speed_envelope(config: &Config, p: &mut Problems) {
+    let feedback = &config.error_feedback;
+    let airframe = &config.airframe;
+    let band = SpeedBand {
+        min_key: "error_feedback.min_speed_mps",
+        min_mps: feedback.min_speed_mps,
+        max_key: "error_feedback.max_speed_mps",
+        max_mps: feedback.max_speed_mps,
+    };
+    let airspeed = SpeedBand {
+        min_key: "airframe.min_airspeed_mps",
+        min_mps: airframe.min_airspeed_mps,
+        max_key: "airframe.max_airspeed_mps",
+        max_mps: airframe.max_airspeed_mps,
+    };
+    let cruise = config.control.cruise_speed_mps;
+    band.refuse_outside(
+        "control.cruise_speed_mps",
+        cruise,
+        "the speed hold would fly",
+        p,
+    );
+    airspeed.refuse_outside(
+        "control.cruise_speed_mps",
+        cruise,
+        "the airframe would fly",
+        p,
+    );
+    match &config.mission {
+        Mission::Formation(m) => band.refuse_outside(
+            "mission.group_speed_mps",
+            m.group_speed_mps,
+            "the vehicles could not keep up with their virtual points and would fly",
+            p,
+        ),
+        Mission::FollowPath(m) => {
+            if let Some(initial) = m.initial.speed_mps {
+                airspeed.refuse_outside(
+                    "mission.initial.speed_mps",
+                    initial,
+                    "the airframe would start at",
+                    p,
+                );
+            }
+        }
+    }
+    if band.is_valid() && airspeed.is_valid() {
+        for (key, value, outside, limit_key, limit) in [
+            (
+                band.min_key,
+                band.min_mps,
+                band.min_mps < airspeed.min_mps,
+                airspeed.min_key,
+                airspeed.min_mps,
+            ),
+            (
+                band.max_key,
+                band.max_mps,
+                band.max_mps > airspeed.max_mps,
+                airspeed.max_key,
+                airspeed.max_mps,
+            ),
+        ] {
+            if outside {
+                p.push(Problem::warning(
+                    key,
+                    value,
+                    format!(
+                        "lies outside the airframe's airspeed limits: the airframe stops at {limit_key} = {limit} m/s \
+                         before the error controller does; set {key} within [{}, {}]",
+                        airspeed.min_mps, airspeed.max_mps
+                    ),
+                ));
+            }
+        }
+    }
+    let (accel, airframe_accel) = (feedback.max_accel_mps2, airframe.max_along_accel_mps2);
+    if accel.is_finite() && airframe_accel.is_finite() && accel > airframe_accel {
+        p.push(Problem::warning(
+            "error_feedback.max_accel_mps2",
+            accel,
+            format!(
+                "exceeds airframe.max_along_accel_mps2 = {airframe_accel}: the airframe cuts the commanded \
+                 along-track acceleration to that; set error_feedback.max_accel_mps2 ≤ {airframe_accel} \
+                 or raise airframe.max_along_accel_mps2"
+            ),
+        ));
+    }
 }
 
 /// Guidance needs L ≤ 2R for the reference point to lie on a circle the vehicle flies.
