@@ -756,3 +756,108 @@ proptest! {
         }
     }
 }
+
+/// The one error of `text` for `key` (which must exist), its whole message as the user sees it.
+#[track_caller]
+fn error_text(text: &str, key: &str) -> String {
+    let (problems, _) = problems(text);
+    let errors: Vec<&Problem> = problems
+        .iter()
+        .filter(|p| !p.warning && p.key == key)
+        .collect();
+    assert_eq!(errors.len(), 1, "errors for `{key}` in {problems:#?}");
+    errors[0].to_string()
+}
+
+#[test]
+fn a_cruise_speed_outside_the_speed_hold_band_is_refused_naming_both_keys_and_the_fix() {
+    // Below the band: the speed hold would fly 22 m/s for the 20 asked for.
+    let text = paper_edited("cruise_speed_mps = 30.0", "cruise_speed_mps = 20.0");
+    let message = error_text(&text, "control.cruise_speed_mps");
+    for needed in [
+        "line 11",
+        "control.cruise_speed_mps",
+        "error_feedback.min_speed_mps",
+        "22 m/s",
+        "lower error_feedback.min_speed_mps to ≤ 20",
+    ] {
+        assert!(message.contains(needed), "`{needed}` not in: {message}");
+    }
+    // Above it, and above the airframe's limit too: one error per limit, each naming its key.
+    let text = paper_edited("cruise_speed_mps = 30.0", "cruise_speed_mps = 45.0");
+    let (problems, _) = problems(&text);
+    let messages: Vec<String> = problems
+        .iter()
+        .filter(|p| p.key == "control.cruise_speed_mps")
+        .map(|p| p.to_string())
+        .collect();
+    assert_eq!(messages.len(), 2, "{messages:#?}");
+    assert!(messages[0].contains("raise error_feedback.max_speed_mps to ≥ 45"));
+    assert!(messages[1].contains("raise airframe.max_airspeed_mps to ≥ 45"));
+    // Widening the band as the message says makes the same cruise speed valid.
+    let widened = format!("{text}\n").replacen(
+        "damping_ratio = 0.7",
+        "damping_ratio = 0.7\nmax_speed_mps = 45.0",
+        1,
+    );
+    let widened = widened.replacen(
+        "model = \"ideal\"",
+        "model = \"ideal\"\nmax_airspeed_mps = 46.0",
+        1,
+    );
+    let validated = parse("scenario.toml", &widened).expect("the band now holds 45 m/s");
+    assert!(validated.warnings.is_empty(), "{:?}", validated.warnings);
+}
+
+#[test]
+fn a_group_speed_the_vehicles_cannot_hold_and_a_clamped_initial_speed_are_refused() {
+    let text = paper_edited("group_speed_mps = 30.0", "group_speed_mps = 41.0");
+    let message = error_text(&text, "mission.group_speed_mps");
+    assert!(
+        message.contains("error_feedback.max_speed_mps") && message.contains("≥ 41"),
+        "{message}"
+    );
+    let follow = Follow {
+        dt_s: 1.0,
+        lookahead_m: 60.0,
+        speed_mps: 30.0,
+        position: [0.0, 0.0],
+        heading_deg: 0.0,
+        path: "{ kind = \"line\", from = [0.0, 0.0], to = [1000.0, 0.0] }",
+        duration_s: 10.0,
+    }
+    .toml()
+    .replacen(
+        "heading_deg = 0.0",
+        "heading_deg = 0.0, speed_mps = 15.0",
+        1,
+    );
+    let message = error_text(&follow, "mission.initial.speed_mps");
+    assert!(
+        message.contains("airframe.min_airspeed_mps") && message.contains("18 m/s"),
+        "{message}"
+    );
+}
+
+#[test]
+fn a_controller_envelope_beyond_the_airframe_limits_is_a_warning_naming_both_keys() {
+    let text = paper_edited(
+        "damping_ratio = 0.7",
+        "damping_ratio = 0.7\nmin_speed_mps = 15.0\nmax_accel_mps2 = 4.0",
+    );
+    let validated = parse("scenario.toml", &text).expect("warnings only");
+    let warnings: Vec<String> = validated.warnings.iter().map(|w| w.to_string()).collect();
+    assert_eq!(warnings.len(), 2, "{warnings:#?}");
+    assert!(
+        warnings[0].contains("error_feedback.min_speed_mps")
+            && warnings[0].contains("airframe.min_airspeed_mps = 18"),
+        "{}",
+        warnings[0]
+    );
+    assert!(
+        warnings[1].contains("error_feedback.max_accel_mps2")
+            && warnings[1].contains("airframe.max_along_accel_mps2 = 3"),
+        "{}",
+        warnings[1]
+    );
+}

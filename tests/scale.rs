@@ -104,7 +104,9 @@ fn a_whole_mission_of_300_vehicles_is_the_same_on_two_threads_and_measures_its_f
         f.pair_samples > 3 * f.samples && f.pair_samples <= 8 * f.samples,
         "{f:?}"
     );
-    let max_pair_error = f.max_relative_distance_error_m.expect("pairs were measured");
+    let max_pair_error = f
+        .max_relative_distance_error_m
+        .expect("pairs were measured");
     assert!(max_pair_error.is_finite() && max_pair_error > 0.0);
 }
 

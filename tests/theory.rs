@@ -122,12 +122,16 @@ fn straight_line_overshoot_and_natural_frequency_match_the_second_order_theory_a
 
 /// The straight-line dynamics of the plant linearised at ΔT: per step the heading turns by
 /// Δψ = ΔT·a/V with a = (2V²/L)·η and η = −y/L − ψ, and position follows the exact arc, so
-/// y ← y + VΔT·(ψ + Δψ/2). Returns the deepest overshoot of a unit step.
+/// y ← y + VΔT·(ψ + Δψ/2). Returns the deepest overshoot of a unit step (the paper's V, L).
 fn linear_exact_arc_map_overshoot(dt_s: f64, steps: usize) -> f64 {
+    linear_exact_arc_map_overshoot_at(V, L, dt_s, steps)
+}
+
+fn linear_exact_arc_map_overshoot_at(speed: f64, lookahead: f64, dt_s: f64, steps: usize) -> f64 {
     let (mut y, mut psi, mut deepest) = (1.0f64, 0.0f64, 0.0f64);
     for _ in 0..steps {
-        let turn = dt_s * 2.0 * V / L * (-y / L - psi);
-        y += V * dt_s * (psi + 0.5 * turn);
+        let turn = dt_s * 2.0 * speed / lookahead * (-y / lookahead - psi);
+        y += speed * dt_s * (psi + 0.5 * turn);
         psi += turn;
         deepest = deepest.min(y);
     }
@@ -235,15 +239,19 @@ fn forward_euler_distorts_the_response_where_exact_arcs_do_not() {
 /// a vehicle flying tangentially at radius r sees the reference on the path at angle α with
 /// cos α = (r² + R² − L²)/(2rR), so a(r) = (2V²/L²)·(r − R·cos α). Each step turns the heading
 /// by φ = atan(ΔT·a/V) at a constant rate, so the arcs close into a circle of radius VΔT/φ; the
-/// steady state is the r where the two agree. Returns (r, a).
+/// steady state is the r where the two agree. Returns (r, a) at the paper's V.
 fn circle_fixed_point(r_path: f64, lookahead: f64, dt_s: f64) -> (f64, f64) {
+    circle_fixed_point_at(V, r_path, lookahead, dt_s)
+}
+
+fn circle_fixed_point_at(speed: f64, r_path: f64, lookahead: f64, dt_s: f64) -> (f64, f64) {
     let accel = |r: f64| {
         let cos_alpha = ((r * r + r_path * r_path - lookahead * lookahead) / (2.0 * r * r_path))
             .clamp(-1.0, 1.0);
-        2.0 * V * V / (lookahead * lookahead) * (r - r_path * cos_alpha)
+        2.0 * speed * speed / (lookahead * lookahead) * (r - r_path * cos_alpha)
     };
     // V·ΔT/atan(ΔT·a/V) > V²/a ≈ R at r = R, and the reference point stops existing at R + L/2.
-    let mismatch = |r: f64| V * dt_s / (dt_s * accel(r) / V).atan() - r;
+    let mismatch = |r: f64| speed * dt_s / (dt_s * accel(r) / speed).atan() - r;
     let (mut lo, mut hi) = (r_path, r_path + lookahead / 2.0);
     assert!(
         mismatch(lo) > 0.0 && mismatch(hi) < 0.0,
@@ -451,6 +459,170 @@ fn lookahead_beyond_the_diameter_is_a_warning_and_the_vehicle_still_circles() {
         assert!(
             (radius - inside_lookahead_fixed_point(20.0, dt)).abs() < 1e-6,
             "ΔT = {dt}: {radius} vs fixed point"
+        );
+    }
+}
+
+/// (V, L) pairs beyond the paper's V = 30 m/s, L = 60 m: slow with a short look-ahead, the
+/// issue's second check point, and fast with a long one. 20 m/s lies below the default speed
+/// band (22–40 m/s), so those runs widen it: a cruise speed outside the band is refused.
+const BEYOND_THE_PAPER: [(f64, f64); 3] = [(20.0, 40.0), (25.0, 90.0), (38.0, 120.0)];
+
+/// A follow scenario at speed `speed` with the speed band widened to hold it.
+fn fly_at(follow: &Follow) -> Vec<TelemetryRow> {
+    let text = format!(
+        "{}\n[error_feedback]\nmin_speed_mps = 18.0\nmax_speed_mps = 40.0\n",
+        follow.toml()
+    );
+    let validated =
+        uavbs::core::config::parse("follow.toml", &text).unwrap_or_else(|e| panic!("{e}\n{text}"));
+    assert!(validated.warnings.is_empty(), "{:?}", validated.warnings);
+    fly(&validated.config)
+}
+
+/// Every row flies the configured speed: airspeed exactly V, no along-track command, ground
+/// speed V to rounding (no wind).
+#[track_caller]
+fn assert_flies_exactly(case: &str, rows: &[TelemetryRow], speed: f64) {
+    for r in rows {
+        assert!(
+            r.airspeed_mps == speed && r.along_accel_mps2 == 0.0,
+            "{case}, t = {}: airspeed {} m/s, along {} m/s² (asked {speed} m/s)",
+            r.t_s,
+            r.airspeed_mps,
+            r.along_accel_mps2
+        );
+        assert!(
+            (r.speed_mps - speed).abs() < 1e-9,
+            "{case}: ground speed {}",
+            r.speed_mps
+        );
+    }
+}
+
+#[test]
+fn theory_oracles_hold_beyond_the_paper_speed_and_lookahead_at_the_configured_speed() {
+    for (speed, lookahead) in BEYOND_THE_PAPER {
+        for dt in [1.0, 0.1] {
+            let case = format!("V = {speed}, L = {lookahead}, ΔT = {dt}");
+            // A 1 m parallel offset: the sampled plant against the linearised exact-arc map
+            // (measured within 0.2 % of it at the paper's V, L).
+            let duration_s = 12.0 * lookahead / speed;
+            let steps = (duration_s / dt).round() as usize;
+            let rows = fly_at(&Follow {
+                dt_s: dt,
+                lookahead_m: lookahead,
+                speed_mps: speed,
+                position: [0.0, 1.0],
+                heading_deg: 0.0,
+                path: LINE,
+                duration_s,
+            });
+            assert_flies_exactly(&case, &rows, speed);
+            let (overshoot, _) = overshoot_and_peak_time(&rows);
+            let map = linear_exact_arc_map_overshoot_at(speed, lookahead, dt, steps);
+            println!("{case}: 1 m step overshoot {overshoot:.6} m, linear map {map:.6} m");
+            assert_rel(
+                &format!("{case}: overshoot vs the linear map"),
+                overshoot,
+                map,
+                3e-3,
+            );
+            // As ΔT → 0 the map tends to the continuous theory e^{−π} whatever V and L are.
+            if dt < 0.5 {
+                assert_rel(
+                    &format!("{case}: overshoot vs e^-π"),
+                    overshoot,
+                    theory_overshoot_fraction(),
+                    0.05,
+                );
+            }
+
+            // Steady circling of R = 400 m: the discrete fixed point, commanded and flown.
+            let r_path = 400.0;
+            let circle =
+                format!("{{ kind = \"circle\", centre = [0.0, 0.0], radius_m = {r_path:?} }}");
+            let duration_s = 2.0 * std::f64::consts::TAU * r_path / speed + 60.0;
+            let rows = fly_at(&Follow {
+                dt_s: dt,
+                lookahead_m: lookahead,
+                speed_mps: speed,
+                position: [r_path, 0.0],
+                heading_deg: 90.0,
+                path: &circle,
+                duration_s,
+            });
+            assert_flies_exactly(&case, &rows, speed);
+            let late: Vec<&TelemetryRow> =
+                rows.iter().filter(|r| r.t_s > duration_s - 30.0).collect();
+            let radius = mean(late.iter().map(|r| position(r).norm()));
+            let commanded = mean(late.iter().map(|r| r.lat_accel_mps2));
+            let flown = mean(late.iter().map(|r| r.flown_lat_accel_mps2));
+            let (r_fixed, a_fixed) = circle_fixed_point_at(speed, r_path, lookahead, dt);
+            println!(
+                "{case}: circle r = {radius:.4} m (fixed point {r_fixed:.4}), commanded {commanded:.4}, flown {flown:.4} m/s² (V²/r = {:.4})",
+                speed * speed / r_fixed
+            );
+            assert!(
+                (radius - r_fixed).abs() < 1e-4,
+                "{case}: r {radius} vs {r_fixed}"
+            );
+            assert_rel(
+                &format!("{case}: commanded vs fixed point"),
+                commanded,
+                a_fixed,
+                1e-6,
+            );
+            // The arcs close into a circle of radius r flown at V: flown = V²/r, and the command
+            // exceeds it by tan(φ)/φ with φ = VΔT/r (eq. 12's atan).
+            let phi = speed * dt / r_fixed;
+            assert_rel(
+                &format!("{case}: flown vs V²/r"),
+                flown,
+                speed * speed / r_fixed,
+                1e-6,
+            );
+            assert_rel(
+                &format!("{case}: commanded/flown vs tan φ/φ"),
+                commanded / flown,
+                phi.tan() / phi,
+                1e-6,
+            );
+        }
+    }
+}
+
+#[test]
+fn commanded_lateral_accel_exceeds_the_flown_one_by_eq_12s_atan() {
+    // The paper's V = 30 m/s on its 100 m circle at ΔT = 1 s: ≈ 3 % (measured 9.226 vs 8.95).
+    let path = "{ kind = \"circle\", centre = [0.0, 0.0], radius_m = 100.0 }";
+    let rows = Follow {
+        dt_s: 1.0,
+        lookahead_m: L,
+        speed_mps: V,
+        position: [100.0, 0.0],
+        heading_deg: 90.0,
+        path,
+        duration_s: 120.0,
+    }
+    .fly();
+    let late: Vec<&TelemetryRow> = rows.iter().filter(|r| r.t_s > 90.0).collect();
+    let commanded = mean(late.iter().map(|r| r.lat_accel_mps2));
+    let flown = mean(late.iter().map(|r| r.flown_lat_accel_mps2));
+    let excess = commanded / flown - 1.0;
+    println!(
+        "R = 100 m: commanded {commanded:.4}, flown {flown:.4} m/s², excess {:.2} %",
+        100.0 * excess
+    );
+    assert_within("commanded excess over flown", excess, 0.025, 0.035);
+    // Flown is V·atan(ΔT·a/V)/ΔT of the command, row by row.
+    for r in &late {
+        let expected = V * (r.lat_accel_mps2 / V).atan();
+        assert!(
+            (r.flown_lat_accel_mps2 - expected).abs() < 1e-9,
+            "t = {}: {} vs {expected}",
+            r.t_s,
+            r.flown_lat_accel_mps2
         );
     }
 }

@@ -1,12 +1,12 @@
 //! `uavbs compare`: the same scenario flown with every formation strategy (and a sweep of update
 //! rates for the paper's), on the same runtime, airframes and transport, and what each costs.
 use crate::core::config::{self, Config, ConfigError};
+use crate::core::mission::Stage;
 use crate::engine::ipc::WaitMode;
 use crate::fleet::processes::launcher::{run_ipc, LaunchOptions};
 use crate::fleet::processes::TimeMode;
 use crate::fleet::run::{run_inprocess, RunError};
 use crate::fleet::scenario::{config_text, ScenarioError};
-use crate::core::mission::Stage;
 use crate::output::stats::{metres_or_na, FormationFigures};
 use crate::output::summary::Summary;
 use plotters::prelude::*;

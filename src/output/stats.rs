@@ -88,7 +88,10 @@ impl FormationFigures {
     pub fn position_error_text(&self) -> String {
         match (self.mean_position_error_m, self.max_position_error_m) {
             (Some(mean), Some(max)) => {
-                format!("mean {mean:.2} m, max {max:.2} m ({} samples)", self.samples)
+                format!(
+                    "mean {mean:.2} m, max {max:.2} m ({} samples)",
+                    self.samples
+                )
             }
             _ => "no samples".to_string(),
         }
@@ -296,7 +299,6 @@ impl PairSink<'_> {
             }
         }
     }
-
 }
 
 #[derive(Debug, Clone)]
@@ -367,9 +369,7 @@ impl StatsAccumulator {
             if let Some(at) = self.window.stages.iter().position(|s| *s == r.stage) {
                 // In join and transfer the tracking error is the distance to the virtual point.
                 self.formation.position.add(r.tracking_error_m);
-                self.formation_by_stage[at]
-                    .position
-                    .add(r.tracking_error_m);
+                self.formation_by_stage[at].position.add(r.tracking_error_m);
                 self.in_formation.push(index as u32);
             } else if matches!(r.stage, Stage::ServeA | Stage::ServeB) {
                 self.loose.serve_samples += 1;
@@ -559,7 +559,11 @@ mod tests {
         }
         let sum: f64 = values.iter().sum();
         let max = values.iter().copied().fold(0.0, f64::max);
-        (values.len() as u64, Some(sum / values.len() as f64), Some(max))
+        (
+            values.len() as u64,
+            Some(sum / values.len() as f64),
+            Some(max),
+        )
     }
 
     proptest! {
@@ -642,9 +646,14 @@ mod tests {
     #[test]
     fn a_window_without_samples_reports_null_not_zero() {
         let mut stats = StatsAccumulator::new(10.0);
-        stats.add_tick(&[row(0.0, 0, Stage::Join, 400.0, 0.0), row(0.0, 1, Stage::Join, 300.0, 0.0)]);
+        stats.add_tick(&[
+            row(0.0, 0, Stage::Join, 400.0, 0.0),
+            row(0.0, 1, Stage::Join, 300.0, 0.0),
+        ]);
         let f = stats.formation();
-        let transfer = f.stage(Stage::Transfer).expect("the window has a transfer stage");
+        let transfer = f
+            .stage(Stage::Transfer)
+            .expect("the window has a transfer stage");
         assert_eq!(transfer.samples, 0);
         assert_eq!(transfer.mean_position_error_m, None);
         assert_eq!(transfer.max_relative_distance_error_m, None);
@@ -652,10 +661,17 @@ mod tests {
         assert_eq!(f.moving.mean_position_error_m, Some(350.0));
         assert_eq!(f.moving.max_position_error_m, Some(400.0));
         let json = serde_json::to_value(&f).unwrap();
-        assert_eq!(json["stages"][1]["mean_position_error_m"], serde_json::Value::Null);
+        assert_eq!(
+            json["stages"][1]["mean_position_error_m"],
+            serde_json::Value::Null
+        );
         assert_eq!(json["mean_position_error_m"], 350.0);
         let empty = serde_json::to_value(StatsAccumulator::new(10.0).formation()).unwrap();
-        for key in ["mean_position_error_m", "max_position_error_m", "mean_relative_distance_error_m"] {
+        for key in [
+            "mean_position_error_m",
+            "max_position_error_m",
+            "mean_relative_distance_error_m",
+        ] {
             assert_eq!(empty[key], serde_json::Value::Null, "{key}");
         }
     }

@@ -90,9 +90,17 @@ impl SpeedBand<'_> {
             return;
         }
         let (bound_key, bound, fix) = if speed_mps < self.min_mps {
-            (self.min_key, self.min_mps, format!("lower {} to ≤ {speed_mps}", self.min_key))
+            (
+                self.min_key,
+                self.min_mps,
+                format!("lower {} to ≤ {speed_mps}", self.min_key),
+            )
         } else if speed_mps > self.max_mps {
-            (self.max_key, self.max_mps, format!("raise {} to ≥ {speed_mps}", self.max_key))
+            (
+                self.max_key,
+                self.max_mps,
+                format!("raise {} to ≥ {speed_mps}", self.max_key),
+            )
         } else {
             return;
         };
