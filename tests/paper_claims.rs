@@ -8,6 +8,7 @@ use uavbs::core::config::{Config, Mission};
 use uavbs::core::geometry::{unit, vec2, Vec2};
 use uavbs::core::mission::Stage;
 use uavbs::fleet::run::run_inprocess;
+use uavbs::output::stats::{FormationWindow, StatsAccumulator};
 use uavbs::roles::telemetry::TelemetryRow;
 
 const VEHICLES: u32 = 6;
@@ -149,15 +150,31 @@ fn c2_error_and_lateral_accel_peak_at_line_circle_transitions() {
     }
 }
 
-/// Mean distance to the virtual point over the whole transfer (stages join and transfer; with
-/// γ = 0 a vehicle never gets within the join tolerance, so "transfer" alone would be empty).
+/// Mean distance to the virtual point over the moving structure (stages join and transfer;
+/// with γ = 0 a vehicle never gets within the join tolerance, so "transfer" alone would be
+/// empty): summary.json's `formation` window, checked here against its definition.
 fn transfer_position_error(config: &Config) -> f64 {
     let rows = fly(config);
-    mean(
+    let window = FormationWindow::MOVING_STRUCTURE;
+    let by_definition = mean(
         rows.iter()
-            .filter(|r| matches!(r.stage, Stage::Join | Stage::Transfer))
+            .filter(|r| window.contains(r.stage))
             .map(|r| (position(r) - vp(r)).norm()),
-    )
+    );
+    let mut stats = StatsAccumulator::new(10.0);
+    for tick in rows.chunks(VEHICLES as usize) {
+        stats.add_tick(tick);
+    }
+    let summarised = stats
+        .formation()
+        .moving
+        .mean_position_error_m
+        .expect("the moving structure has samples");
+    assert!(
+        (summarised - by_definition).abs() < 1e-6 * by_definition,
+        "summary {summarised} m vs definition {by_definition} m"
+    );
+    summarised
 }
 
 fn with_gamma(base: &[&str], gamma: f64) -> Config {
@@ -187,6 +204,59 @@ fn c3_error_feedback_lowers_the_transfer_error_with_the_ideal_airframe() {
     );
     assert_within("γ = 0 mean transfer error (m)", errors[0], 300.0, 450.0);
     assert_within("γ = 1 mean transfer error (m)", errors[2], 60.0, 110.0);
+}
+
+#[test]
+fn c3_holds_for_the_papers_undamped_law_over_the_same_window() {
+    // ζ = 0 (config/paper-law.toml): measured γ = 0: 379 m, 0.3: 121 m, 1: 92 m, 3: 78 m.
+    let undamped = ["error_feedback.damping_ratio=0.0"];
+    let errors: Vec<f64> = [0.0, 0.3, 1.0, 3.0]
+        .iter()
+        .map(|&g| transfer_position_error(&with_gamma(&undamped, g)))
+        .collect();
+    assert!(
+        errors.windows(2).all(|w| w[1] < w[0]),
+        "not decreasing in γ: {errors:?}"
+    );
+    assert!(errors[2] < 0.35 * errors[0], "{errors:?}");
+    assert_within("ζ = 0, γ = 1 mean error (m)", errors[2], 80.0, 105.0);
+}
+
+#[test]
+fn with_gamma_zero_nobody_reaches_transfer_and_the_summary_says_so_with_null() {
+    let out = tempfile::tempdir().unwrap();
+    run_inprocess(&with_gamma(&[], 0.0), out.path()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.path().join("summary.json")).unwrap())
+            .unwrap();
+    let formation = &summary["formation"];
+    assert_eq!(formation["window"], "join+transfer");
+    // The moving window has every vehicle's join: 6 × 227 rows, mean 379 m.
+    assert_eq!(formation["samples"], 1362);
+    let mean = formation["mean_position_error_m"].as_f64().unwrap();
+    assert_within(
+        "γ = 0 mean error over join+transfer (m)",
+        mean,
+        300.0,
+        450.0,
+    );
+    let stages = formation["stages"].as_array().unwrap();
+    assert_eq!(stages[0]["stage"], "join");
+    assert_eq!(stages[0]["samples"], 1362);
+    assert_eq!(stages[1]["stage"], "transfer");
+    assert_eq!(stages[1]["samples"], 0);
+    for key in [
+        "mean_position_error_m",
+        "max_position_error_m",
+        "mean_relative_distance_error_m",
+        "max_relative_distance_error_m",
+    ] {
+        assert!(
+            stages[1][key].is_null(),
+            "transfer {key}: {}",
+            stages[1][key]
+        );
+    }
 }
 
 #[test]
