@@ -2,7 +2,7 @@
 //! It knows its own state and its virtual-point law, nothing of the other vehicles.
 use crate::core::config::{Config, Strategy};
 use crate::core::error_feedback::{hold_speed_accel, track_accel, ErrorFeedbackParams, Motion};
-use crate::core::geometry::{vec2, Vec2};
+use crate::core::geometry::{vec2, Turn, Vec2};
 use crate::core::guidance::guide;
 use crate::core::mission::{track_point_near, MissionPlan, MovingPoint, PlanKind, Stage, VpLaw};
 use crate::core::path::{Path, PathHint};
@@ -64,10 +64,17 @@ enum Leg {
 }
 
 /// The path a step's guidance follows.
-#[derive(Debug)]
+#[derive(Debug, Clone, Copy)]
 enum DesiredPath {
-    /// A circle or line of the law itself.
-    Own(Path),
+    /// A circle of the law itself (built where guidance reads it: a small description
+    /// travels cheaper than a whole `Path`).
+    Circle {
+        centre: Vec2,
+        radius_m: f64,
+        turn: Turn,
+    },
+    /// The straight line of a GoTo law.
+    Line { from: Vec2, to: Vec2 },
     /// The single-vehicle mission's path (in the settings).
     Follow,
     /// The shared group path, queried at the vehicle's position minus the slot's offset.
@@ -286,8 +293,20 @@ impl Vehicle {
             return;
         };
         let s = &self.settings;
-        let path: &Path = match &target.path {
-            DesiredPath::Own(path) => path,
+        let own;
+        let path: &Path = match target.path {
+            DesiredPath::Circle {
+                centre,
+                radius_m,
+                turn,
+            } => {
+                own = Path::circle(centre, radius_m, turn);
+                &own
+            }
+            DesiredPath::Line { from, to } => {
+                own = Path::line(from, to);
+                &own
+            }
             DesiredPath::Follow => s
                 .follow_path
                 .as_ref()
@@ -330,7 +349,7 @@ impl Vehicle {
         let s = &self.settings;
         let on_own_path = |stage, path, vp| Target {
             stage,
-            path: DesiredPath::Own(path),
+            path,
             offset: Vec2::zeros(),
             vp,
             vp_error: None,
@@ -342,7 +361,15 @@ impl Vehicle {
                 radius_m,
                 turn,
                 stage,
-            } => on_own_path(stage, Path::circle(centre, radius_m, turn), centre),
+            } => on_own_path(
+                stage,
+                DesiredPath::Circle {
+                    centre,
+                    radius_m,
+                    turn,
+                },
+                centre,
+            ),
             VpLaw::Follow => Target {
                 stage: Stage::Follow,
                 path: DesiredPath::Follow,
@@ -362,8 +389,20 @@ impl Vehicle {
                     self.path_hint = None;
                 }
                 match self.leg {
-                    Leg::Line => on_own_path(Stage::Transit, Path::line(from, centre), centre),
-                    _ => on_own_path(Stage::ServeA, Path::circle(centre, radius_m, turn), centre),
+                    Leg::Line => on_own_path(
+                        Stage::Transit,
+                        DesiredPath::Line { from, to: centre },
+                        centre,
+                    ),
+                    _ => on_own_path(
+                        Stage::ServeA,
+                        DesiredPath::Circle {
+                            centre,
+                            radius_m,
+                            turn,
+                        },
+                        centre,
+                    ),
                 }
             }
             VpLaw::Track {
@@ -399,7 +438,11 @@ impl Vehicle {
                     }
                     on_own_path(
                         Stage::ServeB,
-                        Path::circle(point.position, end_radius_m, turn),
+                        DesiredPath::Circle {
+                            centre: point.position,
+                            radius_m: end_radius_m,
+                            turn,
+                        },
                         point.position,
                     )
                 } else {
