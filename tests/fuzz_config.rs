@@ -1,32 +1,67 @@
 //! Issue 5: the configuration parser and validator are fuzzed. Whatever the text, parsing
 //! returns a configuration or an error that names a key, never a panic; whatever a valid
-//! configuration says (fault schedules included), flying it never panics.
+//! configuration says (fault schedules included), flying it never panics. Issue 18: every
+//! configuration validation accepts plans a run within the limits of
+//! `uavbs::core::config::limits` (ticks, vehicle steps, telemetry rows) and flies with finite
+//! numbers only; a cheap one is flown to its end.
 //!
 //! The normal suite runs a few hundred cases; the long run is
 //! `cargo test --profile release-tests --test fuzz_config -- --ignored` (FUZZ_CASES, default 20000).
 mod common;
 
 use proptest::prelude::*;
-use uavbs::core::config::{self, Config, PAPER_HEXAGON_TOML};
+use uavbs::core::config::{self, limits, Config, PAPER_HEXAGON_TOML};
 use uavbs::engine::inproc_faults::{FaultyInProcessLink, WithFaultLog};
+use uavbs::output::run_dir::Recorder;
 use uavbs::roles::lockstep::run_lockstep;
-use uavbs::roles::setup::Fleet;
+use uavbs::roles::setup::{epsilon_of, Fleet};
 
-/// Flies at most `ticks` control steps of `config`, with its fault schedule.
-fn fly_briefly(mut config: Config, ticks: u64) {
-    let dt = config.control.dt_s;
-    config.scenario.duration_s = Some(ticks as f64 * dt);
+/// Vehicle steps up to which an accepted configuration is flown to the end of its mission
+/// (the paper scenario is 6 × 1127); beyond, only its first `prefix` ticks are flown.
+const WHOLE_FLIGHT_STEPS: u64 = 12_000;
+
+/// Asserts that `config` plans a bounded run, then flies it with its fault schedule, telemetry
+/// off (statistics only, which refuse any non-finite row): all of it when it is cheap, else
+/// its first `prefix` ticks. Returns whether the whole mission was flown.
+fn fly_bounded(config: Config, prefix: u64) -> bool {
     let Ok(fleet) = Fleet::build(&config) else {
-        return;
+        return false;
     };
-    let ticks = fleet.plan.ticks.min(ticks);
+    let (ticks, vehicles) = (fleet.plan.ticks, fleet.plan.vehicles as u64);
+    assert!(ticks <= limits::MAX_TICKS, "{ticks} ticks planned");
+    assert!(
+        vehicles <= limits::MAX_VEHICLES as u64,
+        "{vehicles} vehicles"
+    );
+    assert!(
+        ticks * vehicles <= limits::MAX_VEHICLE_STEPS,
+        "{ticks} ticks × {vehicles} vehicles"
+    );
+    let every = config.output.telemetry_every_ticks;
+    if every > 0 {
+        let rows = ticks.div_ceil(every) * vehicles;
+        assert!(rows <= limits::MAX_TELEMETRY_ROWS, "{rows} telemetry rows");
+    }
+    let whole = ticks * vehicles <= WHOLE_FLIGHT_STEPS;
+    let flown = if whole { ticks } else { ticks.min(prefix) };
     let (mut link, mut plant) = FaultyInProcessLink::new(&config, fleet);
     let mut sink = WithFaultLog {
-        sink: common::CollectRows::default(),
+        sink: Recorder::stats_only(epsilon_of(&config)),
         driver: link.driver.clone(),
     };
     let killed = link.plant_killed.clone();
-    run_lockstep(&mut plant, &mut link, &mut sink, ticks, |_| !killed.get()).unwrap();
+    if let Err(e) = run_lockstep(&mut plant, &mut link, &mut sink, flown, |_| !killed.get()) {
+        panic!(
+            "an accepted configuration failed in flight: {e}\n{}",
+            config::to_toml(&config)
+        );
+    }
+    assert!(
+        killed.get() || sink.sink.ticks_recorded == flown,
+        "{} of {flown} ticks",
+        sink.sink.ticks_recorded
+    );
+    whole
 }
 
 /// Parses `text`; an error must name something the user can fix.
@@ -136,6 +171,13 @@ fn overrides() -> impl Strategy<Value = Vec<String>> {
         "airframe.model",
         "mission.assignment.kind",
         "strategy.kind",
+        "mission.serve_b_duration_s",
+        "airframe.wind.velocity_mps",
+        "airframe.max_airspeed_mps",
+        "error_feedback.max_accel_mps2",
+        "mission.group_path.max_chord_m",
+        "output.telemetry_every_ticks",
+        "scenario.name",
     ]);
     let values = prop::sample::select(vec![
         "0",
@@ -162,6 +204,15 @@ fn overrides() -> impl Strategy<Value = Vec<String>> {
         "0.5",
         "100000",
         "18446744073709551615",
+        "1e6",
+        "2e6",
+        "0.001",
+        "0.05",
+        "[1e308, 1e308]",
+        "[300, -300]",
+        "\"../x\"",
+        "\"/abs\"",
+        "\"ok-name\"",
     ]);
     prop::collection::vec((keys, values).prop_map(|(k, v)| format!("{k}={v}")), 0..5)
 }
@@ -225,7 +276,7 @@ fn text_case(text: &str) -> bool {
     match check_text(text) {
         Some(config) => {
             // Whatever validation let through flies without a panic.
-            fly_briefly(config, 30);
+            fly_bounded(config, 30);
             true
         }
         None => false,
@@ -249,7 +300,7 @@ fn overrides_case(sets: &[String]) -> bool {
                 c.faults.failsafe_radius_m.is_finite() && c.faults.failsafe_radius_m > 0.0,
                 "{sets:?}"
             );
-            fly_briefly(v.config, 30);
+            fly_bounded(v.config, 30);
             true
         }
         Err(e) => {
@@ -274,7 +325,7 @@ fn schedule_case(schedule: &str) -> bool {
                 assert!(f > 0.0 && f <= 1.0);
             }
         }
-        fly_briefly(config, 1300);
+        fly_bounded(config, 1300);
     }
     valid.is_some()
 }

@@ -196,6 +196,7 @@ fn sweep_writes_one_row_per_run_with_the_swept_values_and_each_runs_figures() {
         seeds: 2,
         out: out.path().to_path_buf(),
         threads: 2,
+        existing: Default::default(),
     })
     .unwrap();
     assert_eq!(rows.len(), 4);

@@ -57,6 +57,9 @@ pub struct SweepArgs {
     /// Runs at a time.
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
+    /// Clear --out first when it holds an earlier sweep (refused otherwise).
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(Args)]
@@ -76,16 +79,20 @@ pub struct FaultArgs {
 pub struct RunArgs {
     /// Scenario file (TOML). Default: the built-in paper scenario (config/paper-hexagon.toml).
     pub config: Option<PathBuf>,
-    /// Run directory to write. Default: runs/<scenario>-<UTC time>-<pid>.
+    /// Run directory to write. Default: runs/<scenario>-<UTC time>-<pid>. It must be absent or
+    /// empty, unless --force.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Clear --out first when it holds an earlier run (refused otherwise).
+    #[arg(long)]
+    pub force: bool,
     /// Where the roles run.
     #[arg(long, value_enum, default_value_t = Engine::Inproc)]
     pub engine: Engine,
     /// ipc engine: lockstep (deterministic, as fast as possible) or realtime (wall-clock paced).
     #[arg(long, value_enum, default_value_t = ModeArg::Lockstep)]
     pub mode: ModeArg,
-    /// ipc engine, realtime mode: speed factor over real time.
+    /// ipc engine, realtime mode: speed factor over real time, 0.01 to 10000.
     #[arg(long, default_value_t = 1.0, value_parser = speed_factor)]
     pub speed: f64,
     /// ipc engine: wait for messages on events (default) or by busy-polling (spin).
@@ -128,6 +135,9 @@ pub struct CompareArgs {
     /// Override a configuration value for every variant (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub overrides: Vec<String>,
+    /// Clear --out first when it holds an earlier comparison (refused otherwise).
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(Subcommand)]
@@ -222,6 +232,7 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
                 report: !a.no_report,
                 threads: a.threads,
                 live: a.live,
+                existing: existing_output(a.force),
             })
         }
         Command::Report { run_dir } => super::config::report(&run_dir),
@@ -251,15 +262,21 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
             ticks,
             wait,
         }) => super::bench::bench_fleet(vehicles, ticks, wait.into()),
-        Command::Sweep(a) => {
-            super::experiments::sweep(a.config.as_deref(), &a.sets, a.seeds, a.out, a.threads)
-        }
+        Command::Sweep(a) => super::experiments::sweep(&super::experiments::SweepCommand {
+            config: a.config.as_deref(),
+            sets: &a.sets,
+            seeds: a.seeds,
+            out: a.out,
+            threads: a.threads,
+            existing: existing_output(a.force),
+        }),
         Command::Compare(a) => {
             super::experiments::compare(&crate::experiments::compare::CompareOptions {
                 config: a.config,
                 out: a.out,
                 ipc: matches!(a.engine, Engine::Ipc),
                 overrides: a.overrides,
+                existing: existing_output(a.force),
             })
         }
         Command::Config(ConfigCommand::Show { config, overrides }) => {
@@ -268,6 +285,15 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
         Command::Config(ConfigCommand::Check { config, overrides }) => {
             super::config::config_check(&config, &overrides)
         }
+    }
+}
+
+fn existing_output(force: bool) -> crate::output::run_dir::ExistingOutput {
+    use crate::output::run_dir::ExistingOutput;
+    if force {
+        ExistingOutput::Clear
+    } else {
+        ExistingOutput::Refuse
     }
 }
 

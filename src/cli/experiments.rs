@@ -2,23 +2,28 @@
 //! where its results went.
 use super::CliError;
 use crate::fleet::scenario::config_text;
-use crate::output::run_dir::default_run_dir;
+use crate::output::run_dir::{default_run_dir, ExistingOutput};
 use std::path::{Path, PathBuf};
 
+/// The arguments of `uavbs sweep`.
+pub struct SweepCommand<'a> {
+    pub config: Option<&'a Path>,
+    pub sets: &'a [String],
+    pub seeds: u64,
+    pub out: Option<PathBuf>,
+    pub threads: usize,
+    pub existing: ExistingOutput,
+}
+
 /// `uavbs sweep`: runs the grid and prints where sweep.csv went.
-pub fn sweep(
-    path: Option<&Path>,
-    sets: &[String],
-    seeds: u64,
-    out: Option<PathBuf>,
-    threads: usize,
-) -> Result<(), CliError> {
-    let (config_name, config_text) = config_text(path)?;
-    let axes = sets
+pub fn sweep(command: &SweepCommand) -> Result<(), CliError> {
+    let (config_name, config_text) = config_text(command.config)?;
+    let axes = command
+        .sets
         .iter()
         .map(|s| crate::experiments::sweep::parse_axis(s))
         .collect::<Result<Vec<_>, _>>()?;
-    let out = out.unwrap_or_else(|| {
+    let out = command.out.clone().unwrap_or_else(|| {
         let now = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map(|d| d.as_secs())
@@ -29,9 +34,10 @@ pub fn sweep(
         config_name,
         config_text,
         axes,
-        seeds,
+        seeds: command.seeds,
         out: out.clone(),
-        threads,
+        threads: command.threads,
+        existing: command.existing,
     })?;
     println!(
         "{} runs; summary: {}",

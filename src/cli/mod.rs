@@ -50,6 +50,8 @@ pub enum CliError {
     Fault(#[from] fault::FaultCliError),
     #[error("{0}")]
     BenchIpc(#[from] crate::bench::ipc::BenchIpcError),
+    #[error("{0}")]
+    OutputDir(#[from] crate::output::run_dir::OutputDirError),
     /// `--live` / `uavbs live` asked for something the live view cannot do.
     #[error("{0}")]
     Live(String),
@@ -68,6 +70,8 @@ impl Failure for CliError {
             CliError::Scenario(_) | CliError::Live(_) => 2,
             CliError::Run(_) => 1,
             CliError::Sweep(SweepError::Run { .. } | SweepError::Io { .. }) => 1,
+            CliError::Sweep(SweepError::Output(e)) => e.exit_code(),
+            CliError::OutputDir(e) => e.exit_code(),
             CliError::Sweep(_) => 2,
             CliError::Compare(e) => e.exit_code(),
             CliError::Fault(e) => e.exit_code(),

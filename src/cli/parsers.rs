@@ -3,12 +3,19 @@
 use crate::engine::ipc::WaitMode;
 use crate::fleet::processes::TimeMode;
 
-/// A realtime speed factor: a finite number above 0 (2 = twice real time).
+/// The slowest realtime speed factor: a 1 s tick then lasts 100 s of wall time.
+pub const MIN_SPEED_FACTOR: f64 = 0.01;
+/// The fastest: beyond it a tick lasts less than the fleet's message round trip, and every
+/// command would be a deadline miss.
+pub const MAX_SPEED_FACTOR: f64 = 10_000.0;
+
+/// A realtime speed factor (2 = twice real time), from [`MIN_SPEED_FACTOR`] to
+/// [`MAX_SPEED_FACTOR`].
 pub fn speed_factor(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Ok(v) if (MIN_SPEED_FACTOR..=MAX_SPEED_FACTOR).contains(&v) => Ok(v),
         _ => Err(format!(
-            "`{s}` is not a speed factor: pass a number greater than 0, e.g. --speed 10"
+            "`{s}` is not a speed factor: pass a number from {MIN_SPEED_FACTOR} to {MAX_SPEED_FACTOR}, e.g. --speed 10"
         )),
     }
 }
@@ -60,7 +67,11 @@ mod tests {
     fn speed_factors_are_positive_finite_numbers() {
         assert_eq!(speed_factor("20"), Ok(20.0));
         assert_eq!(speed_factor("0.5"), Ok(0.5));
-        for bad in ["0", "-1", "inf", "NaN", "fast", ""] {
+        assert_eq!(speed_factor("0.01"), Ok(MIN_SPEED_FACTOR));
+        assert_eq!(speed_factor("10000"), Ok(MAX_SPEED_FACTOR));
+        for bad in [
+            "0", "-1", "inf", "NaN", "fast", "", "1e-20", "0.0099", "10001", "1e300",
+        ] {
             let e = speed_factor(bad).unwrap_err();
             assert!(e.contains("--speed 10"), "{bad}: {e}");
         }

@@ -8,7 +8,7 @@ use crate::fleet::processes::launcher::{run_ipc, LaunchOptions};
 use crate::fleet::processes::TimeMode;
 use crate::fleet::run::{io_error, run_inprocess_threads, run_inprocess_with_faults, RunError};
 use crate::fleet::scenario::load_config;
-use crate::output::run_dir::default_run_dir;
+use crate::output::run_dir::{claim_output_dir, default_run_dir, ExistingOutput};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -33,6 +33,8 @@ pub struct RunOptions {
     /// ipc engine: show the live terminal dashboard while the fleet flies (instead of the
     /// progress bar).
     pub live: bool,
+    /// What to do when the run directory already holds files.
+    pub existing: ExistingOutput,
 }
 
 /// The live view running on its own thread beside the launcher.
@@ -85,6 +87,25 @@ impl LiveThread {
     }
 }
 
+/// Below this much free space, a failed fleet is reported as a full disk: the role processes
+/// that hit ENOSPC could not even log it, and the launcher only sees the plant's exit.
+const NEARLY_FULL_BYTES: u64 = 1 << 20;
+
+/// Says "no space left on device" for a run that failed on a (nearly) full filesystem, with the
+/// run directory and the free space, before the launcher's own account.
+fn explain_full_disk(run_dir: &Path, error: RunError) -> RunError {
+    let message = error.to_string();
+    match crate::output::run_dir::free_bytes(run_dir) {
+        Some(free) if free < NEARLY_FULL_BYTES && !message.contains("no space left") => {
+            RunError::Runtime(format!(
+                "no space left on device: the filesystem of {} has {free} bytes free; free space or write the run elsewhere (--out DIR). {message}",
+                run_dir.display()
+            ))
+        }
+        _ => error,
+    }
+}
+
 /// `uavbs live RUN_DIR`: the dashboard of a running (or finished) run directory, until q.
 pub fn live(run_dir: &Path) -> Result<(), CliError> {
     use std::io::IsTerminal;
@@ -120,6 +141,7 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
             std::process::id(),
         )
     });
+    claim_output_dir(&run_dir, options.existing)?;
     let live = match (options.live, &options.engine) {
         (false, _) => None,
         (true, EngineChoice::Processes { mode, .. }) => {
@@ -169,7 +191,7 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
                     }
                 }
             }
-            outcome?
+            outcome.map_err(|e| explain_full_disk(&run_dir, e))?
         }
     };
     if summary.engine == "ipc" {

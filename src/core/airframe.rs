@@ -86,6 +86,9 @@ pub enum FidelityModel {
     Realistic,
 }
 
+/// The most integration substeps per control step (the realistic model).
+pub const MAX_SUBSTEPS: u32 = 1000;
+
 /// Airframe configuration (`[airframe]` in the scenario file).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -126,8 +129,24 @@ impl Default for AirframeParams {
 impl AirframeParams {
     /// Pushes one problem per bad value, with dotted keys under `key`.
     pub fn check(&self, key: &str, problems: &mut Problems) {
+        use crate::core::config::limits::{ACCELERATION, SPEED, TIME};
         problems.positive(&format!("{key}.min_airspeed_mps"), self.min_airspeed_mps);
         problems.positive(&format!("{key}.max_airspeed_mps"), self.max_airspeed_mps);
+        problems.at_most(
+            &format!("{key}.max_airspeed_mps"),
+            self.max_airspeed_mps,
+            SPEED,
+        );
+        problems.at_most(
+            &format!("{key}.max_along_accel_mps2"),
+            self.max_along_accel_mps2,
+            ACCELERATION,
+        );
+        problems.at_most(
+            &format!("{key}.roll_time_constant_s"),
+            self.roll_time_constant_s,
+            TIME,
+        );
         if self.min_airspeed_mps.is_finite()
             && self.max_airspeed_mps.is_finite()
             && self.max_airspeed_mps < self.min_airspeed_mps
@@ -153,11 +172,11 @@ impl AirframeParams {
             &format!("{key}.roll_time_constant_s"),
             self.roll_time_constant_s,
         );
-        if self.substeps == 0 {
+        if !(1..=MAX_SUBSTEPS).contains(&self.substeps) {
             problems.push(Problem::error(
                 format!("{key}.substeps"),
                 self.substeps,
-                "must be at least 1",
+                format!("must be between 1 and {MAX_SUBSTEPS} (each substep costs every vehicle every tick)"),
             ));
         }
         self.wind.check(&format!("{key}.wind"), problems);

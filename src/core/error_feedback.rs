@@ -48,9 +48,16 @@ impl ErrorFeedbackParams {
             &format!("{key}.speed_hold_gain_per_s"),
             self.speed_hold_gain_per_s,
         );
+        use crate::core::config::limits::{ACCELERATION, SPEED};
         problems.positive(&format!("{key}.max_accel_mps2"), self.max_accel_mps2);
+        problems.at_most(
+            &format!("{key}.max_accel_mps2"),
+            self.max_accel_mps2,
+            ACCELERATION,
+        );
         problems.positive(&format!("{key}.min_speed_mps"), self.min_speed_mps);
         problems.positive(&format!("{key}.max_speed_mps"), self.max_speed_mps);
+        problems.at_most(&format!("{key}.max_speed_mps"), self.max_speed_mps, SPEED);
         if self.min_speed_mps.is_finite()
             && self.max_speed_mps.is_finite()
             && self.min_speed_mps > self.max_speed_mps

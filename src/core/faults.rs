@@ -162,8 +162,19 @@ impl FaultsConfig {
     /// Pushes one problem per bad value. `vehicles` is the fleet size (ids must be below it),
     /// `dt_s` the control interval (two events of one target must fall on different ticks).
     pub fn check(&self, key: &str, vehicles: usize, dt_s: f64, problems: &mut Problems) {
+        use crate::core::config::limits::DISTANCE;
         problems.positive(&format!("{key}.failsafe_radius_m"), self.failsafe_radius_m);
+        problems.at_most(
+            &format!("{key}.failsafe_radius_m"),
+            self.failsafe_radius_m,
+            DISTANCE,
+        );
         problems.positive(&format!("{key}.recovery_error_m"), self.recovery_error_m);
+        problems.at_most(
+            &format!("{key}.recovery_error_m"),
+            self.recovery_error_m,
+            DISTANCE,
+        );
         for (i, e) in self.events.iter().enumerate() {
             check_event(&format!("{key}.events[{i}]"), e, vehicles, problems);
         }
@@ -229,7 +240,14 @@ fn to_tick_len(duration_s: f64, dt_s: f64) -> u64 {
 }
 
 fn check_event(key: &str, e: &FaultEvent, vehicles: usize, p: &mut Problems) {
+    use crate::core::config::limits::TIME;
     p.non_negative(&format!("{key}.t_s"), e.t_s);
+    p.at_most(&format!("{key}.t_s"), e.t_s, TIME);
+    for (name, value) in [("duration_s", e.duration_s), ("delay_s", e.delay_s)] {
+        if let Some(v) = value {
+            p.at_most(&format!("{key}.{name}"), v, TIME);
+        }
+    }
     match (e.target, e.id) {
         (FaultTarget::Vehicle, None) => p.push(Problem::error(
             format!("{key}.id"),

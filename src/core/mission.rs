@@ -255,9 +255,20 @@ impl MissionPlan {
             ),
         };
         let duration_s = config.scenario.duration_s.unwrap_or(natural_end_s);
+        let ticks = to_tick(duration_s).max(1);
+        // Validation refuses such configurations; a configuration built in code meets it here.
+        let max_ticks = crate::core::config::limits::MAX_TICKS;
+        if ticks > max_ticks {
+            return Err(PlanError {
+                key: "control.dt_s".into(),
+                reason: format!(
+                    "{duration_s} s at a step of {dt_s} s are {ticks} ticks, more than {max_ticks}: use a longer step or a shorter run"
+                ),
+            });
+        }
         Ok(MissionPlan {
             dt_s,
-            ticks: to_tick(duration_s).max(1),
+            ticks,
             vehicles,
             kind,
         })

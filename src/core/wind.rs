@@ -59,15 +59,24 @@ impl WindParams {
 
     /// Pushes one problem per bad value, with dotted keys under `key`.
     pub fn check(&self, key: &str, problems: &mut Problems) {
-        problems.finite(&format!("{key}.velocity_mps[0]"), self.velocity_mps[0]);
-        problems.finite(&format!("{key}.velocity_mps[1]"), self.velocity_mps[1]);
+        use crate::core::config::limits::{DISTANCE, SPEED};
+        for (i, v) in self.velocity_mps.iter().enumerate() {
+            problems.finite(&format!("{key}.velocity_mps[{i}]"), *v);
+            problems.at_most(&format!("{key}.velocity_mps[{i}]"), *v, SPEED);
+        }
         if let Turbulence::Dryden {
             sigma_mps,
             length_scale_m,
         } = self.turbulence
         {
             problems.non_negative(&format!("{key}.turbulence.sigma_mps"), sigma_mps);
+            problems.at_most(&format!("{key}.turbulence.sigma_mps"), sigma_mps, SPEED);
             problems.positive(&format!("{key}.turbulence.length_scale_m"), length_scale_m);
+            problems.at_most(
+                &format!("{key}.turbulence.length_scale_m"),
+                length_scale_m,
+                DISTANCE,
+            );
             if sigma_mps.is_finite() && sigma_mps > 10.0 {
                 problems.push(Problem::warning(
                     format!("{key}.turbulence.sigma_mps"),

@@ -6,6 +6,7 @@ use crate::fleet::processes::launcher::{run_ipc, LaunchOptions};
 use crate::fleet::processes::TimeMode;
 use crate::fleet::run::{run_inprocess, RunError};
 use crate::fleet::scenario::{config_text, ScenarioError};
+use crate::output::run_dir::{claim_output_dir, ExistingOutput, OutputDirError};
 use crate::output::summary::Summary;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -299,6 +300,8 @@ pub enum CompareError {
     },
     #[error("{0}")]
     Figure(String),
+    #[error("{0}")]
+    Output(#[from] OutputDirError),
 }
 
 impl CompareError {
@@ -307,6 +310,7 @@ impl CompareError {
         match self {
             CompareError::Scenario(_) | CompareError::Config(_) => 2,
             CompareError::Run(_) | CompareError::Write { .. } | CompareError::Figure(_) => 1,
+            CompareError::Output(e) => e.exit_code(),
         }
     }
 }
@@ -316,6 +320,9 @@ pub struct CompareOptions {
     pub out: PathBuf,
     pub ipc: bool,
     pub overrides: Vec<String>,
+    /// What to do when `out` already holds files (earlier variants' processes/*.json would be
+    /// merged into the new runs).
+    pub existing: ExistingOutput,
 }
 
 /// Flies every variant into `out/<n>-<label>/`, and again with one vehicle process killed into
@@ -324,6 +331,9 @@ pub struct CompareOptions {
 /// the table.
 pub fn compare(options: &CompareOptions) -> Result<Vec<Vec<String>>, CompareError> {
     let (name, base_text) = config_text(options.config.as_deref())?;
+    // A --set that cannot work fails before --force clears anything.
+    config::parse_with_overrides(&name, &base_text, &options.overrides)?;
+    claim_output_dir(&options.out, options.existing)?;
     std::fs::create_dir_all(&options.out).map_err(|source| CompareError::Write {
         path: options.out.clone(),
         source,

@@ -3,6 +3,7 @@
 //! workflow of formation error against look-ahead, gain, update rate or wind.
 use crate::core::config::{self, Config, ConfigError};
 use crate::fleet::run::{run_inprocess, RunError};
+use crate::output::run_dir::{claim_output_dir, ExistingOutput, OutputDirError};
 use crate::output::summary::Summary;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -48,6 +49,8 @@ pub enum SweepError {
     },
     #[error("--threads {threads}: {reason}")]
     Threads { threads: usize, reason: String },
+    #[error("{0}")]
+    Output(#[from] OutputDirError),
 }
 
 /// One swept key and the values it takes, in the order given.
@@ -158,6 +161,8 @@ pub struct SweepOptions {
     pub out: PathBuf,
     /// Runs at a time.
     pub threads: usize,
+    /// What to do when `out` already holds files.
+    pub existing: ExistingOutput,
 }
 
 /// One row of `sweep.csv`.
@@ -215,6 +220,7 @@ pub fn run_sweep(options: &SweepOptions) -> Result<Vec<SweepRow>, SweepError> {
         .enumerate()
         .map(|(run, p)| parse(options, run, &p.overrides()))
         .collect::<Result<Vec<Config>, SweepError>>()?;
+    claim_output_dir(&options.out, options.existing)?;
     std::fs::create_dir_all(&options.out).map_err(|source| SweepError::Io {
         path: options.out.clone(),
         source,

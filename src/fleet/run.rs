@@ -7,7 +7,7 @@ use crate::engine::accounting::messages::Ledger;
 use crate::engine::inproc::InProcessLink;
 use crate::engine::inproc_faults::{FaultyInProcessLink, WithFaultLog};
 use crate::output::progress::RunProgress;
-use crate::output::run_dir::{Recorder, CONFIG_TOML, SUMMARY_JSON};
+use crate::output::run_dir::{write_failure, Recorder, CONFIG_TOML, SUMMARY_JSON};
 use crate::output::summary::{decimate, Rejected, Summary};
 use crate::roles::coordinator::AssignmentEvent;
 use crate::roles::lockstep::run_lockstep;
@@ -21,13 +21,24 @@ use std::time::Instant;
 pub enum RunError {
     #[error("{0}")]
     Plan(#[from] PlanError),
-    #[error("run directory {path}: {source} (check that the parent exists and is writable, or pass --out DIR)")]
+    #[error("{}", run_dir_failure(.path, .source))]
     Io {
         path: PathBuf,
         source: std::io::Error,
     },
     #[error("{0}")]
     Runtime(String),
+}
+
+fn run_dir_failure(path: &Path, source: &std::io::Error) -> String {
+    if source.kind() == std::io::ErrorKind::StorageFull {
+        write_failure(path, source)
+    } else {
+        format!(
+            "run directory {}: {source} (check that the parent exists and is writable, or pass --out DIR)",
+            path.display()
+        )
+    }
 }
 
 pub(crate) fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
@@ -244,7 +255,8 @@ pub fn run_inprocess_with_faults(config: &Config, run_dir: &Path) -> Result<Summ
     let fleet = Fleet::build(config)?;
     let plan = fleet.plan.clone();
     let (mut link, mut plant) = FaultyInProcessLink::new(config, fleet);
-    let recorder = Recorder::create(run_dir, epsilon_of(config)).map_err(io_error(run_dir))?;
+    let recorder = Recorder::with_output(run_dir, epsilon_of(config), config.output)
+        .map_err(io_error(run_dir))?;
     let figures =
         |link: &FaultyInProcessLink, plant: &Plant, recorder: &Recorder, completed: bool| {
             let mut summary = assemble_summary(

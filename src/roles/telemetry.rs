@@ -26,7 +26,39 @@ pub struct TelemetryRow {
     pub status: Status,
 }
 
+/// A quantity of a telemetry row that is not a finite number: the simulation diverged.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NonFinite {
+    /// The column, as telemetry.csv names it.
+    pub quantity: &'static str,
+    pub value: f64,
+}
+
 impl TelemetryRow {
+    /// The first column of this row that holds NaN or ±∞, if any. One pass over numbers the
+    /// row already holds: cheap beside formatting the row.
+    pub fn first_non_finite(&self) -> Option<NonFinite> {
+        [
+            ("t_s", self.t_s),
+            ("x_m", self.x_m),
+            ("y_m", self.y_m),
+            ("z_m", self.z_m),
+            ("heading_rad", self.heading_rad),
+            ("speed_mps", self.speed_mps),
+            ("lat_accel_mps2", self.lat_accel_mps2),
+            ("along_accel_mps2", self.along_accel_mps2),
+            ("ref_x_m", self.ref_x_m),
+            ("ref_y_m", self.ref_y_m),
+            ("vp_x_m", self.vp_x_m),
+            ("vp_y_m", self.vp_y_m),
+            ("tracking_error_m", self.tracking_error_m),
+            ("airspeed_mps", self.airspeed_mps),
+        ]
+        .into_iter()
+        .find(|(_, value)| !value.is_finite())
+        .map(|(quantity, value)| NonFinite { quantity, value })
+    }
+
     /// A row of `vehicle` at `t_s` in `stage`, every figure 0, flown by its own controller: the
     /// starting point of rows built by hand (tests, tools) with struct-update syntax.
     pub fn blank(t_s: f64, vehicle: u32, stage: Stage) -> TelemetryRow {

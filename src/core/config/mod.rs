@@ -1,5 +1,6 @@
 //! Scenario configuration: the TOML schema, defaults, validation and `--set` overrides.
 //! Pure: it takes text and returns values or errors; reading files is the caller's job.
+pub mod limits;
 mod locate;
 mod output;
 mod overrides;

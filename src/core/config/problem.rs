@@ -1,4 +1,5 @@
 //! What is wrong with a configuration value, phrased for the person who wrote the file.
+use super::limits::Limit;
 use std::fmt;
 
 /// One invalid value: the dotted key that holds it, the value found, and what is allowed.
@@ -62,6 +63,16 @@ impl fmt::Display for Problem {
 #[derive(Debug, Default, Clone)]
 pub struct Problems(pub Vec<Problem>);
 
+/// A number as a person reads it: 1e-300 and 1e300 in exponent form rather than 300 digits.
+pub fn number(value: f64) -> String {
+    let magnitude = value.abs();
+    if value != 0.0 && value.is_finite() && !(1e-4..1e7).contains(&magnitude) {
+        format!("{value:e}")
+    } else {
+        value.to_string()
+    }
+}
+
 impl Problems {
     pub fn push(&mut self, problem: Problem) {
         self.0.push(problem);
@@ -72,7 +83,7 @@ impl Problems {
         if !(value.is_finite() && value > 0.0) {
             self.push(Problem::error(
                 key,
-                value,
+                number(value),
                 "must be a finite number greater than 0",
             ));
         }
@@ -81,14 +92,22 @@ impl Problems {
     /// Reports `key` unless `value` is finite and ≥ 0.
     pub fn non_negative(&mut self, key: &str, value: f64) {
         if !(value.is_finite() && value >= 0.0) {
-            self.push(Problem::error(key, value, "must be a finite number ≥ 0"));
+            self.push(Problem::error(
+                key,
+                number(value),
+                "must be a finite number ≥ 0",
+            ));
         }
     }
 
     /// Reports `key` unless `value` is finite.
     pub fn finite(&mut self, key: &str, value: f64) {
         if !value.is_finite() {
-            self.push(Problem::error(key, value, "must be a finite number"));
+            self.push(Problem::error(
+                key,
+                number(value),
+                "must be a finite number",
+            ));
         }
     }
 
@@ -97,8 +116,47 @@ impl Problems {
         if !(value.is_finite() && value >= lo && value <= hi) {
             self.push(Problem::error(
                 key,
-                value,
+                number(value),
                 format!("must be between {lo} and {hi}"),
+            ));
+        }
+    }
+
+    /// Reports `key` when the finite `value` exceeds `limit` in magnitude (a non-finite value is
+    /// reported by the range checks, once).
+    pub fn at_most(&mut self, key: &str, value: f64, limit: Limit) {
+        if value.is_finite() && value.abs() > limit.max {
+            let (side, max) = if value < 0.0 {
+                ("at least", -limit.max)
+            } else {
+                ("at most", limit.max)
+            };
+            self.push(Problem::error(
+                key,
+                number(value),
+                format!(
+                    "must be {side} {} {} ({}): use a value within ±{}",
+                    number(max),
+                    limit.unit,
+                    limit.reason,
+                    number(limit.max)
+                ),
+            ));
+        }
+    }
+
+    /// [`Problems::at_most`] for both coordinates of a point.
+    pub fn point_within(&mut self, key: &str, point: &[f64; 2], limit: Limit) {
+        if point.iter().all(|c| c.is_finite()) && point.iter().any(|c| c.abs() > limit.max) {
+            self.push(Problem::error(
+                key,
+                format!("[{}, {}]", point[0], point[1]),
+                format!(
+                    "each coordinate must be within ±{} {} ({}): move the point closer to the origin",
+                    number(limit.max),
+                    limit.unit,
+                    limit.reason
+                ),
             ));
         }
     }

@@ -1,5 +1,7 @@
 //! Range and consistency checks over a parsed configuration. Every problem names its dotted key;
 //! `locate` adds the line.
+use super::limits::{self, DISTANCE, SPEED, TIME};
+use super::problem::number;
 use super::schema::*;
 use super::{Problem, Problems};
 use crate::core::geometry::{vec2, Vec2};
@@ -16,21 +18,29 @@ const MAX_OVERLAPS_COUNTED: usize = 10_000;
 
 pub(super) fn check(config: &Config) -> Problems {
     let mut p = Problems::default();
-    if config.scenario.name.trim().is_empty() {
-        p.push(Problem::error(
-            "scenario.name",
-            "\"\"",
-            "must name the scenario (it names the run directory)",
-        ));
-    }
+    check_name(&config.scenario.name, &mut p);
     if let Some(d) = config.scenario.duration_s {
         p.positive("scenario.duration_s", d);
+        p.at_most("scenario.duration_s", d, TIME);
     }
     let c = &config.control;
-    p.positive("control.dt_s", c.dt_s);
+    if !(c.dt_s.is_finite() && (limits::MIN_DT_S..=limits::MAX_DT_S).contains(&c.dt_s)) {
+        p.push(Problem::error(
+            "control.dt_s",
+            number(c.dt_s),
+            format!(
+                "must be between {} s (1 kHz control) and {} s: use a step in that range (the paper's is 1 s)",
+                limits::MIN_DT_S,
+                limits::MAX_DT_S
+            ),
+        ));
+    }
     p.positive("control.lookahead_m", c.lookahead_m);
+    p.at_most("control.lookahead_m", c.lookahead_m, DISTANCE);
     p.positive("control.cruise_speed_mps", c.cruise_speed_mps);
+    p.at_most("control.cruise_speed_mps", c.cruise_speed_mps, SPEED);
     p.finite("control.altitude_m", c.altitude_m);
+    p.at_most("control.altitude_m", c.altitude_m, DISTANCE);
     config.error_feedback.check("error_feedback", &mut p);
     config.airframe.check("airframe", &mut p);
     config.energy.check("energy", &mut p);
@@ -65,8 +75,179 @@ pub(super) fn check(config: &Config) -> Problems {
         Mission::Formation(m) => m.start_positions.len(),
         Mission::FollowPath(_) => 1,
     };
+    if vehicles > limits::MAX_VEHICLES {
+        p.push(Problem::error(
+            "mission.start_positions",
+            format!("{vehicles} vehicles"),
+            format!(
+                "a fleet has at most {} vehicles (the plant, the assignment and the statistics hold every one): fly fewer",
+                limits::MAX_VEHICLES
+            ),
+        ));
+    }
     config.faults.check("faults", vehicles, c.dt_s, &mut p);
+    if !p.has_errors() {
+        check_run_length(config, vehicles, &mut p);
+    }
     p
+}
+
+/// The scenario name becomes the run directory's name under `runs/`: one plain path component,
+/// so that no name writes outside it.
+fn check_name(name: &str, p: &mut Problems) {
+    use std::path::{Component, Path};
+    let single_component = matches!(
+        Path::new(name).components().collect::<Vec<_>>().as_slice(),
+        [Component::Normal(part)] if *part == std::ffi::OsStr::new(name)
+    );
+    let problem = if name.trim().is_empty() {
+        Some("must name the scenario (it names the run directory)".to_string())
+    } else if name.contains('\0') || !single_component {
+        Some(
+            "must be a single file-name component (it names the run directory under runs/): \
+             no `/`, no NUL, not `.` or `..`; e.g. \"paper-hexagon\""
+                .to_string(),
+        )
+    } else if name.len() > limits::MAX_NAME_BYTES {
+        Some(format!(
+            "is {} bytes long; at most {} (it names the run directory): shorten it",
+            name.len(),
+            limits::MAX_NAME_BYTES
+        ))
+    } else {
+        None
+    };
+    if let Some(allowed) = problem {
+        p.push(Problem::error(
+            "scenario.name",
+            format!("{name:?}"),
+            allowed,
+        ));
+    }
+}
+
+/// How long the run simulates, and which key decides it.
+struct PlannedSpan {
+    duration_s: f64,
+    key: &'static str,
+}
+
+/// The simulated span of a valid configuration (each of its terms bounded on its own), or None
+/// when a term already exceeds [`TIME`] (reported here, naming the key that makes it so).
+fn planned_span(config: &Config, p: &mut Problems) -> Option<PlannedSpan> {
+    if let Some(duration_s) = config.scenario.duration_s {
+        return Some(PlannedSpan {
+            duration_s,
+            key: "scenario.duration_s",
+        });
+    }
+    match &config.mission {
+        Mission::FollowPath(m) => Some(PlannedSpan {
+            duration_s: m.duration_s,
+            key: "mission.duration_s",
+        }),
+        Mission::Formation(m) => {
+            let area_a = vec2(m.area_a[0], m.area_a[1]);
+            // A degenerate path is the plan's error to report; it adds no transfer time here.
+            let length_m = crate::core::mission::group_polyline(area_a, &m.group_path)
+                .map_or(0.0, |path| path.length_m());
+            let transfer_s = length_m / m.group_speed_mps;
+            if transfer_s > TIME.max {
+                p.push(Problem::error(
+                    "mission.group_speed_mps",
+                    number(m.group_speed_mps),
+                    format!(
+                        "the group path is {length_m:.0} m long, so at this speed the transfer takes {transfer_s:.3e} s, \
+                         more than the {} s a run may simulate ({}): use a speed ≥ {:.3e} m/s or a shorter mission.group_path",
+                        TIME.max,
+                        TIME.reason,
+                        length_m / TIME.max
+                    ),
+                ));
+                return None;
+            }
+            Some(PlannedSpan {
+                duration_s: m.transfer_at_s + transfer_s + m.serve_b_duration_s,
+                key: "mission.serve_b_duration_s",
+            })
+        }
+    }
+}
+
+/// Bounds what the whole run costs: its simulated time, ticks, vehicle steps and telemetry rows.
+fn check_run_length(config: &Config, vehicles: usize, p: &mut Problems) {
+    let Some(span) = planned_span(config, p) else {
+        return;
+    };
+    if span.duration_s > TIME.max {
+        p.push(Problem::error(
+            span.key,
+            config_value(config, span.key),
+            format!(
+                "the run would simulate {:.3e} s (mission.transfer_at_s + the transfer along the group path + mission.serve_b_duration_s), \
+                 more than {} s ({}): shorten the timeline or set scenario.duration_s ≤ {}",
+                span.duration_s, TIME.max, TIME.reason, TIME.max
+            ),
+        ));
+        return;
+    }
+    let dt_s = config.control.dt_s;
+    let ticks = (span.duration_s / dt_s).round().max(1.0);
+    if ticks > limits::MAX_TICKS as f64 {
+        p.push(Problem::error(
+            "control.dt_s",
+            number(dt_s),
+            format!(
+                "the run's {:.0} s ({}) take {ticks:.3e} ticks at this step, more than {}: \
+                 use control.dt_s ≥ {:.3e} s or a shorter run",
+                span.duration_s,
+                span.key,
+                limits::MAX_TICKS,
+                span.duration_s / limits::MAX_TICKS as f64
+            ),
+        ));
+        return;
+    }
+    let ticks = ticks as u64;
+    let steps = ticks.saturating_mul(vehicles as u64);
+    if steps > limits::MAX_VEHICLE_STEPS {
+        p.push(Problem::error(
+            "mission.start_positions",
+            format!("{vehicles} vehicles"),
+            format!(
+                "{vehicles} vehicles × {ticks} ticks are {steps:.3e} control steps, more than {:.0e}: \
+                 fly fewer vehicles, a longer control.dt_s or a shorter run",
+                limits::MAX_VEHICLE_STEPS as f64
+            ),
+        ));
+        return;
+    }
+    let every = config.output.telemetry_every_ticks;
+    if every > 0 {
+        let rows = ticks.div_ceil(every) * vehicles as u64;
+        if rows > limits::MAX_TELEMETRY_ROWS {
+            let needed = (ticks * vehicles as u64).div_ceil(limits::MAX_TELEMETRY_ROWS);
+            p.push(Problem::error(
+                "output.telemetry_every_ticks",
+                every,
+                format!(
+                    "telemetry.csv would receive {rows:.3e} rows ({vehicles} vehicles × {} written ticks), more than {:.0e}: \
+                     write every n-th tick with output.telemetry_every_ticks ≥ {needed}, or 0 for none (summary.json still sees every tick)",
+                    ticks.div_ceil(every),
+                    limits::MAX_TELEMETRY_ROWS as f64
+                ),
+            ));
+        }
+    }
+}
+
+/// The value of the key [`planned_span`] names, for the message.
+fn config_value(config: &Config, key: &str) -> String {
+    match (&config.mission, config.scenario.duration_s) {
+        (_, Some(d)) if key == "scenario.duration_s" => number(d),
+        (Mission::FollowPath(m), _) => number(m.duration_s),
+        (Mission::Formation(m), _) => number(m.serve_b_duration_s),
+    }
 }
 
 /// Guidance needs L ≤ 2R for the reference point to lie on a circle the vehicle flies.
@@ -94,6 +275,7 @@ fn check_point(key: &str, point: &[f64; 2], p: &mut Problems) {
             "must be two finite coordinates [x, y] in metres",
         ));
     }
+    p.point_within(key, point, DISTANCE);
 }
 
 fn check_formation(m: &FormationMission, control: &Control, p: &mut Problems) {
@@ -115,15 +297,26 @@ fn check_formation(m: &FormationMission, control: &Control, p: &mut Problems) {
         ("mission.serve_b_radius_m", m.serve_b_radius_m),
     ] {
         p.positive(key, r);
+        p.at_most(key, r, DISTANCE);
         warn_lookahead_vs_radius(key, r, control, p);
     }
     p.non_negative("mission.assign_at_s", m.assign_at_s);
+    p.at_most("mission.assign_at_s", m.assign_at_s, TIME);
+    p.at_most("mission.transfer_at_s", m.transfer_at_s, TIME);
     p.positive("mission.group_speed_mps", m.group_speed_mps);
+    p.at_most("mission.group_speed_mps", m.group_speed_mps, SPEED);
     p.positive("mission.join_tolerance_m", m.join_tolerance_m);
+    p.at_most("mission.join_tolerance_m", m.join_tolerance_m, DISTANCE);
     p.non_negative("mission.serve_b_duration_s", m.serve_b_duration_s);
+    p.at_most("mission.serve_b_duration_s", m.serve_b_duration_s, TIME);
     p.non_negative(
         "mission.loose_coupling_epsilon_m",
         m.loose_coupling_epsilon_m,
+    );
+    p.at_most(
+        "mission.loose_coupling_epsilon_m",
+        m.loose_coupling_epsilon_m,
+        DISTANCE,
     );
     if m.transfer_at_s.is_finite() && m.assign_at_s.is_finite() && m.transfer_at_s <= m.assign_at_s
     {
@@ -141,6 +334,20 @@ fn check_formation(m: &FormationMission, control: &Control, p: &mut Problems) {
     let Ok(offsets) = m.formation.offsets() else {
         return;
     };
+    if let Some((slot, far)) = offsets
+        .iter()
+        .enumerate()
+        .find(|(_, o)| !(o.x.abs() <= DISTANCE.max && o.y.abs() <= DISTANCE.max))
+    {
+        p.push(Problem::error(
+            "mission.formation",
+            format!("slot {slot} at [{}, {}]", far.x, far.y),
+            format!(
+                "every slot offset must be within ±{} {} ({}): shrink the formation",
+                DISTANCE.max, DISTANCE.unit, DISTANCE.reason
+            ),
+        ));
+    }
     if m.start_positions.len() > offsets.len() && m.surplus == SurplusPolicy::Reject {
         p.push(Problem::error(
             "mission.start_positions",
@@ -206,6 +413,22 @@ fn check_group_path(key: &str, g: &GroupPath, p: &mut Problems) {
         ] {
             p.finite(&format!("{piece_key}.{name}"), v);
         }
+        p.at_most(&format!("{piece_key}.x_from"), piece.x_from, DISTANCE);
+        p.at_most(&format!("{piece_key}.x_to"), piece.x_to, DISTANCE);
+        // |y| ≤ |a| + |m|·max|x| + |b| over the piece: the curve stays in the local frame.
+        let y_bound = piece.a.abs()
+            + piece.m.abs() * piece.x_from.abs().max(piece.x_to.abs())
+            + piece.b.abs();
+        if y_bound.is_finite() && y_bound > DISTANCE.max {
+            p.push(Problem::error(
+                format!("{piece_key}.b"),
+                piece.b,
+                format!(
+                    "with a = {}, m = {} the curve reaches |y| up to {y_bound:.3e} m, beyond ±{} m ({}): use smaller a, m or b",
+                    piece.a, piece.m, DISTANCE.max, DISTANCE.reason
+                ),
+            ));
+        }
         if piece.x_to <= piece.x_from {
             p.push(Problem::error(
                 format!("{piece_key}.x_to"),
@@ -214,11 +437,23 @@ fn check_group_path(key: &str, g: &GroupPath, p: &mut Problems) {
             ));
         }
     }
+    check_vertex_count(&format!("{key}.points"), g.points.len(), p);
     for (i, point) in g.points.iter().enumerate() {
         check_point(&format!("{key}.points[{i}]"), point, p);
     }
     p.positive(&format!("{key}.max_chord_m"), g.max_chord_m);
+    p.at_most(&format!("{key}.max_chord_m"), g.max_chord_m, DISTANCE);
     check_sampling(key, &g.pieces, g.max_chord_m, p);
+}
+
+fn check_vertex_count(key: &str, count: usize, p: &mut Problems) {
+    if count as f64 > MAX_PATH_VERTICES {
+        p.push(Problem::error(
+            key,
+            format!("{count} vertices"),
+            format!("a path has at most {MAX_PATH_VERTICES:.0e} vertices: simplify it"),
+        ));
+    }
 }
 
 /// Refuses a chord so short (or a curve so steep) that sampling the pieces would need more than
@@ -294,14 +529,17 @@ fn check_follow(m: &FollowPathMission, control: &Control, p: &mut Problems) {
     p.finite("mission.initial.heading_deg", m.initial.heading_deg);
     if let Some(v) = m.initial.speed_mps {
         p.positive("mission.initial.speed_mps", v);
+        p.at_most("mission.initial.speed_mps", v, SPEED);
     }
     p.positive("mission.duration_s", m.duration_s);
+    p.at_most("mission.duration_s", m.duration_s, TIME);
     match &m.path {
         PathSpec::Circle {
             centre, radius_m, ..
         } => {
             check_point("mission.path.centre", centre, p);
             p.positive("mission.path.radius_m", *radius_m);
+            p.at_most("mission.path.radius_m", *radius_m, DISTANCE);
             warn_lookahead_vs_radius("mission.path.radius_m", *radius_m, control, p);
         }
         PathSpec::Line { from, to } => {
@@ -323,6 +561,7 @@ fn check_follow(m: &FollowPathMission, control: &Control, p: &mut Problems) {
                     "needs at least two distinct vertices",
                 ));
             }
+            check_vertex_count("mission.path.points", points.len(), p);
             for (i, point) in points.iter().enumerate() {
                 check_point(&format!("mission.path.points[{i}]"), point, p);
             }

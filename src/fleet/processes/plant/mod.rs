@@ -101,7 +101,8 @@ impl PlantProcess {
             all_ready_ms = opening.elapsed().as_secs_f64() * 1e3,
             "every peer is ready"
         );
-        let recorder = Recorder::create(&args.run_dir, epsilon_of(&config))
+        // The configured thinning bounds the disk a run takes (core::config::limits).
+        let recorder = Recorder::with_output(&args.run_dir, epsilon_of(&config), config.output)
             .map_err(io_error(&args.run_dir))?;
         let driver = Rc::new(RefCell::new(FaultDriver::new(&config, plan.vehicles)));
         let link = IpcPlantLink {
