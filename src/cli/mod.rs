@@ -50,6 +50,8 @@ pub enum CliError {
     Fault(#[from] fault::FaultCliError),
     #[error("{0}")]
     BenchIpc(#[from] crate::bench::ipc::BenchIpcError),
+    #[error("{0}")]
+    OutputDir(#[from] crate::output::run_dir::OutputDirError),
     /// Arguments that cannot work as given (a missing run directory, --live without a
     /// terminal, ...): the message says what to pass instead.
     #[error("{0}")]
@@ -69,6 +71,8 @@ impl Failure for CliError {
             CliError::Scenario(_) | CliError::Usage(_) => 2,
             CliError::Run(_) => 1,
             CliError::Sweep(SweepError::Run { .. } | SweepError::Io { .. }) => 1,
+            CliError::Sweep(SweepError::Output(e)) => e.exit_code(),
+            CliError::OutputDir(e) => e.exit_code(),
             CliError::Sweep(_) => 2,
             CliError::Compare(e) => e.exit_code(),
             CliError::Fault(e) => e.exit_code(),
