@@ -47,17 +47,23 @@ fn problems(text: &str) -> (Vec<Problem>, String) {
     }
 }
 
-/// Asserts that exactly one error names `key`, with `value`, at line `line`, and that the whole
-/// message the user sees shows all three.
+/// The one error of `text` for `key` (asserted to be the only one), and the whole message.
 #[track_caller]
-fn assert_names(text: &str, key: &str, value: &str, line: usize) -> Problem {
+fn the_error(text: &str, key: &str) -> (Problem, String) {
     let (problems, message) = problems(text);
     let errors: Vec<&Problem> = problems
         .iter()
         .filter(|p| !p.warning && p.key == key)
         .collect();
     assert_eq!(errors.len(), 1, "errors for `{key}` in {problems:#?}");
-    let problem = errors[0].clone();
+    (errors[0].clone(), message)
+}
+
+/// Asserts that exactly one error names `key`, with `value`, at line `line`, and that the whole
+/// message the user sees shows all three.
+#[track_caller]
+fn assert_names(text: &str, key: &str, value: &str, line: usize) -> Problem {
+    let (problem, message) = the_error(text, key);
     assert_eq!(problem.value, value, "{problem:?}");
     assert_eq!(problem.line, Some(line), "{problem:?}");
     let shown = format!("line {line}: `{key}` = {value}: ");
@@ -757,16 +763,10 @@ proptest! {
     }
 }
 
-/// The one error of `text` for `key` (which must exist), its whole message as the user sees it.
+/// The one error of `text` for `key` (which must exist), as the user sees it.
 #[track_caller]
 fn error_text(text: &str, key: &str) -> String {
-    let (problems, _) = problems(text);
-    let errors: Vec<&Problem> = problems
-        .iter()
-        .filter(|p| !p.warning && p.key == key)
-        .collect();
-    assert_eq!(errors.len(), 1, "errors for `{key}` in {problems:#?}");
-    errors[0].to_string()
+    the_error(text, key).0.to_string()
 }
 
 #[test]

@@ -608,8 +608,14 @@ fn process_fleet_loses_vehicles_in_serve_and_in_transfer_like_the_reference() {
     assert!(fb[1].recovered_after_s.unwrap() <= TRANSFER_RECOVERY_S);
     // Two vehicle processes are gone: their telemetry rows say who flies the airframes.
     let text = String::from_utf8(b).unwrap();
+    let status = column(&text, "status");
     let last: Vec<&str> = text.lines().rev().take(6).collect();
-    assert_eq!(last.iter().filter(|l| l.ends_with(",failsafe")).count(), 2);
+    assert_eq!(
+        last.iter()
+            .filter(|l| l.split(',').nth(status) == Some("failsafe"))
+            .count(),
+        2
+    );
 }
 
 #[test]
@@ -749,11 +755,12 @@ fn uavbs_fault_kills_and_restarts_processes_of_a_running_fleet() {
     assert!(restart.detail.contains("taken back"), "{restart:?}");
     // Vehicle 3 flew on its failsafe between the kill and its return, then on its own again.
     let text = std::fs::read_to_string(run.join("telemetry.csv")).unwrap();
+    let (vehicle, status) = (column(&text, "vehicle"), column(&text, "status"));
     let statuses: Vec<&str> = text
         .lines()
         .skip(1)
-        .filter(|l| l.split(',').nth(1) == Some("3"))
-        .map(|l| l.rsplit(',').next().unwrap())
+        .filter(|l| l.split(',').nth(vehicle) == Some("3"))
+        .map(|l| l.split(',').nth(status).unwrap())
         .collect();
     let first_failsafe = statuses.iter().position(|s| *s == "failsafe").unwrap();
     let back = first_failsafe
@@ -885,8 +892,11 @@ fn a_fleet_killed_with_sigkill_leaves_nothing_that_stops_the_next_launch() {
     // The cut-short run still has a parseable telemetry file and a summary that says so.
     assert_eq!(summary(&doomed)["completed"], false);
     let text = std::fs::read_to_string(doomed.join("telemetry.csv")).unwrap();
+    let columns = text.lines().next().unwrap().split(',').count();
     assert!(
-        text.lines().skip(1).all(|l| l.split(',').count() == 17),
+        text.lines()
+            .skip(1)
+            .all(|l| l.split(',').count() == columns),
         "every row is whole"
     );
 }
@@ -1042,11 +1052,26 @@ fn a_rogue_publisher_is_refused_and_corrupted_messages_are_counted_and_ignored()
     assert!(s["rejected"]["commands"].as_u64().unwrap() >= 4 * EACH);
 }
 
+/// The position of column `name` in the header of telemetry `text`.
+#[track_caller]
+fn column(text: &str, name: &str) -> usize {
+    let header = text.lines().next().expect("a header line");
+    header
+        .split(',')
+        .position(|c| c == name)
+        .unwrap_or_else(|| panic!("telemetry has no column `{name}`: {header}"))
+}
+
 /// Whether the run in `dir` survived: it completed, and every vehicle that flies itself at the
 /// end serves the new area within ε.
 fn survived(out: &Output, dir: &Path) -> bool {
     out.status.success() && {
         let text = std::fs::read_to_string(dir.join("telemetry.csv")).unwrap();
+        let (status, stage, error) = (
+            column(&text, "status"),
+            column(&text, "stage"),
+            column(&text, "tracking_error_m"),
+        );
         let last: Vec<Vec<&str>> = text
             .lines()
             .rev()
@@ -1054,8 +1079,8 @@ fn survived(out: &Output, dir: &Path) -> bool {
             .map(|l| l.split(',').collect())
             .collect();
         last.iter()
-            .filter(|f| f[16] == "ok")
-            .all(|f| f[2] == "serve_b" && f[14].parse::<f64>().unwrap() <= 10.0)
+            .filter(|f| f[status] == "ok")
+            .all(|f| f[stage] == "serve_b" && f[error].parse::<f64>().unwrap() <= 10.0)
     }
 }
 

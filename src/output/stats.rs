@@ -566,6 +566,18 @@ mod tests {
         )
     }
 
+    /// Same count, same max, and means equal to rounding (both `None` without samples).
+    fn agrees(
+        got: (u64, Option<f64>, Option<f64>),
+        expected: (u64, Option<f64>, Option<f64>),
+    ) -> bool {
+        let means = match (got.1, expected.1) {
+            (Some(a), Some(b)) => (a - b).abs() <= 1e-9 * b.max(1.0),
+            (a, b) => a == b,
+        };
+        got.0 == expected.0 && got.2 == expected.2 && means
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
         /// A fleet joining its formation one vehicle at a time, small and large (the nearest-slot
@@ -625,20 +637,14 @@ mod tests {
             prop_assert_eq!(stage_names, ["join", "transfer"]);
             let figures = [f.moving, f.stages[0].figures, f.stages[1].figures];
             for (w, got) in figures.iter().enumerate() {
-                let (samples, mean, max) = brute_figures(&positions[w]);
-                prop_assert_eq!(got.samples, samples);
-                prop_assert_eq!(got.max_position_error_m, max);
-                prop_assert_eq!(got.mean_position_error_m.is_some(), mean.is_some());
-                if let (Some(got), Some(mean)) = (got.mean_position_error_m, mean) {
-                    prop_assert!((got - mean).abs() <= 1e-9 * mean.max(1.0));
-                }
-                let (pairs, mean, max) = brute_figures(&pair_errors[w]);
-                prop_assert_eq!(got.pair_samples, pairs);
-                prop_assert_eq!(got.max_relative_distance_error_m, max);
-                prop_assert_eq!(got.mean_relative_distance_error_m.is_some(), mean.is_some());
-                if let (Some(got), Some(mean)) = (got.mean_relative_distance_error_m, mean) {
-                    prop_assert!((got - mean).abs() <= 1e-9 * mean.max(1.0));
-                }
+                let position = (got.samples, got.mean_position_error_m, got.max_position_error_m);
+                prop_assert!(agrees(position, brute_figures(&positions[w])), "window {w}: {got:?}");
+                let pairs = (
+                    got.pair_samples,
+                    got.mean_relative_distance_error_m,
+                    got.max_relative_distance_error_m,
+                );
+                prop_assert!(agrees(pairs, brute_figures(&pair_errors[w])), "window {w}: {got:?}");
             }
         }
     }
