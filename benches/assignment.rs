@@ -1,12 +1,14 @@
 //! Assignment and formation-check timings. `cargo bench --bench assignment`.
 //!
 //! Instances: vehicles and slots uniform in a 10 km square (seeded ChaCha8), the setting of
-//! issue 7 where scipy's `linear_sum_assignment` is the yardstick (see bench/scipy/).
+//! issue 7 where scipy's `linear_sum_assignment` is the yardstick (see bench/scipy/), and the
+//! instance families of issue 22 at N = 1000 (`assign_family`).
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
 use std::time::Duration;
+use uavbs::core::assignment::families::InstanceFamily;
 use uavbs::core::assignment::{assign_with, AssignmentCost, AssignmentSolver};
 use uavbs::core::formation::{check_loose_coupling, FormationShape};
 use uavbs::core::geometry::{vec2, Vec2};
@@ -53,6 +55,29 @@ fn assignment(c: &mut Criterion) {
     group.finish();
 }
 
+fn assignment_families(c: &mut Criterion) {
+    let mut group = c.benchmark_group("assign_family");
+    group
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(2));
+    for family in InstanceFamily::ALL {
+        let instance = family.instance(1000, 0);
+        group.bench_function(BenchmarkId::new(family.name(), 1000), |b| {
+            b.iter(|| {
+                assign_with(
+                    black_box(&instance.positions),
+                    black_box(&instance.slots),
+                    AssignmentCost::Distance,
+                    AssignmentSolver::Fast,
+                )
+                .unwrap()
+            })
+        });
+    }
+    group.finish();
+}
+
 fn loose_coupling(c: &mut Criterion) {
     let mut group = c.benchmark_group("loose_coupling");
     group
@@ -75,5 +100,5 @@ fn loose_coupling(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, assignment, loose_coupling);
+criterion_group!(benches, assignment, assignment_families, loose_coupling);
 criterion_main!(benches);

@@ -2,6 +2,7 @@
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use uavbs::core::assignment::families::InstanceFamily;
 use uavbs::core::assignment::{
     assign, assign_with, brute_force_min_cost, distance_matrix, is_valid_assignment,
     level_flight_energy_per_metre_j, level_flight_power_w, pairs_cost, solve_min_cost, Assignment,
@@ -620,6 +621,85 @@ fn degenerate_layouts_are_solved_exactly() {
         assert_solvers_agree(&positions, &slots, label);
         assert_solvers_agree(&slots, &positions, label);
     }
+}
+
+#[test]
+fn every_family_equals_brute_force_at_small_sizes() {
+    // Square and rectangular (slots dropped from the end), ties included: the grid families
+    // have many equal optima, so only the objective is compared.
+    let mut checked = 0;
+    for family in InstanceFamily::ALL {
+        for n in 1..=7 {
+            for seed in 0..6 {
+                let instance = family.instance(n, seed);
+                let slots_n = n - (seed as usize % 3).min(n - 1);
+                let (positions, slots) = (&instance.positions, &instance.slots[..slots_n]);
+                let matrix = distance_matrix(positions, slots);
+                let oracle =
+                    pairs_cost(slots_n, &matrix, &brute_force_min_cost(n, slots_n, &matrix));
+                for solver in SOLVERS {
+                    let result =
+                        assign_with(positions, slots, AssignmentCost::Distance, solver).unwrap();
+                    check_consistent(&result, positions, slots);
+                    assert!(
+                        close(result.cost, oracle),
+                        "{} n {n} seed {seed} {solver:?}: {} vs oracle {oracle}",
+                        family.name(),
+                        result.cost
+                    );
+                }
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, 10 * 7 * 6);
+}
+
+#[test]
+fn every_family_equals_lsap_where_the_sparse_solver_warm_starts() {
+    // Above 64 points a square problem starts from the duals of a subsample (recursively:
+    // 300 → 150 → 75 → 38); the answer must still be the dense optimum on every family.
+    for family in InstanceFamily::ALL {
+        for (n, seed) in [(65, 0), (97, 1), (150, 2), (300, 3)] {
+            let instance = family.instance(n, seed);
+            assert_solvers_agree(
+                &instance.positions,
+                &instance.slots,
+                &format!("{} n {n} seed {seed}", family.name()),
+            );
+        }
+    }
+}
+
+#[test]
+fn families_are_reproducible_and_distinct() {
+    for family in InstanceFamily::ALL {
+        let a = family.instance(50, 7);
+        assert_eq!(a, family.instance(50, 7), "{}", family.name());
+        assert_eq!((a.positions.len(), a.slots.len()), (50, 50));
+        assert!(a
+            .positions
+            .iter()
+            .chain(&a.slots)
+            .all(|p| p.x.is_finite() && p.y.is_finite()));
+        assert_ne!(a, family.instance(50, 8), "{}", family.name());
+    }
+    // The shapes the names promise: slots on a 3 km ring, lines 1 m apart, grid cells.
+    let ring = InstanceFamily::FiveClustersToRing.instance(40, 0);
+    assert!(ring.slots.iter().all(|s| (s.norm() - 3000.0).abs() < 1e-9));
+    let lines = InstanceFamily::ParallelLines.instance(40, 0);
+    assert!(lines.positions.iter().all(|p| p.y == 0.0));
+    assert!(lines.slots.iter().all(|s| s.y == 1.0));
+    let grid = InstanceFamily::GridHalfShift.instance(36, 0);
+    let optimum = assign_with(
+        &grid.positions,
+        &grid.slots,
+        AssignmentCost::Distance,
+        AssignmentSolver::Lsap,
+    )
+    .unwrap();
+    // Every vehicle has a slot half a metre away.
+    assert!(close(optimum.cost, 18.0), "{}", optimum.cost);
 }
 
 proptest! {

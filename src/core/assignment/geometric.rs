@@ -6,6 +6,7 @@
 //! vehicle–slot pair: if no pair has a negative reduced cost the sparse optimum is the optimum of
 //! the complete problem (LP duality). Pairs that fail the check join the graph and the solve
 //! resumes, so the result is always exact; only the running time depends on the geometry.
+//! Square problems start from the duals of a subsample (see `solve_warm`).
 //! Where the graph lacks a complete matching (a bunched fleet whose neighbour lists overlap),
 //! a stuck search adds, for every row it reached, the pairs leaving the reached columns with the
 //! smallest reduced cost.
@@ -78,6 +79,8 @@ struct SolveStats {
     violated_pairs_added: usize,
     /// Searches that found no augmenting path and widened the neighbour lists.
     widenings: usize,
+    /// Levels solved from the duals of a subsample.
+    warm_starts: usize,
 }
 
 /// Matches every row point to a distinct column point (rows ≤ cols) minimising the total
@@ -90,7 +93,11 @@ fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, Assi
     let local_rows: Vec<Vec2> = row_order.iter().map(|&i| rows[i]).collect();
     let local_cols: Vec<Vec2> = col_order.iter().map(|&i| cols[i]).collect();
     let mut stats = SolveStats::default();
-    let local = solve_local(&local_rows, &local_cols, &mut stats)?;
+    let local = if rows.len() == cols.len() {
+        solve_warm(&local_rows, &local_cols, &mut stats)?.col_for_row
+    } else {
+        solve_local(&local_rows, &local_cols, &mut stats)?
+    };
     let mut col_for_row = vec![0; rows.len()];
     for (r, c) in local.into_iter().enumerate() {
         col_for_row[row_order[r]] = col_order[c];
@@ -98,18 +105,24 @@ fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, Assi
     Ok(col_for_row)
 }
 
-/// [`solve_rows_into_cols`] on points already in a local order.
+/// [`solve_rows_into_cols`] on points already in a local order, from the nearest-neighbour
+/// graph and zero duals; returns the column of each row.
 fn solve_local(
     rows: &[Vec2],
     cols: &[Vec2],
     stats: &mut SolveStats,
 ) -> Result<Vec<usize>, AssignmentError> {
+    Ok(solve_cold(rows, cols, stats)?.col_for_row)
+}
+
+/// The nearest-neighbour graph solved from zero duals: the optimal matching with its duals.
+fn solve_cold(
+    rows: &[Vec2],
+    cols: &[Vec2],
+    stats: &mut SolveStats,
+) -> Result<SapState, AssignmentError> {
     let (n, m) = (rows.len(), cols.len());
-    // With rows < cols an unmatched column must keep a zero dual, which releasing a matched row
-    // would break: such problems restart from scratch when the graph grows.
-    let square = n == m;
     let col_grid = PointGrid::new(cols);
-    let col_points = PointColumns::new(cols);
     let mut adjacency: Vec<Vec<u32>> = Vec::with_capacity(n);
     let mut scratch = Vec::new();
     for p in rows {
@@ -127,7 +140,129 @@ fn solve_local(
         list.sort_unstable();
         list.dedup();
     }
+    solve_from_graph(rows, cols, adjacency, None, stats)
+}
 
+/// Square problems (in local order) with more rows than this start from duals solved on a
+/// subsample (`solve_warm`); smaller ones, the bottom of the recursion, are solved cold,
+/// which at that size is quick whatever the layout.
+const WARM_START_ABOVE_ROWS: usize = 64;
+/// A warm start solves one point in this many of each side.
+const SUBSAMPLE_STRIDE: usize = 2;
+/// Columns of smallest reduced cost per row in the graph of a warm start.
+const WARM_COLS_PER_ROW: usize = 32;
+/// Rows of smallest reduced cost per column in the graph of a warm start, so that every column
+/// is reachable from rows that want it.
+const WARM_ROWS_PER_COL: usize = 8;
+
+/// A square problem (points in local order) solved from the duals of a subsample.
+///
+/// The nearest-neighbour graph fails where the optimal legs are long against the spacing of
+/// the points: a fleet in a few clusters shares the same few nearest slots, so the graph has
+/// no complete matching and grows towards the dense problem; on a line the optimal legs skip
+/// dozens of neighbours, so the certificate fails round after round. What such an instance
+/// needs is the shape of the optimal dual (the transport potential), and a subsample has
+/// nearly the same: every `SUBSAMPLE_STRIDE`-th point of each side in cell order is solved
+/// (recursively), its duals are extended to every point (the c-transforms
+/// `v_j = min_i d_ij − u_i` over the subsample's rows, then `u_i = min_j d_ij − v_j` over all
+/// columns, which keeps every reduced cost non-negative), and each row is given the columns of
+/// smallest reduced cost instead of the nearest ones. The solve and the certificate then proceed
+/// as from a cold start, so the result is exact whatever the quality of the extension.
+fn solve_warm(
+    rows: &[Vec2],
+    cols: &[Vec2],
+    stats: &mut SolveStats,
+) -> Result<SapState, AssignmentError> {
+    let n = rows.len();
+    debug_assert_eq!(n, cols.len());
+    if n <= WARM_START_ABOVE_ROWS {
+        return solve_cold(rows, cols, stats);
+    }
+    // Striding through the cell order picks an even spread of each side, so the subsample's
+    // distributions, and hence its duals, follow the full sets'.
+    let sample_rows: Vec<Vec2> = rows.iter().step_by(SUBSAMPLE_STRIDE).copied().collect();
+    let sample_cols: Vec<Vec2> = cols.iter().step_by(SUBSAMPLE_STRIDE).copied().collect();
+    let coarse = solve_warm(&sample_rows, &sample_cols, stats)?;
+    let sample_row_points = PointColumns::new(&sample_rows);
+    let v: Vec<f64> = cols
+        .iter()
+        .map(|c| {
+            sample_row_points
+                .x
+                .iter()
+                .zip(&sample_row_points.y)
+                .zip(&coarse.u)
+                .fold(f64::INFINITY, |best, ((&x, &y), &u)| {
+                    best.min(distance(*c, x, y) - u)
+                })
+        })
+        .collect();
+
+    let col_points = PointColumns::new(cols);
+    let mut adjacency: Vec<Vec<u32>> = Vec::with_capacity(n);
+    let mut row_dual = Vec::with_capacity(n);
+    let mut shifted: Vec<(f64, u32)> = Vec::with_capacity(n);
+    let keep = WARM_COLS_PER_ROW.min(n);
+    for p in rows {
+        shifted.clear();
+        shifted.extend(
+            col_points
+                .x
+                .iter()
+                .zip(&col_points.y)
+                .zip(&v)
+                .enumerate()
+                .map(|(c, ((&x, &y), &vc))| (distance(*p, x, y) - vc, c as u32)),
+        );
+        shifted.select_nth_unstable_by(keep - 1, |a, b| a.0.total_cmp(&b.0));
+        let smallest = &shifted[..keep];
+        row_dual.push(smallest.iter().fold(f64::INFINITY, |a, b| a.min(b.0)));
+        let mut list: Vec<u32> = smallest.iter().map(|&(_, c)| c).collect();
+        list.sort_unstable();
+        adjacency.push(list);
+    }
+    let row_points = PointColumns::new(rows);
+    let keep = WARM_ROWS_PER_COL.min(n);
+    for (c, q) in cols.iter().enumerate() {
+        shifted.clear();
+        shifted.extend(
+            row_points
+                .x
+                .iter()
+                .zip(&row_points.y)
+                .zip(&row_dual)
+                .enumerate()
+                .map(|(r, ((&x, &y), &u))| (distance(*q, x, y) - u, r as u32)),
+        );
+        shifted.select_nth_unstable_by(keep - 1, |a, b| a.0.total_cmp(&b.0));
+        for &(_, r) in &shifted[..keep] {
+            adjacency[r as usize].push(c as u32);
+        }
+    }
+    for list in &mut adjacency {
+        list.sort_unstable();
+        list.dedup();
+    }
+    stats.warm_starts += 1;
+    solve_from_graph(rows, cols, adjacency, Some(v), stats)
+}
+
+/// Solves on `adjacency` (sorted column lists per row) and grows it until the duals certify
+/// the matching against every pair. `initial_col_dual`, for square problems only, starts the
+/// column duals somewhere other than zero.
+fn solve_from_graph(
+    rows: &[Vec2],
+    cols: &[Vec2],
+    mut adjacency: Vec<Vec<u32>>,
+    mut initial_col_dual: Option<Vec<f64>>,
+    stats: &mut SolveStats,
+) -> Result<SapState, AssignmentError> {
+    let (n, m) = (rows.len(), cols.len());
+    // With rows < cols an unmatched column must keep a zero dual, which releasing a matched row
+    // would break: such problems restart from scratch when the graph grows.
+    let square = n == m;
+    debug_assert!(square || initial_col_dual.is_none());
+    let col_points = PointColumns::new(cols);
     let mut state = SapState::new(n, m);
     let mut fresh = true;
     let mut check_all = true;
@@ -137,6 +272,9 @@ fn solve_local(
         let graph = build_graph(rows, &col_points, &adjacency);
         if fresh {
             state = SapState::new(n, m);
+            if let Some(v) = initial_col_dual.take() {
+                state.v = v;
+            }
             state.reduce_rows(&graph);
             fresh = false;
             check_all = true;
@@ -214,7 +352,7 @@ fn solve_local(
         stats.certificate_checks += 1;
         stats.violated_pairs_added += violations.iter().map(|(_, c)| c.len()).sum::<usize>();
         if violations.is_empty() {
-            return Ok(state.col_for_row);
+            return Ok(state);
         }
         for (r, new_cols) in violations {
             merge_sorted(&mut adjacency[r], &new_cols);
@@ -531,6 +669,36 @@ mod tests {
             (total - optimum).abs() <= 1e-9 * optimum,
             "{total} vs {optimum}"
         );
+    }
+
+    #[test]
+    fn warm_start_recurses_and_stays_exact_on_clustered_fleets() {
+        use crate::core::assignment::families::InstanceFamily;
+        for family in [
+            InstanceFamily::FiveClustersToRing,
+            InstanceFamily::ParallelLines,
+        ] {
+            let instance = family.instance(600, 1);
+            let (rows, cols) = (&instance.positions, &instance.slots);
+            let mut stats = SolveStats::default();
+            let state = solve_warm(rows, cols, &mut stats).unwrap();
+            // 600 → 300 → 150 → 75 start warm; 38 points are solved cold.
+            assert_eq!(stats.warm_starts, 4, "{stats:?}");
+            let total: f64 = state
+                .col_for_row
+                .iter()
+                .enumerate()
+                .map(|(r, &c)| (rows[r] - cols[c]).norm())
+                .sum();
+            let matrix = crate::core::assignment::distance_matrix(rows, cols);
+            let dense = crate::core::assignment::solve_min_cost(600, 600, &matrix).unwrap();
+            let optimum = crate::core::assignment::pairs_cost(600, &matrix, &dense);
+            assert!(
+                (total - optimum).abs() <= 1e-9 * optimum,
+                "{}: {total} vs {optimum}",
+                family.name()
+            );
+        }
     }
 
     #[test]

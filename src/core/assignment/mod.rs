@@ -13,17 +13,21 @@
 //! Solvers ([`AssignmentSolver`]), all exact:
 //! - `Lsap`: the `lsap` crate (a port of scipy's `linear_sum_assignment`) on the dense matrix;
 //!   the reference.
-//! - `Sparse`: exploits the geometry. It solves on a sparse graph of near neighbours (shortest
-//!   augmenting paths over a heap) and proves the result optimal for the complete problem with
-//!   the dual variables (no pair may have a negative reduced cost); pairs that fail join the
-//!   graph and the solve resumes. Fastest on vehicles and slots spread over the same area
-//!   (10–25× faster than scipy at 4000–10,000 points, see `bench/scipy/`); on a fleet bunched
-//!   far from its slots it is about as fast as the dense method at 1000 points and 2–3× faster
-//!   at 2000–4000.
+//! - `Sparse`: exploits the geometry. It solves on a sparse graph (shortest augmenting paths
+//!   over a heap) and proves the result optimal for the complete problem with the dual
+//!   variables (no pair may have a negative reduced cost); pairs that fail join the graph and
+//!   the solve resumes. Square problems above 64 points first solve every second point of each
+//!   side (recursively) and start from those duals, with each vehicle's graph made of the slots
+//!   of smallest reduced cost: nearest neighbours alone fail where the legs are long against
+//!   the spacing of the points (a fleet leaving a few bases, points on lines). Rectangular
+//!   problems start from the nearest neighbours and zero duals. Measured against scipy on ten
+//!   instance families (uniform, clusters to rings, polygons and lattices, lines, curves, grids
+//!   with ties, mixed scales) in `bench/runs/2026-12-18-vm-assignment.md`.
 //! - `Fast` (the default): `Lsap` up to about 200 × 200 pairs, `Sparse` above.
 //!
 //! Solvers can differ only in which of several equally good assignments they return.
 mod bottleneck;
+pub mod families;
 mod geometric;
 mod sparse;
 
@@ -83,8 +87,9 @@ impl AssignmentCost {
 pub enum AssignmentSolver {
     /// scipy's shortest augmenting path (the `lsap` crate) on the dense matrix; the reference.
     Lsap,
-    /// Always the sparse near-neighbour graph, certified optimal by the duals against every
-    /// pair and grown until the certificate holds (up to every pair if need be).
+    /// Always the sparse graph (from a subsample's duals for square problems above 64 points,
+    /// near neighbours otherwise), certified optimal by the duals against every pair and grown
+    /// until the certificate holds (up to every pair if need be).
     Sparse,
     /// `Lsap` up to about 200 × 200 pairs, where the sparse set-up costs more than it saves,
     /// `Sparse` above.

@@ -5,7 +5,8 @@
 //! edges and resume: every step keeps the reduced cost `c − u_i − v_j` non-negative on every
 //! edge and zero on matched edges, column duals `v` never increase and unmatched columns keep
 //! `v = 0` (as long as the state is only ever grown from [`SapState::new`]), which together
-//! certify optimality for the rectangular problem too.
+//! certify optimality for the rectangular problem too. A square problem needs only the first
+//! two, so it may start from any column duals (a warm start).
 use super::AssignmentError;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -191,13 +192,15 @@ impl SapState {
         }
     }
 
-    /// Row reduction on a fresh state: u_i = min_j c_ij, and each row takes its cheapest column
-    /// if that column is still free. Keeps every invariant (v stays 0) and saves most of the
-    /// augmentations on geometric instances.
+    /// Row reduction on a fresh matching: u_i = min_j c_ij − v_j, and each row takes its
+    /// cheapest column if that column is still free. Keeps every invariant (from
+    /// [`SapState::new`] v stays 0; a square problem may set v first, to start from the duals
+    /// of a related problem) and saves most of the augmentations on geometric instances.
     pub fn reduce_rows(&mut self, graph: &SparseGraph) {
         for row in 0..graph.rows() {
             let best = graph
                 .edges(row)
+                .map(|(col, cost)| (col, cost - self.v[col]))
                 .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
             if let Some((col, cost)) = best {
                 self.u[row] = cost;
