@@ -2,9 +2,11 @@
 //! directory, plus a comparison page for `uavbs compare`.
 //!
 //! Layout: [`data`] reads the run directory into a [`RunData`] (streaming; large fleets are
-//! sampled), [`figures`] turns a `RunData` into SVG strings (pure), [`html`] turns it into the page
+//! sampled), [`analysis`] computes from it what the figures show beyond the telemetry (pure),
+//! [`figures`] turns a `RunData` into SVG strings (pure), [`html`] turns it into the page
 //! (pure). [`render_run`] and [`render_comparison`] are the only functions that touch files.
 
+pub mod analysis;
 pub mod data;
 pub mod figures;
 pub mod html;
@@ -27,7 +29,7 @@ pub enum ReportError {
         source: std::io::Error,
     },
     /// `summary.json` is not JSON or a field has the wrong shape.
-    #[error("{path}: field `{field}`: {message} (see the run-directory contract, /work/shared/tools/check_run.py)")]
+    #[error("{path}: field `{field}`: {message} (the run-directory contract: README.md, section \"The run directory\")")]
     Summary {
         /// The file.
         path: PathBuf,

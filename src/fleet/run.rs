@@ -1,0 +1,286 @@
+//! A run in one process: the fleet built from its configuration, flown by the in-process
+//! engine (with its fault schedule when it has one), and its run directory written.
+use crate::core::config::{to_toml, Config};
+use crate::core::mission::{MissionPlan, PlanError, PlanKind};
+use crate::engine::accounting::latency::LatencySummary;
+use crate::engine::accounting::messages::Ledger;
+use crate::engine::inproc::InProcessLink;
+use crate::engine::inproc_faults::{FaultyInProcessLink, WithFaultLog};
+use crate::output::progress::RunProgress;
+use crate::output::run_dir::{Recorder, CONFIG_TOML, SUMMARY_JSON};
+use crate::output::summary::{decimate, Rejected, Summary};
+use crate::roles::coordinator::AssignmentEvent;
+use crate::roles::lockstep::run_lockstep;
+use crate::roles::plant::Plant;
+use crate::roles::setup::{epsilon_of, Fleet};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("{0}")]
+    Plan(#[from] PlanError),
+    #[error("run directory {path}: {source} (check that the parent exists and is writable, or pass --out DIR)")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{0}")]
+    Runtime(String),
+}
+
+pub(crate) fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
+    move |source| RunError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// How often the in-process engine moves its progress bar (a clock read per update; indicatif
+/// limits the redraws).
+pub const PROGRESS_EVERY_TICKS: u64 = 32;
+
+/// Creates `run_dir` and writes the effective configuration into it.
+pub fn prepare_run_dir(config: &Config, run_dir: &Path) -> Result<(), RunError> {
+    std::fs::create_dir_all(run_dir).map_err(io_error(run_dir))?;
+    let path = run_dir.join(CONFIG_TOML);
+    std::fs::write(&path, to_toml(config)).map_err(io_error(&path))
+}
+
+/// Everything that goes into summary.json besides the configuration.
+pub struct RunFigures<'a> {
+    pub engine: &'a str,
+    pub mode: &'a str,
+    pub wall_time_s: f64,
+    pub completed: bool,
+    pub recorder: &'a Recorder,
+    pub assignments: Vec<AssignmentEvent>,
+    pub energy_j: Vec<f64>,
+    pub distance_m: Vec<f64>,
+    pub ledger: &'a Ledger,
+    pub latency_ns: Option<BTreeMap<String, LatencySummary>>,
+    pub rejected: Rejected,
+}
+
+pub fn assemble_summary(config: &Config, plan: &MissionPlan, f: RunFigures) -> Summary {
+    let sim_time_s = f.recorder.ticks_recorded as f64 * plan.dt_s;
+    let group_path = match &plan.kind {
+        PlanKind::Formation(p) => decimate(
+            &p.group_path
+                .points()
+                .iter()
+                .map(|v| [v.x, v.y])
+                .collect::<Vec<_>>(),
+            2000,
+        ),
+        PlanKind::Follow(_) => Vec::new(),
+    };
+    Summary {
+        scenario: config.scenario.name.clone(),
+        engine: f.engine.to_string(),
+        mode: f.mode.to_string(),
+        vehicles: plan.vehicles,
+        dt_s: plan.dt_s,
+        ticks: f.recorder.ticks_recorded,
+        sim_time_s,
+        wall_time_s: f.wall_time_s,
+        real_time_factor: if f.wall_time_s > 0.0 {
+            sim_time_s / f.wall_time_s
+        } else {
+            0.0
+        },
+        completed: f.completed,
+        assignments: f.assignments,
+        stages: f.recorder.stats.stages(),
+        formation: f.recorder.stats.formation(),
+        loose_coupling: f.recorder.stats.loose_coupling(),
+        energy_j: f.energy_j,
+        distance_m: f.distance_m,
+        messages: f.ledger.summary(plan.vehicles, sim_time_s),
+        message_rate: f.ledger.rate().series(sim_time_s),
+        message_rate_bin_s: Some(f.ledger.rate().bin_s),
+        latency_ns: f.latency_ns,
+        // Filled by the engines with a transport (the launcher's merge of the processes').
+        latency_histogram_ns: BTreeMap::new(),
+        rejected: f.rejected,
+        deadline_misses: 0,
+        group_path,
+        // Filled by the fault-aware engines (fleet::processes::faults).
+        faults: Vec::new(),
+    }
+}
+
+pub fn write_summary(run_dir: &Path, summary: &Summary) -> Result<(), RunError> {
+    let path = run_dir.join(SUMMARY_JSON);
+    std::fs::write(&path, summary.to_json()).map_err(io_error(&path))
+}
+
+/// Flies the whole mission in this process and writes the run directory.
+pub fn run_inprocess(config: &Config, run_dir: &Path) -> Result<Summary, RunError> {
+    run_inprocess_threads(config, run_dir, 1)
+}
+
+/// [`run_inprocess`] with the vehicles' control steps on `threads` threads; the results are
+/// the same for every thread count.
+pub fn run_inprocess_threads(
+    config: &Config,
+    run_dir: &Path,
+    threads: usize,
+) -> Result<Summary, RunError> {
+    prepare_run_dir(config, run_dir)?;
+    let started = Instant::now();
+    let recorder = Recorder::with_output(run_dir, epsilon_of(config), config.output)
+        .map_err(io_error(run_dir))?;
+    let mut engine = InProcessEngine::new(config, recorder, threads)?;
+    let ticks = engine.plan.ticks;
+    let mut progress = RunProgress::new(ticks as f64 * engine.plan.dt_s);
+    engine.run_ticks_reporting(ticks, &mut progress)?;
+    progress.finish();
+    let summary = engine.summary(config, started.elapsed().as_secs_f64());
+    write_summary(run_dir, &summary)?;
+    Ok(summary)
+}
+
+/// A built in-process fleet that can be flown a number of ticks at a time (runs, benchmarks).
+pub struct InProcessEngine {
+    pub plan: MissionPlan,
+    pub plant: Plant,
+    pub link: InProcessLink,
+    pub recorder: Recorder,
+}
+
+impl InProcessEngine {
+    /// Builds the fleet of `config`, recording into `recorder`, control steps on `threads` threads.
+    pub fn new(config: &Config, recorder: Recorder, threads: usize) -> Result<Self, RunError> {
+        let Fleet {
+            plan,
+            mut plant,
+            coordinator,
+            vehicles,
+        } = Fleet::build(config)?;
+        let link = InProcessLink::new(coordinator, vehicles)
+            .with_threads(threads)
+            .map_err(|e| RunError::Runtime(format!("--threads {threads}: {e}")))?;
+        // The plant integrates the airframes on the same threads.
+        plant.set_thread_pool(link.thread_pool());
+        Ok(InProcessEngine {
+            plan,
+            plant,
+            link,
+            recorder,
+        })
+    }
+
+    /// Flies `ticks` more ticks (the plant's clock may run past the mission's planned end).
+    pub fn run_ticks(&mut self, ticks: u64) -> Result<(), RunError> {
+        self.run_ticks_reporting(ticks, &mut RunProgress::hidden(0.0))
+    }
+
+    /// [`InProcessEngine::run_ticks`], moving `progress` along every
+    /// [`PROGRESS_EVERY_TICKS`] ticks.
+    pub fn run_ticks_reporting(
+        &mut self,
+        ticks: u64,
+        progress: &mut RunProgress,
+    ) -> Result<(), RunError> {
+        let until = self.plant.tick() + ticks;
+        let dt_s = self.plan.dt_s;
+        let pool = self.link.thread_pool();
+        let (plant, link, recorder) = (&mut self.plant, &mut self.link, &mut self.recorder);
+        let mut run = move || {
+            run_lockstep(plant, link, recorder, until, |tick| {
+                if tick % PROGRESS_EVERY_TICKS == 0 {
+                    progress.update(tick as f64 * dt_s);
+                }
+                true
+            })
+            .map_err(|e| RunError::Runtime(e.to_string()))
+        };
+        match pool {
+            // The tick loop runs on one of the pool's threads, so that the parallel parts of a
+            // tick start there without a hand-off and `--threads N` means N threads, not a
+            // waiting caller plus N workers competing for the cores.
+            Some(pool) => pool.install(run),
+            None => run(),
+        }
+    }
+
+    /// The summary of the ticks flown so far.
+    pub fn summary(&self, config: &Config, wall_time_s: f64) -> Summary {
+        assemble_summary(
+            config,
+            &self.plan,
+            RunFigures {
+                engine: "inproc",
+                mode: "lockstep",
+                wall_time_s,
+                completed: true,
+                recorder: &self.recorder,
+                assignments: self.link.coordinator.assignments().to_vec(),
+                energy_j: self.plant.energy_j.clone(),
+                distance_m: self.plant.distance_m.clone(),
+                ledger: &self.link.ledger,
+                latency_ns: None,
+                rejected: Rejected {
+                    commands: self.plant.rejected_commands,
+                    virtual_point_updates: self
+                        .link
+                        .vehicles
+                        .iter()
+                        .map(|v| v.rejected_updates)
+                        .sum(),
+                },
+            },
+        )
+    }
+}
+
+/// Flies `config` in this process with its `[faults]` schedule and writes the run directory
+/// (summary.json is written at the start with `completed: false`, and again at the end).
+pub fn run_inprocess_with_faults(config: &Config, run_dir: &Path) -> Result<Summary, RunError> {
+    prepare_run_dir(config, run_dir)?;
+    let started = Instant::now();
+    let fleet = Fleet::build(config)?;
+    let plan = fleet.plan.clone();
+    let (mut link, mut plant) = FaultyInProcessLink::new(config, fleet);
+    let recorder = Recorder::create(run_dir, epsilon_of(config)).map_err(io_error(run_dir))?;
+    let figures =
+        |link: &FaultyInProcessLink, plant: &Plant, recorder: &Recorder, completed: bool| {
+            let mut summary = assemble_summary(
+                config,
+                &plan,
+                RunFigures {
+                    engine: "inproc",
+                    mode: "lockstep",
+                    wall_time_s: started.elapsed().as_secs_f64(),
+                    completed,
+                    recorder,
+                    assignments: link.coordinator().assignments().to_vec(),
+                    energy_j: plant.energy_j.clone(),
+                    distance_m: plant.distance_m.clone(),
+                    ledger: link.ledger(),
+                    latency_ns: None,
+                    rejected: Rejected {
+                        commands: plant.rejected_commands,
+                        virtual_point_updates: link.rejected_updates(),
+                    },
+                },
+            );
+            summary.faults = link.driver.borrow().log.records().to_vec();
+            summary
+        };
+    write_summary(run_dir, &figures(&link, &plant, &recorder, false))?;
+    let mut sink = WithFaultLog {
+        sink: recorder,
+        driver: link.driver.clone(),
+    };
+    let killed = link.plant_killed.clone();
+    run_lockstep(&mut plant, &mut link, &mut sink, plan.ticks, |_| {
+        !killed.get()
+    })
+    .map_err(|e| RunError::Runtime(e.to_string()))?;
+    let summary = figures(&link, &plant, &sink.sink, !killed.get());
+    write_summary(run_dir, &summary)?;
+    Ok(summary)
+}
