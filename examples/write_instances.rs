@@ -1,9 +1,9 @@
 //! Writes the assignment instance families of issue 22 and times this crate on them.
 //!
 //! `cargo run --release --example write_instances -- DIR [--solver fast|sparse|lsap|dense]
-//! [--families a,b,...] [N ...]` writes, for each family (see
+//! [--families a,b,...] [--seeds S] [N ...]` writes, for each family (see
 //! `uavbs::core::assignment::families`), N (default 100 1000 4000 10000) and seed,
-//! `DIR/{family}_n{N}_s{seed}.f64`: 4·N little-endian f64, first the N vehicle positions (x, y)
+//! `DIR/{family}_n{N}_s{seed}.f64` (S seeds, default 3 up to N = 1000, 2 up to 5000, 1 above): 4·N little-endian f64, first the N vehicle positions (x, y)
 //! and then the N slots (x, y). It then reads each file back, times `assign_with` (the default
 //! `Fast` solver unless `--solver` says otherwise; from the points to the pairs, distances
 //! included) and writes `DIR/ours.json`, which `bench/scipy/compare.py` reads to time scipy on the
@@ -43,6 +43,7 @@ fn parse_solver(name: &str) -> Result<AssignmentSolver, String> {
         "fast" => Ok(AssignmentSolver::Fast),
         "sparse" => Ok(AssignmentSolver::Sparse),
         "lsap" => Ok(AssignmentSolver::Lsap),
+        "dense" => Ok(AssignmentSolver::Dense),
         other => Err(format!(
             "unknown solver {other:?} (fast, sparse, lsap, dense)"
         )),
@@ -51,14 +52,16 @@ fn parse_solver(name: &str) -> Result<AssignmentSolver, String> {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let usage = "usage: write_instances DIR [--solver fast|sparse|lsap|dense] \
-                 [--families a,b,...] [N ...]";
+                 [--families a,b,...] [--seeds S] [N ...]";
     let mut args = std::env::args().skip(1);
     let dir = args.next().ok_or(usage)?;
     let mut solver = AssignmentSolver::Fast;
     let mut families: Vec<InstanceFamily> = InstanceFamily::ALL.to_vec();
     let mut sizes: Vec<usize> = Vec::new();
+    let mut seeds_override: Option<u64> = None;
     while let Some(arg) = args.next() {
         match arg.as_str() {
+            "--seeds" => seeds_override = Some(args.next().ok_or(usage)?.parse()?),
             "--solver" => solver = parse_solver(&args.next().ok_or(usage)?)?,
             "--families" => {
                 let wanted = args.next().ok_or(usage)?;
@@ -82,7 +85,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     fs::create_dir_all(dir)?;
     let mut records = Vec::new();
     for &n in &sizes {
-        let plan = plan(n);
+        let mut plan = plan(n);
+        plan.seeds = seeds_override.unwrap_or(plan.seeds);
         for &family in &families {
             for seed in 0..plan.seeds {
                 let instance = family.instance(n, seed);

@@ -6,7 +6,7 @@
 //! admit a matching of every row (Hopcroft–Karp). The total is then minimised over those pairs
 //! only.
 use super::sparse::{solve_sparse, SparseGraph, NONE};
-use super::{check_matrix, solve_min_cost, AssignmentError, AssignmentSolver};
+use super::{check_matrix, solve_min_cost, solve_min_cost_jv, AssignmentError, AssignmentSolver};
 use std::collections::VecDeque;
 
 /// Bottleneck assignment on a dense row-major matrix; `min(rows, cols)` pairs sorted by row.
@@ -38,7 +38,7 @@ pub(crate) fn solve_bottleneck(
 
     let threshold = bottleneck_threshold(rows, cols, cost);
     match solver {
-        AssignmentSolver::Lsap => {
+        AssignmentSolver::Lsap | AssignmentSolver::Dense => {
             // Any pair above the threshold costs more than every allowed assignment together,
             // so the optimum avoids them; lsap rejects infinite entries, hence a finite penalty.
             let penalty = (rows as f64 + 1.0) * threshold + 1.0;
@@ -46,7 +46,11 @@ pub(crate) fn solve_bottleneck(
                 .iter()
                 .map(|&c| if c <= threshold { c } else { penalty })
                 .collect();
-            solve_min_cost(rows, cols, &capped)
+            if solver == AssignmentSolver::Dense {
+                solve_min_cost_jv(rows, cols, &capped)
+            } else {
+                solve_min_cost(rows, cols, &capped)
+            }
         }
         AssignmentSolver::Sparse | AssignmentSolver::Fast => {
             let mut graph = SparseGraph::new(cols);

@@ -81,6 +81,9 @@ struct SolveStats {
     widenings: usize,
     /// Levels solved from the duals of a subsample.
     warm_starts: usize,
+    /// Vehicle–slot pairs looked at: graph edges scanned by the searches, pairs checked by the
+    /// certificate and by widenings. What a work budget counts.
+    pairs_examined: usize,
 }
 
 /// Matches every row point to a distinct column point (rows ≤ cols) minimising the total
@@ -94,7 +97,7 @@ fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, Assi
     let local_cols: Vec<Vec2> = col_order.iter().map(|&i| cols[i]).collect();
     let mut stats = SolveStats::default();
     let local = if rows.len() == cols.len() {
-        solve_warm(&local_rows, &local_cols, &mut stats)?.col_for_row
+        solve_square(&local_rows, &local_cols, &mut stats)?
     } else {
         solve_local(&local_rows, &local_cols, &mut stats)?
     };
@@ -103,6 +106,24 @@ fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, Assi
         col_for_row[row_order[r]] = col_order[c];
     }
     Ok(col_for_row)
+}
+
+/// A square problem in local order: first from the nearest-neighbour graph under a work
+/// budget, then, if that runs out, from a subsample's duals. Returns the column of each row.
+fn solve_square(
+    rows: &[Vec2],
+    cols: &[Vec2],
+    stats: &mut SolveStats,
+) -> Result<Vec<usize>, AssignmentError> {
+    // Where nearest neighbours are nearly the answer (ties on a grid, short legs) the cold
+    // start finishes within a few certificate checks, far sooner than the warm start's
+    // recursion; elsewhere it is abandoned early and costs a fraction of the warm start.
+    let budget = COLD_ATTEMPT_WORK_PER_PAIR * rows.len() * cols.len();
+    let adjacency = nearest_neighbour_graph(rows, cols);
+    match solve_from_graph(rows, cols, adjacency, None, budget, stats)? {
+        Some(state) => Ok(state.col_for_row),
+        None => Ok(solve_warm(rows, cols, stats)?.col_for_row),
+    }
 }
 
 /// [`solve_rows_into_cols`] on points already in a local order, from the nearest-neighbour
@@ -121,6 +142,14 @@ fn solve_cold(
     cols: &[Vec2],
     stats: &mut SolveStats,
 ) -> Result<SapState, AssignmentError> {
+    let adjacency = nearest_neighbour_graph(rows, cols);
+    solve_from_graph(rows, cols, adjacency, None, usize::MAX, stats)?
+        .ok_or_else(|| AssignmentError::SolverFailed("unlimited solve ran out of work".into()))
+}
+
+/// Each row's `NEAREST_COLS` nearest columns and each column's `NEAREST_ROWS` nearest rows, as
+/// sorted column lists per row.
+fn nearest_neighbour_graph(rows: &[Vec2], cols: &[Vec2]) -> Vec<Vec<u32>> {
     let (n, m) = (rows.len(), cols.len());
     let col_grid = PointGrid::new(cols);
     let mut adjacency: Vec<Vec<u32>> = Vec::with_capacity(n);
@@ -140,8 +169,12 @@ fn solve_cold(
         list.sort_unstable();
         list.dedup();
     }
-    solve_from_graph(rows, cols, adjacency, None, stats)
+    adjacency
 }
+
+/// The cold attempt of a square problem may examine this many pairs per vehicle–slot pair
+/// before it gives way to the warm start (which costs about three per pair and level).
+const COLD_ATTEMPT_WORK_PER_PAIR: usize = 2;
 
 /// Square problems (in local order) with more rows than this start from duals solved on a
 /// subsample (`solve_warm`); smaller ones, the bottom of the recursion, are solved cold,
@@ -201,41 +234,33 @@ fn solve_warm(
     let col_points = PointColumns::new(cols);
     let mut adjacency: Vec<Vec<u32>> = Vec::with_capacity(n);
     let mut row_dual = Vec::with_capacity(n);
-    let mut shifted: Vec<(f64, u32)> = Vec::with_capacity(n);
-    let keep = WARM_COLS_PER_ROW.min(n);
+    let mut reduced = vec![0.0; n];
+    let mut smallest = SmallestSelector::default();
     for p in rows {
-        shifted.clear();
-        shifted.extend(
-            col_points
-                .x
-                .iter()
-                .zip(&col_points.y)
-                .zip(&v)
-                .enumerate()
-                .map(|(c, ((&x, &y), &vc))| (distance(*p, x, y) - vc, c as u32)),
+        for (h, ((&x, &y), &vc)) in reduced
+            .iter_mut()
+            .zip(col_points.x.iter().zip(&col_points.y).zip(&v))
+        {
+            *h = distance(*p, x, y) - vc;
+        }
+        let list = smallest.select(&reduced, WARM_COLS_PER_ROW);
+        row_dual.push(
+            list.iter()
+                .fold(f64::INFINITY, |a, &c| a.min(reduced[c as usize])),
         );
-        shifted.select_nth_unstable_by(keep - 1, |a, b| a.0.total_cmp(&b.0));
-        let smallest = &shifted[..keep];
-        row_dual.push(smallest.iter().fold(f64::INFINITY, |a, b| a.min(b.0)));
-        let mut list: Vec<u32> = smallest.iter().map(|&(_, c)| c).collect();
+        let mut list = list.to_vec();
         list.sort_unstable();
         adjacency.push(list);
     }
     let row_points = PointColumns::new(rows);
-    let keep = WARM_ROWS_PER_COL.min(n);
     for (c, q) in cols.iter().enumerate() {
-        shifted.clear();
-        shifted.extend(
-            row_points
-                .x
-                .iter()
-                .zip(&row_points.y)
-                .zip(&row_dual)
-                .enumerate()
-                .map(|(r, ((&x, &y), &u))| (distance(*q, x, y) - u, r as u32)),
-        );
-        shifted.select_nth_unstable_by(keep - 1, |a, b| a.0.total_cmp(&b.0));
-        for &(_, r) in &shifted[..keep] {
+        for (h, ((&x, &y), &u)) in reduced
+            .iter_mut()
+            .zip(row_points.x.iter().zip(&row_points.y).zip(&row_dual))
+        {
+            *h = distance(*q, x, y) - u;
+        }
+        for &r in smallest.select(&reduced, WARM_ROWS_PER_COL) {
             adjacency[r as usize].push(c as u32);
         }
     }
@@ -244,19 +269,71 @@ fn solve_warm(
         list.dedup();
     }
     stats.warm_starts += 1;
-    solve_from_graph(rows, cols, adjacency, Some(v), stats)
+    solve_from_graph(rows, cols, adjacency, Some(v), usize::MAX, stats)?
+        .ok_or_else(|| AssignmentError::SolverFailed("unlimited solve ran out of work".into()))
+}
+
+/// Finds the indices of the k smallest values of a slice, reusing its buffers between calls.
+#[derive(Default)]
+struct SmallestSelector {
+    sample: Vec<f64>,
+    below: Vec<(f64, u32)>,
+    chosen: Vec<u32>,
+}
+
+impl SmallestSelector {
+    /// The indices of the `k` smallest `values` (any of the tied ones at the boundary), in no
+    /// particular order. A full selection over every value costs far more than computing the
+    /// values, so a threshold is taken from a strided sample first (its k-th smallest is at
+    /// least the k-th smallest of all, so at least k values pass) and only the values below it
+    /// are selected among.
+    fn select(&mut self, values: &[f64], k: usize) -> &[u32] {
+        self.chosen.clear();
+        let n = values.len();
+        if k >= n {
+            self.chosen.extend(0..n as u32);
+            return &self.chosen;
+        }
+        if k == 0 {
+            return &self.chosen;
+        }
+        let stride = (n / (4 * k)).max(1);
+        self.sample.clear();
+        self.sample.extend(values.iter().step_by(stride));
+        let (_, &mut threshold, _) = self.sample.select_nth_unstable_by(k - 1, f64::total_cmp);
+        self.below.clear();
+        self.below.extend(
+            values
+                .iter()
+                .enumerate()
+                .filter(|&(_, &h)| h <= threshold)
+                .map(|(j, &h)| (h, j as u32)),
+        );
+        if self.below.len() > k {
+            self.below
+                .select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+            self.below.truncate(k);
+        }
+        self.chosen.extend(self.below.iter().map(|&(_, j)| j));
+        &self.chosen
+    }
 }
 
 /// Solves on `adjacency` (sorted column lists per row) and grows it until the duals certify
 /// the matching against every pair. `initial_col_dual`, for square problems only, starts the
-/// column duals somewhere other than zero.
+/// column duals somewhere other than zero. Gives up with `None` once more than `work_budget`
+/// pairs were examined (see `SolveStats::pairs_examined`).
 fn solve_from_graph(
     rows: &[Vec2],
     cols: &[Vec2],
     mut adjacency: Vec<Vec<u32>>,
     mut initial_col_dual: Option<Vec<f64>>,
+    work_budget: usize,
     stats: &mut SolveStats,
-) -> Result<SapState, AssignmentError> {
+) -> Result<Option<SapState>, AssignmentError> {
+    let start_work = stats.pairs_examined;
+    // Edges scanned by states dropped on a restart.
+    let mut earlier_edges = 0;
     let (n, m) = (rows.len(), cols.len());
     // With rows < cols an unmatched column must keep a zero dual, which releasing a matched row
     // would break: such problems restart from scratch when the graph grows.
@@ -271,6 +348,7 @@ fn solve_from_graph(
     loop {
         let graph = build_graph(rows, &col_points, &adjacency);
         if fresh {
+            earlier_edges += state.edges_scanned;
             state = SapState::new(n, m);
             if let Some(v) = initial_col_dual.take() {
                 state.v = v;
@@ -280,10 +358,16 @@ fn solve_from_graph(
             check_all = true;
         }
         let mut stuck = None;
+        let budget_left = |state: &SapState, stats: &SolveStats| {
+            stats.pairs_examined - start_work + earlier_edges + state.edges_scanned <= work_budget
+        };
         for r in 0..n {
             if state.col_for_row[r] == NONE && !state.augment(&graph, r) {
                 stuck = Some(r);
                 break;
+            }
+            if !budget_left(&state, stats) {
+                return Ok(None);
             }
         }
         if let Some(stuck_row) = stuck {
@@ -292,6 +376,10 @@ fn solve_from_graph(
             // columns with the smallest reduced cost, the ones the dense method would follow.
             stats.widenings += 1;
             let reached: Vec<usize> = state.last_search_rows().to_vec();
+            stats.pairs_examined += reached.len() * m;
+            if !budget_left(&state, stats) {
+                return Ok(None);
+            }
             for &c in state.last_search_cols() {
                 in_tree[c] = true;
             }
@@ -350,9 +438,15 @@ fn solve_from_graph(
         );
         check_all = false;
         stats.certificate_checks += 1;
+        stats.pairs_examined += violations.pairs_examined;
+        let violations = violations.by_row;
         stats.violated_pairs_added += violations.iter().map(|(_, c)| c.len()).sum::<usize>();
         if violations.is_empty() {
-            return Ok(state);
+            stats.pairs_examined += state.edges_scanned + earlier_edges;
+            return Ok(Some(state));
+        }
+        if !budget_left(&state, stats) {
+            return Ok(None);
         }
         for (r, new_cols) in violations {
             merge_sorted(&mut adjacency[r], &new_cols);
@@ -382,6 +476,14 @@ fn build_graph(rows: &[Vec2], cols: &PointColumns, adjacency: &[Vec<u32>]) -> Sp
     graph
 }
 
+/// What a certificate check found.
+struct Violations {
+    /// Pairs outside the graph with a negative reduced cost, the most negative few per row.
+    by_row: Vec<(usize, Vec<usize>)>,
+    /// Pairs whose reduced cost was tested.
+    pairs_examined: usize,
+}
+
 /// Pairs outside the graph whose reduced cost `d_ij − u_i − v_j` is negative, grouped by row.
 /// Empty means the sparse solution is optimal for the complete problem. Unless `check_all`, only
 /// pairs whose row or column dual changed since the last call are examined (the others were
@@ -393,7 +495,7 @@ fn dual_violations(
     state: &mut SapState,
     in_row: &mut [usize],
     check_all: bool,
-) -> Vec<(usize, Vec<usize>)> {
+) -> Violations {
     let m = cols.x.len();
     let max_abs = |values: &[f64]| values.iter().fold(0.0_f64, |a, &b| a.max(b.abs()));
     // Rounding in the accumulated duals is a few ulps of their magnitude; anything within this
@@ -403,9 +505,11 @@ fn dual_violations(
     // Past a quarter of the columns the branch-free full scan is cheaper than the gather.
     let check_all = check_all || changed_cols.len() * 4 > m;
     let mut violations = Vec::new();
+    let mut pairs_examined = 0;
     for (r, p) in rows.iter().enumerate() {
         let threshold = state.u[r] - tolerance;
         let full_row = check_all || state.dual_changed_rows[r];
+        pairs_examined += if full_row { m } else { changed_cols.len() };
         // Quick pass first: graph edges already satisfy the condition, so a row is certified
         // when no pair at all goes below the threshold. d − v < u − tol ⇔ d < t with
         // t = u + v − tol, tested as t > 0 ∧ d² < t²: no square root, and the OR reduction
@@ -459,7 +563,10 @@ fn dual_violations(
     }
     state.dual_changed_rows.iter_mut().for_each(|f| *f = false);
     state.dual_changed_cols.iter_mut().for_each(|f| *f = false);
-    violations
+    Violations {
+        by_row: violations,
+        pairs_examined,
+    }
 }
 
 /// Uniform grid over a point set for k-nearest-neighbour queries.
@@ -698,6 +805,62 @@ mod tests {
                 "{}: {total} vs {optimum}",
                 family.name()
             );
+        }
+    }
+
+    #[test]
+    fn cold_attempt_solves_grids_and_gives_way_on_clusters() {
+        use crate::core::assignment::families::InstanceFamily;
+        // (family, whether the nearest-neighbour start is expected to finish within budget)
+        for (family, cold_suffices) in [
+            (InstanceFamily::GridHalfShift, true),
+            (InstanceFamily::FiveClustersToRing, false),
+        ] {
+            let instance = family.instance(400, 3);
+            let (rows, cols) = (&instance.positions, &instance.slots);
+            let mut stats = SolveStats::default();
+            let col_for_row = solve_square(rows, cols, &mut stats).unwrap();
+            assert_eq!(
+                stats.warm_starts == 0,
+                cold_suffices,
+                "{}: {stats:?}",
+                family.name()
+            );
+            let total: f64 = col_for_row
+                .iter()
+                .enumerate()
+                .map(|(r, &c)| (rows[r] - cols[c]).norm())
+                .sum();
+            let matrix = crate::core::assignment::distance_matrix(rows, cols);
+            let dense = crate::core::assignment::solve_min_cost(400, 400, &matrix).unwrap();
+            let optimum = crate::core::assignment::pairs_cost(400, &matrix, &dense);
+            assert!(
+                (total - optimum).abs() <= 1e-9 * optimum,
+                "{}: {total} vs {optimum}",
+                family.name()
+            );
+        }
+    }
+
+    #[test]
+    fn selector_returns_the_k_smallest() {
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let mut selector = SmallestSelector::default();
+        for trial in 0..300 {
+            let n = rng.gen_range(1..400);
+            // Few distinct values in half the trials: ties at the boundary.
+            let distinct = if trial % 2 == 0 { 5 } else { 1_000_000 };
+            let values: Vec<f64> = (0..n).map(|_| rng.gen_range(0..distinct) as f64).collect();
+            let k = rng.gen_range(0..=n + 2);
+            let mut got: Vec<f64> = selector
+                .select(&values, k)
+                .iter()
+                .map(|&j| values[j as usize])
+                .collect();
+            got.sort_unstable_by(f64::total_cmp);
+            let mut all = values.clone();
+            all.sort_unstable_by(f64::total_cmp);
+            assert_eq!(got, all[..k.min(n)].to_vec(), "trial {trial}");
         }
     }
 

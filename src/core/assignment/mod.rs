@@ -13,20 +13,26 @@
 //! Solvers ([`AssignmentSolver`]), all exact:
 //! - `Lsap`: the `lsap` crate (a port of scipy's `linear_sum_assignment`) on the dense matrix;
 //!   the reference.
+//! - `Dense`: Jonker–Volgenant with its full initialisation (column reduction, reduction
+//!   transfer, bounded augmenting row reduction) on the dense matrix. Exact, but slower than
+//!   `Lsap` on the near-degenerate families (measured in `bench/runs/2026-12-18-vm-assignment.md`).
 //! - `Sparse`: exploits the geometry. It solves on a sparse graph (shortest augmenting paths
 //!   over a heap) and proves the result optimal for the complete problem with the dual
 //!   variables (no pair may have a negative reduced cost); pairs that fail join the graph and
-//!   the solve resumes. Square problems above 64 points first solve every second point of each
-//!   side (recursively) and start from those duals, with each vehicle's graph made of the slots
-//!   of smallest reduced cost: nearest neighbours alone fail where the legs are long against
-//!   the spacing of the points (a fleet leaving a few bases, points on lines). Rectangular
-//!   problems start from the nearest neighbours and zero duals. Measured against scipy on ten
-//!   instance families (uniform, clusters to rings, polygons and lattices, lines, curves, grids
-//!   with ties, mixed scales) in `bench/runs/2026-12-18-vm-assignment.md`.
+//!   the solve resumes. A square problem is first tried from the nearest-neighbours graph and
+//!   zero duals under a work budget (enough where the legs are short against the spacing, as on
+//!   grids); past the budget it solves every second point of each side (recursively) and starts
+//!   from those duals, with each vehicle's graph made of the slots of smallest reduced cost:
+//!   nearest neighbours alone fail where the legs are long against the spacing of the points (a
+//!   fleet leaving a few bases, points on lines). Rectangular problems start from the nearest
+//!   neighbours and zero duals. Measured against scipy on ten instance families (uniform,
+//!   clusters to rings, polygons and lattices, lines, curves, grids with ties, mixed scales) in
+//!   `bench/runs/2026-12-18-vm-assignment.md`.
 //! - `Fast` (the default): `Lsap` up to about 200 × 200 pairs, `Sparse` above.
 //!
 //! Solvers can differ only in which of several equally good assignments they return.
 mod bottleneck;
+mod dense;
 pub mod families;
 mod geometric;
 mod sparse;
@@ -87,6 +93,8 @@ impl AssignmentCost {
 pub enum AssignmentSolver {
     /// scipy's shortest augmenting path (the `lsap` crate) on the dense matrix; the reference.
     Lsap,
+    /// Jonker–Volgenant with its full initialisation on the dense matrix.
+    Dense,
     /// Always the sparse graph (from a subsample's duals for square problems above 64 points,
     /// near neighbours otherwise), certified optimal by the duals against every pair and grown
     /// until the certificate holds (up to every pair if need be).
@@ -195,6 +203,10 @@ pub fn assign_with(
                 let matrix = distance_matrix(positions, slots);
                 solve_min_cost(positions.len(), slots.len(), &matrix)?
             }
+            AssignmentSolver::Dense => {
+                let matrix = distance_matrix(positions, slots);
+                solve_min_cost_jv(positions.len(), slots.len(), &matrix)?
+            }
             AssignmentSolver::Sparse => geometric::min_total_distance(positions, slots)?,
             AssignmentSolver::Fast => {
                 if positions.len() * slots.len() <= FAST_DENSE_UP_TO_PAIRS {
@@ -284,6 +296,38 @@ pub fn solve_min_cost(
     let (row_ids, col_ids) = lsap::solve(rows, cols, &owned, false)
         .map_err(|e| AssignmentError::SolverFailed(format!("lsap: {e:?}")))?;
     let mut pairs: Vec<(usize, usize)> = row_ids.into_iter().zip(col_ids).collect();
+    pairs.sort_unstable();
+    Ok(pairs)
+}
+
+/// Minimum-sum assignment on a dense row-major `rows × cols` matrix with Jonker–Volgenant.
+/// Returns `min(rows, cols)` (row, column) pairs sorted by row.
+pub fn solve_min_cost_jv(
+    rows: usize,
+    cols: usize,
+    cost: &[f64],
+) -> Result<Vec<(usize, usize)>, AssignmentError> {
+    check_matrix(rows, cols, cost)?;
+    if rows == 0 || cols == 0 {
+        return Ok(Vec::new());
+    }
+    // A rectangular problem becomes square with rows (or columns) of zeros: every completion
+    // costs the same on them, so the optimum restricted to the real ones is the optimum.
+    let n = rows.max(cols);
+    let col_for_row = if rows == cols {
+        dense::solve_square(n, cost).col_for_row
+    } else {
+        let mut square = vec![0.0; n * n];
+        for r in 0..rows {
+            square[r * n..r * n + cols].copy_from_slice(&cost[r * cols..(r + 1) * cols]);
+        }
+        dense::solve_square(n, &square).col_for_row
+    };
+    let mut pairs: Vec<(usize, usize)> = col_for_row
+        .into_iter()
+        .enumerate()
+        .filter(|&(r, c)| r < rows && c < cols)
+        .collect();
     pairs.sort_unstable();
     Ok(pairs)
 }

@@ -160,6 +160,8 @@ pub(crate) struct SapState {
     /// certificate check can skip pairs whose reduced cost cannot have changed.
     pub dual_changed_rows: Vec<bool>,
     pub dual_changed_cols: Vec<bool>,
+    /// Graph edges examined by all searches so far (the work of the augmentations).
+    pub edges_scanned: usize,
     distance: Vec<f64>,
     predecessor: Vec<usize>,
     scanned: Vec<bool>,
@@ -183,6 +185,7 @@ impl SapState {
             v: vec![0.0; cols],
             dual_changed_rows: vec![true; rows],
             dual_changed_cols: vec![true; cols],
+            edges_scanned: 0,
             distance: vec![f64::INFINITY; cols],
             predecessor: vec![NONE; cols],
             scanned: vec![false; cols],
@@ -235,6 +238,7 @@ impl SapState {
             v,
             dual_changed_rows,
             dual_changed_cols,
+            edges_scanned,
             distance,
             predecessor,
             scanned,
@@ -269,6 +273,7 @@ impl SapState {
             scanned_rows.push(row);
             let row_dual = u[row];
             let range = graph.row_start[row]..graph.row_start[row + 1];
+            *edges_scanned += range.len();
             for (&col, &cost) in graph.col_index[range.clone()]
                 .iter()
                 .zip(&graph.cost[range])
