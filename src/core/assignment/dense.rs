@@ -234,9 +234,10 @@ impl DenseState {
             if scanned == ready_end {
                 // Move every column at the least tentative distance to the front of the rest.
                 final_count = scanned;
-                ready_end = scanned + 1;
+                let first_unsorted = scanned + 1;
+                ready_end = first_unsorted;
                 minimum = distance[order[scanned]];
-                for k in ready_end..n {
+                for k in first_unsorted..n {
                     let j = order[k];
                     let d = distance[j];
                     if d <= minimum {

@@ -778,6 +778,23 @@ mod tests {
         );
     }
 
+    /// Asserts that `col_for_row` has the total distance of lsap's optimum, to 1e-9 relative.
+    fn assert_optimal(rows: &[Vec2], cols: &[Vec2], col_for_row: &[usize], label: &str) {
+        let total: f64 = col_for_row
+            .iter()
+            .enumerate()
+            .map(|(r, &c)| (rows[r] - cols[c]).norm())
+            .sum();
+        let matrix = crate::core::assignment::distance_matrix(rows, cols);
+        let (n, m) = (rows.len(), cols.len());
+        let dense = crate::core::assignment::solve_min_cost(n, m, &matrix).unwrap();
+        let optimum = crate::core::assignment::pairs_cost(m, &matrix, &dense);
+        assert!(
+            (total - optimum).abs() <= 1e-9 * optimum,
+            "{label}: {total} vs {optimum}"
+        );
+    }
+
     #[test]
     fn warm_start_recurses_and_stays_exact_on_clustered_fleets() {
         use crate::core::assignment::families::InstanceFamily;
@@ -791,20 +808,7 @@ mod tests {
             let state = solve_warm(rows, cols, &mut stats).unwrap();
             // 600 → 300 → 150 → 75 start warm; 38 points are solved cold.
             assert_eq!(stats.warm_starts, 4, "{stats:?}");
-            let total: f64 = state
-                .col_for_row
-                .iter()
-                .enumerate()
-                .map(|(r, &c)| (rows[r] - cols[c]).norm())
-                .sum();
-            let matrix = crate::core::assignment::distance_matrix(rows, cols);
-            let dense = crate::core::assignment::solve_min_cost(600, 600, &matrix).unwrap();
-            let optimum = crate::core::assignment::pairs_cost(600, &matrix, &dense);
-            assert!(
-                (total - optimum).abs() <= 1e-9 * optimum,
-                "{}: {total} vs {optimum}",
-                family.name()
-            );
+            assert_optimal(rows, cols, &state.col_for_row, family.name());
         }
     }
 
@@ -826,19 +830,7 @@ mod tests {
                 "{}: {stats:?}",
                 family.name()
             );
-            let total: f64 = col_for_row
-                .iter()
-                .enumerate()
-                .map(|(r, &c)| (rows[r] - cols[c]).norm())
-                .sum();
-            let matrix = crate::core::assignment::distance_matrix(rows, cols);
-            let dense = crate::core::assignment::solve_min_cost(400, 400, &matrix).unwrap();
-            let optimum = crate::core::assignment::pairs_cost(400, &matrix, &dense);
-            assert!(
-                (total - optimum).abs() <= 1e-9 * optimum,
-                "{}: {total} vs {optimum}",
-                family.name()
-            );
+            assert_optimal(rows, cols, &col_for_row, family.name());
         }
     }
 
