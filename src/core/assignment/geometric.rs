@@ -6,6 +6,7 @@
 //! vehicle–slot pair: if no pair has a negative reduced cost the sparse optimum is the optimum of
 //! the complete problem (LP duality). Pairs that fail the check join the graph and the solve
 //! resumes, so the result is always exact; only the running time depends on the geometry.
+//! Square problems start from the duals of a subsample (see `solve_warm`).
 //! Where the graph lacks a complete matching (a bunched fleet whose neighbour lists overlap),
 //! a stuck search adds, for every row it reached, the pairs leaving the reached columns with the
 //! smallest reduced cost.
@@ -78,6 +79,11 @@ struct SolveStats {
     violated_pairs_added: usize,
     /// Searches that found no augmenting path and widened the neighbour lists.
     widenings: usize,
+    /// Levels solved from the duals of a subsample.
+    warm_starts: usize,
+    /// Vehicle–slot pairs looked at: graph edges scanned by the searches, pairs checked by the
+    /// certificate and by widenings. What a work budget counts.
+    pairs_examined: usize,
 }
 
 /// Matches every row point to a distinct column point (rows ≤ cols) minimising the total
@@ -90,7 +96,11 @@ fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, Assi
     let local_rows: Vec<Vec2> = row_order.iter().map(|&i| rows[i]).collect();
     let local_cols: Vec<Vec2> = col_order.iter().map(|&i| cols[i]).collect();
     let mut stats = SolveStats::default();
-    let local = solve_local(&local_rows, &local_cols, &mut stats)?;
+    let local = if rows.len() == cols.len() {
+        solve_square(&local_rows, &local_cols, &mut stats)?
+    } else {
+        solve_local(&local_rows, &local_cols, &mut stats)?
+    };
     let mut col_for_row = vec![0; rows.len()];
     for (r, c) in local.into_iter().enumerate() {
         col_for_row[row_order[r]] = col_order[c];
@@ -98,18 +108,50 @@ fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, Assi
     Ok(col_for_row)
 }
 
-/// [`solve_rows_into_cols`] on points already in a local order.
+/// A square problem in local order: first from the nearest-neighbour graph under a work
+/// budget, then, if that runs out, from a subsample's duals. Returns the column of each row.
+fn solve_square(
+    rows: &[Vec2],
+    cols: &[Vec2],
+    stats: &mut SolveStats,
+) -> Result<Vec<usize>, AssignmentError> {
+    // Where nearest neighbours are nearly the answer (ties on a grid, short legs) the cold
+    // start finishes within a few certificate checks, far sooner than the warm start's
+    // recursion; elsewhere it is abandoned early and costs a fraction of the warm start.
+    let budget = COLD_ATTEMPT_WORK_PER_PAIR * rows.len() * cols.len();
+    let adjacency = nearest_neighbour_graph(rows, cols);
+    match solve_from_graph(rows, cols, adjacency, None, budget, stats)? {
+        Some(state) => Ok(state.col_for_row),
+        None => Ok(solve_warm(rows, cols, stats)?.col_for_row),
+    }
+}
+
+/// [`solve_rows_into_cols`] on points already in a local order, from the nearest-neighbour
+/// graph and zero duals; returns the column of each row.
 fn solve_local(
     rows: &[Vec2],
     cols: &[Vec2],
     stats: &mut SolveStats,
 ) -> Result<Vec<usize>, AssignmentError> {
+    Ok(solve_cold(rows, cols, stats)?.col_for_row)
+}
+
+/// The nearest-neighbour graph solved from zero duals: the optimal matching with its duals.
+fn solve_cold(
+    rows: &[Vec2],
+    cols: &[Vec2],
+    stats: &mut SolveStats,
+) -> Result<SapState, AssignmentError> {
+    let adjacency = nearest_neighbour_graph(rows, cols);
+    solve_from_graph(rows, cols, adjacency, None, usize::MAX, stats)?
+        .ok_or_else(|| AssignmentError::SolverFailed("unlimited solve ran out of work".into()))
+}
+
+/// Each row's `NEAREST_COLS` nearest columns and each column's `NEAREST_ROWS` nearest rows, as
+/// sorted column lists per row.
+fn nearest_neighbour_graph(rows: &[Vec2], cols: &[Vec2]) -> Vec<Vec<u32>> {
     let (n, m) = (rows.len(), cols.len());
-    // With rows < cols an unmatched column must keep a zero dual, which releasing a matched row
-    // would break: such problems restart from scratch when the graph grows.
-    let square = n == m;
     let col_grid = PointGrid::new(cols);
-    let col_points = PointColumns::new(cols);
     let mut adjacency: Vec<Vec<u32>> = Vec::with_capacity(n);
     let mut scratch = Vec::new();
     for p in rows {
@@ -127,7 +169,177 @@ fn solve_local(
         list.sort_unstable();
         list.dedup();
     }
+    adjacency
+}
 
+/// The cold attempt of a square problem may examine this many pairs per vehicle–slot pair
+/// before it gives way to the warm start (which costs about three per pair and level).
+const COLD_ATTEMPT_WORK_PER_PAIR: usize = 2;
+
+/// Square problems (in local order) with more rows than this start from duals solved on a
+/// subsample (`solve_warm`); smaller ones, the bottom of the recursion, are solved cold,
+/// which at that size is quick whatever the layout.
+const WARM_START_ABOVE_ROWS: usize = 64;
+/// A warm start solves one point in this many of each side.
+const SUBSAMPLE_STRIDE: usize = 2;
+/// Columns of smallest reduced cost per row in the graph of a warm start.
+const WARM_COLS_PER_ROW: usize = 32;
+/// Rows of smallest reduced cost per column in the graph of a warm start, so that every column
+/// is reachable from rows that want it.
+const WARM_ROWS_PER_COL: usize = 8;
+
+/// A square problem (points in local order) solved from the duals of a subsample.
+///
+/// The nearest-neighbour graph fails where the optimal legs are long against the spacing of
+/// the points: a fleet in a few clusters shares the same few nearest slots, so the graph has
+/// no complete matching and grows towards the dense problem; on a line the optimal legs skip
+/// dozens of neighbours, so the certificate fails round after round. What such an instance
+/// needs is the shape of the optimal dual (the transport potential), and a subsample has
+/// nearly the same: every `SUBSAMPLE_STRIDE`-th point of each side in cell order is solved
+/// (recursively), its duals are extended to every point (the c-transforms
+/// `v_j = min_i d_ij − u_i` over the subsample's rows, then `u_i = min_j d_ij − v_j` over all
+/// columns, which keeps every reduced cost non-negative), and each row is given the columns of
+/// smallest reduced cost instead of the nearest ones. The solve and the certificate then proceed
+/// as from a cold start, so the result is exact whatever the quality of the extension.
+fn solve_warm(
+    rows: &[Vec2],
+    cols: &[Vec2],
+    stats: &mut SolveStats,
+) -> Result<SapState, AssignmentError> {
+    let n = rows.len();
+    debug_assert_eq!(n, cols.len());
+    if n <= WARM_START_ABOVE_ROWS {
+        return solve_cold(rows, cols, stats);
+    }
+    // Striding through the cell order picks an even spread of each side, so the subsample's
+    // distributions, and hence its duals, follow the full sets'.
+    let sample_rows: Vec<Vec2> = rows.iter().step_by(SUBSAMPLE_STRIDE).copied().collect();
+    let sample_cols: Vec<Vec2> = cols.iter().step_by(SUBSAMPLE_STRIDE).copied().collect();
+    let coarse = solve_warm(&sample_rows, &sample_cols, stats)?;
+    let sample_row_points = PointColumns::new(&sample_rows);
+    let v: Vec<f64> = cols
+        .iter()
+        .map(|c| {
+            sample_row_points
+                .x
+                .iter()
+                .zip(&sample_row_points.y)
+                .zip(&coarse.u)
+                .fold(f64::INFINITY, |best, ((&x, &y), &u)| {
+                    best.min(distance(*c, x, y) - u)
+                })
+        })
+        .collect();
+
+    let col_points = PointColumns::new(cols);
+    let mut adjacency: Vec<Vec<u32>> = Vec::with_capacity(n);
+    let mut row_dual = Vec::with_capacity(n);
+    let mut reduced = vec![0.0; n];
+    let mut smallest = SmallestSelector::default();
+    for p in rows {
+        for (h, ((&x, &y), &vc)) in reduced
+            .iter_mut()
+            .zip(col_points.x.iter().zip(&col_points.y).zip(&v))
+        {
+            *h = distance(*p, x, y) - vc;
+        }
+        let list = smallest.select(&reduced, WARM_COLS_PER_ROW);
+        row_dual.push(
+            list.iter()
+                .fold(f64::INFINITY, |a, &c| a.min(reduced[c as usize])),
+        );
+        let mut list = list.to_vec();
+        list.sort_unstable();
+        adjacency.push(list);
+    }
+    let row_points = PointColumns::new(rows);
+    for (c, q) in cols.iter().enumerate() {
+        for (h, ((&x, &y), &u)) in reduced
+            .iter_mut()
+            .zip(row_points.x.iter().zip(&row_points.y).zip(&row_dual))
+        {
+            *h = distance(*q, x, y) - u;
+        }
+        for &r in smallest.select(&reduced, WARM_ROWS_PER_COL) {
+            adjacency[r as usize].push(c as u32);
+        }
+    }
+    for list in &mut adjacency {
+        list.sort_unstable();
+        list.dedup();
+    }
+    stats.warm_starts += 1;
+    solve_from_graph(rows, cols, adjacency, Some(v), usize::MAX, stats)?
+        .ok_or_else(|| AssignmentError::SolverFailed("unlimited solve ran out of work".into()))
+}
+
+/// Finds the indices of the k smallest values of a slice, reusing its buffers between calls.
+#[derive(Default)]
+struct SmallestSelector {
+    sample: Vec<f64>,
+    below: Vec<(f64, u32)>,
+    chosen: Vec<u32>,
+}
+
+impl SmallestSelector {
+    /// The indices of the `k` smallest `values` (any of the tied ones at the boundary), in no
+    /// particular order. A full selection over every value costs far more than computing the
+    /// values, so a threshold is taken from a strided sample first (its k-th smallest is at
+    /// least the k-th smallest of all, so at least k values pass) and only the values below it
+    /// are selected among.
+    fn select(&mut self, values: &[f64], k: usize) -> &[u32] {
+        self.chosen.clear();
+        let n = values.len();
+        if k >= n {
+            self.chosen.extend(0..n as u32);
+            return &self.chosen;
+        }
+        if k == 0 {
+            return &self.chosen;
+        }
+        let stride = (n / (4 * k)).max(1);
+        self.sample.clear();
+        self.sample.extend(values.iter().step_by(stride));
+        let (_, &mut threshold, _) = self.sample.select_nth_unstable_by(k - 1, f64::total_cmp);
+        self.below.clear();
+        self.below.extend(
+            values
+                .iter()
+                .enumerate()
+                .filter(|&(_, &h)| h <= threshold)
+                .map(|(j, &h)| (h, j as u32)),
+        );
+        if self.below.len() > k {
+            self.below
+                .select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+            self.below.truncate(k);
+        }
+        self.chosen.extend(self.below.iter().map(|&(_, j)| j));
+        &self.chosen
+    }
+}
+
+/// Solves on `adjacency` (sorted column lists per row) and grows it until the duals certify
+/// the matching against every pair. `initial_col_dual`, for square problems only, starts the
+/// column duals somewhere other than zero. Gives up with `None` once more than `work_budget`
+/// pairs were examined (see `SolveStats::pairs_examined`).
+fn solve_from_graph(
+    rows: &[Vec2],
+    cols: &[Vec2],
+    mut adjacency: Vec<Vec<u32>>,
+    mut initial_col_dual: Option<Vec<f64>>,
+    work_budget: usize,
+    stats: &mut SolveStats,
+) -> Result<Option<SapState>, AssignmentError> {
+    let start_work = stats.pairs_examined;
+    // Edges scanned by states dropped on a restart.
+    let mut earlier_edges = 0;
+    let (n, m) = (rows.len(), cols.len());
+    // With rows < cols an unmatched column must keep a zero dual, which releasing a matched row
+    // would break: such problems restart from scratch when the graph grows.
+    let square = n == m;
+    debug_assert!(square || initial_col_dual.is_none());
+    let col_points = PointColumns::new(cols);
     let mut state = SapState::new(n, m);
     let mut fresh = true;
     let mut check_all = true;
@@ -136,16 +348,26 @@ fn solve_local(
     loop {
         let graph = build_graph(rows, &col_points, &adjacency);
         if fresh {
+            earlier_edges += state.edges_scanned;
             state = SapState::new(n, m);
+            if let Some(v) = initial_col_dual.take() {
+                state.v = v;
+            }
             state.reduce_rows(&graph);
             fresh = false;
             check_all = true;
         }
         let mut stuck = None;
+        let budget_left = |state: &SapState, stats: &SolveStats| {
+            stats.pairs_examined - start_work + earlier_edges + state.edges_scanned <= work_budget
+        };
         for r in 0..n {
             if state.col_for_row[r] == NONE && !state.augment(&graph, r) {
                 stuck = Some(r);
                 break;
+            }
+            if !budget_left(&state, stats) {
+                return Ok(None);
             }
         }
         if let Some(stuck_row) = stuck {
@@ -154,6 +376,10 @@ fn solve_local(
             // columns with the smallest reduced cost, the ones the dense method would follow.
             stats.widenings += 1;
             let reached: Vec<usize> = state.last_search_rows().to_vec();
+            stats.pairs_examined += reached.len() * m;
+            if !budget_left(&state, stats) {
+                return Ok(None);
+            }
             for &c in state.last_search_cols() {
                 in_tree[c] = true;
             }
@@ -212,9 +438,15 @@ fn solve_local(
         );
         check_all = false;
         stats.certificate_checks += 1;
+        stats.pairs_examined += violations.pairs_examined;
+        let violations = violations.by_row;
         stats.violated_pairs_added += violations.iter().map(|(_, c)| c.len()).sum::<usize>();
         if violations.is_empty() {
-            return Ok(state.col_for_row);
+            stats.pairs_examined += state.edges_scanned + earlier_edges;
+            return Ok(Some(state));
+        }
+        if !budget_left(&state, stats) {
+            return Ok(None);
         }
         for (r, new_cols) in violations {
             merge_sorted(&mut adjacency[r], &new_cols);
@@ -244,6 +476,14 @@ fn build_graph(rows: &[Vec2], cols: &PointColumns, adjacency: &[Vec<u32>]) -> Sp
     graph
 }
 
+/// What a certificate check found.
+struct Violations {
+    /// Pairs outside the graph with a negative reduced cost, the most negative few per row.
+    by_row: Vec<(usize, Vec<usize>)>,
+    /// Pairs whose reduced cost was tested.
+    pairs_examined: usize,
+}
+
 /// Pairs outside the graph whose reduced cost `d_ij − u_i − v_j` is negative, grouped by row.
 /// Empty means the sparse solution is optimal for the complete problem. Unless `check_all`, only
 /// pairs whose row or column dual changed since the last call are examined (the others were
@@ -255,7 +495,7 @@ fn dual_violations(
     state: &mut SapState,
     in_row: &mut [usize],
     check_all: bool,
-) -> Vec<(usize, Vec<usize>)> {
+) -> Violations {
     let m = cols.x.len();
     let max_abs = |values: &[f64]| values.iter().fold(0.0_f64, |a, &b| a.max(b.abs()));
     // Rounding in the accumulated duals is a few ulps of their magnitude; anything within this
@@ -265,9 +505,11 @@ fn dual_violations(
     // Past a quarter of the columns the branch-free full scan is cheaper than the gather.
     let check_all = check_all || changed_cols.len() * 4 > m;
     let mut violations = Vec::new();
+    let mut pairs_examined = 0;
     for (r, p) in rows.iter().enumerate() {
         let threshold = state.u[r] - tolerance;
         let full_row = check_all || state.dual_changed_rows[r];
+        pairs_examined += if full_row { m } else { changed_cols.len() };
         // Quick pass first: graph edges already satisfy the condition, so a row is certified
         // when no pair at all goes below the threshold. d − v < u − tol ⇔ d < t with
         // t = u + v − tol, tested as t > 0 ∧ d² < t²: no square root, and the OR reduction
@@ -321,7 +563,10 @@ fn dual_violations(
     }
     state.dual_changed_rows.iter_mut().for_each(|f| *f = false);
     state.dual_changed_cols.iter_mut().for_each(|f| *f = false);
-    violations
+    Violations {
+        by_row: violations,
+        pairs_examined,
+    }
 }
 
 /// Uniform grid over a point set for k-nearest-neighbour queries.
@@ -531,6 +776,84 @@ mod tests {
             (total - optimum).abs() <= 1e-9 * optimum,
             "{total} vs {optimum}"
         );
+    }
+
+    /// Asserts that `col_for_row` has the total distance of lsap's optimum, to 1e-9 relative.
+    fn assert_optimal(rows: &[Vec2], cols: &[Vec2], col_for_row: &[usize], label: &str) {
+        let total: f64 = col_for_row
+            .iter()
+            .enumerate()
+            .map(|(r, &c)| (rows[r] - cols[c]).norm())
+            .sum();
+        let matrix = crate::core::assignment::distance_matrix(rows, cols);
+        let (n, m) = (rows.len(), cols.len());
+        let dense = crate::core::assignment::solve_min_cost(n, m, &matrix).unwrap();
+        let optimum = crate::core::assignment::pairs_cost(m, &matrix, &dense);
+        assert!(
+            (total - optimum).abs() <= 1e-9 * optimum,
+            "{label}: {total} vs {optimum}"
+        );
+    }
+
+    #[test]
+    fn warm_start_recurses_and_stays_exact_on_clustered_fleets() {
+        use crate::core::assignment::families::InstanceFamily;
+        for family in [
+            InstanceFamily::FiveClustersToRing,
+            InstanceFamily::ParallelLines,
+        ] {
+            let instance = family.instance(600, 1);
+            let (rows, cols) = (&instance.positions, &instance.slots);
+            let mut stats = SolveStats::default();
+            let state = solve_warm(rows, cols, &mut stats).unwrap();
+            // 600 → 300 → 150 → 75 start warm; 38 points are solved cold.
+            assert_eq!(stats.warm_starts, 4, "{stats:?}");
+            assert_optimal(rows, cols, &state.col_for_row, family.name());
+        }
+    }
+
+    #[test]
+    fn cold_attempt_solves_grids_and_gives_way_on_clusters() {
+        use crate::core::assignment::families::InstanceFamily;
+        // (family, whether the nearest-neighbour start is expected to finish within budget)
+        for (family, cold_suffices) in [
+            (InstanceFamily::GridHalfShift, true),
+            (InstanceFamily::FiveClustersToRing, false),
+        ] {
+            let instance = family.instance(400, 3);
+            let (rows, cols) = (&instance.positions, &instance.slots);
+            let mut stats = SolveStats::default();
+            let col_for_row = solve_square(rows, cols, &mut stats).unwrap();
+            assert_eq!(
+                stats.warm_starts == 0,
+                cold_suffices,
+                "{}: {stats:?}",
+                family.name()
+            );
+            assert_optimal(rows, cols, &col_for_row, family.name());
+        }
+    }
+
+    #[test]
+    fn selector_returns_the_k_smallest() {
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let mut selector = SmallestSelector::default();
+        for trial in 0..300 {
+            let n = rng.gen_range(1..400);
+            // Few distinct values in half the trials: ties at the boundary.
+            let distinct = if trial % 2 == 0 { 5 } else { 1_000_000 };
+            let values: Vec<f64> = (0..n).map(|_| rng.gen_range(0..distinct) as f64).collect();
+            let k = rng.gen_range(0..=n + 2);
+            let mut got: Vec<f64> = selector
+                .select(&values, k)
+                .iter()
+                .map(|&j| values[j as usize])
+                .collect();
+            got.sort_unstable_by(f64::total_cmp);
+            let mut all = values.clone();
+            all.sort_unstable_by(f64::total_cmp);
+            assert_eq!(got, all[..k.min(n)].to_vec(), "trial {trial}");
+        }
     }
 
     #[test]

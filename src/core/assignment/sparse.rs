@@ -5,7 +5,8 @@
 //! edges and resume: every step keeps the reduced cost `c − u_i − v_j` non-negative on every
 //! edge and zero on matched edges, column duals `v` never increase and unmatched columns keep
 //! `v = 0` (as long as the state is only ever grown from [`SapState::new`]), which together
-//! certify optimality for the rectangular problem too.
+//! certify optimality for the rectangular problem too. A square problem needs only the first
+//! two, so it may start from any column duals (a warm start).
 use super::AssignmentError;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -159,6 +160,8 @@ pub(crate) struct SapState {
     /// certificate check can skip pairs whose reduced cost cannot have changed.
     pub dual_changed_rows: Vec<bool>,
     pub dual_changed_cols: Vec<bool>,
+    /// Graph edges examined by all searches so far (the work of the augmentations).
+    pub edges_scanned: usize,
     distance: Vec<f64>,
     predecessor: Vec<usize>,
     scanned: Vec<bool>,
@@ -182,6 +185,7 @@ impl SapState {
             v: vec![0.0; cols],
             dual_changed_rows: vec![true; rows],
             dual_changed_cols: vec![true; cols],
+            edges_scanned: 0,
             distance: vec![f64::INFINITY; cols],
             predecessor: vec![NONE; cols],
             scanned: vec![false; cols],
@@ -191,13 +195,15 @@ impl SapState {
         }
     }
 
-    /// Row reduction on a fresh state: u_i = min_j c_ij, and each row takes its cheapest column
-    /// if that column is still free. Keeps every invariant (v stays 0) and saves most of the
-    /// augmentations on geometric instances.
+    /// Row reduction on a fresh matching: u_i = min_j c_ij − v_j, and each row takes its
+    /// cheapest column if that column is still free. Keeps every invariant (from
+    /// [`SapState::new`] v stays 0; a square problem may set v first, to start from the duals
+    /// of a related problem) and saves most of the augmentations on geometric instances.
     pub fn reduce_rows(&mut self, graph: &SparseGraph) {
         for row in 0..graph.rows() {
             let best = graph
                 .edges(row)
+                .map(|(col, cost)| (col, cost - self.v[col]))
                 .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
             if let Some((col, cost)) = best {
                 self.u[row] = cost;
@@ -232,6 +238,7 @@ impl SapState {
             v,
             dual_changed_rows,
             dual_changed_cols,
+            edges_scanned,
             distance,
             predecessor,
             scanned,
@@ -266,6 +273,7 @@ impl SapState {
             scanned_rows.push(row);
             let row_dual = u[row];
             let range = graph.row_start[row]..graph.row_start[row + 1];
+            *edges_scanned += range.len();
             for (&col, &cost) in graph.col_index[range.clone()]
                 .iter()
                 .zip(&graph.cost[range])
