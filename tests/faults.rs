@@ -14,7 +14,7 @@
 mod common;
 
 use common::binaries::{summary, uavbs};
-use common::process::{launch, launch_realtime};
+use common::process::{launch, launch_realtime, sigkill, wait_until_flying, FleetGuard};
 use common::CollectRows;
 use std::path::{Path, PathBuf};
 use std::process::Output;
@@ -494,44 +494,10 @@ proptest::proptest! {
 
 const GENEROUS: Duration = Duration::from_secs(240);
 
-/// Kills every process listed in a run's fleet.json on drop (for tests that SIGKILL the
-/// launcher, whose children would otherwise outlive it).
-struct FleetGuard(PathBuf);
-
-impl Drop for FleetGuard {
-    fn drop(&mut self) {
-        if let Ok(fleet) = uavbs::fleet::processes::files::FleetFile::read(&self.0) {
-            for pid in fleet.processes.values() {
-                sigkill(*pid);
-            }
-        }
-    }
-}
-
-fn sigkill(pid: u32) {
-    // SAFETY: kill(2) with a pid this test started (directly or through its launcher).
-    unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
-}
-
 fn write_config(dir: &Path, text: &str) -> PathBuf {
     let path = dir.join("scenario.toml");
     std::fs::write(&path, text).unwrap();
     path
-}
-
-/// Waits until the fleet in `run_dir` is flying (its plant has written telemetry).
-fn wait_until_flying(run_dir: &Path) {
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while Instant::now() < deadline {
-        let rows = std::fs::read_to_string(run_dir.join("telemetry.csv"))
-            .map(|t| t.lines().count())
-            .unwrap_or(0);
-        if rows > 20 && run_dir.join("fleet.json").exists() {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    panic!("the fleet in {} did not start", run_dir.display());
 }
 
 fn faults_of(s: &serde_json::Value) -> Vec<FaultRecord> {
@@ -823,19 +789,25 @@ fn when_the_plant_dies_every_process_exits_within_two_seconds() {
     }
 }
 
+/// The directories that hold a run's iceoryx2 files.
+fn ipc_dirs() -> Vec<PathBuf> {
+    let root = uavbs::engine::ipc::private_root();
+    vec![
+        PathBuf::from("/dev/shm"),
+        root.join("nodes"),
+        root.join("services"),
+        root,
+    ]
+}
+
 fn leftovers(run_id: &str) -> usize {
     let prefix = format!("uavbs_{run_id}_");
-    [
-        "/dev/shm",
-        "/tmp/iceoryx2",
-        "/tmp/iceoryx2/nodes",
-        "/tmp/iceoryx2/services",
-    ]
-    .iter()
-    .filter_map(|d| std::fs::read_dir(d).ok())
-    .flat_map(|entries| entries.flatten())
-    .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
-    .count()
+    ipc_dirs()
+        .iter()
+        .filter_map(|d| std::fs::read_dir(d).ok())
+        .flat_map(|entries| entries.flatten())
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .count()
 }
 
 #[test]
@@ -910,24 +882,24 @@ fn a_rogue_publisher_is_refused_and_corrupted_messages_are_counted_and_ignored()
     wait_until_flying(&run);
     let fleet = uavbs::fleet::processes::files::FleetFile::read(&run).unwrap();
     let scope = RunScope::new(&fleet.run_id).unwrap();
-    // The run's IPC resources are the owner's only (iceoryx2's one exception: the small
-    // per-domain management segment, `…global_mgmt`, which it creates world-writable).
+    // The run's IPC resources are the owner's only, iceoryx2's per-domain management
+    // segment (`…global_mgmt`) included.
     let prefix = format!("uavbs_{}_", fleet.run_id);
     let mut checked = 0;
-    for dir in [
-        "/dev/shm",
-        "/tmp/iceoryx2",
-        "/tmp/iceoryx2/nodes",
-        "/tmp/iceoryx2/services",
-    ] {
-        for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+    for dir in ipc_dirs() {
+        for entry in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
             let name = entry.file_name().to_string_lossy().into_owned();
-            if !name.starts_with(&prefix) || name.ends_with("global_mgmt") {
+            if !name.starts_with(&prefix) {
                 continue;
             }
             let mode =
                 std::os::unix::fs::PermissionsExt::mode(&entry.metadata().unwrap().permissions());
-            assert_eq!(mode & 0o077, 0, "{dir}/{name} has mode {mode:o}");
+            assert_eq!(
+                mode & 0o077,
+                0,
+                "{}/{name} has mode {mode:o}",
+                dir.display()
+            );
             checked += 1;
         }
     }

@@ -863,7 +863,7 @@ fn termination_signals_end_every_kind_of_wait() {
 }
 
 #[test]
-fn run_files_are_owner_only_except_the_management_segment() {
+fn run_files_are_owner_only_the_management_segment_included() {
     use std::os::unix::fs::PermissionsExt;
     let (scope, _cleanup) = fresh_scope();
     let endpoint = Endpoint::new(&scope, "perm").unwrap();
@@ -877,7 +877,7 @@ fn run_files_are_owner_only_except_the_management_segment() {
     let prefix = scope.iceoryx_prefix();
     let mut files = Vec::new();
     collect_prefixed(std::path::Path::new("/dev/shm"), &prefix, &mut files);
-    collect_prefixed(std::path::Path::new("/tmp/iceoryx2"), &prefix, &mut files);
+    collect_prefixed(&uavbs::engine::ipc::private_root(), &prefix, &mut files);
     assert!(
         files.len() >= 5,
         "expected shm segments, sockets and static configs: {files:?}"
@@ -889,11 +889,15 @@ fn run_files_are_owner_only_except_the_management_segment() {
             world_accessible.push(format!("{} {mode:o}", file.display()));
         }
     }
-    assert_eq!(world_accessible.len(), 1, "{world_accessible:?}");
+    assert!(world_accessible.is_empty(), "{world_accessible:?}");
     assert!(
-        world_accessible[0].contains("global_mgmt"),
-        "{world_accessible:?}"
+        files
+            .iter()
+            .any(|f| f.to_string_lossy().ends_with(".global_mgmt")),
+        "{files:?}"
     );
+    let root = std::fs::metadata(uavbs::engine::ipc::private_root()).unwrap();
+    assert_eq!(root.permissions().mode() & 0o777, 0o700);
 }
 
 fn collect_prefixed(dir: &std::path::Path, prefix: &str, out: &mut Vec<std::path::PathBuf>) {
@@ -923,7 +927,7 @@ fn remove_leftovers_clears_a_killed_run() {
     let prefix = scope.iceoryx_prefix();
     let mut before = Vec::new();
     collect_prefixed(std::path::Path::new("/dev/shm"), &prefix, &mut before);
-    collect_prefixed(std::path::Path::new("/tmp/iceoryx2"), &prefix, &mut before);
+    collect_prefixed(&uavbs::engine::ipc::private_root(), &prefix, &mut before);
     assert!(
         !before.is_empty(),
         "a SIGKILLed process leaves files behind"
@@ -932,7 +936,7 @@ fn remove_leftovers_clears_a_killed_run() {
     assert!(removed >= before.len(), "removed {removed} of {before:?}");
     let mut after = Vec::new();
     collect_prefixed(std::path::Path::new("/dev/shm"), &prefix, &mut after);
-    collect_prefixed(std::path::Path::new("/tmp/iceoryx2"), &prefix, &mut after);
+    collect_prefixed(&uavbs::engine::ipc::private_root(), &prefix, &mut after);
     assert!(after.is_empty(), "{after:?}");
     // The run's name can be used again from scratch.
     let again = Endpoint::new(&scope, "parent").unwrap();

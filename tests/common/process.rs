@@ -1,5 +1,6 @@
 //! Real processes in tests: a child killed on drop, so that a failed assertion leaves no
 //! process behind (the launcher kills its own children when it goes).
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -59,4 +60,38 @@ pub fn launch(args: &[&str]) -> Guard {
         .spawn()
         .expect("uavbs starts");
     Guard(Some(child))
+}
+
+/// Kills every process listed in a run's fleet.json on drop (for tests that SIGKILL the
+/// launcher, whose children would otherwise outlive it).
+pub struct FleetGuard(pub PathBuf);
+
+impl Drop for FleetGuard {
+    fn drop(&mut self) {
+        if let Ok(fleet) = uavbs::fleet::processes::files::FleetFile::read(&self.0) {
+            for pid in fleet.processes.values() {
+                sigkill(*pid);
+            }
+        }
+    }
+}
+
+pub fn sigkill(pid: u32) {
+    // SAFETY: kill(2) with a pid this test started (directly or through its launcher).
+    unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+}
+
+/// Waits until the fleet in `run_dir` is flying (its plant has written telemetry).
+pub fn wait_until_flying(run_dir: &Path) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while Instant::now() < deadline {
+        let rows = std::fs::read_to_string(run_dir.join("telemetry.csv"))
+            .map(|t| t.lines().count())
+            .unwrap_or(0);
+        if rows > 20 && run_dir.join("fleet.json").exists() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    panic!("the fleet in {} did not start", run_dir.display());
 }

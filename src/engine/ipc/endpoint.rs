@@ -65,6 +65,7 @@ impl Endpoint {
             allowed: format!("iceoryx2 rejected it ({e:?}); use a shorter role name"),
         })?;
         let config = scope.iceoryx_config()?;
+        scope.make_private(&config)?;
         let node = NodeBuilder::new()
             .name(&iceoryx_name)
             .config(&config)

@@ -109,6 +109,18 @@ pub enum IpcError {
         hint: &'static str,
     },
 
+    /// The run's private iceoryx2 directory, or its management segment, cannot be made the
+    /// fleet user's only.
+    #[error("cannot keep the run's IPC files private at {path}: {detail}. {hint}")]
+    Private {
+        /// The directory or shared-memory object.
+        path: String,
+        /// What is wrong with it.
+        detail: String,
+        /// What to do.
+        hint: String,
+    },
+
     /// More receivers were passed to one `wait_any` call than its ready mask can hold.
     #[error("wait_any got {count} receivers but takes at most {max}: split them over several endpoints or merge channels")]
     TooManyReceivers {

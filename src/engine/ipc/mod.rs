@@ -65,9 +65,12 @@
 //!   run leaves files behind; [`RunScope::remove_leftovers`] removes them after the run.
 //! - **Permissions.** iceoryx2 0.10.0 has no run-time permission setting. Unless built with its
 //!   `dev_permissions` feature (this crate does not enable it), it creates shared memory,
-//!   sockets and files owner-only (0600; directories 0750 under `/tmp/iceoryx2`), with one
-//!   exception: the per-node global management segment is created read-write for everyone.
-//!   All processes of a fleet must run as the same user.
+//!   sockets and files owner-only (0600), with one exception: the per-domain management
+//!   segment in `/dev/shm` (`…node.0_10_0.global_mgmt`, the node-id counter) is created
+//!   read-write for everyone. So every endpoint first creates that segment owner-only itself
+//!   ([`RunScope`]), and a run's iceoryx2 root is the user's private directory
+//!   `/tmp/uavbs-{uid}` (0700, checked) instead of the shared `/tmp/iceoryx2`. All processes
+//!   of a fleet must run as the same user.
 //! - **Ports are `!Send`:** an endpoint and its channel ends belong to the thread that made them.
 //! - **Configuration:** `config/iceoryx2.toml` in the working directory, if present, is read by
 //!   iceoryx2 for its global settings (paths, prefixes); every per-channel setting is passed
@@ -83,5 +86,8 @@ pub use channel::{
 };
 pub use endpoint::{Endpoint, PeerScan};
 pub use error::{IpcError, Result};
-pub use scope::{new_run_id, RunScope, MAX_CHANNEL_LEN, MAX_ROLE_LEN, MAX_RUN_ID_LEN};
+pub use scope::{
+    ensure_private_root, new_run_id, private_root, RunScope, MAX_CHANNEL_LEN, MAX_ROLE_LEN,
+    MAX_RUN_ID_LEN,
+};
 pub use wait::{ReadyMask, WaitMode, WaitOutcome, Waitable};

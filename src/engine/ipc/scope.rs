@@ -74,9 +74,19 @@ impl RunScope {
     }
 
     /// iceoryx2's global configuration (which reads `config/iceoryx2.toml` if present) with
-    /// this run's prefix.
+    /// this run's prefix and the fleet user's private root directory ([`private_root`]).
     pub(crate) fn iceoryx_config(&self) -> Result<Config> {
         let mut config = Config::global_config().clone();
+        let root = private_root();
+        config.global.set_root_path(
+            &iceoryx2::prelude::Path::new(format!("{}/", root.display()).as_bytes()).map_err(
+                |e| IpcError::Private {
+                    path: root.display().to_string(),
+                    detail: format!("iceoryx2 rejected the path ({e:?})"),
+                    hint: "use a shorter TMPDIR".into(),
+                },
+            )?,
+        );
         config.global.prefix =
             FileName::new(self.iceoryx_prefix().as_bytes()).map_err(|e| IpcError::InvalidName {
                 what: "iceoryx2 prefix",
@@ -96,8 +106,22 @@ impl RunScope {
         Ok(config)
     }
 
+    /// Makes the run's IPC files the fleet user's only, before its first node: the private root
+    /// directory ([`ensure_private_root`]), and iceoryx2's per-domain management segment in
+    /// `/dev/shm` (the node-id counter), which iceoryx2 itself creates read-write for everyone
+    /// (`enable_global_access(true)` in its `GlobalManagementSegment`): another user who
+    /// truncated it froze every later node creation of the run, because iceoryx2 waits without
+    /// a timeout for a segment of size zero to grow. So it is created here first, owner-only,
+    /// with the name and layout iceoryx2 0.10 uses ([`ManagementSegment`]), and iceoryx2 then
+    /// opens it instead of creating it. Idempotent; every endpoint calls it, so that roles
+    /// started by hand are covered too.
+    pub(crate) fn make_private(&self, config: &Config) -> Result<()> {
+        ensure_private_root()?;
+        ManagementSegment::of(self, config).create_owner_only()
+    }
+
     /// Removes every file this run left in `/dev/shm` and under iceoryx2's root directory
-    /// (`/tmp/iceoryx2` unless configured otherwise), then the directories that this emptied;
+    /// (the fleet user's [`private_root`]), then the directories that this emptied;
     /// returns how many entries it removed. Processes killed with SIGKILL leave their resources
     /// behind until someone cleans them, and iceoryx2 never removes a domain's small
     /// management segment, so a launcher calls this once at the end of a run.
@@ -106,16 +130,143 @@ impl RunScope {
     /// of live processes just as well.
     pub fn remove_leftovers(&self) -> std::io::Result<usize> {
         let prefix = self.iceoryx_prefix();
-        let root = Config::global_config().global.root_path().to_string();
         let mut removed = 0;
-        for dir in [
-            std::path::PathBuf::from("/dev/shm"),
-            std::path::PathBuf::from(root),
-        ] {
+        for dir in [std::path::PathBuf::from("/dev/shm"), private_root()] {
             removed += remove_prefixed(&dir, &prefix, 0)?;
         }
         Ok(removed)
     }
+}
+
+/// iceoryx2 0.10's management segment of one domain, as its `GlobalManagementSegment` lays it
+/// out: POSIX shared memory named `{prefix}{type hash}_node.{version}{suffix}` holding the
+/// storage header (the package version as a u64, written last: openers wait for it) and the
+/// node counter (u32), 16 bytes in all. `Cargo.toml` pins iceoryx2 to this version, and
+/// `tests::the_management_segment_is_owner_only` fails if iceoryx2 creates a segment of its own
+/// next to this one.
+struct ManagementSegment {
+    path: std::path::PathBuf,
+}
+
+impl ManagementSegment {
+    /// Base64url SHA-1 of the Rust type name of iceoryx2's segment state
+    /// (`iceoryx2::node::global_management_segment::State`), which its storage puts in the name.
+    const TYPE_HASH: &'static str = "9204dd183d1c4d8e1ff592a30766ffa6765aa8b5";
+    /// `PackageVersion::to_u64` of 0.10.0: major << 32 | minor << 16 | patch.
+    const VERSION: u64 = 10 << 16;
+    const VERSION_TAG: &'static str = "0_10_0";
+    const SIZE: usize = 16;
+
+    fn of(scope: &RunScope, config: &Config) -> ManagementSegment {
+        let suffix =
+            String::from_utf8_lossy(config.global.node.global_mgmt_suffix.as_bytes()).into_owned();
+        ManagementSegment {
+            path: std::path::PathBuf::from(format!(
+                "/dev/shm/{}{}_node.{}{suffix}",
+                scope.iceoryx_prefix(),
+                Self::TYPE_HASH,
+                Self::VERSION_TAG
+            )),
+        }
+    }
+
+    /// Creates it (mode 0200 while it is written, as iceoryx2 does, then 0600), or leaves the
+    /// existing one alone if it is this user's and owner-only; refuses one that anybody else
+    /// can open.
+    fn create_owner_only(&self) -> Result<()> {
+        use std::os::unix::fs::{FileExt, MetadataExt, OpenOptionsExt, PermissionsExt};
+        let private = |detail: String| {
+            IpcError::Private {
+            path: self.path.display().to_string(),
+            detail,
+            hint: "the run's management segment was not made by this fleet: start the run again (a new run id)".into(),
+        }
+        };
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode(0o200)
+            .open(&self.path)
+        {
+            Ok(file) => {
+                let mut bytes = [0u8; Self::SIZE];
+                bytes[..8].copy_from_slice(&Self::VERSION.to_ne_bytes());
+                file.write_all_at(&bytes, 0)
+                    .and_then(|()| file.set_permissions(PermissionsExt::from_mode(0o600)))
+                    .map_err(|e| private(format!("cannot write it ({e})")))
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                let meta = std::fs::symlink_metadata(&self.path)
+                    .map_err(|e| private(format!("cannot inspect it ({e})")))?;
+                // SAFETY: geteuid cannot fail.
+                let uid = unsafe { libc::geteuid() };
+                let mode = meta.mode() & 0o777;
+                if !meta.is_file() || meta.uid() != uid || mode & 0o077 != 0 {
+                    return Err(private(format!(
+                        "it exists with mode {mode:o}, owner uid {}",
+                        meta.uid()
+                    )));
+                }
+                Ok(())
+            }
+            Err(e) => Err(private(format!("cannot create it ({e})"))),
+        }
+    }
+}
+
+/// The root of every run's iceoryx2 files: `$TMPDIR/uavbs-{uid}` (`/tmp/uavbs-{uid}`), a
+/// directory of the fleet's user only (mode 0700), instead of iceoryx2's `/tmp/iceoryx2`,
+/// which the first user to create it owns and others cannot use, and which another user could
+/// create first (and then rename or delete the files in it).
+pub fn private_root() -> std::path::PathBuf {
+    // SAFETY: geteuid cannot fail.
+    let uid = unsafe { libc::geteuid() };
+    std::env::temp_dir().join(format!("uavbs-{uid}"))
+}
+
+/// Creates [`private_root`] with mode 0700, or checks that the existing one is a real
+/// directory (not a symbolic link) of this user with no access for anyone else.
+pub fn ensure_private_root() -> Result<std::path::PathBuf> {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+    let root = private_root();
+    match std::fs::DirBuilder::new().mode(0o700).create(&root) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => {
+            return Err(IpcError::Private {
+                path: root.display().to_string(),
+                detail: format!("cannot create it ({e})"),
+                hint: "set TMPDIR to a writable directory".into(),
+            })
+        }
+    }
+    let meta = std::fs::symlink_metadata(&root).map_err(|e| IpcError::Private {
+        path: root.display().to_string(),
+        detail: format!("cannot inspect it ({e})"),
+        hint: "set TMPDIR to a writable directory".into(),
+    })?;
+    // SAFETY: geteuid cannot fail.
+    let uid = unsafe { libc::geteuid() };
+    let mode = meta.permissions().mode() & 0o777;
+    if !meta.is_dir() || meta.uid() != uid || mode & 0o077 != 0 {
+        return Err(IpcError::Private {
+            path: root.display().to_string(),
+            detail: format!(
+                "it is {} of uid {} with mode {mode:o}, not a directory of uid {uid} with mode 700",
+                if meta.is_dir() {
+                    "a directory"
+                } else {
+                    "not a directory"
+                },
+                meta.uid()
+            ),
+            hint: format!(
+                "someone else may have made it: remove it (`rm -r {}`) and run again",
+                root.display()
+            ),
+        });
+    }
+    Ok(root)
 }
 
 /// Removes the files under `dir` whose names start with `prefix`, and the subdirectories that
@@ -271,6 +422,48 @@ mod tests {
         unique.sort();
         unique.dedup();
         assert_eq!(unique.len(), ids.len());
+    }
+
+    #[test]
+    fn the_management_segment_is_owner_only() {
+        use std::os::unix::fs::PermissionsExt;
+        let scope = RunScope::fresh();
+        let endpoint = crate::engine::ipc::Endpoint::new(&scope, "probe").unwrap();
+        let _channel = endpoint
+            .subscriber::<u64>("c", crate::engine::ipc::Capacity::all_to_all(2, 4))
+            .unwrap();
+        let files: Vec<(String, u32)> = std::fs::read_dir("/dev/shm")
+            .unwrap()
+            .flatten()
+            .filter(|e| {
+                e.file_name()
+                    .to_string_lossy()
+                    .starts_with(&scope.iceoryx_prefix())
+            })
+            .map(|e| {
+                let name = e.file_name().to_string_lossy().into_owned();
+                (name, e.metadata().unwrap().permissions().mode() & 0o777)
+            })
+            .collect();
+        // The segment iceoryx2 opened is the one made here (a version mismatch would leave a
+        // second, world-writable one).
+        let segments: Vec<_> = files
+            .iter()
+            .filter(|(name, _)| name.ends_with(".global_mgmt"))
+            .collect();
+        assert_eq!(segments.len(), 1, "{files:?}");
+        assert_eq!(
+            std::path::Path::new("/dev/shm").join(&segments[0].0),
+            ManagementSegment::of(&scope, &Config::global_config().clone()).path
+        );
+        assert!(files.len() > 2, "{files:?}");
+        for (name, mode) in &files {
+            assert_eq!(mode & 0o077, 0, "{name} has mode {mode:o}");
+        }
+        let root = std::fs::metadata(private_root()).unwrap();
+        assert_eq!(root.permissions().mode() & 0o777, 0o700);
+        drop((_channel, endpoint));
+        scope.remove_leftovers().unwrap();
     }
 
     #[test]

@@ -190,8 +190,17 @@ pub fn run_ipc(
     run_dir: &Path,
     options: &LaunchOptions,
 ) -> Result<Summary, RunError> {
+    // Every file and directory of the run is the fleet user's only (the role processes inherit
+    // the mask): another user can neither write a file of it nor look into its directories.
+    // SAFETY: umask(2) cannot fail; it only changes this process's file-creation mask.
+    unsafe { libc::umask(libc::umask(0o077) | 0o077) };
     prepare_run_dir(config, run_dir)?;
     let run_dir = run_dir.canonicalize().map_err(io_error(run_dir))?;
+    std::fs::set_permissions(
+        &run_dir,
+        std::os::unix::fs::PermissionsExt::from_mode(0o700),
+    )
+    .map_err(io_error(&run_dir))?;
     let logs = run_dir.join("logs");
     std::fs::create_dir_all(&logs).map_err(io_error(&logs))?;
     // A reused run directory must not resume an older run's coordinator or faults.
@@ -723,17 +732,12 @@ fn merge_reports(
     Ok(summary)
 }
 
-/// Removes what SIGKILLed fleets left in `/dev/shm` and under iceoryx2's directory: every run
+/// Removes what SIGKILLed fleets left in `/dev/shm` and under the private iceoryx2 root: every run
 /// whose id has the launcher's format ([`new_run_id`]), none of whose iceoryx2 nodes is alive,
 /// and whose newest file is older than a few seconds. Returns how many runs it swept. Runs
 /// with ids chosen by hand are never touched (their prefix could be shared with another run).
 pub fn sweep_dead_runs() -> usize {
-    let root = PathBuf::from(
-        iceoryx2::prelude::Config::global_config()
-            .global
-            .root_path()
-            .to_string(),
-    );
+    let root = crate::engine::ipc::private_root();
     let mut newest: std::collections::BTreeMap<String, SystemTime> = Default::default();
     for dir in [
         PathBuf::from("/dev/shm"),
