@@ -61,11 +61,12 @@ fn the_issues_hostile_values_are_refused_naming_key_value_limit_and_fix() {
             &["`control.cruise_speed_mps` = 1000", "340"],
         ),
         (
+            // Outside the speed-hold band: refused before the run length is even looked at.
             "mission.group_speed_mps=1e-9",
             &[
                 "`mission.group_speed_mps`",
-                "transfer takes",
-                "use a speed ≥",
+                "error_feedback.min_speed_mps",
+                "within the band",
             ],
         ),
         (
@@ -80,6 +81,18 @@ fn the_issues_hostile_values_are_refused_naming_key_value_limit_and_fix() {
     for (set, says) in cases {
         assert_says(&refused(&[set]), says);
     }
+    // With the band opened to it, the same speed makes a transfer longer than a run may be.
+    assert_says(
+        &refused(&[
+            "error_feedback.min_speed_mps=1e-9",
+            "mission.group_speed_mps=1e-9",
+        ]),
+        &[
+            "`mission.group_speed_mps`",
+            "transfer takes",
+            "use a speed ≥",
+        ],
+    );
 }
 
 #[test]
