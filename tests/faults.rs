@@ -18,7 +18,7 @@ use common::process::{launch, launch_realtime, sigkill, wait_until_flying, Fleet
 use common::CollectRows;
 use std::path::{Path, PathBuf};
 use std::process::Output;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use uavbs::core::config::{self, Config, Mission, PAPER_HEXAGON_TOML};
 use uavbs::core::faults::reformed_offsets;
 use uavbs::core::geometry::{vec2, Vec2};

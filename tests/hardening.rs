@@ -214,3 +214,145 @@ fn another_user_can_neither_write_nor_truncate_any_file_of_a_running_fleet() {
         "{faults:?}"
     );
 }
+
+/// The pids of the run's role processes (from fleet.json), by name.
+fn role_pids(run: &Path) -> std::collections::BTreeMap<String, u32> {
+    uavbs::fleet::processes::files::FleetFile::read(run)
+        .unwrap()
+        .processes
+}
+
+fn faults(run: &Path) -> Vec<serde_json::Value> {
+    summary(run)["faults"].as_array().unwrap().clone()
+}
+
+#[test]
+fn a_node_that_merely_carries_a_vehicles_name_does_not_hide_its_death() {
+    use uavbs::engine::ipc::{Endpoint, RunScope};
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("rt");
+    let r = run.to_str().unwrap();
+    let fleet = launch_realtime("25", &["--set", "scenario.duration_s=300", "--out", r]);
+    let _cleanup = FleetGuard(run.clone());
+    wait_until_flying(&run);
+    let fleet_file = uavbs::fleet::processes::files::FleetFile::read(&run).unwrap();
+    let scope = RunScope::new(&fleet_file.run_id).unwrap();
+    // A process of the same user takes vehicle 3's node name, then vehicle 3 is SIGKILLed.
+    let impostor = Endpoint::new(&scope, "vehicle-3").unwrap();
+    common::process::sigkill(fleet_file.processes["vehicle-3"]);
+    let out = fleet.wait_output(GENEROUS);
+    drop(impostor);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let death = faults(&run)
+        .into_iter()
+        .find(|f| f["target"] == "vehicle" && f["id"] == 3)
+        .expect("vehicle 3's death is in faults");
+    // The normal bound of the other process tests: a command overdue, then a node scan.
+    let detected = death["detected_after_ms"].as_f64().unwrap();
+    assert!(detected > 0.0 && detected < 30_000.0, "{death}");
+}
+
+#[test]
+fn forged_rejoin_announcements_write_no_fault_record() {
+    use uavbs::engine::ipc::{Endpoint, RunScope};
+    use uavbs::fleet::processes::{Channels, REJOIN};
+    use uavbs::roles::messages::{Header, RejoinMsg, COORDINATOR_ID};
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("rt");
+    let r = run.to_str().unwrap();
+    let fleet = launch_realtime("25", &["--set", "scenario.duration_s=300", "--out", r]);
+    let _cleanup = FleetGuard(run.clone());
+    wait_until_flying(&run);
+    let fleet_file = uavbs::fleet::processes::files::FleetFile::read(&run).unwrap();
+    let scope = RunScope::new(&fleet_file.run_id).unwrap();
+    let forger = Endpoint::new(&scope, "forger").unwrap();
+    let mut rejoin = forger
+        .publisher::<RejoinMsg>(
+            REJOIN,
+            Channels {
+                vehicles: fleet_file.vehicles,
+            }
+            .many_to_one(),
+        )
+        .unwrap();
+    // Well-formed announcements (sender = id), with the forger's pid and with a vehicle's real
+    // one: none comes from a process the launcher restarted.
+    let real = fleet_file.processes["vehicle-2"];
+    for k in 0..20 {
+        for (id, pid) in [(2, std::process::id()), (2, real), (COORDINATOR_ID, 4242)] {
+            rejoin
+                .send(&RejoinMsg {
+                    header: Header::new(id, k, 0),
+                    id,
+                    pid,
+                })
+                .unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(25));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    drop((rejoin, forger));
+    let out = fleet.wait_output(GENEROUS);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(summary(&run)["completed"], true);
+    assert!(faults(&run).is_empty(), "{:?}", faults(&run));
+    let plant: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("processes/plant.json")).unwrap())
+            .unwrap();
+    assert!(
+        plant["rejected_by_reason"]["rejoin"].as_u64().unwrap_or(0) >= 60,
+        "{}",
+        plant["rejected_by_reason"]
+    );
+}
+
+#[test]
+fn role_processes_end_with_a_sigkilled_launcher_and_leave_their_reports() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("rt");
+    let r = run.to_str().unwrap();
+    let launcher = launch_realtime("10", &["--set", "scenario.duration_s=400", "--out", r]);
+    let _cleanup = FleetGuard(run.clone());
+    wait_until_flying(&run);
+    let pids = role_pids(&run);
+    assert_eq!(pids.len(), 8, "{pids:?}");
+    common::process::sigkill(launcher.pid());
+    drop(launcher);
+    // A generous bound as a timeout: each role gets SIGTERM from the kernel at once.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let running = || -> Vec<&String> {
+        pids.iter()
+            .filter(|(_, pid)| {
+                std::fs::read_to_string(format!("/proc/{pid}/stat"))
+                    .is_ok_and(|stat| !stat.contains(") Z "))
+            })
+            .map(|(name, _)| name)
+            .collect()
+    };
+    while !running().is_empty() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(running().is_empty(), "still running: {:?}", running());
+    // The plant ended its run cleanly: its report has the ticks telemetry.csv holds.
+    let plant: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("processes/plant.json")).unwrap())
+            .unwrap();
+    let rows = std::fs::read_to_string(run.join("telemetry.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    assert_eq!(plant["summary"]["completed"], false);
+    assert_eq!(
+        plant["summary"]["ticks"].as_u64().unwrap() as usize * 6,
+        rows
+    );
+}

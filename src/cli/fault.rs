@@ -92,7 +92,7 @@ pub fn fault_command(
     let endpoint =
         Endpoint::new(&scope, &format!("fault-{}", std::process::id())).map_err(failed)?;
     let mut replies = endpoint
-        .subscriber::<ControlMsg>(CONTROL_DONE, Channels::control())
+        .subscriber::<ControlMsg>(CONTROL_DONE, Channels::control_reports())
         .map_err(failed)?;
     let mut requests = endpoint
         .publisher::<ControlMsg>(CONTROL, Channels::control())

@@ -31,6 +31,31 @@ pub struct PeerScan {
     /// Full names of the nodes of this run whose process died; this call removed their stale
     /// resources (or found another process doing it).
     pub dead: Vec<String>,
+    /// The live nodes of `alive` with the process that created each: a name proves nothing
+    /// (any process of the user may take it), the pid of a process one started does.
+    pub alive_nodes: Vec<LiveNode>,
+}
+
+/// A live node of the run and the process that owns it.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct LiveNode {
+    /// Full node name, `uavbs/{run}/{role}`.
+    pub name: String,
+    /// The owner's process id.
+    pub pid: u32,
+}
+
+impl PeerScan {
+    /// Whether process `pid` has a live node named `name` (any process, for `pid` 0).
+    pub fn is_alive(&self, name: &str, pid: u32) -> bool {
+        match pid {
+            0 => self.alive.iter().any(|n| n == name),
+            _ => self
+                .alive_nodes
+                .iter()
+                .any(|node| node.name == name && node.pid == pid),
+        }
+    }
 }
 
 /// A process's presence in a run: owns one iceoryx2 node named `uavbs/{run}/{role}` and creates
@@ -249,6 +274,14 @@ impl Endpoint {
             match state {
                 NodeState::Alive(view) => {
                     if let Some(name) = scoped_name(view.details(), &prefix) {
+                        let pid = view
+                            .details()
+                            .as_ref()
+                            .map_or(0, |d| d.process_id().value() as u32);
+                        scan.alive_nodes.push(LiveNode {
+                            name: name.clone(),
+                            pid,
+                        });
                         scan.alive.push(name);
                     }
                 }
@@ -277,6 +310,7 @@ impl Endpoint {
             tracing::warn!(node = %self.node_name, "cleanup of a dead peer failed: {failure}");
         }
         scan.alive.sort();
+        scan.alive_nodes.sort();
         scan.dead.sort();
         Ok(scan)
     }

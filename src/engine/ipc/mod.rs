@@ -84,7 +84,7 @@ mod wait;
 pub use channel::{
     monotonic_ns, Capacity, Receiver, ReceiverStats, Sender, SenderStats, Stamped, MAX_CAPACITY,
 };
-pub use endpoint::{Endpoint, PeerScan};
+pub use endpoint::{Endpoint, LiveNode, PeerScan};
 pub use error::{IpcError, Result};
 pub use scope::{
     ensure_private_root, new_run_id, private_root, RunScope, MAX_CHANNEL_LEN, MAX_ROLE_LEN,

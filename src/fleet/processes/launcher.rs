@@ -27,7 +27,7 @@ use crate::roles::messages::{
     ControlMsg, Header, CONTROL_COORDINATOR, CONTROL_EXITED, CONTROL_KILL, CONTROL_PLANT,
     CONTROL_RESTART, CONTROL_VEHICLE, LAUNCHER_ID, PROTOCOL_VERSION,
 };
-use std::os::unix::process::ExitStatusExt;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -166,11 +166,33 @@ impl Spawner {
             .open(&log_path)
             .map_err(io_error(&log_path))?;
         let err = log.try_clone().map_err(io_error(&log_path))?;
-        let child = Command::new(&path)
+        let launcher = std::process::id();
+        let mut command = Command::new(&path);
+        command
             .args(&args)
             .stdin(Stdio::null())
             .stdout(log)
             .stderr(err)
+            // Its own process group: the terminal's signals reach the launcher, which forwards
+            // them (SIGTERM, then SIGKILL after the grace period).
+            .process_group(0);
+        // SAFETY: between fork and exec the closure calls only async-signal-safe functions
+        // (prctl, getppid, _exit) and allocates nothing.
+        unsafe {
+            command.pre_exec(move || {
+                // A role dies with its launcher: SIGTERM, so that it ends its run cleanly
+                // (the plant writes its report, from which `uavbs report` finishes the summary).
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                // The launcher may have died before the prctl took effect.
+                if libc::getppid() as u32 != launcher {
+                    libc::_exit(1);
+                }
+                Ok(())
+            })
+        };
+        let child = command
             .spawn()
             .map_err(|e| RunError::Runtime(format!("cannot start {}: {e}", path.display())))?;
         Ok(RoleProcess {
@@ -236,7 +258,7 @@ pub fn run_ipc(
         .subscriber::<ControlMsg>(CONTROL, Channels::control())
         .map_err(ipc)?;
     let reports = endpoint
-        .publisher::<ControlMsg>(CONTROL_DONE, Channels::control())
+        .publisher::<ControlMsg>(CONTROL_DONE, Channels::control_reports())
         .map_err(ipc)?;
     let mut common = vec![
         "--run-id".to_string(),
@@ -262,7 +284,7 @@ pub fn run_ipc(
             speed.to_string(),
         ]),
     }
-    let spawner = Spawner {
+    let mut spawner = Spawner {
         bin_dir,
         logs,
         common,
@@ -273,6 +295,11 @@ pub fn run_ipc(
     for id in 0..vehicles {
         children.push(spawner.spawn(Who::Vehicle(id as u32), false)?);
     }
+    // The plant judges its peers by these processes, not by the names of their nodes.
+    let pids: Vec<String> = children.iter().map(|c| c.child.id().to_string()).collect();
+    spawner
+        .plant_args
+        .extend(["--fleet-pids".to_string(), pids.join(",")]);
     children.push(spawner.spawn(Who::Plant, false)?);
     let mut supervisor = Supervisor {
         children,

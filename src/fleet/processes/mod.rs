@@ -73,6 +73,26 @@ pub struct RoleArgs {
     pub restarted: bool,
 }
 
+/// The processes the launcher started for the plant's peers; their pids are what the plant
+/// trusts (a node name or a field in a message anyone of the user can forge).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct StartedProcesses {
+    pub coordinator: u32,
+    /// Vehicle i's process.
+    pub vehicles: Vec<u32>,
+}
+
+impl StartedProcesses {
+    /// From `--fleet-pids`: the coordinator's pid, then vehicle 0's, 1's, … None if empty.
+    pub fn from_pids(pids: &[u32]) -> Option<StartedProcesses> {
+        let (&coordinator, vehicles) = pids.split_first()?;
+        Some(StartedProcesses {
+            coordinator,
+            vehicles: vehicles.to_vec(),
+        })
+    }
+}
+
 /// How long a process waits for its peers before it gives up with a message (generous: a
 /// loaded 2-core machine may take seconds to start hundreds of processes).
 pub const PEER_TIMEOUT: Duration = Duration::from_secs(60);
@@ -207,6 +227,16 @@ impl Channels {
             nodes: 16,
             buffer: 64,
             history: 0,
+        }
+    }
+
+    /// The launcher's reports (`control_done`): the launcher alone publishes, so that its word
+    /// (a process started, killed or dead, with its pid) cannot be forged; the plant and a few
+    /// `uavbs fault` clients listen.
+    pub fn control_reports() -> Capacity {
+        Capacity {
+            publishers: 1,
+            ..Self::control()
         }
     }
 

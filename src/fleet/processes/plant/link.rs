@@ -6,7 +6,7 @@ use crate::core::faults::{FaultEvent, FaultKind, FaultTarget};
 use crate::engine::accounting::latency::LatencyRecorder;
 use crate::engine::accounting::messages::{Ledger, MessageClass};
 use crate::engine::faults::{CoordinatorLink, FaultDriver, Who};
-use crate::engine::ipc::{monotonic_ns, Endpoint, Receiver, Sender, WaitOutcome};
+use crate::engine::ipc::{monotonic_ns, Endpoint, PeerScan, Receiver, Sender, WaitOutcome};
 use crate::fleet::processes::files::write_faults;
 use crate::fleet::processes::{
     ProcessError, TimeMode, ANSWER_SLICE, ANSWER_SPIN, PEER_TIMEOUT, POLL_INTERVAL,
@@ -63,10 +63,15 @@ pub struct IpcPlantLink {
     pub rejected: Rejections,
     pub(super) run_dir: PathBuf,
     pub(super) last_scan: Option<Instant>,
-    /// pid of the current process of each vehicle and of the coordinator, once it announced
-    /// itself on `rejoin` (0: the original one).
+    /// pid of the current process of each vehicle and of the coordinator: the one the launcher
+    /// started (0 when the roles were started by hand: then node names are trusted).
     pub(super) vehicle_pid: Vec<u32>,
     pub(super) coordinator_pid: u32,
+    /// Whether the launcher told the pids: then only processes it reports as started may
+    /// announce themselves.
+    pub(super) launched: bool,
+    /// Processes the launcher reported as restarted and the plant has not taken back yet.
+    pub(super) restarts: Vec<Restarted>,
     /// Restarted processes heard while the plant could not take them back yet.
     pub(super) rejoined_later: Vec<RejoinMsg>,
     pub(super) fleet_seq: u64,
@@ -92,12 +97,33 @@ impl IpcPlantLink {
     }
 
     /// Lists the run's live nodes, at most once per [`POLL_INTERVAL`] (None: not due).
-    fn scan(&mut self) -> Result<Option<Vec<String>>, ProcessError> {
+    fn scan(&mut self) -> Result<Option<PeerScan>, ProcessError> {
         if self.last_scan.is_some_and(|t| t.elapsed() < POLL_INTERVAL) {
             return Ok(None);
         }
         self.last_scan = Some(Instant::now());
-        Ok(Some(self.endpoint.scan_peers()?.alive))
+        Ok(Some(self.endpoint.scan_peers()?))
+    }
+
+    /// The pid the plant holds for `who`'s current process (0: unknown, started by hand).
+    fn pid_of(&self, who: Who) -> u32 {
+        match who {
+            Who::Vehicle(v) => self.vehicle_pid.get(v as usize).copied().unwrap_or(0),
+            Who::Coordinator => self.coordinator_pid,
+            Who::Plant => std::process::id(),
+        }
+    }
+
+    /// Whether `who`'s current process still has its node (by pid, when the launcher told it).
+    fn is_alive(&self, scan: &PeerScan, who: Who) -> bool {
+        scan.is_alive(&self.node_of(who), self.pid_of(who))
+    }
+
+    /// Whether an announcement of process `pid` as `who` may be believed: with a launcher, only
+    /// a process it reported as restarted (the `control_done` channel admits the launcher
+    /// alone); without one, any.
+    fn is_started(&self, who: Who, pid: u32) -> bool {
+        !self.launched || self.restarts.contains(&Restarted { who, pid })
     }
 
     pub(super) fn save_faults(&mut self) {
@@ -191,6 +217,12 @@ impl IpcPlantLink {
         }
         drop(driver);
         if event.kind == FaultKind::Restart {
+            self.restarts.push(Restarted {
+                who,
+                pid: reply.pid,
+            });
+        }
+        if event.kind == FaultKind::Restart {
             self.await_rejoin(who, reply.pid)?;
         }
         Ok(())
@@ -245,6 +277,9 @@ impl IpcPlantLink {
         if m.status != ControlMsg::DONE {
             return;
         }
+        if m.action == CONTROL_RESTART {
+            self.restarts.push(Restarted { who, pid: m.pid });
+        }
         let mut driver = self.driver.borrow_mut();
         match m.action {
             CONTROL_KILL => driver.log.killed(self.t_s, who, "kill", Some(m.done_ns)),
@@ -257,10 +292,19 @@ impl IpcPlantLink {
     /// A restarted process announced itself (from `begin_tick`, where the plant itself is out
     /// of reach: the driver applies what needs the plant before the tick's commands).
     fn on_rejoin(&mut self, m: &RejoinMsg) {
-        if m.header.version != PROTOCOL_VERSION || m.header.sender != m.id {
+        let who = who_of_id(m.id);
+        let known = m.id == COORDINATOR_ID || (m.id as usize) < self.vehicle_pid.len();
+        if m.header.version != PROTOCOL_VERSION
+            || m.header.sender != m.id
+            || !known
+            || !self.is_started(who, m.pid)
+        {
+            // Forged, or from a process the launcher did not start: nothing is recorded.
             self.rejected.count("rejoin");
             return;
         }
+        self.restarts
+            .retain(|r| *r != Restarted { who, pid: m.pid });
         let now = Some(monotonic_ns());
         let mut driver = self.driver.borrow_mut();
         if m.id == COORDINATOR_ID {
@@ -322,6 +366,12 @@ impl IpcPlantLink {
             if m.id == COORDINATOR_ID {
                 continue;
             }
+            if self.launched {
+                // Every process of a launched fleet is the launcher's: one started by hand
+                // has no place in it (and "ready" carries no pid to check).
+                self.rejected.count("ready");
+                continue;
+            }
             if v >= self.vehicle_pid.len()
                 || m.header.version != PROTOCOL_VERSION
                 || m.header.sender != m.id
@@ -371,6 +421,13 @@ impl IpcPlantLink {
         }
         Ok(())
     }
+}
+
+/// A process the launcher reported as started in place of a dead one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Restarted {
+    pub who: Who,
+    pub pid: u32,
 }
 
 fn who_of_id(id: u32) -> Who {
@@ -452,9 +509,12 @@ impl PlantLink for IpcPlantLink {
                 if mask.contains(1) {
                     let mut heard = Vec::new();
                     self.rejoin.drain(|m| heard.push(m))?;
-                    let coordinator_back = heard
-                        .iter()
-                        .any(|m| m.id == COORDINATOR_ID && m.pid != self.coordinator_pid);
+                    let coordinator_back = heard.iter().any(|m| {
+                        m.id == COORDINATOR_ID
+                            && m.pid != self.coordinator_pid
+                            && m.header.sender == COORDINATOR_ID
+                            && self.is_started(Who::Coordinator, m.pid)
+                    });
                     self.rejoined_later.extend(heard);
                     if coordinator_back {
                         // The one this clock went to is gone; the new one is synced next tick.
@@ -472,9 +532,8 @@ impl PlantLink for IpcPlantLink {
             if waiting_since.elapsed() < POLL_INTERVAL {
                 continue;
             }
-            let coordinator = self.node_of(Who::Coordinator);
-            if let Some(alive) = self.scan()? {
-                if !alive.contains(&coordinator) {
+            if let Some(scan) = self.scan()? {
+                if !self.is_alive(&scan, Who::Coordinator) {
                     self.driver.borrow_mut().coordinator_down(
                         self.t_s,
                         Some(monotonic_ns()),
@@ -560,14 +619,14 @@ impl PlantLink for IpcPlantLink {
                 continue;
             }
             // Overdue: a dead vehicle's node is gone from the run (or listed dead).
-            if let Some(alive) = self.scan()? {
+            if let Some(scan) = self.scan()? {
                 let silent: Vec<usize> = driver
                     .borrow()
                     .live()
                     .filter(|&v| !plant.has_command(v))
                     .collect();
                 for v in silent {
-                    if !alive.contains(&self.node_of(Who::Vehicle(v as u32))) {
+                    if !self.is_alive(&scan, Who::Vehicle(v as u32)) {
                         driver.borrow_mut().lose(
                             plant,
                             v,
@@ -612,7 +671,9 @@ impl IpcPlantLink {
         for m in heard {
             let v = m.id as usize;
             // A forged or foreign announcement releases nothing; `on_rejoin` counts it later.
-            let genuine = m.header.version == PROTOCOL_VERSION && m.header.sender == m.id;
+            let genuine = m.header.version == PROTOCOL_VERSION
+                && m.header.sender == m.id
+                && self.is_started(who_of_id(m.id), m.pid);
             let owed = genuine
                 && m.id != COORDINATOR_ID
                 && v < plant.vehicles()

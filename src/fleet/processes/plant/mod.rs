@@ -14,8 +14,8 @@ use crate::engine::inproc_faults::WithFaultLog;
 use crate::engine::ipc::{monotonic_ns, Endpoint, Receiver, RunScope, WaitOutcome};
 use crate::fleet::processes::report::ProcessReport;
 use crate::fleet::processes::{
-    read_run_config, Channels, ProcessError, RoleArgs, TimeMode, CLOCK, CLOCK_ACK, CMD, CONTROL,
-    CONTROL_DONE, FLEET, PEER_TIMEOUT, READY, REJOIN,
+    read_run_config, Channels, ProcessError, RoleArgs, StartedProcesses, TimeMode, CLOCK,
+    CLOCK_ACK, CMD, CONTROL, CONTROL_DONE, FLEET, PEER_TIMEOUT, READY, REJOIN,
 };
 use crate::fleet::run::{assemble_summary, io_error, write_summary, RunError, RunFigures};
 use crate::live::snapshot::LiveWriter;
@@ -58,8 +58,15 @@ struct PlantProcess {
 
 /// Runs the plant of the fleet in `args.run_dir`: waits for every peer, flies the mission in
 /// `mode` and writes telemetry, the fault log and its report.
-pub fn run_plant(args: &RoleArgs, mode: TimeMode) -> Result<(), ProcessError> {
-    let mut process = PlantProcess::open(args, mode)?;
+///
+/// `started`: the processes the launcher started (None for roles started by hand, whose node
+/// names are then trusted).
+pub fn run_plant(
+    args: &RoleArgs,
+    mode: TimeMode,
+    started: Option<StartedProcesses>,
+) -> Result<(), ProcessError> {
+    let mut process = PlantProcess::open(args, mode, started)?;
     let outcome = process.fly();
     process.finish(outcome)
 }
@@ -68,11 +75,27 @@ impl PlantProcess {
     /// Builds the plant from the run's configuration, opens its channels, waits until the
     /// coordinator and every vehicle are ready, and writes a first summary.json (`completed:
     /// false`), so that a run cut short at any moment leaves a summary that says so.
-    fn open(args: &RoleArgs, mode: TimeMode) -> Result<PlantProcess, ProcessError> {
+    fn open(
+        args: &RoleArgs,
+        mode: TimeMode,
+        started: Option<StartedProcesses>,
+    ) -> Result<PlantProcess, ProcessError> {
         let config = read_run_config(&args.run_dir)?;
         let Fleet {
             plan, mut plant, ..
         } = Fleet::build(&config).map_err(RunError::from)?;
+        if let Some(started) = &started {
+            if started.vehicles.len() != plan.vehicles {
+                return Err(ProcessError::Config(crate::core::config::ConfigError::Syntax {
+                    source_name: "--fleet-pids".into(),
+                    message: format!(
+                        "{} vehicle pids for a fleet of {} vehicles: give the coordinator's pid, then one per vehicle",
+                        started.vehicles.len(),
+                        plan.vehicles
+                    ),
+                }));
+            }
+        }
         let settings = VehicleSettings::from_config(&plan, &config);
         configure_plant(&mut plant, &config, &settings);
         let scope = RunScope::new(&args.run_id)?;
@@ -91,7 +114,8 @@ impl PlantProcess {
         let rejoin = endpoint.subscriber::<RejoinMsg>(REJOIN, channels.many_to_one())?;
         let fleet = endpoint.publisher::<FleetEventMsg>(FLEET, channels.fleet_events())?;
         let control = endpoint.publisher::<ControlMsg>(CONTROL, Channels::control())?;
-        let control_done = endpoint.subscriber::<ControlMsg>(CONTROL_DONE, Channels::control())?;
+        let control_done =
+            endpoint.subscriber::<ControlMsg>(CONTROL_DONE, Channels::control_reports())?;
         let opened_ms = opening.elapsed().as_secs_f64() * 1e3;
         wait_for_peers(&endpoint, &mut ready, plan.vehicles)?;
         // Start-up cost at scale is a figure users ask for (bench fleet prints the tick rate only).
@@ -129,8 +153,12 @@ impl PlantProcess {
             rejected: Rejections::default(),
             run_dir: args.run_dir.clone(),
             last_scan: None,
-            vehicle_pid: vec![0; plan.vehicles],
-            coordinator_pid: 0,
+            vehicle_pid: started
+                .as_ref()
+                .map_or_else(|| vec![0; plan.vehicles], |s| s.vehicles.clone()),
+            coordinator_pid: started.as_ref().map_or(0, |s| s.coordinator),
+            launched: started.is_some(),
+            restarts: Vec::new(),
             rejoined_later: Vec::new(),
             fleet_seq: 0,
             control_seq: 0,
