@@ -130,15 +130,15 @@ fn another_user_can_neither_write_nor_truncate_any_file_of_a_running_fleet() {
         return;
     }
     let intruder = Intruder::create();
-    let tmp = tempfile::tempdir().unwrap();
-    let run = tmp.path().join("rt");
+    let WatchedFleet {
+        run,
+        launcher: fleet,
+        file,
+        _tmp: _run_parent,
+        _cleanup: _kill_leftover_roles,
+    } = watched_fleet("10", 400);
     let r = run.to_str().unwrap();
-    let fleet = launch_realtime("10", &["--set", "scenario.duration_s=400", "--out", r]);
-    let _cleanup = FleetGuard(run.clone());
-    wait_until_flying(&run);
-    let run_id = uavbs::fleet::processes::files::FleetFile::read(&run)
-        .unwrap()
-        .run_id;
+    let run_id = file.run_id;
     let prefix = format!("uavbs_{run_id}_");
     let mut files = Vec::new();
     files_under(Path::new("/dev/shm"), &prefix, &mut files);
@@ -215,11 +215,32 @@ fn another_user_can_neither_write_nor_truncate_any_file_of_a_running_fleet() {
     );
 }
 
-/// The pids of the run's role processes (from fleet.json), by name.
-fn role_pids(run: &Path) -> std::collections::BTreeMap<String, u32> {
-    uavbs::fleet::processes::files::FleetFile::read(run)
-        .unwrap()
-        .processes
+/// A realtime fleet flying into a fresh run directory, and what its fleet.json says.
+struct WatchedFleet {
+    _tmp: tempfile::TempDir,
+    run: PathBuf,
+    launcher: common::process::Guard,
+    _cleanup: FleetGuard,
+    file: uavbs::fleet::processes::files::FleetFile,
+}
+
+/// `uavbs run --engine ipc --mode realtime --speed SPEED` for `duration_s` simulated seconds,
+/// once it flies.
+fn watched_fleet(speed: &str, duration_s: u32) -> WatchedFleet {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("rt");
+    let duration = format!("scenario.duration_s={duration_s}");
+    let launcher = launch_realtime(speed, &["--set", &duration, "--out", run.to_str().unwrap()]);
+    let cleanup = FleetGuard(run.clone());
+    wait_until_flying(&run);
+    let file = uavbs::fleet::processes::files::FleetFile::read(&run).unwrap();
+    WatchedFleet {
+        _tmp: tmp,
+        run,
+        launcher,
+        _cleanup: cleanup,
+        file,
+    }
 }
 
 fn faults(run: &Path) -> Vec<serde_json::Value> {
@@ -229,13 +250,13 @@ fn faults(run: &Path) -> Vec<serde_json::Value> {
 #[test]
 fn a_node_that_merely_carries_a_vehicles_name_does_not_hide_its_death() {
     use uavbs::engine::ipc::{Endpoint, RunScope};
-    let tmp = tempfile::tempdir().unwrap();
-    let run = tmp.path().join("rt");
-    let r = run.to_str().unwrap();
-    let fleet = launch_realtime("25", &["--set", "scenario.duration_s=300", "--out", r]);
-    let _cleanup = FleetGuard(run.clone());
-    wait_until_flying(&run);
-    let fleet_file = uavbs::fleet::processes::files::FleetFile::read(&run).unwrap();
+    let WatchedFleet {
+        run,
+        launcher: fleet,
+        file: fleet_file,
+        _tmp: _run_parent,
+        _cleanup: _kill_leftover_roles,
+    } = watched_fleet("25", 300);
     let scope = RunScope::new(&fleet_file.run_id).unwrap();
     // A process of the same user takes vehicle 3's node name, then vehicle 3 is SIGKILLed.
     let impostor = Endpoint::new(&scope, "vehicle-3").unwrap();
@@ -261,13 +282,13 @@ fn forged_rejoin_announcements_write_no_fault_record() {
     use uavbs::engine::ipc::{Endpoint, RunScope};
     use uavbs::fleet::processes::{Channels, REJOIN};
     use uavbs::roles::messages::{Header, RejoinMsg, COORDINATOR_ID};
-    let tmp = tempfile::tempdir().unwrap();
-    let run = tmp.path().join("rt");
-    let r = run.to_str().unwrap();
-    let fleet = launch_realtime("25", &["--set", "scenario.duration_s=300", "--out", r]);
-    let _cleanup = FleetGuard(run.clone());
-    wait_until_flying(&run);
-    let fleet_file = uavbs::fleet::processes::files::FleetFile::read(&run).unwrap();
+    let WatchedFleet {
+        run,
+        launcher: fleet,
+        file: fleet_file,
+        _tmp: _run_parent,
+        _cleanup: _kill_leftover_roles,
+    } = watched_fleet("25", 300);
     let scope = RunScope::new(&fleet_file.run_id).unwrap();
     let forger = Endpoint::new(&scope, "forger").unwrap();
     let mut rejoin = forger
@@ -316,13 +337,14 @@ fn forged_rejoin_announcements_write_no_fault_record() {
 
 #[test]
 fn role_processes_end_with_a_sigkilled_launcher_and_leave_their_reports() {
-    let tmp = tempfile::tempdir().unwrap();
-    let run = tmp.path().join("rt");
-    let r = run.to_str().unwrap();
-    let launcher = launch_realtime("10", &["--set", "scenario.duration_s=400", "--out", r]);
-    let _cleanup = FleetGuard(run.clone());
-    wait_until_flying(&run);
-    let pids = role_pids(&run);
+    let WatchedFleet {
+        run,
+        launcher,
+        file,
+        _tmp: _run_parent,
+        _cleanup: _kill_leftover_roles,
+    } = watched_fleet("10", 400);
+    let pids = file.processes;
     assert_eq!(pids.len(), 8, "{pids:?}");
     common::process::sigkill(launcher.pid());
     drop(launcher);
