@@ -130,15 +130,15 @@ fn another_user_can_neither_write_nor_truncate_any_file_of_a_running_fleet() {
         return;
     }
     let intruder = Intruder::create();
-    let tmp = tempfile::tempdir().unwrap();
-    let run = tmp.path().join("rt");
+    let WatchedFleet {
+        run,
+        launcher: fleet,
+        file,
+        _tmp: _run_parent,
+        _cleanup: _kill_leftover_roles,
+    } = watched_fleet("10", 400);
     let r = run.to_str().unwrap();
-    let fleet = launch_realtime("10", &["--set", "scenario.duration_s=400", "--out", r]);
-    let _cleanup = FleetGuard(run.clone());
-    wait_until_flying(&run);
-    let run_id = uavbs::fleet::processes::files::FleetFile::read(&run)
-        .unwrap()
-        .run_id;
+    let run_id = file.run_id;
     let prefix = format!("uavbs_{run_id}_");
     let mut files = Vec::new();
     files_under(Path::new("/dev/shm"), &prefix, &mut files);
@@ -212,5 +212,169 @@ fn another_user_can_neither_write_nor_truncate_any_file_of_a_running_fleet() {
             .iter()
             .any(|f| f["kind"] == "kill" && f["id"] == 1 && !f["detected_after_ms"].is_null()),
         "{faults:?}"
+    );
+}
+
+/// A realtime fleet flying into a fresh run directory, and what its fleet.json says.
+struct WatchedFleet {
+    _tmp: tempfile::TempDir,
+    run: PathBuf,
+    launcher: common::process::Guard,
+    _cleanup: FleetGuard,
+    file: uavbs::fleet::processes::files::FleetFile,
+}
+
+/// `uavbs run --engine ipc --mode realtime --speed SPEED` for `duration_s` simulated seconds,
+/// once it flies.
+fn watched_fleet(speed: &str, duration_s: u32) -> WatchedFleet {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("rt");
+    let duration = format!("scenario.duration_s={duration_s}");
+    let launcher = launch_realtime(speed, &["--set", &duration, "--out", run.to_str().unwrap()]);
+    let cleanup = FleetGuard(run.clone());
+    wait_until_flying(&run);
+    let file = uavbs::fleet::processes::files::FleetFile::read(&run).unwrap();
+    WatchedFleet {
+        _tmp: tmp,
+        run,
+        launcher,
+        _cleanup: cleanup,
+        file,
+    }
+}
+
+fn faults(run: &Path) -> Vec<serde_json::Value> {
+    summary(run)["faults"].as_array().unwrap().clone()
+}
+
+#[test]
+fn a_node_that_merely_carries_a_vehicles_name_does_not_hide_its_death() {
+    use uavbs::engine::ipc::{Endpoint, RunScope};
+    let WatchedFleet {
+        run,
+        launcher: fleet,
+        file: fleet_file,
+        _tmp: _run_parent,
+        _cleanup: _kill_leftover_roles,
+    } = watched_fleet("25", 300);
+    let scope = RunScope::new(&fleet_file.run_id).unwrap();
+    // A process of the same user takes vehicle 3's node name, then vehicle 3 is SIGKILLed.
+    let impostor = Endpoint::new(&scope, "vehicle-3").unwrap();
+    common::process::sigkill(fleet_file.processes["vehicle-3"]);
+    let out = fleet.wait_output(GENEROUS);
+    drop(impostor);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let death = faults(&run)
+        .into_iter()
+        .find(|f| f["target"] == "vehicle" && f["id"] == 3)
+        .expect("vehicle 3's death is in faults");
+    // The normal bound of the other process tests: a command overdue, then a node scan.
+    let detected = death["detected_after_ms"].as_f64().unwrap();
+    assert!(detected > 0.0 && detected < 30_000.0, "{death}");
+}
+
+#[test]
+fn forged_rejoin_announcements_write_no_fault_record() {
+    use uavbs::engine::ipc::{Endpoint, RunScope};
+    use uavbs::fleet::processes::{Channels, REJOIN};
+    use uavbs::roles::messages::{Header, RejoinMsg, COORDINATOR_ID};
+    let WatchedFleet {
+        run,
+        launcher: fleet,
+        file: fleet_file,
+        _tmp: _run_parent,
+        _cleanup: _kill_leftover_roles,
+    } = watched_fleet("25", 300);
+    let scope = RunScope::new(&fleet_file.run_id).unwrap();
+    let forger = Endpoint::new(&scope, "forger").unwrap();
+    let mut rejoin = forger
+        .publisher::<RejoinMsg>(
+            REJOIN,
+            Channels {
+                vehicles: fleet_file.vehicles,
+            }
+            .many_to_one(),
+        )
+        .unwrap();
+    // Well-formed announcements (sender = id), with the forger's pid and with a vehicle's real
+    // one: none comes from a process the launcher restarted.
+    let real = fleet_file.processes["vehicle-2"];
+    for k in 0..20 {
+        for (id, pid) in [(2, std::process::id()), (2, real), (COORDINATOR_ID, 4242)] {
+            rejoin
+                .send(&RejoinMsg {
+                    header: Header::new(id, k, 0),
+                    id,
+                    pid,
+                })
+                .unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(25));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    drop((rejoin, forger));
+    let out = fleet.wait_output(GENEROUS);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(summary(&run)["completed"], true);
+    assert!(faults(&run).is_empty(), "{:?}", faults(&run));
+    let plant: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("processes/plant.json")).unwrap())
+            .unwrap();
+    assert!(
+        plant["rejected_by_reason"]["rejoin"].as_u64().unwrap_or(0) >= 60,
+        "{}",
+        plant["rejected_by_reason"]
+    );
+}
+
+#[test]
+fn role_processes_end_with_a_sigkilled_launcher_and_leave_their_reports() {
+    let WatchedFleet {
+        run,
+        launcher,
+        file,
+        _tmp: _run_parent,
+        _cleanup: _kill_leftover_roles,
+    } = watched_fleet("10", 400);
+    let pids = file.processes;
+    assert_eq!(pids.len(), 8, "{pids:?}");
+    common::process::sigkill(launcher.pid());
+    drop(launcher);
+    // A generous bound as a timeout: each role gets SIGTERM from the kernel at once.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let running = || -> Vec<&String> {
+        pids.iter()
+            .filter(|(_, pid)| {
+                std::fs::read_to_string(format!("/proc/{pid}/stat"))
+                    .is_ok_and(|stat| !stat.contains(") Z "))
+            })
+            .map(|(name, _)| name)
+            .collect()
+    };
+    while !running().is_empty() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(running().is_empty(), "still running: {:?}", running());
+    // The plant ended its run cleanly: its report has the ticks telemetry.csv holds.
+    let plant: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("processes/plant.json")).unwrap())
+            .unwrap();
+    let rows = std::fs::read_to_string(run.join("telemetry.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    assert_eq!(plant["summary"]["completed"], false);
+    assert_eq!(
+        plant["summary"]["ticks"].as_u64().unwrap() as usize * 6,
+        rows
     );
 }
