@@ -270,11 +270,12 @@ mod tests {
         let _ = std::fs::remove_dir_all(&base);
         let (absent, run, other) = (base.join("absent"), base.join("run"), base.join("other"));
         assert!(claim_output_dir(&absent, ExistingOutput::Refuse).is_ok());
-        std::fs::create_dir_all(run.join("processes")).unwrap();
+        std::fs::create_dir_all(&run).unwrap();
         assert!(
             claim_output_dir(&run, ExistingOutput::Refuse).is_ok(),
             "empty"
         );
+        std::fs::create_dir_all(run.join("processes")).unwrap();
         std::fs::write(run.join(CONFIG_TOML), "x").unwrap();
         std::fs::write(run.join("processes/vehicle-0.json"), "{}").unwrap();
         let refused = claim_output_dir(&run, ExistingOutput::Refuse).unwrap_err();

@@ -34,29 +34,53 @@ pub struct NonFinite {
     pub value: f64,
 }
 
+/// The numeric columns of a row, in the order [`TelemetryRow::first_non_finite`] reads them.
+const NUMERIC_COLUMNS: [&str; 14] = [
+    "t_s",
+    "x_m",
+    "y_m",
+    "z_m",
+    "heading_rad",
+    "speed_mps",
+    "lat_accel_mps2",
+    "along_accel_mps2",
+    "ref_x_m",
+    "ref_y_m",
+    "vp_x_m",
+    "vp_y_m",
+    "tracking_error_m",
+    "airspeed_mps",
+];
+
 impl TelemetryRow {
     /// The first column of this row that holds NaN or ±∞, if any. One pass over numbers the
     /// row already holds: cheap beside formatting the row.
     pub fn first_non_finite(&self) -> Option<NonFinite> {
-        [
-            ("t_s", self.t_s),
-            ("x_m", self.x_m),
-            ("y_m", self.y_m),
-            ("z_m", self.z_m),
-            ("heading_rad", self.heading_rad),
-            ("speed_mps", self.speed_mps),
-            ("lat_accel_mps2", self.lat_accel_mps2),
-            ("along_accel_mps2", self.along_accel_mps2),
-            ("ref_x_m", self.ref_x_m),
-            ("ref_y_m", self.ref_y_m),
-            ("vp_x_m", self.vp_x_m),
-            ("vp_y_m", self.vp_y_m),
-            ("tracking_error_m", self.tracking_error_m),
-            ("airspeed_mps", self.airspeed_mps),
-        ]
-        .into_iter()
-        .find(|(_, value)| !value.is_finite())
-        .map(|(quantity, value)| NonFinite { quantity, value })
+        let values = [
+            self.t_s,
+            self.x_m,
+            self.y_m,
+            self.z_m,
+            self.heading_rad,
+            self.speed_mps,
+            self.lat_accel_mps2,
+            self.along_accel_mps2,
+            self.ref_x_m,
+            self.ref_y_m,
+            self.vp_x_m,
+            self.vp_y_m,
+            self.tracking_error_m,
+            self.airspeed_mps,
+        ];
+        // Independent tests joined without branching decide the common, finite row at once.
+        if values.iter().fold(true, |all, v| all & v.is_finite()) {
+            return None;
+        }
+        NUMERIC_COLUMNS
+            .into_iter()
+            .zip(values)
+            .find(|(_, value)| !value.is_finite())
+            .map(|(quantity, value)| NonFinite { quantity, value })
     }
 
     /// A row of `vehicle` at `t_s` in `stage`, every figure 0, flown by its own controller: the
@@ -103,5 +127,34 @@ impl Status {
             Status::Failsafe => "failsafe",
             Status::Lost => "lost",
         }
+    }
+}
+
+#[cfg(test)]
+mod non_finite_tests {
+    use super::*;
+
+    #[test]
+    fn the_first_non_finite_column_is_named() {
+        let row = TelemetryRow::blank(3.0, 1, Stage::Start);
+        assert_eq!(row.first_non_finite(), None);
+        let huge = TelemetryRow {
+            x_m: f64::MAX,
+            y_m: f64::MAX,
+            ..row
+        };
+        assert_eq!(huge.first_non_finite(), None, "finite, however large");
+        let bad = TelemetryRow {
+            vp_y_m: f64::NEG_INFINITY,
+            tracking_error_m: f64::NAN,
+            ..row
+        };
+        assert_eq!(
+            bad.first_non_finite(),
+            Some(NonFinite {
+                quantity: "vp_y_m",
+                value: f64::NEG_INFINITY
+            })
+        );
     }
 }
