@@ -39,7 +39,7 @@ pub struct NonFinite {
 }
 
 /// The numeric columns of a row, in the order [`TelemetryRow::first_non_finite`] reads them.
-const NUMERIC_COLUMNS: [&str; 14] = [
+const NUMERIC_COLUMNS: [&str; 15] = [
     "t_s",
     "x_m",
     "y_m",
@@ -54,6 +54,7 @@ const NUMERIC_COLUMNS: [&str; 14] = [
     "vp_y_m",
     "tracking_error_m",
     "airspeed_mps",
+    "flown_lat_accel_mps2",
 ];
 
 impl TelemetryRow {
@@ -75,6 +76,7 @@ impl TelemetryRow {
             self.vp_y_m,
             self.tracking_error_m,
             self.airspeed_mps,
+            self.flown_lat_accel_mps2,
         ];
         // Independent tests joined without branching decide the common, finite row at once.
         if values.iter().fold(true, |all, v| all & v.is_finite()) {
