@@ -58,9 +58,32 @@ const NUMERIC_COLUMNS: [&str; 15] = [
 ];
 
 impl TelemetryRow {
-    /// The first column of this row that holds NaN or ±∞, if any. One pass over numbers the
-    /// row already holds: cheap beside formatting the row.
+    /// The first column of this row that holds NaN or ±∞, if any. Called for every row of every
+    /// tick, so the common, finite row is decided by one sum without a branch per column.
+    #[inline]
     pub fn first_non_finite(&self) -> Option<NonFinite> {
+        // x − x is 0 for every finite x and NaN for ±∞ and NaN, and NaN survives any sum: the
+        // probe is 0 exactly when every column is finite (a sum of finite values could overflow
+        // to ∞; a sum of zeros cannot). Pairs are summed as a tree so they can share registers.
+        let zero_or_nan = |v: f64| v - v;
+        let probe = ((zero_or_nan(self.t_s) + zero_or_nan(self.x_m))
+            + (zero_or_nan(self.y_m) + zero_or_nan(self.z_m)))
+            + ((zero_or_nan(self.heading_rad) + zero_or_nan(self.speed_mps))
+                + (zero_or_nan(self.lat_accel_mps2) + zero_or_nan(self.along_accel_mps2)))
+            + (((zero_or_nan(self.ref_x_m) + zero_or_nan(self.ref_y_m))
+                + (zero_or_nan(self.vp_x_m) + zero_or_nan(self.vp_y_m)))
+                + ((zero_or_nan(self.tracking_error_m) + zero_or_nan(self.airspeed_mps))
+                    + zero_or_nan(self.flown_lat_accel_mps2)));
+        if probe == 0.0 {
+            None
+        } else {
+            self.name_non_finite()
+        }
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn name_non_finite(&self) -> Option<NonFinite> {
         let values = [
             self.t_s,
             self.x_m,
@@ -78,10 +101,6 @@ impl TelemetryRow {
             self.airspeed_mps,
             self.flown_lat_accel_mps2,
         ];
-        // Independent tests joined without branching decide the common, finite row at once.
-        if values.iter().fold(true, |all, v| all & v.is_finite()) {
-            return None;
-        }
         NUMERIC_COLUMNS
             .into_iter()
             .zip(values)
@@ -163,5 +182,46 @@ mod non_finite_tests {
                 value: f64::NEG_INFINITY
             })
         );
+    }
+
+    /// Every column, each non-finite value, among finite neighbours as large as f64 allows
+    /// (whose plain sum would overflow): the probe must name exactly that column.
+    #[test]
+    fn every_column_alone_non_finite_is_found_and_named() {
+        let setters: [fn(&mut TelemetryRow) -> &mut f64; 15] = [
+            |r| &mut r.t_s,
+            |r| &mut r.x_m,
+            |r| &mut r.y_m,
+            |r| &mut r.z_m,
+            |r| &mut r.heading_rad,
+            |r| &mut r.speed_mps,
+            |r| &mut r.lat_accel_mps2,
+            |r| &mut r.along_accel_mps2,
+            |r| &mut r.ref_x_m,
+            |r| &mut r.ref_y_m,
+            |r| &mut r.vp_x_m,
+            |r| &mut r.vp_y_m,
+            |r| &mut r.tracking_error_m,
+            |r| &mut r.airspeed_mps,
+            |r| &mut r.flown_lat_accel_mps2,
+        ];
+        let mut huge = TelemetryRow::blank(0.0, 0, Stage::Start);
+        for set in setters {
+            *set(&mut huge) = f64::MAX;
+        }
+        assert_eq!(huge.first_non_finite(), None);
+        for (column, set) in setters.iter().enumerate() {
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                let mut row = huge;
+                *set(&mut row) = bad;
+                let found = row
+                    .first_non_finite()
+                    .expect("a non-finite column is found");
+                assert_eq!(found.quantity, NUMERIC_COLUMNS[column]);
+                assert!(
+                    found.value.is_nan() == bad.is_nan() && (bad.is_nan() || found.value == bad)
+                );
+            }
+        }
     }
 }
