@@ -35,6 +35,9 @@ pub enum Command {
         /// The run directory (the --out of a `uavbs run`).
         run_dir: PathBuf,
     },
+    /// Write a run directory in another tool's format (maps).
+    #[command(subcommand)]
+    Export(ExportCommand),
     /// Benchmarks that print figures.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -172,6 +175,35 @@ pub struct CompareArgs {
 }
 
 #[derive(Subcommand)]
+pub enum ExportCommand {
+    /// The run as a GeoJSON FeatureCollection for any map tool: tracks per stage, slots, the
+    /// served areas, the group path and the faults, in WGS84 through `[scenario] origin`.
+    #[command(
+        after_help = "Examples:\n  uavbs export geojson runs/demo\n  uavbs export geojson runs/demo --origin 48.8566,2.3522,35 --out demo.geojson"
+    )]
+    Geojson {
+        /// The run directory (the --out of a `uavbs run`).
+        run_dir: PathBuf,
+        /// Where to write. Default: RUN_DIR/run.geojson.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The local frame's origin as LAT,LON[,ALT] (degrees, degrees, metres above the WGS84
+        /// ellipsoid), for a run whose config has no `[scenario] origin` (or to move it).
+        #[arg(
+            long,
+            value_name = "LAT,LON[,ALT]",
+            allow_hyphen_values = true,
+            value_parser = super::parsers::geodetic_origin
+        )]
+        origin: Option<crate::core::geodesy::GeodeticOrigin>,
+        /// Keep a track point at most every this many simulated seconds (each stage's last
+        /// point always).
+        #[arg(long, default_value_t = 1.0, value_parser = super::parsers::positive_seconds)]
+        every_s: f64,
+    },
+}
+
+#[derive(Subcommand)]
 pub enum BenchCommand {
     /// Lockstep fleet of N real vehicle processes at 10 Hz control: ticks/s and real-time factor.
     #[command(after_help = "Example: uavbs bench fleet --vehicles 100 --ticks 2000")]
@@ -286,6 +318,19 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
             })
         }
         Command::Report { run_dir } => super::config::report(&run_dir),
+        Command::Export(ExportCommand::Geojson {
+            run_dir,
+            out,
+            origin,
+            every_s,
+        }) => super::config::export_geojson(
+            &run_dir,
+            out.as_deref(),
+            &crate::report::geojson::GeoJsonOptions {
+                origin,
+                min_interval_s: every_s,
+            },
+        ),
         Command::Live { run_dir } => super::run::live(&run_dir),
         Command::Bench(BenchCommand::Engine {
             vehicles,

@@ -20,6 +20,42 @@ pub fn speed_factor(s: &str) -> Result<f64, String> {
     }
 }
 
+/// `--origin LAT,LON[,ALT]`: a geodetic origin, range-checked as `[scenario] origin` is.
+pub fn geodetic_origin(s: &str) -> Result<crate::core::geodesy::GeodeticOrigin, String> {
+    let numbers: Result<Vec<f64>, _> = s.split(',').map(|p| p.trim().parse::<f64>()).collect();
+    let usage = "pass LAT,LON[,ALT] in degrees and metres, e.g. --origin 48.8566,2.3522,35";
+    let origin = match numbers.as_deref() {
+        Ok([lat_deg, lon_deg]) => crate::core::geodesy::GeodeticOrigin {
+            lat_deg: *lat_deg,
+            lon_deg: *lon_deg,
+            alt_m: 0.0,
+        },
+        Ok([lat_deg, lon_deg, alt_m]) => crate::core::geodesy::GeodeticOrigin {
+            lat_deg: *lat_deg,
+            lon_deg: *lon_deg,
+            alt_m: *alt_m,
+        },
+        _ => return Err(format!("`{s}` is not an origin: {usage}")),
+    };
+    let mut problems = crate::core::config::Problems::default();
+    origin.check("--origin", &mut problems);
+    let first_problem = problems.errors().next().map(|p| p.to_string());
+    match first_problem {
+        Some(p) => Err(format!("`{s}`: {p}; {usage}")),
+        None => Ok(origin),
+    }
+}
+
+/// A positive, finite number of seconds.
+pub fn positive_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!(
+            "`{s}` is not a duration: pass a positive number of seconds, e.g. 0.5"
+        )),
+    }
+}
+
 /// `--wait`: how a process waits for messages.
 #[derive(clap::ValueEnum, Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum WaitArg {

@@ -7,6 +7,7 @@ pub mod energy;
 pub mod error_feedback;
 pub mod faults;
 pub mod formation;
+pub mod geodesy;
 pub mod geometry;
 pub mod guidance;
 pub mod link;

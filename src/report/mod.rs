@@ -9,6 +9,7 @@
 pub mod analysis;
 pub mod data;
 pub mod figures;
+pub mod geojson;
 pub mod html;
 pub mod series;
 
@@ -78,6 +79,10 @@ pub enum ReportError {
         /// Plotters' message.
         message: String,
     },
+    /// The run cannot be exported as asked (no geodetic origin, a config that no longer
+    /// compiles); the message names the file and the fix.
+    #[error("{0}")]
+    Export(String),
     /// A caller-supplied argument is unusable.
     #[error("{what}: {value:?} {problem}")]
     BadArgument {

@@ -65,6 +65,7 @@ impl TelemetryRow {
         // x − x is 0 for every finite x and NaN for ±∞ and NaN, and NaN survives any sum: the
         // probe is 0 exactly when every column is finite (a sum of finite values could overflow
         // to ∞; a sum of zeros cannot). Pairs are summed as a tree so they can share registers.
+        #[allow(clippy::eq_op)] // x − x is the point: 0 or NaN, never folded away in IEEE
         let zero_or_nan = |v: f64| v - v;
         let probe = ((zero_or_nan(self.t_s) + zero_or_nan(self.x_m))
             + (zero_or_nan(self.y_m) + zero_or_nan(self.z_m)))

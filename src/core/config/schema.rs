@@ -44,6 +44,11 @@ pub struct Scenario {
     /// Simulated duration. Default: the end of the mission timeline.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub duration_s: Option<f64>,
+    /// Where the local frame's (0, 0, 0) is on the Earth (WGS84), so that exports can put the
+    /// run on a map: `origin = { lat_deg = 48.85, lon_deg = 2.35, alt_m = 35 }`. Default:
+    /// none, and exports that need one ask for it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin: Option<crate::core::geodesy::GeodeticOrigin>,
 }
 
 fn default_seed() -> u64 {

@@ -23,6 +23,9 @@ pub(super) fn check(config: &Config) -> Problems {
         p.positive("scenario.duration_s", d);
         p.at_most("scenario.duration_s", d, TIME);
     }
+    if let Some(origin) = &config.scenario.origin {
+        origin.check("scenario.origin", &mut p);
+    }
     let c = &config.control;
     if !(c.dt_s.is_finite() && (limits::MIN_DT_S..=limits::MAX_DT_S).contains(&c.dt_s)) {
         p.push(Problem::error(
