@@ -274,14 +274,34 @@ pub enum ConfigCommand {
         overrides: Vec<String>,
     },
     /// Validate a configuration; exit code 2 with every problem listed when it is invalid.
-    #[command(after_help = "Example: uavbs config check my-scenario.toml --set control.dt_s=0.1")]
+    #[command(
+        after_help = "Examples:\n  uavbs config check my-scenario.toml --set control.dt_s=0.1\n  uavbs config check my-scenario.toml --format json | jq '.problems[].key'"
+    )]
     Check {
         /// Scenario file (TOML).
         config: PathBuf,
         /// Override a configuration value before checking (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
+        /// How to print the problems.
+        #[arg(long, value_enum, default_value_t = CheckFormat::Text)]
+        format: CheckFormat,
     },
+    /// Print the JSON Schema of a scenario file (every key, its type, default and meaning), for
+    /// editors that complete TOML keys.
+    #[command(
+        after_help = "Example: uavbs config schema > uavbs.schema.json\n         then add `#:schema ./uavbs.schema.json` as the first line of a scenario for Taplo"
+    )]
+    Schema,
+}
+
+/// `config check --format`.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CheckFormat {
+    /// One line per problem, `FILE:LINE: error: …`.
+    Text,
+    /// One JSON object on stdout: `{file, valid, problems: [{severity, key, line, value, message}]}`.
+    Json,
 }
 
 /// Runs one parsed command line (no subcommand: `run` with its defaults, the paper scenario in
@@ -392,8 +412,21 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
         Command::Config(ConfigCommand::Show { config, overrides }) => {
             super::config::config_show(config.as_deref(), &overrides)
         }
-        Command::Config(ConfigCommand::Check { config, overrides }) => {
-            super::config::config_check(&config, &overrides)
+        Command::Config(ConfigCommand::Check {
+            config,
+            overrides,
+            format,
+        }) => match format {
+            CheckFormat::Text => super::config::config_check(&config, &overrides),
+            CheckFormat::Json => super::config::config_check_json(&config, &overrides),
+        },
+        Command::Config(ConfigCommand::Schema) => {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&crate::core::config::json_schema())
+                    .expect("a schema serialises")
+            );
+            Ok(())
         }
     }
 }

@@ -1,4 +1,4 @@
-//! `uavbs config show|check` and `uavbs report`.
+//! `uavbs config show|check|schema`, `uavbs report` and `uavbs export`.
 use super::CliError;
 use crate::core::config;
 use crate::fleet::run::RunError;
@@ -21,7 +21,69 @@ pub fn config_check(path: &Path, overrides: &[String]) -> Result<(), CliError> {
     Ok(())
 }
 
-/// `uavbs report RUN_DIR`: figures and report.html from the CSV and JSON alone.
+/// `uavbs config check --format json`: every problem as data on stdout (warnings of a valid
+/// configuration too); exit 2 when any is an error, as the text form.
+pub fn config_check_json(path: &Path, overrides: &[String]) -> Result<(), CliError> {
+    use crate::core::config::ConfigError;
+    use crate::fleet::scenario::ScenarioError;
+    use serde_json::json;
+    let problem = |p: &config::Problem| {
+        json!({
+            "severity": if p.warning { "warning" } else { "error" },
+            "key": p.key,
+            "line": p.line,
+            "value": p.value,
+            "message": p.allowed,
+        })
+    };
+    let loaded = crate::fleet::scenario::load_config_quietly(Some(path), overrides);
+    let problems: Vec<serde_json::Value> = match &loaded {
+        Ok(validated) => validated.warnings.iter().map(problem).collect(),
+        Err(ScenarioError::Config(ConfigError::Invalid { problems, .. })) => {
+            problems.iter().map(problem).collect()
+        }
+        Err(ScenarioError::Config(ConfigError::Syntax { message, .. })) => vec![json!({
+            "severity": "error",
+            "key": null,
+            "line": config::first_line_number(message),
+            "value": null,
+            "message": message,
+        })],
+        Err(ScenarioError::Config(ConfigError::Override { assignment, reason })) => {
+            vec![json!({
+                "severity": "error",
+                "key": assignment.split('=').next().unwrap_or_default(),
+                "line": null,
+                "value": assignment,
+                "message": reason,
+            })]
+        }
+        Err(other) => vec![json!({
+            "severity": "error",
+            "key": null,
+            "line": null,
+            "value": null,
+            "message": other.to_string(),
+        })],
+    };
+    let errors = problems.iter().filter(|p| p["severity"] == "error").count();
+    println!(
+        "{}",
+        json!({
+            "file": path.display().to_string(),
+            "valid": loaded.is_ok(),
+            "problems": problems,
+        })
+    );
+    match loaded {
+        Ok(_) => Ok(()),
+        Err(_) => Err(CliError::Usage(format!(
+            "{}: {errors} error(s), listed on stdout",
+            path.display()
+        ))),
+    }
+}
+
 /// `uavbs export geojson`: writes the run's map next to its report (or to `out`).
 pub fn export_geojson(
     run_dir: &Path,
@@ -58,6 +120,7 @@ pub fn export_geojson(
     Ok(())
 }
 
+/// `uavbs report RUN_DIR`: figures and report.html from the CSV and JSON alone.
 pub fn report(run_dir: &Path) -> Result<(), CliError> {
     if !run_dir.is_dir() {
         return Err(CliError::Usage(format!(

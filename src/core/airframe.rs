@@ -76,7 +76,9 @@ pub struct Actuation {
 }
 
 /// Which equations of motion the plant uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum FidelityModel {
     /// The paper's kinematics: heading += atan(ΔT·a/V) per step, no lag, no bank limit.
@@ -90,7 +92,7 @@ pub enum FidelityModel {
 pub const MAX_SUBSTEPS: u32 = 1000;
 
 /// Airframe configuration (`[airframe]` in the scenario file).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct AirframeParams {
     /// `"ideal"` (default) or `"realistic"`.

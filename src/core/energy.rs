@@ -18,7 +18,7 @@ pub const STANDARD_GRAVITY_MPS2: f64 = 9.80665;
 
 /// Coefficients of the Zeng–Zhang model. The defaults are the paper's values, which put the
 /// minimum-power speed at ≈ 30 m/s and the minimum power at ≈ 100 W.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct EnergyParams {
     /// Parasitic-drag coefficient, W·s³/m³ (kg/m).

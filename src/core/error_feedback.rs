@@ -11,7 +11,8 @@ use crate::core::config::Problems;
 use crate::core::geometry::Vec2;
 use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// `[error_feedback]`: the along-track error controller (eq. 13–15) and its speed envelope.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ErrorFeedbackParams {
     /// γ of eq. 15 (dimensionless, scales dx/L into m/s²). 0 switches the error controller off.
@@ -22,8 +23,9 @@ pub struct ErrorFeedbackParams {
     pub speed_hold_gain_per_s: f64,
     /// Commanded along-track acceleration is clamped to ±this.
     pub max_accel_mps2: f64,
-    /// Speed envelope the controller commands within.
+    /// Lowest speed the controller commands (the speed envelope's lower edge), m/s.
     pub min_speed_mps: f64,
+    /// Highest speed the controller commands (the envelope's upper edge), m/s.
     pub max_speed_mps: f64,
 }
 

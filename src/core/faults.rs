@@ -28,7 +28,9 @@ use crate::core::geometry::{vec2, Vec2};
 use serde::{Deserialize, Serialize};
 
 /// What the plant flies on an airframe whose onboard controller is gone.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Failsafe {
     /// Keep flying the last command received (a circle if it was turning, a line if not).
@@ -51,7 +53,9 @@ impl Failsafe {
 }
 
 /// What the coordinator does with the formation when a vehicle is lost (or rejoins).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum LossPolicy {
     /// Keep the N-slot shape: the lost vehicle's slot stays empty (a returning vehicle, or a
@@ -64,7 +68,8 @@ pub enum LossPolicy {
     Reform,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// What a fault event does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum FaultKind {
     /// SIGKILL the target's process.
@@ -93,7 +98,20 @@ impl FaultKind {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+/// Which process a fault event hits.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Serialize,
+    Deserialize,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum FaultTarget {
     Vehicle,
@@ -112,12 +130,14 @@ impl FaultTarget {
 }
 
 /// One scheduled fault, `[[faults.events]]`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FaultEvent {
     /// Simulated time of the fault (rounded to the nearest control tick).
     pub t_s: f64,
+    /// What happens: kill, restart, drop_updates or delay_updates.
     pub kind: FaultKind,
+    /// What it happens to: vehicle (with `id`), coordinator or plant.
     pub target: FaultTarget,
     /// Vehicle id, for `target = "vehicle"`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -134,7 +154,7 @@ pub struct FaultEvent {
 }
 
 /// The `[faults]` table.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct FaultsConfig {
     /// What the plant flies on an orphaned airframe.
@@ -144,6 +164,7 @@ pub struct FaultsConfig {
     /// In transfer, the formation counts as recovered once every live vehicle tracks its
     /// virtual point within this distance (in serve stages the bound is eq. 2's ε).
     pub recovery_error_m: f64,
+    /// The faults, in any order (`[[faults.events]]` tables).
     pub events: Vec<FaultEvent>,
 }
 

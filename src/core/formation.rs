@@ -16,35 +16,52 @@ pub const MAX_SLOTS: usize = 1_000_000;
 /// The shape of a formation: where its slots are relative to its centre.
 ///
 /// Config form: `formation = { shape = "polygon", sides = 6, radius_m = 1500 }` and so on.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "shape", rename_all = "snake_case", deny_unknown_fields)]
 pub enum FormationShape {
     /// The vertices of a regular polygon of circumradius `radius_m` (the paper: 6 sides,
     /// 1500 m). Vertex k is at angle `rotation_deg + 360°·k/sides` counter-clockwise from +x, so
     /// with the default rotation 0 the first vertex is on +x.
     Polygon {
+        /// Number of vertices (slots), at least 3.
         sides: usize,
+        /// Circumradius: each slot's distance from the formation centre, m.
         radius_m: f64,
+        /// Angle of the first vertex, degrees counter-clockwise from +x (east).
         #[serde(default)]
         rotation_deg: f64,
     },
     /// An explicit list of `[x, y]` offsets.
-    Slots { offsets: Vec<[f64; 2]> },
+    Slots {
+        /// Each slot's `[x, y]` offset from the formation centre, m (x east, y north).
+        offsets: Vec<[f64; 2]>,
+    },
     /// Concentric rings: ring k has `counts[k]` slots evenly spaced on radius `ring_radii_m[k]`,
     /// the first at `rotation_deg` from +x. A ring of radius 0 must have one slot (the centre).
     Rings {
+        /// Radius of each ring, m (0 for a slot at the centre).
         ring_radii_m: Vec<f64>,
+        /// Slots on each ring, one count per radius.
         counts: Vec<usize>,
+        /// Angle of each ring's first slot, degrees counter-clockwise from +x.
         #[serde(default)]
         rotation_deg: f64,
     },
     /// The first `count` points of a hexagonal lattice of pitch `spacing_m` (one lattice axis on
     /// +x, a point on the centre), in order of distance from the centre, ties broken by angle
     /// counter-clockwise from +x in [0°, 360°).
-    Lattice { spacing_m: f64, count: usize },
+    Lattice {
+        /// Distance between neighbouring lattice points, m.
+        spacing_m: f64,
+        /// Number of slots.
+        count: usize,
+    },
     /// Offsets read from a CSV file of `x,y` lines (see [`parse_slots_csv`]); the path is
     /// resolved by the caller.
-    SlotsCsv { path: String },
+    SlotsCsv {
+        /// The CSV file, relative to the scenario file's folder.
+        path: String,
+    },
 }
 
 impl Default for FormationShape {

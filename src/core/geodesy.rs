@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 /// `[scenario] origin = { lat_deg, lon_deg, alt_m }`: the WGS84 position of the local frame's
 /// origin.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GeodeticOrigin {
     /// Latitude, degrees north, −90 to 90.

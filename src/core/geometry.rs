@@ -44,7 +44,17 @@ pub fn signed_angle(a: &Vec2, b: &Vec2) -> f64 {
 }
 
 /// Direction of travel around a circle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    Default,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Turn {
     /// Counter-clockwise (left turns).

@@ -24,7 +24,7 @@ use crate::core::config::{Problem, Problems};
 use crate::core::geometry::{unit, vec2, Vec2};
 
 /// Wind acting on one vehicle.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct WindParams {
     /// Constant wind in the local frame (x east, y north), m/s: the velocity of the air mass.
@@ -35,7 +35,7 @@ pub struct WindParams {
 
 /// Turbulence model. In TOML: `turbulence = { kind = "none" }` or
 /// `turbulence = { kind = "dryden", sigma_mps = 1.5, length_scale_m = 533.0 }`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
 pub enum Turbulence {
     /// Steady air.

@@ -27,25 +27,38 @@ pub fn config_text(path: Option<&Path>) -> Result<(String, String), ScenarioErro
                 source,
             })?,
         ),
-        None => (
-            "paper-hexagon.toml (built in)".to_string(),
-            PAPER_HEXAGON_TOML.to_string(),
-        ),
+        None => (validated_name(None), PAPER_HEXAGON_TOML.to_string()),
     })
 }
 
 /// Reads and validates a configuration (the built-in paper scenario when `path` is None), with
 /// overrides applied; prints warnings to stderr.
 pub fn load_config(path: Option<&Path>, overrides: &[String]) -> Result<Validated, ScenarioError> {
+    let validated = load_config_quietly(path, overrides)?;
+    for w in &validated.warnings {
+        eprintln!("{}: {w}", validated_name(path));
+    }
+    Ok(validated)
+}
+
+fn validated_name(path: Option<&Path>) -> String {
+    match path {
+        Some(p) => p.display().to_string(),
+        None => "paper-hexagon.toml (built in)".to_string(),
+    }
+}
+
+/// [`load_config`] without printing the warnings (the caller reports them itself).
+pub fn load_config_quietly(
+    path: Option<&Path>,
+    overrides: &[String],
+) -> Result<Validated, ScenarioError> {
     let (name, text) = config_text(path)?;
     let mut validated = config::parse_with_overrides(&name, &text, overrides)?;
     if let Some(resolved) = resolve_slot_files(&validated.config, path)? {
         // Validate again with the slots written out, so that eq. 2 and the slot count are
         // checked for them too; the run directory's config.toml then carries the slots.
         validated = config::parse(&name, &config::to_toml(&resolved))?;
-    }
-    for w in &validated.warnings {
-        eprintln!("{name}: {w}");
     }
     Ok(validated)
 }

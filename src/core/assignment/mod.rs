@@ -63,7 +63,7 @@ pub fn level_flight_energy_per_metre_j(speed_mps: f64) -> f64 {
 }
 
 /// What the assignment minimises.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
 pub enum AssignmentCost {
     /// Total straight-line distance (paper eq. 7). `Assignment::cost` is in metres.
@@ -75,7 +75,10 @@ pub enum AssignmentCost {
     /// Total energy of flying every leg straight at `speed_mps` (Zeng–Zhang P(v, 0)·d/v).
     /// At one common speed this ranks assignments exactly like `Distance` (paper eq. 6).
     /// `Assignment::cost` is in joules.
-    Energy { speed_mps: f64 },
+    Energy {
+        /// The speed every leg is flown at, m/s.
+        speed_mps: f64,
+    },
 }
 
 impl AssignmentCost {
@@ -88,7 +91,9 @@ impl AssignmentCost {
 }
 
 /// Which algorithm solves the min-sum problem. All are exact.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum AssignmentSolver {
     /// scipy's shortest augmenting path (the `lsap` crate) on the dense matrix; the reference.

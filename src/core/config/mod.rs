@@ -13,6 +13,18 @@ pub use overrides::apply_overrides;
 pub use problem::{Problem, Problems};
 pub use schema::*;
 
+/// The JSON Schema (draft 2020-12) of a scenario file, with every key's documentation from
+/// this module's doc comments, for editors that complete and explain TOML keys (Taplo / Even
+/// Better TOML read JSON Schemas).
+pub fn json_schema() -> serde_json::Value {
+    let mut schema = schemars::schema_for!(Config);
+    schema.insert(
+        "title".into(),
+        serde_json::Value::String("uavbs scenario".into()),
+    );
+    schema.to_value()
+}
+
 /// The paper scenario, compiled in as the default configuration.
 pub const PAPER_HEXAGON_TOML: &str = include_str!("../../../config/paper-hexagon.toml");
 
@@ -34,6 +46,17 @@ pub enum ConfigError {
     /// A `--set key=value` could not be applied.
     #[error("--set {assignment}: {reason}")]
     Override { assignment: String, reason: String },
+}
+
+/// The first "line N" a parser's message names (toml's "TOML parse error at line 8, column 1").
+pub fn first_line_number(message: &str) -> Option<usize> {
+    message.match_indices("line ").find_map(|(at, word)| {
+        let digits: String = message[at + word.len()..]
+            .chars()
+            .take_while(char::is_ascii_digit)
+            .collect();
+        digits.parse().ok()
+    })
 }
 
 fn list(problems: &[Problem]) -> String {

@@ -5,7 +5,7 @@ use super::Problems;
 use serde::{Deserialize, Serialize};
 
 /// The `[output]` table of a configuration.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputConfig {
     /// Write the telemetry rows of every n-th tick (ticks 0, n, 2n, …) to telemetry.csv.

@@ -9,7 +9,7 @@ use crate::core::geometry::Turn;
 use crate::core::path::SinePiece;
 use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
     pub scenario: Scenario,
@@ -34,9 +34,11 @@ pub struct Config {
     pub output: super::OutputConfig,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// `[scenario]`: the run's name, seed, duration and place on the Earth.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
+    /// Names the run directory (`runs/NAME-…`): one path component, no `/` or `..`.
     pub name: String,
     /// Seeds turbulence and anything else random; a run is a pure function of config and seed.
     #[serde(default = "default_seed")]
@@ -56,7 +58,7 @@ fn default_seed() -> u64 {
 }
 
 /// Table 3 of the paper: the onboard controller's settings.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Control {
     /// ΔT, the control (sampling) interval.
@@ -80,7 +82,8 @@ impl Default for Control {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// What the fleet does: the formation mission of the paper, or one vehicle following a path.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Mission {
     /// The paper's timeline: start circles → assignment and transit → serve → transfer → serve.
@@ -89,7 +92,7 @@ pub enum Mission {
     FollowPath(FollowPathMission),
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FormationMission {
     /// Where each vehicle starts, circling (the paper's Table 1). One entry per vehicle.
@@ -109,6 +112,7 @@ pub struct FormationMission {
     pub serve_radius_m: f64,
     /// t1: when the coordinator solves the assignment and sends vehicles to their slots.
     pub assign_at_s: f64,
+    /// What the assignment minimises (paper eq. 6–7): distance, bottleneck or energy.
     #[serde(default)]
     pub assignment: AssignmentCost,
     /// What to do with vehicles beyond the number of slots.
@@ -116,6 +120,7 @@ pub struct FormationMission {
     pub surplus: SurplusPolicy,
     /// t2: when the formation starts to transfer along the group path.
     pub transfer_at_s: f64,
+    /// The formation centre's path from area A to area B.
     pub group_path: GroupPath,
     /// Speed of the formation centre along the group path.
     #[serde(default = "default_group_speed")]
@@ -159,7 +164,10 @@ fn default_epsilon() -> f64 {
     10.0
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+/// What vehicles beyond the number of slots do.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum SurplusPolicy {
     /// More vehicles than slots is a configuration error.
@@ -171,7 +179,7 @@ pub enum SurplusPolicy {
 
 /// The path of the formation centre during transfer. It starts at area A's centre; a straight
 /// join leads to the first point of the curve (eq. 16's circle and first branch do not meet).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GroupPath {
     /// Pieces of `y = a·sin(k·x) + m·x + b`, in order (the form of eq. 16).
@@ -189,48 +197,68 @@ fn default_max_chord() -> f64 {
     2.0
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FollowPathMission {
+    /// Where and how the single vehicle starts.
     pub initial: InitialState,
+    /// The path it follows.
     pub path: PathSpec,
+    /// How long it flies, s.
     pub duration_s: f64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// A follow mission's starting state.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct InitialState {
+    /// `[x, y]` where the vehicle starts, m.
     pub position: [f64; 2],
+    /// Initial heading, degrees counter-clockwise from +x (east).
     pub heading_deg: f64,
+    /// Initial airspeed, m/s. Default: the cruise speed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub speed_mps: Option<f64>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// A desired path for a follow mission.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum PathSpec {
+    /// A circle flown round and round.
     Circle {
+        /// `[x, y]` of the centre, m.
         centre: [f64; 2],
+        /// Radius, m.
         radius_m: f64,
+        /// Direction the circle is flown in.
         #[serde(default)]
         turn: Turn,
     },
+    /// A straight line from `from` towards `to` (and on beyond it).
     Line {
+        /// `[x, y]` where the line starts, m.
         from: [f64; 2],
+        /// `[x, y]` of a second point that gives its direction, m.
         to: [f64; 2],
     },
+    /// Straight segments through `[x, y]` points, m.
     Polyline {
+        /// At least two `[x, y]` vertices, m.
         points: Vec<[f64; 2]>,
     },
+    /// Pieces of y = a·sin(k·x) + m·x + b (the paper's eq. 16), sampled into a polyline.
     Sine {
+        /// The pieces, in order of x.
         pieces: Vec<SinePiece>,
+        /// Longest chord of the sampled polyline, m.
         #[serde(default = "default_max_chord")]
         max_chord_m: f64,
     },
 }
 
 /// When the coordinator sends virtual-point updates.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(tag = "policy", rename_all = "snake_case", deny_unknown_fields)]
 pub enum UpdatePolicy {
     /// Only when a vehicle's virtual-point law changes (loiter centre set, transfer start,
@@ -238,11 +266,14 @@ pub enum UpdatePolicy {
     #[default]
     Event,
     /// Additionally re-send every vehicle's current law at `rate_hz`.
-    Periodic { rate_hz: f64 },
+    Periodic {
+        /// Re-sends per second of simulated time.
+        rate_hz: f64,
+    },
 }
 
 /// How the formation is held together, and so what the fleet sends (issue 4's comparison).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Strategy {
     /// The paper: virtual-point laws sent only when they change; vehicles extrapolate.
@@ -252,11 +283,13 @@ pub enum Strategy {
     /// coordinator answers with every virtual point every step, and slows the structure by
     /// `feedback_per_m` × mean position error (the structure waits for stragglers).
     TightVirtualStructure {
+        /// How much the structure slows per metre of mean position error, 1/m.
         #[serde(default = "default_structure_feedback")]
         feedback_per_m: f64,
     },
     /// The leader broadcasts its state every step; followers hold their slot offset to it.
     LeaderFollower {
+        /// The leader's vehicle id.
         #[serde(default)]
         leader: u32,
     },
@@ -265,6 +298,7 @@ pub enum Strategy {
     Consensus {
         #[serde(default)]
         graph: ConsensusGraph,
+        /// Share of the neighbours' implied centre in each vehicle's virtual point, 0 to 1.
         #[serde(default = "default_consensus_weight")]
         weight: f64,
     },
@@ -277,7 +311,10 @@ fn default_consensus_weight() -> f64 {
     0.5
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+/// Who listens to whom under the consensus strategy.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum ConsensusGraph {
     /// Each vehicle talks to the two with adjacent ids.

@@ -4,14 +4,22 @@
 use crate::core::geometry::Vec2;
 
 /// paper's eq. 16).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(deny_unknown_fields)]
 pub struct SinePiece {
+    /// Where the piece starts along x, m.
     pub x_from: f64,
+    /// Where it ends along x, m.
     pub x_to: f64,
+    /// Amplitude a, m.
     pub a: f64,
+    /// Wavenumber k, rad/m.
     pub k: f64,
+    /// Slope m (dimensionless).
     pub m: f64,
+    /// Offset b, m.
     pub b: f64,
 }
 
