@@ -34,7 +34,9 @@ fn config_check_on_a_bad_file_exits_2_with_the_problem_on_stderr() {
     let err = stderr(&out);
     assert!(
         err.contains("bad.toml")
-            && err.contains(&format!("line {line}: `mission.serve_radius_m` = -400")),
+            && err.contains(&format!(
+                "bad.toml:{line}: error: `mission.serve_radius_m` = -400"
+            )),
         "{err}"
     );
 

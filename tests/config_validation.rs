@@ -66,7 +66,7 @@ fn assert_names(text: &str, key: &str, value: &str, line: usize) -> Problem {
     let (problem, message) = the_error(text, key);
     assert_eq!(problem.value, value, "{problem:?}");
     assert_eq!(problem.line, Some(line), "{problem:?}");
-    let shown = format!("line {line}: `{key}` = {value}: ");
+    let shown = format!("\nscenario.toml:{line}: error: `{key}` = {value}: ");
     assert!(message.starts_with("scenario.toml: "), "{message}");
     assert!(
         message.contains(&shown),
@@ -235,7 +235,10 @@ fn unknown_keys_are_named_by_toml_with_their_line() {
     assert!(matches!(err, ConfigError::Syntax { .. }), "{err:?}");
     let message = err.to_string();
     let line = line_of(&text, "lookahed_m");
-    assert!(message.starts_with("scenario.toml: "), "{message}");
+    assert!(
+        message.starts_with(&format!("scenario.toml:{line}: ")),
+        "{message}"
+    );
     assert!(message.contains(&format!("line {line}")), "{message}");
     assert!(message.contains("unknown field `lookahed_m`"), "{message}");
     assert!(

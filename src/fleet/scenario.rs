@@ -36,7 +36,7 @@ pub fn config_text(path: Option<&Path>) -> Result<(String, String), ScenarioErro
 pub fn load_config(path: Option<&Path>, overrides: &[String]) -> Result<Validated, ScenarioError> {
     let validated = load_config_quietly(path, overrides)?;
     for w in &validated.warnings {
-        eprintln!("{}: {w}", validated_name(path));
+        eprintln!("{}", w.located(&validated_name(path)));
     }
     Ok(validated)
 }

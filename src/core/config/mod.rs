@@ -32,13 +32,14 @@ pub const PAPER_HEXAGON_TOML: &str = include_str!("../../../config/paper-hexagon
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
     /// Not TOML, an unknown key, or a value of the wrong type (toml's message names line and key).
-    #[error("{source_name}: {message}")]
+    /// Shown as `FILE:LINE: message`, which terminals and editors turn into a link.
+    #[error("{}", located(source_name, first_line_number(message), message))]
     Syntax {
         source_name: String,
         message: String,
     },
     /// Parsed, but values are out of range or inconsistent.
-    #[error("{source_name}: {} invalid value(s):\n{}", .problems.len(), list(.problems))]
+    #[error("{source_name}: {} invalid value(s):\n{}", .problems.len(), list(source_name, .problems))]
     Invalid {
         source_name: String,
         problems: Vec<Problem>,
@@ -59,10 +60,18 @@ pub fn first_line_number(message: &str) -> Option<usize> {
     })
 }
 
-fn list(problems: &[Problem]) -> String {
+/// `FILE:LINE: message`, or `FILE: message` without a line.
+fn located(source_name: &str, line: Option<usize>, message: &str) -> String {
+    match line {
+        Some(line) => format!("{source_name}:{line}: {message}"),
+        None => format!("{source_name}: {message}"),
+    }
+}
+
+fn list(source_name: &str, problems: &[Problem]) -> String {
     problems
         .iter()
-        .map(|p| format!("  {p}"))
+        .map(|p| p.located(source_name))
         .collect::<Vec<_>>()
         .join("\n")
 }

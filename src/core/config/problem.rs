@@ -41,6 +41,22 @@ impl Problem {
     }
 }
 
+impl Problem {
+    /// `FILE:LINE: error: `key` = value: allowed`, the form compilers use, so that terminals
+    /// and editors link the message to the line.
+    pub fn located(&self, source_name: &str) -> String {
+        let kind = if self.warning { "warning" } else { "error" };
+        let place = match self.line {
+            Some(line) => format!("{source_name}:{line}"),
+            None => source_name.to_string(),
+        };
+        format!(
+            "{place}: {kind}: `{}` = {}: {}",
+            self.key, self.value, self.allowed
+        )
+    }
+}
+
 impl fmt::Display for Problem {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let kind = if self.warning { "warning" } else { "error" };
