@@ -332,6 +332,39 @@ impl FaultLog {
         }
     }
 
+    /// `who`'s process lives but stopped answering: no command for `silent_ms` of wall time
+    /// (`detected_after_ms`: that silence).
+    pub fn hung(&mut self, t_s: f64, who: Who, silent_ms: f64, detail: String) {
+        let index = self.push(
+            t_s,
+            "hung",
+            who,
+            format!("{} alive but silent; {detail}", who.process_name()),
+            true,
+        );
+        self.records[index].detected_after_ms = Some(silent_ms);
+    }
+
+    /// A hung `who` answered again after `silent_s` of wall time; `back`: its airframe was
+    /// given back (false: removed by the failsafe).
+    pub fn resumed(&mut self, t_s: f64, who: Who, silent_s: f64, back: bool) {
+        self.push(
+            t_s,
+            "resumed",
+            who,
+            format!(
+                "{} answered again after {silent_s:.1} s of silence; {}",
+                who.process_name(),
+                if back {
+                    "taken back"
+                } else {
+                    "the airframe was removed"
+                }
+            ),
+            back,
+        );
+    }
+
     /// A drop/delay window begins.
     pub fn window(&mut self, t_s: f64, event: &FaultEvent) {
         let who = Who::of(event.target, event.id);
@@ -494,8 +527,35 @@ impl FaultDriver {
     /// `vehicle`'s controller is dead: the plant flies its failsafe from this tick on and tells
     /// the coordinator at the next tick.
     pub fn lose(&mut self, plant: &mut Plant, vehicle: usize, now_ns: Option<u64>, how: &str) {
+        if let Some(detail) = self.take_over(plant, vehicle, how) {
+            self.log
+                .noticed_death(plant.t_s(), Who::Vehicle(vehicle as u32), now_ns, &detail);
+        }
+    }
+
+    /// `vehicle`'s process lives but has not answered for `silent_ms` of wall time: the plant
+    /// flies its failsafe as for a death, and takes it back when it answers again
+    /// ([`FaultDriver::resume`]).
+    pub fn hang(&mut self, plant: &mut Plant, vehicle: usize, silent_ms: f64, how: &str) {
+        if let Some(detail) = self.take_over(plant, vehicle, how) {
+            self.log
+                .hung(plant.t_s(), Who::Vehicle(vehicle as u32), silent_ms, detail);
+        }
+    }
+
+    /// A hung `vehicle` answered again at `tick`: as a rejoin (false if its airframe was
+    /// removed).
+    pub fn resume(&mut self, vehicle: usize, tick: u64, t_s: f64, silent_s: f64) -> bool {
+        let back = self.rejoin(vehicle, tick);
+        self.log
+            .resumed(t_s, Who::Vehicle(vehicle as u32), silent_s, back);
+        back
+    }
+
+    /// Puts `vehicle`'s airframe on the failsafe; the detail of the fault (None: not live).
+    fn take_over(&mut self, plant: &mut Plant, vehicle: usize, how: &str) -> Option<String> {
         if !self.is_live(vehicle) {
-            return;
+            return None;
         }
         self.live[vehicle] = false;
         self.to_revive.retain(|&v| v != vehicle);
@@ -504,13 +564,11 @@ impl FaultDriver {
         self.removed[vehicle] = failsafe == Status::Lost;
         self.pending
             .push((FleetEvent::Lost(vehicle as u32), plant.tick()));
-        let detail = format!(
+        Some(format!(
             "{how} at tick {}; airframe on failsafe ({})",
             plant.tick(),
             failsafe.name()
-        );
-        self.log
-            .noticed_death(plant.t_s(), Who::Vehicle(vehicle as u32), now_ns, &detail);
+        ))
     }
 
     /// A restarted `vehicle` announced itself at `tick`: the plant sends it states from now on

@@ -114,6 +114,9 @@ pub struct Stamped<T> {
     /// [`monotonic_ns`] at the sender when it was sent; `monotonic_ns() - sent_at_ns` is the
     /// one-way latency (one clock for all processes of a machine).
     pub sent_at_ns: u64,
+    /// The process that owns the sending port: iceoryx2 makes a port's id from its creator's
+    /// pid, so a receiver can tell which process published a sample, whatever its payload says.
+    pub sender_pid: u32,
 }
 
 /// CLOCK_MONOTONIC in nanoseconds: comparable between processes on one machine, unlike
@@ -184,6 +187,7 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Sender<T> {
         service: String,
         pubsub: &PubSubFactory<ipc::Service, T, WireHeader>,
         event: Option<&EventFactory<ipc::Service>>,
+        event_id: EventId,
     ) -> Result<Self> {
         // Taken before the publisher exists, so that any receiver with an earlier creation time
         // was registered before this sender's first sample.
@@ -197,7 +201,7 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Sender<T> {
             Some(event) => Some(
                 event
                     .notifier_builder()
-                    .default_event_id(SAMPLE_EVENT)
+                    .default_event_id(event_id)
                     .create()
                     .map_err(|e| port_error(&service, "notifier", e))?,
             ),
@@ -274,23 +278,18 @@ struct SenderTrack {
     last_seq: u64,
 }
 
-/// Receiving end of a channel. Owned by one thread (iceoryx2 ports are `!Send`).
-pub struct Receiver<T: ZeroCopySend + Copy + Debug + 'static> {
-    /// Key in the thread's poller (see `wait::poll`).
-    id: u64,
-    listener_fd: RawFd,
+/// The subscriber half of a receiving end: takes samples out of shared memory and counts what
+/// was lost. A [`Receiver`] pairs one with its own wake-up listener; a [`FanIn`] shares one
+/// listener among many.
+struct Inlet<T: ZeroCopySend + Copy + Debug + 'static> {
     service: String,
     subscriber: Subscriber<ipc::Service, T, WireHeader>,
-    listener: Listener<ipc::Service>,
     created_ns: u64,
     /// Linear search: a channel has few senders, and this beats hashing 128-bit ids.
     senders: Vec<SenderTrack>,
     received: u64,
     lost: u64,
-    /// A `Cell` because `wait_any` sees receivers only through `&dyn Waitable`.
-    peer_deaths: Cell<u64>,
-    missed_wakeups: Cell<u64>,
-    /// A sample `has_pending` took out of shared memory; the next `try_recv` returns it.
+    /// A sample `peek` took out of shared memory; the next `try_recv` returns it.
     peeked: Cell<Option<Taken<T>>>,
 }
 
@@ -302,11 +301,17 @@ struct Taken<T> {
     origin: u128,
 }
 
-impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
-    pub(crate) fn create(
+/// The pid inside an iceoryx2 port id (a `UniqueSystemId`: seconds, nanoseconds, pid, counter
+/// as four u32 in memory order).
+fn pid_of_origin(origin: u128) -> u32 {
+    let bytes = origin.to_ne_bytes();
+    u32::from_ne_bytes([bytes[8], bytes[9], bytes[10], bytes[11]])
+}
+
+impl<T: ZeroCopySend + Copy + Debug + 'static> Inlet<T> {
+    fn create(
         service: String,
         pubsub: &PubSubFactory<ipc::Service, T, WireHeader>,
-        event: &EventFactory<ipc::Service>,
         caps: &Capacity,
     ) -> Result<Self> {
         let subscriber = pubsub
@@ -315,38 +320,18 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
             .history_request(caps.history)
             .create()
             .map_err(|e| port_error(&service, "subscriber", e))?;
-        let listener = event
-            .listener_builder()
-            .create()
-            .map_err(|e| port_error(&service, "listener", e))?;
-        // SAFETY: only reads the number; iceoryx2 keeps this descriptor open and unchanged for
-        // the listener's lifetime, which the receiver's `Drop` outlives in the poller.
-        let listener_fd = unsafe { listener.file_descriptor().native_handle() };
-        // Taken after the subscriber is registered: see `WireHeader::sender_created_ns`.
-        let created_ns = monotonic_ns();
         Ok(Self {
-            id: next_receiver_id(),
-            listener_fd,
             service,
             subscriber,
-            listener,
-            created_ns,
+            created_ns: 0,
             senders: Vec::new(),
             received: 0,
             lost: 0,
-            peer_deaths: Cell::new(0),
-            missed_wakeups: Cell::new(0),
             peeked: Cell::new(None),
         })
     }
 
-    /// Takes the oldest buffered value, if any. Never blocks.
-    pub fn try_recv(&mut self) -> Result<Option<T>> {
-        Ok(self.try_recv_stamped()?.map(|stamped| stamped.value))
-    }
-
-    /// Like [`try_recv`](Self::try_recv), with sequence number and send time.
-    pub fn try_recv_stamped(&mut self) -> Result<Option<Stamped<T>>> {
+    fn try_recv_stamped(&mut self) -> Result<Option<Stamped<T>>> {
         let taken = match self.peeked.take() {
             Some(taken) => taken,
             None => match self.take_sample()? {
@@ -359,6 +344,7 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
             value: taken.value,
             seq: taken.header.seq,
             sent_at_ns: taken.header.sent_at_ns,
+            sender_pid: pid_of_origin(taken.origin),
         }))
     }
 
@@ -383,31 +369,24 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
         }
     }
 
-    /// Calls `f` with every buffered value, oldest first; returns how many there were.
-    pub fn drain(&mut self, mut f: impl FnMut(T)) -> Result<usize> {
-        let mut count = 0;
-        while let Some(value) = self.try_recv()? {
-            f(value);
-            count += 1;
+    /// Whether a sample is buffered. Taking the sample now, rather than asking iceoryx2 whether
+    /// there is one and taking it in `try_recv`, spares the caller a second pass over the
+    /// connections (≈ 70 ns) on the path from arrival to use: a sixth of a busy-polled one-way
+    /// trip.
+    fn peek(&self) -> bool {
+        if self.peeked.get().is_some() {
+            return true;
         }
-        Ok(count)
-    }
-
-    /// Counters since creation (consumes pending listener events first, so that
-    /// `peer_deaths` is current).
-    pub fn stats(&self) -> ReceiverStats {
-        self.absorb_events();
-        ReceiverStats {
-            received: self.received,
-            lost: self.lost,
-            peer_deaths: self.peer_deaths.get(),
-            missed_wakeups: self.missed_wakeups.get(),
+        match self.take_sample() {
+            Ok(Some(taken)) => {
+                self.peeked.set(Some(taken));
+                true
+            }
+            Ok(None) => false,
+            // Report "pending", so that the caller's try_recv surfaces the error instead of
+            // waiting forever.
+            Err(_) => true,
         }
-    }
-
-    /// Full service name (`uavbs/{run}/{channel}`).
-    pub fn service(&self) -> &str {
-        &self.service
     }
 
     fn account(&mut self, origin: u128, header: &WireHeader) {
@@ -433,17 +412,103 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
             }
         }
     }
+}
+
+/// Reads all pending notifications of `listener` so that its socket stops signalling; returns
+/// the dead-peer events and calls `on_event` with every other event id.
+fn drain_listener(listener: &Listener<ipc::Service>, mut on_event: impl FnMut(usize)) -> u64 {
+    let mut deaths = 0;
+    // A failed try_wait only means the notifications stay pending; the next wait retries.
+    let _ = listener.try_wait(|activation| {
+        if activation.id == PEER_DEAD_EVENT {
+            deaths += activation.count;
+        } else {
+            on_event(activation.id.as_value());
+        }
+    });
+    deaths as u64
+}
+
+/// Receiving end of a channel. Owned by one thread (iceoryx2 ports are `!Send`).
+pub struct Receiver<T: ZeroCopySend + Copy + Debug + 'static> {
+    /// Key in the thread's poller (see `wait::poll`).
+    id: u64,
+    listener_fd: RawFd,
+    inlet: Inlet<T>,
+    listener: Listener<ipc::Service>,
+    /// A `Cell` because `wait_any` sees receivers only through `&dyn Waitable`.
+    peer_deaths: Cell<u64>,
+    missed_wakeups: Cell<u64>,
+}
+
+impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
+    pub(crate) fn create(
+        service: String,
+        pubsub: &PubSubFactory<ipc::Service, T, WireHeader>,
+        event: &EventFactory<ipc::Service>,
+        caps: &Capacity,
+    ) -> Result<Self> {
+        let mut inlet = Inlet::create(service, pubsub, caps)?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .map_err(|e| port_error(&inlet.service, "listener", e))?;
+        // SAFETY: only reads the number; iceoryx2 keeps this descriptor open and unchanged for
+        // the listener's lifetime, which the receiver's `Drop` outlives in the poller.
+        let listener_fd = unsafe { listener.file_descriptor().native_handle() };
+        // Taken after the subscriber is registered: see `WireHeader::sender_created_ns`.
+        inlet.created_ns = monotonic_ns();
+        Ok(Self {
+            id: next_receiver_id(),
+            listener_fd,
+            inlet,
+            listener,
+            peer_deaths: Cell::new(0),
+            missed_wakeups: Cell::new(0),
+        })
+    }
+
+    /// Takes the oldest buffered value, if any. Never blocks.
+    pub fn try_recv(&mut self) -> Result<Option<T>> {
+        Ok(self.try_recv_stamped()?.map(|stamped| stamped.value))
+    }
+
+    /// Like [`try_recv`](Self::try_recv), with sequence number, send time and sender.
+    pub fn try_recv_stamped(&mut self) -> Result<Option<Stamped<T>>> {
+        self.inlet.try_recv_stamped()
+    }
+
+    /// Calls `f` with every buffered value, oldest first; returns how many there were.
+    pub fn drain(&mut self, mut f: impl FnMut(T)) -> Result<usize> {
+        let mut count = 0;
+        while let Some(value) = self.try_recv()? {
+            f(value);
+            count += 1;
+        }
+        Ok(count)
+    }
+
+    /// Counters since creation (consumes pending listener events first, so that
+    /// `peer_deaths` is current).
+    pub fn stats(&self) -> ReceiverStats {
+        self.absorb_events();
+        ReceiverStats {
+            received: self.inlet.received,
+            lost: self.inlet.lost,
+            peer_deaths: self.peer_deaths.get(),
+            missed_wakeups: self.missed_wakeups.get(),
+        }
+    }
+
+    /// Full service name (`uavbs/{run}/{channel}`).
+    pub fn service(&self) -> &str {
+        &self.inlet.service
+    }
 
     /// Reads all pending notifications so that the listener's socket stops signalling, and
     /// counts dead-peer events.
     fn absorb_events(&self) {
-        let mut deaths = 0;
-        // A failed try_wait only means the notifications stay pending; the next wait retries.
-        let _ = self.listener.try_wait(|activation| {
-            if activation.id == PEER_DEAD_EVENT {
-                deaths += activation.count;
-            }
-        });
+        let deaths = drain_listener(&self.listener, |_| {});
         if deaths > 0 {
             self.peer_deaths.set(self.peer_deaths.get() + deaths);
         }
@@ -461,9 +526,9 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Drop for Receiver<T> {
 impl<T: ZeroCopySend + Copy + Debug + 'static> Debug for Receiver<T> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Receiver")
-            .field("service", &self.service)
-            .field("received", &self.received)
-            .field("lost", &self.lost)
+            .field("service", &self.inlet.service)
+            .field("received", &self.inlet.received)
+            .field("lost", &self.inlet.lost)
             .field("peer_deaths", &self.peer_deaths.get())
             .finish()
     }
@@ -485,26 +550,156 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> WaitTarget for Receiver<T> {
 
 impl<T: ZeroCopySend + Copy + Debug + 'static> Waitable for Receiver<T> {
     fn has_pending(&self) -> bool {
-        if self.peeked.get().is_some() {
-            return true;
-        }
-        // Taking the sample now, rather than asking iceoryx2 whether there is one and taking
-        // it in `try_recv`, spares the caller a second pass over the connections (≈ 70 ns) on
-        // the path from arrival to use: a sixth of a busy-polled one-way trip.
-        match self.take_sample() {
-            Ok(Some(taken)) => {
-                self.peeked.set(Some(taken));
-                true
-            }
-            Ok(None) => false,
-            // Report "pending", so that the caller's try_recv surfaces the error instead of
-            // waiting forever.
-            Err(_) => true,
-        }
+        self.inlet.peek()
     }
 
     fn service(&self) -> &str {
-        &self.service
+        &self.inlet.service
+    }
+}
+
+/// The receiving ends of many channels that share one wake-up: lane `i` is its own
+/// publish-subscribe service (so that it can admit a single publisher), and every lane's sender
+/// notifies the one event service of the fan-in. One listener instead of one per lane: a wait
+/// watches one descriptor however many lanes there are (a [`ReadyMask`](super::ReadyMask)
+/// holds 64).
+///
+/// A wait reports the fan-in ready when a lane it [`awaits`](Self::await_lane) has a sample;
+/// lanes not awaited are never looked at (a dead sender's leftovers or a stranger's samples
+/// there cannot keep a wait busy).
+pub struct FanIn<T: ZeroCopySend + Copy + Debug + 'static> {
+    id: u64,
+    listener_fd: RawFd,
+    wake_service: String,
+    lanes: Vec<Inlet<T>>,
+    listener: Listener<ipc::Service>,
+    awaited: Vec<bool>,
+    /// Where the last search for a pending lane stopped: the next one starts there, so that
+    /// early lanes do not always win.
+    cursor: Cell<usize>,
+    peer_deaths: Cell<u64>,
+    missed_wakeups: Cell<u64>,
+}
+
+impl<T: ZeroCopySend + Copy + Debug + 'static> FanIn<T> {
+    pub(crate) fn create(
+        lanes: Vec<(String, PubSubFactory<ipc::Service, T, WireHeader>)>,
+        wake_service: String,
+        event: &EventFactory<ipc::Service>,
+        caps: &Capacity,
+    ) -> Result<Self> {
+        let mut inlets = lanes
+            .into_iter()
+            .map(|(service, pubsub)| Inlet::create(service, &pubsub, caps))
+            .collect::<Result<Vec<_>>>()?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .map_err(|e| port_error(&wake_service, "listener", e))?;
+        // SAFETY: as in `Receiver::create`.
+        let listener_fd = unsafe { listener.file_descriptor().native_handle() };
+        let created_ns = monotonic_ns();
+        for inlet in &mut inlets {
+            inlet.created_ns = created_ns;
+        }
+        Ok(Self {
+            id: next_receiver_id(),
+            listener_fd,
+            wake_service,
+            awaited: vec![false; inlets.len()],
+            lanes: inlets,
+            listener,
+            cursor: Cell::new(0),
+            peer_deaths: Cell::new(0),
+            missed_wakeups: Cell::new(0),
+        })
+    }
+
+    /// Number of lanes.
+    pub fn lanes(&self) -> usize {
+        self.lanes.len()
+    }
+
+    /// Whether a wait should look at `lane` (false: its samples stay where they are).
+    pub fn await_lane(&mut self, lane: usize, awaited: bool) {
+        if let Some(slot) = self.awaited.get_mut(lane) {
+            *slot = awaited;
+        }
+    }
+
+    /// Takes the oldest buffered value of `lane`, if any (awaited or not). Never blocks.
+    pub fn try_recv_from(&mut self, lane: usize) -> Result<Option<Stamped<T>>> {
+        match self.lanes.get_mut(lane) {
+            Some(inlet) => inlet.try_recv_stamped(),
+            None => Ok(None),
+        }
+    }
+
+    /// Counters since creation, summed over the lanes (`peer_deaths`: dead-notifier events on
+    /// the shared wake-up).
+    pub fn stats(&self) -> ReceiverStats {
+        self.absorb_events();
+        ReceiverStats {
+            received: self.lanes.iter().map(|l| l.received).sum(),
+            lost: self.lanes.iter().map(|l| l.lost).sum(),
+            peer_deaths: self.peer_deaths.get(),
+            missed_wakeups: self.missed_wakeups.get(),
+        }
+    }
+
+    fn absorb_events(&self) {
+        let deaths = drain_listener(&self.listener, |_| {});
+        if deaths > 0 {
+            self.peer_deaths.set(self.peer_deaths.get() + deaths);
+        }
+    }
+}
+
+impl<T: ZeroCopySend + Copy + Debug + 'static> Drop for FanIn<T> {
+    fn drop(&mut self) {
+        forget_receiver(self.id);
+    }
+}
+
+impl<T: ZeroCopySend + Copy + Debug + 'static> Debug for FanIn<T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("FanIn")
+            .field("wake", &self.wake_service)
+            .field("lanes", &self.lanes.len())
+            .finish()
+    }
+}
+
+impl<T: ZeroCopySend + Copy + Debug + 'static> WaitTarget for FanIn<T> {
+    fn wait_key(&self) -> (u64, RawFd) {
+        (self.id, self.listener_fd)
+    }
+
+    fn absorb(&self) {
+        self.absorb_events();
+    }
+
+    fn missed_wakeup(&self) {
+        self.missed_wakeups.set(self.missed_wakeups.get() + 1);
+    }
+}
+
+impl<T: ZeroCopySend + Copy + Debug + 'static> Waitable for FanIn<T> {
+    fn has_pending(&self) -> bool {
+        let n = self.lanes.len();
+        let start = self.cursor.get();
+        for k in 0..n {
+            let lane = (start + k) % n;
+            if self.awaited[lane] && self.lanes[lane].peek() {
+                self.cursor.set(lane);
+                return true;
+            }
+        }
+        false
+    }
+
+    fn service(&self) -> &str {
+        &self.wake_service
     }
 }
 

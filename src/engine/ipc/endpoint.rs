@@ -7,7 +7,7 @@ use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 
-use super::channel::{open_event, open_pubsub, Capacity, Receiver, Sender};
+use super::channel::{open_event, open_pubsub, Capacity, FanIn, Receiver, Sender, SAMPLE_EVENT};
 use super::error::{hint_for, IpcError, Result};
 use super::scope::RunScope;
 use super::wait::{
@@ -159,7 +159,55 @@ impl Endpoint {
             WaitMode::Event => Some(open_event(&self.node, &service, &caps)?),
             WaitMode::Spin => None,
         };
-        Sender::create(service, &pubsub, event.as_ref())
+        Sender::create(service, &pubsub, event.as_ref(), SAMPLE_EVENT)
+    }
+
+    /// A sender on `channel` (lane of a [`FanIn`]) that notifies the fan-in's shared wake-up
+    /// channel `wake` instead of an event service of its own. `caps` sizes the lane (a
+    /// [`Capacity::publishers`] of 1 makes it a sole-publisher channel), `wake_caps` the
+    /// wake-up (every lane's sender is one of its notifiers).
+    pub fn lane_publisher<T: ZeroCopySend + Copy + Debug + 'static>(
+        &self,
+        channel: &str,
+        caps: Capacity,
+        wake: &str,
+        wake_caps: Capacity,
+    ) -> Result<Sender<T>> {
+        caps.check(channel)?;
+        wake_caps.check(wake)?;
+        let service = self.scope.service_name(channel)?;
+        let pubsub = open_pubsub::<T>(&self.node, &service, &caps)?;
+        let event = match self.mode {
+            WaitMode::Event => Some(open_event(
+                &self.node,
+                &self.scope.service_name(wake)?,
+                &wake_caps,
+            )?),
+            WaitMode::Spin => None,
+        };
+        Sender::create(service, &pubsub, event.as_ref(), SAMPLE_EVENT)
+    }
+
+    /// The receiving ends of `channels` (lanes 0, 1, … in that order) behind one wake-up
+    /// listener on `wake`; see [`FanIn`]. Sizes as for [`lane_publisher`](Self::lane_publisher).
+    pub fn fan_in<T: ZeroCopySend + Copy + Debug + 'static>(
+        &self,
+        channels: &[String],
+        caps: Capacity,
+        wake: &str,
+        wake_caps: Capacity,
+    ) -> Result<FanIn<T>> {
+        wake_caps.check(wake)?;
+        let mut lanes = Vec::with_capacity(channels.len());
+        for channel in channels {
+            caps.check(channel)?;
+            let service = self.scope.service_name(channel)?;
+            let pubsub = open_pubsub::<T>(&self.node, &service, &caps)?;
+            lanes.push((service, pubsub));
+        }
+        let wake_service = self.scope.service_name(wake)?;
+        let event = open_event(&self.node, &wake_service, &wake_caps)?;
+        FanIn::create(lanes, wake_service, &event, &caps)
     }
 
     /// A receiver on `channel`, opening or creating the channel with `caps`; its buffer holds

@@ -82,7 +82,8 @@ mod scope;
 mod wait;
 
 pub use channel::{
-    monotonic_ns, Capacity, Receiver, ReceiverStats, Sender, SenderStats, Stamped, MAX_CAPACITY,
+    monotonic_ns, Capacity, FanIn, Receiver, ReceiverStats, Sender, SenderStats, Stamped,
+    MAX_CAPACITY,
 };
 pub use endpoint::{Endpoint, LiveNode, PeerScan};
 pub use error::{IpcError, Result};

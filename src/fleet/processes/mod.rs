@@ -7,7 +7,7 @@
 //! | channel      | from → to                   | message            | when                    |
 //! |--------------|-----------------------------|--------------------|-------------------------|
 //! | `state/{i}`  | plant → vehicle i           | `StateMsg`         | every tick              |
-//! | `cmd`        | every vehicle → plant       | `CommandMsg`       | every tick              |
+//! | `cmd/{i}`    | vehicle i → plant           | `CommandMsg`       | every tick (wake-up: `cmd_wake`) |
 //! | `vp/{i}`     | coordinator → vehicle i     | `VirtualPointMsg`  | when vehicle i's law changes |
 //! | `clock`      | plant → coordinator         | `ClockMsg`         | every tick              |
 //! | `clock_ack`  | coordinator → plant         | `ClockAckMsg`      | every tick              |
@@ -19,7 +19,8 @@
 //! | `control_done` | launcher → plant, `uavbs fault` | `ControlMsg` | each action done, each unexpected exit |
 //!
 //! Who may speak: `state/{i}`, `clock` and `fleet` admit one publisher (the plant), `vp/{i}`
-//! and `clock_ack` one (the coordinator); iceoryx2 refuses a second one. A restarted process
+//! and `clock_ack` one (the coordinator), `cmd/{i}` one (vehicle i, and the plant checks that
+//! its samples come from the process the launcher started); iceoryx2 refuses a second one. A restarted process
 //! gets the slot back because iceoryx2 removes a dead node's ports when the next node of the
 //! run is created (or when a peer scans for dead nodes).
 pub mod coordinator;
@@ -119,6 +120,11 @@ pub const ANSWER_SLICE: Duration = Duration::from_millis(2);
 /// `uavbs bench fleet --vehicles 6`, 4 interleaved runs each on a loaded machine: 0 µs → 8,220
 /// ticks/s (median), 20 µs → 10,460, 40 µs → 10,370, 80 µs → 10,730.
 pub const ANSWER_SPIN: Duration = Duration::from_micros(50);
+/// A vehicle whose process lives but that has sent no command for this long (wall time, both
+/// modes) is hung: the plant flies its failsafe and takes it back when it answers again. Long
+/// against any scheduling hiccup of a loaded machine (a lockstep tick waits ≪ 1 s), short
+/// against the [`PEER_TIMEOUT`] after which a lockstep run used to give up.
+pub const HUNG_AFTER: Duration = Duration::from_secs(5);
 
 #[derive(Debug, thiserror::Error)]
 pub enum ProcessError {
@@ -240,6 +246,24 @@ impl Channels {
         }
     }
 
+    /// The shared wake-up of the plant's command lanes: every vehicle notifies it (restarted
+    /// ones while their predecessor's port is cleaned up, too), the plant listens.
+    pub fn cmd_wake(&self) -> Capacity {
+        let n = self.vehicles + 2 * Self::SLACK;
+        Capacity {
+            publishers: n,
+            subscribers: Self::SLACK,
+            nodes: n + 1,
+            buffer: 1,
+            history: 0,
+        }
+    }
+
+    /// Vehicle i's commands: a channel only it publishes on.
+    pub fn cmd(i: u32) -> String {
+        format!("cmd/{i}")
+    }
+
     pub fn peer(i: u32) -> String {
         format!("peer/{i}")
     }
@@ -253,7 +277,9 @@ impl Channels {
     }
 }
 
-pub const CMD: &str = "cmd";
+/// The event every vehicle's command lane (`cmd/{i}`) notifies: one descriptor for the plant to
+/// wait on, however many vehicles.
+pub const CMD_WAKE: &str = "cmd_wake";
 pub const CLOCK: &str = "clock";
 pub const CLOCK_ACK: &str = "clock_ack";
 pub const READY: &str = "ready";

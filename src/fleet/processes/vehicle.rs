@@ -1,7 +1,8 @@
 //! A vehicle process: one UAV-BS's onboard controller over iceoryx2.
 use super::report::ProcessReport;
 use super::{
-    read_run_config, Channels, Flow, Heard, Liveness, ProcessError, RoleArgs, CMD, READY, REJOIN,
+    read_run_config, Channels, Flow, Heard, Liveness, ProcessError, RoleArgs, CMD_WAKE, READY,
+    REJOIN,
 };
 use crate::core::config::{Config, ConfigError};
 use crate::core::mission::MissionPlan;
@@ -83,7 +84,13 @@ impl VehicleProcess {
         };
         // The coordinator is watcher 0.
         let plant = Liveness::new(&endpoint, "plant", id as usize + 1);
-        let commands = endpoint.publisher::<CommandMsg>(CMD, channels.many_to_one())?;
+        // Its own lane: iceoryx2 admits one publisher, so no other process can speak for it.
+        let commands = endpoint.lane_publisher::<CommandMsg>(
+            &Channels::cmd(id),
+            channels.sole_publisher(),
+            CMD_WAKE,
+            channels.cmd_wake(),
+        )?;
         let ready = endpoint.publisher::<ReadyMsg>(READY, channels.many_to_one())?;
         let peer_out = match config.strategy.broadcasts(id) {
             true => {

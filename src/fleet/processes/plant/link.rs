@@ -6,10 +6,10 @@ use crate::core::faults::{FaultEvent, FaultKind, FaultTarget};
 use crate::engine::accounting::latency::LatencyRecorder;
 use crate::engine::accounting::messages::{Ledger, MessageClass};
 use crate::engine::faults::{CoordinatorLink, FaultDriver, Who};
-use crate::engine::ipc::{monotonic_ns, Endpoint, PeerScan, Receiver, Sender, WaitOutcome};
+use crate::engine::ipc::{monotonic_ns, Endpoint, FanIn, PeerScan, Receiver, Sender, WaitOutcome};
 use crate::fleet::processes::files::write_faults;
 use crate::fleet::processes::{
-    ProcessError, TimeMode, ANSWER_SLICE, ANSWER_SPIN, PEER_TIMEOUT, POLL_INTERVAL,
+    ProcessError, TimeMode, ANSWER_SLICE, ANSWER_SPIN, HUNG_AFTER, PEER_TIMEOUT, POLL_INTERVAL,
 };
 use crate::roles::inbox::Rejections;
 use crate::roles::lockstep::PlantLink;
@@ -41,7 +41,8 @@ pub struct IpcPlantLink {
     pub(super) clock: Sender<ClockMsg>,
     pub(super) ack: Receiver<ClockAckMsg>,
     pub(super) states: Vec<Sender<StateMsg>>,
-    pub(super) commands: Receiver<CommandMsg>,
+    /// Lane i: vehicle i's commands (`cmd/{i}`, one publisher).
+    pub(super) commands: FanIn<CommandMsg>,
     pub(super) ready: Receiver<ReadyMsg>,
     pub(super) rejoin: Receiver<RejoinMsg>,
     pub(super) fleet: Sender<FleetEventMsg>,
@@ -80,6 +81,19 @@ pub struct IpcPlantLink {
     /// call that can.
     pub(super) failure: Option<ProcessError>,
     pub(super) last_announcements: Option<Instant>,
+    /// When each vehicle's current process last answered (wall time), for the hung check.
+    pub(super) last_answer: Vec<Instant>,
+    /// Vehicles found hung: still sent states, their lanes still read, taken back when they
+    /// answer again.
+    pub(super) hung: Vec<Hung>,
+}
+
+/// A vehicle whose process lives but stopped answering.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Hung {
+    pub vehicle: usize,
+    /// Its last answer before it fell silent.
+    pub since: Instant,
 }
 
 impl IpcPlantLink {
@@ -280,6 +294,10 @@ impl IpcPlantLink {
         if m.action == CONTROL_RESTART {
             self.restarts.push(Restarted { who, pid: m.pid });
         }
+        if let (Who::Vehicle(v), CONTROL_KILL | CONTROL_EXITED) = (who, m.action) {
+            // A hung process that is killed or dies is a death now, not a silence.
+            self.forget_hung(v as usize);
+        }
         let mut driver = self.driver.borrow_mut();
         match m.action {
             CONTROL_KILL => driver.log.killed(self.t_s, who, "kill", Some(m.done_ns)),
@@ -306,7 +324,8 @@ impl IpcPlantLink {
         self.restarts
             .retain(|r| *r != Restarted { who, pid: m.pid });
         let now = Some(monotonic_ns());
-        let mut driver = self.driver.borrow_mut();
+        let shared = self.driver.clone();
+        let mut driver = shared.borrow_mut();
         if m.id == COORDINATOR_ID {
             if m.pid == self.coordinator_pid {
                 return;
@@ -332,6 +351,8 @@ impl IpcPlantLink {
             return;
         }
         self.vehicle_pid[v] = m.pid;
+        self.last_answer[v] = Instant::now();
+        self.forget_hung(v);
         let who = Who::Vehicle(m.id);
         if driver.is_live(v) {
             // The plant had not noticed the old process's death yet.
@@ -558,7 +579,9 @@ impl PlantLink for IpcPlantLink {
     }
 
     fn send_state(&mut self, state: &StateMsg) -> Result<(), ProcessError> {
-        if !self.driver.borrow().is_live(state.vehicle as usize) {
+        let v = state.vehicle as usize;
+        // A hung vehicle still gets its states: it answers one when it runs again.
+        if !self.driver.borrow().is_live(v) && !self.hung.iter().any(|h| h.vehicle == v) {
             return Ok(());
         }
         let mut msg = *state;
@@ -577,25 +600,38 @@ impl PlantLink for IpcPlantLink {
         driver.borrow_mut().apply(plant);
         let deadline = self.deadline_or(PEER_TIMEOUT);
         let waiting_since = Instant::now();
-        let patience = waiting_since + PEER_TIMEOUT;
-        let mut missing = driver.borrow().live().count();
-        while missing > 0 {
-            while let Some(cmd) = self.commands.try_recv()? {
-                self.latency.record(
-                    MessageClass::SensorActuator,
-                    cmd.header.send_ns,
-                    monotonic_ns(),
-                );
-                let index = cmd.vehicle as usize;
-                let fresh = index < plant.vehicles()
-                    && !plant.has_command(index)
-                    && driver.borrow().is_live(index);
-                if plant.actuate(&cmd) && fresh {
-                    missing -= 1;
-                }
-            }
-            if missing == 0 {
-                break;
+        // The lanes read this tick: every live vehicle's until it answers, and the hung ones'.
+        let mut owed: Vec<usize> = driver.borrow().live().collect();
+        for &v in &owed {
+            self.commands.await_lane(v, true);
+        }
+        for h in &self.hung {
+            self.commands.await_lane(h.vehicle, true);
+        }
+        let outcome = self.collect_owed(plant, &mut owed, deadline, waiting_since);
+        for &v in &owed {
+            self.commands.await_lane(v, false);
+        }
+        outcome
+    }
+}
+
+impl IpcPlantLink {
+    /// Reads the lanes of `owed` (and of the hung vehicles) until every owed vehicle has
+    /// answered, been found dead or hung, or (realtime) the tick's deadline has passed.
+    fn collect_owed(
+        &mut self,
+        plant: &mut Plant,
+        owed: &mut Vec<usize>,
+        deadline: Instant,
+        waiting_since: Instant,
+    ) -> Result<(), ProcessError> {
+        let driver = self.driver.clone();
+        loop {
+            self.read_lanes(plant, owed)?;
+            self.read_hung_lanes(plant)?;
+            if owed.is_empty() {
+                return Ok(());
             }
             let slice = deadline
                 .saturating_duration_since(Instant::now())
@@ -610,7 +646,8 @@ impl PlantLink for IpcPlantLink {
             }
             if let WaitOutcome::Ready(mask) = outcome {
                 if mask.contains(1) {
-                    missing -= self.rejoins_while_collecting(plant)?;
+                    self.rejoins_while_collecting(plant)?;
+                    self.release_lost(owed);
                 }
                 continue;
             }
@@ -618,14 +655,10 @@ impl PlantLink for IpcPlantLink {
             if waiting_since.elapsed() < POLL_INTERVAL && !realtime_late {
                 continue;
             }
-            // Overdue: a dead vehicle's node is gone from the run (or listed dead).
+            // Overdue: a dead vehicle's node is gone from the run (or listed dead); a live
+            // process silent for HUNG_AFTER is hung.
             if let Some(scan) = self.scan()? {
-                let silent: Vec<usize> = driver
-                    .borrow()
-                    .live()
-                    .filter(|&v| !plant.has_command(v))
-                    .collect();
-                for v in silent {
+                for &v in owed.iter() {
                     if !self.is_alive(&scan, Who::Vehicle(v as u32)) {
                         driver.borrow_mut().lose(
                             plant,
@@ -638,36 +671,160 @@ impl PlantLink for IpcPlantLink {
                             vehicle = v,
                             "vehicle lost; the plant flies its failsafe"
                         );
-                        missing -= 1;
+                        continue;
+                    }
+                    let silent = self.last_answer[v].elapsed();
+                    if silent >= HUNG_AFTER {
+                        driver.borrow_mut().hang(
+                            plant,
+                            v,
+                            silent.as_secs_f64() * 1e3,
+                            &format!(
+                                "no command for {:.1} s although its process runs",
+                                silent.as_secs_f64()
+                            ),
+                        );
+                        tracing::warn!(
+                            tick = plant.tick(),
+                            vehicle = v,
+                            "vehicle hung; the plant flies its failsafe until it answers"
+                        );
+                        self.hung.push(Hung {
+                            vehicle: v,
+                            since: self.last_answer[v],
+                        });
+                        // Its lane stays awaited: an answer takes it back.
                     }
                 }
+                self.release_lost(owed);
                 self.save_faults();
             }
-            if missing > 0 && self.tick_deadline.is_some_and(|d| Instant::now() >= d) {
+            if !owed.is_empty() && self.tick_deadline.is_some_and(|d| Instant::now() >= d) {
                 // Realtime: the plant holds the last command of every late vehicle.
-                self.deadline_misses += missing as u64;
+                self.deadline_misses += owed.len() as u64;
                 return Ok(());
             }
-            if missing > 0 && self.tick_deadline.is_none() && Instant::now() >= patience {
-                return Err(ProcessError::Peer(format!(
-                    "{missing} vehicle(s) did not answer tick {} within {} s although their processes are alive",
-                    plant.tick(),
-                    PEER_TIMEOUT.as_secs()
-                )));
+        }
+    }
+
+    /// Stops waiting for the vehicles of `owed` that are no longer live (their lanes stay
+    /// awaited only while they are hung).
+    fn release_lost(&mut self, owed: &mut Vec<usize>) {
+        let driver = self.driver.borrow();
+        let commands = &mut self.commands;
+        let hung = &self.hung;
+        owed.retain(|&v| {
+            let live = driver.is_live(v);
+            if !live && !hung.iter().any(|h| h.vehicle == v) {
+                commands.await_lane(v, false);
+            }
+            live
+        });
+    }
+
+    /// Whether a command on lane `v` comes from vehicle v's current process (any process when
+    /// the roles were started by hand); counts it refused otherwise.
+    fn from_vehicle(&mut self, v: usize, cmd: &CommandMsg, sender_pid: u32) -> bool {
+        let pid = self.vehicle_pid[v];
+        if pid != 0 && sender_pid != pid {
+            // A publisher that is not the launcher's process: only the lane's first publisher
+            // is admitted, so this is a dead predecessor's leftover or a squatter's.
+            self.rejected.count("cmd_publisher");
+            return false;
+        }
+        if cmd.vehicle as usize != v {
+            self.rejected.count("cmd_lane");
+            return false;
+        }
+        true
+    }
+
+    /// Takes what arrived on the lanes of `owed`; a vehicle whose command is admitted is
+    /// removed from it.
+    fn read_lanes(&mut self, plant: &mut Plant, owed: &mut Vec<usize>) -> Result<(), ProcessError> {
+        let mut k = 0;
+        while k < owed.len() {
+            let v = owed[k];
+            let mut answered = false;
+            let mut heard = false;
+            while let Some(stamped) = self.commands.try_recv_from(v)? {
+                let cmd = stamped.value;
+                self.latency.record(
+                    MessageClass::SensorActuator,
+                    cmd.header.send_ns,
+                    monotonic_ns(),
+                );
+                if !self.from_vehicle(v, &cmd, stamped.sender_pid) {
+                    continue;
+                }
+                // Late or not, it runs: only silence makes a vehicle hung.
+                heard = true;
+                let fresh = !plant.has_command(v);
+                if plant.actuate(&cmd) && fresh {
+                    answered = true;
+                }
+            }
+            if heard {
+                self.last_answer[v] = Instant::now();
+            }
+            if answered {
+                self.commands.await_lane(v, false);
+                owed.swap_remove(k);
+            } else {
+                k += 1;
             }
         }
         Ok(())
+    }
+
+    /// A hung vehicle that sends anything from its own process runs again: it is taken back
+    /// at the next tick (what it sent answered a state long gone).
+    fn read_hung_lanes(&mut self, plant: &mut Plant) -> Result<(), ProcessError> {
+        let mut k = 0;
+        while k < self.hung.len() {
+            let Hung { vehicle: v, since } = self.hung[k];
+            let mut answered = false;
+            while let Some(stamped) = self.commands.try_recv_from(v)? {
+                answered |= self.from_vehicle(v, &stamped.value, stamped.sender_pid);
+            }
+            if !answered {
+                k += 1;
+                continue;
+            }
+            self.hung.swap_remove(k);
+            self.commands.await_lane(v, false);
+            self.last_answer[v] = Instant::now();
+            let silent_s = since.elapsed().as_secs_f64();
+            self.driver
+                .borrow_mut()
+                .resume(v, plant.tick(), plant.t_s(), silent_s);
+            tracing::info!(
+                tick = plant.tick(),
+                vehicle = v,
+                silent_s,
+                "a hung vehicle answers again; taken back"
+            );
+            self.save_faults();
+        }
+        Ok(())
+    }
+
+    /// Forgets that `v` was hung (its process died or was replaced).
+    fn forget_hung(&mut self, v: usize) {
+        if let Some(k) = self.hung.iter().position(|h| h.vehicle == v) {
+            self.hung.swap_remove(k);
+            self.commands.await_lane(v, false);
+        }
     }
 }
 
 impl IpcPlantLink {
     /// Restarted vehicles that announce themselves while the plant waits for commands: the
     /// old process of a vehicle that owes a command is dead, so the plant stops waiting for
-    /// it and takes the new one back at the next tick. Returns how many owed a command.
-    fn rejoins_while_collecting(&mut self, plant: &mut Plant) -> Result<usize, ProcessError> {
+    /// it and takes the new one back at the next tick.
+    fn rejoins_while_collecting(&mut self, plant: &mut Plant) -> Result<(), ProcessError> {
         let mut heard = Vec::new();
         self.rejoin.drain(|m| heard.push(m))?;
-        let mut released = 0;
         for m in heard {
             let v = m.id as usize;
             // A forged or foreign announcement releases nothing; `on_rejoin` counts it later.
@@ -687,10 +844,9 @@ impl IpcPlantLink {
                     Some(monotonic_ns()),
                     "a new process announced itself while the old one owed a command",
                 );
-                released += 1;
             }
             self.rejoined_later.push(m);
         }
-        Ok(released)
+        Ok(())
     }
 }

@@ -15,7 +15,7 @@ use crate::engine::ipc::{monotonic_ns, Endpoint, Receiver, RunScope, WaitOutcome
 use crate::fleet::processes::report::ProcessReport;
 use crate::fleet::processes::{
     read_run_config, Channels, ProcessError, RoleArgs, StartedProcesses, TimeMode, CLOCK,
-    CLOCK_ACK, CMD, CONTROL, CONTROL_DONE, FLEET, PEER_TIMEOUT, READY, REJOIN,
+    CLOCK_ACK, CMD_WAKE, CONTROL, CONTROL_DONE, FLEET, PEER_TIMEOUT, READY, REJOIN,
 };
 use crate::fleet::run::{assemble_summary, io_error, write_summary, RunError, RunFigures};
 use crate::live::snapshot::LiveWriter;
@@ -107,7 +107,13 @@ impl PlantProcess {
         let mut ready = endpoint.subscriber::<ReadyMsg>(READY, channels.many_to_one())?;
         let clock = endpoint.publisher::<ClockMsg>(CLOCK, channels.sole_publisher())?;
         let ack = endpoint.subscriber::<ClockAckMsg>(CLOCK_ACK, channels.sole_publisher())?;
-        let commands = endpoint.subscriber::<CommandMsg>(CMD, channels.many_to_one())?;
+        let lanes: Vec<String> = (0..plan.vehicles as u32).map(Channels::cmd).collect();
+        let commands = endpoint.fan_in::<CommandMsg>(
+            &lanes,
+            channels.sole_publisher(),
+            CMD_WAKE,
+            channels.cmd_wake(),
+        )?;
         let states = (0..plan.vehicles as u32)
             .map(|i| endpoint.publisher(&Channels::state(i), channels.sole_publisher()))
             .collect::<Result<Vec<_>, _>>()?;
@@ -165,6 +171,8 @@ impl PlantProcess {
             control_seq: 0,
             failure: None,
             last_announcements: None,
+            last_answer: vec![Instant::now(); plan.vehicles],
+            hung: Vec::new(),
         };
         let process = PlantProcess {
             config,
