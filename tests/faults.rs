@@ -876,7 +876,7 @@ fn a_fleet_killed_with_sigkill_leaves_nothing_that_stops_the_next_launch() {
 #[test]
 fn a_rogue_publisher_is_refused_and_corrupted_messages_are_counted_and_ignored() {
     use uavbs::engine::ipc::{Endpoint, RunScope};
-    use uavbs::fleet::processes::{Channels, CMD, READY, REJOIN};
+    use uavbs::fleet::processes::{Channels, CMD_WAKE, READY, REJOIN};
     use uavbs::roles::messages::*;
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("rt");
@@ -930,46 +930,19 @@ fn a_rogue_publisher_is_refused_and_corrupted_messages_are_counted_and_ignored()
     assert!(rogue
         .publisher::<ClockMsg>(uavbs::fleet::processes::CLOCK, channels.sole_publisher())
         .is_err());
-    // Corrupted commands on the shared command channel: each kind refused for its reason.
-    let mut cmd = rogue
-        .publisher::<CommandMsg>(CMD, channels.many_to_one())
-        .unwrap();
-    let good = CommandMsg {
-        header: Header::new(1, 0, 0),
-        vehicle: 1,
-        stage: Stage::ServeA.code(),
-        lat_accel_mps2: 1.0,
-        along_accel_mps2: 0.0,
-        ref_x_m: 0.0,
-        ref_y_m: 0.0,
-        vp_x_m: 0.0,
-        vp_y_m: 0.0,
-        tracking_error_m: 0.0,
-    };
-    const EACH: u64 = 5;
-    for k in 0..EACH {
-        cmd.send(&CommandMsg {
-            header: Header {
-                version: 99,
-                ..good.header
-            },
-            ..good
-        })
-        .unwrap();
-        cmd.send(&CommandMsg {
-            lat_accel_mps2: f64::NAN,
-            ..good
-        })
-        .unwrap();
-        cmd.send(&CommandMsg {
-            vehicle: 77,
-            header: Header::new(77, k, 0),
-            ..good
-        })
-        .unwrap();
-        cmd.send(&CommandMsg { vehicle: 2, ..good }).unwrap();
-        std::thread::sleep(Duration::from_millis(20));
+    // Every vehicle's command lane has its publisher: a rogue cannot add one (the reasons a
+    // corrupted command is refused for are unit-tested in src/roles/failsafe.rs).
+    for i in 0..fleet.vehicles as u32 {
+        assert!(rogue
+            .lane_publisher::<CommandMsg>(
+                &Channels::cmd(i),
+                channels.sole_publisher(),
+                CMD_WAKE,
+                channels.cmd_wake()
+            )
+            .is_err());
     }
+    const EACH: u64 = 5;
     let mut ready = rogue
         .publisher::<ReadyMsg>(READY, channels.many_to_one())
         .unwrap();
@@ -994,7 +967,7 @@ fn a_rogue_publisher_is_refused_and_corrupted_messages_are_counted_and_ignored()
     }
     // The plant reads announcements once per tick; samples go with their publisher.
     std::thread::sleep(Duration::from_millis(500));
-    drop((cmd, ready, rejoin, rogue));
+    drop((ready, rejoin, rogue));
     let out = fleet_proc.wait_output(GENEROUS);
     assert!(
         out.status.success(),
@@ -1005,12 +978,6 @@ fn a_rogue_publisher_is_refused_and_corrupted_messages_are_counted_and_ignored()
         serde_json::from_str(&std::fs::read_to_string(run.join("processes/plant.json")).unwrap())
             .unwrap();
     let reasons = &plant["rejected_by_reason"];
-    for reason in ["version", "non_finite", "out_of_range", "sender"] {
-        assert!(
-            reasons[reason].as_u64().unwrap_or(0) >= EACH,
-            "{reason}: {reasons}"
-        );
-    }
     for reason in ["rejoin", "ready"] {
         assert!(
             reasons[reason].as_u64().unwrap_or(0) >= EACH,
@@ -1021,7 +988,6 @@ fn a_rogue_publisher_is_refused_and_corrupted_messages_are_counted_and_ignored()
     let s = summary(&run);
     assert_eq!(s["completed"], true);
     assert!(faults_of(&s).is_empty(), "{}", s["faults"]);
-    assert!(s["rejected"]["commands"].as_u64().unwrap() >= 4 * EACH);
 }
 
 /// The position of column `name` in the header of telemetry `text`.

@@ -674,6 +674,75 @@ fn wait_any_takes_at_most_64_receivers() {
     );
 }
 
+#[test]
+fn a_fan_in_wakes_on_any_awaited_lane_names_the_sender_and_admits_one_publisher_per_lane() {
+    let (scope, _cleanup) = fresh_scope();
+    let endpoint = Endpoint::new(&scope, "plant").unwrap();
+    let lane_caps = Capacity {
+        publishers: 1,
+        subscribers: 2,
+        nodes: 4,
+        buffer: 4,
+        history: 0,
+    };
+    let wake_caps = Capacity {
+        publishers: 100,
+        subscribers: 2,
+        nodes: 4,
+        buffer: 1,
+        history: 0,
+    };
+    // More lanes than a wait could watch as receivers of their own (64).
+    let lanes: Vec<String> = (0..100).map(|i| format!("lane/{i}")).collect();
+    let mut fan_in = endpoint
+        .fan_in::<Msg>(&lanes, lane_caps, "wake", wake_caps)
+        .unwrap();
+    let mut senders: Vec<_> = lanes
+        .iter()
+        .map(|lane| {
+            endpoint
+                .lane_publisher::<Msg>(lane, lane_caps, "wake", wake_caps)
+                .unwrap()
+        })
+        .collect();
+    assert!(
+        endpoint
+            .lane_publisher::<Msg>(&lanes[1], lane_caps, "wake", wake_caps)
+            .is_err(),
+        "a second publisher on a lane must be refused"
+    );
+    // Nothing awaited: a sample on lane 7 does not make the fan-in ready.
+    senders[7].send(&Msg::new(7)).unwrap();
+    assert_eq!(
+        endpoint
+            .wait_any(&[&fan_in], Duration::from_millis(20))
+            .unwrap(),
+        WaitOutcome::Timeout
+    );
+    fan_in.await_lane(7, true);
+    fan_in.await_lane(93, true);
+    assert!(matches!(
+        endpoint.wait_any(&[&fan_in], PATIENCE).unwrap(),
+        WaitOutcome::Ready(mask) if mask.contains(0)
+    ));
+    let got = fan_in.try_recv_from(7).unwrap().unwrap();
+    assert_eq!(got.value, Msg::new(7));
+    assert_eq!(got.sender_pid, std::process::id());
+    assert_eq!(fan_in.try_recv_from(7).unwrap(), None);
+    // Lane 93's notification wakes the one listener of the fan-in.
+    senders[93].send(&Msg::new(93)).unwrap();
+    assert!(matches!(
+        endpoint.wait_any(&[&fan_in], PATIENCE).unwrap(),
+        WaitOutcome::Ready(_)
+    ));
+    assert_eq!(
+        fan_in.try_recv_from(93).unwrap().unwrap().value,
+        Msg::new(93)
+    );
+    assert_eq!(fan_in.stats().received, 2);
+    assert_eq!(fan_in.lanes(), 100);
+}
+
 /// Kills the child on drop, so that a failed assertion leaves no process behind.
 struct ChildGuard {
     child: Child,

@@ -29,6 +29,14 @@ pub fn report(run_dir: &Path) -> Result<(), CliError> {
             run_dir.display()
         )));
     }
+    // A fleet whose launcher was SIGKILLed left summary.json unfinished: finish it first.
+    if let crate::fleet::processes::launcher::Finished::Finished { ticks } =
+        crate::fleet::processes::launcher::finish_after_launcher_death(run_dir)?
+    {
+        println!(
+            "summary.json finished from processes/*.json ({ticks} ticks flown; the launcher had died)"
+        );
+    }
     let out = crate::report::render_run(run_dir)
         .map_err(|e| CliError::Run(RunError::Runtime(format!("report: {e}"))))?;
     println!(

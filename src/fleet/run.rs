@@ -116,6 +116,7 @@ pub fn assemble_summary(config: &Config, plan: &MissionPlan, f: RunFigures) -> S
         latency_histogram_ns: BTreeMap::new(),
         rejected: f.rejected,
         deadline_misses: 0,
+        note: None,
         group_path,
         // Filled by the fault-aware engines (fleet::processes::faults).
         faults: Vec::new(),

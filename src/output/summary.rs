@@ -49,6 +49,9 @@ pub struct Summary {
     /// Every injected fault and what the fleet made of it, in the order they happened.
     #[serde(default)]
     pub faults: Vec<FaultRecord>,
+    /// How an unfinished run's summary was completed (absent for a run that ended normally).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
 }
 
 /// Messages validated and dropped.

@@ -53,8 +53,14 @@ pub fn launch_realtime(speed: &str, extra: &[&str]) -> Guard {
 }
 
 pub fn launch(args: &[&str]) -> Guard {
+    launch_with_env(args, &[])
+}
+
+/// [`launch`] with extra environment variables (the role processes inherit them).
+pub fn launch_with_env(args: &[&str], env: &[(&str, &str)]) -> Guard {
     let child = Command::new(env!("CARGO_BIN_EXE_uavbs"))
         .args(args)
+        .envs(env.iter().copied())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -77,8 +83,13 @@ impl Drop for FleetGuard {
 }
 
 pub fn sigkill(pid: u32) {
-    // SAFETY: kill(2) with a pid this test started (directly or through its launcher).
-    unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+    signal(pid, libc::SIGKILL);
+}
+
+/// Sends `signal` to `pid`, a process this test started (directly or through its launcher).
+pub fn signal(pid: u32, signal: libc::c_int) {
+    // SAFETY: kill(2) with a pid this test started.
+    unsafe { libc::kill(pid as libc::pid_t, signal) };
 }
 
 /// Waits until the fleet in `run_dir` is flying (its plant has written telemetry).

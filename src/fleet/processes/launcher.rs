@@ -337,6 +337,19 @@ pub fn run_ipc(
     drop((requests, reports, endpoint));
     // The processes are gone; remove anything of this run that a killed one left in /tmp.
     let _ = scope.remove_leftovers();
+    if let Err(RunError::Runtime(why)) = &outcome {
+        if why.starts_with("interrupted") {
+            let mut summary =
+                unfinished_summary(&run_dir, &run_id, vehicles, started.elapsed().as_secs_f64());
+            if let Some(summary) = summary.as_mut() {
+                summary.note = Some(
+                    "the run was interrupted; finished by the launcher from processes/*.json"
+                        .into(),
+                );
+                write_summary(&run_dir, summary)?;
+            }
+        }
+    }
     outcome?;
     let summary = merge_reports(&run_dir, &run_id, vehicles, started.elapsed().as_secs_f64())?;
     write_summary(&run_dir, &summary)?;
@@ -641,7 +654,13 @@ impl Supervisor {
                 }
             ),
         };
-        record_plant_death(&self.run_dir, record.clone());
+        record_plant_death(
+            &self.run_dir,
+            &self.fleet.run_id,
+            self.vehicles,
+            self.started.elapsed().as_secs_f64(),
+            record.clone(),
+        );
         Err(RunError::Runtime(format!(
             "the plant died ({}); {} (telemetry.csv holds every completed tick; summary.json says completed: false)",
             status_text(status),
@@ -682,23 +701,101 @@ fn last_sim_time(run_dir: &Path) -> f64 {
         .unwrap_or(0.0)
 }
 
-/// Adds the plant's death (and the faults the plant had logged) to the summary.json that the
-/// plant wrote at the start with `completed: false`.
-fn record_plant_death(run_dir: &Path, record: FaultRecord) {
-    let path = run_dir.join(SUMMARY_JSON);
-    let Ok(text) = std::fs::read_to_string(&path) else {
+/// Adds the plant's death (and the faults the plant had logged) to the summary of what was
+/// flown ([`unfinished_summary`]).
+fn record_plant_death(
+    run_dir: &Path,
+    run_id: &str,
+    vehicles: usize,
+    wall_time_s: f64,
+    record: FaultRecord,
+) {
+    let Some(mut summary) = unfinished_summary(run_dir, run_id, vehicles, wall_time_s) else {
         tracing::warn!("no summary.json to record the plant's death in");
         return;
     };
-    let Ok(mut summary) = serde_json::from_str::<Summary>(&text) else {
-        return;
-    };
-    summary.completed = false;
-    summary.faults = read_faults(run_dir);
+    if summary.faults.is_empty() {
+        summary.faults = read_faults(run_dir);
+    }
     summary.faults.push(record);
-    if let Err(e) = std::fs::write(&path, summary.to_json()) {
+    if let Err(e) = std::fs::write(run_dir.join(SUMMARY_JSON), summary.to_json()) {
         tracing::warn!(error = %e, "cannot update summary.json");
     }
+}
+
+/// The summary of a run that did not end normally (`completed: false`): the processes'
+/// reports merged when the plant left one (it does when it ends by a signal it can handle or an
+/// error), otherwise the summary.json the plant wrote at the start with the ticks telemetry.csv
+/// holds (rows / vehicles) and the plant's fault log. None without a summary.json.
+fn unfinished_summary(
+    run_dir: &Path,
+    run_id: &str,
+    vehicles: usize,
+    wall_time_s: f64,
+) -> Option<Summary> {
+    if let Ok(mut summary) = merge_reports(run_dir, run_id, vehicles, wall_time_s) {
+        summary.completed = false;
+        return Some(summary);
+    }
+    let text = std::fs::read_to_string(run_dir.join(SUMMARY_JSON)).ok()?;
+    let mut summary = serde_json::from_str::<Summary>(&text).ok()?;
+    summary.completed = false;
+    summary.ticks = telemetry_rows(run_dir) / vehicles.max(1) as u64;
+    summary.sim_time_s = summary.ticks as f64 * summary.dt_s;
+    summary.faults = read_faults(run_dir);
+    Some(summary)
+}
+
+/// Data rows of telemetry.csv (0 if none).
+fn telemetry_rows(run_dir: &Path) -> u64 {
+    use std::io::BufRead;
+    let Ok(file) = std::fs::File::open(run_dir.join(crate::output::run_dir::TELEMETRY_CSV)) else {
+        return 0;
+    };
+    let lines = std::io::BufReader::new(file).lines();
+    // A row cut off by the kill has no line end and is not counted by the report either.
+    (lines.map_while(Result::ok).count() as u64).saturating_sub(1)
+}
+
+/// What finishing the summary of a run directory did.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Finished {
+    /// The summary was complete, or its launcher finished (or still runs): nothing to do.
+    Nothing,
+    /// summary.json was finished from the processes' reports after its launcher died.
+    Finished { ticks: u64 },
+}
+
+/// Finishes the summary.json of a process fleet whose launcher died (SIGKILL) before it could
+/// merge the processes' reports: `completed: false`, the ticks flown, and a note saying how it
+/// was made. `uavbs report` calls it first.
+pub fn finish_after_launcher_death(run_dir: &Path) -> Result<Finished, RunError> {
+    let Ok(fleet) = FleetFile::read(run_dir) else {
+        return Ok(Finished::Nothing);
+    };
+    let launcher_alive = std::fs::read_to_string(format!("/proc/{}/stat", fleet.launcher_pid))
+        .is_ok_and(|stat| {
+            stat.rsplit_once(") ")
+                .is_some_and(|(_, rest)| !rest.starts_with('Z'))
+        });
+    let complete = std::fs::read_to_string(run_dir.join(SUMMARY_JSON))
+        .ok()
+        .and_then(|t| serde_json::from_str::<Summary>(&t).ok())
+        .is_some_and(|s| s.completed || s.note.is_some());
+    if fleet.finished || launcher_alive || complete {
+        return Ok(Finished::Nothing);
+    }
+    let Some(mut summary) = unfinished_summary(run_dir, &fleet.run_id, fleet.vehicles, 0.0) else {
+        return Ok(Finished::Nothing);
+    };
+    summary.note = Some(format!(
+        "finished by `uavbs report` from processes/*.json after the launcher (pid {}) died",
+        fleet.launcher_pid
+    ));
+    write_summary(run_dir, &summary)?;
+    Ok(Finished::Finished {
+        ticks: summary.ticks,
+    })
 }
 
 fn merge_reports(

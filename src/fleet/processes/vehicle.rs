@@ -46,8 +46,24 @@ struct VehicleProcess {
     ready_seq: u64,
 }
 
+/// Environment variable `ID:MS` that makes vehicle ID wait MS milliseconds before it opens
+/// its node, so that tests can kill it during start-up (tests/hardening.rs); unset in normal
+/// use.
+pub const START_DELAY_ENV: &str = "UAVBS_TEST_VEHICLE_START_DELAY";
+
+/// The start-up delay [`START_DELAY_ENV`] asks of vehicle `id` (at most 60 s).
+fn start_delay(id: u32) -> Option<std::time::Duration> {
+    let value = std::env::var(START_DELAY_ENV).ok()?;
+    let (who, ms) = value.split_once(':')?;
+    let ms: u64 = ms.parse().ok()?;
+    (who.parse::<u32>().ok()? == id).then(|| std::time::Duration::from_millis(ms.min(60_000)))
+}
+
 /// Runs vehicle `id` of the fleet in `args.run_dir` until the plant ends the run.
 pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
+    if let Some(delay) = start_delay(id) {
+        std::thread::sleep(delay);
+    }
     let mut process = VehicleProcess::open(args, id)?;
     while process.step()? == Flow::Continue {}
     process.finish(&args.run_dir)

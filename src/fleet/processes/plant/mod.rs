@@ -15,7 +15,7 @@ use crate::engine::ipc::{monotonic_ns, Endpoint, Receiver, RunScope, WaitOutcome
 use crate::fleet::processes::report::ProcessReport;
 use crate::fleet::processes::{
     read_run_config, Channels, ProcessError, RoleArgs, StartedProcesses, TimeMode, CLOCK,
-    CLOCK_ACK, CMD_WAKE, CONTROL, CONTROL_DONE, FLEET, PEER_TIMEOUT, READY, REJOIN,
+    CLOCK_ACK, CMD_WAKE, CONTROL, CONTROL_DONE, FLEET, PEER_TIMEOUT, POLL_INTERVAL, READY, REJOIN,
 };
 use crate::fleet::run::{assemble_summary, io_error, write_summary, RunError, RunFigures};
 use crate::live::snapshot::LiveWriter;
@@ -123,7 +123,7 @@ impl PlantProcess {
         let control_done =
             endpoint.subscriber::<ControlMsg>(CONTROL_DONE, Channels::control_reports())?;
         let opened_ms = opening.elapsed().as_secs_f64() * 1e3;
-        wait_for_peers(&endpoint, &mut ready, plan.vehicles)?;
+        let dead_at_start = wait_for_peers(&endpoint, &mut ready, plan.vehicles, started.as_ref())?;
         // Start-up cost at scale is a figure users ask for (bench fleet prints the tick rate only).
         tracing::info!(
             vehicles = plan.vehicles,
@@ -135,6 +135,16 @@ impl PlantProcess {
         let recorder = Recorder::with_output(&args.run_dir, epsilon_of(&config), config.output)
             .map_err(io_error(&args.run_dir))?;
         let driver = Rc::new(RefCell::new(FaultDriver::new(&config, plan.vehicles)));
+        for &v in &dead_at_start {
+            // Lost before tick 0: the coordinator hears of it at the first sync, as of a death
+            // in flight.
+            driver.borrow_mut().lose(
+                &mut plant,
+                v,
+                Some(monotonic_ns()),
+                "its process ended before the run started",
+            );
+        }
         let link = IpcPlantLink {
             endpoint,
             clock,
@@ -262,24 +272,41 @@ impl PlantProcess {
     }
 }
 
-/// Collects one ready message from the coordinator and from every vehicle.
+/// Whether process `pid` has ended (gone, or a zombie its parent has not reaped yet).
+fn process_ended(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // The state follows the parenthesised command name, which may itself hold ") ".
+        Ok(stat) => stat
+            .rsplit_once(") ")
+            .is_some_and(|(_, rest)| rest.starts_with('Z') || rest.starts_with('X')),
+        Err(_) => true,
+    }
+}
+
+/// Collects one ready message from the coordinator and from every vehicle. With a launcher
+/// (`started`), a vehicle whose process ends before it is ready is not waited for: it is
+/// returned, and the run flies without it (a coordinator that ends first fails the run at once).
 fn wait_for_peers(
     endpoint: &Endpoint,
     ready: &mut Receiver<ReadyMsg>,
     vehicles: usize,
-) -> Result<(), ProcessError> {
+    started: Option<&StartedProcesses>,
+) -> Result<Vec<usize>, ProcessError> {
     let mut vehicle_ready = vec![false; vehicles];
+    let mut dead = vec![false; vehicles];
     let mut coordinator_ready = false;
     let deadline = Instant::now() + PEER_TIMEOUT;
-    while !(coordinator_ready && vehicle_ready.iter().all(|r| *r)) {
+    let mut last_check = Instant::now();
+    let waiting = |ready: &[bool], dead: &[bool]| (0..ready.len()).any(|i| !ready[i] && !dead[i]);
+    while !coordinator_ready || waiting(&vehicle_ready, &dead) {
         let left = deadline.saturating_duration_since(Instant::now());
-        match endpoint.wait_any(&[&*ready], left)? {
+        match endpoint.wait_any(&[&*ready], left.min(POLL_INTERVAL))? {
             WaitOutcome::Terminated => {
                 return Err(ProcessError::Peer(
                     "termination requested before the run started".into(),
                 ))
             }
-            WaitOutcome::Timeout => {
+            WaitOutcome::Timeout if left.is_zero() => {
                 let missing: Vec<usize> = (0..vehicles).filter(|&i| !vehicle_ready[i]).collect();
                 return Err(ProcessError::Peer(format!(
                     "peers did not start within {} s: coordinator {}, vehicles missing {:?}",
@@ -292,7 +319,7 @@ fn wait_for_peers(
                     missing
                 )));
             }
-            WaitOutcome::Ready(_) => {}
+            WaitOutcome::Timeout | WaitOutcome::Ready(_) => {}
         }
         ready.drain(|m| {
             if m.id == COORDINATOR_ID {
@@ -301,8 +328,29 @@ fn wait_for_peers(
                 *r = true;
             }
         })?;
+        let Some(started) = started else { continue };
+        if last_check.elapsed() < POLL_INTERVAL {
+            continue;
+        }
+        last_check = Instant::now();
+        if !coordinator_ready && process_ended(started.coordinator) {
+            return Err(ProcessError::Peer(format!(
+                "the coordinator (pid {}) ended before the run started: see logs/coordinator.log",
+                started.coordinator
+            )));
+        }
+        for v in 0..vehicles {
+            if !vehicle_ready[v] && !dead[v] && process_ended(started.vehicles[v]) {
+                tracing::warn!(
+                    vehicle = v,
+                    pid = started.vehicles[v],
+                    "a vehicle ended before the run started; the run flies without it"
+                );
+                dead[v] = true;
+            }
+        }
     }
-    Ok(())
+    Ok((0..vehicles).filter(|&v| dead[v]).collect())
 }
 
 /// Tells every process that the run is over.
