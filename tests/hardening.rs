@@ -463,9 +463,9 @@ fn rows(run: &Path) -> Vec<(f64, u32, String, f64, f64)> {
 
 #[test]
 fn a_foreign_process_cannot_publish_commands_for_vehicle_1_and_its_track_is_unaffected() {
+    use uavbs::core::mission::Stage;
     use uavbs::engine::ipc::{Endpoint, RunScope};
     use uavbs::fleet::processes::{Channels, CMD_WAKE};
-    use uavbs::core::mission::Stage;
     use uavbs::roles::messages::{CommandMsg, Header};
     let WatchedFleet {
         run,

@@ -415,18 +415,16 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Inlet<T> {
 }
 
 /// Reads all pending notifications of `listener` so that its socket stops signalling; returns
-/// the dead-peer events and calls `on_event` with every other event id.
-fn drain_listener(listener: &Listener<ipc::Service>, mut on_event: impl FnMut(usize)) -> u64 {
+/// the dead-peer events among them.
+fn drain_listener(listener: &Listener<ipc::Service>) -> u64 {
     let mut deaths = 0;
     // A failed try_wait only means the notifications stay pending; the next wait retries.
     let _ = listener.try_wait(|activation| {
         if activation.id == PEER_DEAD_EVENT {
             deaths += activation.count;
-        } else {
-            on_event(activation.id.as_value());
         }
     });
-    deaths as u64
+    deaths
 }
 
 /// Receiving end of a channel. Owned by one thread (iceoryx2 ports are `!Send`).
@@ -508,7 +506,7 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> Receiver<T> {
     /// Reads all pending notifications so that the listener's socket stops signalling, and
     /// counts dead-peer events.
     fn absorb_events(&self) {
-        let deaths = drain_listener(&self.listener, |_| {});
+        let deaths = drain_listener(&self.listener);
         if deaths > 0 {
             self.peer_deaths.set(self.peer_deaths.get() + deaths);
         }
@@ -648,7 +646,7 @@ impl<T: ZeroCopySend + Copy + Debug + 'static> FanIn<T> {
     }
 
     fn absorb_events(&self) {
-        let deaths = drain_listener(&self.listener, |_| {});
+        let deaths = drain_listener(&self.listener);
         if deaths > 0 {
             self.peer_deaths.set(self.peer_deaths.get() + deaths);
         }

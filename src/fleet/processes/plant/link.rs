@@ -724,7 +724,7 @@ impl IpcPlantLink {
 
     /// Whether a command on lane `v` comes from vehicle v's current process (any process when
     /// the roles were started by hand); counts it refused otherwise.
-    fn from_vehicle(&mut self, v: usize, cmd: &CommandMsg, sender_pid: u32) -> bool {
+    fn is_vehicles_own(&mut self, v: usize, cmd: &CommandMsg, sender_pid: u32) -> bool {
         let pid = self.vehicle_pid[v];
         if pid != 0 && sender_pid != pid {
             // A publisher that is not the launcher's process: only the lane's first publisher
@@ -754,7 +754,7 @@ impl IpcPlantLink {
                     cmd.header.send_ns,
                     monotonic_ns(),
                 );
-                if !self.from_vehicle(v, &cmd, stamped.sender_pid) {
+                if !self.is_vehicles_own(v, &cmd, stamped.sender_pid) {
                     continue;
                 }
                 // Late or not, it runs: only silence makes a vehicle hung.
@@ -785,7 +785,7 @@ impl IpcPlantLink {
             let Hung { vehicle: v, since } = self.hung[k];
             let mut answered = false;
             while let Some(stamped) = self.commands.try_recv_from(v)? {
-                answered |= self.from_vehicle(v, &stamped.value, stamped.sender_pid);
+                answered |= self.is_vehicles_own(v, &stamped.value, stamped.sender_pid);
             }
             if !answered {
                 k += 1;
