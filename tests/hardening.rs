@@ -548,6 +548,10 @@ fn a_foreign_process_cannot_publish_commands_for_vehicle_1_and_its_track_is_unaf
             (a.3 - b.3).hypot(a.4 - b.4)
         })
         .fold(0.0, f64::max);
+    eprintln!(
+        "vehicle 1: {} rows, at most {worst:.2} m from the in-process track",
+        flown.len()
+    );
     assert!(worst < 50.0, "vehicle 1 was {worst:.1} m off its track");
 }
 
