@@ -1,7 +1,8 @@
 //! A vehicle process: one UAV-BS's onboard controller over iceoryx2.
 use super::report::ProcessReport;
 use super::{
-    read_run_config, Channels, Flow, Heard, Liveness, ProcessError, RoleArgs, CMD, READY, REJOIN,
+    read_run_config, Channels, Flow, Heard, Liveness, ProcessError, RoleArgs, CMD_WAKE, READY,
+    REJOIN,
 };
 use crate::core::config::{Config, ConfigError};
 use crate::core::mission::MissionPlan;
@@ -45,8 +46,24 @@ struct VehicleProcess {
     ready_seq: u64,
 }
 
+/// Environment variable `ID:MS` that makes vehicle ID wait MS milliseconds before it opens
+/// its node, so that tests can kill it during start-up (tests/hardening.rs); unset in normal
+/// use.
+pub const START_DELAY_ENV: &str = "UAVBS_TEST_VEHICLE_START_DELAY";
+
+/// The start-up delay [`START_DELAY_ENV`] asks of vehicle `id` (at most 60 s).
+fn start_delay(id: u32) -> Option<std::time::Duration> {
+    let value = std::env::var(START_DELAY_ENV).ok()?;
+    let (who, ms) = value.split_once(':')?;
+    let ms: u64 = ms.parse().ok()?;
+    (who.parse::<u32>().ok()? == id).then(|| std::time::Duration::from_millis(ms.min(60_000)))
+}
+
 /// Runs vehicle `id` of the fleet in `args.run_dir` until the plant ends the run.
 pub fn run_vehicle(args: &RoleArgs, id: u32) -> Result<(), ProcessError> {
+    if let Some(delay) = start_delay(id) {
+        std::thread::sleep(delay);
+    }
     let mut process = VehicleProcess::open(args, id)?;
     while process.step()? == Flow::Continue {}
     process.finish(&args.run_dir)
@@ -83,7 +100,13 @@ impl VehicleProcess {
         };
         // The coordinator is watcher 0.
         let plant = Liveness::new(&endpoint, "plant", id as usize + 1);
-        let commands = endpoint.publisher::<CommandMsg>(CMD, channels.many_to_one())?;
+        // Its own lane: iceoryx2 admits one publisher, so no other process can speak for it.
+        let commands = endpoint.lane_publisher::<CommandMsg>(
+            &Channels::cmd(id),
+            channels.sole_publisher(),
+            CMD_WAKE,
+            channels.cmd_wake(),
+        )?;
         let ready = endpoint.publisher::<ReadyMsg>(READY, channels.many_to_one())?;
         let peer_out = match config.strategy.broadcasts(id) {
             true => {
