@@ -122,9 +122,17 @@ impl LinkOverrides {
     }
 }
 
-/// How messages are lost on the air.
+/// How messages are lost on the air. Written as a table with `kind`, or shorter: a bare
+/// number is a Bernoulli probability (`loss = 0.05`), and a table without `kind` is read by its
+/// keys (`p` alone: Bernoulli; `p_good_to_bad`: Gilbert–Elliott), so that
+/// `--set links.loss.p=0.2` works on a config that names no loss.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(
+    tag = "kind",
+    rename_all = "snake_case",
+    deny_unknown_fields,
+    try_from = "LossSpec"
+)]
 pub enum LossModel {
     #[default]
     None,
@@ -137,15 +145,142 @@ pub enum LossModel {
     GilbertElliott {
         p_good_to_bad: f64,
         p_bad_to_good: f64,
-        #[serde(default)]
+        /// Default 0.
         loss_good: f64,
-        #[serde(default = "one")]
+        /// Default 1.
         loss_bad: f64,
     },
 }
 
-fn one() -> f64 {
-    1.0
+/// What `[links] loss` may be written as (see [`LossModel`]): a bare probability or a table.
+enum LossSpec {
+    Probability(f64),
+    Table(LossTable),
+}
+
+#[derive(Default)]
+struct LossTable {
+    kind: Option<String>,
+    p: Option<f64>,
+    p_good_to_bad: Option<f64>,
+    p_bad_to_good: Option<f64>,
+    loss_good: Option<f64>,
+    loss_bad: Option<f64>,
+}
+
+impl<'de> Deserialize<'de> for LossSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<LossSpec, D::Error> {
+        struct Visitor;
+        impl<'de> serde::de::Visitor<'de> for Visitor {
+            type Value = LossSpec;
+
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a loss probability (loss = 0.05) or a table (loss = { kind = \"gilbert_elliott\", p_good_to_bad = 0.05, p_bad_to_good = 0.25 })")
+            }
+
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<LossSpec, E> {
+                Ok(LossSpec::Probability(v))
+            }
+
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<LossSpec, E> {
+                Ok(LossSpec::Probability(v as f64))
+            }
+
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<LossSpec, E> {
+                Ok(LossSpec::Probability(v as f64))
+            }
+
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut map: A,
+            ) -> Result<LossSpec, A::Error> {
+                use serde::de::Error;
+                let mut t = LossTable::default();
+                while let Some(key) = map.next_key::<String>()? {
+                    let slot = match key.as_str() {
+                        "kind" => {
+                            t.kind = Some(map.next_value()?);
+                            continue;
+                        }
+                        "p" => &mut t.p,
+                        "p_good_to_bad" => &mut t.p_good_to_bad,
+                        "p_bad_to_good" => &mut t.p_bad_to_good,
+                        "loss_good" => &mut t.loss_good,
+                        "loss_bad" => &mut t.loss_bad,
+                        other => {
+                            return Err(A::Error::custom(format!(
+                                "unknown loss key `{other}`: use kind, p (bernoulli), or p_good_to_bad, p_bad_to_good, loss_good, loss_bad (gilbert_elliott)"
+                            )))
+                        }
+                    };
+                    *slot = Some(map.next_value()?);
+                }
+                Ok(LossSpec::Table(t))
+            }
+        }
+        deserializer.deserialize_any(Visitor)
+    }
+}
+
+impl TryFrom<LossSpec> for LossModel {
+    type Error = String;
+
+    fn try_from(spec: LossSpec) -> Result<LossModel, String> {
+        let t = match spec {
+            LossSpec::Probability(p) => return Ok(LossModel::Bernoulli { p }),
+            LossSpec::Table(t) => t,
+        };
+        let kind = match t.kind.as_deref() {
+            Some(kind) => kind,
+            None if t.p_good_to_bad.is_some() || t.p_bad_to_good.is_some() => "gilbert_elliott",
+            None if t.p.is_some() => "bernoulli",
+            None => "none",
+        };
+        let stray = |names: &[(&str, bool)]| {
+            names
+                .iter()
+                .find(|(_, set)| *set)
+                .map(|(name, _)| format!("loss kind `{kind}` has no key `{name}`: remove it"))
+        };
+        let ge_keys = [
+            ("p_good_to_bad", t.p_good_to_bad.is_some()),
+            ("p_bad_to_good", t.p_bad_to_good.is_some()),
+            ("loss_good", t.loss_good.is_some()),
+            ("loss_bad", t.loss_bad.is_some()),
+        ];
+        match kind {
+            "none" => match stray(&[[("p", t.p.is_some())].as_slice(), &ge_keys].concat()) {
+                Some(e) => Err(e),
+                None => Ok(LossModel::None),
+            },
+            "bernoulli" => {
+                if let Some(e) = stray(&ge_keys) {
+                    return Err(e);
+                }
+                let p = t.p.ok_or("loss kind `bernoulli` needs `p`, the probability of losing a message (e.g. p = 0.05)")?;
+                Ok(LossModel::Bernoulli { p })
+            }
+            "gilbert_elliott" => {
+                if let Some(e) = stray(&[("p", t.p.is_some())]) {
+                    return Err(e);
+                }
+                let need = |v: Option<f64>, name: &str| {
+                    v.ok_or(format!(
+                        "loss kind `gilbert_elliott` needs `{name}` (e.g. p_good_to_bad = 0.05, p_bad_to_good = 0.25)"
+                    ))
+                };
+                Ok(LossModel::GilbertElliott {
+                    p_good_to_bad: need(t.p_good_to_bad, "p_good_to_bad")?,
+                    p_bad_to_good: need(t.p_bad_to_good, "p_bad_to_good")?,
+                    loss_good: t.loss_good.unwrap_or(0.0),
+                    loss_bad: t.loss_bad.unwrap_or(1.0),
+                })
+            }
+            other => Err(format!(
+                "unknown loss kind `{other}`: use none, bernoulli or gilbert_elliott"
+            )),
+        }
+    }
 }
 
 impl LossModel {
@@ -179,6 +314,16 @@ pub struct LinkParams {
 }
 
 impl LinkPreset {
+    pub fn name(self) -> &'static str {
+        match self {
+            LinkPreset::Ideal => "ideal",
+            LinkPreset::TelemetryRadio => "telemetry_radio",
+            LinkPreset::WifiMesh => "wifi_mesh",
+            LinkPreset::Lte => "lte",
+            LinkPreset::Satellite => "satellite",
+        }
+    }
+
     pub fn params(self) -> LinkParams {
         let bursty = |rate: f64, burst: f64| {
             // A burst of mean length `burst` and a long-run loss of `rate`.
@@ -229,6 +374,15 @@ pub enum LinkKind {
 }
 
 impl LinkKind {
+    /// The name its messages are counted under in `summary.json` `links`.
+    pub fn name(self) -> &'static str {
+        match self {
+            LinkKind::Downlink => "downlink",
+            LinkKind::Uplink => "uplink",
+            LinkKind::Peer => "peer",
+        }
+    }
+
     pub fn of(from: Node, to: Node) -> LinkKind {
         match (from, to) {
             (Node::Coordinator, _) => LinkKind::Downlink,
@@ -274,6 +428,24 @@ impl LinksConfig {
             .all(|kind| self.params(kind) == ideal)
     }
 
+    /// Why the process engine cannot fly these links with `strategy`, if it cannot: there each
+    /// process models the links it sends or receives on, so a rate-limited channel shared by
+    /// several senders (every strategy but loose coupling, where only the coordinator talks)
+    /// has no one place that sees all its traffic. The in-process engine models it exactly.
+    pub fn process_engine_problem(
+        &self,
+        strategy: &crate::core::config::Strategy,
+    ) -> Option<String> {
+        let shared = self.params(LinkKind::Downlink).rate_bit_s.is_some();
+        let one_sender = matches!(strategy, crate::core::config::Strategy::LooseCoupling);
+        (shared && !one_sender).then(|| {
+            format!(
+                "links.rate_kbit_s: with strategy {} several processes share the radio channel, and the process engine models it per process; run it with --engine inproc (the same fates, one shared channel), or set links.rate_kbit_s=0",
+                strategy.name()
+            )
+        })
+    }
+
     pub fn check(&self, key: &str, problems: &mut Problems) {
         let non_negative = |field: &str, value: Option<f64>, problems: &mut Problems| {
             if let Some(v) = value {
@@ -298,14 +470,21 @@ impl LinksConfig {
             if let Some(loss) = o.loss {
                 check_loss(&format!("{key}.{name}loss"), &loss, problems);
             }
-            if !name.is_empty() && (o.rate_kbit_s.is_some() || o.queue_bytes.is_some()) {
-                problems.push(Problem::error(
-                    format!("{key}.{name}rate_kbit_s"),
-                    "set",
-                    format!(
-                        "unset: one channel carries every link, so its rate and queue are set in [{key}] only"
-                    ),
-                ));
+            if !name.is_empty() {
+                for (field, set) in [
+                    ("rate_kbit_s", o.rate_kbit_s.is_some()),
+                    ("queue_bytes", o.queue_bytes.is_some()),
+                ] {
+                    if set {
+                        problems.push(Problem::error(
+                            format!("{key}.{name}{field}"),
+                            "set",
+                            format!(
+                                "remove it: one channel carries every link, so its rate and queue are set in [{key}] only"
+                            ),
+                        ));
+                    }
+                }
             }
         }
     }
@@ -490,7 +669,46 @@ pub struct ClassLinkSummary {
     pub delay_max_ms: Option<f64>,
 }
 
+/// A class's counts and delay histogram as a process writes them, for the launcher to merge
+/// with the other processes' (percentiles cannot be merged, histograms can).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct ClassLinkRecord {
+    pub offered: u64,
+    pub delivered: u64,
+    pub lost: u64,
+    pub queue_dropped: u64,
+    pub bytes_offered: u64,
+    /// `[delay µs, messages]` per histogram bucket.
+    pub delay_us: Vec<[u64; 2]>,
+}
+
 impl ClassLinkStats {
+    pub fn record(&self) -> ClassLinkRecord {
+        ClassLinkRecord {
+            offered: self.offered,
+            delivered: self.delivered,
+            lost: self.lost,
+            queue_dropped: self.queue_dropped,
+            bytes_offered: self.bytes_offered,
+            delay_us: self
+                .delay_us
+                .iter_recorded()
+                .map(|v| [v.value_iterated_to(), v.count_at_value()])
+                .collect(),
+        }
+    }
+
+    pub fn absorb(&mut self, r: &ClassLinkRecord) {
+        self.offered += r.offered;
+        self.delivered += r.delivered;
+        self.lost += r.lost;
+        self.queue_dropped += r.queue_dropped;
+        self.bytes_offered += r.bytes_offered;
+        for &[value, count] in &r.delay_us {
+            self.delay_us.saturating_record_n(value, count);
+        }
+    }
+
     pub fn summary(&self) -> ClassLinkSummary {
         let ms = |q: f64| {
             (!self.delay_us.is_empty()).then(|| self.delay_us.value_at_quantile(q) as f64 * 1e-3)
@@ -574,12 +792,87 @@ impl LinkModel {
         Fate::Delivered { at_s }
     }
 
+    /// Per class, counts and histograms to merge with other processes' ([`LinksSummary::of`]).
+    pub fn records(&self) -> BTreeMap<String, ClassLinkRecord> {
+        self.stats
+            .iter()
+            .map(|(class, s)| (class.to_string(), s.record()))
+            .collect()
+    }
+
     /// Per class: what was offered and what became of it.
     pub fn summary(&self) -> BTreeMap<String, ClassLinkSummary> {
         self.stats
             .iter()
             .map(|(class, s)| (class.to_string(), s.summary()))
             .collect()
+    }
+}
+
+/// `summary.json` `links`: what the radio did with the coordination traffic, per kind of link
+/// (`downlink`, `uplink`, `peer`). Present only when the links are not ideal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct LinksSummary {
+    pub preset: String,
+    /// The shared channel's capacity; None: unlimited.
+    pub capacity_bytes_per_s: Option<f64>,
+    /// Every class together, over simulated time.
+    pub offered_bytes_per_s: f64,
+    /// Delivered, but after a later message of the same link, so refused by the receiver.
+    pub out_of_order: u64,
+    pub classes: BTreeMap<String, LinkClassFigures>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct LinkClassFigures {
+    #[serde(flatten)]
+    pub counts: ClassLinkSummary,
+    pub offered_bytes_per_s: f64,
+}
+
+impl LinksSummary {
+    /// The figures of `records` (one map per process, or one for the whole fleet) over a run of
+    /// `sim_time_s`.
+    pub fn of<'a>(
+        config: &LinksConfig,
+        records: impl IntoIterator<Item = &'a BTreeMap<String, ClassLinkRecord>>,
+        out_of_order: u64,
+        sim_time_s: f64,
+    ) -> LinksSummary {
+        let mut merged: BTreeMap<String, ClassLinkStats> = BTreeMap::new();
+        for map in records {
+            for (class, r) in map {
+                merged.entry(class.clone()).or_default().absorb(r);
+            }
+        }
+        let per_s = |bytes: u64| {
+            if sim_time_s > 0.0 {
+                bytes as f64 / sim_time_s
+            } else {
+                0.0
+            }
+        };
+        LinksSummary {
+            preset: config.preset.name().to_string(),
+            capacity_bytes_per_s: config
+                .params(LinkKind::Downlink)
+                .rate_bit_s
+                .map(|r| r / 8.0),
+            offered_bytes_per_s: per_s(merged.values().map(|s| s.bytes_offered).sum()),
+            out_of_order,
+            classes: merged
+                .iter()
+                .map(|(class, s)| {
+                    (
+                        class.clone(),
+                        LinkClassFigures {
+                            counts: s.summary(),
+                            offered_bytes_per_s: per_s(s.bytes_offered),
+                        },
+                    )
+                })
+                .collect(),
+        }
     }
 }
 

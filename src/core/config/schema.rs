@@ -29,6 +29,10 @@ pub struct Config {
     /// Fault injection and failsafe behaviour (`[faults]`, see [`crate::core::faults`]).
     #[serde(default)]
     pub faults: crate::core::faults::FaultsConfig,
+    /// The radio that carries coordination messages (`[links]`, see [`crate::core::link`]):
+    /// latency, loss and a shared channel's rate. Default: ideal (as over shared memory).
+    #[serde(default)]
+    pub links: crate::core::link::LinksConfig,
     /// What the run writes (`[output]`, see [`OutputConfig`](super::OutputConfig)).
     #[serde(default)]
     pub output: super::OutputConfig,
