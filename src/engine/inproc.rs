@@ -1,5 +1,6 @@
 //! The in-process engine: plant, coordinator and every vehicle in one thread, messages passed by
 //! direct calls. Deterministic, and the reference the iceoryx2 runtime must match byte for byte.
+use crate::core::link::{LinksConfig, Node};
 use crate::engine::accounting::messages::{Ledger, MessageClass};
 use crate::roles::coordinator::Coordinator;
 use crate::roles::lockstep::PlantLink;
@@ -7,6 +8,7 @@ use crate::roles::messages::{
     ClockAckMsg, ClockMsg, CommandMsg, PeerStateMsg, StateMsg, VirtualPointMsg,
 };
 use crate::roles::plant::Plant;
+use crate::roles::radio::Radio;
 use crate::roles::vehicle::Vehicle;
 use std::convert::Infallible;
 use std::mem::size_of;
@@ -39,6 +41,10 @@ pub struct InProcessLink {
     peers_heard: bool,
     /// Runs the control steps on several threads; None: on this one.
     pool: Option<Arc<rayon::ThreadPool>>,
+    /// The radio coordination messages cross; None: ideal links (messages passed on at once).
+    pub radio: Option<Radio>,
+    /// Peer states the radio hands on this tick (kept to reuse its allocation).
+    due_peers: Vec<(Node, PeerStateMsg)>,
 }
 
 /// Below this many states a tick's control steps run on the calling thread: handing work to
@@ -72,7 +78,16 @@ impl InProcessLink {
             listeners,
             peers_heard,
             pool: None,
+            radio: None,
+            due_peers: Vec::new(),
         }
+    }
+
+    /// Carries coordination messages over the radio of `links` (seeded by `seed`, control
+    /// step `dt_s`); ideal links leave the link as it is.
+    pub fn with_links(mut self, links: &LinksConfig, seed: u64, dt_s: f64) -> Self {
+        self.radio = Radio::new(links, seed, dt_s);
+        self
     }
 
     /// Runs the vehicles' control steps on `threads` threads (1: on the caller's). Results do
@@ -238,7 +253,35 @@ impl InProcessLink {
             size_of::<PeerStateMsg>(),
             listeners,
         );
-        self.peer_states.push(peer);
+        match self.radio.as_mut() {
+            None => self.peer_states.push(peer),
+            // One offer per receiver, in the order an ideal link delivers them.
+            Some(radio) => {
+                if self.coordinator.listens_to_peers() {
+                    radio.send_peer(Node::Coordinator, peer);
+                }
+                for &j in self.listeners.get(peer.from as usize).into_iter().flatten() {
+                    radio.send_peer(Node::Vehicle(j), peer);
+                }
+            }
+        }
+    }
+
+    /// Hands on the updates of this sync (and earlier ones now due) over the radio; returns
+    /// the first tick at which one still on the air falls due.
+    pub(crate) fn pass_updates_over_radio(
+        &mut self,
+        tick: u64,
+        updates: &mut Vec<VirtualPointMsg>,
+    ) -> u64 {
+        let Some(radio) = self.radio.as_mut() else {
+            return u64::MAX;
+        };
+        for update in updates.drain(..) {
+            radio.send_update(tick, update);
+        }
+        radio.take_updates(tick, updates);
+        radio.next_update_due()
     }
 }
 
@@ -310,8 +353,23 @@ fn select_mut<'a>(vehicles: &'a mut [Vehicle], states: &[StateMsg]) -> Vec<&'a m
 impl PlantLink for InProcessLink {
     type Error = Infallible;
 
-    fn begin_tick(&mut self, _tick: u64, t_s: f64) {
+    fn begin_tick(&mut self, tick: u64, t_s: f64) {
         self.ledger.at(t_s);
+        if let Some(radio) = self.radio.as_mut() {
+            let mut due = std::mem::take(&mut self.due_peers);
+            radio.take_peers(tick, &mut due);
+            for (to, msg) in due.drain(..) {
+                match to {
+                    Node::Coordinator => self.coordinator.on_peer_state(&msg),
+                    Node::Vehicle(j) => {
+                        if let Some(v) = self.vehicles.get_mut(j as usize) {
+                            v.on_peer_state(&msg);
+                        }
+                    }
+                }
+            }
+            self.due_peers = due;
+        }
         // Sender order, like the fixed order in which a process drains its subscriptions.
         for msg in self.peer_states.drain(..) {
             if self.coordinator.listens_to_peers() {
@@ -326,19 +384,24 @@ impl PlantLink for InProcessLink {
     fn sync_coordinator(&mut self, clock: &ClockMsg) -> Result<u64, Infallible> {
         self.ledger
             .count(MessageClass::Clock, size_of::<ClockMsg>());
-        let next_tick = self
-            .coordinator
-            .on_clock(clock.header.tick, &mut self.updates);
+        let tick = clock.header.tick;
+        let next_tick = self.coordinator.on_clock(tick, &mut self.updates);
         self.ledger
             .count(MessageClass::Clock, size_of::<ClockAckMsg>());
-        for update in self.updates.drain(..) {
-            self.ledger
-                .count(MessageClass::Coordination, size_of::<VirtualPointMsg>());
+        self.ledger.count_n(
+            MessageClass::Coordination,
+            size_of::<VirtualPointMsg>(),
+            self.updates.len(),
+        );
+        let mut updates = std::mem::take(&mut self.updates);
+        let on_the_air = self.pass_updates_over_radio(tick, &mut updates);
+        for update in updates.drain(..) {
             if let Some(vehicle) = self.vehicles.get_mut(update.vehicle as usize) {
                 vehicle.on_virtual_point(&update);
             }
         }
-        Ok(next_tick)
+        self.updates = updates;
+        Ok(next_tick.min(on_the_air))
     }
 
     fn send_state(&mut self, state: &StateMsg) -> Result<(), Infallible> {

@@ -59,7 +59,11 @@ impl FaultyInProcessLink {
         configure_plant(&mut plant, config, &settings);
         let n = plan.vehicles;
         let link = FaultyInProcessLink {
-            inner: InProcessLink::new(coordinator, vehicles),
+            inner: InProcessLink::new(coordinator, vehicles).with_links(
+                &config.links,
+                config.scenario.seed,
+                plan.dt_s,
+            ),
             config: config.clone(),
             settings,
             running: vec![true; n],
@@ -88,6 +92,18 @@ impl FaultyInProcessLink {
 
     pub fn ledger(&self) -> &crate::engine::accounting::messages::Ledger {
         &self.inner.ledger
+    }
+
+    /// `summary.json` `links` (None: ideal links).
+    pub fn radio_summary(
+        &self,
+        links: &crate::core::link::LinksConfig,
+        sim_time_s: f64,
+    ) -> Option<crate::core::link::LinksSummary> {
+        self.inner
+            .radio
+            .as_ref()
+            .map(|r| r.summary(links, sim_time_s))
     }
 
     pub fn rejected_updates(&self) -> u64 {
@@ -133,6 +149,10 @@ impl FaultyInProcessLink {
             (FaultKind::Kill, FaultTarget::Coordinator) => {
                 self.coordinator_running = false;
                 self.saved = self.snapshots.last().cloned();
+                // Its radio's queue dies with it, as the coordinator process's does.
+                if let Some(radio) = self.inner.radio.as_mut() {
+                    radio.clear_updates();
+                }
                 driver.log.killed(t_s, Who::Coordinator, "kill", None);
             }
             (FaultKind::Restart, FaultTarget::Coordinator) => {
@@ -217,7 +237,10 @@ impl PlantLink for FaultyInProcessLink {
                 .ledger
                 .count(MessageClass::Coordination, size_of::<VirtualPointMsg>());
         }
+        // The fault schedule's windows first (they stand for the coordinator's own network
+        // stack), then the radio.
         self.network.pass(tick, &mut self.updates);
+        let on_the_air = self.inner.pass_updates_over_radio(tick, &mut self.updates);
         for update in self.updates.drain(..) {
             let v = update.vehicle as usize;
             if v < self.running.len() && self.running[v] && self.inboxes[v].admit_update(&update) {
@@ -225,7 +248,7 @@ impl PlantLink for FaultyInProcessLink {
             }
         }
         driver.synced();
-        Ok(next.min(self.network.next_release()))
+        Ok(next.min(self.network.next_release()).min(on_the_air))
     }
 
     fn send_state(&mut self, state: &StateMsg) -> Result<(), Infallible> {

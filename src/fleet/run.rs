@@ -1,6 +1,7 @@
 //! A run in one process: the fleet built from its configuration, flown by the in-process
 //! engine (with its fault schedule when it has one), and its run directory written.
 use crate::core::config::{to_toml, Config};
+use crate::core::link::LinksSummary;
 use crate::core::mission::{MissionPlan, PlanError, PlanKind};
 use crate::engine::accounting::latency::LatencySummary;
 use crate::engine::accounting::messages::Ledger;
@@ -72,6 +73,8 @@ pub struct RunFigures<'a> {
     pub ledger: &'a Ledger,
     pub latency_ns: Option<BTreeMap<String, LatencySummary>>,
     pub rejected: Rejected,
+    /// What the radio did (None: ideal links).
+    pub links: Option<LinksSummary>,
 }
 
 pub fn assemble_summary(config: &Config, plan: &MissionPlan, f: RunFigures) -> Summary {
@@ -109,6 +112,7 @@ pub fn assemble_summary(config: &Config, plan: &MissionPlan, f: RunFigures) -> S
         energy_j: f.energy_j,
         distance_m: f.distance_m,
         messages: f.ledger.summary(plan.vehicles, sim_time_s),
+        links: f.links,
         message_rate: f.ledger.rate().series(sim_time_s),
         message_rate_bin_s: Some(f.ledger.rate().bin_s),
         latency_ns: f.latency_ns,
@@ -171,6 +175,7 @@ impl InProcessEngine {
             vehicles,
         } = Fleet::build(config)?;
         let link = InProcessLink::new(coordinator, vehicles)
+            .with_links(&config.links, config.scenario.seed, plan.dt_s)
             .with_threads(threads)
             .map_err(|e| RunError::Runtime(format!("--threads {threads}: {e}")))?;
         // The plant integrates the airframes on the same threads.
@@ -242,6 +247,12 @@ impl InProcessEngine {
                         .map(|v| v.rejected_updates)
                         .sum(),
                 },
+                links: self.link.radio.as_ref().map(|r| {
+                    r.summary(
+                        &config.links,
+                        self.recorder.ticks_recorded as f64 * self.plan.dt_s,
+                    )
+                }),
             },
         )
     }
@@ -277,6 +288,8 @@ pub fn run_inprocess_with_faults(config: &Config, run_dir: &Path) -> Result<Summ
                         commands: plant.rejected_commands,
                         virtual_point_updates: link.rejected_updates(),
                     },
+                    links: link
+                        .radio_summary(&config.links, recorder.ticks_recorded as f64 * plan.dt_s),
                 },
             );
             summary.faults = link.driver.borrow().log.records().to_vec();

@@ -27,6 +27,9 @@ pub struct Summary {
     pub energy_j: Vec<f64>,
     pub distance_m: Vec<f64>,
     pub messages: BTreeMap<String, ClassSummary>,
+    /// What the radio did with the coordination traffic (absent with ideal links).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub links: Option<crate::core::link::LinksSummary>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub latency_ns: Option<BTreeMap<String, LatencySummary>>,
     /// Messages per second per class over simulated time, `[bin centre s, msgs/s]`, one point

@@ -6,6 +6,7 @@ pub mod inbox;
 pub mod lockstep;
 pub mod messages;
 pub mod plant;
+pub mod radio;
 pub mod setup;
 pub mod telemetry;
 pub mod vehicle;

@@ -13,6 +13,7 @@ use super::{
     read_run_config, Channels, Flow, Heard, Liveness, ProcessError, RoleArgs, CLOCK, CLOCK_ACK,
     FLEET, POLL_INTERVAL, READY, REJOIN,
 };
+use crate::core::link::Node;
 use crate::core::mission::MissionPlan;
 use crate::engine::accounting::latency::LatencyRecorder;
 use crate::engine::accounting::messages::{Ledger, MessageClass};
@@ -27,6 +28,7 @@ use crate::roles::messages::{
     ClockAckMsg, ClockMsg, FleetEventMsg, Header, PeerStateMsg, ReadyMsg, RejoinMsg,
     VirtualPointMsg, COORDINATOR_ID, FLAG_END_OF_RUN,
 };
+use crate::roles::radio::Radio;
 use crate::roles::setup::configure_coordinator;
 use crate::roles::setup::coordinator_for;
 use std::mem::size_of;
@@ -54,6 +56,8 @@ struct CoordinatorProcess {
     /// Tight virtual structure: every vehicle's position report.
     reports: Vec<Receiver<PeerStateMsg>>,
     network: UpdateNetwork,
+    /// The radio: the updates it sends, and the reports it receives (non-ideal links only).
+    radio: Option<Radio>,
     inbox: CoordinatorInbox,
     plant: Liveness,
     sent: Ledger,
@@ -128,6 +132,7 @@ impl CoordinatorProcess {
                 .update_faults(config.control.dt_s, config.scenario.seed),
         );
         let plant = Liveness::new(&endpoint, "plant", 0);
+        let radio = Radio::new(&config.links, config.scenario.seed, plan.dt_s);
         Ok(CoordinatorProcess {
             run_id: args.run_id.clone(),
             run_dir: args.run_dir.clone(),
@@ -143,6 +148,7 @@ impl CoordinatorProcess {
             vp,
             reports,
             network,
+            radio,
             inbox: CoordinatorInbox::default(),
             plant,
             sent: Ledger::default(),
@@ -205,11 +211,23 @@ impl CoordinatorProcess {
         self.sent.at(tick.t_s);
         // Reports of the last tick were published before the vehicles' commands, hence
         // before this clock; vehicle-id order matches the in-process engine.
+        // Over a radio each report is offered to the link it crossed, and handed on when due.
+        let radio = &mut self.radio;
         for rx in &mut self.reports {
             rx.drain(|r| {
                 latency.record(MessageClass::Coordination, r.header.send_ns, monotonic_ns());
-                coordinator.on_peer_state(&r);
+                match radio.as_mut() {
+                    Some(radio) => radio.send_peer(Node::Coordinator, r),
+                    None => coordinator.on_peer_state(&r),
+                }
             })?;
+        }
+        if let Some(radio) = radio.as_mut() {
+            let mut due = Vec::new();
+            radio.take_peers(tick.header.tick, &mut due);
+            for (_, r) in due {
+                coordinator.on_peer_state(&r);
+            }
         }
         let updates = &mut self.updates;
         updates.clear();
@@ -239,6 +257,15 @@ impl CoordinatorProcess {
         }
         // Drop/delay windows: the network loses or holds some of them.
         self.network.pass(now, updates);
+        // Then the radio: what it lost never goes out, what it delays goes out when due.
+        let mut on_the_air = u64::MAX;
+        if let Some(radio) = self.radio.as_mut() {
+            for update in updates.drain(..) {
+                radio.send_update(now, update);
+            }
+            radio.take_updates(now, updates);
+            on_the_air = radio.next_update_due();
+        }
         for update in updates.iter_mut() {
             update.header.send_ns = monotonic_ns();
             if let Some(tx) = self.vp.get_mut(update.vehicle as usize) {
@@ -252,7 +279,7 @@ impl CoordinatorProcess {
             header,
             updates_sent: updates.len() as u32,
             _reserved: 0,
-            next_tick: next_tick.min(self.network.next_release()),
+            next_tick: next_tick.min(self.network.next_release()).min(on_the_air),
         })?;
         self.sent
             .count(MessageClass::Clock, size_of::<ClockAckMsg>());
@@ -268,6 +295,12 @@ impl CoordinatorProcess {
             latency: self.latency.buckets(),
             assignments: self.coordinator.assignments().to_vec(),
             rejected_by_reason: self.inbox.rejected.clone(),
+            links: self
+                .radio
+                .as_ref()
+                .map(|r| r.model().records())
+                .unwrap_or_default(),
+            links_out_of_order: self.radio.as_ref().map_or(0, |r| r.out_of_order),
             ..Default::default()
         };
         report

@@ -212,6 +212,9 @@ pub fn run_ipc(
     run_dir: &Path,
     options: &LaunchOptions,
 ) -> Result<Summary, RunError> {
+    if let Some(why) = config.links.process_engine_problem(&config.strategy) {
+        return Err(RunError::Runtime(why));
+    }
     // Every file and directory of the run is the fleet user's only (the role processes inherit
     // the mask): another user can neither write a file of it nor look into its directories.
     // SAFETY: umask(2) cannot fail; it only changes this process's file-creation mask.
@@ -750,6 +753,16 @@ fn merge_reports(
     summary.messages = sent.summary(vehicles, summary.sim_time_s);
     summary.message_rate = sent.rate().series(summary.sim_time_s);
     summary.message_rate_bin_s = Some(sent.rate().bin_s);
+    if let Ok(config) = super::read_run_config(run_dir) {
+        if !config.links.is_ideal() {
+            summary.links = Some(crate::core::link::LinksSummary::of(
+                &config.links,
+                reports.iter().map(|r| &r.links),
+                reports.iter().map(|r| r.links_out_of_order).sum(),
+                summary.sim_time_s,
+            ));
+        }
+    }
     summary.latency_ns = Some(latency.summary());
     summary.latency_histogram_ns = latency.histogram();
     tracing::info!(

@@ -20,9 +20,20 @@ pub struct ProcessReport {
     pub deadline_misses: u64,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub assignments: Vec<AssignmentEvent>,
+    /// What the radio did with the coordination messages this process offered or received
+    /// over it, per kind of link (non-ideal links only).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub links: std::collections::BTreeMap<String, crate::core::link::ClassLinkRecord>,
+    /// Messages its radio refused as overtaken.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub links_out_of_order: u64,
     /// The plant's figures (everything it can know: telemetry statistics, energy, distance).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub summary: Option<Summary>,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 pub fn report_path(run_dir: &Path, role: &str) -> PathBuf {

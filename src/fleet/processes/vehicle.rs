@@ -4,6 +4,7 @@ use super::{
     read_run_config, Channels, Flow, Heard, Liveness, ProcessError, RoleArgs, CMD, READY, REJOIN,
 };
 use crate::core::config::{Config, ConfigError};
+use crate::core::link::Node;
 use crate::core::mission::MissionPlan;
 use crate::engine::accounting::latency::LatencyRecorder;
 use crate::engine::accounting::messages::{Ledger, MessageClass};
@@ -15,6 +16,7 @@ use crate::roles::messages::{
     CommandMsg, Header, PeerStateMsg, ReadyMsg, RejoinMsg, StateMsg, VirtualPointMsg,
     FLAG_END_OF_RUN,
 };
+use crate::roles::radio::Radio;
 use crate::roles::setup::hold_until_told;
 use crate::roles::vehicle::{Vehicle, VehicleSettings};
 use std::mem::size_of;
@@ -35,6 +37,9 @@ struct VehicleProcess {
     /// Baseline strategies: this vehicle's own state to its peers, and its neighbours' states.
     peer_out: Option<Sender<PeerStateMsg>>,
     peers_in: Vec<Receiver<PeerStateMsg>>,
+    /// The radio its neighbours' states cross (non-ideal links only): each is offered to its
+    /// link on receipt and handed on when due.
+    radio: Option<Radio>,
     inbox: Inbox,
     plant: Liveness,
     sent: Ledger,
@@ -95,6 +100,7 @@ impl VehicleProcess {
             .neighbours()
             .map(|j| endpoint.subscriber::<PeerStateMsg>(&Channels::peer(j), channels.fan_out()))
             .collect::<Result<Vec<_>, _>>()?;
+        let radio = Radio::new(&config.links, config.scenario.seed, plan.dt_s);
         tracing::debug!(
             ms = opening.elapsed().as_secs_f64() * 1e3,
             "node and channels open"
@@ -112,6 +118,7 @@ impl VehicleProcess {
             commands,
             peer_out,
             peers_in,
+            radio,
             inbox: Inbox::new(id),
             plant,
             sent: Ledger::default(),
@@ -188,11 +195,22 @@ impl VehicleProcess {
         })?;
         // Neighbours published before their commands of the last tick, so they are all here;
         // draining in neighbour-id order matches the in-process engine's order.
+        let (radio, id) = (&mut self.radio, self.id);
         for rx in &mut self.peers_in {
             rx.drain(|p| {
                 latency.record(MessageClass::Coordination, p.header.send_ns, monotonic_ns());
-                vehicle.on_peer_state(&p);
+                match radio.as_mut() {
+                    Some(radio) => radio.send_peer(Node::Vehicle(id), p),
+                    None => vehicle.on_peer_state(&p),
+                }
             })?;
+        }
+        if let Some(radio) = radio.as_mut() {
+            let mut due = Vec::new();
+            radio.take_peers(state.header.tick, &mut due);
+            for (_, p) in due {
+                vehicle.on_peer_state(&p);
+            }
         }
         if self.restarted {
             // Until the coordinator gives it a slot, circle where it is.
@@ -227,6 +245,12 @@ impl VehicleProcess {
             latency: self.latency.buckets(),
             rejected_updates: self.vehicle.rejected_updates + self.inbox.rejected.total(),
             rejected_by_reason: self.inbox.rejected.clone(),
+            links: self
+                .radio
+                .as_ref()
+                .map(|r| r.model().records())
+                .unwrap_or_default(),
+            links_out_of_order: self.radio.as_ref().map_or(0, |r| r.out_of_order),
             ..Default::default()
         };
         report.write(run_dir).map_err(io_error(run_dir))?;

@@ -214,6 +214,8 @@ impl PlantProcess {
                     commands: self.plant.rejected_commands,
                     virtual_point_updates: 0,
                 },
+                // The processes that offer coordination messages count them; the launcher merges.
+                links: None,
             },
         );
         summary.faults = self.link.driver.borrow().log.records().to_vec();

@@ -1,0 +1,314 @@
+//! The radio between the roles, in simulated time: every coordination message is offered to one
+//! [`LinkModel`] when it is sent (its departure is its tick's time), and is handed to its
+//! receiver at the first tick at or after its arrival — never, when the link lost it or the
+//! channel's queue had no room. Both engines hold messages here, so a seed gives the same fates
+//! on both. Ideal links never build one (the engines then pass messages on directly).
+//!
+//! A message sent during a tick's control step (a peer state, a position report) cannot act
+//! before the next tick even over an ideal link, so it is due at the next tick at the earliest;
+//! a virtual-point update is issued before the control step and may act in its own tick.
+use crate::core::link::{Fate, LinkKind, LinkModel, LinksConfig, LinksSummary, Node, Offer};
+use crate::roles::messages::{PeerStateMsg, VirtualPointMsg};
+use std::collections::BTreeMap;
+use std::mem::size_of;
+
+/// A message on the air.
+#[derive(Debug, Clone, Copy)]
+enum Carried {
+    Update(VirtualPointMsg),
+    Peer(PeerStateMsg),
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Held {
+    due_tick: u64,
+    from: Node,
+    to: Node,
+    /// The message's tick and sequence number: its place in its link's order.
+    order: (u64, u64),
+    msg: Carried,
+}
+
+/// The coordination messages on the air, and the link model that decides their fate.
+#[derive(Debug, Clone)]
+pub struct Radio {
+    model: LinkModel,
+    dt_s: f64,
+    held: Vec<Held>,
+    /// The latest message handed on over each directed link.
+    last: BTreeMap<(Node, Node), (u64, u64)>,
+    /// Delivered after a later message of its link, and refused (a receiver keeps the newest).
+    pub out_of_order: u64,
+}
+
+impl Radio {
+    /// The radio of `config` for a control step of `dt_s`; None when every link is ideal.
+    pub fn new(config: &LinksConfig, seed: u64, dt_s: f64) -> Option<Radio> {
+        (!config.is_ideal()).then(|| Radio {
+            model: LinkModel::new(*config, seed),
+            dt_s,
+            held: Vec::new(),
+            last: BTreeMap::new(),
+            out_of_order: 0,
+        })
+    }
+
+    /// A virtual-point update the coordinator issues at `tick`.
+    pub fn send_update(&mut self, tick: u64, msg: VirtualPointMsg) {
+        let order = (msg.header.tick, msg.header.seq);
+        self.offer(
+            tick,
+            tick,
+            Node::Coordinator,
+            Node::Vehicle(msg.vehicle),
+            size_of::<VirtualPointMsg>(),
+            order,
+            Carried::Update(msg),
+        );
+    }
+
+    /// A peer state (or, to the coordinator, a position report) for receiver `to`, sent after
+    /// the control step of the tick it describes.
+    pub fn send_peer(&mut self, to: Node, msg: PeerStateMsg) {
+        let tick = msg.header.tick;
+        let order = (tick, msg.header.seq);
+        self.offer(
+            tick,
+            tick + 1,
+            Node::Vehicle(msg.from),
+            to,
+            size_of::<PeerStateMsg>(),
+            order,
+            Carried::Peer(msg),
+        );
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn offer(
+        &mut self,
+        tick: u64,
+        earliest_tick: u64,
+        from: Node,
+        to: Node,
+        bytes: usize,
+        order: (u64, u64),
+        msg: Carried,
+    ) {
+        let sent_s = tick as f64 * self.dt_s;
+        let fate = self.model.offer(&Offer {
+            at_s: sent_s,
+            from,
+            to,
+            class: LinkKind::of(from, to).name(),
+            bytes: bytes as u32,
+        });
+        if let Fate::Delivered { at_s } = fate {
+            // The first tick at or after the arrival; the tolerance keeps a zero delay in its
+            // own tick despite rounding.
+            let ticks_late = ((at_s - sent_s) / self.dt_s - 1e-9).ceil().max(0.0) as u64;
+            self.held.push(Held {
+                due_tick: (tick + ticks_late).max(earliest_tick),
+                from,
+                to,
+                order,
+                msg,
+            });
+        }
+    }
+
+    /// The first tick at which an update falls due (`u64::MAX`: none on the air): the
+    /// coordinator must be synced then, since it is the one that hands updates on.
+    pub fn next_update_due(&self) -> u64 {
+        self.held
+            .iter()
+            .filter(|h| matches!(h.msg, Carried::Update(_)))
+            .map(|h| h.due_tick)
+            .min()
+            .unwrap_or(u64::MAX)
+    }
+
+    /// The messages due by `tick` that `pick` selects, removed from the air in link order
+    /// (receiver, sender, then the message's own order); one overtaken by a later one
+    /// already handed on is refused.
+    fn take(&mut self, tick: u64, pick: impl Fn(&Carried) -> bool) -> Vec<Held> {
+        let mut due = Vec::new();
+        self.held.retain(|h| {
+            let now = h.due_tick <= tick && pick(&h.msg);
+            if now {
+                due.push(*h);
+            }
+            !now
+        });
+        due.sort_by_key(|h| (h.to, h.from, h.order));
+        let last = &mut self.last;
+        let out_of_order = &mut self.out_of_order;
+        due.retain(|h| {
+            let newest = last.entry((h.from, h.to)).or_insert((0, 0));
+            if h.order < *newest {
+                *out_of_order += 1;
+                return false;
+            }
+            *newest = h.order;
+            true
+        });
+        due
+    }
+
+    /// The virtual-point updates due by `tick`, appended to `out`.
+    pub fn take_updates(&mut self, tick: u64, out: &mut Vec<VirtualPointMsg>) {
+        for h in self.take(tick, |m| matches!(m, Carried::Update(_))) {
+            if let Carried::Update(msg) = h.msg {
+                out.push(msg);
+            }
+        }
+    }
+
+    /// The peer states due by `tick`, with their receivers, appended to `out`.
+    pub fn take_peers(&mut self, tick: u64, out: &mut Vec<(Node, PeerStateMsg)>) {
+        for h in self.take(tick, |m| matches!(m, Carried::Peer(_))) {
+            if let Carried::Peer(msg) = h.msg {
+                out.push((h.to, msg));
+            }
+        }
+    }
+
+    /// Forgets the updates on the air: their sender (the coordinator) is gone, and with it
+    /// the radio queue that held them.
+    pub fn clear_updates(&mut self) {
+        self.held.retain(|h| !matches!(h.msg, Carried::Update(_)));
+    }
+
+    pub fn model(&self) -> &LinkModel {
+        &self.model
+    }
+
+    /// `summary.json` `links` over a run of `sim_time_s`.
+    pub fn summary(&self, config: &LinksConfig, sim_time_s: f64) -> LinksSummary {
+        LinksSummary::of(
+            config,
+            [&self.model.records()],
+            self.out_of_order,
+            sim_time_s,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::link::{LinkOverrides, LossModel};
+    use crate::core::mission::VpLaw;
+    use crate::roles::messages::{Header, COORDINATOR_ID};
+
+    fn update(vehicle: u32, seq: u64, tick: u64) -> VirtualPointMsg {
+        VirtualPointMsg::encode(
+            Header::new(COORDINATOR_ID, seq, tick),
+            vehicle,
+            &VpLaw::Follow,
+        )
+    }
+
+    fn peer(from: u32, tick: u64) -> PeerStateMsg {
+        PeerStateMsg {
+            header: Header::new(from, tick, tick),
+            from,
+            tracking: 0,
+            t_s: 0.0,
+            x_m: 0.0,
+            y_m: 0.0,
+            vx_mps: 0.0,
+            vy_mps: 0.0,
+            offset_x_m: 0.0,
+            offset_y_m: 0.0,
+        }
+    }
+
+    fn latency(ms: f64) -> LinksConfig {
+        LinksConfig {
+            latency_ms: Some(ms),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn ideal_links_build_no_radio() {
+        assert!(Radio::new(&LinksConfig::default(), 1, 1.0).is_none());
+        assert!(Radio::new(&latency(1.0), 1, 1.0).is_some());
+    }
+
+    /// 250 ms at ΔT = 0.1 s: an update issued at tick 10 arrives at 1.25 s and acts at tick 13;
+    /// the coordinator is told to wake then.
+    #[test]
+    fn an_update_is_due_at_the_first_tick_after_its_arrival() {
+        let mut radio = Radio::new(&latency(250.0), 1, 0.1).unwrap();
+        radio.send_update(10, update(2, 0, 10));
+        assert_eq!(radio.next_update_due(), 13);
+        let mut out = Vec::new();
+        radio.take_updates(12, &mut out);
+        assert!(out.is_empty());
+        radio.take_updates(13, &mut out);
+        assert_eq!(out.len(), 1);
+        assert_eq!(radio.next_update_due(), u64::MAX);
+        // Exactly one tick of latency: due one tick later, not two.
+        let mut radio = Radio::new(&latency(100.0), 1, 0.1).unwrap();
+        radio.send_update(7, update(0, 0, 7));
+        assert_eq!(radio.next_update_due(), 8);
+    }
+
+    /// A peer state acts at the next tick at the earliest, as over an ideal link.
+    #[test]
+    fn a_peer_state_is_due_no_earlier_than_the_next_tick() {
+        let mut radio = Radio::new(&latency(1.0), 1, 1.0).unwrap();
+        radio.send_peer(Node::Vehicle(1), peer(3, 4));
+        let mut out = Vec::new();
+        radio.take_peers(4, &mut out);
+        assert!(out.is_empty());
+        radio.take_peers(5, &mut out);
+        assert_eq!(out.len(), 1);
+        assert_eq!(out[0].0, Node::Vehicle(1));
+    }
+
+    /// With heavy jitter some messages overtake others; the overtaken ones are refused and
+    /// counted, and the rest come out in their link's order.
+    #[test]
+    fn overtaken_messages_are_refused_and_the_rest_keep_their_order() {
+        let config = LinksConfig {
+            latency_ms: Some(0.0),
+            jitter_ms: Some(500.0),
+            ..Default::default()
+        };
+        let mut radio = Radio::new(&config, 3, 0.1).unwrap();
+        let mut handed = Vec::new();
+        for tick in 0..2000 {
+            radio.send_update(tick, update(0, tick, tick));
+            radio.take_updates(tick, &mut handed);
+        }
+        radio.take_updates(u64::MAX, &mut handed);
+        assert!(handed.windows(2).all(|w| w[0].header.seq < w[1].header.seq));
+        assert!(radio.out_of_order > 0);
+        assert_eq!(handed.len() as u64 + radio.out_of_order, 2000);
+    }
+
+    #[test]
+    fn lost_messages_never_arrive_and_are_counted_by_kind() {
+        let config = LinksConfig {
+            downlink: LinkOverrides {
+                loss: Some(LossModel::Bernoulli { p: 1.0 }),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let mut radio = Radio::new(&config, 1, 1.0).unwrap();
+        radio.send_update(0, update(1, 0, 0));
+        radio.send_peer(Node::Coordinator, peer(1, 0));
+        let (mut updates, mut peers) = (Vec::new(), Vec::new());
+        radio.take_updates(100, &mut updates);
+        radio.take_peers(100, &mut peers);
+        assert!(updates.is_empty());
+        assert_eq!(peers.len(), 1);
+        let s = radio.summary(&config, 10.0);
+        assert_eq!(s.classes["downlink"].counts.lost, 1);
+        assert_eq!(s.classes["uplink"].counts.delivered, 1);
+        assert_eq!(s.preset, "ideal");
+    }
+}
