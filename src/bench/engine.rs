@@ -19,7 +19,17 @@ pub struct EngineBench {
 
 /// Measures the in-process engine (see the module doc).
 pub fn engine_bench(vehicles: usize, ticks: u64, threads: usize) -> Result<EngineBench, RunError> {
-    let config = super::fleet::fleet_config(vehicles, ticks + 1)
+    engine_bench_with(vehicles, ticks, threads, &[])
+}
+
+/// [`engine_bench`] of the scaled scenario with `overrides` applied (a strategy, a radio).
+pub fn engine_bench_with(
+    vehicles: usize,
+    ticks: u64,
+    threads: usize,
+    overrides: &[&str],
+) -> Result<EngineBench, RunError> {
+    let config = super::fleet::fleet_config_with(vehicles, ticks + 1, overrides)
         .map_err(|e| RunError::Runtime(e.to_string()))?;
     let mut engine = bench_engine_of(&config, threads)?;
     engine.run_ticks(1)?;

@@ -166,6 +166,10 @@ pub struct CompareArgs {
     /// Override a configuration value for every variant (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub overrides: Vec<String>,
+    /// Fly every variant over this radio: a preset (telemetry_radio, wifi_mesh, lte,
+    /// satellite) or KEY=VALUE,… over [links] (preset=lte,loss.p=0.2). See docs/links.md.
+    #[arg(long, value_name = "PRESET|SPEC")]
+    pub link: Option<String>,
     /// Clear --out first when it holds an earlier comparison (refused otherwise).
     #[arg(long)]
     pub force: bool,
@@ -207,6 +211,13 @@ pub enum BenchCommand {
         /// With --mission: fly it this many times and print each phase's fastest and median.
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=1000))]
         repeat: u64,
+        /// Also time the same fleet over this radio (a preset or KEY=VALUE,… over [links],
+        /// as `uavbs compare --link`), alternating ideal and radio runs, and print the cost.
+        #[arg(long, value_name = "PRESET|SPEC")]
+        link: Option<String>,
+        /// With --link: `--set` overrides for both runs (e.g. strategy.kind=consensus).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
     },
     /// 64 B ping-pong between two processes, raw iceoryx2 against this project's transport and
     /// its virtual-point channel, event-driven and busy-poll: one-way p50/p99/max and ratios.
@@ -293,6 +304,27 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
             threads,
             mission,
             repeat,
+            link: Some(spec),
+            overrides,
+        }) if !mission => {
+            let link =
+                crate::experiments::compare::link_overrides(&spec).map_err(CliError::Usage)?;
+            super::bench::bench_engine_links(
+                vehicles,
+                ticks,
+                threads,
+                repeat as usize,
+                &overrides,
+                &link,
+            )
+        }
+        Command::Bench(BenchCommand::Engine {
+            vehicles,
+            ticks,
+            threads,
+            mission,
+            repeat,
+            ..
         }) => super::bench::bench_engine(vehicles, ticks, threads, mission, repeat as usize),
         Command::Bench(BenchCommand::Ipc {
             iterations,
@@ -321,11 +353,17 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
             existing: existing_output(a.force),
         }),
         Command::Compare(a) => {
+            let mut overrides = a.overrides;
+            if let Some(spec) = &a.link {
+                overrides.extend(
+                    crate::experiments::compare::link_overrides(spec).map_err(CliError::Usage)?,
+                );
+            }
             super::experiments::compare(&crate::experiments::compare::CompareOptions {
                 config: a.config,
                 out: a.out,
                 ipc: matches!(a.engine, Engine::Ipc),
-                overrides: a.overrides,
+                overrides,
                 existing: existing_output(a.force),
             })
         }

@@ -68,6 +68,36 @@ pub fn bench_engine(
     Ok(())
 }
 
+/// `uavbs bench engine --link SPEC`: the same fleet over ideal links and over the radio,
+/// alternating, `repeat` times each; the fastest of each and what the radio costs.
+pub fn bench_engine_links(
+    vehicles: usize,
+    ticks: u64,
+    threads: usize,
+    repeat: usize,
+    overrides: &[String],
+    link: &[String],
+) -> Result<(), CliError> {
+    let ideal: Vec<&str> = overrides.iter().map(String::as_str).collect();
+    let mut radio = ideal.clone();
+    radio.extend(link.iter().map(String::as_str));
+    let (mut best_ideal, mut best_radio) = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..repeat.max(1) {
+        let a = crate::bench::engine::engine_bench_with(vehicles, ticks, threads, &ideal)?;
+        let b = crate::bench::engine::engine_bench_with(vehicles, ticks, threads, &radio)?;
+        best_ideal = best_ideal.min(a.ns_per_vehicle_step);
+        best_radio = best_radio.min(b.ns_per_vehicle_step);
+    }
+    println!(
+        "in-process engine, {vehicles} vehicles, {ticks} ticks at 10 Hz, {threads} thread(s), fastest of {}: \
+         ideal links {best_ideal:.0} ns per vehicle step, over {} {best_radio:.0} ns ({:+.1} %)",
+        repeat.max(1),
+        link.join(" "),
+        (best_radio / best_ideal - 1.0) * 100.0
+    );
+    Ok(())
+}
+
 /// `uavbs bench ipc`: with `child` (`CASE MODE RUN_ID`, hidden on the command line) this process
 /// is the echoing side of one case; otherwise it measures every case and prints the table.
 pub fn bench_ipc(options: &BenchIpcOptions, child: Option<&[String]>) -> Result<(), BenchIpcError> {

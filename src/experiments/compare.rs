@@ -383,7 +383,42 @@ pub fn compare(options: &CompareOptions) -> Result<Vec<Vec<String>>, CompareErro
     Ok(rows)
 }
 
+/// The `--set` overrides of `--link PRESET` or `--link KEY=VALUE,…` (keys of `[links]`:
+/// `--link preset=lte,loss.p=0.2,latency_ms=100`).
+pub fn link_overrides(spec: &str) -> Result<Vec<String>, String> {
+    let spec = spec.trim();
+    if spec.is_empty() {
+        return Err(
+            "--link: empty; give a preset (telemetry_radio, wifi_mesh, lte, satellite, ideal) or KEY=VALUE,… over [links] (e.g. preset=lte,loss.p=0.2)"
+                .into(),
+        );
+    }
+    if !spec.contains('=') {
+        return Ok(vec![format!("links.preset={spec}")]);
+    }
+    spec.split(',')
+        .map(|pair| match pair.split_once('=') {
+            Some((key, value)) if !key.trim().is_empty() => {
+                Ok(format!("links.{}={}", key.trim(), value.trim()))
+            }
+            _ => Err(format!(
+                "--link {spec}: `{pair}` is not KEY=VALUE (e.g. preset=lte,loss.p=0.2)"
+            )),
+        })
+        .collect()
+}
+
 fn fly(config: &Config, dir: &Path, ipc: bool) -> Result<Summary, RunError> {
+    // A rate-limited channel that several processes send on has one exact model only in
+    // process (docs/links.md): those variants fly there, with the same fates.
+    let ipc = ipc
+        && config
+            .links
+            .process_engine_problem(&config.strategy)
+            .is_none();
+    if !ipc && !config.faults.is_empty() {
+        return crate::fleet::run::run_inprocess_with_faults(config, dir);
+    }
     if ipc {
         run_ipc(
             config,
@@ -459,6 +494,18 @@ mod tests {
             slug("loose coupling, periodic 0.1 Hz"),
             "loose-coupling-periodic-0-1-hz"
         );
+    }
+
+    #[test]
+    fn link_specs_become_overrides_of_links() {
+        assert_eq!(link_overrides("lte").unwrap(), ["links.preset=lte"]);
+        assert_eq!(
+            link_overrides("preset=satellite, loss.p=0.2").unwrap(),
+            ["links.preset=satellite", "links.loss.p=0.2"]
+        );
+        for bad in ["", "preset=lte,,", "=3"] {
+            assert!(link_overrides(bad).is_err(), "{bad:?}");
+        }
     }
 
     #[test]

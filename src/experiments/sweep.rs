@@ -13,8 +13,12 @@ pub const SWEEP_CSV: &str = "sweep.csv";
 
 /// The summary columns of `sweep.csv`, after `run`, one column per swept key, and `seed`. The
 /// formation figures are summary.json's `formation`: over the moving structure (join +
-/// transfer), with its sample count; a figure without samples is an empty cell.
-pub const SUMMARY_COLUMNS: [&str; 10] = [
+/// transfer), with its sample count; a figure without samples is an empty cell. `transfer_*`
+/// are the transfer stage's, as `uavbs compare` reports them. `link_*` are summary.json's
+/// `links` over every kind of link (empty cells with ideal links): messages offered, delivered,
+/// lost on the air and dropped by the queue, the worst kind's p99 delay, and the load offered
+/// against the channel's capacity.
+pub const SUMMARY_COLUMNS: [&str; 20] = [
     "formation_samples",
     "formation_mean_error_m",
     "formation_max_error_m",
@@ -23,6 +27,16 @@ pub const SUMMARY_COLUMNS: [&str; 10] = [
     "coordination_msgs_per_vehicle_per_s",
     "energy_mean_j",
     "distance_mean_m",
+    "transfer_samples",
+    "transfer_mean_error_m",
+    "transfer_max_error_m",
+    "link_offered",
+    "link_delivered",
+    "link_lost",
+    "link_queue_dropped",
+    "link_delay_p99_ms",
+    "link_offered_bytes_per_s",
+    "link_capacity_bytes_per_s",
     "wall_time_s",
     "run_dir",
 ];
@@ -173,12 +187,12 @@ pub struct SweepOptions {
 pub struct SweepRow {
     pub run: usize,
     pub point: SweepPoint,
-    pub summary_figures: [Option<f64>; 9],
+    pub summary_figures: [Option<f64>; 19],
     pub run_dir: PathBuf,
 }
 
 /// The figures of [`SUMMARY_COLUMNS`] (all but `run_dir`) from a run's summary.
-pub fn summary_figures(summary: &Summary) -> [Option<f64>; 9] {
+pub fn summary_figures(summary: &Summary) -> [Option<f64>; 19] {
     let mean = |v: &[f64]| {
         if v.is_empty() {
             0.0
@@ -187,6 +201,21 @@ pub fn summary_figures(summary: &Summary) -> [Option<f64>; 9] {
         }
     };
     let formation = &summary.formation.moving;
+    let transfer = summary
+        .formation
+        .stage(crate::core::mission::Stage::Transfer)
+        .copied()
+        .unwrap_or_default();
+    let links = summary.links.as_ref();
+    let total = |count: fn(&crate::core::link::ClassLinkSummary) -> u64| {
+        links.map(|l| l.classes.values().map(|c| count(&c.counts)).sum::<u64>() as f64)
+    };
+    let p99 = links.and_then(|l| {
+        l.classes
+            .values()
+            .filter_map(|c| c.counts.delay_p99_ms)
+            .reduce(f64::max)
+    });
     [
         Some(formation.samples as f64),
         formation.mean_position_error_m,
@@ -201,6 +230,16 @@ pub fn summary_figures(summary: &Summary) -> [Option<f64>; 9] {
         ),
         Some(mean(&summary.energy_j)),
         Some(mean(&summary.distance_m)),
+        Some(transfer.samples as f64),
+        transfer.mean_position_error_m,
+        transfer.max_position_error_m,
+        total(|c| c.offered),
+        total(|c| c.delivered),
+        total(|c| c.lost),
+        total(|c| c.queue_dropped),
+        p99,
+        links.map(|l| l.offered_bytes_per_s),
+        links.and_then(|l| l.capacity_bytes_per_s),
         Some(summary.wall_time_s),
     ]
 }

@@ -368,6 +368,8 @@ pub struct Summary {
     pub latency_ns: BTreeMap<String, LatencyStats>,
     /// Injected faults.
     pub faults: Vec<Fault>,
+    /// What the radio did (`links`, docs/links.md), as written; null with ideal links.
+    pub links: Value,
     /// `[t_s, msgs_per_s]` series per class.
     pub message_rate: BTreeMap<String, Vec<[f64; 2]>>,
     /// `[bucket_upper_ns, count]` per class.
@@ -379,7 +381,8 @@ pub struct Summary {
 }
 
 /// The top-level fields [`Summary`] decodes; the rest go to [`Summary::extra`].
-const KNOWN_FIELDS: [&str; 17] = [
+const KNOWN_FIELDS: [&str; 18] = [
+    "links",
     "scenario",
     "engine",
     "vehicles",
@@ -438,6 +441,7 @@ impl Summary {
             messages: field(&map, "messages")?,
             latency_ns: field(&map, "latency_ns")?,
             faults: field(&map, "faults")?,
+            links: map.get("links").cloned().unwrap_or(Value::Null),
             message_rate: field(&map, "message_rate")?,
             latency_histogram_ns: field(&map, "latency_histogram_ns")?,
             extra: map

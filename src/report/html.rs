@@ -328,6 +328,7 @@ fn messages_section(h: &mut String, data: &RunData, figures: &[Figure]) {
         message_table(h, data);
         latency_table(h, data);
     }
+    links_table(h, data);
     h.push_str(&figures_matching(figures, MESSAGE_FIGURES));
 }
 
@@ -356,6 +357,53 @@ fn message_table(h: &mut String, data: &RunData) {
     if !s.messages.is_empty() {
         h.push_str(&t.finish());
     }
+}
+
+/// What the radio did with each kind of link (nothing with ideal links).
+fn links_table(h: &mut String, data: &RunData) {
+    let links = &data.summary.links;
+    let Some(classes) = links.get("classes").and_then(Value::as_object) else {
+        return;
+    };
+    let f = |v: &Value, key: &str| v.get(key).and_then(Value::as_f64);
+    h.push_str("<h2>Radio links</h2>\n");
+    let capacity = match f(links, "capacity_bytes_per_s") {
+        Some(c) => format!("{} bytes/s", significant(Some(c), 3)),
+        None => "unlimited".into(),
+    };
+    let _ = writeln!(
+        h,
+        "<p>Preset {}; channel capacity {}; offered {} bytes/s; {} refused as overtaken.</p>",
+        escape(links.get("preset").and_then(Value::as_str).unwrap_or("?")),
+        escape(&capacity),
+        significant(f(links, "offered_bytes_per_s"), 3),
+        number(f(links, "out_of_order"), 0),
+    );
+    let mut t = Table::new(&[
+        "link",
+        "offered",
+        "delivered",
+        "lost",
+        "queue dropped",
+        "delay p50 (ms)",
+        "delay p99 (ms)",
+        "delay max (ms)",
+        "offered bytes per s",
+    ]);
+    for (kind, c) in classes {
+        t.row(&[
+            kind.clone(),
+            number(f(c, "offered"), 0),
+            number(f(c, "delivered"), 0),
+            number(f(c, "lost"), 0),
+            number(f(c, "queue_dropped"), 0),
+            significant(f(c, "delay_p50_ms"), 3),
+            significant(f(c, "delay_p99_ms"), 3),
+            significant(f(c, "delay_max_ms"), 3),
+            significant(f(c, "offered_bytes_per_s"), 3),
+        ]);
+    }
+    h.push_str(&t.finish());
 }
 
 /// Latency percentiles per class, or a note that the summary has none.

@@ -195,6 +195,12 @@ impl CoordinatorProcess {
             self.started = true;
             self.plant.heard();
             if tick.flags & u64::from(FLAG_END_OF_RUN) != 0 {
+                // The last tick's reports were sent: the radio counts them, as in process.
+                if let Some(radio) = self.radio.as_mut() {
+                    for rx in &mut self.reports {
+                        rx.drain(|r| radio.send_peer(Node::Coordinator, r))?;
+                    }
+                }
                 return Ok(Flow::Done);
             }
             self.sync(&tick)?;

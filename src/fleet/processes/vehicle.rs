@@ -168,6 +168,7 @@ impl VehicleProcess {
             self.started = true;
             self.plant.heard();
             if state.flags & FLAG_END_OF_RUN != 0 {
+                self.offer_last_peer_states()?;
                 return Ok(Flow::Done);
             }
             self.answer(&state)?;
@@ -230,6 +231,18 @@ impl VehicleProcess {
         self.sent
             .count(MessageClass::SensorActuator, size_of::<CommandMsg>());
         self.live.tick(state.t_s, &self.sent);
+        Ok(())
+    }
+
+    /// Offers the neighbours' states of the last tick to the radio (they arrive after the
+    /// run, but were sent, and the in-process engine counts them when sent).
+    fn offer_last_peer_states(&mut self) -> Result<(), ProcessError> {
+        let (radio, id) = (&mut self.radio, self.id);
+        if let Some(radio) = radio.as_mut() {
+            for rx in &mut self.peers_in {
+                rx.drain(|p| radio.send_peer(Node::Vehicle(id), p))?;
+            }
+        }
         Ok(())
     }
 
