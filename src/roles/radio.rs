@@ -21,7 +21,6 @@ enum Carried {
 
 #[derive(Debug, Clone, Copy)]
 struct Held {
-    due_tick: u64,
     from: Node,
     to: Node,
     /// The message's tick and sequence number: its place in its link's order.
@@ -34,7 +33,10 @@ struct Held {
 pub struct Radio {
     model: LinkModel,
     dt_s: f64,
-    held: Vec<Held>,
+    /// Updates and peer states on the air, by the tick they fall due (a tick looks at its own
+    /// messages only, however many are on the air).
+    updates: BTreeMap<u64, Vec<Held>>,
+    peers: BTreeMap<u64, Vec<Held>>,
     /// The latest message handed on over each directed link.
     last: BTreeMap<(Node, Node), (u64, u64)>,
     /// Delivered after a later message of its link, and refused (a receiver keeps the newest).
@@ -47,7 +49,8 @@ impl Radio {
         (!config.is_ideal()).then(|| Radio {
             model: LinkModel::new(*config, seed),
             dt_s,
-            held: Vec::new(),
+            updates: BTreeMap::new(),
+            peers: BTreeMap::new(),
             last: BTreeMap::new(),
             out_of_order: 0,
         })
@@ -106,8 +109,12 @@ impl Radio {
             // The first tick at or after the arrival; the tolerance keeps a zero delay in its
             // own tick despite rounding.
             let ticks_late = ((at_s - sent_s) / self.dt_s - 1e-9).ceil().max(0.0) as u64;
-            self.held.push(Held {
-                due_tick: (tick + ticks_late).max(earliest_tick),
+            let due_tick = (tick + ticks_late).max(earliest_tick);
+            let on_the_air = match msg {
+                Carried::Update(_) => &mut self.updates,
+                Carried::Peer(_) => &mut self.peers,
+            };
+            on_the_air.entry(due_tick).or_default().push(Held {
                 from,
                 to,
                 order,
@@ -119,29 +126,29 @@ impl Radio {
     /// The first tick at which an update falls due (`u64::MAX`: none on the air): the
     /// coordinator must be synced then, since it is the one that hands updates on.
     pub fn next_update_due(&self) -> u64 {
-        self.held
-            .iter()
-            .filter(|h| matches!(h.msg, Carried::Update(_)))
-            .map(|h| h.due_tick)
-            .min()
-            .unwrap_or(u64::MAX)
+        self.updates
+            .first_key_value()
+            .map_or(u64::MAX, |(&due, _)| due)
     }
 
-    /// The messages due by `tick` that `pick` selects, removed from the air in link order
+    /// The messages of `on_the_air` due by `tick`, removed from the air in link order
     /// (receiver, sender, then the message's own order); one overtaken by a later one
     /// already handed on is refused.
-    fn take(&mut self, tick: u64, pick: impl Fn(&Carried) -> bool) -> Vec<Held> {
+    fn take(
+        on_the_air: &mut BTreeMap<u64, Vec<Held>>,
+        last: &mut BTreeMap<(Node, Node), (u64, u64)>,
+        out_of_order: &mut u64,
+        tick: u64,
+    ) -> Vec<Held> {
         let mut due = Vec::new();
-        self.held.retain(|h| {
-            let now = h.due_tick <= tick && pick(&h.msg);
-            if now {
-                due.push(*h);
+        while let Some(entry) = on_the_air.first_entry() {
+            if *entry.key() > tick {
+                break;
             }
-            !now
-        });
-        due.sort_by_key(|h| (h.to, h.from, h.order));
-        let last = &mut self.last;
-        let out_of_order = &mut self.out_of_order;
+            due.append(&mut entry.remove());
+        }
+        // Every message of a link has its own (tick, sequence): the keys are distinct.
+        due.sort_unstable_by_key(|h| (h.to, h.from, h.order));
         due.retain(|h| {
             let newest = last.entry((h.from, h.to)).or_insert((0, 0));
             if h.order < *newest {
@@ -156,7 +163,13 @@ impl Radio {
 
     /// The virtual-point updates due by `tick`, appended to `out`.
     pub fn take_updates(&mut self, tick: u64, out: &mut Vec<VirtualPointMsg>) {
-        for h in self.take(tick, |m| matches!(m, Carried::Update(_))) {
+        let due = Radio::take(
+            &mut self.updates,
+            &mut self.last,
+            &mut self.out_of_order,
+            tick,
+        );
+        for h in due {
             if let Carried::Update(msg) = h.msg {
                 out.push(msg);
             }
@@ -165,7 +178,13 @@ impl Radio {
 
     /// The peer states due by `tick`, with their receivers, appended to `out`.
     pub fn take_peers(&mut self, tick: u64, out: &mut Vec<(Node, PeerStateMsg)>) {
-        for h in self.take(tick, |m| matches!(m, Carried::Peer(_))) {
+        let due = Radio::take(
+            &mut self.peers,
+            &mut self.last,
+            &mut self.out_of_order,
+            tick,
+        );
+        for h in due {
             if let Carried::Peer(msg) = h.msg {
                 out.push((h.to, msg));
             }
@@ -175,7 +194,7 @@ impl Radio {
     /// Forgets the updates on the air: their sender (the coordinator) is gone, and with it
     /// the radio queue that held them.
     pub fn clear_updates(&mut self) {
-        self.held.retain(|h| !matches!(h.msg, Carried::Update(_)));
+        self.updates.clear();
     }
 
     pub fn model(&self) -> &LinkModel {
