@@ -1,4 +1,4 @@
-//! `uavbs config show|check` and `uavbs report`.
+//! `uavbs config show|check|schema`, `uavbs report` and `uavbs export`.
 use super::CliError;
 use crate::core::config;
 use crate::fleet::run::RunError;
@@ -17,6 +17,105 @@ pub fn config_check(path: &Path, overrides: &[String]) -> Result<(), CliError> {
         "{}: valid ({} warning(s))",
         path.display(),
         validated.warnings.len()
+    );
+    Ok(())
+}
+
+/// `uavbs config check --format json`: every problem as data on stdout (warnings of a valid
+/// configuration too); exit 2 when any is an error, as the text form.
+pub fn config_check_json(path: &Path, overrides: &[String]) -> Result<(), CliError> {
+    use crate::core::config::ConfigError;
+    use crate::fleet::scenario::ScenarioError;
+    use serde_json::json;
+    let problem = |p: &config::Problem| {
+        json!({
+            "severity": if p.warning { "warning" } else { "error" },
+            "key": p.key,
+            "line": p.line,
+            "value": p.value,
+            "message": p.allowed,
+        })
+    };
+    let loaded = crate::fleet::scenario::load_config_quietly(Some(path), overrides);
+    let problems: Vec<serde_json::Value> = match &loaded {
+        Ok(validated) => validated.warnings.iter().map(problem).collect(),
+        Err(ScenarioError::Config(ConfigError::Invalid { problems, .. })) => {
+            problems.iter().map(problem).collect()
+        }
+        Err(ScenarioError::Config(ConfigError::Syntax { message, .. })) => vec![json!({
+            "severity": "error",
+            "key": null,
+            "line": config::first_line_number(message),
+            "value": null,
+            "message": message,
+        })],
+        Err(ScenarioError::Config(ConfigError::Override { assignment, reason })) => {
+            vec![json!({
+                "severity": "error",
+                "key": assignment.split('=').next().unwrap_or_default(),
+                "line": null,
+                "value": assignment,
+                "message": reason,
+            })]
+        }
+        Err(other) => vec![json!({
+            "severity": "error",
+            "key": null,
+            "line": null,
+            "value": null,
+            "message": other.to_string(),
+        })],
+    };
+    let errors = problems.iter().filter(|p| p["severity"] == "error").count();
+    println!(
+        "{}",
+        json!({
+            "file": path.display().to_string(),
+            "valid": loaded.is_ok(),
+            "problems": problems,
+        })
+    );
+    match loaded {
+        Ok(_) => Ok(()),
+        Err(_) => Err(CliError::Usage(format!(
+            "{}: {errors} error(s), listed on stdout",
+            path.display()
+        ))),
+    }
+}
+
+/// `uavbs export geojson`: writes the run's map next to its report (or to `out`).
+pub fn export_geojson(
+    run_dir: &Path,
+    out: Option<&Path>,
+    options: &crate::report::geojson::GeoJsonOptions,
+) -> Result<(), CliError> {
+    if !run_dir.is_dir() {
+        return Err(CliError::Usage(format!(
+            "{} is not a directory: pass the run directory of a `uavbs run` (its --out)",
+            run_dir.display()
+        )));
+    }
+    let collection =
+        crate::report::geojson::run_geojson(run_dir, options).map_err(|e| match e {
+            crate::report::ReportError::Export(message) => CliError::Usage(message),
+            other => CliError::Run(RunError::Runtime(format!("export: {other}"))),
+        })?;
+    let path = out
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| run_dir.join("run.geojson"));
+    let text = collection.to_string();
+    std::fs::write(&path, &text).map_err(|e| {
+        CliError::Run(RunError::Runtime(format!(
+            "export: cannot write {}: {e}",
+            path.display()
+        )))
+    })?;
+    println!(
+        "{} features, {} bytes: {}",
+        collection.features.len(),
+        text.len(),
+        path.display()
     );
     Ok(())
 }

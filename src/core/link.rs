@@ -31,16 +31,18 @@ use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
 
 /// `[links]`: the radio between the coordinator and the vehicles, and between vehicles.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct LinksConfig {
     /// The numbers to start from.
     pub preset: LinkPreset,
+    /// One-way latency after transmission, ms.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub latency_ms: Option<f64>,
     /// Mean of the exponential extra delay.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub jitter_ms: Option<f64>,
+    /// How messages are lost on the air: a Bernoulli probability, or a table (docs/links.md).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub loss: Option<LossModel>,
     /// The shared channel's rate; 0 means unlimited.
@@ -61,7 +63,9 @@ pub struct LinksConfig {
 }
 
 /// Named link conditions. Replace them with measurements of the radio you fly.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum LinkPreset {
     /// No latency, no loss, no rate limit: coordination as over shared memory.
@@ -85,14 +89,16 @@ pub enum LinkPreset {
 }
 
 /// Any subset of a link's numbers, over the preset's.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct LinkOverrides {
+    /// One-way latency after transmission, ms.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub latency_ms: Option<f64>,
     /// Mean of the exponential extra delay.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub jitter_ms: Option<f64>,
+    /// How messages are lost on the air: a Bernoulli probability, or a table (docs/links.md).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub loss: Option<LossModel>,
     /// The shared channel's rate; 0 means unlimited. Set in `[links]` only: one channel
@@ -150,6 +156,56 @@ pub enum LossModel {
         /// Default 1.
         loss_bad: f64,
     },
+}
+
+impl schemars::JsonSchema for LossModel {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "LossModel".into()
+    }
+
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        schemars::json_schema!({
+            "description": "How messages are lost on the air: a probability (Bernoulli), or a table with `kind` (none, bernoulli, gilbert_elliott); without `kind` the keys say which.",
+            "oneOf": [
+                {
+                    "description": "Each message lost independently with this probability.",
+                    "type": "number"
+                },
+                {
+                    "description": "A loss model by its keys.",
+                    "type": "object",
+                    "additionalProperties": false,
+                    "properties": {
+                        "kind": {
+                            "description": "none, bernoulli or gilbert_elliott.",
+                            "type": "string",
+                            "enum": ["none", "bernoulli", "gilbert_elliott"]
+                        },
+                        "p": {
+                            "description": "Bernoulli: the probability of losing a message.",
+                            "type": "number"
+                        },
+                        "p_good_to_bad": {
+                            "description": "Gilbert–Elliott: per-message probability of entering the bad state.",
+                            "type": "number"
+                        },
+                        "p_bad_to_good": {
+                            "description": "Gilbert–Elliott: per-message probability of leaving it (1 / mean burst length).",
+                            "type": "number"
+                        },
+                        "loss_good": {
+                            "description": "Gilbert–Elliott: loss in the good state (default 0).",
+                            "type": "number"
+                        },
+                        "loss_bad": {
+                            "description": "Gilbert–Elliott: loss in the bad state (default 1).",
+                            "type": "number"
+                        }
+                    }
+                }
+            ]
+        })
+    }
 }
 
 /// What `[links] loss` may be written as (see [`LossModel`]): a bare probability or a table.
