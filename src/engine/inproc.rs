@@ -47,17 +47,7 @@ const PARALLEL_MIN_STATES: usize = 256;
 
 impl InProcessLink {
     pub fn new(coordinator: Coordinator, vehicles: Vec<Vehicle>) -> Self {
-        let mut listeners = vec![Vec::new(); vehicles.len()];
-        for v in &vehicles {
-            for j in v.neighbours() {
-                if let Some(l) = listeners.get_mut(j as usize) {
-                    l.push(v.id());
-                }
-            }
-        }
-        for l in &mut listeners {
-            l.dedup();
-        }
+        let listeners = listeners_of(&vehicles);
         let peers_heard = coordinator.listens_to_peers() || listeners.iter().any(|l| !l.is_empty());
         InProcessLink {
             coordinator,
@@ -307,11 +297,37 @@ fn select_mut<'a>(vehicles: &'a mut [Vehicle], states: &[StateMsg]) -> Vec<&'a m
     out
 }
 
+/// For each sender, the vehicles that listen to its peer states, in id order.
+fn listeners_of(vehicles: &[Vehicle]) -> Vec<Vec<u32>> {
+    let mut listeners = vec![Vec::new(); vehicles.len()];
+    for v in vehicles {
+        for j in v.neighbours() {
+            if let Some(l) = listeners.get_mut(j as usize) {
+                l.push(v.id());
+            }
+        }
+    }
+    for l in &mut listeners {
+        l.dedup();
+    }
+    listeners
+}
+
 impl PlantLink for InProcessLink {
     type Error = Infallible;
 
     fn begin_tick(&mut self, _tick: u64, t_s: f64) {
         self.ledger.at(t_s);
+        if self.peers_heard {
+            // A vehicle that closed its ring over a lost neighbour listens to a new one.
+            let mut changed = false;
+            for v in &mut self.vehicles {
+                changed |= v.take_neighbours_changed();
+            }
+            if changed {
+                self.listeners = listeners_of(&self.vehicles);
+            }
+        }
         // Sender order, like the fixed order in which a process drains its subscriptions.
         for msg in self.peer_states.drain(..) {
             if self.coordinator.listens_to_peers() {

@@ -90,6 +90,10 @@ impl FaultyInProcessLink {
         &self.inner.ledger
     }
 
+    pub fn vehicles(&self) -> &[Vehicle] {
+        &self.inner.vehicles
+    }
+
     pub fn rejected_updates(&self) -> u64 {
         self.inner
             .vehicles

@@ -131,7 +131,7 @@ pub fn loss_event(config: &Config) -> Result<(u32, bool, f64), RunError> {
         crate::core::mission::PlanKind::Follow(_) => plan.ticks as f64 * plan.dt_s / 3.0,
     };
     Ok(match config.strategy {
-        config::Strategy::LeaderFollower { leader } => (leader, true, t_s),
+        config::Strategy::LeaderFollower { leader, .. } => (leader, true, t_s),
         _ => (0, false, t_s),
     })
 }

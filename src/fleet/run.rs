@@ -119,7 +119,29 @@ pub fn assemble_summary(config: &Config, plan: &MissionPlan, f: RunFigures) -> S
         group_path,
         // Filled by the fault-aware engines (fleet::processes::faults).
         faults: Vec::new(),
+        peer_losses: Vec::new(),
     }
+}
+
+/// Every vehicle's peer losses, in the order decided (then by vehicle).
+pub fn peer_losses(
+    vehicles: &[crate::roles::vehicle::Vehicle],
+) -> Vec<crate::roles::vehicle::PeerLoss> {
+    let mut all: Vec<_> = vehicles
+        .iter()
+        .flat_map(|v| v.peer_losses.iter().cloned())
+        .collect();
+    sort_peer_losses(&mut all);
+    all
+}
+
+/// Orders peer losses by the time decided, then by the deciding vehicle.
+pub fn sort_peer_losses(losses: &mut [crate::roles::vehicle::PeerLoss]) {
+    losses.sort_by(|a, b| {
+        a.detected_s
+            .total_cmp(&b.detected_s)
+            .then(a.vehicle.cmp(&b.vehicle))
+    });
 }
 
 pub fn write_summary(run_dir: &Path, summary: &Summary) -> Result<(), RunError> {
@@ -280,6 +302,7 @@ pub fn run_inprocess_with_faults(config: &Config, run_dir: &Path) -> Result<Summ
                 },
             );
             summary.faults = link.driver.borrow().log.records().to_vec();
+            summary.peer_losses = peer_losses(link.vehicles());
             summary
         };
     write_summary(run_dir, &figures(&link, &plant, &recorder, false))?;

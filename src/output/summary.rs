@@ -49,6 +49,10 @@ pub struct Summary {
     /// Every injected fault and what the fleet made of it, in the order they happened.
     #[serde(default)]
     pub faults: Vec<FaultRecord>,
+    /// Baseline strategies: every vehicle's answer to a neighbour gone silent (leader held or
+    /// elected, consensus graph re-formed), in the order decided.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub peer_losses: Vec<crate::roles::vehicle::PeerLoss>,
 }
 
 /// Messages validated and dropped.

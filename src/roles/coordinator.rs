@@ -422,10 +422,14 @@ impl Coordinator {
         }
     }
 
-    /// `vehicle`'s controller died: re-solves the assignment of the survivors over the
-    /// formation (keep the shape with a hole, or re-form; see `LossPolicy`) and issues the laws
-    /// that change: in serve a straight line to the new slot, in transfer a new offset riding
-    /// the group path from where the formation is now.
+    /// `vehicle`'s controller died: under loose coupling, re-solves the assignment of the
+    /// survivors over the formation (keep the shape with a hole, or re-form; see `LossPolicy`)
+    /// and issues the laws that change: in serve a straight line to the new slot, in transfer a
+    /// new offset riding the group path from where the formation is now. The baselines answer
+    /// a loss as their literature does (docs/baselines.md), so the coordinator sends them
+    /// nothing: the tight virtual structure stays rigid with a hole and leaves the lost
+    /// vehicle out of its feedback; leader–follower and consensus vehicles decide among
+    /// themselves.
     pub fn vehicle_lost(&mut self, tick: u64, vehicle: usize, out: &mut Vec<VirtualPointMsg>) {
         if vehicle >= self.laws.len() || self.fleet.is_lost(vehicle) {
             return;
@@ -436,7 +440,9 @@ impl Coordinator {
         self.laws[vehicle] = None;
         self.slot_of[vehicle] = None;
         self.reports[vehicle] = None;
-        self.reform(tick, None, out);
+        if self.strategy == Strategy::LooseCoupling {
+            self.reform(tick, None, out);
+        }
     }
 
     /// A restarted `vehicle` took its airframe back: it gets a slot (the hole, or a place in

@@ -1,13 +1,84 @@
 //! The vehicle role: one UAV-BS's onboard controller (direction controller + error controller).
 //! It knows its own state and its virtual-point law, nothing of the other vehicles.
-use crate::core::config::{Config, Strategy};
+use crate::core::config::{Config, ConsensusGraph, LeaderLoss, Strategy};
 use crate::core::error_feedback::{hold_speed_accel, track_accel, ErrorFeedbackParams, Motion};
 use crate::core::geometry::{vec2, Turn, Vec2};
 use crate::core::guidance::guide;
 use crate::core::mission::{track_point_near, MissionPlan, MovingPoint, PlanKind, Stage, VpLaw};
 use crate::core::path::{Path, PathHint};
 use crate::roles::messages::{CommandMsg, Header, PeerStateMsg, StateMsg, VirtualPointMsg};
+use serde::{Deserialize, Serialize};
 use std::sync::Arc;
+
+/// One vehicle's answer to a neighbour gone silent (baseline strategies): an entry of
+/// `peer_losses` in summary.json. Each vehicle decides from what it hears alone.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PeerLoss {
+    /// The vehicle that decided.
+    pub vehicle: u32,
+    /// The neighbour taken for lost.
+    pub peer: u32,
+    /// Whether `peer` was this vehicle's leader (leader–follower).
+    pub was_leader: bool,
+    /// Simulated time of the last state heard from `peer` (None: never heard).
+    pub last_heard_s: Option<f64>,
+    /// Simulated time of the control step at which `vehicle` took `peer` for lost.
+    pub detected_s: f64,
+    /// `hold` (fly on from the leader's last state), `elect` (a new leader), `drop` (the
+    /// neighbour leaves the graph) or `ring` (the ring closes over it to `new_peer`).
+    pub response: String,
+    /// The new leader (elect) or the new ring neighbour (ring).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub new_peer: Option<u32>,
+    /// Simulated time of the control step that first used a state of `new_peer` (for the
+    /// elected leader itself: the step it took office).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub new_peer_heard_s: Option<f64>,
+}
+
+/// A neighbour this vehicle listens to.
+#[derive(Debug, Clone)]
+struct Peer {
+    id: u32,
+    /// Its latest state that a control step may use.
+    last: Option<PeerStateMsg>,
+    /// Set when the link is new (an elected leader, a ring closed over a gap): states of this
+    /// tick or before are ignored (a transport may deliver them or not), and the peer counts
+    /// as silent if nothing comes within the timeout from it.
+    linked_at: Option<u64>,
+    /// Ring: the direction (−1 or +1 in id order) in which this neighbour was reached.
+    side: i64,
+}
+
+/// The lowest id in 0..`vehicles` not in `silent`: who leads after an election.
+pub fn elect_leader(vehicles: u32, silent: &[u32]) -> Option<u32> {
+    (0..vehicles).find(|v| !silent.contains(v))
+}
+
+/// The ring neighbour that replaces `gone` for vehicle `me`: the next id beyond `gone` on
+/// `side` (−1 or +1, modulo `vehicles`) that is not silent. None when the walk comes back to
+/// `me` (no one else is left on that side).
+pub fn ring_replacement(
+    me: u32,
+    gone: u32,
+    side: i64,
+    vehicles: u32,
+    silent: &[u32],
+) -> Option<u32> {
+    let n = i64::from(vehicles);
+    let mut k = i64::from(gone);
+    for _ in 0..vehicles {
+        k = (k + side).rem_euclid(n);
+        let id = k as u32;
+        if id == me {
+            return None;
+        }
+        if !silent.contains(&id) {
+            return Some(id);
+        }
+    }
+    None
+}
 
 /// Controller settings shared by every vehicle of a run.
 #[derive(Debug, Clone)]
@@ -138,8 +209,20 @@ pub struct Vehicle {
     seq: u64,
     /// Virtual-point updates (and peer states) refused because they failed validation.
     pub rejected_updates: u64,
-    /// Latest state heard from each neighbour (baseline strategies), in id order.
-    peers: Vec<(u32, Option<PeerStateMsg>)>,
+    /// The neighbours listened to (baseline strategies), in id order.
+    peers: Vec<Peer>,
+    /// Leader–follower: the leader in office as this vehicle knows it.
+    leader: Option<u32>,
+    /// Leader–follower: the state the followers' virtual point is taken from (the leader's
+    /// latest; after a loss, the last one heard until a new leader is heard).
+    reference: Option<PeerStateMsg>,
+    /// Peers taken for lost, in the order they went silent.
+    silent: Vec<u32>,
+    /// Simulated ticks of silence after which a neighbour is taken for lost.
+    peer_timeout_ticks: u64,
+    /// Set when the set of neighbours changed (a transport then listens to the new ones).
+    neighbours_changed: bool,
+    pub peer_losses: Vec<PeerLoss>,
     /// The state this vehicle tells its peers after its last control step, if its strategy talks.
     outbox: Option<PeerStateMsg>,
     peer_inbox: Vec<PeerStateMsg>,
@@ -154,12 +237,32 @@ impl Vehicle {
     /// [`Vehicle::new`] with settings shared with other vehicles of the fleet.
     pub fn with_shared_settings(id: u32, settings: Arc<VehicleSettings>) -> Vehicle {
         let law = settings.follow_path.as_ref().map(|_| VpLaw::Follow);
+        let n = settings.vehicles;
         let peers = settings
             .strategy
-            .neighbours(id, settings.vehicles)
+            .neighbours(id, n)
             .into_iter()
-            .map(|j| (j, None))
+            .map(|j| Peer {
+                id: j,
+                last: None,
+                linked_at: None,
+                side: if (id + n - 1) % n == j { -1 } else { 1 },
+            })
             .collect();
+        let (leader, timeout_s) = match settings.strategy {
+            Strategy::LeaderFollower {
+                leader,
+                peer_timeout_s,
+                ..
+            } => (Some(leader), peer_timeout_s),
+            Strategy::Consensus { peer_timeout_s, .. } => (None, peer_timeout_s),
+            _ => (None, f64::INFINITY),
+        };
+        let peer_timeout_ticks = if timeout_s.is_finite() {
+            ((timeout_s / settings.dt_s).round() as u64).max(1)
+        } else {
+            u64::MAX
+        };
         Vehicle {
             id,
             settings,
@@ -170,6 +273,12 @@ impl Vehicle {
             seq: 0,
             rejected_updates: 0,
             peers,
+            leader,
+            reference: None,
+            silent: Vec::new(),
+            peer_timeout_ticks,
+            neighbours_changed: false,
+            peer_losses: Vec::new(),
             outbox: None,
             peer_inbox: Vec::new(),
             peer_seq: 0,
@@ -205,7 +314,25 @@ impl Vehicle {
 
     /// The channels this vehicle listens to for peer states (empty for the paper's strategy).
     pub fn neighbours(&self) -> impl Iterator<Item = u32> + '_ {
-        self.peers.iter().map(|(j, _)| *j)
+        self.peers.iter().map(|p| p.id)
+    }
+
+    /// Whether the neighbours changed since the last call (a ring closed over a gap).
+    pub fn take_neighbours_changed(&mut self) -> bool {
+        std::mem::take(&mut self.neighbours_changed)
+    }
+
+    /// Leader–follower: the leader in office as this vehicle knows it.
+    pub fn leader(&self) -> Option<u32> {
+        self.leader
+    }
+
+    /// Whether this vehicle sends its state to its peers at its next control step.
+    fn broadcasts(&self) -> bool {
+        match self.settings.strategy {
+            Strategy::LeaderFollower { .. } => self.leader == Some(self.id),
+            other => other.broadcasts(self.id),
+        }
     }
 
     /// Takes a neighbour's state; anything else is counted and dropped. It is used from the
@@ -213,7 +340,7 @@ impl Vehicle {
     /// of the current tick may already be here, and using it would make results depend on
     /// process scheduling.
     pub fn on_peer_state(&mut self, msg: &PeerStateMsg) {
-        if msg.is_valid() && self.peers.iter().any(|(j, _)| *j == msg.from) {
+        if msg.is_valid() && self.peers.iter().any(|p| p.id == msg.from) {
             self.peer_inbox.push(*msg);
         } else {
             self.rejected_updates += 1;
@@ -227,13 +354,169 @@ impl Vehicle {
             if m.header.tick >= tick {
                 return true;
             }
-            if let Some((_, slot)) = peers.iter_mut().find(|(j, _)| *j == m.from) {
-                if slot.is_none_or(|old| old.header.tick <= m.header.tick) {
-                    *slot = Some(*m);
+            if let Some(peer) = peers.iter_mut().find(|p| p.id == m.from) {
+                let fresh = peer.linked_at.is_none_or(|at| m.header.tick > at);
+                if fresh && peer.last.is_none_or(|old| old.header.tick <= m.header.tick) {
+                    peer.last = Some(*m);
                 }
             }
             false
         });
+    }
+
+    /// Whether `peer` has been silent for longer than the timeout at `tick`.
+    fn is_silent(&self, peer: &Peer, tick: u64) -> bool {
+        let since = match (peer.last, peer.linked_at) {
+            (Some(m), _) => m.header.tick,
+            (None, Some(at)) => at,
+            (None, None) => return false,
+        };
+        tick.saturating_sub(since) > self.peer_timeout_ticks
+    }
+
+    /// Takes silent neighbours for lost and answers as the strategy's literature does
+    /// (docs/baselines.md): a follower holds or elects, a consensus graph drops the neighbour
+    /// or closes the ring over it. `t_s` is the control step's time.
+    fn watch_peers(&mut self, tick: u64, t_s: f64) {
+        match self.settings.strategy {
+            Strategy::LeaderFollower { on_leader_loss, .. } => {
+                self.watch_leader(on_leader_loss, tick, t_s)
+            }
+            Strategy::Consensus { graph, .. } => self.watch_graph(graph, tick, t_s),
+            _ => {}
+        }
+    }
+
+    fn watch_leader(&mut self, rule: LeaderLoss, tick: u64, t_s: f64) {
+        let Some(leader) = self.leader.filter(|&l| l != self.id) else {
+            return;
+        };
+        let Some(index) = self.peers.iter().position(|p| p.id == leader) else {
+            return;
+        };
+        let peer = &self.peers[index];
+        // The leader in office: its states become the reference as they come.
+        if let Some(m) = peer.last {
+            if self
+                .reference
+                .is_none_or(|r| r.from != leader || r.header.tick < m.header.tick)
+            {
+                if let Some(record) = self
+                    .peer_losses
+                    .iter_mut()
+                    .rev()
+                    .find(|r| r.new_peer == Some(leader) && r.new_peer_heard_s.is_none())
+                {
+                    record.new_peer_heard_s = Some(t_s);
+                }
+                self.reference = Some(m);
+            }
+        }
+        if self.silent.contains(&leader) || !self.is_silent(peer, tick) {
+            return;
+        }
+        let last_heard_s = peer.last.map(|m| m.t_s);
+        self.silent.push(leader);
+        let mut record = PeerLoss {
+            vehicle: self.id,
+            peer: leader,
+            was_leader: true,
+            last_heard_s,
+            detected_s: t_s,
+            response: "hold".into(),
+            new_peer: None,
+            new_peer_heard_s: None,
+        };
+        if rule == LeaderLoss::Elect {
+            let elected = elect_leader(self.settings.vehicles, &self.silent);
+            record.response = "elect".into();
+            record.new_peer = elected;
+            self.leader = elected;
+            if elected == Some(self.id) {
+                record.new_peer_heard_s = Some(t_s);
+            } else if let Some(p) = self.peers.iter_mut().find(|p| Some(p.id) == elected) {
+                p.last = None;
+                p.linked_at = Some(tick);
+            }
+            tracing::info!(
+                vehicle = self.id,
+                lost = leader,
+                elected = ?elected,
+                t_s,
+                "leader silent: new leader elected"
+            );
+        } else {
+            tracing::info!(
+                vehicle = self.id,
+                lost = leader,
+                t_s,
+                "leader silent: holding its last state"
+            );
+        }
+        self.peer_losses.push(record);
+    }
+
+    fn watch_graph(&mut self, graph: ConsensusGraph, tick: u64, t_s: f64) {
+        let mut i = 0;
+        while i < self.peers.len() {
+            if !self.is_silent(&self.peers[i], tick) {
+                i += 1;
+                continue;
+            }
+            let gone = self.peers.remove(i);
+            self.silent.push(gone.id);
+            self.neighbours_changed = true;
+            let n = self.settings.vehicles;
+            let replacement = match graph {
+                ConsensusGraph::Complete => None,
+                ConsensusGraph::Ring => {
+                    ring_replacement(self.id, gone.id, gone.side, n, &self.silent)
+                        .filter(|k| self.peers.iter().all(|p| p.id != *k))
+                }
+            };
+            self.peer_losses.push(PeerLoss {
+                vehicle: self.id,
+                peer: gone.id,
+                was_leader: false,
+                last_heard_s: gone.last.map(|m| m.t_s),
+                detected_s: t_s,
+                response: if replacement.is_some() {
+                    "ring"
+                } else {
+                    "drop"
+                }
+                .into(),
+                new_peer: replacement,
+                new_peer_heard_s: None,
+            });
+            if let Some(k) = replacement {
+                let at = self.peers.partition_point(|p| p.id < k);
+                self.peers.insert(
+                    at,
+                    Peer {
+                        id: k,
+                        last: None,
+                        linked_at: Some(tick),
+                        side: gone.side,
+                    },
+                );
+                if at <= i {
+                    i += 1;
+                }
+            }
+        }
+        // The first state used from a new ring neighbour.
+        for record in self
+            .peer_losses
+            .iter_mut()
+            .filter(|r| r.new_peer_heard_s.is_none())
+        {
+            if let Some(k) = record.new_peer {
+                if self.peers.iter().any(|p| p.id == k && p.last.is_some()) {
+                    record.new_peer_heard_s = Some(t_s);
+                }
+            }
+        }
     }
 
     /// The state to tell peers after the last control step (consumed).
@@ -280,6 +563,9 @@ impl Vehicle {
         if !self.peer_inbox.is_empty() {
             self.settle_peer_states(state.header.tick);
         }
+        if !self.peers.is_empty() {
+            self.watch_peers(state.header.tick, state.t_s);
+        }
         let s = &self.settings;
         let hold = hold_speed_accel(
             &s.error_feedback,
@@ -325,7 +611,7 @@ impl Vehicle {
         );
         // Only polyline queries take a hint (circles and lines leave it None).
         self.path_hint = guidance.aim.hint;
-        if self.settings.strategy.broadcasts(self.id) {
+        if self.broadcasts() {
             let tracking_offset = target.vp_error.is_some().then_some(target.offset);
             self.outbox = Some(self.peer_state(state, tracking_offset));
         }
@@ -510,28 +796,36 @@ impl Vehicle {
         if point.arrived {
             return;
         }
-        let mut implied_centres = self
-            .peers
-            .iter()
-            .filter_map(|(_, p)| p.filter(|p| p.tracking == 1))
-            .map(|p| {
-                let velocity = vec2(p.vx_mps, p.vy_mps);
-                (
-                    vec2(p.x_m, p.y_m) + velocity * (t - p.t_s) - vec2(p.offset_x_m, p.offset_y_m),
-                    velocity,
-                )
-            });
+        let implied_centre = |p: &PeerStateMsg| {
+            let velocity = vec2(p.vx_mps, p.vy_mps);
+            (
+                vec2(p.x_m, p.y_m) + velocity * (t - p.t_s) - vec2(p.offset_x_m, p.offset_y_m),
+                velocity,
+            )
+        };
         match self.settings.strategy {
             Strategy::LeaderFollower { .. } => {
-                if let Some((centre, velocity)) = implied_centres.next_back() {
+                // The leader in office flies its own law.
+                if self.leader == Some(self.id) {
+                    return;
+                }
+                if let Some((centre, velocity)) = self
+                    .reference
+                    .filter(|p| p.tracking == 1)
+                    .map(|p| implied_centre(&p))
+                {
                     point.position = centre + offset;
                     point.velocity = velocity;
                 }
             }
             Strategy::Consensus { weight, .. } => {
                 let (mut sum, mut n) = (Vec2::zeros(), 0usize);
-                for (centre, _) in implied_centres {
-                    sum += centre;
+                for p in self
+                    .peers
+                    .iter()
+                    .filter_map(|p| p.last.filter(|p| p.tracking == 1))
+                {
+                    sum += implied_centre(&p).0;
                     n += 1;
                 }
                 if n > 0 {

@@ -251,18 +251,46 @@ pub enum Strategy {
         feedback_per_m: f64,
     },
     /// The leader broadcasts its state every step; followers hold their slot offset to it.
+    /// A follower that has heard nothing from its leader for `peer_timeout_s` of simulated time
+    /// takes it for lost and answers by `on_leader_loss` (docs/baselines.md), with no help from
+    /// the coordinator.
     LeaderFollower {
         #[serde(default)]
         leader: u32,
+        #[serde(default)]
+        on_leader_loss: LeaderLoss,
+        #[serde(default = "default_peer_timeout_s")]
+        peer_timeout_s: f64,
     },
     /// Every vehicle broadcasts its state to its neighbours every step; each blends its virtual
-    /// point with the formation centre its neighbours imply (weight in [0, 1]).
+    /// point with the formation centre its neighbours imply (weight in [0, 1]). A neighbour
+    /// silent for `peer_timeout_s` of simulated time leaves the graph (a ring closes over it).
     Consensus {
         #[serde(default)]
         graph: ConsensusGraph,
         #[serde(default = "default_consensus_weight")]
         weight: f64,
+        #[serde(default = "default_peer_timeout_s")]
+        peer_timeout_s: f64,
     },
+}
+
+/// What leader–follower followers do once their leader is silent (docs/baselines.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum LeaderLoss {
+    /// Keep flying the slot offset from the leader's last state, dead-reckoned at its last
+    /// velocity.
+    #[default]
+    Hold,
+    /// Elect the lowest id not yet taken for lost; the elected vehicle flies the group path by
+    /// the mission law it holds and broadcasts from the next step.
+    Elect,
+}
+
+/// Three broadcasts missed at the paper's 1 Hz control step.
+fn default_peer_timeout_s() -> f64 {
+    3.0
 }
 
 fn default_structure_feedback() -> f64 {
@@ -303,7 +331,13 @@ impl Strategy {
     pub fn neighbours(&self, id: u32, vehicles: u32) -> Vec<u32> {
         match *self {
             Strategy::LooseCoupling | Strategy::TightVirtualStructure { .. } => Vec::new(),
-            Strategy::LeaderFollower { leader } => {
+            // Under election any follower may become the leader, so each listens to every
+            // channel; only the leader in office sends, so what is sent does not change.
+            Strategy::LeaderFollower {
+                on_leader_loss: LeaderLoss::Elect,
+                ..
+            } => (0..vehicles).filter(|&j| j != id).collect(),
+            Strategy::LeaderFollower { leader, .. } => {
                 if id == leader {
                     Vec::new()
                 } else {
@@ -332,7 +366,19 @@ impl Strategy {
         match *self {
             Strategy::LooseCoupling => false,
             Strategy::TightVirtualStructure { .. } | Strategy::Consensus { .. } => true,
-            Strategy::LeaderFollower { leader } => id == leader,
+            Strategy::LeaderFollower { leader, .. } => id == leader,
+        }
+    }
+
+    /// Whether vehicle `id` may publish its state at some point of a run: the leader, and
+    /// under election every vehicle (any may take office).
+    pub fn may_broadcast(&self, id: u32) -> bool {
+        match *self {
+            Strategy::LeaderFollower {
+                on_leader_loss: LeaderLoss::Elect,
+                ..
+            } => true,
+            other => other.broadcasts(id),
         }
     }
 

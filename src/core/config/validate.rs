@@ -52,8 +52,20 @@ pub(super) fn check(config: &Config) -> Problems {
         Strategy::TightVirtualStructure { feedback_per_m } => {
             p.non_negative("strategy.feedback_per_m", feedback_per_m)
         }
-        Strategy::Consensus { weight, .. } => p.within("strategy.weight", weight, 0.0, 1.0),
-        Strategy::LeaderFollower { leader } => {
+        Strategy::Consensus {
+            weight,
+            peer_timeout_s,
+            ..
+        } => {
+            p.within("strategy.weight", weight, 0.0, 1.0);
+            p.positive("strategy.peer_timeout_s", peer_timeout_s);
+        }
+        Strategy::LeaderFollower {
+            leader,
+            peer_timeout_s,
+            ..
+        } => {
+            p.positive("strategy.peer_timeout_s", peer_timeout_s);
             let n = match &config.mission {
                 Mission::Formation(m) => m.start_positions.len(),
                 Mission::FollowPath(_) => 1,

@@ -746,7 +746,9 @@ fn merge_reports(
         latency.merge(&r.latency);
         summary.rejected.virtual_point_updates += r.rejected_updates;
         summary.deadline_misses += r.deadline_misses;
+        summary.peer_losses.extend(r.peer_losses.iter().cloned());
     }
+    crate::fleet::run::sort_peer_losses(&mut summary.peer_losses);
     summary.messages = sent.summary(vehicles, summary.sim_time_s);
     summary.message_rate = sent.rate().series(summary.sim_time_s);
     summary.message_rate_bin_s = Some(sent.rate().bin_s);

@@ -20,6 +20,9 @@ pub struct ProcessReport {
     pub deadline_misses: u64,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub assignments: Vec<AssignmentEvent>,
+    /// A vehicle's answers to neighbours gone silent (baseline strategies).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub peer_losses: Vec<crate::roles::vehicle::PeerLoss>,
     /// The plant's figures (everything it can know: telemetry statistics, energy, distance).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub summary: Option<Summary>,

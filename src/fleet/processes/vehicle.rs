@@ -22,6 +22,8 @@ use std::mem::size_of;
 /// One vehicle process: its controller, its channels and what it has counted so far.
 struct VehicleProcess {
     id: u32,
+    /// The fleet's size (channel capacities are sized by it).
+    vehicles: usize,
     restarted: bool,
     config: Config,
     vehicle: Vehicle,
@@ -34,7 +36,7 @@ struct VehicleProcess {
     commands: Sender<CommandMsg>,
     /// Baseline strategies: this vehicle's own state to its peers, and its neighbours' states.
     peer_out: Option<Sender<PeerStateMsg>>,
-    peers_in: Vec<Receiver<PeerStateMsg>>,
+    peers_in: Vec<(u32, Receiver<PeerStateMsg>)>,
     inbox: Inbox,
     plant: Liveness,
     sent: Ledger,
@@ -85,7 +87,7 @@ impl VehicleProcess {
         let plant = Liveness::new(&endpoint, "plant", id as usize + 1);
         let commands = endpoint.publisher::<CommandMsg>(CMD, channels.many_to_one())?;
         let ready = endpoint.publisher::<ReadyMsg>(READY, channels.many_to_one())?;
-        let peer_out = match config.strategy.broadcasts(id) {
+        let peer_out = match config.strategy.may_broadcast(id) {
             true => {
                 Some(endpoint.publisher::<PeerStateMsg>(&Channels::peer(id), channels.fan_out())?)
             }
@@ -93,7 +95,12 @@ impl VehicleProcess {
         };
         let peers_in = vehicle
             .neighbours()
-            .map(|j| endpoint.subscriber::<PeerStateMsg>(&Channels::peer(j), channels.fan_out()))
+            .map(|j| {
+                Ok::<_, ProcessError>((
+                    j,
+                    endpoint.subscriber::<PeerStateMsg>(&Channels::peer(j), channels.fan_out())?,
+                ))
+            })
             .collect::<Result<Vec<_>, _>>()?;
         tracing::debug!(
             ms = opening.elapsed().as_secs_f64() * 1e3,
@@ -101,6 +108,7 @@ impl VehicleProcess {
         );
         Ok(VehicleProcess {
             id,
+            vehicles: plan.vehicles,
             restarted: args.restarted,
             config,
             vehicle,
@@ -188,7 +196,7 @@ impl VehicleProcess {
         })?;
         // Neighbours published before their commands of the last tick, so they are all here;
         // draining in neighbour-id order matches the in-process engine's order.
-        for rx in &mut self.peers_in {
+        for (_, rx) in &mut self.peers_in {
             rx.drain(|p| {
                 latency.record(MessageClass::Coordination, p.header.send_ns, monotonic_ns());
                 vehicle.on_peer_state(&p);
@@ -207,11 +215,40 @@ impl VehicleProcess {
                     .count(MessageClass::Coordination, size_of::<PeerStateMsg>());
             }
         }
+        if vehicle.take_neighbours_changed() {
+            self.listen_to_new_neighbours()?;
+        }
         cmd.header.send_ns = monotonic_ns();
         self.commands.send_at(&cmd, cmd.header.send_ns)?;
         self.sent
             .count(MessageClass::SensorActuator, size_of::<CommandMsg>());
         self.live.tick(state.t_s, &self.sent);
+        Ok(())
+    }
+
+    /// Follows the vehicle's neighbours after it re-formed its graph: subscribes to the new
+    /// ones (before this tick's command, so before any of them publishes the next tick's state)
+    /// and lets go of the lost.
+    fn listen_to_new_neighbours(&mut self) -> Result<(), ProcessError> {
+        let channels = Channels {
+            vehicles: self.vehicles,
+        };
+        let wanted: Vec<u32> = self.vehicle.neighbours().collect();
+        self.peers_in.retain(|(j, _)| wanted.contains(j));
+        for j in wanted {
+            if self.peers_in.iter().all(|(k, _)| *k != j) {
+                let rx = self
+                    .endpoint
+                    .subscriber::<PeerStateMsg>(&Channels::peer(j), channels.fan_out())?;
+                let at = self.peers_in.partition_point(|(k, _)| *k < j);
+                self.peers_in.insert(at, (j, rx));
+                tracing::info!(
+                    vehicle = self.id,
+                    neighbour = j,
+                    "listening to a new neighbour"
+                );
+            }
+        }
         Ok(())
     }
 
@@ -227,6 +264,7 @@ impl VehicleProcess {
             latency: self.latency.buckets(),
             rejected_updates: self.vehicle.rejected_updates + self.inbox.rejected.total(),
             rejected_by_reason: self.inbox.rejected.clone(),
+            peer_losses: self.vehicle.peer_losses.clone(),
             ..Default::default()
         };
         report.write(run_dir).map_err(io_error(run_dir))?;
