@@ -169,6 +169,10 @@ pub struct CompareArgs {
     /// Clear --out first when it holds an earlier comparison (refused otherwise).
     #[arg(long)]
     pub force: bool,
+    /// Simulated time of the second loss (default: midway through the transfer); the first is
+    /// always in serve, before the transfer.
+    #[arg(long, value_name = "SECONDS")]
+    pub loss_at: Option<f64>,
 }
 
 #[derive(Subcommand)]
@@ -327,6 +331,7 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
                 ipc: matches!(a.engine, Engine::Ipc),
                 overrides: a.overrides,
                 existing: existing_output(a.force),
+                loss_at_s: a.loss_at,
             })
         }
         Command::Completions { shell } => {

@@ -49,9 +49,8 @@ pub fn sweep(command: &SweepCommand) -> Result<(), CliError> {
 
 /// `uavbs compare`: flies every strategy and prints the table.
 pub fn compare(options: &crate::experiments::compare::CompareOptions) -> Result<(), CliError> {
-    use crate::experiments::compare::{markdown, COLUMNS};
-    let rows = crate::experiments::compare::compare(options)?;
-    print!("{}", markdown(&COLUMNS, &rows));
+    let tables = crate::experiments::compare::compare(options)?;
+    print!("{}", crate::experiments::compare::markdown_tables(&tables));
     println!("comparison written to {}", options.out.display());
     Ok(())
 }

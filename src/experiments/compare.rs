@@ -8,7 +8,7 @@ use crate::fleet::processes::TimeMode;
 use crate::fleet::run::{run_inprocess, RunError};
 use crate::fleet::scenario::{config_text, ScenarioError};
 use crate::output::run_dir::{claim_output_dir, ExistingOutput, OutputDirError};
-use crate::output::stats::{metres_or_na, FormationFigures};
+use crate::output::stats::{metres_or_na, FormationFigures, FormationWindow};
 use crate::output::summary::Summary;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -58,8 +58,20 @@ pub fn default_variants() -> Vec<Variant> {
             ],
         ),
         variant(
-            "leader-follower",
-            &["updates.policy=event", "strategy.kind=leader_follower"],
+            "leader-follower, hold",
+            &[
+                "updates.policy=event",
+                "strategy.kind=leader_follower",
+                "strategy.on_leader_loss=hold",
+            ],
+        ),
+        variant(
+            "leader-follower, elect",
+            &[
+                "updates.policy=event",
+                "strategy.kind=leader_follower",
+                "strategy.on_leader_loss=elect",
+            ],
         ),
         variant(
             "consensus, ring",
@@ -80,59 +92,103 @@ pub fn default_variants() -> Vec<Variant> {
     ]
 }
 
-/// A strategy "holds the formation" when its transfer-stage position error stays below this.
+/// A strategy "holds the formation" when, over the common window (the moving structure), every
+/// vehicle that joined stays within this of its virtual point from then on (the transfer part of
+/// the window: the join's error is the distance still to catch up, not the formation's).
 pub const HOLDS_FORMATION_MAX_ERROR_M: f64 = 100.0;
 
-pub const COLUMNS: [&str; 15] = [
+pub const COLUMNS: [&str; 11] = [
     "strategy",
     "coordination msgs/vehicle/s",
     "coordination bytes/s",
     "sensor+actuator msgs/vehicle/s",
-    "transfer error mean (m)",
-    "transfer error max (m)",
-    "relative distance error mean (m)",
+    "formation error mean, join+transfer (m)",
+    "formation error max, join+transfer (m)",
+    "relative distance error mean, join+transfer (m)",
+    "join+transfer samples",
+    "error max once joined (m)",
     "coordination latency p99 (µs)",
     "holds formation",
-    "transfer samples",
-    "loss: vehicle killed",
-    "loss: detected after (ms)",
-    "loss: in order again after (s)",
-    "loss: transfer error max (m)",
-    "loss: holds formation",
 ];
 
-/// One variant flown twice: as configured, and with one vehicle process killed.
+pub const LOSS_COLUMNS: [&str; 11] = [
+    "strategy",
+    "loss",
+    "vehicle killed",
+    "detected by the plant after (ms)",
+    "the neighbours' answer",
+    "in order again after (s)",
+    "error mean after the loss (m)",
+    "error max after the loss (m)",
+    "samples after the loss",
+    "error max once joined (m)",
+    "holds formation",
+];
+
+/// One variant flown as configured, and once per loss.
 #[derive(Debug, Clone)]
 pub struct Flown {
     pub variant: Variant,
     pub summary: Summary,
-    pub loss: LossRun,
+    pub losses: Vec<LossRun>,
 }
 
-/// The run with one vehicle lost: which one, and what the fleet made of it.
-#[derive(Debug, Clone)]
-pub struct LossRun {
-    /// The vehicle killed: the leader under leader–follower, vehicle 0 otherwise.
+/// When a loss run kills its vehicle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LossEvent {
+    /// `serve` or `transfer`.
+    pub phase: &'static str,
+    /// The leader under leader–follower, vehicle 0 otherwise.
     pub vehicle: u32,
     pub is_leader: bool,
     pub t_s: f64,
-    pub summary: Summary,
 }
 
-/// Which vehicle the loss run kills, and when: halfway between the assignment and the start of
-/// the transfer (time to notice, re-form and settle before the formation moves), or at a third
-/// of the run for missions without those stages.
-pub fn loss_event(config: &Config) -> Result<(u32, bool, f64), RunError> {
+/// A run with one vehicle lost: which one, and what the fleet made of it.
+#[derive(Debug, Clone)]
+pub struct LossRun {
+    pub event: LossEvent,
+    pub summary: Summary,
+    /// Formation figures over the common window from the kill on (from telemetry.csv).
+    pub after: FormationFigures,
+}
+
+/// The two losses each strategy is flown with: in serve, halfway between the assignment and the
+/// start of the transfer (when no strategy needs anyone), and midway through the transfer (or at
+/// `transfer_loss_at_s`) — of the leader under leader–follower, of vehicle 0 otherwise. A
+/// mission without those stages has one loss, at a third of the run.
+pub fn loss_events(
+    config: &Config,
+    transfer_loss_at_s: Option<f64>,
+) -> Result<Vec<LossEvent>, RunError> {
     let plan = crate::core::mission::MissionPlan::from_config(config)?;
-    let t_s = match &plan.kind {
-        crate::core::mission::PlanKind::Formation(f) => {
-            0.5 * (f.assign_tick + f.transfer_tick) as f64 * plan.dt_s
-        }
-        crate::core::mission::PlanKind::Follow(_) => plan.ticks as f64 * plan.dt_s / 3.0,
+    let (vehicle, is_leader) = match config.strategy {
+        config::Strategy::LeaderFollower { leader, .. } => (leader, true),
+        _ => (0, false),
     };
-    Ok(match config.strategy {
-        config::Strategy::LeaderFollower { leader, .. } => (leader, true, t_s),
-        _ => (0, false, t_s),
+    let event = |phase, t_s| LossEvent {
+        phase,
+        vehicle,
+        is_leader,
+        t_s,
+    };
+    Ok(match &plan.kind {
+        crate::core::mission::PlanKind::Formation(f) => {
+            let transfer_s = f.transfer_tick as f64 * plan.dt_s;
+            let midway = transfer_s + 0.5 * f.transfer_duration_s();
+            // On a control step: a kill takes effect at a tick.
+            let midway = (midway / plan.dt_s).floor() * plan.dt_s;
+            vec![
+                event(
+                    "serve",
+                    0.5 * (f.assign_tick + f.transfer_tick) as f64 * plan.dt_s,
+                ),
+                event("transfer", transfer_loss_at_s.unwrap_or(midway)),
+            ]
+        }
+        crate::core::mission::PlanKind::Follow(_) => {
+            vec![event("run", plan.ticks as f64 * plan.dt_s / 3.0)]
+        }
     })
 }
 
@@ -158,7 +214,96 @@ fn holds_formation(s: &Summary) -> bool {
 fn holds_text(s: &Summary) -> String {
     match holds_formation(s) {
         true => "yes".into(),
-        false => format!("no (max error ≥ {HOLDS_FORMATION_MAX_ERROR_M} m)"),
+        false => format!("no (max error once joined ≥ {HOLDS_FORMATION_MAX_ERROR_M} m)"),
+    }
+}
+
+/// Position error over the common window from `from_s` on, from a run's telemetry.csv: the
+/// rows of vehicles flown by their own controller in `join` or `transfer` (the relative
+/// distance figures are left empty).
+pub fn window_figures_after(telemetry: &Path, from_s: f64) -> Result<FormationFigures, String> {
+    let mut reader =
+        csv::Reader::from_path(telemetry).map_err(|e| format!("{}: {e}", telemetry.display()))?;
+    let headers = reader
+        .headers()
+        .map_err(|e| format!("{}: {e}", telemetry.display()))?
+        .clone();
+    let column = |name: &str| {
+        headers
+            .iter()
+            .position(|h| h == name)
+            .ok_or_else(|| format!("{}: no column {name}", telemetry.display()))
+    };
+    let (t, stage, error, status) = (
+        column("t_s")?,
+        column("stage")?,
+        column("tracking_error_m")?,
+        column("status")?,
+    );
+    let window = FormationWindow::MOVING_STRUCTURE;
+    let (mut figures, mut sum) = (FormationFigures::default(), 0.0);
+    for record in reader.records() {
+        let record = record.map_err(|e| format!("{}: {e}", telemetry.display()))?;
+        let in_window = window.stages.iter().any(|s| s.name() == &record[stage]);
+        let t_s: f64 = record[t].parse().map_err(|e| format!("t_s: {e}"))?;
+        if !in_window || &record[status] != "ok" || t_s < from_s {
+            continue;
+        }
+        let e: f64 = record[error]
+            .parse()
+            .map_err(|e| format!("tracking_error_m: {e}"))?;
+        figures.samples += 1;
+        sum += e;
+        figures.max_position_error_m = Some(figures.max_position_error_m.map_or(e, |m| m.max(e)));
+    }
+    if figures.samples > 0 {
+        figures.mean_position_error_m = Some(sum / figures.samples as f64);
+    }
+    Ok(figures)
+}
+
+/// How the survivors answered the loss, from `peer_losses` (baselines) or the fault record.
+fn answer_text(loss: &LossRun) -> String {
+    let decided = &loss.summary.peer_losses;
+    if decided.is_empty() {
+        return match loss.summary.faults.iter().find(|f| f.kind == "kill") {
+            Some(_) if loss.summary.assignments.len() > 1 => "coordinator re-formed".into(),
+            Some(_) => "none: the shape keeps a hole".into(),
+            None => "no loss".into(),
+        };
+    }
+    let first = &decided[0];
+    match first.response.as_str() {
+        "elect" => {
+            // The election is done when the last follower has heard the new leader.
+            let done = decided
+                .iter()
+                .filter(|r| r.response == "elect")
+                .map(|r| r.new_peer_heard_s)
+                .try_fold(f64::NEG_INFINITY, |m, h| h.map(|h| m.max(h)));
+            let since = first.last_heard_s.unwrap_or(first.detected_s);
+            match (first.new_peer, done) {
+                (Some(v), Some(done)) => format!(
+                    "elected v{v}: detected {:.0} s, all following {:.0} s after the last state heard",
+                    first.detected_s - since,
+                    done - since
+                ),
+                (Some(v), None) => format!("elected v{v}, not heard by every follower"),
+                (None, _) => "nobody left to elect".into(),
+            }
+        }
+        "hold" => format!(
+            "followers hold the last state (detected {:.0} s after it)",
+            first.detected_s - first.last_heard_s.unwrap_or(first.detected_s)
+        ),
+        _ => {
+            let ring = decided.iter().filter(|r| r.response == "ring").count();
+            let drop = decided.iter().filter(|r| r.response == "drop").count();
+            format!(
+                "{ring} ring closed, {drop} dropped (detected {:.0} s after the last state)",
+                first.detected_s - first.last_heard_s.unwrap_or(first.detected_s)
+            )
+        }
     }
 }
 
@@ -170,10 +315,10 @@ pub fn table_rows(results: &[Flown]) -> Vec<Vec<String>> {
             |Flown {
                  variant: v,
                  summary: s,
-                 loss,
+                 ..
              }| {
                 let coordination = s.messages.get("coordination").copied();
-                let transfer = transfer_figures(s);
+                let window = s.formation.moving;
                 let sensor = s.messages.get("sensor_actuator").copied();
                 let p99 = s
                     .latency_ns
@@ -181,41 +326,57 @@ pub fn table_rows(results: &[Flown]) -> Vec<Vec<String>> {
                     .and_then(|l| l.get("coordination"))
                     .filter(|l| l.samples > 0)
                     .map(|l| l.p99 as f64 / 1e3);
-                let kill = loss
-                    .summary
-                    .faults
-                    .iter()
-                    .find(|f| f.kind == "kill" && f.id == Some(loss.vehicle));
-                let mut row = vec![
+                vec![
                     v.label.clone(),
                     format!("{:.4}", coordination.map_or(0.0, |c| c.per_vehicle_per_s)),
                     format!("{:.1}", coordination.map_or(0.0, |c| c.bytes_per_s)),
                     format!("{:.2}", sensor.map_or(0.0, |c| c.per_vehicle_per_s)),
-                    metres_or_na(transfer.mean_position_error_m),
-                    metres_or_na(transfer.max_position_error_m),
-                    metres_or_na(transfer.mean_relative_distance_error_m),
+                    metres_or_na(window.mean_position_error_m),
+                    metres_or_na(window.max_position_error_m),
+                    metres_or_na(window.mean_relative_distance_error_m),
+                    window.samples.to_string(),
+                    metres_or_na(transfer_figures(s).max_position_error_m),
                     p99.map_or("n/a (in process)".to_string(), |v| format!("{v:.1}")),
                     holds_text(s),
-                    transfer.samples.to_string(),
-                ];
-                row.extend([
-                    format!(
-                        "v{}{} at {:.0} s",
-                        loss.vehicle,
-                        if loss.is_leader { " (leader)" } else { "" },
-                        loss.t_s
-                    ),
-                    kill.and_then(|k| k.detected_after_ms)
-                        .map_or("not detected".into(), |ms| format!("{ms:.0}")),
-                    kill.and_then(|k| k.recovered_after_s)
-                        .map_or("never".into(), |s| format!("{s:.1}")),
-                    metres_or_na(transfer_figures(&loss.summary).max_position_error_m),
-                    holds_text(&loss.summary),
-                ]);
-                row
+                ]
             },
         )
         .collect()
+}
+
+/// The loss table, one row per loss run (pure).
+pub fn loss_rows(results: &[Flown]) -> Vec<Vec<String>> {
+    let mut rows = Vec::new();
+    for flown in results {
+        for loss in &flown.losses {
+            let e = loss.event;
+            let kill = loss
+                .summary
+                .faults
+                .iter()
+                .find(|f| f.kind == "kill" && f.id == Some(e.vehicle));
+            rows.push(vec![
+                flown.variant.label.clone(),
+                format!("{} ({:.0} s)", e.phase, e.t_s),
+                format!(
+                    "v{}{}",
+                    e.vehicle,
+                    if e.is_leader { " (leader)" } else { "" }
+                ),
+                kill.and_then(|k| k.detected_after_ms)
+                    .map_or("not detected".into(), |ms| format!("{ms:.0}")),
+                answer_text(loss),
+                kill.and_then(|k| k.recovered_after_s)
+                    .map_or("never".into(), |s| format!("{s:.1}")),
+                metres_or_na(loss.after.mean_position_error_m),
+                metres_or_na(loss.after.max_position_error_m),
+                loss.after.samples.to_string(),
+                metres_or_na(transfer_figures(&loss.summary).max_position_error_m),
+                holds_text(&loss.summary),
+            ]);
+        }
+    }
+    rows
 }
 
 /// Markdown rendering of the table (printed, and pasted into the README).
@@ -247,7 +408,7 @@ pub fn cost_vs_error_svg(results: &[Flown]) -> Result<String, String> {
                     .get("coordination")
                     .map_or(0.0, |c| c.per_vehicle_per_s)
                     .max(1e-4);
-                let error = transfer_figures(s).mean_position_error_m?;
+                let error = s.formation.moving.mean_position_error_m?;
                 Some((v.label.clone(), rate, error.max(1e-2)))
             },
         )
@@ -260,7 +421,7 @@ pub fn cost_vs_error_svg(results: &[Flown]) -> Result<String, String> {
         let y_max = points.iter().map(|p| p.2).fold(1.0, f64::max) * 3.0;
         let mut chart = ChartBuilder::on(&root)
             .caption(
-                "Coordination traffic vs transfer formation error",
+                "Coordination traffic vs formation error (join+transfer)",
                 ("sans-serif", 22),
             )
             .margin(20)
@@ -271,7 +432,7 @@ pub fn cost_vs_error_svg(results: &[Flown]) -> Result<String, String> {
         chart
             .configure_mesh()
             .x_desc("coordination messages per vehicle per second (log)")
-            .y_desc("mean position error in transfer, m (log)")
+            .y_desc("mean position error over join+transfer, m (log)")
             .draw()
             .map_err(|e| e.to_string())?;
         for (i, (label, x, y)) in points.iter().enumerate() {
@@ -334,13 +495,22 @@ pub struct CompareOptions {
     /// What to do when `out` already holds files (earlier variants' processes/*.json would be
     /// merged into the new runs).
     pub existing: ExistingOutput,
+    /// When the second loss run kills its vehicle (default: midway through the transfer).
+    pub loss_at_s: Option<f64>,
 }
 
-/// Flies every variant into `out/<n>-<label>/`, and again with one vehicle process killed into
-/// `out/<n>-<label>-loss/` (always over processes: a kill needs them), writes
-/// `comparison.csv`, `comparison.md`, `cost_vs_error.svg` and `comparison.html`, and returns
-/// the table.
-pub fn compare(options: &CompareOptions) -> Result<Vec<Vec<String>>, CompareError> {
+/// What `compare` returns: the strategy table and the loss table, as text cells.
+#[derive(Debug, Clone)]
+pub struct Tables {
+    pub strategies: Vec<Vec<String>>,
+    pub losses: Vec<Vec<String>>,
+}
+
+/// Flies every variant into `out/<n>-<label>/`, and again once per loss into
+/// `out/<n>-<label>-loss-<phase>/` (over processes, or in process with `ipc` false), writes
+/// `comparison.csv`, `losses.csv`, `comparison.md`, `cost_vs_error.svg` and
+/// `comparison.html`, and returns the tables.
+pub fn compare(options: &CompareOptions) -> Result<Tables, CompareError> {
     let (name, base_text) = config_text(options.config.as_deref())?;
     // A --set that cannot work fails before --force clears anything.
     config::parse_with_overrides(&name, &base_text, &options.overrides)?;
@@ -356,34 +526,46 @@ pub fn compare(options: &CompareOptions) -> Result<Vec<Vec<String>>, CompareErro
         let config: Config = config::parse_with_overrides(&name, &base_text, &overrides)?.config;
         let dir = options.out.join(format!("{i}-{}", slug(&v.label)));
         eprintln!("compare: flying {} → {}", v.label, dir.display());
-        let summary = fly(&config, &dir, options.ipc)?;
-        let (vehicle, is_leader, t_s) = loss_event(&config)?;
-        let loss_text = format!("{base_text}{}", kill_event_toml(vehicle, t_s));
-        let loss_config = config::parse_with_overrides(&name, &loss_text, &overrides)?.config;
-        let loss_dir = options.out.join(format!("{i}-{}-loss", slug(&v.label)));
-        eprintln!(
-            "compare: flying {} with vehicle {vehicle} killed at {t_s:.0} s → {}",
-            v.label,
-            loss_dir.display()
-        );
-        let loss = LossRun {
-            vehicle,
-            is_leader,
-            t_s,
-            summary: fly(&loss_config, &loss_dir, true)?,
-        };
+        let summary = fly(&config, &dir, options.ipc, false)?;
+        let mut losses = Vec::new();
+        for event in loss_events(&config, options.loss_at_s)? {
+            let loss_text = format!("{base_text}{}", kill_event_toml(event.vehicle, event.t_s));
+            let loss_config = config::parse_with_overrides(&name, &loss_text, &overrides)?.config;
+            let loss_dir = options
+                .out
+                .join(format!("{i}-{}-loss-{}", slug(&v.label), event.phase));
+            eprintln!(
+                "compare: flying {} with vehicle {} killed at {:.0} s → {}",
+                v.label,
+                event.vehicle,
+                event.t_s,
+                loss_dir.display()
+            );
+            let summary = fly(&loss_config, &loss_dir, options.ipc, true)?;
+            let telemetry = loss_dir.join(crate::output::run_dir::TELEMETRY_CSV);
+            let after =
+                window_figures_after(&telemetry, event.t_s).map_err(CompareError::Figure)?;
+            losses.push(LossRun {
+                event,
+                summary,
+                after,
+            });
+        }
         results.push(Flown {
             variant: v,
             summary,
-            loss,
+            losses,
         });
     }
-    let rows = table_rows(&results);
-    write_outputs(&options.out, &rows, &results)?;
-    Ok(rows)
+    let tables = Tables {
+        strategies: table_rows(&results),
+        losses: loss_rows(&results),
+    };
+    write_outputs(&options.out, &tables, &results)?;
+    Ok(tables)
 }
 
-fn fly(config: &Config, dir: &Path, ipc: bool) -> Result<Summary, RunError> {
+fn fly(config: &Config, dir: &Path, ipc: bool, faults: bool) -> Result<Summary, RunError> {
     if ipc {
         run_ipc(
             config,
@@ -394,29 +576,45 @@ fn fly(config: &Config, dir: &Path, ipc: bool) -> Result<Summary, RunError> {
                 bin_dir: None,
             },
         )
+    } else if faults {
+        crate::fleet::run::run_inprocess_with_faults(config, dir)
     } else {
         run_inprocess(config, dir)
     }
 }
 
-fn write_outputs(out: &Path, rows: &[Vec<String>], results: &[Flown]) -> Result<(), CompareError> {
-    let io = |path: PathBuf| move |source| CompareError::Write { path, source };
-    let csv_path = out.join("comparison.csv");
-    let mut writer = csv::Writer::from_path(&csv_path).map_err(|e| CompareError::Write {
-        path: csv_path.clone(),
-        source: e.into(),
-    })?;
-    let write_err = |e: csv::Error| CompareError::Write {
-        path: out.join("comparison.csv"),
+fn write_csv(path: &Path, columns: &[&str], rows: &[Vec<String>]) -> Result<(), CompareError> {
+    let err = |e: csv::Error| CompareError::Write {
+        path: path.to_path_buf(),
         source: e.into(),
     };
-    writer.write_record(COLUMNS).map_err(write_err)?;
+    let mut writer = csv::Writer::from_path(path).map_err(err)?;
+    writer.write_record(columns).map_err(err)?;
     for row in rows {
-        writer.write_record(row).map_err(write_err)?;
+        writer.write_record(row).map_err(err)?;
     }
-    writer.flush().map_err(io(csv_path))?;
+    writer.flush().map_err(|source| CompareError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// The strategy table, then the loss table, in markdown.
+pub fn markdown_tables(tables: &Tables) -> String {
+    format!(
+        "{}\nWith one vehicle lost:\n\n{}",
+        markdown(&COLUMNS, &tables.strategies),
+        markdown(&LOSS_COLUMNS, &tables.losses)
+    )
+}
+
+fn write_outputs(out: &Path, tables: &Tables, results: &[Flown]) -> Result<(), CompareError> {
+    let io = |path: PathBuf| move |source| CompareError::Write { path, source };
+    let rows = &tables.strategies;
+    write_csv(&out.join("comparison.csv"), &COLUMNS, rows)?;
+    write_csv(&out.join("losses.csv"), &LOSS_COLUMNS, &tables.losses)?;
     let md_path = out.join("comparison.md");
-    std::fs::write(&md_path, markdown(&COLUMNS, rows)).map_err(io(md_path))?;
+    std::fs::write(&md_path, markdown_tables(tables)).map_err(io(md_path))?;
     let svg = cost_vs_error_svg(results)
         .map_err(|e| CompareError::Figure(format!("plotting the comparison: {e}")))?;
     let svg_path = out.join("cost_vs_error.svg");
