@@ -42,10 +42,12 @@ struct Peer {
     id: u32,
     /// Its latest state that a control step may use.
     last: Option<PeerStateMsg>,
-    /// Set when the link is new (an elected leader, a ring closed over a gap): states of this
-    /// tick or before are ignored (a transport may deliver them or not), and the peer counts
-    /// as silent if nothing comes within the timeout from it.
+    /// Set when the link is new (an elected leader, a ring closed over a gap): the peer counts
+    /// as silent if nothing comes within the timeout from this tick.
     linked_at: Option<u64>,
+    /// A ring closed over a gap subscribes anew: states of this tick or before are ignored
+    /// (a transport may deliver them or not, depending on who ran first).
+    ignore_until: Option<u64>,
     /// Ring: the direction (−1 or +1 in id order) in which this neighbour was reached.
     side: i64,
 }
@@ -246,6 +248,7 @@ impl Vehicle {
                 id: j,
                 last: None,
                 linked_at: None,
+                ignore_until: None,
                 side: if (id + n - 1) % n == j { -1 } else { 1 },
             })
             .collect();
@@ -355,7 +358,7 @@ impl Vehicle {
                 return true;
             }
             if let Some(peer) = peers.iter_mut().find(|p| p.id == m.from) {
-                let fresh = peer.linked_at.is_none_or(|at| m.header.tick > at);
+                let fresh = peer.ignore_until.is_none_or(|at| m.header.tick > at);
                 if fresh && peer.last.is_none_or(|old| old.header.tick <= m.header.tick) {
                     peer.last = Some(*m);
                 }
@@ -497,6 +500,7 @@ impl Vehicle {
                         id: k,
                         last: None,
                         linked_at: Some(tick),
+                        ignore_until: Some(tick),
                         side: gone.side,
                     },
                 );
