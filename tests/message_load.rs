@@ -101,49 +101,86 @@ fn compare_flies_every_strategy_over_processes_and_reports_each() {
         rows.len(),
         uavbs::experiments::compare::default_variants().len()
     );
+    let holds_limit = uavbs::experiments::compare::HOLDS_FORMATION_MAX_ERROR_M;
+    let mut window_samples = Vec::new();
     for row in &rows {
-        let mean: f64 = row[col("transfer error mean (m)")].parse().unwrap();
-        let max: f64 = row[col("transfer error max (m)")].parse().unwrap();
-        let samples: u64 = row[col("transfer samples")].parse().unwrap();
+        let mean: f64 = row[col("formation error mean, join+transfer (m)")]
+            .parse()
+            .unwrap();
+        let max: f64 = row[col("formation error max, join+transfer (m)")]
+            .parse()
+            .unwrap();
+        let samples: u64 = row[col("join+transfer samples")].parse().unwrap();
+        let joined_max: f64 = row[col("error max once joined (m)")].parse().unwrap();
         let p99: f64 = row[col("coordination latency p99 (µs)")].parse().unwrap();
         assert!(samples > 0, "{}: flew no transfer", &row[0]);
-        assert!(mean.is_finite() && mean <= max && p99 > 0.0, "{:?}", row);
-        // A strategy that cannot hold the formation is reported as such, not hidden.
-        let holds = &row[col("holds formation")] == "yes";
-        assert_eq!(
-            holds,
-            max < uavbs::experiments::compare::HOLDS_FORMATION_MAX_ERROR_M,
+        assert!(
+            mean.is_finite() && mean <= max && joined_max <= max && p99 > 0.0,
             "{:?}",
             row
         );
-        // The same strategy with one vehicle process killed: the leader under leader–follower.
-        let killed = &row[col("loss: vehicle killed")];
+        // A strategy that cannot hold the formation is reported as such, not hidden.
+        let holds = &row[col("holds formation")] == "yes";
+        assert_eq!(holds, joined_max < holds_limit, "{:?}", row);
+        window_samples.push((row[0].to_string(), samples));
+    }
+    // One window for every strategy: equal counts where the structure keeps the schedule.
+    for (name, samples) in &window_samples {
+        if !name.starts_with("tight") {
+            assert_eq!(*samples, window_samples[0].1, "{name}");
+        }
+    }
+    let mut reader = csv::Reader::from_path(out.path().join("losses.csv")).unwrap();
+    let headers = reader.headers().unwrap().clone();
+    let col = |name: &str| headers.iter().position(|h| h == name).unwrap();
+    let losses: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+    assert_eq!(
+        losses.len(),
+        2 * rows.len(),
+        "a loss in serve and one mid-transfer each"
+    );
+    for row in &losses {
+        // The leader under leader–follower, vehicle 0 otherwise, over processes.
+        let killed = &row[col("vehicle killed")];
         let leader = row[0].starts_with("leader");
         assert!(killed.starts_with("v0"), "{killed}");
         assert_eq!(killed.contains("(leader)"), leader, "{killed}");
-        let detected: f64 = row[col("loss: detected after (ms)")].parse().unwrap();
+        let detected: f64 = row[col("detected by the plant after (ms)")]
+            .parse()
+            .unwrap();
         assert!(detected > 0.0 && detected < 60_000.0, "{detected}");
-        let loss_max: f64 = row[col("loss: transfer error max (m)")].parse().unwrap();
+        let joined_max: f64 = row[col("error max once joined (m)")].parse().unwrap();
         assert_eq!(
-            &row[col("loss: holds formation")] == "yes",
-            loss_max < uavbs::experiments::compare::HOLDS_FORMATION_MAX_ERROR_M,
+            &row[col("holds formation")] == "yes",
+            joined_max < holds_limit,
             "{:?}",
             row
         );
-        let recovered = &row[col("loss: in order again after (s)")];
-        if row[0] == *"loose coupling, event-driven" {
+        let recovered = &row[col("in order again after (s)")];
+        let answer = &row[col("the neighbours' answer")];
+        if row[0].starts_with("loose coupling") {
             // The paper's strategy re-forms the survivors and serves again.
+            assert_eq!(answer, "coordinator re-formed");
             let s: f64 = recovered.parse().unwrap();
             assert!(s > 0.0 && s < 300.0, "{s}");
-            assert!(loss_max < uavbs::experiments::compare::HOLDS_FORMATION_MAX_ERROR_M);
+            assert!(joined_max < holds_limit);
         } else {
+            assert_ne!(answer, "coordinator re-formed", "{:?}", row);
             assert!(
                 recovered == "never" || recovered.parse::<f64>().is_ok(),
                 "{recovered}"
             );
         }
+        if row[0] == *"leader-follower, elect" {
+            assert!(answer.starts_with("elected v1"), "{answer}");
+        }
     }
-    for file in ["comparison.md", "comparison.html", "cost_vs_error.svg"] {
+    for file in [
+        "comparison.md",
+        "comparison.html",
+        "cost_vs_error.svg",
+        "losses.csv",
+    ] {
         assert!(
             out.path().join(file).metadata().unwrap().len() > 200,
             "{file}"
