@@ -26,8 +26,11 @@ pub enum Command {
     /// Inspect configurations.
     #[command(subcommand)]
     Config(ConfigCommand),
-    /// Fly one scenario with every formation strategy and tabulate what each costs.
-    #[command(after_help = "Example: uavbs compare --engine inproc --out runs/compare")]
+    /// Fly one scenario with every formation strategy, without a loss and with a vehicle lost
+    /// in serve and mid-transfer, and tabulate what each costs and how each survives.
+    #[command(
+        after_help = "Examples:\n  uavbs compare --engine inproc --out runs/compare\n  uavbs compare --loss-at 650 --out runs/compare-650"
+    )]
     Compare(CompareArgs),
     /// Regenerate the figures and report.html of a run directory from its CSV and JSON.
     #[command(after_help = "Example: uavbs report runs/demo")]

@@ -852,6 +852,46 @@ mod fault_tests {
     }
 
     #[test]
+    fn only_loose_coupling_is_re_formed_by_the_coordinator_after_a_loss() {
+        use crate::core::config::{ConsensusGraph, LeaderLoss};
+        let baselines = [
+            Strategy::TightVirtualStructure {
+                feedback_per_m: 0.01,
+            },
+            Strategy::LeaderFollower {
+                leader: 0,
+                on_leader_loss: LeaderLoss::Hold,
+                peer_timeout_s: 3.0,
+            },
+            Strategy::Consensus {
+                graph: ConsensusGraph::Ring,
+                weight: 0.5,
+                peer_timeout_s: 3.0,
+            },
+        ];
+        for strategy in [Strategy::LooseCoupling].into_iter().chain(baselines) {
+            let mut config = Config::paper();
+            config.strategy = strategy;
+            let plan = MissionPlan::from_config(&config).unwrap();
+            let mut c = crate::roles::setup::coordinator_for(&config, &plan);
+            c.set_loss_policy(LossPolicy::Reform);
+            run_to(&mut c, 713);
+            let before = c.laws().to_vec();
+            let mut out = Vec::new();
+            c.vehicle_lost(713, 0, &mut out);
+            if strategy == Strategy::LooseCoupling {
+                assert_eq!(out.len(), 5, "the five survivors re-form mid-transfer");
+                assert_eq!(c.assignments().len(), 2);
+            } else {
+                assert!(out.is_empty(), "{strategy:?}: {out:?}");
+                assert_eq!(c.assignments().len(), 1, "{strategy:?}");
+                assert_eq!(&c.laws()[1..], &before[1..], "{strategy:?}");
+                assert!(c.laws()[0].is_none());
+            }
+        }
+    }
+
+    #[test]
     fn keep_shape_leaves_the_survivors_alone_and_gives_the_hole_back_on_rejoin() {
         let (_, mut c) = paper();
         c.set_loss_policy(LossPolicy::KeepShape);
