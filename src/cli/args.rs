@@ -38,6 +38,9 @@ pub enum Command {
         /// The run directory (the --out of a `uavbs run`).
         run_dir: PathBuf,
     },
+    /// Write a run directory in another tool's format (maps).
+    #[command(subcommand)]
+    Export(ExportCommand),
     /// Benchmarks that print figures.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -179,6 +182,35 @@ pub struct CompareArgs {
 }
 
 #[derive(Subcommand)]
+pub enum ExportCommand {
+    /// The run as a GeoJSON FeatureCollection for any map tool: tracks per stage, slots, the
+    /// served areas, the group path and the faults, in WGS84 through `[scenario] origin`.
+    #[command(
+        after_help = "Examples:\n  uavbs export geojson runs/demo\n  uavbs export geojson runs/demo --origin 48.8566,2.3522,35 --out demo.geojson"
+    )]
+    Geojson {
+        /// The run directory (the --out of a `uavbs run`).
+        run_dir: PathBuf,
+        /// Where to write. Default: RUN_DIR/run.geojson.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The local frame's origin as LAT,LON[,ALT] (degrees, degrees, metres above the WGS84
+        /// ellipsoid), for a run whose config has no `[scenario] origin` (or to move it).
+        #[arg(
+            long,
+            value_name = "LAT,LON[,ALT]",
+            allow_hyphen_values = true,
+            value_parser = super::parsers::geodetic_origin
+        )]
+        origin: Option<crate::core::geodesy::GeodeticOrigin>,
+        /// Keep a track point at most every this many simulated seconds (each stage's last
+        /// point always).
+        #[arg(long, default_value_t = 1.0, value_parser = super::parsers::positive_seconds)]
+        every_s: f64,
+    },
+}
+
+#[derive(Subcommand)]
 pub enum BenchCommand {
     /// Lockstep fleet of N real vehicle processes at 10 Hz control: ticks/s and real-time factor.
     #[command(after_help = "Example: uavbs bench fleet --vehicles 100 --ticks 2000")]
@@ -249,14 +281,34 @@ pub enum ConfigCommand {
         overrides: Vec<String>,
     },
     /// Validate a configuration; exit code 2 with every problem listed when it is invalid.
-    #[command(after_help = "Example: uavbs config check my-scenario.toml --set control.dt_s=0.1")]
+    #[command(
+        after_help = "Examples:\n  uavbs config check my-scenario.toml --set control.dt_s=0.1\n  uavbs config check my-scenario.toml --format json | jq '.problems[].key'"
+    )]
     Check {
         /// Scenario file (TOML).
         config: PathBuf,
         /// Override a configuration value before checking (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
+        /// How to print the problems.
+        #[arg(long, value_enum, default_value_t = CheckFormat::Text)]
+        format: CheckFormat,
     },
+    /// Print the JSON Schema of a scenario file (every key, its type, default and meaning), for
+    /// editors that complete TOML keys.
+    #[command(
+        after_help = "Example: uavbs config schema > uavbs.schema.json\n         then add `#:schema ./uavbs.schema.json` as the first line of a scenario for Taplo"
+    )]
+    Schema,
+}
+
+/// `config check --format`.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CheckFormat {
+    /// One line per problem, `FILE:LINE: error: …`.
+    Text,
+    /// One JSON object on stdout: `{file, valid, problems: [{severity, key, line, value, message}]}`.
+    Json,
 }
 
 /// Runs one parsed command line (no subcommand: `run` with its defaults, the paper scenario in
@@ -293,6 +345,19 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
             })
         }
         Command::Report { run_dir } => super::config::report(&run_dir),
+        Command::Export(ExportCommand::Geojson {
+            run_dir,
+            out,
+            origin,
+            every_s,
+        }) => super::config::export_geojson(
+            &run_dir,
+            out.as_deref(),
+            &crate::report::geojson::GeoJsonOptions {
+                origin,
+                min_interval_s: every_s,
+            },
+        ),
         Command::Live { run_dir } => super::run::live(&run_dir),
         Command::Bench(BenchCommand::Engine {
             vehicles,
@@ -355,8 +420,21 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
         Command::Config(ConfigCommand::Show { config, overrides }) => {
             super::config::config_show(config.as_deref(), &overrides)
         }
-        Command::Config(ConfigCommand::Check { config, overrides }) => {
-            super::config::config_check(&config, &overrides)
+        Command::Config(ConfigCommand::Check {
+            config,
+            overrides,
+            format,
+        }) => match format {
+            CheckFormat::Text => super::config::config_check(&config, &overrides),
+            CheckFormat::Json => super::config::config_check_json(&config, &overrides),
+        },
+        Command::Config(ConfigCommand::Schema) => {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&crate::core::config::json_schema())
+                    .expect("a schema serialises")
+            );
+            Ok(())
         }
     }
 }

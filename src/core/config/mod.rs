@@ -13,6 +13,18 @@ pub use overrides::apply_overrides;
 pub use problem::{Problem, Problems};
 pub use schema::*;
 
+/// The JSON Schema (draft 2020-12) of a scenario file, with every key's documentation from
+/// this module's doc comments, for editors that complete and explain TOML keys (Taplo / Even
+/// Better TOML read JSON Schemas).
+pub fn json_schema() -> serde_json::Value {
+    let mut schema = schemars::schema_for!(Config);
+    schema.insert(
+        "title".into(),
+        serde_json::Value::String("uavbs scenario".into()),
+    );
+    schema.to_value()
+}
+
 /// The paper scenario, compiled in as the default configuration.
 pub const PAPER_HEXAGON_TOML: &str = include_str!("../../../config/paper-hexagon.toml");
 
@@ -20,13 +32,14 @@ pub const PAPER_HEXAGON_TOML: &str = include_str!("../../../config/paper-hexagon
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
     /// Not TOML, an unknown key, or a value of the wrong type (toml's message names line and key).
-    #[error("{source_name}: {message}")]
+    /// Shown as `FILE:LINE: message`, which terminals and editors turn into a link.
+    #[error("{}", located(source_name, first_line_number(message), message))]
     Syntax {
         source_name: String,
         message: String,
     },
     /// Parsed, but values are out of range or inconsistent.
-    #[error("{source_name}: {} invalid value(s):\n{}", .problems.len(), list(.problems))]
+    #[error("{source_name}: {} invalid value(s):\n{}", .problems.len(), list(source_name, .problems))]
     Invalid {
         source_name: String,
         problems: Vec<Problem>,
@@ -36,10 +49,29 @@ pub enum ConfigError {
     Override { assignment: String, reason: String },
 }
 
-fn list(problems: &[Problem]) -> String {
+/// The first "line N" a parser's message names (toml's "TOML parse error at line 8, column 1").
+pub fn first_line_number(message: &str) -> Option<usize> {
+    message.match_indices("line ").find_map(|(at, word)| {
+        let digits: String = message[at + word.len()..]
+            .chars()
+            .take_while(char::is_ascii_digit)
+            .collect();
+        digits.parse().ok()
+    })
+}
+
+/// `FILE:LINE: message`, or `FILE: message` without a line.
+fn located(source_name: &str, line: Option<usize>, message: &str) -> String {
+    match line {
+        Some(line) => format!("{source_name}:{line}: {message}"),
+        None => format!("{source_name}: {message}"),
+    }
+}
+
+fn list(source_name: &str, problems: &[Problem]) -> String {
     problems
         .iter()
-        .map(|p| format!("  {p}"))
+        .map(|p| p.located(source_name))
         .collect::<Vec<_>>()
         .join("\n")
 }
