@@ -295,8 +295,11 @@ pub enum Strategy {
         /// The leader's vehicle id.
         #[serde(default)]
         leader: u32,
+        /// What followers do once the leader is silent: `hold` its last state or `elect` a new
+        /// leader (docs/baselines.md).
         #[serde(default)]
         on_leader_loss: LeaderLoss,
+        /// Simulated seconds of silence after which a follower takes its leader for lost, s.
         #[serde(default = "default_peer_timeout_s")]
         peer_timeout_s: f64,
     },
@@ -309,13 +312,16 @@ pub enum Strategy {
         /// Share of the neighbours' implied centre in each vehicle's virtual point, 0 to 1.
         #[serde(default = "default_consensus_weight")]
         weight: f64,
+        /// Simulated seconds of silence after which a neighbour leaves the graph, s.
         #[serde(default = "default_peer_timeout_s")]
         peer_timeout_s: f64,
     },
 }
 
 /// What leader–follower followers do once their leader is silent (docs/baselines.md).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum LeaderLoss {
     /// Keep flying the slot offset from the leader's last state, dead-reckoned at its last
