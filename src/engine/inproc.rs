@@ -53,17 +53,7 @@ const PARALLEL_MIN_STATES: usize = 256;
 
 impl InProcessLink {
     pub fn new(coordinator: Coordinator, vehicles: Vec<Vehicle>) -> Self {
-        let mut listeners = vec![Vec::new(); vehicles.len()];
-        for v in &vehicles {
-            for j in v.neighbours() {
-                if let Some(l) = listeners.get_mut(j as usize) {
-                    l.push(v.id());
-                }
-            }
-        }
-        for l in &mut listeners {
-            l.dedup();
-        }
+        let listeners = listeners_of(&vehicles);
         let peers_heard = coordinator.listens_to_peers() || listeners.iter().any(|l| !l.is_empty());
         InProcessLink {
             coordinator,
@@ -350,11 +340,37 @@ fn select_mut<'a>(vehicles: &'a mut [Vehicle], states: &[StateMsg]) -> Vec<&'a m
     out
 }
 
+/// For each sender, the vehicles that listen to its peer states, in id order.
+fn listeners_of(vehicles: &[Vehicle]) -> Vec<Vec<u32>> {
+    let mut listeners = vec![Vec::new(); vehicles.len()];
+    for v in vehicles {
+        for j in v.neighbours() {
+            if let Some(l) = listeners.get_mut(j as usize) {
+                l.push(v.id());
+            }
+        }
+    }
+    for l in &mut listeners {
+        l.dedup();
+    }
+    listeners
+}
+
 impl PlantLink for InProcessLink {
     type Error = Infallible;
 
     fn begin_tick(&mut self, tick: u64, t_s: f64) {
         self.ledger.at(t_s);
+        if self.peers_heard {
+            // A vehicle that closed its ring over a lost neighbour listens to a new one.
+            let mut changed = false;
+            for v in &mut self.vehicles {
+                changed |= v.take_neighbours_changed();
+            }
+            if changed {
+                self.listeners = listeners_of(&self.vehicles);
+            }
+        }
         if let Some(radio) = self.radio.as_mut() {
             let mut due = std::mem::take(&mut self.due_peers);
             radio.take_peers(tick, &mut due);

@@ -106,6 +106,10 @@ impl FaultyInProcessLink {
             .map(|r| r.summary(links, sim_time_s))
     }
 
+    pub fn vehicles(&self) -> &[Vehicle] {
+        &self.inner.vehicles
+    }
+
     pub fn rejected_updates(&self) -> u64 {
         self.inner
             .vehicles

@@ -55,6 +55,10 @@ pub struct Summary {
     /// How an unfinished run's summary was completed (absent for a run that ended normally).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
+    /// Baseline strategies: every vehicle's answer to a neighbour gone silent (leader held or
+    /// elected, consensus graph re-formed), in the order decided.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub peer_losses: Vec<crate::roles::vehicle::PeerLoss>,
 }
 
 /// Messages validated and dropped.

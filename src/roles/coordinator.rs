@@ -422,10 +422,14 @@ impl Coordinator {
         }
     }
 
-    /// `vehicle`'s controller died: re-solves the assignment of the survivors over the
-    /// formation (keep the shape with a hole, or re-form; see `LossPolicy`) and issues the laws
-    /// that change: in serve a straight line to the new slot, in transfer a new offset riding
-    /// the group path from where the formation is now.
+    /// `vehicle`'s controller died: under loose coupling, re-solves the assignment of the
+    /// survivors over the formation (keep the shape with a hole, or re-form; see `LossPolicy`)
+    /// and issues the laws that change: in serve a straight line to the new slot, in transfer a
+    /// new offset riding the group path from where the formation is now. The baselines answer
+    /// a loss as their literature does (docs/baselines.md), so the coordinator sends them
+    /// nothing: the tight virtual structure stays rigid with a hole and leaves the lost
+    /// vehicle out of its feedback; leader–follower and consensus vehicles decide among
+    /// themselves.
     pub fn vehicle_lost(&mut self, tick: u64, vehicle: usize, out: &mut Vec<VirtualPointMsg>) {
         if vehicle >= self.laws.len() || self.fleet.is_lost(vehicle) {
             return;
@@ -436,7 +440,9 @@ impl Coordinator {
         self.laws[vehicle] = None;
         self.slot_of[vehicle] = None;
         self.reports[vehicle] = None;
-        self.reform(tick, None, out);
+        if self.strategy == Strategy::LooseCoupling {
+            self.reform(tick, None, out);
+        }
     }
 
     /// A restarted `vehicle` took its airframe back: it gets a slot (the hole, or a place in
@@ -843,6 +849,50 @@ mod fault_tests {
         let mut again = Vec::new();
         c.vehicle_lost(301, 2, &mut again);
         assert!(again.is_empty());
+    }
+
+    #[test]
+    fn only_loose_coupling_is_re_formed_by_the_coordinator_after_a_loss() {
+        use crate::core::config::{ConsensusGraph, LeaderLoss};
+        let baselines = [
+            Strategy::TightVirtualStructure {
+                feedback_per_m: 0.01,
+            },
+            Strategy::LeaderFollower {
+                leader: 0,
+                on_leader_loss: LeaderLoss::Hold,
+                peer_timeout_s: 3.0,
+            },
+            Strategy::Consensus {
+                graph: ConsensusGraph::Ring,
+                weight: 0.5,
+                peer_timeout_s: 3.0,
+            },
+        ];
+        for strategy in [Strategy::LooseCoupling].into_iter().chain(baselines) {
+            let mut config = Config::paper();
+            config.strategy = strategy;
+            let plan = MissionPlan::from_config(&config).unwrap();
+            let mut c = crate::roles::setup::coordinator_for(&config, &plan);
+            c.set_loss_policy(LossPolicy::Reform);
+            run_to(&mut c, 713);
+            let before = c.laws().to_vec();
+            let mut out = Vec::new();
+            c.vehicle_lost(713, 0, &mut out);
+            if strategy == Strategy::LooseCoupling {
+                // A survivor already on a pentagon vertex keeps its law.
+                assert!(
+                    (1..=5).contains(&out.len()),
+                    "the survivors re-form mid-transfer: {out:?}"
+                );
+                assert_eq!(c.assignments().len(), 2);
+            } else {
+                assert!(out.is_empty(), "{strategy:?}: {out:?}");
+                assert_eq!(c.assignments().len(), 1, "{strategy:?}");
+                assert_eq!(&c.laws()[1..], &before[1..], "{strategy:?}");
+                assert!(c.laws()[0].is_none());
+            }
+        }
     }
 
     #[test]

@@ -27,6 +27,9 @@ pub struct ProcessReport {
     /// Messages its radio refused as overtaken.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub links_out_of_order: u64,
+    /// A vehicle's answers to neighbours gone silent (baseline strategies).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub peer_losses: Vec<crate::roles::vehicle::PeerLoss>,
     /// The plant's figures (everything it can know: telemetry statistics, energy, distance).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub summary: Option<Summary>,

@@ -25,6 +25,8 @@ use std::mem::size_of;
 /// One vehicle process: its controller, its channels and what it has counted so far.
 struct VehicleProcess {
     id: u32,
+    /// The fleet's size (channel capacities are sized by it).
+    vehicles: usize,
     restarted: bool,
     config: Config,
     vehicle: Vehicle,
@@ -37,7 +39,7 @@ struct VehicleProcess {
     commands: Sender<CommandMsg>,
     /// Baseline strategies: this vehicle's own state to its peers, and its neighbours' states.
     peer_out: Option<Sender<PeerStateMsg>>,
-    peers_in: Vec<Receiver<PeerStateMsg>>,
+    peers_in: Vec<(u32, Receiver<PeerStateMsg>)>,
     /// The radio its neighbours' states cross (non-ideal links only): each is offered to its
     /// link on receipt and handed on when due.
     radio: Option<Radio>,
@@ -113,7 +115,7 @@ impl VehicleProcess {
             channels.cmd_wake(),
         )?;
         let ready = endpoint.publisher::<ReadyMsg>(READY, channels.many_to_one())?;
-        let peer_out = match config.strategy.broadcasts(id) {
+        let peer_out = match config.strategy.may_broadcast(id) {
             true => {
                 Some(endpoint.publisher::<PeerStateMsg>(&Channels::peer(id), channels.fan_out())?)
             }
@@ -121,7 +123,12 @@ impl VehicleProcess {
         };
         let peers_in = vehicle
             .neighbours()
-            .map(|j| endpoint.subscriber::<PeerStateMsg>(&Channels::peer(j), channels.fan_out()))
+            .map(|j| {
+                Ok::<_, ProcessError>((
+                    j,
+                    endpoint.subscriber::<PeerStateMsg>(&Channels::peer(j), channels.fan_out())?,
+                ))
+            })
             .collect::<Result<Vec<_>, _>>()?;
         let radio = Radio::new(&config.links, config.scenario.seed, plan.dt_s);
         tracing::debug!(
@@ -130,6 +137,7 @@ impl VehicleProcess {
         );
         Ok(VehicleProcess {
             id,
+            vehicles: plan.vehicles,
             restarted: args.restarted,
             config,
             vehicle,
@@ -220,7 +228,7 @@ impl VehicleProcess {
         // Neighbours published before their commands of the last tick, so they are all here;
         // draining in neighbour-id order matches the in-process engine's order.
         let (radio, id) = (&mut self.radio, self.id);
-        for rx in &mut self.peers_in {
+        for (_, rx) in &mut self.peers_in {
             rx.drain(|p| {
                 latency.record(MessageClass::Coordination, p.header.send_ns, monotonic_ns());
                 match radio.as_mut() {
@@ -249,6 +257,9 @@ impl VehicleProcess {
                     .count(MessageClass::Coordination, size_of::<PeerStateMsg>());
             }
         }
+        if vehicle.take_neighbours_changed() {
+            self.listen_to_new_neighbours()?;
+        }
         cmd.header.send_ns = monotonic_ns();
         self.commands.send_at(&cmd, cmd.header.send_ns)?;
         self.sent
@@ -262,8 +273,34 @@ impl VehicleProcess {
     fn offer_last_peer_states(&mut self) -> Result<(), ProcessError> {
         let (radio, id) = (&mut self.radio, self.id);
         if let Some(radio) = radio.as_mut() {
-            for rx in &mut self.peers_in {
+            for (_, rx) in &mut self.peers_in {
                 rx.drain(|p| radio.send_peer(Node::Vehicle(id), p))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Follows the vehicle's neighbours after it re-formed its graph: subscribes to the new
+    /// ones (before this tick's command, so before any of them publishes the next tick's state)
+    /// and lets go of the lost.
+    fn listen_to_new_neighbours(&mut self) -> Result<(), ProcessError> {
+        let channels = Channels {
+            vehicles: self.vehicles,
+        };
+        let wanted: Vec<u32> = self.vehicle.neighbours().collect();
+        self.peers_in.retain(|(j, _)| wanted.contains(j));
+        for j in wanted {
+            if self.peers_in.iter().all(|(k, _)| *k != j) {
+                let rx = self
+                    .endpoint
+                    .subscriber::<PeerStateMsg>(&Channels::peer(j), channels.fan_out())?;
+                let at = self.peers_in.partition_point(|(k, _)| *k < j);
+                self.peers_in.insert(at, (j, rx));
+                tracing::info!(
+                    vehicle = self.id,
+                    neighbour = j,
+                    "listening to a new neighbour"
+                );
             }
         }
         Ok(())
@@ -287,6 +324,7 @@ impl VehicleProcess {
                 .map(|r| r.model().records())
                 .unwrap_or_default(),
             links_out_of_order: self.radio.as_ref().map_or(0, |r| r.out_of_order),
+            peer_losses: self.vehicle.peer_losses.clone(),
             ..Default::default()
         };
         report.write(run_dir).map_err(io_error(run_dir))?;
