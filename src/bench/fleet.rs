@@ -20,30 +20,13 @@ pub fn fleet_config_with(
     ticks: u64,
     extra_overrides: &[&str],
 ) -> Result<Config, config::ConfigError> {
-    let serve_radius = 400.0;
-    let sides = vehicles.max(3);
-    let radius = 1.2 * serve_radius / (std::f64::consts::PI / sides as f64).sin();
-    let starts: Vec<String> = (0..vehicles)
-        .map(|i| {
-            // Start half a turn round from the slot they will get, so nobody starts at home.
-            let angle =
-                std::f64::consts::TAU * (i as f64 + 0.5) / vehicles as f64 + std::f64::consts::PI;
-            format!(
-                "[{:.1}, {:.1}]",
-                1062.0 + (radius + 3000.0) * angle.cos(),
-                1062.0 + (radius + 3000.0) * angle.sin()
-            )
-        })
-        .collect();
     let dt = 0.1;
-    let mut overrides = vec![
-        format!("mission.start_positions=[{}]", starts.join(", ")),
-        format!("mission.formation.sides={sides}"),
-        format!("mission.formation.radius_m={radius:.1}"),
+    let mut overrides = crate::fleet::scenario::polygon_fleet_overrides(vehicles);
+    overrides.extend([
         format!("control.dt_s={dt}"),
         format!("scenario.duration_s={}", ticks as f64 * dt),
         format!("scenario.name=bench-fleet-{vehicles}"),
-    ];
+    ]);
     overrides.extend(extra_overrides.iter().map(|o| o.to_string()));
     Ok(config::parse_with_overrides("bench fleet", config::PAPER_HEXAGON_TOML, &overrides)?.config)
 }

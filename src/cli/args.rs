@@ -29,7 +29,7 @@ pub enum Command {
     /// Fly one scenario with every formation strategy, without a loss and with a vehicle lost
     /// in serve and mid-transfer, and tabulate what each costs and how each survives.
     #[command(
-        after_help = "Examples:\n  uavbs compare --engine inproc --out runs/compare\n  uavbs compare --loss-at 650 --out runs/compare-650"
+        after_help = "Examples:\n  uavbs compare --engine inproc --out runs/compare\n  uavbs compare --loss-at 650 --out runs/compare-650\n  uavbs compare --engine inproc --link-sweep --out runs/compare-links"
     )]
     Compare(CompareArgs),
     /// Regenerate the figures and report.html of a run directory from its CSV and JSON.
@@ -183,6 +183,11 @@ pub struct CompareArgs {
     /// always in serve, before the transfer.
     #[arg(long, value_name = "SECONDS")]
     pub loss_at: Option<f64>,
+    /// Also fly five strategies in process over loss 0–0.5, latency 0–1000 ms and the telemetry
+    /// radio at N = 6, 24 and ΔT = 1, 0.1 s: link_sweep.csv, error_vs_loss.svg,
+    /// error_vs_latency.svg, offered_load_vs_capacity.svg in the report (docs/links.md).
+    #[arg(long)]
+    pub link_sweep: bool,
 }
 
 #[derive(Subcommand)]
@@ -438,6 +443,7 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
                 overrides,
                 existing: existing_output(a.force),
                 loss_at_s: a.loss_at,
+                link_sweep: a.link_sweep,
             })
         }
         Command::Completions { shell } => {

@@ -497,6 +497,9 @@ pub struct CompareOptions {
     pub existing: ExistingOutput,
     /// When the second loss run kills its vehicle (default: midway through the transfer).
     pub loss_at_s: Option<f64>,
+    /// Also fly the link sweep ([`crate::experiments::link_sweep`]): `link_sweep.csv` and its
+    /// three figures in the report.
+    pub link_sweep: bool,
 }
 
 /// What `compare` returns: the strategy table and the loss table, as text cells.
@@ -509,7 +512,8 @@ pub struct Tables {
 /// Flies every variant into `out/<n>-<label>/`, and again once per loss into
 /// `out/<n>-<label>-loss-<phase>/` (over processes, or in process with `ipc` false), writes
 /// `comparison.csv`, `losses.csv`, `comparison.md`, `cost_vs_error.svg` and
-/// `comparison.html`, and returns the tables.
+/// `comparison.html`, and returns the tables. With `link_sweep`, also flies the link sweep in
+/// process into `out/link-sweep/` and adds `link_sweep.csv` and its figures.
 pub fn compare(options: &CompareOptions) -> Result<Tables, CompareError> {
     let (name, base_text) = config_text(options.config.as_deref())?;
     // A --set that cannot work fails before --force clears anything.
@@ -561,7 +565,20 @@ pub fn compare(options: &CompareOptions) -> Result<Tables, CompareError> {
         strategies: table_rows(&results),
         losses: loss_rows(&results),
     };
-    write_outputs(&options.out, &tables, &results)?;
+    let link_figures = if options.link_sweep {
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let rows = crate::experiments::link_sweep::run_link_sweep(
+            &name,
+            &base_text,
+            &options.overrides,
+            &options.out,
+            threads,
+        )?;
+        crate::experiments::link_sweep::figures(&rows)?
+    } else {
+        Vec::new()
+    };
+    write_outputs(&options.out, &tables, &results, link_figures)?;
     Ok(tables)
 }
 
@@ -640,7 +657,12 @@ pub fn markdown_tables(tables: &Tables) -> String {
     )
 }
 
-fn write_outputs(out: &Path, tables: &Tables, results: &[Flown]) -> Result<(), CompareError> {
+fn write_outputs(
+    out: &Path,
+    tables: &Tables,
+    results: &[Flown],
+    link_figures: Vec<(String, String)>,
+) -> Result<(), CompareError> {
     let io = |path: PathBuf| move |source| CompareError::Write { path, source };
     let rows = &tables.strategies;
     write_csv(&out.join("comparison.csv"), &COLUMNS, rows)?;
@@ -651,18 +673,20 @@ fn write_outputs(out: &Path, tables: &Tables, results: &[Flown]) -> Result<(), C
         .map_err(|e| CompareError::Figure(format!("plotting the comparison: {e}")))?;
     let svg_path = out.join("cost_vs_error.svg");
     std::fs::write(&svg_path, &svg).map_err(io(svg_path))?;
+    let mut figures = vec![("cost_vs_error.svg".to_string(), svg)];
+    figures.extend(link_figures);
     crate::report::render_comparison(
         out,
         "Formation strategies compared",
         &COLUMNS,
         rows,
-        &[("cost_vs_error.svg".to_string(), svg)],
+        &figures,
     )
     .map_err(|e| CompareError::Figure(format!("writing comparison.html: {e}")))?;
     Ok(())
 }
 
-fn slug(label: &str) -> String {
+pub(crate) fn slug(label: &str) -> String {
     let mut s: String = label
         .chars()
         .map(|c| {

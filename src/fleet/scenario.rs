@@ -107,3 +107,29 @@ fn resolve_slot_files(
     }
     Ok(Some(resolved))
 }
+
+/// The paper scenario's formation scaled to `vehicles`, as `--set` overrides: a regular polygon
+/// wide enough that the serving circles (400 m) do not overlap (eq. 2), and starts on a ring
+/// 3 km wider, each half a turn round from the slot it will get so that nobody starts at home.
+/// Used by `uavbs bench` and by `uavbs compare --link-sweep` for fleets larger than six.
+pub fn polygon_fleet_overrides(vehicles: usize) -> Vec<String> {
+    let serve_radius = 400.0;
+    let sides = vehicles.max(3);
+    let radius = 1.2 * serve_radius / (std::f64::consts::PI / sides as f64).sin();
+    let starts: Vec<String> = (0..vehicles)
+        .map(|i| {
+            let angle =
+                std::f64::consts::TAU * (i as f64 + 0.5) / vehicles as f64 + std::f64::consts::PI;
+            format!(
+                "[{:.1}, {:.1}]",
+                1062.0 + (radius + 3000.0) * angle.cos(),
+                1062.0 + (radius + 3000.0) * angle.sin()
+            )
+        })
+        .collect();
+    vec![
+        format!("mission.start_positions=[{}]", starts.join(", ")),
+        format!("mission.formation.sides={sides}"),
+        format!("mission.formation.radius_m={radius:.1}"),
+    ]
+}

@@ -10,11 +10,13 @@
 
 mod messages;
 mod spatial;
+mod strategy_lines;
 mod style;
 mod time_series;
 
 pub use messages::{latency_histogram_svg, message_rate_svg};
 pub use spatial::{assignment_svg, trajectories_svg, trajectories_zoom_svg};
+pub use strategy_lines::{strategy_lines_svg, LinePoint, StrategyLine, StrategyPlot, Threshold};
 pub use time_series::{
     along_accel_svg, heading_svg, lateral_accel_svg, relative_distance_error_svg,
     tracking_error_log_svg, tracking_error_svg,
