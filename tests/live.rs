@@ -6,6 +6,7 @@ mod common;
 use ratatui::backend::TestBackend;
 use ratatui::Terminal;
 use std::time::{Duration, Instant};
+use uavbs::live::snapshot::LiveLinkCounts;
 use uavbs::live::state::Dashboard;
 
 fn screen(d: &Dashboard) -> String {
@@ -85,6 +86,88 @@ fn the_dashboard_follows_a_realtime_fleet_from_its_run_directory() {
         assert!(text.contains(&format!("v{v} ")), "{text}");
     }
     assert!(text.contains("1.0"), "vehicle message rates on screen");
+    assert!(d.link_counts.is_empty(), "ideal links: no radio counts");
+    assert!(!text.contains("radio:"), "{text}");
+}
+
+/// Over a lossy radio the processes' snapshots carry the radio's counts, and the dashboard
+/// sums them by kind of link: never more delivered, lost and dropped than offered, never
+/// fewer offered than before, about the configured loss, and at most what summary.json says
+/// at the end.
+#[test]
+fn the_dashboard_counts_what_the_radio_did_by_kind_of_link() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let run = common::process::launch_realtime(
+        "100",
+        &[
+            "--no-report",
+            "--out",
+            dir.to_str().unwrap(),
+            "--set",
+            "strategy.kind=tight_virtual_structure",
+            "--set",
+            "links.loss.p=0.2",
+        ],
+    );
+    let mut d = Dashboard::for_run(&dir, Some(100.0));
+    let mut seen: Vec<std::collections::BTreeMap<String, LiveLinkCounts>> = Vec::new();
+    let mut radio_screen = None;
+    let give_up = Instant::now() + Duration::from_secs(240);
+    while !d.finished && Instant::now() < give_up {
+        std::thread::sleep(Duration::from_millis(300));
+        d.refresh(&dir);
+        if !d.link_counts.is_empty() {
+            seen.push(d.link_counts.clone());
+            if radio_screen.is_none() {
+                radio_screen = Some(screen(&d));
+            }
+        }
+    }
+    let out = run.wait_output(Duration::from_secs(60));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(seen.len() >= 3, "link counts seen {} times", seen.len());
+    for counts in &seen {
+        for (kind, c) in counts {
+            assert!(
+                c.delivered + c.lost + c.queue_dropped <= c.offered,
+                "{kind}: {c:?}"
+            );
+            assert_eq!(c.queue_dropped, 0, "{kind}: no rate limit, no queue");
+        }
+    }
+    for pair in seen.windows(2) {
+        for (kind, later) in &pair[1] {
+            let earlier = pair[0].get(kind).map_or(0, |c| c.offered);
+            assert!(later.offered >= earlier, "{kind} offered went back");
+        }
+    }
+    let last = seen.last().unwrap();
+    assert_eq!(
+        last.keys().map(String::as_str).collect::<Vec<_>>(),
+        ["downlink", "uplink"],
+        "the tight structure's updates and reports"
+    );
+    let uplink = last["uplink"];
+    assert!(uplink.offered > 1000, "{uplink:?}");
+    let loss = uplink.lost as f64 / (uplink.lost + uplink.delivered) as f64;
+    assert!(
+        (0.15..0.25).contains(&loss),
+        "uplink loss {loss} at p = 0.2"
+    );
+    let summary = common::binaries::summary(&dir);
+    for (kind, c) in last {
+        let total = &summary["links"]["classes"][kind];
+        assert!(c.offered <= total["offered"].as_u64().unwrap(), "{kind}");
+        assert!(c.lost <= total["lost"].as_u64().unwrap(), "{kind}");
+    }
+    let text = radio_screen.unwrap();
+    assert!(text.contains(" radio: downlink "), "{text}");
+    assert!(text.contains(" lost "), "{text}");
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! Small periodic snapshots of what each role process has sent, for the live view:
 //! `RUN_DIR/live/ROLE.json`, rewritten about every [`SNAPSHOT_EVERY`] of wall time via an
 //! atomic rename (a reader never sees half a file, and the writer never waits for a reader).
+use crate::core::link::LinkModel;
 use crate::engine::accounting::messages::{Ledger, MessageClass};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -24,11 +25,73 @@ pub struct LiveSnapshot {
     pub t_s: f64,
     /// Messages sent per class (by class name).
     pub sent: BTreeMap<String, u64>,
+    /// What the radio did with the messages this process offered to it, by kind of link
+    /// (`downlink`, `uplink`, `peer`); empty with ideal links (no radio).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub links: BTreeMap<String, LiveLinkCounts>,
+}
+
+/// A kind of link's counts so far (docs/links.md, "What is counted").
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LiveLinkCounts {
+    pub offered: u64,
+    pub delivered: u64,
+    pub lost: u64,
+    pub queue_dropped: u64,
+}
+
+impl LiveLinkCounts {
+    /// Offered, but neither delivered, lost nor dropped yet: on the air or in the queue.
+    pub fn in_flight(&self) -> u64 {
+        self.offered
+            .saturating_sub(self.delivered + self.lost + self.queue_dropped)
+    }
+
+    fn add(&mut self, other: &LiveLinkCounts) {
+        self.offered += other.offered;
+        self.delivered += other.delivered;
+        self.lost += other.lost;
+        self.queue_dropped += other.queue_dropped;
+    }
+}
+
+/// The counts of every kind of link a radio model has carried.
+pub fn link_counts(model: &LinkModel) -> BTreeMap<String, LiveLinkCounts> {
+    model
+        .summary()
+        .into_iter()
+        .map(|(kind, c)| {
+            (
+                kind,
+                LiveLinkCounts {
+                    offered: c.offered,
+                    delivered: c.delivered,
+                    lost: c.lost,
+                    queue_dropped: c.queue_dropped,
+                },
+            )
+        })
+        .collect()
+}
+
+/// The fleet's link counts: every process's, summed by kind (each process counts the messages
+/// it offered, so nothing is counted twice — the launcher merges summary.json's the same way).
+pub fn fleet_link_counts<'a>(
+    snapshots: impl IntoIterator<Item = &'a LiveSnapshot>,
+) -> BTreeMap<String, LiveLinkCounts> {
+    let mut total: BTreeMap<String, LiveLinkCounts> = BTreeMap::new();
+    for s in snapshots {
+        for (kind, c) in &s.links {
+            total.entry(kind.clone()).or_default().add(c);
+        }
+    }
+    total
 }
 
 impl LiveSnapshot {
-    pub fn of(role: &str, t_s: f64, ledger: &Ledger) -> LiveSnapshot {
+    pub fn of(role: &str, t_s: f64, ledger: &Ledger, links: Option<&LinkModel>) -> LiveSnapshot {
         LiveSnapshot {
+            links: links.map(link_counts).unwrap_or_default(),
             role: role.to_string(),
             t_s,
             sent: MessageClass::ALL
@@ -69,13 +132,13 @@ impl LiveWriter {
         }
     }
 
-    /// Writes the snapshot if one is due.
-    pub fn tick(&mut self, t_s: f64, ledger: &Ledger) {
+    /// Writes the snapshot if one is due, with the counts of the process's radio if it has one.
+    pub fn tick(&mut self, t_s: f64, ledger: &Ledger, links: Option<&LinkModel>) {
         if self.failed || self.last.is_some_and(|t| t.elapsed() < SNAPSHOT_EVERY) {
             return;
         }
         self.last = Some(Instant::now());
-        if let Err(e) = self.write(&LiveSnapshot::of(&self.role, t_s, ledger)) {
+        if let Err(e) = self.write(&LiveSnapshot::of(&self.role, t_s, ledger, links)) {
             tracing::warn!(error = %e, path = %self.path.display(), "cannot write the live snapshot; the live view will miss this process");
             self.failed = true;
         }
@@ -116,10 +179,10 @@ mod tests {
         let mut ledger = Ledger::default();
         ledger.count(MessageClass::SensorActuator, 10);
         let mut w = LiveWriter::new(dir.path(), "vehicle-4");
-        w.tick(1.0, &ledger);
+        w.tick(1.0, &ledger, None);
         ledger.count(MessageClass::SensorActuator, 10);
         // Too soon: the file still holds the first count.
-        w.tick(1.1, &ledger);
+        w.tick(1.1, &ledger, None);
         let all = read_snapshots(dir.path());
         let s = &all["vehicle-4"];
         assert_eq!(
@@ -127,6 +190,7 @@ mod tests {
             (1.0, 1, Some(4))
         );
         assert_eq!(s.total(), 1);
+        assert!(s.links.is_empty(), "no radio, no link counts");
         assert!(!live_dir(dir.path()).join("vehicle-4.json.tmp").exists());
     }
 }

@@ -1,7 +1,7 @@
 //! The live view's model, as pure functions of what the run directory holds: the latest row of
 //! every vehicle from a telemetry tail, the fleet's stage, and message rates from successive
 //! snapshots. No I/O here ([`Dashboard::refresh`] in `mod.rs` does it).
-use super::snapshot::LiveSnapshot;
+use super::snapshot::{fleet_link_counts, LiveLinkCounts, LiveSnapshot};
 use crate::output::tail::LiveRow;
 use std::collections::{BTreeMap, VecDeque};
 
@@ -78,6 +78,8 @@ pub struct Dashboard {
     role_class_rates: BTreeMap<String, BTreeMap<String, f64>>,
     /// Messages per simulated second, by class, whole fleet (the sum over the roles).
     pub class_rates: BTreeMap<String, f64>,
+    /// What the radio did so far, by kind of link, the whole fleet (empty with ideal links).
+    pub link_counts: BTreeMap<String, LiveLinkCounts>,
     /// The run is over (the launcher marked fleet.json finished).
     pub finished: bool,
     /// Where the last refresh stopped reading telemetry.csv.
@@ -146,6 +148,8 @@ impl Dashboard {
             }
         }
         self.class_rates = class_rates;
+        // Counts, not rates: a dead process's last snapshot still says what it offered.
+        self.link_counts = fleet_link_counts(snapshots.values());
     }
 
     /// Messages per simulated second sent by vehicle `id`.
@@ -191,7 +195,48 @@ mod tests {
             ]
             .into_iter()
             .collect(),
+            links: BTreeMap::new(),
         }
+    }
+
+    #[test]
+    fn link_counts_are_every_process_summed_by_kind() {
+        let counts = |offered, delivered, lost, queue_dropped| LiveLinkCounts {
+            offered,
+            delivered,
+            lost,
+            queue_dropped,
+        };
+        let mut coordinator = snap("coordinator", 4.0, 6, 0);
+        coordinator.links = [
+            ("downlink".to_string(), counts(10, 7, 2, 0)),
+            ("uplink".to_string(), counts(20, 15, 4, 0)),
+        ]
+        .into_iter()
+        .collect();
+        let mut vehicle = snap("vehicle-1", 4.0, 0, 8);
+        vehicle.links = [("peer".to_string(), counts(8, 5, 1, 2))]
+            .into_iter()
+            .collect();
+        let mut other = snap("vehicle-2", 4.0, 0, 8);
+        other.links = [("peer".to_string(), counts(4, 2, 1, 0))]
+            .into_iter()
+            .collect();
+        let snaps: BTreeMap<String, LiveSnapshot> = [coordinator, vehicle, other]
+            .into_iter()
+            .map(|s| (s.role.clone(), s))
+            .collect();
+        let mut d = Dashboard::default();
+        d.update(&[], &snaps);
+        assert_eq!(d.link_counts["downlink"], counts(10, 7, 2, 0));
+        assert_eq!(d.link_counts["uplink"], counts(20, 15, 4, 0));
+        assert_eq!(d.link_counts["peer"], counts(12, 7, 2, 2));
+        assert_eq!(d.link_counts["peer"].in_flight(), 1);
+        // A process killed afterwards keeps what it counted: its snapshot stays.
+        d.update(&[row(5.0, 1, "lost", "failsafe")], &snaps);
+        assert_eq!(d.link_counts["peer"].offered, 12);
+        d.update(&[], &BTreeMap::new());
+        assert!(d.link_counts.is_empty(), "no snapshots, no counts");
     }
 
     #[test]

@@ -27,7 +27,8 @@ pub fn draw(frame: &mut Frame, d: &Dashboard) {
     let rows = Layout::default()
         .direction(Direction::Vertical)
         .constraints([
-            Constraint::Length(4),
+            // Room for the radio's line when the run has one.
+            Constraint::Length(if d.link_counts.is_empty() { 4 } else { 5 }),
             Constraint::Length(1),
             Constraint::Min(5),
             Constraint::Length(1),
@@ -90,11 +91,30 @@ fn header(d: &Dashboard) -> Paragraph<'static> {
             .collect();
         format!(" messages per simulated second: {}", parts.join(", "))
     };
-    Paragraph::new(vec![first, Line::from(rates)]).block(
+    let mut lines = vec![first, Line::from(rates)];
+    if !d.link_counts.is_empty() {
+        lines.push(Line::from(radio_line(d)));
+    }
+    Paragraph::new(lines).block(
         Block::default()
             .borders(Borders::BOTTOM)
             .title(" uavbs live "),
     )
+}
+
+/// What the radio did so far, per kind of link (shown only when the run has one).
+pub fn radio_line(d: &Dashboard) -> String {
+    let parts: Vec<String> = d
+        .link_counts
+        .iter()
+        .map(|(kind, c)| {
+            format!(
+                "{kind} {} offered / {} delivered / {} lost / {} dropped",
+                c.offered, c.delivered, c.lost, c.queue_dropped
+            )
+        })
+        .collect();
+    format!(" radio: {}", parts.join(" · "))
 }
 
 fn progress(d: &Dashboard) -> Gauge<'static> {

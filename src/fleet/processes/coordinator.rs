@@ -289,7 +289,8 @@ impl CoordinatorProcess {
         })?;
         self.sent
             .count(MessageClass::Clock, size_of::<ClockAckMsg>());
-        self.live.tick(tick.t_s, &self.sent);
+        self.live
+            .tick(tick.t_s, &self.sent, self.radio.as_ref().map(Radio::model));
         Ok(())
     }
 

@@ -264,7 +264,8 @@ impl VehicleProcess {
         self.commands.send_at(&cmd, cmd.header.send_ns)?;
         self.sent
             .count(MessageClass::SensorActuator, size_of::<CommandMsg>());
-        self.live.tick(state.t_s, &self.sent);
+        self.live
+            .tick(state.t_s, &self.sent, self.radio.as_ref().map(Radio::model));
         Ok(())
     }
 

@@ -466,7 +466,8 @@ impl PlantLink for IpcPlantLink {
         self.tick = tick;
         self.t_s = t_s;
         self.sent.at(t_s);
-        self.live.tick(t_s, &self.sent);
+        // The plant carries no coordination traffic: it has no radio.
+        self.live.tick(t_s, &self.sent, None);
         if let TimeMode::Realtime { speed } = self.mode {
             let start = self.run_started + Duration::from_secs_f64(t_s / speed);
             if let Some(wait) = start.checked_duration_since(Instant::now()) {
