@@ -84,8 +84,12 @@ fn a_seed_gives_the_same_fates_and_telemetry_on_both_engines() {
             "links.preset=telemetry_radio",
             "links.loss.p=0.2",
         ],
+        // Delays reach 4.4 s here: a peer timeout above that keeps every neighbour (a ring that
+        // re-forms over a neighbour taken for lost counts the states in flight to it differently
+        // in the two engines, docs/links.md).
         &[
             "strategy.kind=consensus",
+            "strategy.peer_timeout_s=10",
             "links.latency_ms=300",
             "links.jitter_ms=400",
             "links.loss.p=0.1",
