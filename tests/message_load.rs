@@ -101,18 +101,30 @@ fn compare_flies_every_strategy_over_processes_and_reports_each() {
         rows.len(),
         uavbs::experiments::compare::default_variants().len()
     );
+    // Tidy: snake_case headers with units, numbers only in number columns, empty for missing.
+    assert_eq!(
+        headers.iter().collect::<Vec<_>>(),
+        uavbs::experiments::compare::CSV_COLUMNS
+    );
+    for row in &rows {
+        for (name, value) in headers.iter().zip(row.iter()).skip(1) {
+            match name {
+                "holds_formation" => assert!(value == "true" || value == "false", "{value}"),
+                _ => assert!(
+                    value.is_empty() || value.parse::<f64>().is_ok(),
+                    "{name} = {value:?}"
+                ),
+            }
+        }
+    }
     let holds_limit = uavbs::experiments::compare::HOLDS_FORMATION_MAX_ERROR_M;
     let mut window_samples = Vec::new();
     for row in &rows {
-        let mean: f64 = row[col("formation error mean, join+transfer (m)")]
-            .parse()
-            .unwrap();
-        let max: f64 = row[col("formation error max, join+transfer (m)")]
-            .parse()
-            .unwrap();
-        let samples: u64 = row[col("join+transfer samples")].parse().unwrap();
-        let joined_max: f64 = row[col("error max once joined (m)")].parse().unwrap();
-        let p99: f64 = row[col("coordination latency p99 (µs)")].parse().unwrap();
+        let mean: f64 = row[col("formation_error_mean_m")].parse().unwrap();
+        let max: f64 = row[col("formation_error_max_m")].parse().unwrap();
+        let samples: u64 = row[col("window_samples")].parse().unwrap();
+        let joined_max: f64 = row[col("error_max_once_joined_m")].parse().unwrap();
+        let p99: f64 = row[col("coordination_latency_p99_us")].parse().unwrap();
         assert!(samples > 0, "{}: flew no transfer", &row[0]);
         assert!(
             mean.is_finite() && mean <= max && joined_max <= max && p99 > 0.0,
@@ -120,7 +132,7 @@ fn compare_flies_every_strategy_over_processes_and_reports_each() {
             row
         );
         // A strategy that cannot hold the formation is reported as such, not hidden.
-        let holds = &row[col("holds formation")] == "yes";
+        let holds: bool = row[col("holds_formation")].parse().unwrap();
         assert_eq!(holds, joined_max < holds_limit, "{:?}", row);
         window_samples.push((row[0].to_string(), samples));
     }
@@ -141,23 +153,21 @@ fn compare_flies_every_strategy_over_processes_and_reports_each() {
     );
     for row in &losses {
         // The leader under leader–follower, vehicle 0 otherwise, over processes.
-        let killed = &row[col("vehicle killed")];
+        let killed: u32 = row[col("vehicle_killed")].parse().unwrap();
         let leader = row[0].starts_with("leader");
-        assert!(killed.starts_with("v0"), "{killed}");
-        assert_eq!(killed.contains("(leader)"), leader, "{killed}");
-        let detected: f64 = row[col("detected by the plant after (ms)")]
-            .parse()
-            .unwrap();
+        assert_eq!(killed, 0);
+        assert_eq!(row[col("killed_leader")].parse::<bool>().unwrap(), leader);
+        let detected: f64 = row[col("detected_after_ms")].parse().unwrap();
         assert!(detected > 0.0 && detected < 60_000.0, "{detected}");
-        let joined_max: f64 = row[col("error max once joined (m)")].parse().unwrap();
+        let joined_max: f64 = row[col("error_max_once_joined_m")].parse().unwrap();
         assert_eq!(
-            &row[col("holds formation")] == "yes",
+            row[col("holds_formation")].parse::<bool>().unwrap(),
             joined_max < holds_limit,
             "{:?}",
             row
         );
-        let recovered = &row[col("in order again after (s)")];
-        let answer = &row[col("the neighbours' answer")];
+        let recovered = &row[col("recovered_after_s")];
+        let answer = &row[col("neighbours_answer")];
         if row[0].starts_with("loose coupling") {
             // The paper's strategy re-forms the survivors and serves again.
             assert_eq!(answer, "coordinator re-formed");
@@ -167,7 +177,7 @@ fn compare_flies_every_strategy_over_processes_and_reports_each() {
         } else {
             assert_ne!(answer, "coordinator re-formed", "{:?}", row);
             assert!(
-                recovered == "never" || recovered.parse::<f64>().is_ok(),
+                recovered.is_empty() || recovered.parse::<f64>().is_ok(),
                 "{recovered}"
             );
         }

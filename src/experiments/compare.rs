@@ -8,7 +8,7 @@ use crate::fleet::processes::TimeMode;
 use crate::fleet::run::{run_inprocess, RunError};
 use crate::fleet::scenario::{config_text, ScenarioError};
 use crate::output::run_dir::{claim_output_dir, ExistingOutput, OutputDirError};
-use crate::output::stats::{metres_or_na, FormationFigures, FormationWindow};
+use crate::output::stats::{FormationFigures, FormationWindow};
 use crate::output::summary::Summary;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -97,6 +97,52 @@ pub fn default_variants() -> Vec<Variant> {
 /// the window: the join's error is the distance still to catch up, not the formation's).
 pub const HOLDS_FORMATION_MAX_ERROR_M: f64 = 100.0;
 
+/// One cell of a comparison table: what a person reads (markdown, html) and what a script
+/// reads (the CSV: a plain number, `true`/`false`, or empty where there is no figure).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cell {
+    pub text: String,
+    pub csv: String,
+}
+
+impl Cell {
+    fn text(text: impl Into<String>) -> Cell {
+        let text = text.into();
+        Cell {
+            csv: text.clone(),
+            text,
+        }
+    }
+
+    /// A figure with `decimals` places, or `missing` (text) and empty (CSV) without one.
+    fn number(value: Option<f64>, decimals: usize, missing: &str) -> Cell {
+        match value {
+            Some(v) => Cell::text(format!("{v:.decimals$}")),
+            None => Cell {
+                text: missing.to_string(),
+                csv: String::new(),
+            },
+        }
+    }
+
+    fn metres(value: Option<f64>) -> Cell {
+        Cell::number(value, 2, "n/a")
+    }
+
+    fn count(n: u64) -> Cell {
+        Cell::text(n.to_string())
+    }
+
+    fn flag(value: bool, text: String) -> Cell {
+        Cell {
+            text,
+            csv: value.to_string(),
+        }
+    }
+}
+
+/// The strategy table's columns as a person reads them; [`CSV_COLUMNS`] names the same columns
+/// in comparison.csv.
 pub const COLUMNS: [&str; 11] = [
     "strategy",
     "coordination msgs/vehicle/s",
@@ -111,10 +157,27 @@ pub const COLUMNS: [&str; 11] = [
     "holds formation",
 ];
 
-pub const LOSS_COLUMNS: [&str; 11] = [
+/// comparison.csv's header: snake_case, units in the name.
+pub const CSV_COLUMNS: [&str; 11] = [
+    "strategy",
+    "coordination_msgs_per_vehicle_per_s",
+    "coordination_bytes_per_s",
+    "sensor_actuator_msgs_per_vehicle_per_s",
+    "formation_error_mean_m",
+    "formation_error_max_m",
+    "relative_distance_error_mean_m",
+    "window_samples",
+    "error_max_once_joined_m",
+    "coordination_latency_p99_us",
+    "holds_formation",
+];
+
+pub const LOSS_COLUMNS: [&str; 13] = [
     "strategy",
     "loss",
+    "at (s)",
     "vehicle killed",
+    "the leader",
     "detected by the plant after (ms)",
     "the neighbours' answer",
     "in order again after (s)",
@@ -123,6 +186,23 @@ pub const LOSS_COLUMNS: [&str; 11] = [
     "samples after the loss",
     "error max once joined (m)",
     "holds formation",
+];
+
+/// losses.csv's header. The loss and the vehicle each take two columns there.
+pub const LOSS_CSV_COLUMNS: [&str; 13] = [
+    "strategy",
+    "loss_phase",
+    "loss_at_s",
+    "vehicle_killed",
+    "killed_leader",
+    "detected_after_ms",
+    "neighbours_answer",
+    "recovered_after_s",
+    "error_mean_after_m",
+    "error_max_after_m",
+    "samples_after",
+    "error_max_once_joined_m",
+    "holds_formation",
 ];
 
 /// One variant flown as configured, and once per loss.
@@ -211,11 +291,13 @@ fn holds_formation(s: &Summary) -> bool {
         .is_some_and(|max| max < HOLDS_FORMATION_MAX_ERROR_M)
 }
 
-fn holds_text(s: &Summary) -> String {
-    match holds_formation(s) {
+fn holds_cell(s: &Summary) -> Cell {
+    let holds = holds_formation(s);
+    let text = match holds {
         true => "yes".into(),
         false => format!("no (max error once joined ≥ {HOLDS_FORMATION_MAX_ERROR_M} m)"),
-    }
+    };
+    Cell::flag(holds, text)
 }
 
 /// Position error over the common window from `from_s` on, from a run's telemetry.csv: the
@@ -308,7 +390,7 @@ fn answer_text(loss: &LossRun) -> String {
 }
 
 /// The comparison table, one row per flown variant (pure: summaries in, text cells out).
-pub fn table_rows(results: &[Flown]) -> Vec<Vec<String>> {
+pub fn table_rows(results: &[Flown]) -> Vec<Vec<Cell>> {
     results
         .iter()
         .map(
@@ -327,17 +409,21 @@ pub fn table_rows(results: &[Flown]) -> Vec<Vec<String>> {
                     .filter(|l| l.samples > 0)
                     .map(|l| l.p99 as f64 / 1e3);
                 vec![
-                    v.label.clone(),
-                    format!("{:.4}", coordination.map_or(0.0, |c| c.per_vehicle_per_s)),
-                    format!("{:.1}", coordination.map_or(0.0, |c| c.bytes_per_s)),
-                    format!("{:.2}", sensor.map_or(0.0, |c| c.per_vehicle_per_s)),
-                    metres_or_na(window.mean_position_error_m),
-                    metres_or_na(window.max_position_error_m),
-                    metres_or_na(window.mean_relative_distance_error_m),
-                    window.samples.to_string(),
-                    metres_or_na(transfer_figures(s).max_position_error_m),
-                    p99.map_or("n/a (in process)".to_string(), |v| format!("{v:.1}")),
-                    holds_text(s),
+                    Cell::text(v.label.clone()),
+                    Cell::number(
+                        Some(coordination.map_or(0.0, |c| c.per_vehicle_per_s)),
+                        4,
+                        "",
+                    ),
+                    Cell::number(Some(coordination.map_or(0.0, |c| c.bytes_per_s)), 1, ""),
+                    Cell::number(Some(sensor.map_or(0.0, |c| c.per_vehicle_per_s)), 2, ""),
+                    Cell::metres(window.mean_position_error_m),
+                    Cell::metres(window.max_position_error_m),
+                    Cell::metres(window.mean_relative_distance_error_m),
+                    Cell::count(window.samples),
+                    Cell::metres(transfer_figures(s).max_position_error_m),
+                    Cell::number(p99, 1, "n/a (in process)"),
+                    holds_cell(s),
                 ]
             },
         )
@@ -345,7 +431,7 @@ pub fn table_rows(results: &[Flown]) -> Vec<Vec<String>> {
 }
 
 /// The loss table, one row per loss run (pure).
-pub fn loss_rows(results: &[Flown]) -> Vec<Vec<String>> {
+pub fn loss_rows(results: &[Flown]) -> Vec<Vec<Cell>> {
     let mut rows = Vec::new();
     for flown in results {
         for loss in &flown.losses {
@@ -356,23 +442,22 @@ pub fn loss_rows(results: &[Flown]) -> Vec<Vec<String>> {
                 .iter()
                 .find(|f| f.kind == "kill" && f.id == Some(e.vehicle));
             rows.push(vec![
-                flown.variant.label.clone(),
-                format!("{} ({:.0} s)", e.phase, e.t_s),
-                format!(
-                    "v{}{}",
-                    e.vehicle,
-                    if e.is_leader { " (leader)" } else { "" }
-                ),
-                kill.and_then(|k| k.detected_after_ms)
-                    .map_or("not detected".into(), |ms| format!("{ms:.0}")),
-                answer_text(loss),
-                kill.and_then(|k| k.recovered_after_s)
-                    .map_or("never".into(), |s| format!("{s:.1}")),
-                metres_or_na(loss.after.mean_position_error_m),
-                metres_or_na(loss.after.max_position_error_m),
-                loss.after.samples.to_string(),
-                metres_or_na(transfer_figures(&loss.summary).max_position_error_m),
-                holds_text(&loss.summary),
+                Cell::text(flown.variant.label.clone()),
+                Cell::text(e.phase),
+                Cell::number(Some(e.t_s), 0, ""),
+                Cell {
+                    text: format!("v{}", e.vehicle),
+                    csv: e.vehicle.to_string(),
+                },
+                Cell::flag(e.is_leader, if e.is_leader { "yes" } else { "no" }.into()),
+                Cell::number(kill.and_then(|k| k.detected_after_ms), 0, "not detected"),
+                Cell::text(answer_text(loss)),
+                Cell::number(kill.and_then(|k| k.recovered_after_s), 1, "never"),
+                Cell::metres(loss.after.mean_position_error_m),
+                Cell::metres(loss.after.max_position_error_m),
+                Cell::count(loss.after.samples),
+                Cell::metres(transfer_figures(&loss.summary).max_position_error_m),
+                holds_cell(&loss.summary),
             ]);
         }
     }
@@ -380,14 +465,15 @@ pub fn loss_rows(results: &[Flown]) -> Vec<Vec<String>> {
 }
 
 /// Markdown rendering of the table (printed, and pasted into the README).
-pub fn markdown(columns: &[&str], rows: &[Vec<String>]) -> String {
+pub fn markdown(columns: &[&str], rows: &[Vec<Cell>]) -> String {
     let mut out = format!(
         "| {} |\n|{}\n",
         columns.join(" | "),
         "---|".repeat(columns.len())
     );
     for row in rows {
-        out.push_str(&format!("| {} |\n", row.join(" | ")));
+        let cells: Vec<&str> = row.iter().map(|c| c.text.as_str()).collect();
+        out.push_str(&format!("| {} |\n", cells.join(" | ")));
     }
     out
 }
@@ -502,8 +588,8 @@ pub struct CompareOptions {
 /// What `compare` returns: the strategy table and the loss table, as text cells.
 #[derive(Debug, Clone)]
 pub struct Tables {
-    pub strategies: Vec<Vec<String>>,
-    pub losses: Vec<Vec<String>>,
+    pub strategies: Vec<Vec<Cell>>,
+    pub losses: Vec<Vec<Cell>>,
 }
 
 /// Flies every variant into `out/<n>-<label>/`, and again once per loss into
@@ -615,7 +701,7 @@ fn fly(config: &Config, dir: &Path, ipc: bool, faults: bool) -> Result<Summary, 
     }
 }
 
-fn write_csv(path: &Path, columns: &[&str], rows: &[Vec<String>]) -> Result<(), CompareError> {
+fn write_csv(path: &Path, columns: &[&str], rows: &[Vec<Cell>]) -> Result<(), CompareError> {
     let err = |e: csv::Error| CompareError::Write {
         path: path.to_path_buf(),
         source: e.into(),
@@ -623,7 +709,9 @@ fn write_csv(path: &Path, columns: &[&str], rows: &[Vec<String>]) -> Result<(), 
     let mut writer = csv::Writer::from_path(path).map_err(err)?;
     writer.write_record(columns).map_err(err)?;
     for row in rows {
-        writer.write_record(row).map_err(err)?;
+        writer
+            .write_record(row.iter().map(|c| c.csv.as_str()))
+            .map_err(err)?;
     }
     writer.flush().map_err(|source| CompareError::Write {
         path: path.to_path_buf(),
@@ -643,8 +731,8 @@ pub fn markdown_tables(tables: &Tables) -> String {
 fn write_outputs(out: &Path, tables: &Tables, results: &[Flown]) -> Result<(), CompareError> {
     let io = |path: PathBuf| move |source| CompareError::Write { path, source };
     let rows = &tables.strategies;
-    write_csv(&out.join("comparison.csv"), &COLUMNS, rows)?;
-    write_csv(&out.join("losses.csv"), &LOSS_COLUMNS, &tables.losses)?;
+    write_csv(&out.join("comparison.csv"), &CSV_COLUMNS, rows)?;
+    write_csv(&out.join("losses.csv"), &LOSS_CSV_COLUMNS, &tables.losses)?;
     let md_path = out.join("comparison.md");
     std::fs::write(&md_path, markdown_tables(tables)).map_err(io(md_path))?;
     let svg = cost_vs_error_svg(results)
@@ -655,7 +743,10 @@ fn write_outputs(out: &Path, tables: &Tables, results: &[Flown]) -> Result<(), C
         out,
         "Formation strategies compared",
         &COLUMNS,
-        rows,
+        &rows
+            .iter()
+            .map(|r| r.iter().map(|c| c.text.clone()).collect())
+            .collect::<Vec<Vec<String>>>(),
         &[("cost_vs_error.svg".to_string(), svg)],
     )
     .map_err(|e| CompareError::Figure(format!("writing comparison.html: {e}")))?;
@@ -705,7 +796,10 @@ mod tests {
 
     #[test]
     fn markdown_has_a_row_per_result_and_a_separator() {
-        let md = markdown(&["a", "b"], &[vec!["1".into(), "2".into()]]);
-        assert_eq!(md, "| a | b |\n|---|---|\n| 1 | 2 |\n");
+        let md = markdown(
+            &["a", "b"],
+            &[vec![Cell::text("1"), Cell::number(None, 2, "n/a")]],
+        );
+        assert_eq!(md, "| a | b |\n|---|---|\n| 1 | n/a |\n");
     }
 }

@@ -151,7 +151,8 @@ pub fn sort_peer_losses(losses: &mut [crate::roles::vehicle::PeerLoss]) {
 
 pub fn write_summary(run_dir: &Path, summary: &Summary) -> Result<(), RunError> {
     let path = run_dir.join(SUMMARY_JSON);
-    std::fs::write(&path, summary.to_json()).map_err(io_error(&path))
+    crate::output::atomic::write_atomically(&path, summary.to_json().as_bytes())
+        .map_err(io_error(&path))
 }
 
 /// Flies the whole mission in this process and writes the run directory.

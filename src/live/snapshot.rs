@@ -83,12 +83,10 @@ impl LiveWriter {
 
     fn write(&self, snapshot: &LiveSnapshot) -> std::io::Result<()> {
         std::fs::create_dir_all(self.path.parent().expect("snapshot paths have a parent"))?;
-        let tmp = self.path.with_extension("json.tmp");
-        std::fs::write(
-            &tmp,
-            serde_json::to_vec(snapshot).expect("snapshots serialise"),
-        )?;
-        std::fs::rename(tmp, &self.path)
+        crate::output::atomic::write_atomically(
+            &self.path,
+            &serde_json::to_vec(snapshot).expect("snapshots serialise"),
+        )
     }
 }
 

@@ -1,4 +1,5 @@
 //! The run directory contract: telemetry.csv, summary.json and the statistics behind them.
+pub mod atomic;
 pub mod progress;
 pub mod run_dir;
 pub mod stats;

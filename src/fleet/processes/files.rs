@@ -48,15 +48,7 @@ pub fn read_snapshot(run_dir: &Path, run_id: &str) -> Result<Option<CoordinatorS
     Ok((snapshot.run_id == run_id).then_some(snapshot.state))
 }
 
-/// Writes `bytes` to a temporary file and renames it over `path`, so that a reader (or a
-/// restart after a kill at any moment) sees the old file or the new one, never half of one.
-pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(format!(".tmp{}", std::process::id()));
-    let tmp = PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)
-}
+pub use crate::output::atomic::write_atomically;
 
 /// `RUN_DIR/fleet.json`: a running fleet as the launcher describes it.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

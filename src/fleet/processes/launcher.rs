@@ -40,11 +40,9 @@ const SUPERVISE_INTERVAL: Duration = Duration::from_millis(20);
 /// or torn down right now is never touched).
 const SWEEP_MIN_AGE: Duration = Duration::from_secs(5);
 
-static INTERRUPTED: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_interrupt(_signal: libc::c_int) {
-    INTERRUPTED.store(true, Ordering::SeqCst);
-}
+/// Set by SIGINT/SIGTERM until the launcher's own iceoryx2 node takes the signals over.
+static INTERRUPTED: std::sync::LazyLock<std::sync::Arc<AtomicBool>> =
+    std::sync::LazyLock::new(|| std::sync::Arc::new(AtomicBool::new(false)));
 
 #[derive(Debug, Clone)]
 pub struct LaunchOptions {
@@ -241,16 +239,9 @@ pub fn run_ipc(
         );
     }
     let run_id = new_run_id();
-    // SAFETY: installing a handler that only stores to an atomic is async-signal-safe.
-    unsafe {
-        libc::signal(
-            libc::SIGINT,
-            on_interrupt as *const () as libc::sighandler_t,
-        );
-        libc::signal(
-            libc::SIGTERM,
-            on_interrupt as *const () as libc::sighandler_t,
-        );
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, std::sync::Arc::clone(&INTERRUPTED))
+            .map_err(|e| RunError::Runtime(format!("cannot handle signal {signal}: {e}")))?;
     }
     let scope = RunScope::new(&run_id).map_err(|e| RunError::Runtime(e.to_string()))?;
     let ipc = |e: crate::engine::ipc::IpcError| RunError::Runtime(e.to_string());
@@ -721,7 +712,10 @@ fn record_plant_death(
         summary.faults = read_faults(run_dir);
     }
     summary.faults.push(record);
-    if let Err(e) = std::fs::write(run_dir.join(SUMMARY_JSON), summary.to_json()) {
+    if let Err(e) = crate::output::atomic::write_atomically(
+        &run_dir.join(SUMMARY_JSON),
+        summary.to_json().as_bytes(),
+    ) {
         tracing::warn!(error = %e, "cannot update summary.json");
     }
 }

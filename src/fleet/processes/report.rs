@@ -47,13 +47,12 @@ impl ProcessReport {
     pub fn write(&self, run_dir: &Path) -> std::io::Result<()> {
         let path = report_path(run_dir, &self.role);
         std::fs::create_dir_all(path.parent().expect("report paths have a parent"))?;
-        let tmp = path.with_extension("json.tmp");
-        std::fs::write(
-            &tmp,
-            serde_json::to_string_pretty(self).expect("reports are serialisable"),
-        )?;
-        // Rename so that a reader never sees half a report.
-        std::fs::rename(tmp, path)
+        crate::output::atomic::write_atomically(
+            &path,
+            serde_json::to_string_pretty(self)
+                .expect("reports are serialisable")
+                .as_bytes(),
+        )
     }
 
     pub fn read(run_dir: &Path, role: &str) -> std::io::Result<ProcessReport> {
