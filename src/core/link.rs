@@ -28,6 +28,7 @@ use hdrhistogram::Histogram;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use rustc_hash::FxHashMap;
 use std::collections::{BTreeMap, VecDeque};
 
 /// `[links]`: the radio between the coordinator and the vehicles, and between vehicles.
@@ -609,8 +610,10 @@ pub enum Fate {
 struct Channel {
     rate_bit_s: f64,
     queue_bytes: u64,
-    /// Admitted messages not yet finished: (transmission start, bytes), in order.
+    /// Admitted messages still waiting to start: (transmission start, bytes), in order.
     pending: VecDeque<(f64, u64)>,
+    /// The bytes of `pending`, kept with it so that an offer costs O(1), not O(queue).
+    waiting_bytes: u64,
     free_at_s: f64,
 }
 
@@ -618,21 +621,21 @@ impl Channel {
     /// The transmission interval of a message of `bytes` arriving at `at_s`, or None when the
     /// bytes already waiting leave no room for it.
     fn transmit(&mut self, at_s: f64, bytes: u64) -> Option<(f64, f64)> {
-        while self
-            .pending
-            .front()
-            .is_some_and(|&(start, _)| start <= at_s)
-        {
+        while let Some(&(start, started_bytes)) = self.pending.front() {
+            if start > at_s {
+                break;
+            }
             self.pending.pop_front();
+            self.waiting_bytes -= started_bytes;
         }
-        let waiting: u64 = self.pending.iter().map(|&(_, b)| b).sum();
         let start = self.free_at_s.max(at_s);
-        if start > at_s && waiting + bytes > self.queue_bytes {
+        if start > at_s && self.waiting_bytes + bytes > self.queue_bytes {
             return None;
         }
         let end = start + bytes as f64 * 8.0 / self.rate_bit_s;
         if start > at_s {
             self.pending.push_back((start, bytes));
+            self.waiting_bytes += bytes;
         }
         self.free_at_s = end;
         Some((start, end))
@@ -788,8 +791,9 @@ pub struct LinkModel {
     config: LinksConfig,
     seed: u64,
     channel: Option<Channel>,
-    links: BTreeMap<(Node, Node), LinkState>,
-    stats: BTreeMap<&'static str, ClassLinkStats>,
+    links: FxHashMap<(Node, Node), LinkState>,
+    /// Per class; read out through sorted maps, so the hash order never shows.
+    stats: FxHashMap<&'static str, ClassLinkStats>,
 }
 
 impl LinkModel {
@@ -802,10 +806,11 @@ impl LinkModel {
                 rate_bit_s,
                 queue_bytes: shared.queue_bytes,
                 pending: VecDeque::new(),
+                waiting_bytes: 0,
                 free_at_s: f64::NEG_INFINITY,
             }),
-            links: BTreeMap::new(),
-            stats: BTreeMap::new(),
+            links: FxHashMap::default(),
+            stats: FxHashMap::default(),
         }
     }
 

@@ -9,6 +9,7 @@
 //! a virtual-point update is issued before the control step and may act in its own tick.
 use crate::core::link::{Fate, LinkKind, LinkModel, LinksConfig, LinksSummary, Node, Offer};
 use crate::roles::messages::{PeerStateMsg, VirtualPointMsg};
+use rustc_hash::FxHashMap;
 use std::collections::BTreeMap;
 use std::mem::size_of;
 
@@ -38,7 +39,7 @@ pub struct Radio {
     updates: BTreeMap<u64, Vec<Held>>,
     peers: BTreeMap<u64, Vec<Held>>,
     /// The latest message handed on over each directed link.
-    last: BTreeMap<(Node, Node), (u64, u64)>,
+    last: FxHashMap<(Node, Node), (u64, u64)>,
     /// Delivered after a later message of its link, and refused (a receiver keeps the newest).
     pub out_of_order: u64,
 }
@@ -51,7 +52,7 @@ impl Radio {
             dt_s,
             updates: BTreeMap::new(),
             peers: BTreeMap::new(),
-            last: BTreeMap::new(),
+            last: FxHashMap::default(),
             out_of_order: 0,
         })
     }
@@ -136,7 +137,7 @@ impl Radio {
     /// already handed on is refused.
     fn take(
         on_the_air: &mut BTreeMap<u64, Vec<Held>>,
-        last: &mut BTreeMap<(Node, Node), (u64, u64)>,
+        last: &mut FxHashMap<(Node, Node), (u64, u64)>,
         out_of_order: &mut u64,
         tick: u64,
     ) -> Vec<Held> {
