@@ -109,8 +109,18 @@ pub fn phase_spreads(runs: &[Vec<PhaseBench>]) -> Vec<PhaseSpread> {
 /// at the starts (before the assignment), transit and serving area A, the transfer along the
 /// group path, serving area B, and the whole mission.
 pub fn engine_mission_bench(vehicles: usize, threads: usize) -> Result<Vec<PhaseBench>, RunError> {
-    let mut config =
-        super::fleet::fleet_config(vehicles, 1).map_err(|e| RunError::Runtime(e.to_string()))?;
+    engine_mission_bench_with(vehicles, threads, &[])
+}
+
+/// [`engine_mission_bench`] of the scaled scenario with `overrides` applied (a strategy, a
+/// radio): loose coupling talks only at its events, so only a whole mission shows its radio.
+pub fn engine_mission_bench_with(
+    vehicles: usize,
+    threads: usize,
+    overrides: &[&str],
+) -> Result<Vec<PhaseBench>, RunError> {
+    let mut config = super::fleet::fleet_config_with(vehicles, 1, overrides)
+        .map_err(|e| RunError::Runtime(e.to_string()))?;
     // The mission's own end: the transfer's length and area B's serving time.
     config.scenario.duration_s = None;
     let mut engine = bench_engine_of(&config, threads)?;

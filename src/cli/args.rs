@@ -237,7 +237,7 @@ pub enum BenchCommand {
     /// The in-process engine on the scaled polygon scenario at 10 Hz, telemetry off: ticks/s,
     /// ns per vehicle step, real-time factor.
     #[command(
-        after_help = "Examples:\n  uavbs bench engine --vehicles 10000 --ticks 300\n  uavbs bench engine --vehicles 10000 --mission --repeat 4"
+        after_help = "Examples:\n  uavbs bench engine --vehicles 10000 --ticks 300\n  uavbs bench engine --vehicles 10000 --mission --repeat 4\n  uavbs bench engine --vehicles 10000 --mission --link lte --repeat 2"
     )]
     Engine {
         /// Vehicles of the scaled polygon scenario.
@@ -256,7 +256,8 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=1000))]
         repeat: u64,
         /// Also time the same fleet over this radio (a preset or KEY=VALUE,… over [links],
-        /// as `uavbs compare --link`), alternating ideal and radio runs, and print the cost.
+        /// as `uavbs compare --link`), alternating ideal and radio runs, and print the cost;
+        /// with --mission, phase by phase.
         #[arg(long, value_name = "PRESET|SPEC")]
         link: Option<String>,
         /// With --link: `--set` overrides for both runs (e.g. strategy.kind=consensus).
@@ -383,17 +384,27 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
             repeat,
             link: Some(spec),
             overrides,
-        }) if !mission => {
+        }) => {
             let link =
                 crate::experiments::compare::link_overrides(&spec).map_err(CliError::Usage)?;
-            super::bench::bench_engine_links(
-                vehicles,
-                ticks,
-                threads,
-                repeat as usize,
-                &overrides,
-                &link,
-            )
+            if mission {
+                super::bench::bench_engine_mission_links(
+                    vehicles,
+                    threads,
+                    repeat as usize,
+                    &overrides,
+                    &link,
+                )
+            } else {
+                super::bench::bench_engine_links(
+                    vehicles,
+                    ticks,
+                    threads,
+                    repeat as usize,
+                    &overrides,
+                    &link,
+                )
+            }
         }
         Command::Bench(BenchCommand::Engine {
             vehicles,

@@ -1,6 +1,8 @@
 //! `uavbs bench fleet|engine|ipc`: run a benchmark of `crate::bench` and print its figures.
 use super::CliError;
-use crate::bench::engine::{engine_mission_bench, phase_spreads, PhaseSpread};
+use crate::bench::engine::{
+    engine_mission_bench, engine_mission_bench_with, phase_spreads, PhaseBench, PhaseSpread,
+};
 use crate::bench::ipc::{BenchIpcError, BenchIpcOptions};
 use crate::engine::ipc::WaitMode;
 
@@ -95,6 +97,57 @@ pub fn bench_engine_links(
         link.join(" "),
         (best_radio / best_ideal - 1.0) * 100.0
     );
+    Ok(())
+}
+
+/// `uavbs bench engine --mission --link SPEC`: the whole mission over ideal links and over the
+/// radio, alternating, `repeat` times each; per phase the fastest and median of each and the
+/// cost of the fastest.
+pub fn bench_engine_mission_links(
+    vehicles: usize,
+    threads: usize,
+    repeat: usize,
+    overrides: &[String],
+    link: &[String],
+) -> Result<(), CliError> {
+    let ideal: Vec<&str> = overrides.iter().map(String::as_str).collect();
+    let mut radio = ideal.clone();
+    radio.extend(link.iter().map(String::as_str));
+    let mut ideal_runs: Vec<Vec<PhaseBench>> = Vec::new();
+    let mut radio_runs: Vec<Vec<PhaseBench>> = Vec::new();
+    for _ in 0..repeat.max(1) {
+        ideal_runs.push(engine_mission_bench_with(vehicles, threads, &ideal)?);
+        radio_runs.push(engine_mission_bench_with(vehicles, threads, &radio)?);
+    }
+    println!(
+        "in-process engine, {vehicles} vehicles at 10 Hz, {threads} thread(s), whole mission, \
+         ideal links against {}, alternating, fastest (median) of {} run(s) each, ns per vehicle step:",
+        link.join(" "),
+        ideal_runs.len()
+    );
+    println!(
+        "{:<24} {:>7} {:>16} {:>16} {:>9}",
+        "phase", "ticks", "ideal", "radio", "cost"
+    );
+    for (i, r) in phase_spreads(&ideal_runs)
+        .iter()
+        .zip(phase_spreads(&radio_runs).iter())
+    {
+        let cell = |s: &PhaseSpread| {
+            format!(
+                "{:.0} ({:.0})",
+                s.fastest.ns_per_vehicle_step, s.median_ns_per_vehicle_step
+            )
+        };
+        println!(
+            "{:<24} {:>7} {:>16} {:>16} {:>+8.1}%",
+            i.phase,
+            i.fastest.ticks,
+            cell(i),
+            cell(r),
+            (r.fastest.ns_per_vehicle_step / i.fastest.ns_per_vehicle_step - 1.0) * 100.0
+        );
+    }
     Ok(())
 }
 
