@@ -387,24 +387,15 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
         }) => {
             let link =
                 crate::experiments::compare::link_overrides(&spec).map_err(CliError::Usage)?;
-            if mission {
-                super::bench::bench_engine_mission_links(
-                    vehicles,
-                    threads,
-                    repeat as usize,
-                    &overrides,
-                    &link,
-                )
-            } else {
-                super::bench::bench_engine_links(
-                    vehicles,
-                    ticks,
-                    threads,
-                    repeat as usize,
-                    &overrides,
-                    &link,
-                )
-            }
+            super::bench::bench_engine_links(
+                vehicles,
+                ticks,
+                mission,
+                threads,
+                repeat as usize,
+                &overrides,
+                &link,
+            )
         }
         Command::Bench(BenchCommand::Engine {
             vehicles,

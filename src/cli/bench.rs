@@ -70,19 +70,37 @@ pub fn bench_engine(
     Ok(())
 }
 
+/// The overrides of the ideal run and of the radio run (the same, plus the link's).
+fn ideal_and_radio<'a>(
+    overrides: &'a [String],
+    link: &'a [String],
+) -> (Vec<&'a str>, Vec<&'a str>) {
+    let ideal: Vec<&str> = overrides.iter().map(String::as_str).collect();
+    let radio = ideal
+        .iter()
+        .copied()
+        .chain(link.iter().map(String::as_str))
+        .collect();
+    (ideal, radio)
+}
+
 /// `uavbs bench engine --link SPEC`: the same fleet over ideal links and over the radio,
-/// alternating, `repeat` times each; the fastest of each and what the radio costs.
+/// alternating, `repeat` times each; the fastest of each and what the radio costs. With
+/// `mission`, over the whole mission phase by phase instead of `ticks` ticks.
+#[allow(clippy::too_many_arguments)]
 pub fn bench_engine_links(
     vehicles: usize,
     ticks: u64,
+    mission: bool,
     threads: usize,
     repeat: usize,
     overrides: &[String],
     link: &[String],
 ) -> Result<(), CliError> {
-    let ideal: Vec<&str> = overrides.iter().map(String::as_str).collect();
-    let mut radio = ideal.clone();
-    radio.extend(link.iter().map(String::as_str));
+    let (ideal, radio) = ideal_and_radio(overrides, link);
+    if mission {
+        return bench_mission_links(vehicles, threads, repeat, (&ideal, &radio), link);
+    }
     let (mut best_ideal, mut best_radio) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..repeat.max(1) {
         let a = crate::bench::engine::engine_bench_with(vehicles, ticks, threads, &ideal)?;
@@ -100,24 +118,21 @@ pub fn bench_engine_links(
     Ok(())
 }
 
-/// `uavbs bench engine --mission --link SPEC`: the whole mission over ideal links and over the
-/// radio, alternating, `repeat` times each; per phase the fastest and median of each and the
-/// cost of the fastest.
-pub fn bench_engine_mission_links(
+/// The whole mission over ideal links and over the radio (`runs`: the overrides of each),
+/// alternating, `repeat` times each; per phase the fastest and median of each and the cost of
+/// the fastest.
+fn bench_mission_links(
     vehicles: usize,
     threads: usize,
     repeat: usize,
-    overrides: &[String],
+    (ideal, radio): (&[&str], &[&str]),
     link: &[String],
 ) -> Result<(), CliError> {
-    let ideal: Vec<&str> = overrides.iter().map(String::as_str).collect();
-    let mut radio = ideal.clone();
-    radio.extend(link.iter().map(String::as_str));
     let mut ideal_runs: Vec<Vec<PhaseBench>> = Vec::new();
     let mut radio_runs: Vec<Vec<PhaseBench>> = Vec::new();
     for _ in 0..repeat.max(1) {
-        ideal_runs.push(engine_mission_bench_with(vehicles, threads, &ideal)?);
-        radio_runs.push(engine_mission_bench_with(vehicles, threads, &radio)?);
+        ideal_runs.push(engine_mission_bench_with(vehicles, threads, ideal)?);
+        radio_runs.push(engine_mission_bench_with(vehicles, threads, radio)?);
     }
     println!(
         "in-process engine, {vehicles} vehicles at 10 Hz, {threads} thread(s), whole mission, \

@@ -27,8 +27,8 @@ use crate::core::config::{Problem, Problems};
 use hdrhistogram::Histogram;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 use rustc_hash::FxHashMap;
+use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
 
 /// `[links]`: the radio between the coordinator and the vehicles, and between vehicles.
