@@ -148,6 +148,19 @@ pub struct RunArgs {
     /// and message rates per vehicle), e.g. with --mode realtime --speed 20. q closes it.
     #[arg(long)]
     pub live: bool,
+    /// Record the run as RUN_DIR/run.mcap while it flies (the channels of `uavbs export mcap`).
+    #[arg(long)]
+    pub mcap: bool,
+    /// Serve the same channels live to Foxglove on a WebSocket server at ADDR:PORT while the
+    /// fleet flies (open ws://ADDR:PORT in Foxglove); best with --engine ipc --mode realtime.
+    #[arg(
+        long,
+        value_name = "ADDR:PORT",
+        num_args = 0..=1,
+        default_missing_value = "127.0.0.1:8765",
+        require_equals = false
+    )]
+    pub foxglove: Option<std::net::SocketAddr>,
 }
 
 #[derive(Clone, Copy, ValueEnum, Default)]
@@ -211,6 +224,20 @@ pub enum ExportCommand {
         /// point always).
         #[arg(long, default_value_t = 1.0, value_parser = super::parsers::positive_seconds)]
         every_s: f64,
+    },
+    /// The run as an MCAP file in Foxglove's schemas (Foxglove, Rerun and other MCAP readers):
+    /// per vehicle a frame transform, a pose, a location fix (with `[scenario] origin`) and
+    /// plot series; the scene (virtual points, slots, serving circles, group path); the
+    /// message traffic; a log of stages, assignments and faults.
+    #[command(
+        after_help = "Examples:\n  uavbs export mcap runs/demo\n  uavbs export mcap runs/demo --out demo.mcap"
+    )]
+    Mcap {
+        /// The run directory (the --out of a `uavbs run`).
+        run_dir: PathBuf,
+        /// Where to write. Default: RUN_DIR/run.mcap.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
 }
 
@@ -353,6 +380,8 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
                 threads: a.threads,
                 live: a.live,
                 existing: existing_output(a.force),
+                mcap: a.mcap,
+                foxglove: a.foxglove,
             })
         }
         Command::Report { run_dir } => super::config::report(&run_dir),
@@ -369,6 +398,9 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
                 min_interval_s: every_s,
             },
         ),
+        Command::Export(ExportCommand::Mcap { run_dir, out }) => {
+            super::config::export_mcap(&run_dir, out.as_deref())
+        }
         Command::Live { run_dir } => super::run::live(&run_dir),
         Command::Bench(BenchCommand::Engine {
             vehicles,

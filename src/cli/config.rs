@@ -120,6 +120,26 @@ pub fn export_geojson(
     Ok(())
 }
 
+/// `uavbs export mcap`: writes the run in Foxglove's schemas next to its report (or to `out`).
+pub fn export_mcap(run_dir: &Path, out: Option<&Path>) -> Result<(), CliError> {
+    if !run_dir.is_dir() {
+        return Err(CliError::Usage(format!(
+            "{} is not a directory: pass the run directory of a `uavbs run` (its --out)",
+            run_dir.display()
+        )));
+    }
+    let path = out
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| run_dir.join("run.mcap"));
+    let written = crate::report::foxglove::export_mcap(run_dir, &path).map_err(|e| match e {
+        crate::report::ReportError::Export(message) => CliError::Usage(message),
+        other => CliError::Run(RunError::Runtime(format!("export: {other}"))),
+    })?;
+    let bytes = std::fs::metadata(&written).map_or(0, |m| m.len());
+    println!("{bytes} bytes: {}", written.display());
+    Ok(())
+}
+
 /// `uavbs report RUN_DIR`: figures and report.html from the CSV and JSON alone.
 pub fn report(run_dir: &Path) -> Result<(), CliError> {
     if !run_dir.is_dir() {

@@ -36,6 +36,64 @@ pub struct RunOptions {
     pub live: bool,
     /// What to do when the run directory already holds files.
     pub existing: ExistingOutput,
+    /// Record RUN_DIR/run.mcap while the run goes on.
+    pub mcap: bool,
+    /// Serve the run live on a Foxglove WebSocket server at this address.
+    pub foxglove: Option<std::net::SocketAddr>,
+}
+
+/// The Foxglove channels of a running run, fed from its run directory on their own thread.
+struct FoxgloveThread {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: std::thread::JoinHandle<Result<Option<PathBuf>, crate::report::ReportError>>,
+}
+
+impl FoxgloveThread {
+    fn start(
+        config: &crate::core::config::Config,
+        run_dir: &Path,
+        options: &RunOptions,
+    ) -> Result<Option<FoxgloveThread>, CliError> {
+        use crate::report::foxglove::{follow_run, FoxglovePublisher, FoxgloveSinks};
+        if !options.mcap && options.foxglove.is_none() {
+            return Ok(None);
+        }
+        std::fs::create_dir_all(run_dir).map_err(io_error(run_dir))?;
+        let sinks = FoxgloveSinks {
+            mcap: options.mcap.then(|| run_dir.join("run.mcap")),
+            websocket: options.foxglove,
+        };
+        let publisher = FoxglovePublisher::open(config, &sinks).map_err(|e| match e {
+            crate::report::ReportError::Export(message) => CliError::Usage(message),
+            other => CliError::Run(RunError::Runtime(format!("foxglove: {other}"))),
+        })?;
+        if let (Some(address), Some(port)) = (options.foxglove, publisher.websocket_port()) {
+            println!(
+                "foxglove: serving on ws://{}:{port} (Foxglove: Open connection)",
+                address.ip()
+            );
+        }
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (dir, flag) = (run_dir.to_path_buf(), stop.clone());
+        let thread = std::thread::Builder::new()
+            .name("foxglove".into())
+            .spawn(move || follow_run(publisher, &dir, &flag))
+            .map_err(|e| RunError::Runtime(format!("cannot start the Foxglove thread: {e}")))?;
+        Ok(Some(FoxgloveThread { stop, thread }))
+    }
+
+    /// Publishes the rest of the run and closes the file and the server.
+    fn finish(self) -> Result<Option<PathBuf>, CliError> {
+        self.stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        match self.thread.join() {
+            Ok(result) => {
+                result.map_err(|e| CliError::Run(RunError::Runtime(format!("foxglove: {e}"))))
+            }
+            Err(_) => Err(CliError::Run(RunError::Runtime(
+                "foxglove: the publishing thread panicked".into(),
+            ))),
+        }
+    }
 }
 
 /// The live view running on its own thread beside the launcher.
@@ -163,12 +221,13 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
             ))
         }
     };
+    let foxglove = FoxgloveThread::start(&config, &run_dir, options)?;
     let summary = match options.engine {
         // A fault schedule needs the fault-aware in-process link; without one the plain engine.
         EngineChoice::InProcess if !config.faults.is_empty() => {
-            run_inprocess_with_faults(&config, &run_dir)?
+            run_inprocess_with_faults(&config, &run_dir)
         }
-        EngineChoice::InProcess => run_inprocess_threads(&config, &run_dir, options.threads)?,
+        EngineChoice::InProcess => run_inprocess_threads(&config, &run_dir, options.threads),
         EngineChoice::Processes { mode, wait } => {
             let outcome = run_ipc(
                 &config,
@@ -192,9 +251,15 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
                     }
                 }
             }
-            outcome.map_err(|e| explain_full_disk(&run_dir, e))?
+            outcome.map_err(|e| explain_full_disk(&run_dir, e))
         }
     };
+    // The recording is closed (and the server stopped) whether or not the run succeeded.
+    let recorded = foxglove.map(FoxgloveThread::finish).transpose();
+    let summary = summary?;
+    if let Some(Some(path)) = recorded? {
+        println!("mcap: {}", path.display());
+    }
     if summary.engine == "ipc" {
         let m = &summary.messages;
         println!(

@@ -563,11 +563,12 @@ pub enum CompareError {
 }
 
 impl CompareError {
-    /// 2 for a scenario that cannot work, 1 for a run or an output that failed.
+    /// 2 for what the user must change (the scenario, or an --out where the reports cannot
+    /// be written), 1 for a run or a figure that failed.
     pub fn exit_code(&self) -> u8 {
         match self {
-            CompareError::Scenario(_) | CompareError::Config(_) => 2,
-            CompareError::Run(_) | CompareError::Write { .. } | CompareError::Figure(_) => 1,
+            CompareError::Scenario(_) | CompareError::Config(_) | CompareError::Write { .. } => 2,
+            CompareError::Run(_) | CompareError::Figure(_) => 1,
             CompareError::Output(e) => e.exit_code(),
         }
     }
@@ -749,7 +750,10 @@ fn write_outputs(out: &Path, tables: &Tables, results: &[Flown]) -> Result<(), C
             .collect::<Vec<Vec<String>>>(),
         &[("cost_vs_error.svg".to_string(), svg)],
     )
-    .map_err(|e| CompareError::Figure(format!("writing comparison.html: {e}")))?;
+    .map_err(|e| match e {
+        crate::report::ReportError::Io { path, source } => CompareError::Write { path, source },
+        other => CompareError::Figure(format!("writing comparison.html: {other}")),
+    })?;
     Ok(())
 }
 
@@ -773,6 +777,25 @@ fn slug(label: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reports_that_cannot_be_written_name_the_file_and_exit_2() {
+        let tmp = tempfile::tempdir().unwrap();
+        let gone = tmp.path().join("removed");
+        let tables = Tables {
+            strategies: Vec::new(),
+            losses: Vec::new(),
+        };
+        let error = write_outputs(&gone, &tables, &[]).unwrap_err();
+        assert!(matches!(error, CompareError::Write { .. }), "{error}");
+        let text = error.to_string();
+        assert!(
+            text.contains(&gone.join("comparison.csv").display().to_string()),
+            "{text}"
+        );
+        assert!(text.contains("--out DIR"), "{text}");
+        assert_eq!(error.exit_code(), 2);
+    }
 
     #[test]
     fn slugs_are_file_names() {

@@ -9,6 +9,7 @@
 pub mod analysis;
 pub mod data;
 pub mod figures;
+pub mod foxglove;
 pub mod geojson;
 pub mod html;
 pub mod series;

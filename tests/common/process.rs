@@ -27,6 +27,11 @@ impl Guard {
         }
     }
 
+    /// The child's stdout, to read while it runs (then `wait_output` returns none of it).
+    pub fn take_stdout(&mut self) -> std::process::ChildStdout {
+        self.0.as_mut().unwrap().stdout.take().unwrap()
+    }
+
     pub fn pid(&self) -> u32 {
         self.0.as_ref().unwrap().id()
     }
