@@ -455,8 +455,8 @@ impl FoxglovePublisher {
                 timestamp: Some(timestamp(row.t_s)),
                 parent_frame_id: "world".into(),
                 child_frame_id: frame,
-                translation: Some(position.clone()),
-                rotation: Some(rotation.clone()),
+                translation: Some(position),
+                rotation: Some(rotation),
             },
             time,
         );
