@@ -157,8 +157,7 @@ pub struct RunArgs {
         long,
         value_name = "ADDR:PORT",
         num_args = 0..=1,
-        default_missing_value = "127.0.0.1:8765",
-        require_equals = false
+        default_missing_value = "127.0.0.1:8765"
     )]
     pub foxglove: Option<std::net::SocketAddr>,
 }
