@@ -273,8 +273,7 @@ fn a_fleet_of_processes_is_served_live_to_a_foxglove_client_and_recorded() {
         &[
             "--no-report",
             "--mcap",
-            "--foxglove",
-            "127.0.0.1:0",
+            "--foxglove=127.0.0.1:0",
             "--out",
             dir.to_str().unwrap(),
         ],

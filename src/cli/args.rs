@@ -153,10 +153,13 @@ pub struct RunArgs {
     pub mcap: bool,
     /// Serve the same channels live to Foxglove on a WebSocket server at ADDR:PORT while the
     /// fleet flies (open ws://ADDR:PORT in Foxglove); best with --engine ipc --mode realtime.
+    /// Alone it serves 127.0.0.1:8765; another address goes after `=` (`--foxglove=ADDR:PORT`),
+    /// so that a scenario file after the flag stays a scenario file.
     #[arg(
         long,
         value_name = "ADDR:PORT",
         num_args = 0..=1,
+        require_equals = true,
         default_missing_value = "127.0.0.1:8765"
     )]
     pub foxglove: Option<std::net::SocketAddr>,
@@ -533,6 +536,22 @@ mod tests {
     #[test]
     fn the_command_line_is_well_formed() {
         Cli::command().debug_assert();
+    }
+
+    /// `--foxglove` takes its address only after `=`: a scenario file after it stays the file.
+    #[test]
+    fn foxglove_takes_an_address_only_after_an_equals_sign() {
+        let run = |args: &[&str]| match Cli::try_parse_from(args).expect("parses").command {
+            Some(Command::Run(a)) => (a.config, a.foxglove),
+            _ => panic!("not a run"),
+        };
+        let (config, served) = run(&["uavbs", "run", "--foxglove", "config/paper-hexagon.toml"]);
+        assert_eq!(config, Some(PathBuf::from("config/paper-hexagon.toml")));
+        assert_eq!(served, Some("127.0.0.1:8765".parse().unwrap()));
+        let (config, served) = run(&["uavbs", "run", "--foxglove=0.0.0.0:9000"]);
+        assert_eq!(config, None);
+        assert_eq!(served, Some("0.0.0.0:9000".parse().unwrap()));
+        assert_eq!(run(&["uavbs", "run"]).1, None);
     }
 
     /// Every argument and every value of an argument says what it is for, and every command

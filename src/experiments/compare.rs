@@ -810,7 +810,7 @@ mod tests {
             strategies: Vec::new(),
             losses: Vec::new(),
         };
-        let error = write_outputs(&gone, &tables, &[]).unwrap_err();
+        let error = write_outputs(&gone, &tables, &[], Vec::new()).unwrap_err();
         assert!(matches!(error, CompareError::Write { .. }), "{error}");
         let text = error.to_string();
         assert!(
