@@ -108,8 +108,9 @@ fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, Assi
     Ok(col_for_row)
 }
 
-/// A square problem in local order: first from the nearest-neighbour graph under a work
-/// budget, then, if that runs out, from a subsample's duals. Returns the column of each row.
+/// A square problem in local order: where [`cold_start_promising`] says so, first from the
+/// nearest-neighbour graph under a work budget; then, or if that runs out, from a subsample's
+/// duals. Returns the column of each row.
 fn solve_square(
     rows: &[Vec2],
     cols: &[Vec2],
@@ -117,13 +118,66 @@ fn solve_square(
 ) -> Result<Vec<usize>, AssignmentError> {
     // Where nearest neighbours are nearly the answer (ties on a grid, short legs) the cold
     // start finishes within a few certificate checks, far sooner than the warm start's
-    // recursion; elsewhere it is abandoned early and costs a fraction of the warm start.
-    let budget = COLD_ATTEMPT_WORK_PER_PAIR * rows.len() * cols.len();
+    // recursion; elsewhere it is not tried, or abandoned once its searches grow long.
+    if !cold_start_promising(rows, cols) {
+        return Ok(solve_warm(rows, cols, stats)?.col_for_row);
+    }
     let adjacency = nearest_neighbour_graph(rows, cols);
+    let graph_edges: usize = adjacency.iter().map(Vec::len).sum();
+    let budget = WorkBudget {
+        pairs: COLD_ATTEMPT_WORK_PER_PAIR * rows.len() * cols.len(),
+        search_edges: COLD_ATTEMPT_SEARCH_EDGES_PER_GRAPH_EDGE * graph_edges,
+    };
     match solve_from_graph(rows, cols, adjacency, None, budget, stats)? {
         Some(state) => Ok(state.col_for_row),
         None => Ok(solve_warm(rows, cols, stats)?.col_for_row),
     }
+}
+
+/// Points sampled from each side by [`cold_start_promising`].
+const COLD_TEST_SAMPLE: usize = 64;
+
+/// Whether the nearest-neighbour start is worth trying: only where a vehicle's nearest slot is
+/// typically no farther than the slots are from each other (grids, interleaved sets) can the
+/// nearest neighbours hold the answer; where the fleet stands apart from the slots (bases,
+/// clusters, rings around them) the attempt only costs, the nearest-neighbour graph alone up to
+/// a third of the solve (a ring of slots around the fleet makes every query cross the ring).
+/// Compares medians over a strided sample of each side, each distance found by a pass over the
+/// slots, so it costs `2 · COLD_TEST_SAMPLE` passes.
+fn cold_start_promising(rows: &[Vec2], cols: &[Vec2]) -> bool {
+    let col_points = PointColumns::new(cols);
+    let nearest_col = |p: Vec2, skip: usize| {
+        col_points
+            .x
+            .iter()
+            .zip(&col_points.y)
+            .enumerate()
+            .filter(|&(j, _)| j != skip)
+            .fold(f64::INFINITY, |best, (_, (&x, &y))| best.min(distance(p, x, y)))
+    };
+    let median = |mut values: Vec<f64>| {
+        let middle = values.len() / 2;
+        values.select_nth_unstable_by(middle, f64::total_cmp);
+        values[middle]
+    };
+    if cols.len() < 2 {
+        return true;
+    }
+    let row_stride = rows.len().div_ceil(COLD_TEST_SAMPLE).max(1);
+    let col_stride = cols.len().div_ceil(COLD_TEST_SAMPLE).max(1);
+    let row_to_col = median(
+        rows.iter()
+            .step_by(row_stride)
+            .map(|&p| nearest_col(p, usize::MAX))
+            .collect(),
+    );
+    let col_to_col = median(
+        (0..cols.len())
+            .step_by(col_stride)
+            .map(|j| nearest_col(cols[j], j))
+            .collect(),
+    );
+    row_to_col <= col_to_col
 }
 
 /// [`solve_rows_into_cols`] on points already in a local order, from the nearest-neighbour
@@ -143,8 +197,24 @@ fn solve_cold(
     stats: &mut SolveStats,
 ) -> Result<SapState, AssignmentError> {
     let adjacency = nearest_neighbour_graph(rows, cols);
-    solve_from_graph(rows, cols, adjacency, None, usize::MAX, stats)?
+    solve_from_graph(rows, cols, adjacency, None, WorkBudget::UNLIMITED, stats)?
         .ok_or_else(|| AssignmentError::SolverFailed("unlimited solve ran out of work".into()))
+}
+
+/// How much a solve may do before it gives up (see `SolveStats::pairs_examined`).
+#[derive(Debug, Clone, Copy)]
+struct WorkBudget {
+    /// Pairs examined in all: search edges, certificate and widening pairs.
+    pairs: usize,
+    /// Graph edges scanned by the augmenting-path searches alone.
+    search_edges: usize,
+}
+
+impl WorkBudget {
+    const UNLIMITED: WorkBudget = WorkBudget {
+        pairs: usize::MAX,
+        search_edges: usize::MAX,
+    };
 }
 
 /// Each row's `NEAREST_COLS` nearest columns and each column's `NEAREST_ROWS` nearest rows, as
@@ -175,6 +245,12 @@ fn nearest_neighbour_graph(rows: &[Vec2], cols: &[Vec2]) -> Vec<Vec<u32>> {
 /// The cold attempt of a square problem may examine this many pairs per vehicle–slot pair
 /// before it gives way to the warm start (which costs about three per pair and level).
 const COLD_ATTEMPT_WORK_PER_PAIR: usize = 2;
+/// The cold attempt's searches may scan this many edges per edge of the nearest-neighbour
+/// graph. Where that graph is nearly the answer (grids with ties: about 1.1 per edge at 1000
+/// and 4000 points) the searches are short; elsewhere (clusters, rings, lines, uniform points)
+/// they run to 25 and more per edge and cost up to half the whole solve before the attempt
+/// gives up, so it stops here instead.
+const COLD_ATTEMPT_SEARCH_EDGES_PER_GRAPH_EDGE: usize = 2;
 
 /// Square problems (in local order) with more rows than this start from duals solved on a
 /// subsample (`solve_warm`); smaller ones, the bottom of the recursion, are solved cold,
@@ -253,6 +329,7 @@ fn solve_warm(
         adjacency.push(list);
     }
     let row_points = PointColumns::new(rows);
+
     for (c, q) in cols.iter().enumerate() {
         for (h, ((&x, &y), &u)) in reduced
             .iter_mut()
@@ -269,7 +346,7 @@ fn solve_warm(
         list.dedup();
     }
     stats.warm_starts += 1;
-    solve_from_graph(rows, cols, adjacency, Some(v), usize::MAX, stats)?
+    solve_from_graph(rows, cols, adjacency, Some(v), WorkBudget::UNLIMITED, stats)?
         .ok_or_else(|| AssignmentError::SolverFailed("unlimited solve ran out of work".into()))
 }
 
@@ -328,7 +405,7 @@ fn solve_from_graph(
     cols: &[Vec2],
     mut adjacency: Vec<Vec<u32>>,
     mut initial_col_dual: Option<Vec<f64>>,
-    work_budget: usize,
+    work_budget: WorkBudget,
     stats: &mut SolveStats,
 ) -> Result<Option<SapState>, AssignmentError> {
     let start_work = stats.pairs_examined;
@@ -359,7 +436,9 @@ fn solve_from_graph(
         }
         let mut stuck = None;
         let budget_left = |state: &SapState, stats: &SolveStats| {
-            stats.pairs_examined - start_work + earlier_edges + state.edges_scanned <= work_budget
+            let search_edges = earlier_edges + state.edges_scanned;
+            search_edges <= work_budget.search_edges
+                && stats.pairs_examined - start_work + search_edges <= work_budget.pairs
         };
         for r in 0..n {
             if state.col_for_row[r] == NONE && !state.augment(&graph, r) {
@@ -673,10 +752,18 @@ impl PointGrid {
                 }
             }
             if found.len() >= k {
-                found.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+                if found.len() > k {
+                    found.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+                    // Only the k nearest so far can be among the k nearest of all: dropping
+                    // the rest keeps each later selection to k plus one ring's new points
+                    // (a query far from every point, such as the centre of a ring of slots,
+                    // crosses many rings before it stops).
+                    found.truncate(k);
+                }
+                let kth = found.iter().fold(0.0_f64, |a, p| a.max(p.0));
                 // Every point of ring `ring + 1` or beyond is at least `ring · cell` away.
                 let bound = ring as f64 * self.cell;
-                if found[k - 1].0 <= bound * bound {
+                if kth <= bound * bound {
                     break;
                 }
             }
@@ -832,6 +919,29 @@ mod tests {
             );
             assert_optimal(rows, cols, &col_for_row, family.name());
         }
+    }
+
+    #[test]
+    fn cold_start_is_tried_only_where_slots_are_near_the_vehicles() {
+        use crate::core::assignment::families::InstanceFamily;
+        for (family, promising) in [
+            (InstanceFamily::GridHalfShift, true),
+            (InstanceFamily::OneBaseToRing, false),
+            (InstanceFamily::FiveClustersToRing, false),
+            (InstanceFamily::ThreeClustersToHexagon, false),
+        ] {
+            let instance = family.instance(500, 2);
+            assert_eq!(
+                cold_start_promising(&instance.positions, &instance.slots),
+                promising,
+                "{}",
+                family.name()
+            );
+        }
+        // Vehicles on the slots themselves: the nearest slot is at distance 0.
+        let points: Vec<Vec2> = (0..40).map(|i| vec2(i as f64 * 3.0, 0.0)).collect();
+        assert!(cold_start_promising(&points, &points));
+        assert!(cold_start_promising(&points[..1], &points[..1]));
     }
 
     #[test]
