@@ -153,7 +153,9 @@ fn cold_start_promising(rows: &[Vec2], cols: &[Vec2]) -> bool {
             .zip(&col_points.y)
             .enumerate()
             .filter(|&(j, _)| j != skip)
-            .fold(f64::INFINITY, |best, (_, (&x, &y))| best.min(distance(p, x, y)))
+            .fold(f64::INFINITY, |best, (_, (&x, &y))| {
+                best.min(distance(p, x, y))
+            })
     };
     let median = |mut values: Vec<f64>| {
         let middle = values.len() / 2;

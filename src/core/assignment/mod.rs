@@ -20,14 +20,20 @@
 //!   over a heap) and proves the result optimal for the complete problem with the dual
 //!   variables (no pair may have a negative reduced cost); pairs that fail join the graph and
 //!   the solve resumes. A square problem is first tried from the nearest-neighbours graph and
-//!   zero duals under a work budget (enough where the legs are short against the spacing, as on
-//!   grids); past the budget it solves every second point of each side (recursively) and starts
-//!   from those duals, with each vehicle's graph made of the slots of smallest reduced cost:
-//!   nearest neighbours alone fail where the legs are long against the spacing of the points (a
-//!   fleet leaving a few bases, points on lines). Rectangular problems start from the nearest
-//!   neighbours and zero duals. Measured against scipy on ten instance families (uniform,
-//!   clusters to rings, polygons and lattices, lines, curves, grids with ties, mixed scales) in
-//!   `bench/runs/2026-12-18-vm-assignment.md`.
+//!   zero duals, but only where a sampled vehicle's nearest slot is typically no farther than the
+//!   slots are from each other (grids, interleaved sets), and only while its searches stay short
+//!   (2 edges scanned per graph edge) and its work under 2 pairs per vehicle–slot pair; otherwise
+//!   it solves every second point of each side (recursively) and starts from those duals, with
+//!   each vehicle's graph made of the slots of smallest reduced cost: nearest neighbours alone
+//!   fail where the legs are long against the spacing of the points (a fleet leaving a few
+//!   bases, points on lines). Rectangular problems start from the nearest neighbours and zero
+//!   duals. Measured against scipy on ten instance families (uniform, clusters to rings,
+//!   polygons and lattices, lines, curves, grids with ties, mixed scales) in
+//!   `bench/runs/2026-12-22-vm-assignment.md`: at N = 1000 at most 0.7× scipy's time on every
+//!   family (summed over seeds; one base to a ring 0.47–0.90× per instance), at N = 4000 too
+//!   except where the costs are near ties (one base to a ring 0.71×, mixed scales 0.97×); at
+//!   N = 10,000 under 10 s only on uniform points, the curve and the half-shifted grid (10–21 s
+//!   on the others, over a minute on mixed scales).
 //! - `Fast` (the default): `Lsap` up to about 200 × 200 pairs, `Sparse` above.
 //!
 //! Solvers can differ only in which of several equally good assignments they return.
