@@ -3,6 +3,7 @@
 pub mod airframe;
 pub mod assignment;
 pub mod config;
+pub mod deployment;
 pub mod energy;
 pub mod error_feedback;
 pub mod faults;

@@ -1,5 +1,6 @@
 //! The messages the roles exchange. Fixed-size `#[repr(C)]` so that the iceoryx2 runtime sends
-//! them zero-copy; the in-process engine passes the very same structs.
+//! them zero-copy; the in-process engine passes the very same structs; across hosts they are
+//! serialised field by field in declaration order, little-endian (`src/engine/net/wire.rs`).
 //!
 //! Who sends what:
 //! - plant → vehicle i: [`StateMsg`] (its onboard navigation sensor), every tick;
@@ -9,6 +10,7 @@
 use crate::core::geometry::{vec2, Turn, Vec2};
 use crate::core::mission::{Stage, VpLaw};
 use iceoryx2::prelude::ZeroCopySend;
+use serde::{Deserialize, Serialize};
 
 /// Set in `flags` of the plant's last clock and state messages: the run is over, exit.
 pub const FLAG_END_OF_RUN: u32 = 1;
@@ -20,7 +22,7 @@ pub const PROTOCOL_VERSION: u32 = 1;
 pub const PLANT_ID: u32 = u32::MAX;
 pub const COORDINATOR_ID: u32 = u32::MAX - 1;
 
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct Header {
     pub version: u32,
@@ -47,7 +49,7 @@ impl Header {
 }
 
 /// The vehicle's own state as its navigation sensor reports it.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct StateMsg {
     pub header: Header,
@@ -76,7 +78,7 @@ impl StateMsg {
 
 /// The controller's output for one tick: actuator demands and what it computed on the way.
 /// (Default: protocol version 0, which every receiver refuses; a placeholder for buffers.)
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct CommandMsg {
     pub header: Header,
@@ -99,7 +101,7 @@ pub const LAW_TRACK: u32 = 3;
 pub const LAW_FOLLOW: u32 = 4;
 
 /// A virtual-point update: the law a vehicle's virtual point follows from now on.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct VirtualPointMsg {
     pub header: Header,
@@ -236,7 +238,7 @@ impl VirtualPointMsg {
 }
 
 /// The plant tells the coordinator which tick is about to be simulated.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct ClockMsg {
     pub header: Header,
@@ -246,7 +248,7 @@ pub struct ClockMsg {
 }
 
 /// The coordinator has published every virtual-point update for this tick.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct ClockAckMsg {
     pub header: Header,
@@ -344,7 +346,7 @@ mod tests {
 
 /// A process announces that its ports are open (sent until the plant starts the run, so that
 /// the order in which processes start does not matter).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct ReadyMsg {
     pub header: Header,
@@ -355,7 +357,7 @@ pub struct ReadyMsg {
 
 /// A vehicle's state as it tells its peers (baseline strategies only: the tight virtual
 /// structure's position reports to the coordinator, the leader's broadcast, consensus exchanges).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct PeerStateMsg {
     pub header: Header,
@@ -401,7 +403,7 @@ pub const FLEET_VEHICLE_REJOINED: u32 = 2;
 /// The plant tells the coordinator that the fleet changed (sent just before a clock, which the
 /// plant then sends even if the coordinator did not ask for that tick). Re-sent until a clock
 /// after it is acknowledged, so the coordinator must treat repeats as no-ops.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct FleetEventMsg {
     pub header: Header,
@@ -415,7 +417,7 @@ pub struct FleetEventMsg {
 /// A restarted process (vehicle, or the coordinator with [`COORDINATOR_ID`]) announces itself
 /// to the plant, repeatedly until it hears from the plant. Unlike [`ReadyMsg`] it means "a new
 /// incarnation of this role is waiting to be taken back".
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct RejoinMsg {
     pub header: Header,
@@ -440,7 +442,7 @@ pub const LAUNCHER_ID: u32 = u32::MAX - 3;
 
 /// A request to the launcher (from the plant's fault schedule or from `uavbs fault`), or the
 /// launcher's report that it carried one out (then `done_ns` and `status` are set).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct ControlMsg {
     pub header: Header,

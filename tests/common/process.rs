@@ -7,6 +7,11 @@ use std::time::{Duration, Instant};
 pub struct Guard(Option<Child>);
 
 impl Guard {
+    /// Spawns `command` (its output as the command sets it), killed when the guard drops.
+    pub fn spawn(command: &mut Command) -> Guard {
+        Guard(Some(command.spawn().expect("the child process starts")))
+    }
+
     /// Waits for the child's exit and output; kills it and fails the test after `timeout`.
     pub fn wait_output(mut self, timeout: Duration) -> Output {
         let mut child = self.0.take().unwrap();

@@ -36,6 +36,10 @@ pub struct Config {
     /// What the run writes (`[output]`, see [`OutputConfig`](super::OutputConfig)).
     #[serde(default)]
     pub output: super::OutputConfig,
+    /// The machines a fleet across hosts runs on (`[deployment]`, see
+    /// [`crate::core::deployment`]). Default: none, every role on one host.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deployment: Option<crate::core::deployment::Deployment>,
 }
 
 /// `[scenario]`: the run's name, seed, duration and place on the Earth.

@@ -103,6 +103,9 @@ pub(super) fn check(config: &Config) -> Problems {
     }
     config.faults.check("faults", vehicles, c.dt_s, &mut p);
     config.links.check("links", &mut p);
+    if let Some(deployment) = &config.deployment {
+        deployment.check("deployment", vehicles, &mut p);
+    }
     if !p.has_errors() {
         check_run_length(config, vehicles, &mut p);
     }

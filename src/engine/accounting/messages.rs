@@ -31,6 +31,10 @@ pub struct ClassCount {
     pub count: u64,
     pub bytes: u64,
     pub lost: u64,
+    /// Bytes put on the network for the messages that crossed hosts (frame header included);
+    /// 0 for messages that stayed on one host.
+    #[serde(default)]
+    pub wire_bytes: u64,
 }
 
 /// Bins of [`RateBins`] a run may fill before they are merged pairwise (width doubled).
@@ -177,6 +181,12 @@ impl Ledger {
         }
     }
 
+    /// Counts one message that crossed hosts: as [`Ledger::count`], plus its `wire_bytes`.
+    pub fn count_on_wire(&mut self, class: MessageClass, bytes: usize, wire_bytes: usize) {
+        self.count(class, bytes);
+        self.counts[class as usize].wire_bytes += wire_bytes as u64;
+    }
+
     #[cold]
     fn count_slow(&mut self, class: MessageClass) {
         self.count_slow_n(class, 1);
@@ -214,6 +224,7 @@ impl Ledger {
             a.count += b.count;
             a.bytes += b.bytes;
             a.lost += b.lost;
+            a.wire_bytes += b.wire_bytes;
         }
         self.rate.merge(&other.rate);
         // Coarsening may have moved the current bin.
@@ -229,6 +240,13 @@ pub struct ClassSummary {
     pub per_vehicle_per_s: f64,
     pub bytes_per_s: f64,
     pub lost: u64,
+    /// Bytes on the network for messages that crossed hosts (absent when none did).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub wire_bytes: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 impl Ledger {
@@ -261,6 +279,7 @@ impl Ledger {
                         per_vehicle_per_s: per(c.count),
                         bytes_per_s,
                         lost: c.lost,
+                        wire_bytes: c.wire_bytes,
                     },
                 )
             })

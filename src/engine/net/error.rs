@@ -1,0 +1,45 @@
+//! The one error type of the cross-host transport boundary.
+
+/// Everything that can go wrong between a role and Zenoh. Each message names the field or key
+/// involved, the value, and what to do about it.
+#[derive(Debug, thiserror::Error)]
+pub enum NetError {
+    /// A run id, role or channel name that cannot become part of a key expression (the same
+    /// rules as the local transport's names).
+    #[error(transparent)]
+    Name(#[from] crate::engine::ipc::IpcError),
+
+    /// A listen or connect endpoint that is not one of the transports this build has.
+    #[error("{field} endpoint {value:?} is not supported: {fix}")]
+    Endpoint {
+        /// `listen` or `connect`.
+        field: &'static str,
+        /// The rejected endpoint.
+        value: String,
+        /// What would have been accepted.
+        fix: String,
+    },
+
+    /// Zenoh refused an operation (opening the session, declaring a publisher, subscriber or
+    /// liveliness token, sending).
+    #[error("zenoh could not {action} {key:?}: {detail}")]
+    Zenoh {
+        /// What was attempted ("open a session for", "declare a publisher on", ...).
+        action: &'static str,
+        /// The key expression (or role) involved.
+        key: String,
+        /// Zenoh's message.
+        detail: String,
+    },
+}
+
+/// Results of the cross-host transport.
+pub type Result<T> = std::result::Result<T, NetError>;
+
+pub(crate) fn zenoh_error(action: &'static str, key: &str, e: impl std::fmt::Display) -> NetError {
+    NetError::Zenoh {
+        action,
+        key: key.to_owned(),
+        detail: e.to_string(),
+    }
+}
