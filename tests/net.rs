@@ -143,3 +143,131 @@ fn child_vehicle_host() {
     // Held until the parent kills this process (bounded, should the parent be gone).
     std::thread::sleep(PATIENCE);
 }
+
+/// The paper scenario in lockstep across two processes: the coordinator in a child process (the
+/// ground host), the plant and the six controllers here (the air host), over TCP on 127.0.0.1.
+/// The telemetry is the in-process engine's, row for row and bit for bit, and so are the 18
+/// coordination messages; the clock crosses only at the ticks the coordinator asked for.
+#[test]
+fn paper_scenario_across_two_hosts_flies_as_in_process() {
+    use uavbs::core::config::Config;
+    use uavbs::engine::inproc::InProcessLink;
+    use uavbs::engine::net::AirLink;
+    use uavbs::roles::lockstep::run_lockstep;
+    use uavbs::roles::setup::Fleet;
+
+    let config = Config::paper();
+    let reference = {
+        let fleet = Fleet::build(&config).unwrap();
+        let (mut plant, ticks) = (fleet.plant, fleet.plan.ticks);
+        let mut link = InProcessLink::new(fleet.coordinator, fleet.vehicles);
+        let mut rows = common::CollectRows::default();
+        run_lockstep(&mut plant, &mut link, &mut rows, ticks, |_| true).unwrap();
+        (rows.0, link.ledger)
+    };
+
+    let run = format!("net-paper-{}", std::process::id());
+    let scope = RunScope::new(&run).unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let out = tempfile::tempdir().unwrap();
+    let ledger_file = out.path().join("ground-ledger.json");
+    let ground = Guard::spawn(
+        Command::new(std::env::current_exe().unwrap())
+            .args(["--ignored", "--exact", "child_ground_host", "--nocapture"])
+            .env("UAVBS_NET_TEST_RUN", &run)
+            .env("UAVBS_NET_TEST_LISTEN", &endpoint)
+            .env("UAVBS_NET_TEST_OUT", &ledger_file)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped()),
+    );
+
+    let session = NetSession::open(
+        &scope,
+        "air",
+        &NetEndpoints {
+            connect: vec![endpoint],
+            ..NetEndpoints::default()
+        },
+    )
+    .unwrap();
+    let fleet = Fleet::build(&config).unwrap();
+    let (mut plant, ticks) = (fleet.plant, fleet.plan.ticks);
+    let mut link = AirLink::new(&session, fleet.vehicles, PATIENCE).unwrap();
+    let mut rows = common::CollectRows::default();
+    run_lockstep(&mut plant, &mut link, &mut rows, ticks, |_| true).unwrap();
+    link.finish(plant.tick(), plant.t_s()).unwrap();
+    let output = ground.wait_output(PATIENCE);
+    assert!(
+        output.status.success(),
+        "the ground host failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+
+    let (reference_rows, reference_ledger) = reference;
+    assert_eq!(rows.0.len(), reference_rows.len());
+    let first_difference = rows.0.iter().zip(&reference_rows).position(|(a, b)| a != b);
+    assert_eq!(
+        first_difference, None,
+        "rows differ from the in-process run"
+    );
+    assert_eq!(link.rejected().total(), 0);
+
+    let ground_ledger: Ledger =
+        serde_json::from_str(&std::fs::read_to_string(&ledger_file).unwrap()).unwrap();
+    let coordination = ground_ledger.get(MessageClass::Coordination);
+    assert_eq!(coordination.count, UPDATES);
+    assert_eq!(
+        coordination.count,
+        reference_ledger.get(MessageClass::Coordination).count
+    );
+    let frame = (FRAME_HEADER_LEN + size_of::<VirtualPointMsg>()) as u64;
+    assert_eq!(coordination.wire_bytes, UPDATES * frame);
+    // In process a sync counts a clock and its acknowledgement; across hosts the air host
+    // counts the clocks (one more: the end of the run) and the ground host the acknowledgements.
+    let reference_syncs = reference_ledger.get(MessageClass::Clock).count / 2;
+    assert_eq!(link.syncs, reference_syncs + 1);
+    assert_eq!(
+        ground_ledger.get(MessageClass::Clock).count,
+        reference_syncs
+    );
+    assert_eq!(
+        link.ledger.get(MessageClass::SensorActuator).count,
+        reference_ledger.get(MessageClass::SensorActuator).count
+    );
+    eprintln!(
+        "paper scenario across hosts: {} ticks, {} round trips, {} coordination messages, {} bytes on the wire",
+        ticks,
+        reference_syncs,
+        coordination.count,
+        coordination.wire_bytes + ground_ledger.get(MessageClass::Clock).wire_bytes
+            + link.ledger.get(MessageClass::Clock).wire_bytes
+    );
+}
+
+/// The ground host of the test above: the coordinator, serving until the end-of-run clock.
+#[test]
+#[ignore = "a helper process of paper_scenario_across_two_hosts_flies_as_in_process"]
+fn child_ground_host() {
+    use uavbs::core::config::Config;
+    use uavbs::engine::net::GroundLink;
+    use uavbs::roles::setup::Fleet;
+
+    let run = std::env::var("UAVBS_NET_TEST_RUN").expect("run by the parent test");
+    let listen = std::env::var("UAVBS_NET_TEST_LISTEN").expect("run by the parent test");
+    let out = std::env::var("UAVBS_NET_TEST_OUT").expect("run by the parent test");
+    let session = NetSession::open(
+        &RunScope::new(run).unwrap(),
+        "ground",
+        &NetEndpoints {
+            listen: vec![listen],
+            ..NetEndpoints::default()
+        },
+    )
+    .unwrap();
+    let fleet = Fleet::build(&Config::paper()).unwrap();
+    let mut coordinator = fleet.coordinator;
+    let mut link = GroundLink::new(&session, fleet.vehicles.len()).unwrap();
+    link.serve(&mut coordinator, PATIENCE).unwrap();
+    assert_eq!(link.rejected().total(), 0);
+    std::fs::write(out, serde_json::to_string(&link.ledger).unwrap()).unwrap();
+}

@@ -20,6 +20,27 @@ pub enum NetError {
         fix: String,
     },
 
+    /// The other host did not answer in time.
+    #[error(
+        "no {what} on {key:?} within {patience_s} s: is the other host running, and do \
+             its endpoints match this one's (`[[deployment.hosts]]` listen/connect)?"
+    )]
+    Timeout {
+        /// What was awaited.
+        what: &'static str,
+        /// The key expression it was awaited on.
+        key: String,
+        /// How long.
+        patience_s: f64,
+    },
+
+    /// Something the cross-host engine does not carry yet.
+    #[error("the cross-host engine does not carry {what} yet: fly it with --engine inproc or ipc")]
+    Unsupported {
+        /// What.
+        what: &'static str,
+    },
+
     /// Zenoh refused an operation (opening the session, declaring a publisher, subscriber or
     /// liveliness token, sending).
     #[error("zenoh could not {action} {key:?}: {detail}")]
