@@ -271,3 +271,30 @@ fn child_ground_host() {
     assert_eq!(link.rejected().total(), 0);
     std::fs::write(out, serde_json::to_string(&link.ledger).unwrap()).unwrap();
 }
+
+/// An air host whose ground host never comes says so, naming the key it waited on and where
+/// the endpoints are configured, instead of waiting for ever (no network: no endpoints at all).
+#[test]
+fn an_air_host_without_its_ground_host_names_what_it_waited_for() {
+    use uavbs::core::config::Config;
+    use uavbs::engine::net::AirLink;
+    use uavbs::roles::lockstep::run_lockstep;
+    use uavbs::roles::setup::Fleet;
+
+    let scope = RunScope::new(format!("net-alone-{}", std::process::id())).unwrap();
+    let session = NetSession::open(&scope, "air", &NetEndpoints::default()).unwrap();
+    let fleet = Fleet::build(&Config::paper()).unwrap();
+    let mut plant = fleet.plant;
+    let mut link = AirLink::new(&session, fleet.vehicles, Duration::from_millis(200)).unwrap();
+    let mut rows = common::CollectRows::default();
+    let err = run_lockstep(&mut plant, &mut link, &mut rows, 10, |_| true)
+        .unwrap_err()
+        .to_string();
+    let key = format!("\"uavbs/{}/clock\"", scope.run_id());
+    assert!(
+        err.contains(&format!("waited 0.2 s for the coordinator on {key}")),
+        "{err}"
+    );
+    assert!(err.contains("[[deployment.hosts]]"), "{err}");
+    assert!(rows.0.is_empty(), "no tick flies without the coordinator");
+}

@@ -22,7 +22,7 @@ pub enum NetError {
 
     /// The other host did not answer in time.
     #[error(
-        "no {what} on {key:?} within {patience_s} s: is the other host running, and do \
+        "waited {patience_s} s for {what} on {key:?}: is the other host running, and do \
              its endpoints match this one's (`[[deployment.hosts]]` listen/connect)?"
     )]
     Timeout {

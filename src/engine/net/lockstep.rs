@@ -76,7 +76,7 @@ impl GroundLink {
         let mut syncs = 0;
         loop {
             let Some(stamped) = self.clock.recv_timeout(patience)? else {
-                return Err(timeout("clock", self.clock.key(), patience));
+                return Err(timeout("a clock", self.clock.key(), patience));
             };
             let clock = stamped.value;
             if !self.inbox.admit_clock(&clock) {
@@ -244,7 +244,7 @@ impl PlantLink for AirLink {
             }
             if !any {
                 if Instant::now() >= deadline {
-                    return Err(timeout("virtual-point update", "vp/*", self.patience));
+                    return Err(timeout("the virtual-point updates", "vp/*", self.patience));
                 }
                 std::thread::sleep(Duration::from_micros(50));
             }
