@@ -265,8 +265,9 @@ mod tests {
             }
             assert!(svg.contains("loss probability") && svg.contains("transfer max error (m)"));
             assert!(svg.contains("holds below 100 m") && svg.contains("vehicles left behind"));
+            // plotters writes a label's text on a line of its own.
             for c in categories {
-                assert!(svg.contains(&format!(">{c}<")), "{c}");
+                assert!(svg.lines().any(|l| l.trim() == c), "{c}\n{svg}");
             }
         }
     }
