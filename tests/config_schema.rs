@@ -79,7 +79,7 @@ fn an_independent_validator_agrees_with_config_check() {
     if !probe.is_ok_and(|o| o.status.success()) {
         assert!(
             std::env::var_os("CI").is_none(),
-            "CI must have python3 with jsonschema (.ci/run installs python3-jsonschema)"
+            "CI must have python3 with jsonschema (.ci/run pip-installs it)"
         );
         println!("skipped: python3 with jsonschema and tomllib is absent");
         return;

@@ -15,23 +15,46 @@ use std::time::{Duration, Instant};
 const ORIGIN: &str = "scenario.origin={lat_deg=48.8566,lon_deg=2.3522,alt_m=35}";
 const KILL_VEHICLE_2: &str = "faults.events=[{t_s=200.0,kind=\"kill\",target=\"vehicle\",id=2}]";
 
-/// The venv python with `mcap`: $UAVBS_MCAP_PYTHON (set by .ci/run), else target/mcap-venv.
+/// The venv python with `mcap`: $UAVBS_MCAP_PYTHON (set by .ci/run), else target/mcap-venv,
+/// made here from PyPI when it is missing so that `cargo test` alone works on a fresh machine.
 fn mcap_python() -> PathBuf {
-    let path = std::env::var_os("UAVBS_MCAP_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("target/mcap-venv/bin/python")
-        });
-    let probe = Command::new(&path)
-        .args(["-c", "import mcap, zstandard"])
-        .output();
-    assert!(
-        probe.as_ref().is_ok_and(|o| o.status.success()),
-        "{} has no `mcap` package: run .ci/run, or make it by hand with \
-         `python3 -m venv target/mcap-venv && target/mcap-venv/bin/pip install mcap zstandard` \
-         (or point UAVBS_MCAP_PYTHON at a python that has it)",
-        path.display()
-    );
+    static MAKING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let has_reader = |python: &Path| {
+        Command::new(python)
+            .args(["-c", "import mcap, zstandard"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if let Some(path) = std::env::var_os("UAVBS_MCAP_PYTHON").map(PathBuf::from) {
+        assert!(
+            has_reader(&path),
+            "UAVBS_MCAP_PYTHON={} has no `mcap` and `zstandard`: install them into it, or unset \
+             it to let this test make target/mcap-venv",
+            path.display()
+        );
+        return path;
+    }
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/mcap-venv");
+    let path = venv.join("bin/python");
+    let _one_at_a_time = MAKING.lock().unwrap_or_else(|e| e.into_inner());
+    if !has_reader(&path) {
+        let made = Command::new("python3")
+            .args(["-m", "venv"])
+            .arg(&venv)
+            .status()
+            .is_ok_and(|s| s.success())
+            && Command::new(&path)
+                .args(["-m", "pip", "install", "-q", "mcap", "zstandard"])
+                .status()
+                .is_ok_and(|s| s.success());
+        assert!(
+            made && has_reader(&path),
+            "could not make {} with `mcap` and `zstandard` (python3 -m venv, then pip from \
+             PyPI): on Debian install python3-venv, or point UAVBS_MCAP_PYTHON at a python \
+             that has both",
+            venv.display()
+        );
+    }
     path
 }
 
