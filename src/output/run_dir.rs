@@ -44,10 +44,18 @@ pub enum OutputDirError {
 }
 
 impl OutputDirError {
-    /// 2 when the user must choose (another directory, or --force), 1 when clearing failed.
+    /// 2 when the user must choose (another directory, or --force; a folder they may not write
+    /// to is one), 1 when clearing failed otherwise.
     pub fn exit_code(&self) -> u8 {
         match self {
-            OutputDirError::Io { .. } => 1,
+            OutputDirError::Io { source, .. }
+                if !matches!(
+                    source.kind(),
+                    io::ErrorKind::PermissionDenied | io::ErrorKind::ReadOnlyFilesystem
+                ) =>
+            {
+                1
+            }
             _ => 2,
         }
     }
@@ -297,5 +305,16 @@ mod tests {
         assert_eq!(civil_from_unix(0), (1970, 1, 1, 0, 0, 0));
         assert_eq!(civil_from_unix(951_782_400), (2000, 2, 29, 0, 0, 0));
         assert_eq!(civil_from_unix(1_797_168_896), (2026, 12, 13, 13, 34, 56));
+    }
+
+    #[test]
+    fn an_output_folder_the_user_may_not_write_is_theirs_to_change_and_exits_2() {
+        let failure = |kind| OutputDirError::Io {
+            dir: PathBuf::from("/x"),
+            source: io::Error::from(kind),
+        };
+        assert_eq!(failure(io::ErrorKind::PermissionDenied).exit_code(), 2);
+        assert_eq!(failure(io::ErrorKind::ReadOnlyFilesystem).exit_code(), 2);
+        assert_eq!(failure(io::ErrorKind::Other).exit_code(), 1);
     }
 }
