@@ -421,15 +421,15 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
         }) => {
             let link =
                 crate::experiments::compare::link_overrides(&spec).map_err(CliError::Usage)?;
-            super::bench::bench_engine_links(
+            super::bench::bench_engine_links(&super::bench::RadioBench {
                 vehicles,
                 ticks,
                 mission,
                 threads,
-                repeat as usize,
-                &overrides,
-                &link,
-            )
+                repeat: repeat as usize,
+                overrides: &overrides,
+                link: &link,
+            })
         }
         Command::Bench(BenchCommand::Engine {
             vehicles,

@@ -84,23 +84,36 @@ fn ideal_and_radio<'a>(
     (ideal, radio)
 }
 
+/// What `uavbs bench engine --link SPEC` measures: the scaled fleet over ideal links and over
+/// the radio `link` (overrides over [links]), both with `overrides`.
+pub struct RadioBench<'a> {
+    pub vehicles: usize,
+    /// Ticks to time; ignored with `mission`.
+    pub ticks: u64,
+    /// The whole mission, phase by phase, instead of `ticks` ticks.
+    pub mission: bool,
+    pub threads: usize,
+    /// Runs of each, alternating.
+    pub repeat: usize,
+    pub overrides: &'a [String],
+    pub link: &'a [String],
+}
+
 /// `uavbs bench engine --link SPEC`: the same fleet over ideal links and over the radio,
 /// alternating, `repeat` times each; the fastest of each and what the radio costs. With
 /// `mission`, over the whole mission phase by phase instead of `ticks` ticks.
-#[allow(clippy::too_many_arguments)]
-pub fn bench_engine_links(
-    vehicles: usize,
-    ticks: u64,
-    mission: bool,
-    threads: usize,
-    repeat: usize,
-    overrides: &[String],
-    link: &[String],
-) -> Result<(), CliError> {
-    let (ideal, radio) = ideal_and_radio(overrides, link);
-    if mission {
-        return bench_mission_links(vehicles, threads, repeat, (&ideal, &radio), link);
+pub fn bench_engine_links(bench: &RadioBench) -> Result<(), CliError> {
+    let (ideal, radio) = ideal_and_radio(bench.overrides, bench.link);
+    if bench.mission {
+        return bench_mission_links(bench, &ideal, &radio);
     }
+    let RadioBench {
+        vehicles,
+        ticks,
+        threads,
+        repeat,
+        ..
+    } = *bench;
     let (mut best_ideal, mut best_radio) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..repeat.max(1) {
         let a = crate::bench::engine::engine_bench_with(vehicles, ticks, threads, &ideal)?;
@@ -112,22 +125,22 @@ pub fn bench_engine_links(
         "in-process engine, {vehicles} vehicles, {ticks} ticks at 10 Hz, {threads} thread(s), fastest of {}: \
          ideal links {best_ideal:.0} ns per vehicle step, over {} {best_radio:.0} ns ({:+.1} %)",
         repeat.max(1),
-        link.join(" "),
+        bench.link.join(" "),
         (best_radio / best_ideal - 1.0) * 100.0
     );
     Ok(())
 }
 
-/// The whole mission over ideal links and over the radio (`runs`: the overrides of each),
-/// alternating, `repeat` times each; per phase the fastest and median of each and the cost of
-/// the fastest.
-fn bench_mission_links(
-    vehicles: usize,
-    threads: usize,
-    repeat: usize,
-    (ideal, radio): (&[&str], &[&str]),
-    link: &[String],
-) -> Result<(), CliError> {
+/// The whole mission with the `ideal` and the `radio` overrides, alternating, `repeat` times
+/// each; per phase the fastest and median of each and the cost of the fastest.
+fn bench_mission_links(bench: &RadioBench, ideal: &[&str], radio: &[&str]) -> Result<(), CliError> {
+    let RadioBench {
+        vehicles,
+        threads,
+        repeat,
+        link,
+        ..
+    } = *bench;
     let mut ideal_runs: Vec<Vec<PhaseBench>> = Vec::new();
     let mut radio_runs: Vec<Vec<PhaseBench>> = Vec::new();
     for _ in 0..repeat.max(1) {
