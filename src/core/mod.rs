@@ -15,4 +15,5 @@ pub mod link;
 pub mod mission;
 pub mod path;
 pub mod series;
+pub mod testbed;
 pub mod wind;
