@@ -554,7 +554,7 @@ fn child_entry() {
                 LinkConditions::parse("rate=10mbit,loss=1%").unwrap(),
             ))
             .unwrap();
-            let sleeper = testbed
+            let mut sleeper = testbed
                 .host(0)
                 .command("sleep")
                 .arg("600")
@@ -563,7 +563,8 @@ fn child_entry() {
                 .spawn()
                 .unwrap();
             report(format!("holding {} {}", testbed.tag(), sleeper.id()));
-            std::thread::sleep(Duration::from_secs(600));
+            // Held until the test kills this process (or the sleeper ends, in 600 s).
+            let _ = sleeper.wait();
         }
         _ => panic!("unknown child role {role:?}"),
     }

@@ -170,7 +170,7 @@ pub fn format_rate(rate_bit_s: u64) -> String {
         ("mbit", 1_000_000),
         ("kbit", 1_000),
     ] {
-        if rate_bit_s % scale == 0 {
+        if rate_bit_s.is_multiple_of(scale) {
             return format!("{}{unit}", rate_bit_s / scale);
         }
     }
