@@ -3,7 +3,7 @@
 //! testbed gives its network namespaces (they carry the owning process id, so that the next
 //! testbed finds the leftovers of a killed owner), the address plan, which kernel mechanism
 //! carries each condition, and the serializable report of what was applied. The testbed that
-//! runs `ip`, `tc` and `nft` is `crate::fleet::testbed`.
+//! runs `ip`, `tc` and `nft` is in `src/fleet/testbed/`.
 //!
 //! A host's conditions apply to each direction of its own link to the bridge once: what it
 //! sends (uplink) and what it receives (downlink). A message from host A to host B crosses A's
