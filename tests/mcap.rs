@@ -58,13 +58,15 @@ fn mcap_python() -> PathBuf {
     path
 }
 
-/// What tests/mcap_read.py makes of a recording.
+/// What tests/mcap_read.py makes of a recording (with the messages.csv beside `telemetry`).
 fn read_back(mcap: &Path, telemetry: &Path) -> Value {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/mcap_read.py");
+    let messages = telemetry.with_file_name("messages.csv");
     let out = Command::new(mcap_python())
         .arg(script)
         .arg(mcap)
         .arg(telemetry)
+        .arg(&messages)
         .output()
         .unwrap();
     assert!(
@@ -91,6 +93,12 @@ fn rows_per_vehicle(telemetry: &Path) -> BTreeMap<u64, u64> {
             .or_insert(0) += 1;
     }
     counts
+}
+
+/// Data rows of messages.csv.
+fn message_rows(dir: &Path) -> u64 {
+    let text = std::fs::read_to_string(dir.join("messages.csv")).unwrap();
+    text.lines().count() as u64 - 1
 }
 
 fn topic<'a>(report: &'a Value, name: &str) -> &'a Value {
@@ -131,12 +139,14 @@ fn check_recording(report: &Value, dir: &Path, with_fix: bool) {
         topic(report, "/vehicle_0/transform")["encoding"],
         "protobuf"
     );
-    // One scene update per logged tick (the virtual points), plus the static scene every 10 s.
+    // One scene update per logged tick (the virtual points), one per assignment (its legs),
+    // plus the static scene every 10 s.
     let ticks = per_vehicle[&0];
     let scene = topic(report, "/scene");
     assert_eq!(scene["schema"], "foxglove.SceneUpdate");
-    let extra = scene["count"].as_u64().unwrap() - ticks;
     let summary = common::binaries::summary(dir);
+    let assignments = summary["assignments"].as_array().unwrap().len() as u64;
+    let extra = scene["count"].as_u64().unwrap() - ticks - assignments;
     let sim_time_s = summary["sim_time_s"].as_f64().unwrap();
     assert!(
         extra >= (sim_time_s / 10.0) as u64 && extra <= (sim_time_s / 10.0) as u64 + 2,
@@ -152,6 +162,7 @@ fn check_recording(report: &Value, dir: &Path, with_fix: bool) {
         log["fault"].as_u64().unwrap_or(0),
         summary["faults"].as_array().map_or(0, |f| f.len() as u64)
     );
+    assert_eq!(log["fault_outcome"], log["fault"]);
     assert!(log["stage"].as_u64().unwrap() >= 6 * 5, "{log}");
     // The traffic: one message per rate bin of each class.
     for (class, points) in summary["message_rate"].as_object().unwrap() {
@@ -159,6 +170,43 @@ fn check_recording(report: &Value, dir: &Path, with_fix: bool) {
             report["message_classes"][class],
             points.as_array().unwrap().len(),
             "{class}"
+        );
+    }
+    // Every coordination message, one MCAP message per row of messages.csv (the reader
+    // compared their fields), and the summary counts as many.
+    let messages = &report["messages"];
+    assert_eq!(
+        topic(report, "/messages")["schema"],
+        "uavbs.CoordinationMessage"
+    );
+    assert_eq!(messages["count"], message_rows(dir), "{messages}");
+    assert_eq!(
+        summary["message_log"]["rows"], messages["count"],
+        "{}",
+        summary["message_log"]
+    );
+    assert_eq!(summary["message_log"]["left_out"], 0);
+}
+
+/// The paper scenario with loose coupling: 3 law changes × 6 vehicles, every one delivered;
+/// the first six are the start circles of t = 0, one per vehicle, in vehicle order.
+fn check_paper_messages(report: &Value, dir: &Path) {
+    let summary = common::binaries::summary(dir);
+    let messages = &report["messages"];
+    assert_eq!(messages["count"], 18, "{messages}");
+    assert_eq!(summary["messages"]["coordination"]["count"], 18);
+    assert_eq!(messages["fates"], serde_json::json!({"delivered": 18}));
+    assert_eq!(messages["kinds"], serde_json::json!({"virtual_point": 18}));
+    for (v, first) in messages["first"].as_array().unwrap().iter().enumerate() {
+        // (sent_s, delivered_s, kind, sender, receiver, seq, bytes, wall ns, fate)
+        assert_eq!(first[0], 0.0, "{first}");
+        assert_eq!(first[1], 0.0, "{first}");
+        assert_eq!(first[3], "coordinator");
+        assert_eq!(first[4], format!("vehicle_{v}"));
+        assert_eq!(
+            first[6],
+            std::mem::size_of::<uavbs::roles::messages::VirtualPointMsg>(),
+            "{first}"
         );
     }
 }
@@ -198,6 +246,8 @@ fn a_recorded_run_and_its_export_read_back_the_same_in_the_mcap_reader() {
     let recorded = read_back(&dir.join("run.mcap"), &telemetry);
     check_recording(&recorded, &dir, true);
     assert_eq!(recorded["log_names"]["fault"], 1);
+    // The in-process engine has no transport: no wall-clock latency.
+    assert_eq!(recorded["messages"]["with_wall_latency"], 0);
     let exported = read_back(&exported, &telemetry);
     assert_eq!(
         recorded["topics"], exported["topics"],
@@ -215,6 +265,20 @@ fn a_recorded_run_and_its_export_read_back_the_same_in_the_mcap_reader() {
 }
 
 #[test]
+fn each_coordination_message_of_the_paper_scenario_is_on_messages_at_its_delivery() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("paper");
+    let run = uavbs(&["run", "--no-report", "--out", dir.to_str().unwrap()]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert_eq!(message_rows(&dir), 18);
+    let export = uavbs(&["export", "mcap", dir.to_str().unwrap()]);
+    assert!(export.status.success(), "{}", stderr(&export));
+    let report = read_back(&dir.join("run.mcap"), &dir.join("telemetry.csv"));
+    check_recording(&report, &dir, false);
+    check_paper_messages(&report, &dir);
+}
+
+#[test]
 fn export_of_a_directory_that_is_no_run_says_so() {
     let tmp = tempfile::tempdir().unwrap();
     let export = uavbs(&["export", "mcap", tmp.path().to_str().unwrap()]);
@@ -227,9 +291,14 @@ fn export_of_a_directory_that_is_no_run_says_so() {
     assert!(!tmp.path().join("run.mcap").exists());
 }
 
-/// The Foxglove WebSocket protocol, client side: subscribes to `topics` and returns the
-/// payloads received on each, until `wanted` messages arrived on every one.
-fn receive_live(port: u16, topics: &[&str], wanted: usize) -> BTreeMap<String, Vec<Vec<u8>>> {
+/// The Foxglove WebSocket protocol, client side: subscribes to `topics` and hands each
+/// message received on them, in the order received, to `keep_going` (topic, payload) until it
+/// says stop, the server closes the connection or 120 s passed; returns them all.
+fn receive_in_order(
+    port: u16,
+    topics: &[&str],
+    mut keep_going: impl FnMut(&str, &[u8]) -> bool,
+) -> Vec<(String, Vec<u8>)> {
     use tungstenite::client::IntoClientRequest;
     use tungstenite::Message;
     let mut request = format!("ws://127.0.0.1:{port}")
@@ -244,10 +313,13 @@ fn receive_live(port: u16, topics: &[&str], wanted: usize) -> BTreeMap<String, V
         .unwrap();
     let (mut socket, _) = tungstenite::client(request, stream).unwrap();
     let mut subscriptions: BTreeMap<u32, String> = BTreeMap::new();
-    let mut received: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
-    let give_up = Instant::now() + Duration::from_secs(60);
+    let mut received = Vec::new();
+    let give_up = Instant::now() + Duration::from_secs(120);
     while Instant::now() < give_up {
-        match socket.read().unwrap() {
+        let Ok(message) = socket.read() else {
+            break;
+        };
+        match message {
             Message::Text(text) => {
                 let op: Value = serde_json::from_str(&text).unwrap();
                 if op["op"] != "advertise" {
@@ -272,19 +344,163 @@ fn receive_live(port: u16, topics: &[&str], wanted: usize) -> BTreeMap<String, V
             Message::Binary(data) if data.first() == Some(&1) => {
                 let id = u32::from_le_bytes(data[1..5].try_into().unwrap());
                 let topic = subscriptions[&id].clone();
-                received.entry(topic).or_default().push(data[13..].to_vec());
-                if topics
-                    .iter()
-                    .all(|t| received.get(*t).is_some_and(|m| m.len() >= wanted))
-                {
+                let payload = data[13..].to_vec();
+                let more = keep_going(&topic, &payload);
+                received.push((topic, payload));
+                if !more {
                     break;
                 }
             }
+            Message::Close(_) => break,
             _ => {}
         }
     }
     let _ = socket.close(None);
     received
+}
+
+/// Subscribes to `topics` and returns the payloads received on each, until `wanted` messages
+/// arrived on every one.
+fn receive_live(port: u16, topics: &[&str], wanted: usize) -> BTreeMap<String, Vec<Vec<u8>>> {
+    let mut received: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
+    receive_in_order(port, topics, |topic, payload| {
+        received
+            .entry(topic.to_string())
+            .or_default()
+            .push(payload.to_vec());
+        !topics
+            .iter()
+            .all(|t| received.get(*t).is_some_and(|m| m.len() >= wanted))
+    });
+    received
+}
+
+/// The `name` and `message` of a foxglove.Log (protobuf fields 4 and 3).
+fn log_entry(payload: &[u8]) -> (String, String) {
+    let varint = |i: &mut usize| {
+        let (mut value, mut shift) = (0u64, 0);
+        loop {
+            let b = payload[*i];
+            *i += 1;
+            value |= u64::from(b & 0x7f) << shift;
+            if b < 0x80 {
+                return value;
+            }
+            shift += 7;
+        }
+    };
+    let (mut name, mut message) = (String::new(), String::new());
+    let mut i = 0;
+    while i < payload.len() {
+        let key = varint(&mut i);
+        match key & 7 {
+            0 => {
+                varint(&mut i);
+            }
+            1 => i += 8,
+            5 => i += 4,
+            2 => {
+                let len = varint(&mut i) as usize;
+                let text = String::from_utf8_lossy(&payload[i..i + len]).into_owned();
+                match key >> 3 {
+                    3 => message = text,
+                    4 => name = text,
+                    _ => {}
+                }
+                i += len;
+            }
+            wire => panic!("wire type {wire} in a Log"),
+        }
+    }
+    (name, message)
+}
+
+/// The port a `uavbs run --foxglove=127.0.0.1:0` serves on, from its stdout.
+fn served_port(lines: &mut impl Iterator<Item = std::io::Result<String>>) -> u16 {
+    loop {
+        let line = lines
+            .next()
+            .expect("uavbs prints the server's address before the fleet flies")
+            .unwrap();
+        if let Some(rest) = line.strip_prefix("foxglove: serving on ws://127.0.0.1:") {
+            break rest.split_whitespace().next().unwrap().parse().unwrap();
+        }
+    }
+}
+
+/// A vehicle killed at t = 600 s of a realtime fleet: the fault's Log entry, and the
+/// assignment the survivors re-form by (with its legs on the scene), reach a client while the
+/// vehicles still fly (telemetry of later times follows them) and before the end-of-run
+/// channels (the fault's outcome, the rate series).
+#[test]
+fn a_live_client_sees_a_fault_and_the_reassignment_while_the_fleet_flies() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("fault-live");
+    let mut run = common::process::launch_realtime(
+        "100",
+        &[
+            "--no-report",
+            "--set",
+            "faults.events=[{t_s=600.0,kind=\"kill\",target=\"vehicle\",id=2}]",
+            "--foxglove=127.0.0.1:0",
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+    );
+    let mut lines = std::io::BufReader::new(run.take_stdout()).lines();
+    let port = served_port(&mut lines);
+    let rest = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
+    let received = receive_in_order(
+        port,
+        &["/log", "/vehicle_0/series", "/scene", "/messages/rate"],
+        |topic, _| topic != "/messages/rate",
+    );
+    let out = run.wait_output(Duration::from_secs(240));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    rest.join().unwrap();
+    // What arrived, in order: the log's names, and the series' times.
+    let position = |wanted: &dyn Fn(&str, &[u8]) -> bool| {
+        received
+            .iter()
+            .position(|(topic, payload)| wanted(topic, payload))
+    };
+    let is_log = |name: &'static str| {
+        move |topic: &str, payload: &[u8]| topic == "/log" && log_entry(payload).0 == name
+    };
+    let fault = position(&is_log("fault")).expect("the fault's Log entry arrives");
+    let (_, text) = log_entry(&received[fault].1);
+    assert_eq!(text, "fault: kill vehicle 2");
+    let reassigned = received[fault..]
+        .iter()
+        .position(|(t, p)| t == "/log" && log_entry(p).0 == "assignment")
+        .map(|k| fault + k)
+        .expect("the survivors re-form by a new assignment");
+    let legs = received[fault..]
+        .iter()
+        .position(|(t, p)| t == "/scene" && p.windows(10).any(|w| w == b"assignment"))
+        .map(|k| fault + k)
+        .expect("the reassignment's legs are drawn");
+    let later_series = received[reassigned.max(legs)..]
+        .iter()
+        .filter(|(t, p)| {
+            t == "/vehicle_0/series"
+                && serde_json::from_slice::<Value>(p).unwrap()["t_s"]
+                    .as_f64()
+                    .unwrap()
+                    > 600.0
+        })
+        .count();
+    assert!(
+        later_series > 10,
+        "the vehicles fly on after the fault and the reassignment reached the client ({later_series} rows later)"
+    );
+    let end = position(&|t, _| t == "/messages/rate").expect("the run's end reaches the client");
+    let outcome = position(&is_log("fault_outcome")).expect("the fault's outcome at the end");
+    assert!(fault < reassigned && reassigned < end && fault < outcome);
 }
 
 #[test]
@@ -302,15 +518,7 @@ fn a_fleet_of_processes_is_served_live_to_a_foxglove_client_and_recorded() {
         ],
     );
     let mut lines = std::io::BufReader::new(run.take_stdout()).lines();
-    let port: u16 = loop {
-        let line = lines
-            .next()
-            .expect("uavbs prints the server's address before the fleet flies")
-            .unwrap();
-        if let Some(rest) = line.strip_prefix("foxglove: serving on ws://127.0.0.1:") {
-            break rest.split_whitespace().next().unwrap().parse().unwrap();
-        }
-    };
+    let port = served_port(&mut lines);
     let received = receive_live(port, &["/vehicle_3/series", "/vehicle_3/transform"], 20);
     let series = &received["/vehicle_3/series"];
     assert!(series.len() >= 20, "{} series messages", series.len());
@@ -336,4 +544,7 @@ fn a_fleet_of_processes_is_served_live_to_a_foxglove_client_and_recorded() {
     // No origin in this scenario: no LocationFix channel.
     let report = read_back(&dir.join("run.mcap"), &dir.join("telemetry.csv"));
     check_recording(&report, &dir, false);
+    check_paper_messages(&report, &dir);
+    // Measured over iceoryx2, each one.
+    assert_eq!(report["messages"]["with_wall_latency"], 18);
 }

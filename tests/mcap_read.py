@@ -1,7 +1,8 @@
 """Reads an MCAP recording of uavbs with the `mcap` package (independent of the Rust writer)
-and compares it with the run's telemetry.csv; prints one JSON object for tests/mcap.rs.
+and compares it with the run's telemetry.csv (and messages.csv, when given); prints one JSON
+object for tests/mcap.rs.
 
-usage: python mcap_read.py RUN.mcap telemetry.csv
+usage: python mcap_read.py RUN.mcap telemetry.csv [messages.csv]
 """
 import csv
 import json
@@ -53,11 +54,37 @@ def vector3(buf):
     return tuple(f[n][0] if f[n] else 0.0 for n in (1, 2, 3))
 
 
+def message_key(m):
+    """A message's fields in messages.csv's order, typed (CSV text or MCAP JSON alike)."""
+
+    def number(v, kind):
+        return None if v in ("", None) else kind(v)
+
+    return (
+        float(m["sent_s"]),
+        number(m["delivered_s"], float),
+        m["kind"],
+        m["sender"],
+        m["receiver"],
+        int(m["seq"]),
+        int(m["bytes"]),
+        number(m["wall_latency_ns"], int),
+        m["fate"],
+    )
+
+
 def main():
     mcap_path, telemetry_path = sys.argv[1], sys.argv[2]
     with open(telemetry_path, newline="") as f:
         rows = list(csv.DictReader(f))
     by_key = {(r["vehicle"], float(r["t_s"])): r for r in rows}
+    csv_messages = None
+    if len(sys.argv) > 3:
+        with open(sys.argv[3], newline="") as f:
+            csv_messages = [message_key(r) for r in csv.DictReader(f)]
+    mcap_messages = []
+    message_fates = defaultdict(int)
+    message_kinds = defaultdict(int)
 
     topics = {}
     mismatches = []
@@ -108,12 +135,35 @@ def main():
                 f_ = fields(message.data)
                 name = f_[4][0].decode() if f_[4] else ""
                 log_names[name] += 1
-            elif topic == "/messages":
+            elif topic == "/messages/rate":
                 m = json.loads(message.data)
                 message_classes[m["class"]] += 1
+            elif topic == "/messages":
+                m = json.loads(message.data)
+                mcap_messages.append(message_key(m))
+                message_fates[m["fate"]] += 1
+                message_kinds[m["kind"]] += 1
+                at = m["delivered_s"] if m["delivered_s"] is not None else m["sent_s"]
+                if message.log_time != round(at * 1e9):
+                    mismatches.append(f"/messages: log time {message.log_time} for a message of {at} s")
+                if m["class"] != "coordination":
+                    mismatches.append(f"/messages: class {m['class']}")
+                if m["delivered_s"] is not None and abs(m["latency_s"] - (m["delivered_s"] - m["sent_s"])) > 1e-6:
+                    mismatches.append(f"/messages: latency {m['latency_s']} for {m}")
+    if csv_messages is not None and sorted(map(repr, csv_messages)) != sorted(map(repr, mcap_messages)):
+        mismatches.append(
+            f"/messages: {len(mcap_messages)} messages differ from messages.csv's {len(csv_messages)}"
+        )
     print(
         json.dumps(
             {
+                "messages": {
+                    "count": len(mcap_messages),
+                    "fates": message_fates,
+                    "kinds": message_kinds,
+                    "with_wall_latency": sum(1 for m in mcap_messages if m[7] is not None),
+                    "first": mcap_messages[:3],
+                },
                 "telemetry_rows": len(rows),
                 "topics": topics,
                 "mismatches": mismatches[:20],

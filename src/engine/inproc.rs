@@ -1,6 +1,7 @@
 //! The in-process engine: plant, coordinator and every vehicle in one thread, messages passed by
 //! direct calls. Deterministic, and the reference the iceoryx2 runtime must match byte for byte.
 use crate::core::link::{LinksConfig, Node};
+use crate::engine::accounting::message_log::{MessageKind, MessageLog};
 use crate::engine::accounting::messages::{Ledger, MessageClass};
 use crate::roles::coordinator::Coordinator;
 use crate::roles::lockstep::PlantLink;
@@ -8,7 +9,7 @@ use crate::roles::messages::{
     ClockAckMsg, ClockMsg, CommandMsg, PeerStateMsg, StateMsg, VirtualPointMsg,
 };
 use crate::roles::plant::Plant;
-use crate::roles::radio::Radio;
+use crate::roles::radio::{Radio, Undelivered};
 use crate::roles::vehicle::Vehicle;
 use std::convert::Infallible;
 use std::mem::size_of;
@@ -45,6 +46,10 @@ pub struct InProcessLink {
     pub radio: Option<Radio>,
     /// Peer states the radio hands on this tick (kept to reuse its allocation).
     due_peers: Vec<(Node, PeerStateMsg)>,
+    /// Every coordination message delivered or lost (None: not kept, as in benchmarks).
+    pub messages: Option<MessageLog>,
+    /// What the radio did not hand on, on its way into `messages`.
+    undelivered: Vec<Undelivered>,
 }
 
 /// Below this many states a tick's control steps run on the calling thread: handing work to
@@ -70,6 +75,53 @@ impl InProcessLink {
             pool: None,
             radio: None,
             due_peers: Vec::new(),
+            messages: None,
+            undelivered: Vec::new(),
+        }
+    }
+
+    /// Keeps a record of every coordination message, at most `max_rows` of them (0: none).
+    /// Call after [`InProcessLink::with_links`], so that the radio keeps its losses too.
+    pub fn with_message_log(mut self, max_rows: u64) -> Self {
+        self.keep_message_log(max_rows);
+        self
+    }
+
+    /// [`InProcessLink::with_message_log`] on a built link.
+    pub fn keep_message_log(&mut self, max_rows: u64) {
+        if max_rows > 0 {
+            self.messages = Some(MessageLog::new(max_rows));
+            if let Some(radio) = self.radio.as_mut() {
+                radio.keep_undelivered();
+            }
+        }
+    }
+
+    /// Records that `update` reached its vehicle's role at `tick`.
+    pub(crate) fn log_update_delivered(&mut self, update: &VirtualPointMsg, tick: u64) {
+        log_delivery(
+            &mut self.messages,
+            Delivery {
+                kind: MessageKind::VirtualPoint,
+                sender: Node::Coordinator,
+                receiver: Node::Vehicle(update.vehicle),
+                header: &update.header,
+                bytes: size_of::<VirtualPointMsg>(),
+                tick,
+            },
+        );
+    }
+
+    /// Moves what the radio did not hand on into the message log.
+    pub fn log_undelivered(&mut self) {
+        let (Some(radio), Some(log)) = (self.radio.as_mut(), self.messages.as_mut()) else {
+            return;
+        };
+        radio.take_undelivered(&mut self.undelivered);
+        for u in self.undelivered.drain(..) {
+            log.push(crate::engine::accounting::message_log::undelivered_record(
+                &u,
+            ));
         }
     }
 
@@ -275,6 +327,48 @@ impl InProcessLink {
     }
 }
 
+/// A message handed to its receiver's role, for the message log.
+struct Delivery<'a> {
+    kind: MessageKind,
+    sender: Node,
+    receiver: Node,
+    header: &'a crate::roles::messages::Header,
+    bytes: usize,
+    /// The tick it was handed on at.
+    tick: u64,
+}
+
+impl<'a> Delivery<'a> {
+    fn peer(msg: &'a PeerStateMsg, to: Node, tick: u64) -> Delivery<'a> {
+        Delivery {
+            kind: MessageKind::PeerState,
+            sender: Node::Vehicle(msg.from),
+            receiver: to,
+            header: &msg.header,
+            bytes: size_of::<PeerStateMsg>(),
+            tick,
+        }
+    }
+}
+
+/// Records a delivery in `log` when there is one (no transport: no wall-clock latency).
+#[inline]
+fn log_delivery(log: &mut Option<MessageLog>, d: Delivery) {
+    if let Some(log) = log.as_mut() {
+        log.push(crate::engine::accounting::message_log::MessageRecord {
+            sent_tick: d.header.tick,
+            delivered_tick: Some(d.tick),
+            kind: d.kind,
+            sender: d.sender,
+            receiver: d.receiver,
+            seq: d.header.seq,
+            bytes: d.bytes as u32,
+            wall_latency_ns: None,
+            fate: crate::engine::accounting::message_log::MessageFate::Delivered,
+        });
+    }
+}
+
 /// Where parallel control steps put their answers (buffers kept between ticks).
 struct StepOutputs {
     peers_heard: bool,
@@ -375,6 +469,7 @@ impl PlantLink for InProcessLink {
             let mut due = std::mem::take(&mut self.due_peers);
             radio.take_peers(tick, &mut due);
             for (to, msg) in due.drain(..) {
+                log_delivery(&mut self.messages, Delivery::peer(&msg, to, tick));
                 match to {
                     Node::Coordinator => self.coordinator.on_peer_state(&msg),
                     Node::Vehicle(j) => {
@@ -389,12 +484,21 @@ impl PlantLink for InProcessLink {
         // Sender order, like the fixed order in which a process drains its subscriptions.
         for msg in self.peer_states.drain(..) {
             if self.coordinator.listens_to_peers() {
+                log_delivery(
+                    &mut self.messages,
+                    Delivery::peer(&msg, Node::Coordinator, tick),
+                );
                 self.coordinator.on_peer_state(&msg);
             }
             for &j in self.listeners.get(msg.from as usize).into_iter().flatten() {
+                log_delivery(
+                    &mut self.messages,
+                    Delivery::peer(&msg, Node::Vehicle(j), tick),
+                );
                 self.vehicles[j as usize].on_peer_state(&msg);
             }
         }
+        self.log_undelivered();
     }
 
     fn sync_coordinator(&mut self, clock: &ClockMsg) -> Result<u64, Infallible> {
@@ -414,9 +518,11 @@ impl PlantLink for InProcessLink {
         for update in updates.drain(..) {
             if let Some(vehicle) = self.vehicles.get_mut(update.vehicle as usize) {
                 vehicle.on_virtual_point(&update);
+                self.log_update_delivered(&update, tick);
             }
         }
         self.updates = updates;
+        self.log_undelivered();
         Ok(next_tick.min(on_the_air))
     }
 

@@ -59,11 +59,9 @@ impl FaultyInProcessLink {
         configure_plant(&mut plant, config, &settings);
         let n = plan.vehicles;
         let link = FaultyInProcessLink {
-            inner: InProcessLink::new(coordinator, vehicles).with_links(
-                &config.links,
-                config.scenario.seed,
-                plan.dt_s,
-            ),
+            inner: InProcessLink::new(coordinator, vehicles)
+                .with_links(&config.links, config.scenario.seed, plan.dt_s)
+                .with_message_log(config.output.messages_max_rows),
             config: config.clone(),
             settings,
             running: vec![true; n],
@@ -92,6 +90,16 @@ impl FaultyInProcessLink {
 
     pub fn ledger(&self) -> &crate::engine::accounting::messages::Ledger {
         &self.inner.ledger
+    }
+
+    /// Moves what the radio did not hand on into the message log.
+    pub fn log_undelivered(&mut self) {
+        self.inner.log_undelivered();
+    }
+
+    /// Every coordination message delivered or lost so far (None: not kept).
+    pub fn message_log(&self) -> Option<&crate::engine::accounting::message_log::MessageLog> {
+        self.inner.messages.as_ref()
     }
 
     /// `summary.json` `links` (None: ideal links).
@@ -249,8 +257,10 @@ impl PlantLink for FaultyInProcessLink {
             let v = update.vehicle as usize;
             if v < self.running.len() && self.running[v] && self.inboxes[v].admit_update(&update) {
                 self.inner.vehicles[v].on_virtual_point(&update);
+                self.inner.log_update_delivered(&update, tick);
             }
         }
+        self.inner.log_undelivered();
         driver.synced();
         Ok(next.min(self.network.next_release()).min(on_the_air))
     }

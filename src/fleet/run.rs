@@ -4,14 +4,20 @@ use crate::core::config::{to_toml, Config};
 use crate::core::link::LinksSummary;
 use crate::core::mission::{MissionPlan, PlanError, PlanKind};
 use crate::engine::accounting::latency::LatencySummary;
+use crate::engine::accounting::message_log::MessageLog;
 use crate::engine::accounting::messages::Ledger;
 use crate::engine::inproc::InProcessLink;
 use crate::engine::inproc_faults::{FaultyInProcessLink, WithFaultLog};
+use crate::output::messages::{write_messages, EventJournal};
 use crate::output::progress::RunProgress;
-use crate::output::run_dir::{write_failure, Recorder, CONFIG_TOML, SUMMARY_JSON};
+use crate::output::run_dir::{
+    write_failure, Recorder, CONFIG_TOML, EVENTS_JSONL, MESSAGES_CSV, SUMMARY_JSON,
+};
 use crate::output::summary::{decimate, Rejected, Summary};
 use crate::roles::coordinator::AssignmentEvent;
 use crate::roles::lockstep::run_lockstep;
+use crate::roles::lockstep::PlantLink;
+use crate::roles::messages::{ClockMsg, StateMsg};
 use crate::roles::plant::Plant;
 use crate::roles::setup::{epsilon_of, Fleet};
 use std::collections::BTreeMap;
@@ -56,8 +62,73 @@ pub const PROGRESS_EVERY_TICKS: u64 = 32;
 /// Creates `run_dir` and writes the effective configuration into it.
 pub fn prepare_run_dir(config: &Config, run_dir: &Path) -> Result<(), RunError> {
     std::fs::create_dir_all(run_dir).map_err(io_error(run_dir))?;
+    // The journal appends: an earlier run's events must not precede this one's.
+    let _ = std::fs::remove_file(run_dir.join(EVENTS_JSONL));
     let path = run_dir.join(CONFIG_TOML);
     std::fs::write(&path, to_toml(config)).map_err(io_error(&path))
+}
+
+/// Writes messages.csv from `log` (when the run kept one).
+pub fn write_message_log(
+    run_dir: &Path,
+    log: Option<&MessageLog>,
+    dt_s: f64,
+) -> Result<(), RunError> {
+    let Some(log) = log else {
+        return Ok(());
+    };
+    let path = run_dir.join(MESSAGES_CSV);
+    write_messages(&path, &mut log.clone(), dt_s).map_err(io_error(&path))
+}
+
+/// A link whose assignments and faults go to events.jsonl as they happen: after each step of
+/// the protocol that may add one, `catch_up` appends the new ones (a length comparison when
+/// there are none).
+struct Journaled<'a, L> {
+    link: &'a mut L,
+    journal: Option<&'a mut EventJournal>,
+    catch_up: fn(&L, &mut EventJournal),
+}
+
+impl<L> Journaled<'_, L> {
+    fn catch_up(&mut self) {
+        if let Some(journal) = self.journal.as_deref_mut() {
+            (self.catch_up)(self.link, journal);
+        }
+    }
+}
+
+impl<L: PlantLink> PlantLink for Journaled<'_, L> {
+    type Error = L::Error;
+
+    fn begin_tick(&mut self, tick: u64, t_s: f64) {
+        self.link.begin_tick(tick, t_s);
+        self.catch_up();
+    }
+
+    fn sync_coordinator(&mut self, clock: &ClockMsg) -> Result<u64, Self::Error> {
+        let next = self.link.sync_coordinator(clock)?;
+        self.catch_up();
+        Ok(next)
+    }
+
+    fn wants_sync(&self) -> bool {
+        self.link.wants_sync()
+    }
+
+    fn send_state(&mut self, state: &StateMsg) -> Result<(), Self::Error> {
+        self.link.send_state(state)
+    }
+
+    fn send_states(&mut self, plant: &mut Plant) -> Result<(), Self::Error> {
+        self.link.send_states(plant)
+    }
+
+    fn collect_commands(&mut self, plant: &mut Plant) -> Result<(), Self::Error> {
+        self.link.collect_commands(plant)?;
+        self.catch_up();
+        Ok(())
+    }
 }
 
 /// Everything that goes into summary.json besides the configuration.
@@ -71,6 +142,8 @@ pub struct RunFigures<'a> {
     pub energy_j: Vec<f64>,
     pub distance_m: Vec<f64>,
     pub ledger: &'a Ledger,
+    /// The record of every coordination message (None: none kept).
+    pub message_log: Option<&'a MessageLog>,
     pub latency_ns: Option<BTreeMap<String, LatencySummary>>,
     pub rejected: Rejected,
     /// What the radio did (None: ideal links).
@@ -112,6 +185,7 @@ pub fn assemble_summary(config: &Config, plan: &MissionPlan, f: RunFigures) -> S
         energy_j: f.energy_j,
         distance_m: f.distance_m,
         messages: f.ledger.summary(plan.vehicles, sim_time_s),
+        message_log: f.message_log.map(MessageLog::summary),
         links: f.links,
         message_rate: f.ledger.rate().series(sim_time_s),
         message_rate_bin_s: Some(f.ledger.rate().bin_s),
@@ -172,10 +246,16 @@ pub fn run_inprocess_threads(
     let recorder = Recorder::with_output(run_dir, epsilon_of(config), config.output)
         .map_err(io_error(run_dir))?;
     let mut engine = InProcessEngine::new(config, recorder, threads)?;
+    engine
+        .link
+        .keep_message_log(config.output.messages_max_rows);
+    engine.events = Some(EventJournal::new(run_dir.join(EVENTS_JSONL)));
     let ticks = engine.plan.ticks;
     let mut progress = RunProgress::new(ticks as f64 * engine.plan.dt_s);
     engine.run_ticks_reporting(ticks, &mut progress)?;
     progress.finish();
+    engine.link.log_undelivered();
+    write_message_log(run_dir, engine.link.messages.as_ref(), engine.plan.dt_s)?;
     let summary = engine.summary(config, started.elapsed().as_secs_f64());
     write_summary(run_dir, &summary)?;
     Ok(summary)
@@ -187,6 +267,8 @@ pub struct InProcessEngine {
     pub plant: Plant,
     pub link: InProcessLink,
     pub recorder: Recorder,
+    /// Where assignments go as they happen (None: nowhere, as in benchmarks).
+    pub events: Option<EventJournal>,
 }
 
 impl InProcessEngine {
@@ -209,6 +291,7 @@ impl InProcessEngine {
             plant,
             link,
             recorder,
+            events: None,
         })
     }
 
@@ -228,8 +311,15 @@ impl InProcessEngine {
         let dt_s = self.plan.dt_s;
         let pool = self.link.thread_pool();
         let (plant, link, recorder) = (&mut self.plant, &mut self.link, &mut self.recorder);
+        let mut link = Journaled {
+            link,
+            journal: self.events.as_mut(),
+            catch_up: |link: &InProcessLink, journal| {
+                journal.catch_up_assignments(link.coordinator.assignments())
+            },
+        };
         let mut run = move || {
-            run_lockstep(plant, link, recorder, until, |tick| {
+            run_lockstep(plant, &mut link, recorder, until, |tick| {
                 if tick % PROGRESS_EVERY_TICKS == 0 {
                     progress.update(tick as f64 * dt_s);
                 }
@@ -261,6 +351,7 @@ impl InProcessEngine {
                 energy_j: self.plant.energy_j.clone(),
                 distance_m: self.plant.distance_m.clone(),
                 ledger: &self.link.ledger,
+                message_log: self.link.messages.as_ref(),
                 latency_ns: None,
                 rejected: Rejected {
                     commands: self.plant.rejected_commands,
@@ -307,6 +398,7 @@ pub fn run_inprocess_with_faults(config: &Config, run_dir: &Path) -> Result<Summ
                     energy_j: plant.energy_j.clone(),
                     distance_m: plant.distance_m.clone(),
                     ledger: link.ledger(),
+                    message_log: link.message_log(),
                     latency_ns: None,
                     rejected: Rejected {
                         commands: plant.rejected_commands,
@@ -326,10 +418,21 @@ pub fn run_inprocess_with_faults(config: &Config, run_dir: &Path) -> Result<Summ
         driver: link.driver.clone(),
     };
     let killed = link.plant_killed.clone();
-    run_lockstep(&mut plant, &mut link, &mut sink, plan.ticks, |_| {
+    let mut journal = EventJournal::new(run_dir.join(EVENTS_JSONL));
+    let mut journaled = Journaled {
+        link: &mut link,
+        journal: Some(&mut journal),
+        catch_up: |link: &FaultyInProcessLink, journal| {
+            journal.catch_up_assignments(link.coordinator().assignments());
+            journal.catch_up_faults(link.driver.borrow().log.records());
+        },
+    };
+    run_lockstep(&mut plant, &mut journaled, &mut sink, plan.ticks, |_| {
         !killed.get()
     })
     .map_err(|e| RunError::Runtime(e.to_string()))?;
+    link.log_undelivered();
+    write_message_log(run_dir, link.message_log(), plan.dt_s)?;
     let summary = figures(&link, &plant, &sink.sink, !killed.get());
     write_summary(run_dir, &summary)?;
     Ok(summary)

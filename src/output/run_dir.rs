@@ -12,6 +12,8 @@ use std::path::{Path, PathBuf};
 pub const TELEMETRY_CSV: &str = "telemetry.csv";
 pub const SUMMARY_JSON: &str = "summary.json";
 pub const CONFIG_TOML: &str = "config.toml";
+pub const MESSAGES_CSV: &str = "messages.csv";
+pub const EVENTS_JSONL: &str = "events.jsonl";
 
 /// What a command does with an output directory that already holds files.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -225,6 +227,7 @@ impl Recorder {
             path: PathBuf::new(),
             output: OutputConfig {
                 telemetry_every_ticks: 0,
+                messages_max_rows: 0,
             },
             stats: StatsAccumulator::new(epsilon_m),
             ticks_recorded: 0,

@@ -1,5 +1,6 @@
 //! summary.json: the figures of one run.
 use crate::engine::accounting::latency::LatencySummary;
+use crate::engine::accounting::message_log::MessageLogSummary;
 use crate::engine::accounting::messages::ClassSummary;
 use crate::engine::faults::FaultRecord;
 use crate::output::stats::{FormationStats, LooseCouplingStats, StageStats};
@@ -27,6 +28,10 @@ pub struct Summary {
     pub energy_j: Vec<f64>,
     pub distance_m: Vec<f64>,
     pub messages: BTreeMap<String, ClassSummary>,
+    /// The rows of messages.csv and those left out past `output.messages_max_rows` (absent
+    /// when no messages.csv was written).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub message_log: Option<MessageLogSummary>,
     /// What the radio did with the coordination traffic (absent with ideal links).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub links: Option<crate::core::link::LinksSummary>,

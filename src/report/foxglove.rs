@@ -15,16 +15,27 @@
 //! - `/scene` (foxglove.SceneUpdate): the virtual points per row; the slots of areas A and B,
 //!   their serving circles and the group path at the start and every
 //!   [`STATIC_SCENE_EVERY_S`] (so that a viewer that joins late draws them too);
-//! - `/messages` (JSON): the coordination traffic as summary.json records it: per message
-//!   class and rate bin, the messages per second, their count and mean payload size, with the
-//!   class's latency percentiles (the run directory keeps no per-message record);
-//! - `/log` (foxglove.Log): each stage change, each assignment and each fault.
-use super::data::Summary;
+//! - `/messages` (JSON): every coordination message of messages.csv, at its delivery time
+//!   (its sending time when it was not delivered): kind, sender, receiver, size, simulated
+//!   and wall-clock latency, fate;
+//! - `/messages/rate` (JSON): the traffic per message class and rate bin of summary.json:
+//!   messages per second, count, mean payload size, the class's latency percentiles;
+//! - `/log` (foxglove.Log): each stage change, each assignment and each fault, and each
+//!   fault's outcome (detection, recovery) once the run is over. An assignment also draws
+//!   its legs and slots on `/scene`.
+//!
+//! While a run goes on, assignments and faults come from events.jsonl as they happen;
+//! afterwards from summary.json. Each is published once, at its simulated time, before the
+//! telemetry rows of that time.
+use super::data::{Assignment, Fault, Summary};
 use super::ReportError;
 use crate::core::config::Config;
 use crate::core::geodesy::{GeodeticOrigin, LocalPoint};
 use crate::core::geometry::Vec2;
 use crate::core::mission::{MissionPlan, PlanKind, Stage};
+use crate::engine::accounting::message_log::{
+    node_name, parse_csv_line, tick_seconds, MessageRecord,
+};
 use foxglove::messages::{
     Color, CylinderPrimitive, FrameTransform, LinePrimitive, LocationFix, Log, Point3, Pose,
     PoseInFrame, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3,
@@ -43,6 +54,15 @@ pub const STATIC_SCENE_EVERY_S: f64 = 10.0;
 /// finely (2000 points in the paper scenario), which a line on screen does not need, and the
 /// static scene is sent again every [`STATIC_SCENE_EVERY_S`].
 const DRAWN_PATH_POINTS: usize = 256;
+
+/// Messages the live server queues per client before it drops the oldest: the end of a run
+/// publishes the message log and the rate series at once (the paper scenario's rate series
+/// alone is 3 × 1127 messages), which the SDK's default of 1024 would cut.
+const LIVE_BACKLOG: usize = 1 << 16;
+
+/// How long the live server stays up after the last message of a run while clients are
+/// connected: stopping it drops what its queues still hold.
+const END_LINGER: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// How often the follower of a running run looks for new telemetry rows.
 const FOLLOW_POLL: std::time::Duration = std::time::Duration::from_millis(50);
@@ -203,7 +223,33 @@ impl JsonMessage for VehicleSeries<'_> {
     const SCHEMA: &'static str = r#"{"type":"object","properties":{"t_s":{"type":"number"},"vehicle":{"type":"integer"},"tracking_error_m":{"type":"number"},"lat_accel_mps2":{"type":"number"},"along_accel_mps2":{"type":"number"},"speed_mps":{"type":"number"},"stage":{"type":"string"},"stage_index":{"type":"integer"},"status":{"type":"string"}}}"#;
 }
 
-/// `/messages`: one message class over one rate bin, as summary.json records it.
+/// `/messages`: one coordination message, as messages.csv records it.
+#[derive(serde::Serialize)]
+struct CoordinationMessage {
+    sent_s: f64,
+    /// None: not delivered (see `fate`).
+    delivered_s: Option<f64>,
+    /// Simulated time from sending to delivery, s.
+    latency_s: Option<f64>,
+    class: &'static str,
+    /// `virtual_point` or `peer_state`.
+    kind: &'static str,
+    sender: String,
+    receiver: String,
+    seq: u64,
+    bytes: u32,
+    /// Measured over the transport (the ipc engine), ns.
+    wall_latency_ns: Option<u64>,
+    /// `delivered`, `lost`, `queue_full` or `out_of_order`.
+    fate: &'static str,
+}
+
+impl JsonMessage for CoordinationMessage {
+    const SCHEMA_NAME: &'static str = "uavbs.CoordinationMessage";
+    const SCHEMA: &'static str = r#"{"type":"object","properties":{"sent_s":{"type":"number"},"delivered_s":{"type":["number","null"]},"latency_s":{"type":["number","null"]},"class":{"type":"string"},"kind":{"type":"string"},"sender":{"type":"string"},"receiver":{"type":"string"},"seq":{"type":"integer"},"bytes":{"type":"integer"},"wall_latency_ns":{"type":["integer","null"]},"fate":{"type":"string"}}}"#;
+}
+
+/// `/messages/rate`: one message class over one rate bin, as summary.json records it.
 #[derive(serde::Serialize)]
 struct MessageTraffic<'a> {
     /// The bin's centre, s.
@@ -275,6 +321,35 @@ fn thinned(points: &[Vec2], most: usize) -> Vec<Vec2> {
     kept
 }
 
+/// An assignment or a fault, waiting for the rows of its time.
+#[derive(Debug, Clone)]
+struct RunEvent {
+    t_s: f64,
+    key: EventKey,
+    what: EventWhat,
+}
+
+/// What tells two events apart, whichever file (events.jsonl or summary.json) named them.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+enum EventKey {
+    Assignment { t_ns: u64 },
+    Fault { t_ns: u64, what: String },
+}
+
+#[derive(Debug, Clone)]
+enum EventWhat {
+    Assignment(Assignment),
+    Fault(Fault),
+}
+
+/// One line of events.jsonl.
+#[derive(serde::Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+enum JournalLine {
+    Assignment(Assignment),
+    Fault(Fault),
+}
+
 /// The channels of one vehicle.
 struct VehicleChannels {
     transform: Channel<FrameTransform>,
@@ -289,8 +364,16 @@ pub struct FoxglovePublisher {
     vehicles: Vec<VehicleChannels>,
     scene: Channel<SceneUpdate>,
     log: Channel<Log>,
-    messages: Channel<Json<MessageTraffic<'static>>>,
+    messages: Channel<Json<CoordinationMessage>>,
+    message_rate: Channel<Json<MessageTraffic<'static>>>,
     static_scene: StaticScene,
+    dt_s: f64,
+    /// Assignments and faults not yet published, in time order.
+    pending_events: Vec<RunEvent>,
+    /// Those published or pending, so that each goes out once whichever file named it.
+    known_events: std::collections::HashSet<EventKey>,
+    /// The time of the last telemetry row published.
+    last_row_t_s: Option<f64>,
     origin: Option<GeodeticOrigin>,
     /// The stage each vehicle was last seen in.
     stages: Vec<Option<String>>,
@@ -380,6 +463,7 @@ impl FoxglovePublisher {
             Some(address) => Some(
                 foxglove::WebSocketServer::new()
                     .name("uavbs")
+                    .message_backlog_size(LIVE_BACKLOG)
                     .bind(address.ip().to_string(), address.port())
                     .context(&context)
                     .start_blocking()
@@ -414,7 +498,14 @@ impl FoxglovePublisher {
             scene: ChannelBuilder::new("/scene").context(&context).build(),
             log: ChannelBuilder::new("/log").context(&context).build(),
             messages: ChannelBuilder::new("/messages").context(&context).build(),
+            message_rate: ChannelBuilder::new("/messages/rate")
+                .context(&context)
+                .build(),
             static_scene: StaticScene::of(&plan),
+            dt_s: plan.dt_s,
+            pending_events: Vec::new(),
+            known_events: std::collections::HashSet::new(),
+            last_row_t_s: None,
             origin,
             stages: vec![None; plan.vehicles],
             static_sent_s: None,
@@ -437,6 +528,8 @@ impl FoxglovePublisher {
         if self.pending_t_s.is_some_and(|t| t != row.t_s) {
             self.flush_points();
         }
+        self.last_row_t_s = Some(row.t_s);
+        self.publish_events_until(row.t_s);
         let due = self
             .static_sent_s
             .is_none_or(|sent| row.t_s - sent >= STATIC_SCENE_EVERY_S);
@@ -662,40 +755,148 @@ impl FoxglovePublisher {
         );
     }
 
-    /// Publishes what summary.json holds: the assignments and faults (`/log`) and the message
-    /// traffic (`/messages`). `bin_s`: the width of its `message_rate` bins.
+    /// Queues an assignment, to be published before the rows of its time (or at once, when
+    /// those were published already); one already known is ignored.
+    pub fn queue_assignment(&mut self, a: &Assignment) {
+        let t_s = a.t_s.unwrap_or(0.0);
+        self.queue(RunEvent {
+            t_s,
+            key: EventKey::Assignment { t_ns: nanos(t_s) },
+            what: EventWhat::Assignment(a.clone()),
+        });
+    }
+
+    /// Queues a fault as [`FoxglovePublisher::queue_assignment`] does an assignment.
+    pub fn queue_fault(&mut self, f: &Fault) {
+        let t_s = f.t_s.unwrap_or(0.0);
+        self.queue(RunEvent {
+            t_s,
+            key: EventKey::Fault {
+                t_ns: nanos(t_s),
+                what: f.label(),
+            },
+            what: EventWhat::Fault(f.clone()),
+        });
+    }
+
+    fn queue(&mut self, event: RunEvent) {
+        if !self.known_events.insert(event.key.clone()) {
+            return;
+        }
+        let at = self.pending_events.partition_point(|e| e.t_s <= event.t_s);
+        self.pending_events.insert(at, event);
+        if let Some(t) = self.last_row_t_s {
+            self.publish_events_until(t);
+        }
+    }
+
+    /// Publishes the queued events of times up to `t_s`.
+    fn publish_events_until(&mut self, t_s: f64) {
+        let due = self.pending_events.partition_point(|e| e.t_s <= t_s);
+        let events: Vec<RunEvent> = self.pending_events.drain(..due).collect();
+        for event in events {
+            match &event.what {
+                EventWhat::Assignment(a) => self.publish_assignment(event.t_s, a),
+                EventWhat::Fault(f) => self.log_line(
+                    event.t_s,
+                    foxglove::messages::log::Level::Warning,
+                    "fault",
+                    format!("fault: {}", f.label()),
+                ),
+            }
+        }
+    }
+
+    /// The assignment's Log entry, and its legs (start → slot) and slots on `/scene`.
+    fn publish_assignment(&mut self, t_s: f64, a: &Assignment) {
+        let pairs: Vec<String> = a
+            .pairs
+            .iter()
+            .map(|[vehicle, slot]| format!("{vehicle}->{slot}"))
+            .collect();
+        let distance = a
+            .total_distance_m
+            .map_or_else(String::new, |d| format!(", legs {d:.0} m"));
+        self.log_line(
+            t_s,
+            foxglove::messages::log::Level::Info,
+            "assignment",
+            format!("assignment vehicle->slot {}{distance}", pairs.join(" ")),
+        );
+        let point = |p: &[f64; 2]| Point3 {
+            x: p[0],
+            y: p[1],
+            z: 0.0,
+        };
+        let legs: Vec<Point3> = a
+            .pairs
+            .iter()
+            .filter_map(|[v, s]| Some([point(a.positions.get(*v)?), point(a.slots.get(*s)?)]))
+            .flatten()
+            .collect();
+        self.scene.log_with_time(
+            &SceneUpdate {
+                deletions: Vec::new(),
+                entities: vec![SceneEntity {
+                    timestamp: Some(timestamp(t_s)),
+                    frame_id: "world".into(),
+                    id: "assignment".into(),
+                    lines: vec![LinePrimitive {
+                        r#type: foxglove::messages::line_primitive::Type::LineList as i32,
+                        pose: Some(at(0.0, 0.0, 0.0)),
+                        thickness: 2.0,
+                        scale_invariant: true,
+                        points: legs,
+                        color: Some(colour(1.0, 0.9, 0.2, 0.9)),
+                        ..Default::default()
+                    }],
+                    spheres: a
+                        .slots
+                        .iter()
+                        .map(|s| SpherePrimitive {
+                            pose: Some(at(s[0], s[1], 0.0)),
+                            size: Some(vector(40.0, 40.0, 40.0)),
+                            color: Some(colour(1.0, 0.9, 0.2, 0.6)),
+                        })
+                        .collect(),
+                    ..Default::default()
+                }],
+            },
+            nanos(t_s),
+        );
+    }
+
+    /// Publishes what summary.json holds: the assignments and faults not published yet
+    /// (`/log`), each fault's outcome (`/log`) and the traffic per rate bin
+    /// (`/messages/rate`). `bin_s`: the width of its `message_rate` bins.
     pub fn publish_summary(&mut self, summary: &Summary, bin_s: Option<f64>) {
         self.flush_points();
         for a in &summary.assignments {
-            let t_s = a.t_s.unwrap_or(0.0);
-            let pairs: Vec<String> = a
-                .pairs
-                .iter()
-                .map(|[vehicle, slot]| format!("{vehicle}->{slot}"))
-                .collect();
-            let distance = a
-                .total_distance_m
-                .map_or_else(String::new, |d| format!(", legs {d:.0} m"));
-            self.log_line(
-                t_s,
-                foxglove::messages::log::Level::Info,
-                "assignment",
-                format!("assignment vehicle->slot {}{distance}", pairs.join(" ")),
-            );
+            self.queue_assignment(a);
         }
         for f in &summary.faults {
-            let t_s = f.t_s.unwrap_or(0.0);
-            let mut text = format!("fault: {} {}", f.kind, f.target_text());
-            if let Some(ms) = f.detected_after_ms {
-                text.push_str(&format!(", detected after {ms:.0} ms"));
+            self.queue_fault(f);
+        }
+        self.publish_events_until(f64::INFINITY);
+        for f in &summary.faults {
+            let mut text = format!("{}:", f.label());
+            match f.detected_after_ms {
+                Some(ms) => text.push_str(&format!(" detected after {ms:.0} ms,")),
+                None => text.push_str(" detection not measured,"),
             }
-            if let Some(s) = f.recovered_after_s {
-                text.push_str(&format!(", recovered after {s:.1} s"));
+            match f.recovered_after_s {
+                Some(s) => text.push_str(&format!(" recovered after {s:.1} s")),
+                None => text.push_str(" not recovered before the run ended"),
             }
             if !f.detail.is_empty() {
                 text.push_str(&format!(" ({})", f.detail));
             }
-            self.log_line(t_s, foxglove::messages::log::Level::Warning, "fault", text);
+            self.log_line(
+                f.t_s.unwrap_or(0.0),
+                foxglove::messages::log::Level::Info,
+                "fault_outcome",
+                text,
+            );
         }
         for (class, points) in &summary.message_rate {
             let stats = summary.messages.get(class);
@@ -704,7 +905,7 @@ impl FoxglovePublisher {
                 .filter(|b| b.is_finite());
             let latency = summary.latency_ns.get(class);
             for [t_s, rate] in points {
-                self.messages.log_with_time(
+                self.message_rate.log_with_time(
                     &Json(MessageTraffic {
                         t_s: *t_s,
                         class,
@@ -721,10 +922,39 @@ impl FoxglovePublisher {
         }
     }
 
+    /// Publishes every coordination message of messages.csv on `/messages`, at its delivery
+    /// time (its sending time when it was not delivered).
+    pub fn publish_messages(&mut self, records: &[MessageRecord]) {
+        for r in records {
+            let seconds = |tick: u64| tick_seconds(tick, self.dt_s);
+            let delivered_s = r.delivered_tick.map(seconds);
+            let message = CoordinationMessage {
+                sent_s: seconds(r.sent_tick),
+                delivered_s,
+                latency_s: r
+                    .delivered_tick
+                    .map(|d| seconds(d.saturating_sub(r.sent_tick))),
+                class: "coordination",
+                kind: r.kind.name(),
+                sender: node_name(r.sender),
+                receiver: node_name(r.receiver),
+                seq: r.seq,
+                bytes: r.bytes,
+                wall_latency_ns: r.wall_latency_ns,
+                fate: r.fate.name(),
+            };
+            self.messages
+                .log_with_time(&Json(message), nanos(seconds(r.event_tick())));
+        }
+    }
+
     /// Closes the sinks: the MCAP file is complete and in place; the server stops.
     pub fn finish(mut self) -> Result<Option<PathBuf>, ReportError> {
         self.flush_points();
         if let Some(server) = self.server.take() {
+            if server.client_count() > 0 {
+                std::thread::sleep(END_LINGER);
+            }
             server.stop().wait_blocking();
         }
         let written = match self.mcap.take() {
@@ -777,6 +1007,65 @@ fn run_summary(run_dir: &Path) -> Result<(Summary, Option<f64>), ReportError> {
         .ok()
         .and_then(|v| v.get("message_rate_bin_s")?.as_f64());
     Ok((summary, bin_s))
+}
+
+/// The records of `run_dir`'s messages.csv (none when the run wrote none).
+fn run_messages(run_dir: &Path, dt_s: f64) -> Result<Vec<MessageRecord>, ReportError> {
+    let path = run_dir.join("messages.csv");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(source) => return Err(ReportError::Io { path, source }),
+    };
+    text.lines()
+        .enumerate()
+        .skip(1)
+        .filter(|(_, line)| !line.is_empty())
+        .map(|(n, line)| {
+            parse_csv_line(line, dt_s).map_err(|e| ReportError::BadValue {
+                path: path.clone(),
+                line: n as u64 + 1,
+                column: e.column.to_string(),
+                value: e.value,
+                expected: e.expected,
+            })
+        })
+        .collect()
+}
+
+/// Follows an events.jsonl that may still grow: each call returns the lines completed since
+/// the last one (a line that does not parse is skipped with a warning: summary.json has the
+/// event too).
+#[derive(Debug, Default)]
+struct EventFollower {
+    offset: u64,
+}
+
+impl EventFollower {
+    fn read_new(&mut self, path: &Path) -> Vec<JournalLine> {
+        let Ok(mut file) = std::fs::File::open(path) else {
+            return Vec::new();
+        };
+        let mut bytes = Vec::new();
+        if file.seek(SeekFrom::Start(self.offset)).is_err() || file.read_to_end(&mut bytes).is_err()
+        {
+            return Vec::new();
+        }
+        let Some(end) = bytes.iter().rposition(|&b| b == b'\n') else {
+            return Vec::new();
+        };
+        self.offset += end as u64 + 1;
+        String::from_utf8_lossy(&bytes[..end])
+            .split('\n')
+            .filter_map(|line| match serde_json::from_str(line) {
+                Ok(event) => Some(event),
+                Err(e) => {
+                    tracing::warn!(error = %e, path = %path.display(), "an events.jsonl line that does not parse: skipped");
+                    None
+                }
+            })
+            .collect()
+    }
 }
 
 /// Follows a telemetry.csv that may still grow: each call returns the rows completed since
@@ -832,11 +1121,20 @@ pub fn export_mcap(run_dir: &Path, out: &Path) -> Result<PathBuf, ReportError> {
             websocket: None,
         },
     )?;
+    let messages = run_messages(run_dir, publisher.dt_s)?;
+    // Published in time order with the rows, as while the run went on.
+    for a in &summary.assignments {
+        publisher.queue_assignment(a);
+    }
+    for f in &summary.faults {
+        publisher.queue_fault(f);
+    }
     let mut follower = TelemetryFollower::default();
     for row in follower.read_new(&run_dir.join("telemetry.csv"))? {
         publisher.publish_row(&row);
     }
     publisher.publish_summary(&summary, bin_s);
+    publisher.publish_messages(&messages);
     Ok(publisher.finish()?.expect("an MCAP sink was opened"))
 }
 
@@ -848,9 +1146,18 @@ pub fn follow_run(
     stop: &AtomicBool,
 ) -> Result<Option<PathBuf>, ReportError> {
     let telemetry = run_dir.join("telemetry.csv");
+    let journal = run_dir.join("events.jsonl");
     let mut follower = TelemetryFollower::default();
+    let mut events = EventFollower::default();
     loop {
         let last = stop.load(Ordering::SeqCst);
+        // Events first: an engine journals an event before it writes the rows of its tick.
+        for event in events.read_new(&journal) {
+            match event {
+                JournalLine::Assignment(a) => publisher.queue_assignment(&a),
+                JournalLine::Fault(f) => publisher.queue_fault(&f),
+            }
+        }
         for row in follower.read_new(&telemetry)? {
             publisher.publish_row(&row);
         }
@@ -863,6 +1170,10 @@ pub fn follow_run(
         Ok((summary, bin_s)) => publisher.publish_summary(&summary, bin_s),
         // A run that failed early may have no summary: its rows are still worth keeping.
         Err(e) => tracing::warn!(error = %e, "no summary for the Foxglove channels"),
+    }
+    match run_messages(run_dir, publisher.dt_s) {
+        Ok(messages) => publisher.publish_messages(&messages),
+        Err(e) => tracing::warn!(error = %e, "no messages.csv for the Foxglove channels"),
     }
     publisher.finish()
 }

@@ -20,6 +20,48 @@ enum Carried {
     Peer(PeerStateMsg),
 }
 
+impl Carried {
+    fn message(&self) -> RadioMessage {
+        match self {
+            Carried::Update(_) => RadioMessage::Update,
+            Carried::Peer(_) => RadioMessage::Peer,
+        }
+    }
+}
+
+/// What a message on the radio carried.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RadioMessage {
+    /// A virtual-point update.
+    Update,
+    /// A peer state (or, to the coordinator, a position report).
+    Peer,
+}
+
+/// Why the radio did not hand a message on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NotHandedOn {
+    /// Lost on the air.
+    Lost,
+    /// No room in the channel's queue.
+    QueueFull,
+    /// Overtaken by a later message of its link, and refused.
+    OutOfOrder,
+}
+
+/// A message the radio did not hand on (kept once [`Radio::keep_undelivered`] was called).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Undelivered {
+    pub sent_tick: u64,
+    pub from: Node,
+    pub to: Node,
+    /// The sender's sequence number.
+    pub seq: u64,
+    pub bytes: u32,
+    pub message: RadioMessage,
+    pub why: NotHandedOn,
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Held {
     from: Node,
@@ -42,6 +84,8 @@ pub struct Radio {
     last: FxHashMap<(Node, Node), (u64, u64)>,
     /// Delivered after a later message of its link, and refused (a receiver keeps the newest).
     pub out_of_order: u64,
+    /// The messages not handed on since the last [`Radio::take_undelivered`]; None: not kept.
+    undelivered: Option<Vec<Undelivered>>,
 }
 
 impl Radio {
@@ -54,7 +98,21 @@ impl Radio {
             peers: BTreeMap::new(),
             last: FxHashMap::default(),
             out_of_order: 0,
+            undelivered: None,
         })
+    }
+
+    /// Keeps a record of every message the radio does not hand on, for the run's message log.
+    pub fn keep_undelivered(&mut self) {
+        self.undelivered.get_or_insert_with(Vec::new);
+    }
+
+    /// The messages not handed on since the last call, appended to `out` (none unless
+    /// [`Radio::keep_undelivered`] was called).
+    pub fn take_undelivered(&mut self, out: &mut Vec<Undelivered>) {
+        if let Some(kept) = self.undelivered.as_mut() {
+            out.append(kept);
+        }
     }
 
     /// A virtual-point update the coordinator issues at `tick`.
@@ -106,6 +164,22 @@ impl Radio {
             class: LinkKind::of(from, to).name(),
             bytes: bytes as u32,
         });
+        let why = match fate {
+            Fate::Delivered { .. } => None,
+            Fate::Lost => Some(NotHandedOn::Lost),
+            Fate::QueueFull => Some(NotHandedOn::QueueFull),
+        };
+        if let (Some(why), Some(kept)) = (why, self.undelivered.as_mut()) {
+            kept.push(Undelivered {
+                sent_tick: tick,
+                from,
+                to,
+                seq: order.1,
+                bytes: bytes as u32,
+                message: msg.message(),
+                why,
+            });
+        }
         if let Fate::Delivered { at_s } = fate {
             // The first tick at or after the arrival; the tolerance keeps a zero delay in its
             // own tick despite rounding.
@@ -139,6 +213,7 @@ impl Radio {
         on_the_air: &mut BTreeMap<u64, Vec<Held>>,
         last: &mut FxHashMap<(Node, Node), (u64, u64)>,
         out_of_order: &mut u64,
+        mut undelivered: Option<&mut Vec<Undelivered>>,
         tick: u64,
     ) -> Vec<Held> {
         let mut due = Vec::new();
@@ -154,6 +229,20 @@ impl Radio {
             let newest = last.entry((h.from, h.to)).or_insert((0, 0));
             if h.order < *newest {
                 *out_of_order += 1;
+                if let Some(kept) = undelivered.as_deref_mut() {
+                    kept.push(Undelivered {
+                        sent_tick: h.order.0,
+                        from: h.from,
+                        to: h.to,
+                        seq: h.order.1,
+                        bytes: match h.msg {
+                            Carried::Update(_) => size_of::<VirtualPointMsg>(),
+                            Carried::Peer(_) => size_of::<PeerStateMsg>(),
+                        } as u32,
+                        message: h.msg.message(),
+                        why: NotHandedOn::OutOfOrder,
+                    });
+                }
                 return false;
             }
             *newest = h.order;
@@ -168,6 +257,7 @@ impl Radio {
             &mut self.updates,
             &mut self.last,
             &mut self.out_of_order,
+            self.undelivered.as_mut(),
             tick,
         );
         for h in due {
@@ -183,6 +273,7 @@ impl Radio {
             &mut self.peers,
             &mut self.last,
             &mut self.out_of_order,
+            self.undelivered.as_mut(),
             tick,
         );
         for h in due {
@@ -307,6 +398,41 @@ mod tests {
         assert!(handed.windows(2).all(|w| w[0].header.seq < w[1].header.seq));
         assert!(radio.out_of_order > 0);
         assert_eq!(handed.len() as u64 + radio.out_of_order, 2000);
+    }
+
+    /// Kept on request: every message not handed on, with its link, sequence number and why.
+    #[test]
+    fn the_messages_not_handed_on_are_kept_with_their_reason() {
+        let config = LinksConfig {
+            latency_ms: Some(0.0),
+            jitter_ms: Some(500.0),
+            downlink: LinkOverrides {
+                loss: Some(LossModel::Bernoulli { p: 0.2 }),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let mut radio = Radio::new(&config, 5, 0.1).unwrap();
+        radio.keep_undelivered();
+        let (mut handed, mut kept) = (Vec::new(), Vec::new());
+        for tick in 0..500 {
+            radio.send_update(tick, update(3, tick, tick));
+            radio.take_updates(tick, &mut handed);
+            radio.take_undelivered(&mut kept);
+        }
+        radio.take_updates(u64::MAX, &mut handed);
+        radio.take_undelivered(&mut kept);
+        let count = |why| kept.iter().filter(|u| u.why == why).count() as u64;
+        let lost = radio.summary(&config, 50.0).classes["downlink"].counts.lost;
+        assert!(lost > 0 && radio.out_of_order > 0);
+        assert_eq!(count(NotHandedOn::Lost), lost);
+        assert_eq!(count(NotHandedOn::OutOfOrder), radio.out_of_order);
+        assert_eq!(handed.len() + kept.len(), 500);
+        assert!(kept.iter().all(|u| u.from == Node::Coordinator
+            && u.to == Node::Vehicle(3)
+            && u.seq == u.sent_tick
+            && u.message == RadioMessage::Update
+            && u.bytes as usize == size_of::<VirtualPointMsg>()));
     }
 
     #[test]

@@ -11,12 +11,17 @@ pub struct OutputConfig {
     /// Write the telemetry rows of every n-th tick (ticks 0, n, 2n, …) to telemetry.csv.
     /// 1 (default): every tick; 0: no rows (the file keeps its header).
     pub telemetry_every_ticks: u64,
+    /// Rows messages.csv may hold: one per coordination message, in time order; the ones
+    /// past it are counted in summary.json's `message_log.left_out` and not written.
+    /// 1000000 (default) is about 60 MB; 0: no messages.csv.
+    pub messages_max_rows: u64,
 }
 
 impl Default for OutputConfig {
     fn default() -> Self {
         OutputConfig {
             telemetry_every_ticks: 1,
+            messages_max_rows: 1_000_000,
         }
     }
 }
@@ -39,6 +44,7 @@ mod tests {
     fn thinning_selects_every_nth_tick_and_zero_selects_none() {
         let every = |n| OutputConfig {
             telemetry_every_ticks: n,
+            ..OutputConfig::default()
         };
         assert!((0..20).all(|t| every(1).writes_tick(t)));
         let tenth: Vec<u64> = (0..35).filter(|&t| every(10).writes_tick(t)).collect();

@@ -9,6 +9,7 @@
 //! history cannot carry this: a publisher's history dies with its process.
 use super::files::{read_snapshot, write_snapshot};
 use super::report::ProcessReport;
+use super::vehicle::{log_received, log_undelivered, Received};
 use super::{
     read_run_config, Channels, Flow, Heard, Liveness, ProcessError, RoleArgs, CLOCK, CLOCK_ACK,
     FLEET, POLL_INTERVAL, READY, REJOIN,
@@ -16,11 +17,13 @@ use super::{
 use crate::core::link::Node;
 use crate::core::mission::MissionPlan;
 use crate::engine::accounting::latency::LatencyRecorder;
+use crate::engine::accounting::message_log::MessageLog;
 use crate::engine::accounting::messages::{Ledger, MessageClass};
 use crate::engine::faults::SnapshotRule;
 use crate::engine::ipc::{monotonic_ns, Endpoint, IpcError, Receiver, RunScope, Sender};
 use crate::fleet::run::{io_error, RunError};
 use crate::live::snapshot::LiveWriter;
+use crate::output::messages::EventJournal;
 use crate::roles::coordinator::Coordinator;
 use crate::roles::failsafe::UpdateNetwork;
 use crate::roles::inbox::CoordinatorInbox;
@@ -62,6 +65,12 @@ struct CoordinatorProcess {
     plant: Liveness,
     sent: Ledger,
     latency: LatencyRecorder,
+    /// The position reports received and the messages its radio did not hand on (None:
+    /// `output.messages_max_rows` = 0).
+    messages: Option<MessageLog>,
+    dt_s: f64,
+    /// Each assignment to events.jsonl as it is made.
+    events: EventJournal,
     live: LiveWriter,
     updates: Vec<VirtualPointMsg>,
     /// Whether the plant has sent a clock (until then the coordinator announces itself).
@@ -132,7 +141,15 @@ impl CoordinatorProcess {
                 .update_faults(config.control.dt_s, config.scenario.seed),
         );
         let plant = Liveness::new(&endpoint, "plant", 0);
-        let radio = Radio::new(&config.links, config.scenario.seed, plan.dt_s);
+        let mut radio = Radio::new(&config.links, config.scenario.seed, plan.dt_s);
+        let max_rows = config.output.messages_max_rows;
+        let messages = (max_rows > 0).then(|| MessageLog::new(max_rows));
+        if let (Some(radio), Some(_)) = (radio.as_mut(), &messages) {
+            radio.keep_undelivered();
+        }
+        let mut events = EventJournal::new(args.run_dir.join(crate::output::run_dir::EVENTS_JSONL));
+        // A restarted coordinator's earlier assignments were journaled by its predecessor.
+        events.skip_assignments(coordinator.assignments().len());
         Ok(CoordinatorProcess {
             run_id: args.run_id.clone(),
             run_dir: args.run_dir.clone(),
@@ -153,6 +170,9 @@ impl CoordinatorProcess {
             plant,
             sent: Ledger::default(),
             latency: LatencyRecorder::default(),
+            messages,
+            dt_s: plan.dt_s,
+            events,
             live: LiveWriter::new(&args.run_dir, "coordinator"),
             updates: Vec::new(),
             started: false,
@@ -218,26 +238,31 @@ impl CoordinatorProcess {
         // Reports of the last tick were published before the vehicles' commands, hence
         // before this clock; vehicle-id order matches the in-process engine.
         // Over a radio each report is offered to the link it crossed, and handed on when due.
-        let radio = &mut self.radio;
+        let (radio, messages, now) = (&mut self.radio, &mut self.messages, tick.header.tick);
         for rx in &mut self.reports {
             rx.drain(|r| {
-                latency.record(MessageClass::Coordination, r.header.send_ns, monotonic_ns());
+                let now_ns = monotonic_ns();
+                latency.record(MessageClass::Coordination, r.header.send_ns, now_ns);
                 match radio.as_mut() {
                     Some(radio) => radio.send_peer(Node::Coordinator, r),
-                    None => coordinator.on_peer_state(&r),
+                    None => {
+                        coordinator.on_peer_state(&r);
+                        log_received(messages, Received::peer(&r, Node::Coordinator, now, now_ns));
+                    }
                 }
             })?;
         }
         if let Some(radio) = radio.as_mut() {
             let mut due = Vec::new();
             radio.take_peers(tick.header.tick, &mut due);
+            let now_ns = monotonic_ns();
             for (_, r) in due {
                 coordinator.on_peer_state(&r);
+                log_received(messages, Received::peer(&r, Node::Coordinator, now, now_ns));
             }
         }
         let updates = &mut self.updates;
         updates.clear();
-        let now = tick.header.tick;
         // Fleet changes were published just before this clock.
         let mut events = Vec::new();
         self.fleet.drain(|m| events.push(m))?;
@@ -271,7 +296,10 @@ impl CoordinatorProcess {
             }
             radio.take_updates(now, updates);
             on_the_air = radio.next_update_due();
+            log_undelivered(&mut self.messages, radio);
         }
+        self.events
+            .catch_up_assignments(self.coordinator.assignments());
         for update in updates.iter_mut() {
             update.header.send_ns = monotonic_ns();
             if let Some(tx) = self.vp.get_mut(update.vehicle as usize) {
@@ -295,7 +323,17 @@ impl CoordinatorProcess {
     }
 
     /// Writes the coordinator's report (messages, latency, assignments, rejections).
-    fn finish(self) -> Result<(), ProcessError> {
+    fn finish(mut self) -> Result<(), ProcessError> {
+        if let Some(radio) = self.radio.as_mut() {
+            log_undelivered(&mut self.messages, radio);
+        }
+        super::report::write_process_messages(
+            &self.run_dir,
+            "coordinator",
+            self.messages.as_mut(),
+            self.dt_s,
+        )
+        .map_err(io_error(&self.run_dir))?;
         let report = ProcessReport {
             role: "coordinator".into(),
             sent: self.sent,

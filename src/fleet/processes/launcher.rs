@@ -858,11 +858,41 @@ fn merge_reports(
     }
     summary.latency_ns = Some(latency.summary());
     summary.latency_histogram_ns = latency.histogram();
+    summary.message_log = merge_message_logs(run_dir, &reports, summary.dt_s)?;
     tracing::info!(
         wall_time_s,
         "fleet finished (the summary's wall time is the plant's run loop)"
     );
     Ok(summary)
+}
+
+/// Merges the processes' `processes/ROLE.messages.csv` into messages.csv, in time order and at
+/// most `output.messages_max_rows` rows; None when the run keeps no message log.
+fn merge_message_logs(
+    run_dir: &Path,
+    reports: &[ProcessReport],
+    dt_s: f64,
+) -> Result<Option<crate::engine::accounting::message_log::MessageLogSummary>, RunError> {
+    let max_rows = super::read_run_config(run_dir)
+        .map(|c| c.output.messages_max_rows)
+        .unwrap_or(crate::engine::accounting::message_log::DEFAULT_MAX_ROWS);
+    if max_rows == 0 {
+        return Ok(None);
+    }
+    let mut merged = crate::engine::accounting::message_log::MessageLog::new(max_rows);
+    for r in reports {
+        let path = super::report::messages_path(run_dir, &r.role);
+        match crate::output::messages::read_messages(&path, dt_s, max_rows) {
+            Ok(log) => merged.merge(log),
+            // The plant receives no coordination messages; a process of an older build
+            // wrote none.
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(io_error(&path)(e)),
+        }
+    }
+    let path = run_dir.join(crate::output::run_dir::MESSAGES_CSV);
+    crate::output::messages::write_messages(&path, &mut merged, dt_s).map_err(io_error(&path))?;
+    Ok(Some(merged.summary()))
 }
 
 /// Removes what SIGKILLed fleets left in `/dev/shm` and under the private iceoryx2 root: every run

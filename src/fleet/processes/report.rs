@@ -43,6 +43,29 @@ pub fn report_path(run_dir: &Path, role: &str) -> PathBuf {
     run_dir.join("processes").join(format!("{role}.json"))
 }
 
+/// `processes/ROLE.messages.csv`: the coordination messages one process received (and those
+/// its radio did not hand on), which the launcher merges into messages.csv.
+pub fn messages_path(run_dir: &Path, role: &str) -> PathBuf {
+    run_dir
+        .join("processes")
+        .join(format!("{role}.messages.csv"))
+}
+
+/// Writes a process's message log (when it kept one) for the launcher to merge.
+pub fn write_process_messages(
+    run_dir: &Path,
+    role: &str,
+    log: Option<&mut crate::engine::accounting::message_log::MessageLog>,
+    dt_s: f64,
+) -> std::io::Result<()> {
+    match log {
+        Some(log) => {
+            crate::output::messages::write_messages(&messages_path(run_dir, role), log, dt_s)
+        }
+        None => Ok(()),
+    }
+}
+
 impl ProcessReport {
     pub fn write(&self, run_dir: &Path) -> std::io::Result<()> {
         let path = report_path(run_dir, &self.role);

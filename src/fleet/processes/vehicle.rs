@@ -8,6 +8,9 @@ use crate::core::config::{Config, ConfigError};
 use crate::core::link::Node;
 use crate::core::mission::MissionPlan;
 use crate::engine::accounting::latency::LatencyRecorder;
+use crate::engine::accounting::message_log::{
+    undelivered_record, MessageFate, MessageKind, MessageLog, MessageRecord,
+};
 use crate::engine::accounting::messages::{Ledger, MessageClass};
 use crate::engine::ipc::{monotonic_ns, Endpoint, Receiver, RunScope, Sender};
 use crate::fleet::run::{io_error, RunError};
@@ -47,6 +50,9 @@ struct VehicleProcess {
     plant: Liveness,
     sent: Ledger,
     latency: LatencyRecorder,
+    /// The coordination messages received (None: `output.messages_max_rows` = 0).
+    messages: Option<MessageLog>,
+    dt_s: f64,
     live: LiveWriter,
     /// Whether the plant has sent a state (until then the vehicle announces itself).
     started: bool,
@@ -130,7 +136,12 @@ impl VehicleProcess {
                 ))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let radio = Radio::new(&config.links, config.scenario.seed, plan.dt_s);
+        let mut radio = Radio::new(&config.links, config.scenario.seed, plan.dt_s);
+        let max_rows = config.output.messages_max_rows;
+        let messages = (max_rows > 0).then(|| MessageLog::new(max_rows));
+        if let (Some(radio), Some(_)) = (radio.as_mut(), &messages) {
+            radio.keep_undelivered();
+        }
         tracing::debug!(
             ms = opening.elapsed().as_secs_f64() * 1e3,
             "node and channels open"
@@ -154,6 +165,8 @@ impl VehicleProcess {
             plant,
             sent: Ledger::default(),
             latency: LatencyRecorder::default(),
+            messages,
+            dt_s: plan.dt_s,
             live: LiveWriter::new(&args.run_dir, &format!("vehicle-{id}")),
             started: false,
             ready_seq: 0,
@@ -217,32 +230,53 @@ impl VehicleProcess {
             monotonic_ns(),
         );
         self.sent.at(state.t_s);
+        let (messages, tick, id) = (&mut self.messages, state.header.tick, self.id);
         // Every update for this tick was published before the plant sent this state, so
         // draining now applies exactly the updates the in-process engine applies.
         self.updates.drain(|u| {
-            latency.record(MessageClass::Coordination, u.header.send_ns, monotonic_ns());
+            let now = monotonic_ns();
+            latency.record(MessageClass::Coordination, u.header.send_ns, now);
             if inbox.admit_update(&u) {
                 vehicle.on_virtual_point(&u);
+                log_received(
+                    messages,
+                    Received {
+                        kind: MessageKind::VirtualPoint,
+                        sender: Node::Coordinator,
+                        receiver: Node::Vehicle(id),
+                        header: &u.header,
+                        bytes: size_of::<VirtualPointMsg>(),
+                        tick,
+                        now_ns: now,
+                    },
+                );
             }
         })?;
         // Neighbours published before their commands of the last tick, so they are all here;
         // draining in neighbour-id order matches the in-process engine's order.
-        let (radio, id) = (&mut self.radio, self.id);
+        let radio = &mut self.radio;
         for (_, rx) in &mut self.peers_in {
             rx.drain(|p| {
-                latency.record(MessageClass::Coordination, p.header.send_ns, monotonic_ns());
+                let now = monotonic_ns();
+                latency.record(MessageClass::Coordination, p.header.send_ns, now);
                 match radio.as_mut() {
                     Some(radio) => radio.send_peer(Node::Vehicle(id), p),
-                    None => vehicle.on_peer_state(&p),
+                    None => {
+                        vehicle.on_peer_state(&p);
+                        log_received(messages, Received::peer(&p, Node::Vehicle(id), tick, now));
+                    }
                 }
             })?;
         }
         if let Some(radio) = radio.as_mut() {
             let mut due = Vec::new();
             radio.take_peers(state.header.tick, &mut due);
+            let now = monotonic_ns();
             for (_, p) in due {
                 vehicle.on_peer_state(&p);
+                log_received(messages, Received::peer(&p, Node::Vehicle(id), tick, now));
             }
+            log_undelivered(messages, radio);
         }
         if self.restarted {
             // Until the coordinator gives it a slot, circle where it is.
@@ -308,13 +342,20 @@ impl VehicleProcess {
     }
 
     /// Writes the vehicle's report (messages sent, latency, rejections) into the run directory.
-    fn finish(self, run_dir: &std::path::Path) -> Result<(), ProcessError> {
+    fn finish(mut self, run_dir: &std::path::Path) -> Result<(), ProcessError> {
         let missed_wakeups = self.states.stats().missed_wakeups;
         if missed_wakeups > 0 {
             tracing::info!(missed_wakeups, "wake-ups lost by iceoryx2 and recovered");
         }
+        let role = format!("vehicle-{}", self.id);
+        let mut messages = self.messages;
+        if let (Some(radio), Some(log)) = (self.radio.as_mut(), messages.as_mut()) {
+            log_undelivered_into(log, radio);
+        }
+        super::report::write_process_messages(run_dir, &role, messages.as_mut(), self.dt_s)
+            .map_err(io_error(run_dir))?;
         let report = ProcessReport {
-            role: format!("vehicle-{}", self.id),
+            role,
             sent: self.sent,
             latency: self.latency.buckets(),
             rejected_updates: self.vehicle.rejected_updates + self.inbox.rejected.total(),
@@ -330,5 +371,65 @@ impl VehicleProcess {
         };
         report.write(run_dir).map_err(io_error(run_dir))?;
         Ok(())
+    }
+}
+
+/// A coordination message a role process handed to its role, for the message log.
+pub(super) struct Received<'a> {
+    pub kind: MessageKind,
+    pub sender: Node,
+    pub receiver: Node,
+    pub header: &'a crate::roles::messages::Header,
+    pub bytes: usize,
+    /// The tick it was applied at.
+    pub tick: u64,
+    /// CLOCK_MONOTONIC when it was applied.
+    pub now_ns: u64,
+}
+
+impl<'a> Received<'a> {
+    pub fn peer(msg: &'a PeerStateMsg, to: Node, tick: u64, now_ns: u64) -> Received<'a> {
+        Received {
+            kind: MessageKind::PeerState,
+            sender: Node::Vehicle(msg.from),
+            receiver: to,
+            header: &msg.header,
+            bytes: size_of::<PeerStateMsg>(),
+            tick,
+            now_ns,
+        }
+    }
+}
+
+/// Records a delivery, with its wall-clock latency from the header's send stamp.
+pub(super) fn log_received(log: &mut Option<MessageLog>, r: Received) {
+    if let Some(log) = log.as_mut() {
+        log.push(MessageRecord {
+            sent_tick: r.header.tick,
+            delivered_tick: Some(r.tick),
+            kind: r.kind,
+            sender: r.sender,
+            receiver: r.receiver,
+            seq: r.header.seq,
+            bytes: r.bytes as u32,
+            wall_latency_ns: (r.header.send_ns > 0)
+                .then(|| r.now_ns.saturating_sub(r.header.send_ns)),
+            fate: MessageFate::Delivered,
+        });
+    }
+}
+
+/// Moves what `radio` did not hand on into `log` (when there is one).
+pub(super) fn log_undelivered(log: &mut Option<MessageLog>, radio: &mut Radio) {
+    if let Some(log) = log.as_mut() {
+        log_undelivered_into(log, radio);
+    }
+}
+
+fn log_undelivered_into(log: &mut MessageLog, radio: &mut Radio) {
+    let mut undelivered = Vec::new();
+    radio.take_undelivered(&mut undelivered);
+    for u in &undelivered {
+        log.push(undelivered_record(u));
     }
 }

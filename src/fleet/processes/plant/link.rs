@@ -63,6 +63,8 @@ pub struct IpcPlantLink {
     /// Control, ready and rejoin messages refused, by reason.
     pub rejected: Rejections,
     pub(super) run_dir: PathBuf,
+    /// Each fault to events.jsonl as it is recorded.
+    pub(super) events: crate::output::messages::EventJournal,
     pub(super) last_scan: Option<Instant>,
     /// pid of the current process of each vehicle and of the coordinator: the one the launcher
     /// started (0 when the roles were started by hand: then node names are trusted).
@@ -146,6 +148,7 @@ impl IpcPlantLink {
             if let Err(e) = write_faults(&self.run_dir, driver.log.records()) {
                 tracing::warn!(error = %e, "cannot save the fault log");
             }
+            self.events.catch_up_faults(driver.log.records());
         }
     }
 

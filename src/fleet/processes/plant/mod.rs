@@ -169,6 +169,9 @@ impl PlantProcess {
             driver: driver.clone(),
             rejected: Rejections::default(),
             run_dir: args.run_dir.clone(),
+            events: crate::output::messages::EventJournal::new(
+                args.run_dir.join(crate::output::run_dir::EVENTS_JSONL),
+            ),
             last_scan: None,
             vehicle_pid: started
                 .as_ref()
@@ -227,6 +230,7 @@ impl PlantProcess {
                 energy_j: self.plant.energy_j.clone(),
                 distance_m: self.plant.distance_m.clone(),
                 ledger: &self.link.sent,
+                message_log: None,
                 latency_ns: None,
                 rejected: Rejected {
                     commands: self.plant.rejected_commands,
