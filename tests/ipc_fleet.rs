@@ -266,7 +266,8 @@ fn a_fleet_of_150_vehicle_processes_flies_with_exact_counts() {
         .unwrap()
         .filter(|e| {
             let name = e.as_ref().unwrap().file_name();
-            name.to_string_lossy().starts_with("vehicle-")
+            let name = name.to_string_lossy();
+            name.starts_with("vehicle-") && name.ends_with(".json")
         })
         .count();
     assert_eq!(reports, VEHICLES);

@@ -28,6 +28,20 @@ fn fly(dir: &Path, overrides: &[&str]) -> Summary {
 
 /// summary.json without its wall-clock fields (and without `links`, which only a run with a
 /// radio has).
+/// The rows of a run's messages.csv with the `wall_latency_ns` column (the tenth) emptied.
+fn messages_without_wall_latency(dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("messages.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|line| {
+            let mut cells: Vec<&str> = line.split(',').collect();
+            cells[9] = "";
+            cells.join(",")
+        })
+        .collect()
+}
+
 fn comparable(dir: &Path) -> serde_json::Value {
     let mut s = summary(dir);
     for key in ["wall_time_s", "real_time_factor", "links"] {
@@ -132,6 +146,19 @@ fn a_seed_gives_the_same_fates_and_telemetry_on_both_engines() {
             .map(|c| c["lost"].as_u64().unwrap())
             .sum();
         assert!(lost > 0, "{sets:?}: the loss shows ({})", a["links"]);
+        // messages.csv: the same rows on both engines but for the wall-clock latency only
+        // the ipc engine measures; every message the radio lost has its row.
+        let (rows_a, rows_b) = (
+            messages_without_wall_latency(&inproc),
+            messages_without_wall_latency(&ipc),
+        );
+        assert!(
+            rows_a == rows_b,
+            "{sets:?}: messages.csv differs between engines"
+        );
+        let lost_rows = rows_a.iter().filter(|r| r.ends_with(",lost")).count() as u64;
+        assert_eq!(lost_rows, lost, "{sets:?}");
+        assert_eq!(a["message_log"]["rows"], rows_a.len());
         check_run(&ipc, true);
     }
 }

@@ -13,7 +13,7 @@ pub struct OutputConfig {
     pub telemetry_every_ticks: u64,
     /// Rows messages.csv may hold: one per coordination message, in time order; the ones
     /// past it are counted in summary.json's `message_log.left_out` and not written.
-    /// 1000000 (default) is about 60 MB; 0: no messages.csv.
+    /// 1000000 (default) is about 75 MB; 0: no messages.csv.
     pub messages_max_rows: u64,
 }
 

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use std::io::{self, Write};
 
 /// Rows a run keeps by default (`output.messages_max_rows`): the paper scenario needs 18 with
-/// loose coupling and about 13,500 with consensus; a million rows is about 60 MB of CSV.
+/// loose coupling and about 13,500 with consensus; a million rows is about 75 MB of CSV.
 pub const DEFAULT_MAX_ROWS: u64 = 1_000_000;
 
 /// The header of `messages.csv`.
