@@ -192,7 +192,7 @@ fn paper_scenario_across_two_hosts_flies_as_in_process() {
     .unwrap();
     let fleet = Fleet::build(&config).unwrap();
     let (mut plant, ticks) = (fleet.plant, fleet.plan.ticks);
-    let mut link = AirLink::new(&session, fleet.vehicles, PATIENCE).unwrap();
+    let mut link = AirLink::new(&session, "air", fleet.vehicles, PATIENCE).unwrap();
     let mut rows = common::CollectRows::default();
     run_lockstep(&mut plant, &mut link, &mut rows, ticks, |_| true).unwrap();
     link.finish(plant.tick(), plant.t_s()).unwrap();
@@ -249,7 +249,7 @@ fn paper_scenario_across_two_hosts_flies_as_in_process() {
 #[ignore = "a helper process of paper_scenario_across_two_hosts_flies_as_in_process"]
 fn child_ground_host() {
     use uavbs::core::config::Config;
-    use uavbs::engine::net::GroundLink;
+    use uavbs::engine::net::{GroundLink, Shard};
     use uavbs::roles::setup::Fleet;
 
     let run = std::env::var("UAVBS_NET_TEST_RUN").expect("run by the parent test");
@@ -266,7 +266,11 @@ fn child_ground_host() {
     .unwrap();
     let fleet = Fleet::build(&Config::paper()).unwrap();
     let mut coordinator = fleet.coordinator;
-    let mut link = GroundLink::new(&session, fleet.vehicles.len()).unwrap();
+    let whole_fleet = Shard {
+        name: "air".into(),
+        vehicles: (0..fleet.vehicles.len() as u32).collect(),
+    };
+    let mut link = GroundLink::new(&session, &[whole_fleet]).unwrap();
     link.serve(&mut coordinator, PATIENCE).unwrap();
     assert_eq!(link.rejected().total(), 0);
     std::fs::write(out, serde_json::to_string(&link.ledger).unwrap()).unwrap();
@@ -285,12 +289,13 @@ fn an_air_host_without_its_ground_host_names_what_it_waited_for() {
     let session = NetSession::open(&scope, "air", &NetEndpoints::default()).unwrap();
     let fleet = Fleet::build(&Config::paper()).unwrap();
     let mut plant = fleet.plant;
-    let mut link = AirLink::new(&session, fleet.vehicles, Duration::from_millis(200)).unwrap();
+    let mut link =
+        AirLink::new(&session, "air", fleet.vehicles, Duration::from_millis(200)).unwrap();
     let mut rows = common::CollectRows::default();
     let err = run_lockstep(&mut plant, &mut link, &mut rows, 10, |_| true)
         .unwrap_err()
         .to_string();
-    let key = format!("\"uavbs/{}/clock\"", scope.run_id());
+    let key = format!("\"uavbs/{}/clock/air\"", scope.run_id());
     assert!(
         err.contains(&format!("waited 0.2 s for the coordinator on {key}")),
         "{err}"

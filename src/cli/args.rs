@@ -20,9 +20,18 @@ pub struct Cli {
 pub enum Command {
     /// Fly a scenario and write a run directory (default: the paper scenario, in process).
     #[command(
-        after_help = "Examples:\n  uavbs run config/paper-hexagon.toml --out runs/demo\n  uavbs run --engine ipc --mode realtime --speed 20 --live\n  uavbs run --set control.lookahead_m=80 --set airframe.model=realistic"
+        after_help = "Examples:\n  uavbs run config/paper-hexagon.toml --out runs/demo\n  uavbs run --engine net --hosts 6 --out runs/net\n  uavbs run --engine ipc --mode realtime --speed 20 --live\n  uavbs run --set control.lookahead_m=80 --set airframe.model=realistic"
     )]
     Run(RunArgs),
+    /// Run one host's share of a fleet across hosts: the roles its `[[deployment.hosts]]`
+    /// entry gives it (the coordinator, or the plant shard and controllers of its vehicles),
+    /// in lockstep over Zenoh on its listen/connect endpoints. Run it on every host with the
+    /// same CONFIG; each writes its own output (node.json; an air host rows.bin and
+    /// telemetry.csv of its vehicles).
+    #[command(
+        after_help = "Example (two machines, the deployment in fleet.toml):\n  ground$ uavbs node --host ground fleet.toml --out runs/ground\n  air-1$  uavbs node --host air-1 fleet.toml --out runs/air-1"
+    )]
+    Node(NodeArgs),
     /// Inspect configurations.
     #[command(subcommand)]
     Config(ConfigCommand),
@@ -100,6 +109,32 @@ pub struct SweepArgs {
 }
 
 #[derive(Args)]
+pub struct NodeArgs {
+    /// This host's name in the configuration's `[[deployment.hosts]]`.
+    #[arg(long)]
+    pub host: String,
+    /// Scenario file (TOML) with a `[deployment]`: the same file on every host.
+    pub config: PathBuf,
+    /// Where this host's output goes. Default: runs/node-HOST. It must be absent or empty,
+    /// unless --force.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Clear --out first when it holds an earlier run (refused otherwise).
+    #[arg(long)]
+    pub force: bool,
+    /// The run id all hosts of the fleet share (their Zenoh keys start uavbs/RUN_ID/).
+    /// Default: derived from the configuration, so hosts started from the same file meet.
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Seconds any wait for another host may last before the node gives up, naming the key.
+    #[arg(long, default_value_t = 60.0, value_parser = super::parsers::positive_seconds)]
+    pub patience: f64,
+    /// Override a configuration value (repeatable; give every host the same).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+}
+
+#[derive(Args)]
 pub struct FaultArgs {
     /// kill (SIGKILL) or restart (start a killed process again; it rejoins).
     pub action: FaultAction,
@@ -126,6 +161,11 @@ pub struct RunArgs {
     /// Where the roles run.
     #[arg(long, value_enum, default_value_t = Engine::Inproc)]
     pub engine: Engine,
+    /// net engine: air hosts of the deployment it makes on this machine when the
+    /// configuration has no `[deployment]` (default: 6, at most one per vehicle); the
+    /// vehicles go to them in even blocks of consecutive ids.
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u32).range(1..))]
+    pub hosts: Option<u32>,
     /// ipc engine: lockstep (deterministic, as fast as possible) or realtime (wall-clock paced).
     #[arg(long, value_enum, default_value_t = ModeArg::Lockstep)]
     pub mode: ModeArg,
@@ -172,6 +212,9 @@ pub enum Engine {
     Inproc,
     /// One OS process per role (plant, coordinator, each vehicle) over iceoryx2.
     Ipc,
+    /// A fleet across hosts in lockstep: one `uavbs node` process per host (ground host with
+    /// the coordinator, air hosts with their plant shards) over Zenoh on 127.0.0.1.
+    Net,
 }
 
 #[derive(Args)]
@@ -371,8 +414,31 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
             println!("{}", fault_command(a.action, a.role, a.id, &a.run_dir)?);
             Ok(())
         }
+        Command::Node(a) => super::node::node(&super::node::NodeCommand {
+            config: &a.config,
+            host: &a.host,
+            out: a.out,
+            run_id: a.run_id,
+            patience_s: a.patience,
+            overrides: &a.overrides,
+            existing: existing_output(a.force),
+        }),
         Command::Run(a) => {
+            if a.hosts.is_some() && !matches!(a.engine, Engine::Net) {
+                return Err(CliError::Usage(
+                    "--hosts places the hosts of --engine net: add --engine net, or drop --hosts"
+                        .into(),
+                ));
+            }
             let engine = match a.engine {
+                Engine::Net if !matches!(a.mode, ModeArg::Lockstep) => {
+                    return Err(CliError::Usage(
+                        "--engine net flies in lockstep only for now: drop --mode realtime".into(),
+                    ))
+                }
+                Engine::Net => super::run::EngineChoice::Net {
+                    air_hosts: a.hosts.map(|k| k as usize),
+                },
                 Engine::Inproc => super::run::EngineChoice::InProcess,
                 Engine::Ipc => super::run::EngineChoice::Processes {
                     mode: a.mode.with_speed(a.speed),
@@ -466,6 +532,11 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
             existing: existing_output(a.force),
         }),
         Command::Compare(a) => {
+            if matches!(a.engine, Engine::Net) {
+                return Err(CliError::Usage(
+                    "compare flies --engine inproc or ipc: the net engine carries loose coupling only".into(),
+                ));
+            }
             let mut overrides = a.overrides;
             if let Some(spec) = &a.link {
                 overrides.extend(

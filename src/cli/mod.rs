@@ -8,6 +8,7 @@ pub mod config;
 pub mod experiments;
 pub mod fault;
 pub mod logging;
+pub mod node;
 pub mod parsers;
 pub mod role;
 pub mod run;
@@ -51,6 +52,8 @@ pub enum CliError {
     #[error("{0}")]
     BenchIpc(#[from] crate::bench::ipc::BenchIpcError),
     #[error("{0}")]
+    Node(#[from] crate::fleet::net::NodeError),
+    #[error("{0}")]
     OutputDir(#[from] crate::output::run_dir::OutputDirError),
     /// Arguments that cannot work as given (a missing run directory, --live without a
     /// terminal, ...): the message says what to pass instead.
@@ -73,6 +76,7 @@ impl Failure for CliError {
             CliError::Sweep(SweepError::Run { .. } | SweepError::Io { .. }) => 1,
             CliError::Sweep(SweepError::Output(e)) => e.exit_code(),
             CliError::OutputDir(e) => e.exit_code(),
+            CliError::Node(e) => e.exit_code(),
             CliError::Sweep(_) => 2,
             CliError::Compare(e) => e.exit_code(),
             CliError::Fault(e) => e.exit_code(),

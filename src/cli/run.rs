@@ -5,6 +5,7 @@ use super::logging::log_to_file;
 use super::CliError;
 use crate::core::mission::Stage;
 use crate::engine::ipc::WaitMode;
+use crate::fleet::net::launcher::{run_net, Loopback, NetLaunchOptions, NetRun};
 use crate::fleet::processes::launcher::{run_ipc, LaunchOptions};
 use crate::fleet::processes::TimeMode;
 use crate::fleet::run::{io_error, run_inprocess_threads, run_inprocess_with_faults, RunError};
@@ -19,6 +20,11 @@ pub enum EngineChoice {
     Processes {
         mode: TimeMode,
         wait: WaitMode,
+    },
+    /// One `uavbs node` process per host over Zenoh on this machine, in lockstep.
+    Net {
+        /// Air hosts of the deployment made when the configuration has none.
+        air_hosts: Option<usize>,
     },
 }
 
@@ -165,6 +171,25 @@ fn explain_full_disk(run_dir: &Path, error: RunError) -> RunError {
     }
 }
 
+/// The hosts of a finished run across hosts and what crossed between them.
+fn print_net_run(run: &NetRun) {
+    let hosts = &run.deployment.hosts;
+    let messages = &run.summary.messages;
+    let count = |class: &str| {
+        messages
+            .get(class)
+            .map_or((0, 0), |c| (c.count, c.wire_bytes))
+    };
+    let (coordination, coordination_wire) = count("coordination");
+    let (clock, clock_wire) = count("clock");
+    println!(
+        "{} hosts ({} with vehicles); across them: {coordination} coordination messages ({coordination_wire} B on the wire), {clock} clock messages ({clock_wire} B); launch to run directory {:.3} s",
+        hosts.len(),
+        hosts.iter().filter(|h| !h.vehicles.is_empty()).count(),
+        run.launch_wall_time_s
+    );
+}
+
 /// `uavbs live RUN_DIR`: the dashboard of a running (or finished) run directory, until q.
 pub fn live(run_dir: &Path) -> Result<(), CliError> {
     use std::io::IsTerminal;
@@ -215,9 +240,9 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
             log_to_file(Some(&path)).map_err(io_error(&path))?;
             Some(live)
         }
-        (true, EngineChoice::InProcess) => {
+        (true, EngineChoice::InProcess | EngineChoice::Net { .. }) => {
             return Err(CliError::Usage(
-                "--live needs --engine ipc (best with --mode realtime --speed S): the in-process engine has no processes to watch".into(),
+                "--live needs --engine ipc (best with --mode realtime --speed S): the in-process and net engines have no dashboard feed".into(),
             ))
         }
     };
@@ -228,6 +253,22 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
             run_inprocess_with_faults(&config, &run_dir)
         }
         EngineChoice::InProcess => run_inprocess_threads(&config, &run_dir, options.threads),
+        EngineChoice::Net { air_hosts } => {
+            crate::fleet::net::node::check_supported(&config)?;
+            let launched = run_net(
+                &config,
+                &run_dir,
+                &NetLaunchOptions {
+                    air_hosts,
+                    ..NetLaunchOptions::default()
+                },
+                &Loopback,
+            );
+            launched.map(|run| {
+                print_net_run(&run);
+                run.summary
+            })
+        }
         EngineChoice::Processes { mode, wait } => {
             let outcome = run_ipc(
                 &config,

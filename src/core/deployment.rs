@@ -57,7 +57,42 @@ pub struct Host {
     pub connect: Vec<String>,
 }
 
+/// The name of the ground host of [`Deployment::on_one_machine`].
+pub const GROUND_HOST: &str = "ground";
+
 impl Deployment {
+    /// A fleet of `vehicles` on one machine: the ground host listening on `ground_endpoint`
+    /// and `air_hosts` air hosts (1..=vehicles) named `air-1`, `air-2`, ... connecting to it,
+    /// each flying a block of consecutive vehicle ids, the blocks as even as possible.
+    pub fn on_one_machine(vehicles: usize, air_hosts: usize, ground_endpoint: &str) -> Self {
+        let air_hosts = air_hosts.clamp(1, vehicles.max(1));
+        let mut hosts = vec![Host {
+            name: GROUND_HOST.into(),
+            coordinator: true,
+            listen: vec![ground_endpoint.to_owned()],
+            ..Host::default()
+        }];
+        hosts.extend((0..air_hosts).map(|k| {
+            Host {
+                name: format!("air-{}", k + 1),
+                vehicles: (k * vehicles / air_hosts..(k + 1) * vehicles / air_hosts)
+                    .map(|v| v as u32)
+                    .collect(),
+                connect: vec![ground_endpoint.to_owned()],
+                ..Host::default()
+            }
+        }));
+        Deployment {
+            hosts,
+            multicast_scouting: false,
+        }
+    }
+
+    /// The names of the hosts, as listed.
+    pub fn host_names(&self) -> Vec<&str> {
+        self.hosts.iter().map(|h| h.name.as_str()).collect()
+    }
+
     /// The host named `name`.
     pub fn host(&self, name: &str) -> Option<&Host> {
         self.hosts.iter().find(|h| h.name == name)
@@ -229,6 +264,29 @@ mod tests {
         )
         .unwrap();
         assert_eq!(parsed, d);
+    }
+
+    #[test]
+    fn one_machine_places_every_vehicle_once_in_even_blocks() {
+        let d = Deployment::on_one_machine(6, 4, "tcp/127.0.0.1:7447");
+        assert!(problems(&d, 6).is_empty(), "{:#?}", problems(&d, 6));
+        assert_eq!(
+            d.host_names(),
+            ["ground", "air-1", "air-2", "air-3", "air-4"]
+        );
+        let blocks: Vec<&[u32]> = d.hosts[1..].iter().map(|h| &h.vehicles[..]).collect();
+        assert_eq!(blocks, [&[0][..], &[1, 2], &[3], &[4, 5]]);
+        assert!(d.hosts[1..]
+            .iter()
+            .all(|h| h.connect == ["tcp/127.0.0.1:7447"] && h.listen.is_empty()));
+        for (vehicles, air) in [(6, 6), (6, 1), (7, 3), (1, 5), (100, 7)] {
+            let d = Deployment::on_one_machine(vehicles, air, "tcp/127.0.0.1:1");
+            assert!(problems(&d, vehicles).is_empty(), "{vehicles} on {air}");
+            assert_eq!(d.hosts.len(), 1 + air.min(vehicles));
+            let sizes: Vec<usize> = d.hosts[1..].iter().map(|h| h.vehicles.len()).collect();
+            let (min, max) = (sizes.iter().min().unwrap(), sizes.iter().max().unwrap());
+            assert!(max - min <= 1, "{vehicles} on {air}: {sizes:?}");
+        }
     }
 
     #[test]

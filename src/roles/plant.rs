@@ -49,9 +49,38 @@ pub struct Plant {
 
 impl Plant {
     pub fn new(plan: &MissionPlan, config: &Config) -> Plant {
+        Plant::with_states(
+            plan.dt_s,
+            &config.airframe,
+            config.energy,
+            config.scenario.seed,
+            Plant::initial_states(plan, config),
+        )
+    }
+
+    /// The plant shard of a fleet across hosts: the airframes of `vehicles` only (global
+    /// ids, each below the plan's fleet size), numbered 0.. in that order, each starting as in
+    /// the whole fleet's plant and drawing the same turbulence stream, so that every airframe
+    /// flies as it would there.
+    pub fn shard(plan: &MissionPlan, config: &Config, vehicles: &[u32]) -> Plant {
+        let all = Plant::initial_states(plan, config);
+        Plant::with_numbered_states(
+            plan.dt_s,
+            &config.airframe,
+            config.energy,
+            config.scenario.seed,
+            vehicles
+                .iter()
+                .map(|&v| (v as usize, all[v as usize]))
+                .collect(),
+        )
+    }
+
+    /// Where each vehicle of `plan` starts.
+    fn initial_states(plan: &MissionPlan, config: &Config) -> Vec<AirframeState> {
         let v = config.control.cruise_speed_mps;
         let z = config.control.altitude_m;
-        let initial: Vec<AirframeState> = match &plan.kind {
+        match &plan.kind {
             // Each vehicle starts on its start circle, flying its tangent.
             PlanKind::Formation(f) => f
                 .starts
@@ -70,14 +99,7 @@ impl Plant {
                 f.initial_heading_rad,
                 f.initial_speed_mps,
             )],
-        };
-        Plant::with_states(
-            plan.dt_s,
-            &config.airframe,
-            config.energy,
-            config.scenario.seed,
-            initial,
-        )
+        }
     }
 
     pub fn with_states(
@@ -87,6 +109,19 @@ impl Plant {
         seed: u64,
         initial: Vec<AirframeState>,
     ) -> Plant {
+        let numbered = initial.into_iter().enumerate().collect();
+        Plant::with_numbered_states(dt_s, params, energy, seed, numbered)
+    }
+
+    /// Airframes from their initial states, each with the turbulence stream of the vehicle
+    /// number it is paired with (its index in the whole fleet).
+    fn with_numbered_states(
+        dt_s: f64,
+        params: &AirframeParams,
+        energy: EnergyParams,
+        seed: u64,
+        initial: Vec<(usize, AirframeState)>,
+    ) -> Plant {
         let n = initial.len();
         // Each airframe gets its own turbulence stream, derived from the run seed.
         let seed_of = |i: usize| {
@@ -94,7 +129,7 @@ impl Plant {
                 .wrapping_add(i as u64)
         };
         let mut airframes: Vec<Airframe> = Vec::with_capacity(n);
-        for (i, s) in initial.into_iter().enumerate() {
+        for (i, s) in initial {
             // All of the fleet's airframes share the first one's parameters.
             let airframe = match airframes.first() {
                 Some(first) => first.new_like(s, seed_of(i)),

@@ -35,6 +35,35 @@ impl Fleet {
     }
 }
 
+/// The roles an air host of a fleet across hosts runs: its plant shard and the controllers of
+/// its vehicles (the coordinator runs on the ground host).
+pub struct FleetShard {
+    pub plan: MissionPlan,
+    /// The airframes of `vehicles`, numbered 0.. in that order.
+    pub plant: Plant,
+    /// Airframe i's controller, with its vehicle's global id.
+    pub vehicles: Vec<Vehicle>,
+}
+
+impl FleetShard {
+    /// The shard of `config`'s fleet that flies `vehicles` (global ids below the fleet size,
+    /// as a validated `[deployment]` places them).
+    pub fn build(config: &Config, vehicles: &[u32]) -> Result<FleetShard, PlanError> {
+        let plan = MissionPlan::from_config(config)?;
+        let plant = Plant::shard(&plan, config, vehicles);
+        let settings = std::sync::Arc::new(VehicleSettings::from_config(&plan, config));
+        let vehicles = vehicles
+            .iter()
+            .map(|&id| Vehicle::with_shared_settings(id, settings.clone()))
+            .collect();
+        Ok(FleetShard {
+            plan,
+            plant,
+            vehicles,
+        })
+    }
+}
+
 pub fn coordinator_for(config: &Config, plan: &MissionPlan) -> Coordinator {
     let cost = match &config.mission {
         Mission::Formation(m) => m.assignment,

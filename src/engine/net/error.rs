@@ -34,6 +34,21 @@ pub enum NetError {
         patience_s: f64,
     },
 
+    /// The plant shards are not at the same tick: they must all sync at the ticks the
+    /// coordinator asks for.
+    #[error(
+        "shard {shard:?} sent its clock for {got} while the other shards are at tick {expected}: \
+             every air host must fly the same configuration (the same file, the same --set)"
+    )]
+    OutOfStep {
+        /// The air host whose clock does not match.
+        shard: String,
+        /// The tick of the other shards.
+        expected: u64,
+        /// What it sent instead.
+        got: String,
+    },
+
     /// Something the cross-host engine does not carry yet.
     #[error("the cross-host engine does not carry {what} yet: fly it with --engine inproc or ipc")]
     Unsupported {

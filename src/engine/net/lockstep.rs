@@ -1,13 +1,16 @@
-//! Lockstep across two hosts: the coordinator on the ground host ([`GroundLink`]), the plant
-//! and the vehicles' controllers on an air host ([`AirLink`], the plant's [`PlantLink`]). Only
-//! coordination crosses the network — the clock at the ticks the coordinator asks for, its
-//! acknowledgement, and the virtual-point updates; states and commands stay on the air host.
-//! So the loose-coupling coordinator costs a handful of round trips per mission.
+//! Lockstep across hosts: the coordinator on the ground host ([`GroundLink`]) and K plant
+//! shards on the air hosts ([`AirLink`], each shard's [`PlantLink`]). A shard flies the
+//! airframes of its host's vehicles and runs their controllers, so states and commands stay on
+//! the host; only coordination crosses the network — each shard's clock at the ticks the
+//! coordinator asks for, its acknowledgement, and the virtual-point updates. So the
+//! loose-coupling coordinator costs a handful of round trips per mission.
 //!
-//! Each step is the local protocol of [`crate::roles::lockstep`]: the air host sends clock(k)
+//! Each step is the local protocol of [`crate::roles::lockstep`]: every shard sends clock(k)
 //! and waits for the acknowledgement of tick k, which says how many updates the coordinator
-//! sent at k; it applies exactly that many (each through the vehicle's inbox) before any
-//! vehicle flies tick k, so a run with ideal links flies as the in-process engine does.
+//! sent to that shard at k; it applies exactly that many (each through the vehicle's inbox)
+//! before any of its vehicles flies tick k. The ground host runs the coordinator once per tick,
+//! when the clocks of all shards are in; all shards sync at the same ticks, since they all get
+//! the same `next_tick` back. So a run with ideal links flies as the in-process engine does.
 //! A message that does not arrive within the patience is an error naming the key, never a
 //! silent wait.
 use std::time::{Duration, Instant};
@@ -15,6 +18,7 @@ use std::time::{Duration, Instant};
 use super::channel::{NetReceiver, NetSender};
 use super::error::{NetError, Result};
 use super::session::NetSession;
+use crate::core::deployment::Deployment;
 use crate::engine::accounting::messages::{Ledger, MessageClass};
 use crate::roles::coordinator::Coordinator;
 use crate::roles::inbox::{CoordinatorInbox, Inbox, Rejections};
@@ -26,13 +30,20 @@ use crate::roles::messages::{
 use crate::roles::plant::Plant;
 use crate::roles::vehicle::Vehicle;
 
-/// Channels of the protocol (the local engine's names).
-const CLOCK: &str = "clock";
-const CLOCK_ACK: &str = "clock_ack";
 /// Messages a receiver buffers: a tick's updates for every vehicle, and a little more.
 const BUFFER: usize = 1024;
 
-fn update_channel(vehicle: usize) -> String {
+/// The channel of shard `shard`'s clocks.
+fn clock_channel(shard: &str) -> String {
+    format!("clock/{shard}")
+}
+
+/// The channel of the acknowledgements to shard `shard`.
+fn ack_channel(shard: &str) -> String {
+    format!("clock_ack/{shard}")
+}
+
+fn update_channel(vehicle: u32) -> String {
     format!("vp/{vehicle}")
 }
 
@@ -44,82 +55,185 @@ fn timeout(what: &'static str, key: &str, patience: Duration) -> NetError {
     }
 }
 
-/// The ground host's end: answers the air host's clocks with the coordinator's updates.
-pub struct GroundLink {
+/// One plant shard as the ground host sees it: its name (the air host's, which names its
+/// channels) and the global ids of the vehicles it flies.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Shard {
+    pub name: String,
+    pub vehicles: Vec<u32>,
+}
+
+impl Shard {
+    /// The shards of a deployment: one per host that flies vehicles, in the order listed.
+    pub fn of_deployment(deployment: &Deployment) -> Vec<Shard> {
+        deployment
+            .hosts
+            .iter()
+            .filter(|h| !h.vehicles.is_empty())
+            .map(|h| Shard {
+                name: h.name.clone(),
+                vehicles: h.vehicles.clone(),
+            })
+            .collect()
+    }
+}
+
+/// The ground host's side of one shard.
+struct ShardEnd {
+    name: String,
     clock: NetReceiver<ClockMsg>,
     ack: NetSender<ClockAckMsg>,
-    updates: Vec<NetSender<VirtualPointMsg>>,
     inbox: CoordinatorInbox,
+    /// Updates sent to this shard at the current tick.
+    updates_sent: u32,
+    /// Acknowledgements sent (the sequence number of the next one).
+    acks: u64,
+}
+
+/// The ground host's end: answers the shards' clocks with the coordinator's updates.
+pub struct GroundLink {
+    shards: Vec<ShardEnd>,
+    /// Vehicle id → the sender of its updates and the index of the shard that flies it.
+    updates: Vec<Option<(NetSender<VirtualPointMsg>, usize)>>,
     out: Vec<VirtualPointMsg>,
     /// What this host sent: the updates and the acknowledgements.
     pub ledger: Ledger,
 }
 
 impl GroundLink {
-    /// The ground end for a fleet of `vehicles`.
-    pub fn new(session: &NetSession, vehicles: usize) -> Result<Self> {
+    /// The ground end for `shards` (each vehicle on at most one of them).
+    pub fn new(session: &NetSession, shards: &[Shard]) -> Result<Self> {
+        let mut updates: Vec<Option<(NetSender<VirtualPointMsg>, usize)>> = Vec::new();
+        let mut ends = Vec::with_capacity(shards.len());
+        for (index, shard) in shards.iter().enumerate() {
+            for &vehicle in &shard.vehicles {
+                let slot = vehicle as usize;
+                if updates.len() <= slot {
+                    updates.resize_with(slot + 1, || None);
+                }
+                updates[slot] = Some((session.sender(&update_channel(vehicle))?, index));
+            }
+            ends.push(ShardEnd {
+                name: shard.name.clone(),
+                clock: session.receiver(&clock_channel(&shard.name), BUFFER)?,
+                ack: session.sender(&ack_channel(&shard.name))?,
+                inbox: CoordinatorInbox::default(),
+                updates_sent: 0,
+                acks: 0,
+            });
+        }
         Ok(Self {
-            clock: session.receiver(CLOCK, BUFFER)?,
-            ack: session.sender(CLOCK_ACK)?,
-            updates: (0..vehicles)
-                .map(|v| session.sender(&update_channel(v)))
-                .collect::<Result<_>>()?,
-            inbox: CoordinatorInbox::default(),
+            shards: ends,
+            updates,
             out: Vec::new(),
             ledger: Ledger::default(),
         })
     }
 
-    /// Serves clocks until the air host's end-of-run clock; returns how many it synced. Before
-    /// the first answer it waits until the air host listens on every channel it sends on.
+    /// Serves clocks until every shard's end-of-run clock; returns how many ticks it synced
+    /// (each a round trip to every shard). Before the first answer it waits until every shard
+    /// listens on every channel it sends on.
     pub fn serve(&mut self, coordinator: &mut Coordinator, patience: Duration) -> Result<u64> {
         let mut syncs = 0;
         loop {
-            let Some(stamped) = self.clock.recv_timeout(patience)? else {
-                return Err(timeout("a clock", self.clock.key(), patience));
-            };
-            let clock = stamped.value;
-            if !self.inbox.admit_clock(&clock) {
-                continue;
+            let mut tick: Option<(u64, f64)> = None;
+            let mut ended = Vec::new();
+            for index in 0..self.shards.len() {
+                let clock = self.next_clock(index, patience)?;
+                if clock.flags & FLAG_END_OF_RUN as u64 != 0 {
+                    ended.push(index);
+                    continue;
+                }
+                match tick {
+                    None => tick = Some((clock.header.tick, clock.t_s)),
+                    Some((expected, _)) if expected != clock.header.tick => {
+                        return Err(self.out_of_step(index, expected, clock.header.tick));
+                    }
+                    Some(_) => {}
+                }
             }
-            if clock.flags & FLAG_END_OF_RUN as u64 != 0 {
+            let Some((tick, t_s)) = tick else {
                 return Ok(syncs);
+            };
+            if let Some(&index) = ended.first() {
+                return Err(self.out_of_step(index, tick, u64::MAX));
             }
             if syncs == 0 {
-                self.wait_for_air_host(patience)?;
+                self.wait_for_air_hosts(patience)?;
             }
-            let tick = clock.header.tick;
-            self.ledger.at(clock.t_s);
+            self.ledger.at(t_s);
             self.out.clear();
             let next_tick = coordinator.on_clock(tick, &mut self.out);
+            for shard in &mut self.shards {
+                shard.updates_sent = 0;
+            }
             for update in &self.out {
-                let Some(sender) = self.updates.get_mut(update.vehicle as usize) else {
+                let Some(Some((sender, shard))) = self.updates.get_mut(update.vehicle as usize)
+                else {
                     continue;
                 };
                 sender.send_counted(update, &mut self.ledger, MessageClass::Coordination)?;
+                self.shards[*shard].updates_sent += 1;
             }
-            let ack = ClockAckMsg {
-                header: Header::new(COORDINATOR_ID, syncs, tick),
-                updates_sent: self.out.len() as u32,
-                _reserved: 0,
-                next_tick,
-            };
-            self.ack
-                .send_counted(&ack, &mut self.ledger, MessageClass::Clock)?;
+            for shard in &mut self.shards {
+                let ack = ClockAckMsg {
+                    header: Header::new(COORDINATOR_ID, shard.acks, tick),
+                    updates_sent: shard.updates_sent,
+                    _reserved: 0,
+                    next_tick,
+                };
+                shard
+                    .ack
+                    .send_counted(&ack, &mut self.ledger, MessageClass::Clock)?;
+                shard.acks += 1;
+            }
             syncs += 1;
         }
     }
 
-    /// Clocks refused by the coordinator's inbox, by reason.
-    pub fn rejected(&self) -> &Rejections {
-        &self.inbox.rejected
+    /// Clocks refused by the coordinator's inboxes, by reason.
+    pub fn rejected(&self) -> Rejections {
+        let mut all = Rejections::default();
+        for shard in &self.shards {
+            all.merge(&shard.inbox.rejected);
+        }
+        all
     }
 
-    fn wait_for_air_host(&self, patience: Duration) -> Result<()> {
-        if !self.ack.wait_for_receivers(patience)? {
-            return Err(timeout("a receiver", self.ack.key(), patience));
+    /// Shard `index`'s next valid clock.
+    fn next_clock(&mut self, index: usize, patience: Duration) -> Result<ClockMsg> {
+        let shard = &mut self.shards[index];
+        loop {
+            let Some(stamped) = shard.clock.recv_timeout(patience)? else {
+                return Err(timeout("a clock", shard.clock.key(), patience));
+            };
+            if shard.inbox.admit_clock(&stamped.value) {
+                return Ok(stamped.value);
+            }
         }
-        for sender in &self.updates {
+    }
+
+    /// Shard `index` sent a clock for `got` (`u64::MAX`: its end of run) where the others
+    /// are at `expected`.
+    fn out_of_step(&self, index: usize, expected: u64, got: u64) -> NetError {
+        let got = match got {
+            u64::MAX => "its end of run".to_owned(),
+            tick => format!("tick {tick}"),
+        };
+        NetError::OutOfStep {
+            shard: self.shards[index].name.clone(),
+            expected,
+            got,
+        }
+    }
+
+    fn wait_for_air_hosts(&self, patience: Duration) -> Result<()> {
+        for shard in &self.shards {
+            if !shard.ack.wait_for_receivers(patience)? {
+                return Err(timeout("a receiver", shard.ack.key(), patience));
+            }
+        }
+        for (sender, _) in self.updates.iter().flatten() {
             if !sender.wait_for_receivers(patience)? {
                 return Err(timeout("a receiver", sender.key(), patience));
             }
@@ -128,12 +242,16 @@ impl GroundLink {
     }
 }
 
-/// The air host's end: the plant's link, with the vehicles' controllers on this host and the
-/// coordinator across the network.
+/// An air host's end: the link of its plant shard, with the controllers of the shard's
+/// vehicles on this host and the coordinator across the network. The shard's plant numbers
+/// its airframes 0..n; this link gives each reading its vehicle's global id on the way to the
+/// controller and each command its airframe's index on the way back.
 pub struct AirLink {
     clock: NetSender<ClockMsg>,
     ack: NetReceiver<ClockAckMsg>,
+    /// Airframe index → the receiver of its vehicle's updates.
     updates: Vec<NetReceiver<VirtualPointMsg>>,
+    /// Airframe index → its vehicle's controller (which knows its global id).
     pub vehicles: Vec<Vehicle>,
     inboxes: Vec<Inbox>,
     patience: Duration,
@@ -145,17 +263,23 @@ pub struct AirLink {
 }
 
 impl AirLink {
-    /// The air end for `vehicles` (the fleet's controllers, ids 0..N); every wait for the
-    /// ground host gives up after `patience`.
-    pub fn new(session: &NetSession, vehicles: Vec<Vehicle>, patience: Duration) -> Result<Self> {
-        let n = vehicles.len();
+    /// The end of shard `shard` (the air host's name) for `vehicles`, the controllers of its
+    /// airframes in the plant shard's order; every wait for the ground host gives up after
+    /// `patience`.
+    pub fn new(
+        session: &NetSession,
+        shard: &str,
+        vehicles: Vec<Vehicle>,
+        patience: Duration,
+    ) -> Result<Self> {
         Ok(Self {
-            clock: session.sender(CLOCK)?,
-            ack: session.receiver(CLOCK_ACK, BUFFER)?,
-            updates: (0..n)
-                .map(|v| session.receiver(&update_channel(v), BUFFER))
+            clock: session.sender(&clock_channel(shard))?,
+            ack: session.receiver(&ack_channel(shard), BUFFER)?,
+            updates: vehicles
+                .iter()
+                .map(|v| session.receiver(&update_channel(v.id()), BUFFER))
                 .collect::<Result<_>>()?,
-            inboxes: (0..n as u32).map(Inbox::new).collect(),
+            inboxes: vehicles.iter().map(|v| Inbox::new(v.id())).collect(),
             vehicles,
             patience,
             command: CommandMsg::default(),
@@ -166,6 +290,9 @@ impl AirLink {
 
     /// Tells the ground host that the run is over (at `tick`, simulated time `t_s`).
     pub fn finish(&mut self, tick: u64, t_s: f64) -> Result<()> {
+        if self.syncs == 0 && !self.clock.wait_for_receivers(self.patience)? {
+            return Err(timeout("the coordinator", self.clock.key(), self.patience));
+        }
         let clock = ClockMsg {
             header: Header::new(PLANT_ID, self.syncs, tick),
             t_s,
@@ -258,20 +385,24 @@ impl PlantLink for AirLink {
         Ok(())
     }
 
-    /// Senses every vehicle and runs its controller on the reading at once (both on this host).
+    /// Senses every airframe of the shard and runs its vehicle's controller on the reading at
+    /// once (both on this host).
     fn send_states(&mut self, plant: &mut Plant) -> Result<()> {
-        for v in 0..plant.vehicles().min(self.vehicles.len()) {
-            let state = plant.sense(v);
+        for airframe in 0..plant.vehicles().min(self.vehicles.len()) {
+            let mut state = plant.sense(airframe);
+            let vehicle = &mut self.vehicles[airframe];
+            state.vehicle = vehicle.id();
             self.ledger
                 .count(MessageClass::SensorActuator, size_of::<StateMsg>());
-            self.vehicles[v].on_state_into(&state, &mut self.command);
-            if self.vehicles[v].take_peer_state().is_some() {
+            vehicle.on_state_into(&state, &mut self.command);
+            if vehicle.take_peer_state().is_some() {
                 return Err(NetError::Unsupported {
                     what: "peer states (strategies other than loose coupling)",
                 });
             }
             self.ledger
                 .count(MessageClass::SensorActuator, size_of::<CommandMsg>());
+            self.command.vehicle = airframe as u32;
             plant.actuate(&self.command);
         }
         Ok(())

@@ -19,9 +19,9 @@
 //! - **Clocks**: the `sent_at_ns` stamp is the sender host's CLOCK_MONOTONIC; latency from it
 //!   is meaningful only between processes of one host (as on loopback).
 //!
-//! - **Lockstep across hosts**: [`GroundLink`] serves the coordinator, [`AirLink`] is the
-//!   plant's link on the host that flies the vehicles; only the clock at the coordinator's
-//!   ticks, its acknowledgement and the updates cross.
+//! - **Lockstep across hosts**: [`GroundLink`] serves the coordinator to K plant shards,
+//!   [`AirLink`] is the link of one shard, on the air host that flies its vehicles; only each
+//!   shard's clock at the coordinator's ticks, its acknowledgement and the updates cross.
 //!
 //! Zenoh runs its own threads; the channel ends here are plain blocking calls, so the roles'
 //! loops stay synchronous.
@@ -35,5 +35,5 @@ pub mod wire;
 pub use channel::{NetReceiver, NetReceiverStats, NetSender, NetSenderStats};
 pub use error::{NetError, Result};
 pub use liveness::{PeerChange, PeerEvent, PeerWatch};
-pub use lockstep::{AirLink, GroundLink};
+pub use lockstep::{AirLink, GroundLink, Shard};
 pub use session::{NetEndpoints, NetSession};

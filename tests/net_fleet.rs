@@ -1,0 +1,236 @@
+//! Fleets across hosts as real processes on 127.0.0.1: `uavbs run --engine net` starts one
+//! `uavbs node` process per host (the ground host with the coordinator, each air host with its
+//! plant shard and the controllers of its vehicles), over Zenoh on TCP, in lockstep, and merges
+//! their rows into the run directory. With ideal links the telemetry is the in-process
+//! engine's byte for byte, and only coordination crosses hosts: the paper's 18 updates, and a
+//! clock round trip per shard at each of the coordinator's ticks.
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::Duration;
+
+use common::binaries::{check_run, stderr, stdout, summary, UAVBS};
+use common::process::{sigkill, Guard};
+use uavbs::engine::net::wire::FRAME_HEADER_LEN;
+use uavbs::roles::messages::VirtualPointMsg;
+
+/// Generous: seven processes start on a loaded 2-core machine.
+const PATIENCE: Duration = Duration::from_secs(300);
+/// The paper scenario's virtual-point updates: 3 law changes × 6 vehicles.
+const UPDATES: u64 = 18;
+
+/// Processes other than this one whose command line mentions `dir` (the hosts of a run there).
+fn processes_of(dir: &Path) -> Vec<u32> {
+    let needle = dir.to_string_lossy().into_owned();
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        if pid != std::process::id() && String::from_utf8_lossy(&cmdline).contains(&needle) {
+            pids.push(pid);
+        }
+    }
+    pids
+}
+
+/// Kills, on drop, whatever process still mentions the run directory (should a launcher fail
+/// to end its hosts, the test leaves none behind).
+struct HostsGuard(PathBuf);
+
+impl Drop for HostsGuard {
+    fn drop(&mut self) {
+        for pid in processes_of(&self.0) {
+            sigkill(pid);
+        }
+    }
+}
+
+fn uavbs(args: &[&str]) -> Output {
+    Guard::spawn(
+        Command::new(UAVBS)
+            .args(args)
+            .env_remove("RUST_LOG")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped()),
+    )
+    .wait_output(PATIENCE)
+}
+
+fn node_report(run_dir: &Path, host: &str) -> serde_json::Value {
+    let path = run_dir.join("hosts").join(host).join("node.json");
+    serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
+}
+
+/// Flies the paper scenario over `air_hosts` air hosts and a ground host, and in process, and
+/// compares them.
+fn paper_scenario_across_hosts(air_hosts: usize, vehicles_per_host: &[usize]) {
+    let dir = tempfile::tempdir().unwrap();
+    let (net, inproc) = (dir.path().join("net"), dir.path().join("inproc"));
+    let _hosts = HostsGuard(net.clone());
+    let k = air_hosts.to_string();
+    let out = net.to_str().unwrap();
+    let run = uavbs(&[
+        "run",
+        "--engine",
+        "net",
+        "--hosts",
+        &k,
+        "--out",
+        out,
+        "--no-report",
+    ]);
+    assert!(run.status.success(), "{}{}", stdout(&run), stderr(&run));
+    assert!(
+        stdout(&run).contains(&format!(
+            "{} hosts ({air_hosts} with vehicles)",
+            air_hosts + 1
+        )),
+        "{}",
+        stdout(&run)
+    );
+    let reference = uavbs(&["run", "--out", inproc.to_str().unwrap(), "--no-report"]);
+    assert!(reference.status.success(), "{}", stderr(&reference));
+
+    let rows = std::fs::read_to_string(net.join("telemetry.csv")).unwrap();
+    let expected = std::fs::read_to_string(inproc.join("telemetry.csv")).unwrap();
+    assert_eq!(rows.lines().count(), expected.lines().count());
+    let first_difference = rows.lines().zip(expected.lines()).position(|(a, b)| a != b);
+    assert_eq!(first_difference, None, "telemetry differs from in process");
+    assert_eq!(rows, expected);
+
+    let (s, r) = (summary(&net), summary(&inproc));
+    assert_eq!(s["engine"], "net");
+    assert_eq!(s["completed"], true);
+    // The same rows through the same recorder: the same figures, to the last bit.
+    for key in [
+        "ticks",
+        "formation",
+        "stages",
+        "assignments",
+        "energy_j",
+        "distance_m",
+    ] {
+        assert_eq!(s[key], r[key], "{key}");
+    }
+    let count = |summary: &serde_json::Value, class: &str| {
+        summary["messages"][class]["count"].as_u64().unwrap()
+    };
+    assert_eq!(count(&s, "coordination"), UPDATES);
+    assert_eq!(count(&r, "coordination"), UPDATES);
+    let frame = (FRAME_HEADER_LEN + size_of::<VirtualPointMsg>()) as u64;
+    assert_eq!(
+        s["messages"]["coordination"]["wire_bytes"].as_u64(),
+        Some(UPDATES * frame)
+    );
+    assert_eq!(count(&s, "sensor_actuator"), count(&r, "sensor_actuator"));
+    // In process a sync is a clock and its acknowledgement; across hosts every shard makes
+    // each sync, and sends one more clock at the end of the run.
+    let syncs = count(&r, "clock") / 2;
+    let shards = air_hosts as u64;
+    assert_eq!(count(&s, "clock"), shards * (2 * syncs + 1));
+    assert!(s["messages"]["clock"]["wire_bytes"].as_u64().unwrap() > 0);
+
+    // One process per host, each with its own share.
+    let ground = node_report(&net, "ground");
+    assert_eq!(ground["coordinator"], true);
+    assert_eq!(ground["syncs"].as_u64(), Some(syncs));
+    let mut pids = vec![ground["pid"].as_u64().unwrap()];
+    let mut flown = Vec::new();
+    for (h, &n) in vehicles_per_host.iter().enumerate() {
+        let air = node_report(&net, &format!("air-{}", h + 1));
+        let vehicles: Vec<u64> = air["vehicles"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap())
+            .collect();
+        assert_eq!(vehicles.len(), n);
+        assert_eq!(air["syncs"].as_u64(), Some(syncs + 1));
+        assert_eq!(
+            air["sent"]["coordination"]["count"].as_u64().unwrap_or(0),
+            0
+        );
+        flown.extend(vehicles);
+        pids.push(air["pid"].as_u64().unwrap());
+    }
+    flown.sort_unstable();
+    assert_eq!(flown, (0..6).collect::<Vec<u64>>());
+    pids.sort_unstable();
+    pids.dedup();
+    assert_eq!(pids.len(), air_hosts + 1, "one process per host");
+    assert!(
+        processes_of(&net).is_empty(),
+        "every host process has exited"
+    );
+    check_run(&net, false);
+}
+
+#[test]
+fn paper_scenario_on_seven_hosts_flies_as_in_process() {
+    paper_scenario_across_hosts(6, &[1; 6]);
+}
+
+#[test]
+fn paper_scenario_on_two_air_hosts_of_three_vehicles_flies_as_in_process() {
+    paper_scenario_across_hosts(2, &[3, 3]);
+}
+
+/// A host name that is not in the deployment is refused before any network is touched, with
+/// the names that are; so is a strategy whose peer states would have to cross hosts.
+#[test]
+fn a_node_names_the_configured_hosts_and_refuses_what_cannot_cross_hosts() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("fleet.toml");
+    let paper = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("config/paper-hexagon.toml"),
+    )
+    .unwrap();
+    let deployment = r#"
+[[deployment.hosts]]
+name = "ground"
+coordinator = true
+listen = ["tcp/127.0.0.1:7447"]
+
+[[deployment.hosts]]
+name = "air-1"
+vehicles = [0, 1, 2, 3, 4, 5]
+connect = ["tcp/127.0.0.1:7447"]
+"#;
+    std::fs::write(&config, format!("{paper}\n{deployment}")).unwrap();
+    let config = config.to_str().unwrap();
+    let out = dir.path().join("out");
+    let out = out.to_str().unwrap();
+
+    let unknown = uavbs(&["node", "--host", "air-7", config, "--out", out]);
+    assert_eq!(unknown.status.code(), Some(2), "{}", stderr(&unknown));
+    assert!(
+        stderr(&unknown)
+            .contains("--host \"air-7\" is not in deployment.hosts: choose one of ground, air-1"),
+        "{}",
+        stderr(&unknown)
+    );
+
+    let tight = ["--set", "strategy.kind=tight_virtual_structure"];
+    let refused = uavbs(
+        &[
+            &["node", "--host", "air-1", config, "--out", out][..],
+            &tight,
+        ]
+        .concat(),
+    );
+    assert_eq!(refused.status.code(), Some(2), "{}", stderr(&refused));
+    assert!(
+        stderr(&refused).contains("strategy.kind = \"tight_virtual_structure\"")
+            && stderr(&refused).contains("loose_coupling"),
+        "{}",
+        stderr(&refused)
+    );
+    let run = uavbs(&[&["run", "--engine", "net", "--out", out][..], &tight].concat());
+    assert_eq!(run.status.code(), Some(2), "{}", stderr(&run));
+    assert!(stderr(&run).contains("strategy.kind"), "{}", stderr(&run));
+}
