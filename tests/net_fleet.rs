@@ -106,6 +106,8 @@ fn paper_scenario_across_hosts(air_hosts: usize, vehicles_per_host: &[usize]) {
     let (s, r) = (summary(&net), summary(&inproc));
     assert_eq!(s["engine"], "net");
     assert_eq!(s["completed"], true);
+    assert_eq!(s["rejected"], r["rejected"]);
+    assert_eq!(s["rejected"]["commands"], 0);
     // The same rows through the same recorder: the same figures, to the last bit.
     for key in [
         "ticks",

@@ -98,6 +98,8 @@ pub struct GroundLink {
     out: Vec<VirtualPointMsg>,
     /// What this host sent: the updates and the acknowledgements.
     pub ledger: Ledger,
+    /// When every shard listened: every host is up from then on.
+    pub connected_at: Option<Instant>,
 }
 
 impl GroundLink {
@@ -127,6 +129,7 @@ impl GroundLink {
             updates,
             out: Vec::new(),
             ledger: Ledger::default(),
+            connected_at: None,
         })
     }
 
@@ -160,6 +163,7 @@ impl GroundLink {
             }
             if syncs == 0 {
                 self.wait_for_air_hosts(patience)?;
+                self.connected_at = Some(Instant::now());
             }
             self.ledger.at(t_s);
             self.out.clear();
@@ -260,6 +264,8 @@ pub struct AirLink {
     pub ledger: Ledger,
     /// Clocks sent (the round trips to the ground host, the end-of-run clock included).
     pub syncs: u64,
+    /// When the first acknowledgement came: every host is up from then on.
+    pub connected_at: Option<Instant>,
 }
 
 impl AirLink {
@@ -285,6 +291,7 @@ impl AirLink {
             command: CommandMsg::default(),
             ledger: Ledger::default(),
             syncs: 0,
+            connected_at: None,
         })
     }
 
@@ -357,6 +364,7 @@ impl PlantLink for AirLink {
         self.syncs += 1;
         let deadline = Instant::now() + self.patience;
         let ack = self.await_ack(clock.header.tick, deadline)?;
+        self.connected_at.get_or_insert_with(Instant::now);
         let mut applied = 0;
         while applied < ack.updates_sent {
             let mut any = false;
@@ -402,7 +410,10 @@ impl PlantLink for AirLink {
             }
             self.ledger
                 .count(MessageClass::SensorActuator, size_of::<CommandMsg>());
+            // The plant checks that a command comes from the airframe it is for, in its own
+            // numbering.
             self.command.vehicle = airframe as u32;
+            self.command.header.sender = airframe as u32;
             plant.actuate(&self.command);
         }
         Ok(())

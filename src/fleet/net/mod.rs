@@ -46,7 +46,8 @@ pub struct NodeReport {
     pub rejected_commands: u64,
     pub rejected_updates: u64,
     pub rejected_clocks: u64,
-    /// Wall time of its lockstep loop (air host) or of serving the shards (ground host).
+    /// Wall time of its lockstep loop (air host) or of serving the shards (ground host),
+    /// from the moment every host was up (the first sync) to its end.
     pub loop_wall_time_s: f64,
 }
 

@@ -147,11 +147,12 @@ pub fn run_node(config: &Config, options: &NodeOptions) -> Result<NodeReport, No
             threads.spawn(move || {
                 let started = Instant::now();
                 let syncs = link.serve(&mut coordinator, patience)?;
+                let since = link.connected_at.unwrap_or(started);
                 Ok::<_, NodeError>(GroundOutcome {
+                    wall_time_s: since.elapsed().as_secs_f64(),
                     link,
                     assignments: coordinator.assignments().to_vec(),
                     syncs,
-                    wall_time_s: started.elapsed().as_secs_f64(),
                 })
             })
         });
@@ -249,7 +250,8 @@ impl AirShard {
         run_lockstep(plant, &mut self.link, &mut self.sink, ticks, |_| true)
             .map_err(|e| NodeError::Lockstep(e.to_string()))?;
         self.link.finish(plant.tick(), plant.t_s())?;
-        let wall_time_s = started.elapsed().as_secs_f64();
+        let since = self.link.connected_at.unwrap_or(started);
+        let wall_time_s = since.elapsed().as_secs_f64();
         self.sink.finish()?;
         Ok(AirOutcome {
             ledger: self.link.ledger.clone(),
