@@ -404,6 +404,8 @@ fn merge_hosts(
             latency_ns: None,
             rejected,
             links: None,
+            // The hosts keep no per-message record yet: messages.csv is left out of net runs.
+            message_log: None,
         },
     ))
 }
