@@ -4,6 +4,7 @@
 //! fleet across hosts over Zenoh (one `uavbs node` per host, and their launcher); [`testbed`]
 //! makes test hosts on one machine in network namespaces, their links conditioned by the
 //! kernel's own tools.
+mod child;
 pub mod net;
 pub mod processes;
 pub mod run;

@@ -235,28 +235,14 @@ fn spawn_host(
         options.patience.as_secs_f64().to_string().into(),
     ];
     let mut command = starter.command(host, program, &args);
-    let launcher = std::process::id();
     command
         .stdin(Stdio::null())
         .stdout(log)
         .stderr(err)
         // Its own group: the launcher ends the host and whatever the starter put around it.
         .process_group(0);
-    // SAFETY: between fork and exec the closure calls only async-signal-safe functions
-    // (prctl, getppid, _exit) and allocates nothing.
-    unsafe {
-        command.pre_exec(move || {
-            // A host dies with its launcher: no fleet is left flying by a killed `uavbs run`.
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            // The launcher may have died before the prctl took effect.
-            if libc::getppid() as u32 != launcher {
-                libc::_exit(1);
-            }
-            Ok(())
-        })
-    };
+    // A host dies with its launcher: no fleet is left flying by a killed `uavbs run`.
+    crate::fleet::child::die_with_launcher(&mut command, libc::SIGKILL);
     let child = command.spawn().map_err(|e| {
         RunError::Runtime(format!(
             "cannot start host {:?} ({}): {e}",

@@ -164,7 +164,6 @@ impl Spawner {
             .open(&log_path)
             .map_err(io_error(&log_path))?;
         let err = log.try_clone().map_err(io_error(&log_path))?;
-        let launcher = std::process::id();
         let mut command = Command::new(&path);
         command
             .args(&args)
@@ -174,22 +173,9 @@ impl Spawner {
             // Its own process group: the terminal's signals reach the launcher, which forwards
             // them (SIGTERM, then SIGKILL after the grace period).
             .process_group(0);
-        // SAFETY: between fork and exec the closure calls only async-signal-safe functions
-        // (prctl, getppid, _exit) and allocates nothing.
-        unsafe {
-            command.pre_exec(move || {
-                // A role dies with its launcher: SIGTERM, so that it ends its run cleanly
-                // (the plant writes its report, from which `uavbs report` finishes the summary).
-                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                    return Err(std::io::Error::last_os_error());
-                }
-                // The launcher may have died before the prctl took effect.
-                if libc::getppid() as u32 != launcher {
-                    libc::_exit(1);
-                }
-                Ok(())
-            })
-        };
+        // A role dies with its launcher: SIGTERM, so that it ends its run cleanly (the plant
+        // writes its report, from which `uavbs report` finishes the summary).
+        crate::fleet::child::die_with_launcher(&mut command, libc::SIGTERM);
         let child = command
             .spawn()
             .map_err(|e| RunError::Runtime(format!("cannot start {}: {e}", path.display())))?;
