@@ -1,7 +1,7 @@
 //! The in-process engine: plant, coordinator and every vehicle in one thread, messages passed by
 //! direct calls. Deterministic, and the reference the iceoryx2 runtime must match byte for byte.
 use crate::core::link::{LinksConfig, Node};
-use crate::engine::accounting::message_log::{MessageKind, MessageLog};
+use crate::engine::accounting::message_log::{log_delivery, Delivery, MessageLog};
 use crate::engine::accounting::messages::{Ledger, MessageClass};
 use crate::roles::coordinator::Coordinator;
 use crate::roles::lockstep::PlantLink;
@@ -99,17 +99,7 @@ impl InProcessLink {
 
     /// Records that `update` reached its vehicle's role at `tick`.
     pub(crate) fn log_update_delivered(&mut self, update: &VirtualPointMsg, tick: u64) {
-        log_delivery(
-            &mut self.messages,
-            Delivery {
-                kind: MessageKind::VirtualPoint,
-                sender: Node::Coordinator,
-                receiver: Node::Vehicle(update.vehicle),
-                header: &update.header,
-                bytes: size_of::<VirtualPointMsg>(),
-                tick,
-            },
-        );
+        log_delivery(&mut self.messages, Delivery::update(update, tick));
     }
 
     /// Moves what the radio did not hand on into the message log.
@@ -324,48 +314,6 @@ impl InProcessLink {
         }
         radio.take_updates(tick, updates);
         radio.next_update_due()
-    }
-}
-
-/// A message handed to its receiver's role, for the message log.
-struct Delivery<'a> {
-    kind: MessageKind,
-    sender: Node,
-    receiver: Node,
-    header: &'a crate::roles::messages::Header,
-    bytes: usize,
-    /// The tick it was handed on at.
-    tick: u64,
-}
-
-impl<'a> Delivery<'a> {
-    fn peer(msg: &'a PeerStateMsg, to: Node, tick: u64) -> Delivery<'a> {
-        Delivery {
-            kind: MessageKind::PeerState,
-            sender: Node::Vehicle(msg.from),
-            receiver: to,
-            header: &msg.header,
-            bytes: size_of::<PeerStateMsg>(),
-            tick,
-        }
-    }
-}
-
-/// Records a delivery in `log` when there is one (no transport: no wall-clock latency).
-#[inline]
-fn log_delivery(log: &mut Option<MessageLog>, d: Delivery) {
-    if let Some(log) = log.as_mut() {
-        log.push(crate::engine::accounting::message_log::MessageRecord {
-            sent_tick: d.header.tick,
-            delivered_tick: Some(d.tick),
-            kind: d.kind,
-            sender: d.sender,
-            receiver: d.receiver,
-            seq: d.header.seq,
-            bytes: d.bytes as u32,
-            wall_latency_ns: None,
-            fate: crate::engine::accounting::message_log::MessageFate::Delivered,
-        });
     }
 }
 

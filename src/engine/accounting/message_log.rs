@@ -6,9 +6,11 @@
 //! Only the coordination class is logged: sensor and actuator traffic is the wiring inside an
 //! aircraft (one message each way per vehicle per tick) and the clock is the simulator's own.
 use crate::core::link::Node;
+use crate::roles::messages::{Header, PeerStateMsg, VirtualPointMsg};
 use crate::roles::radio::{NotHandedOn, RadioMessage, Undelivered};
 use serde::{Deserialize, Serialize};
 use std::io::{self, Write};
+use std::mem::size_of;
 
 /// Rows a run keeps by default (`output.messages_max_rows`): the paper scenario needs 18 with
 /// loose coupling and about 13,500 with consensus; a million rows is about 75 MB of CSV.
@@ -117,6 +119,77 @@ impl MessageRecord {
 
 /// The records of one process (or one in-process run), at most `max_rows` of them: the ones
 /// past that are counted in `left_out`, not kept.
+/// A coordination message handed to its receiver's role: what its row of messages.csv says.
+pub struct Delivery<'a> {
+    pub kind: MessageKind,
+    pub sender: Node,
+    pub receiver: Node,
+    pub header: &'a Header,
+    pub bytes: usize,
+    /// The tick it was handed on at.
+    pub tick: u64,
+    /// CLOCK_MONOTONIC when a transport applied it (none in process: no wall-clock latency).
+    pub applied_ns: Option<u64>,
+}
+
+impl<'a> Delivery<'a> {
+    /// A virtual-point update that reached its vehicle's role at `tick`.
+    pub fn update(msg: &'a VirtualPointMsg, tick: u64) -> Delivery<'a> {
+        Delivery {
+            kind: MessageKind::VirtualPoint,
+            sender: Node::Coordinator,
+            receiver: Node::Vehicle(msg.vehicle),
+            header: &msg.header,
+            bytes: size_of::<VirtualPointMsg>(),
+            tick,
+            applied_ns: None,
+        }
+    }
+
+    /// A peer state that reached `to` at `tick`.
+    pub fn peer(msg: &'a PeerStateMsg, to: Node, tick: u64) -> Delivery<'a> {
+        Delivery {
+            kind: MessageKind::PeerState,
+            sender: Node::Vehicle(msg.from),
+            receiver: to,
+            header: &msg.header,
+            bytes: size_of::<PeerStateMsg>(),
+            tick,
+            applied_ns: None,
+        }
+    }
+
+    /// The same delivery, applied at `now_ns` (CLOCK_MONOTONIC) by a transport.
+    pub fn applied_at(self, now_ns: u64) -> Delivery<'a> {
+        Delivery {
+            applied_ns: Some(now_ns),
+            ..self
+        }
+    }
+}
+
+/// Records a delivery in `log` when there is one, with its wall-clock latency from the
+/// header's send stamp when a transport applied it.
+#[inline]
+pub fn log_delivery(log: &mut Option<MessageLog>, d: Delivery) {
+    if let Some(log) = log.as_mut() {
+        log.push(MessageRecord {
+            sent_tick: d.header.tick,
+            delivered_tick: Some(d.tick),
+            kind: d.kind,
+            sender: d.sender,
+            receiver: d.receiver,
+            seq: d.header.seq,
+            bytes: d.bytes as u32,
+            wall_latency_ns: d
+                .applied_ns
+                .filter(|_| d.header.send_ns > 0)
+                .map(|now| now.saturating_sub(d.header.send_ns)),
+            fate: MessageFate::Delivered,
+        });
+    }
+}
+
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct MessageLog {
     records: Vec<MessageRecord>,

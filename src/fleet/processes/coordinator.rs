@@ -9,7 +9,7 @@
 //! history cannot carry this: a publisher's history dies with its process.
 use super::files::{read_snapshot, write_snapshot};
 use super::report::ProcessReport;
-use super::vehicle::{log_received, log_undelivered, Received};
+use super::vehicle::log_undelivered;
 use super::{
     read_run_config, Channels, Flow, Heard, Liveness, ProcessError, RoleArgs, CLOCK, CLOCK_ACK,
     FLEET, POLL_INTERVAL, READY, REJOIN,
@@ -17,7 +17,7 @@ use super::{
 use crate::core::link::Node;
 use crate::core::mission::MissionPlan;
 use crate::engine::accounting::latency::LatencyRecorder;
-use crate::engine::accounting::message_log::MessageLog;
+use crate::engine::accounting::message_log::{log_delivery, Delivery, MessageLog};
 use crate::engine::accounting::messages::{Ledger, MessageClass};
 use crate::engine::faults::SnapshotRule;
 use crate::engine::ipc::{monotonic_ns, Endpoint, IpcError, Receiver, RunScope, Sender};
@@ -247,7 +247,10 @@ impl CoordinatorProcess {
                     Some(radio) => radio.send_peer(Node::Coordinator, r),
                     None => {
                         coordinator.on_peer_state(&r);
-                        log_received(messages, Received::peer(&r, Node::Coordinator, now, now_ns));
+                        log_delivery(
+                            messages,
+                            Delivery::peer(&r, Node::Coordinator, now).applied_at(now_ns),
+                        );
                     }
                 }
             })?;
@@ -258,7 +261,10 @@ impl CoordinatorProcess {
             let now_ns = monotonic_ns();
             for (_, r) in due {
                 coordinator.on_peer_state(&r);
-                log_received(messages, Received::peer(&r, Node::Coordinator, now, now_ns));
+                log_delivery(
+                    messages,
+                    Delivery::peer(&r, Node::Coordinator, now).applied_at(now_ns),
+                );
             }
         }
         let updates = &mut self.updates;

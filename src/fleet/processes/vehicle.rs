@@ -9,7 +9,7 @@ use crate::core::link::Node;
 use crate::core::mission::MissionPlan;
 use crate::engine::accounting::latency::LatencyRecorder;
 use crate::engine::accounting::message_log::{
-    undelivered_record, MessageFate, MessageKind, MessageLog, MessageRecord,
+    log_delivery, undelivered_record, Delivery, MessageLog,
 };
 use crate::engine::accounting::messages::{Ledger, MessageClass};
 use crate::engine::ipc::{monotonic_ns, Endpoint, Receiver, RunScope, Sender};
@@ -238,18 +238,7 @@ impl VehicleProcess {
             latency.record(MessageClass::Coordination, u.header.send_ns, now);
             if inbox.admit_update(&u) {
                 vehicle.on_virtual_point(&u);
-                log_received(
-                    messages,
-                    Received {
-                        kind: MessageKind::VirtualPoint,
-                        sender: Node::Coordinator,
-                        receiver: Node::Vehicle(id),
-                        header: &u.header,
-                        bytes: size_of::<VirtualPointMsg>(),
-                        tick,
-                        now_ns: now,
-                    },
-                );
+                log_delivery(messages, Delivery::update(&u, tick).applied_at(now));
             }
         })?;
         // Neighbours published before their commands of the last tick, so they are all here;
@@ -263,7 +252,10 @@ impl VehicleProcess {
                     Some(radio) => radio.send_peer(Node::Vehicle(id), p),
                     None => {
                         vehicle.on_peer_state(&p);
-                        log_received(messages, Received::peer(&p, Node::Vehicle(id), tick, now));
+                        log_delivery(
+                            messages,
+                            Delivery::peer(&p, Node::Vehicle(id), tick).applied_at(now),
+                        );
                     }
                 }
             })?;
@@ -274,7 +266,10 @@ impl VehicleProcess {
             let now = monotonic_ns();
             for (_, p) in due {
                 vehicle.on_peer_state(&p);
-                log_received(messages, Received::peer(&p, Node::Vehicle(id), tick, now));
+                log_delivery(
+                    messages,
+                    Delivery::peer(&p, Node::Vehicle(id), tick).applied_at(now),
+                );
             }
             log_undelivered(messages, radio);
         }
@@ -371,51 +366,6 @@ impl VehicleProcess {
         };
         report.write(run_dir).map_err(io_error(run_dir))?;
         Ok(())
-    }
-}
-
-/// A coordination message a role process handed to its role, for the message log.
-pub(super) struct Received<'a> {
-    pub kind: MessageKind,
-    pub sender: Node,
-    pub receiver: Node,
-    pub header: &'a crate::roles::messages::Header,
-    pub bytes: usize,
-    /// The tick it was applied at.
-    pub tick: u64,
-    /// CLOCK_MONOTONIC when it was applied.
-    pub now_ns: u64,
-}
-
-impl<'a> Received<'a> {
-    pub fn peer(msg: &'a PeerStateMsg, to: Node, tick: u64, now_ns: u64) -> Received<'a> {
-        Received {
-            kind: MessageKind::PeerState,
-            sender: Node::Vehicle(msg.from),
-            receiver: to,
-            header: &msg.header,
-            bytes: size_of::<PeerStateMsg>(),
-            tick,
-            now_ns,
-        }
-    }
-}
-
-/// Records a delivery, with its wall-clock latency from the header's send stamp.
-pub(super) fn log_received(log: &mut Option<MessageLog>, r: Received) {
-    if let Some(log) = log.as_mut() {
-        log.push(MessageRecord {
-            sent_tick: r.header.tick,
-            delivered_tick: Some(r.tick),
-            kind: r.kind,
-            sender: r.sender,
-            receiver: r.receiver,
-            seq: r.header.seq,
-            bytes: r.bytes as u32,
-            wall_latency_ns: (r.header.send_ns > 0)
-                .then(|| r.now_ns.saturating_sub(r.header.send_ns)),
-            fate: MessageFate::Delivered,
-        });
     }
 }
 
