@@ -273,3 +273,23 @@ fn a_fleet_of_150_vehicle_processes_flies_with_exact_counts() {
     assert_eq!(reports, VEHICLES);
     check_run(&dir, true);
 }
+
+/// A child that logs far more than a pipe holds while the test is busy elsewhere still runs to
+/// its end and its whole stderr comes back (a blocked child would time out instead).
+#[test]
+fn a_guarded_child_that_logs_more_than_a_pipe_holds_is_waited_for() {
+    let mut command = Command::new("sh");
+    command
+        .args([
+            "-c",
+            "head -c 1000000 /dev/zero | tr '\\0' x >&2; echo done",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped());
+    let child = common::process::Guard::spawn(&mut command);
+    std::thread::sleep(Duration::from_millis(500));
+    let out = child.wait_output(Duration::from_secs(60));
+    assert!(out.status.success());
+    assert_eq!(out.stderr.len(), 1_000_000);
+    assert_eq!(out.stdout, b"done\n");
+}

@@ -2,11 +2,17 @@
 //! the terminal; role processes log to stderr, which the launcher sends to logs/ROLE.log.
 use std::path::{Path, PathBuf};
 
-/// Logs go to stderr (or to [`log_to_file`]'s file), level from RUST_LOG (default: warnings and
-/// errors).
+/// The default filter: warnings and errors, but none from the Foxglove server's per-client
+/// poller, which logs one error for every message still queued to a client that has gone
+/// (thousands when a viewer is closed mid-run; the run itself is unaffected).
+const DEFAULT_FILTER: &str =
+    "warn,iceoryx2_bb_loggers=error,foxglove::websocket::connected_client::poller=off";
+
+/// Logs go to stderr (or to [`log_to_file`]'s file), level from RUST_LOG (default
+/// [`DEFAULT_FILTER`]).
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,iceoryx2_bb_loggers=error"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT_FILTER));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(|| LogWriter)
@@ -87,5 +93,41 @@ mod tests {
             "{written}"
         );
         assert!(!written.contains("after the dashboard"), "{written}");
+    }
+
+    #[test]
+    fn the_default_filter_keeps_warnings_and_drops_the_foxglove_pollers_errors() {
+        #[derive(Clone, Default)]
+        struct Lines(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
+        impl Write for Lines {
+            fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+                self.0.lock().unwrap().extend_from_slice(buf);
+                Ok(buf.len())
+            }
+            fn flush(&mut self) -> std::io::Result<()> {
+                Ok(())
+            }
+        }
+        let lines = Lines::default();
+        let writer = lines.clone();
+        let subscriber = tracing_subscriber::fmt()
+            .with_env_filter(tracing_subscriber::EnvFilter::new(DEFAULT_FILTER))
+            .with_writer(move || writer.clone())
+            .with_ansi(false)
+            .finish();
+        tracing::subscriber::with_default(subscriber, || {
+            tracing::warn!(target: "uavbs::fleet", "a vehicle is late");
+            tracing::info!(target: "uavbs::fleet", "a vehicle flies");
+            tracing::error!(
+                target: "foxglove::websocket::connected_client::poller",
+                "Error sending message to client 127.0.0.1:39862: Broken pipe"
+            );
+            tracing::error!(target: "foxglove::websocket::server", "cannot bind");
+        });
+        let written = String::from_utf8(lines.0.lock().unwrap().clone()).unwrap();
+        assert!(written.contains("a vehicle is late"), "{written}");
+        assert!(written.contains("cannot bind"), "{written}");
+        assert!(!written.contains("a vehicle flies"), "{written}");
+        assert!(!written.contains("Broken pipe"), "{written}");
     }
 }

@@ -4,47 +4,83 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-pub struct Guard(Option<Child>);
+pub struct Guard {
+    child: Option<Child>,
+    /// The child's stderr, read from the start: a child that logs more than a pipe holds
+    /// (64 KiB) while the test is busy elsewhere would otherwise block on its next line.
+    stderr: Option<Drain>,
+}
+
+/// A pipe read to its end on a thread of its own.
+type Drain = std::thread::JoinHandle<Vec<u8>>;
+
+fn drain(mut pipe: impl std::io::Read + Send + 'static) -> Drain {
+    std::thread::spawn(move || {
+        let mut bytes = Vec::new();
+        let _ = pipe.read_to_end(&mut bytes);
+        bytes
+    })
+}
 
 impl Guard {
     /// Spawns `command` (its output as the command sets it), killed when the guard drops.
     pub fn spawn(command: &mut Command) -> Guard {
-        Guard(Some(command.spawn().expect("the child process starts")))
+        Guard::new(command.spawn().expect("the child process starts"))
+    }
+
+    fn new(mut child: Child) -> Guard {
+        let stderr = child.stderr.take().map(drain);
+        Guard {
+            child: Some(child),
+            stderr,
+        }
     }
 
     /// Waits for the child's exit and output; kills it and fails the test after `timeout`.
     pub fn wait_output(mut self, timeout: Duration) -> Output {
-        let mut child = self.0.take().unwrap();
+        let mut child = self.child.take().unwrap();
+        let stdout = child.stdout.take().map(drain);
         let deadline = Instant::now() + timeout;
-        loop {
-            if child.try_wait().unwrap().is_some() {
-                return child.wait_with_output().unwrap();
+        let status = loop {
+            if let Some(status) = child.try_wait().unwrap() {
+                break Some(status);
             }
             if Instant::now() > deadline {
                 let _ = child.kill();
-                let out = child.wait_with_output().unwrap();
-                panic!(
-                    "timed out after {timeout:?}: stderr {}",
-                    String::from_utf8_lossy(&out.stderr)
-                );
+                let _ = child.wait();
+                break None;
             }
             std::thread::sleep(Duration::from_millis(50));
+        };
+        let read = |pipe: Option<Drain>| pipe.map(|d| d.join().unwrap()).unwrap_or_default();
+        let stderr = read(self.stderr.take());
+        let stdout = read(stdout);
+        match status {
+            Some(status) => Output {
+                status,
+                stdout,
+                stderr,
+            },
+            None => panic!(
+                "timed out after {timeout:?}: stderr {}",
+                String::from_utf8_lossy(&stderr)
+            ),
         }
     }
 
     /// The child's stdout, to read while it runs (then `wait_output` returns none of it).
     pub fn take_stdout(&mut self) -> std::process::ChildStdout {
-        self.0.as_mut().unwrap().stdout.take().unwrap()
+        self.child.as_mut().unwrap().stdout.take().unwrap()
     }
 
     pub fn pid(&self) -> u32 {
-        self.0.as_ref().unwrap().id()
+        self.child.as_ref().unwrap().id()
     }
 }
 
 impl Drop for Guard {
     fn drop(&mut self) {
-        if let Some(c) = self.0.as_mut() {
+        if let Some(c) = self.child.as_mut() {
             let _ = c.kill();
             let _ = c.wait();
         }
@@ -75,7 +111,7 @@ pub fn launch_with_env(args: &[&str], env: &[(&str, &str)]) -> Guard {
         .stderr(Stdio::piped())
         .spawn()
         .expect("uavbs starts");
-    Guard(Some(child))
+    Guard::new(child)
 }
 
 /// Kills every process listed in a run's fleet.json on drop (for tests that SIGKILL the
