@@ -1,18 +1,22 @@
-//! Fleets across hosts as real processes on 127.0.0.1: `uavbs run --engine net` starts one
-//! `uavbs node` process per host (the ground host with the coordinator, each air host with its
+//! Fleets across hosts as real processes on 127.0.0.1: `uavbs run --engine net --net-hosts
+//! loopback` starts one `uavbs node` process per host (the ground host with the coordinator, each air host with its
 //! plant shard and the controllers of its vehicles), over Zenoh on TCP, in lockstep, and merges
 //! their rows into the run directory. With ideal links the telemetry is the in-process
 //! engine's byte for byte, and only coordination crosses hosts: the paper's 18 updates, and a
 //! clock round trip per shard at each of the coordinator's ticks.
 mod common;
 
+use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::Duration;
 
 use common::binaries::{check_run, stderr, stdout, summary, UAVBS};
 use common::process::{sigkill, Guard};
+use uavbs::core::deployment::{Deployment, Host};
 use uavbs::engine::net::wire::FRAME_HEADER_LEN;
+use uavbs::fleet::net::launcher::{run_net, HostStarter, Loopback, NetLaunchOptions, Placement};
+use uavbs::fleet::run::RunError;
 use uavbs::roles::messages::VirtualPointMsg;
 
 /// Generous: seven processes start on a loaded 2-core machine.
@@ -78,6 +82,8 @@ fn paper_scenario_across_hosts(air_hosts: usize, vehicles_per_host: &[usize]) {
         "run",
         "--engine",
         "net",
+        "--net-hosts",
+        "loopback",
         "--hosts",
         &k,
         "--out",
@@ -90,6 +96,11 @@ fn paper_scenario_across_hosts(air_hosts: usize, vehicles_per_host: &[usize]) {
             "{} hosts ({air_hosts} with vehicles)",
             air_hosts + 1
         )),
+        "{}",
+        stdout(&run)
+    );
+    assert!(
+        stdout(&run).contains("hosts: plain processes on 127.0.0.1"),
         "{}",
         stdout(&run)
     );
@@ -232,7 +243,91 @@ connect = ["tcp/127.0.0.1:7447"]
         "{}",
         stderr(&refused)
     );
-    let run = uavbs(&[&["run", "--engine", "net", "--out", out][..], &tight].concat());
+    let run = uavbs(
+        &[
+            &[
+                "run",
+                "--engine",
+                "net",
+                "--net-hosts",
+                "loopback",
+                "--out",
+                out,
+            ][..],
+            &tight,
+        ]
+        .concat(),
+    );
     assert_eq!(run.status.code(), Some(2), "{}", stderr(&run));
     assert!(stderr(&run).contains("strategy.kind"), "{}", stderr(&run));
+}
+
+/// A starter whose first free port is one this test holds: the ground host cannot bind it, and
+/// the launcher starts the hosts again on the next port the starter gives.
+struct TakenFirst {
+    taken: std::net::TcpListener,
+    asked: std::sync::atomic::AtomicU32,
+}
+
+impl HostStarter for TakenFirst {
+    fn deployment(&self, placement: &Placement) -> Result<Deployment, RunError> {
+        let asked = self.asked.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        let mut deployment = Loopback.deployment(placement)?;
+        if asked == 0 {
+            let taken = format!("tcp/{}", self.taken.local_addr().unwrap());
+            for host in &mut deployment.hosts {
+                for e in host.listen.iter_mut().chain(host.connect.iter_mut()) {
+                    *e = taken.clone();
+                }
+            }
+        }
+        Ok(deployment)
+    }
+
+    fn command(&self, host: &Host, program: &Path, args: &[OsString]) -> Command {
+        Loopback.command(host, program, args)
+    }
+}
+
+/// The ground host's port taken between the launcher's pick and the host's bind (here: from the
+/// start): the launcher sees it fail to bind, starts the hosts again on another port, and the
+/// run flies as in process.
+#[test]
+fn a_taken_ground_port_is_given_up_for_another() {
+    let dir = tempfile::tempdir().unwrap();
+    let (net, inproc) = (dir.path().join("net"), dir.path().join("inproc"));
+    let _hosts = HostsGuard(net.clone());
+    let starter = TakenFirst {
+        taken: std::net::TcpListener::bind("127.0.0.1:0").unwrap(),
+        asked: Default::default(),
+    };
+    let config = uavbs::fleet::scenario::load_config(None, &[])
+        .unwrap()
+        .config;
+    let run = run_net(
+        &config,
+        &net,
+        &NetLaunchOptions {
+            air_hosts: Some(2),
+            patience: PATIENCE,
+            program: Some(PathBuf::from(UAVBS)),
+            ..NetLaunchOptions::default()
+        },
+        &starter,
+    )
+    .unwrap();
+    assert_eq!(run.rebinds, 1);
+    assert_eq!(starter.asked.load(std::sync::atomic::Ordering::SeqCst), 2);
+    let ground = &run.deployment.hosts[0].listen[0];
+    assert_ne!(
+        ground,
+        &format!("tcp/{}", starter.taken.local_addr().unwrap())
+    );
+    let reference = uavbs(&["run", "--out", inproc.to_str().unwrap(), "--no-report"]);
+    assert!(reference.status.success(), "{}", stderr(&reference));
+    assert_eq!(
+        std::fs::read_to_string(net.join("telemetry.csv")).unwrap(),
+        std::fs::read_to_string(inproc.join("telemetry.csv")).unwrap()
+    );
+    assert_eq!(run.summary.messages["coordination"].count, UPDATES);
 }

@@ -166,6 +166,17 @@ pub struct RunArgs {
     /// vehicles go to them in even blocks of consecutive ids.
     #[arg(long, value_name = "K", value_parser = clap::value_parser!(u32).range(1..))]
     pub hosts: Option<u32>,
+    /// net engine: where the hosts run. netns (default): each host in its own network
+    /// namespace (test hosts, root needed), links conditioned by --link; loopback: plain child
+    /// processes over TCP on 127.0.0.1 (no root, no --link).
+    #[arg(long, value_enum, default_value_t = NetHostsArg::Netns)]
+    pub net_hosts: NetHostsArg,
+    /// net engine on test hosts: link conditions, `rate=250kbit,loss=5%,delay=50ms` for every
+    /// host's link or `HOST:…` for one (repeatable; a host's fields override the all-hosts
+    /// ones). Rate by tc's tbf, loss by netem or nftables, delay by netem or, where the kernel
+    /// has none, at the Zenoh link (summary.json `testbed` says which).
+    #[arg(long = "link", value_name = "[HOST:]SPEC")]
+    pub links: Vec<String>,
     /// ipc engine: lockstep (deterministic, as fast as possible) or realtime (wall-clock paced).
     #[arg(long, value_enum, default_value_t = ModeArg::Lockstep)]
     pub mode: ModeArg,
@@ -203,6 +214,15 @@ pub struct RunArgs {
         default_missing_value = "127.0.0.1:8765"
     )]
     pub foxglove: Option<std::net::SocketAddr>,
+}
+
+/// `run --net-hosts`.
+#[derive(Clone, Copy, ValueEnum, Debug, PartialEq, Eq)]
+pub enum NetHostsArg {
+    /// Each host in its own network namespace of a testbed made for the run (root).
+    Netns,
+    /// Each host a plain child process, over TCP on 127.0.0.1.
+    Loopback,
 }
 
 #[derive(Clone, Copy, ValueEnum, Default)]
@@ -430,6 +450,20 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
                         .into(),
                 ));
             }
+            if !a.links.is_empty() && !matches!(a.engine, Engine::Net) {
+                return Err(CliError::Usage(
+                    "--link conditions the links between the test hosts of --engine net: add --engine net, or drop --link (the radio model of one machine is [links], see docs/links.md)"
+                        .into(),
+                ));
+            }
+            if !a.links.is_empty() && a.net_hosts == NetHostsArg::Loopback {
+                return Err(CliError::Usage(
+                    "--link needs test hosts in network namespaces: drop --net-hosts loopback (run as root), or drop --link".into(),
+                ));
+            }
+            if let Err(e) = crate::core::testbed::LinkSpecs::parse(&a.links) {
+                return Err(CliError::Usage(e.to_string()));
+            }
             let engine = match a.engine {
                 Engine::Net if !matches!(a.mode, ModeArg::Lockstep) => {
                     return Err(CliError::Usage(
@@ -438,6 +472,8 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
                 }
                 Engine::Net => super::run::EngineChoice::Net {
                     air_hosts: a.hosts.map(|k| k as usize),
+                    test_hosts: a.net_hosts == NetHostsArg::Netns,
+                    links: a.links,
                 },
                 Engine::Inproc => super::run::EngineChoice::InProcess,
                 Engine::Ipc => super::run::EngineChoice::Processes {

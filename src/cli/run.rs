@@ -6,6 +6,7 @@ use super::CliError;
 use crate::core::mission::Stage;
 use crate::engine::ipc::WaitMode;
 use crate::fleet::net::launcher::{run_net, Loopback, NetLaunchOptions, NetRun};
+use crate::fleet::net::netns::TestHosts;
 use crate::fleet::processes::launcher::{run_ipc, LaunchOptions};
 use crate::fleet::processes::TimeMode;
 use crate::fleet::run::{io_error, run_inprocess_threads, run_inprocess_with_faults, RunError};
@@ -25,6 +26,11 @@ pub enum EngineChoice {
     Net {
         /// Air hosts of the deployment made when the configuration has none.
         air_hosts: Option<usize>,
+        /// Each host in its own network namespace (`--net-hosts netns`), or plain children on
+        /// 127.0.0.1.
+        test_hosts: bool,
+        /// `--link` values.
+        links: Vec<String>,
     },
 }
 
@@ -188,6 +194,52 @@ fn print_net_run(run: &NetRun) {
         hosts.iter().filter(|h| !h.vehicles.is_empty()).count(),
         run.launch_wall_time_s
     );
+    match &run.summary.testbed {
+        Some(testbed) => println!("test hosts {}: {}", testbed.tag, links_line(testbed)),
+        None => println!("hosts: plain processes on 127.0.0.1"),
+    }
+    if let Some(vp) = run
+        .summary
+        .latency_ns
+        .as_ref()
+        .and_then(|l| l.get("coordination"))
+        .filter(|l| l.samples > 0)
+    {
+        println!(
+            "coordination one-way latency: p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms ({} messages)",
+            vp.p50 as f64 / 1e6,
+            vp.p99 as f64 / 1e6,
+            vp.max as f64 / 1e6,
+            vp.samples
+        );
+    }
+}
+
+/// Each host's conditions and what applied them: `ground delay=50ms (simulated), air-1 ideal`.
+fn links_line(testbed: &crate::core::testbed::TestbedReport) -> String {
+    testbed
+        .hosts
+        .iter()
+        .map(|h| {
+            let applied: Vec<String> = h
+                .applied
+                .iter()
+                .map(|a| {
+                    format!(
+                        "{}={} ({})",
+                        a.condition.name(),
+                        a.value,
+                        a.mechanism.name()
+                    )
+                })
+                .collect();
+            match applied.is_empty() {
+                true => format!("{} ({}) ideal", h.name, h.address),
+                false => format!("{} ({}) {}", h.name, h.address, applied.join(",")),
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// `uavbs live RUN_DIR`: the dashboard of a running (or finished) run directory, until q.
@@ -253,17 +305,24 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
             run_inprocess_with_faults(&config, &run_dir)
         }
         EngineChoice::InProcess => run_inprocess_threads(&config, &run_dir, options.threads),
-        EngineChoice::Net { air_hosts } => {
+        EngineChoice::Net {
+            air_hosts,
+            test_hosts,
+            ref links,
+        } => {
             crate::fleet::net::node::check_supported(&config)?;
-            let launched = run_net(
-                &config,
-                &run_dir,
-                &NetLaunchOptions {
-                    air_hosts,
-                    ..NetLaunchOptions::default()
-                },
-                &Loopback,
-            );
+            let options = NetLaunchOptions {
+                air_hosts,
+                links: links.clone(),
+                ..NetLaunchOptions::default()
+            };
+            // The test hosts live as long as this starter: removed when it drops, whether
+            // the run ended, failed or was stopped by a signal.
+            let launched = if test_hosts {
+                run_net(&config, &run_dir, &options, &TestHosts::new())
+            } else {
+                run_net(&config, &run_dir, &options, &Loopback)
+            };
             launched.map(|run| {
                 print_net_run(&run);
                 run.summary

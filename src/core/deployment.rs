@@ -32,6 +32,12 @@ pub struct Deployment {
     /// off; hosts then meet only through the `listen` and `connect` endpoints written here.
     #[serde(default)]
     pub multicast_scouting: bool,
+    /// Link conditions of the test hosts `uavbs run --engine net --net-hosts netns` makes, as
+    /// `--link` writes them: `rate=250kbit,loss=5%,delay=50ms` for every host, `NAME:…` for
+    /// one (its fields override the all-hosts ones); `--link` values come after these.
+    /// Default: none (ideal links).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub links: Vec<String>,
 }
 
 /// `[[deployment.hosts]]`: one machine, what it runs and how it is reached.
@@ -55,6 +61,21 @@ pub struct Host {
     /// hosts may start in any order). Default: none.
     #[serde(default)]
     pub connect: Vec<String>,
+    /// One-way delay, ms, that this host's link adds to every message it sends and to every
+    /// one it receives, applied by the receiving host in wall-clock time (a message between
+    /// two hosts waits for the sum of their delays from its send stamp). For hosts whose
+    /// network adds no delay of its own: test hosts in network namespaces on a kernel without
+    /// netem (the launcher sets it from `links`). The stamps are CLOCK_MONOTONIC, so it is
+    /// exact between hosts of one machine only. Default: none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub simulated_delay_ms: Option<f64>,
+}
+
+impl Host {
+    /// [`Host::simulated_delay_ms`] as a duration (zero when none).
+    pub fn simulated_delay(&self) -> std::time::Duration {
+        std::time::Duration::from_secs_f64(self.simulated_delay_ms.unwrap_or(0.0).max(0.0) / 1e3)
+    }
 }
 
 /// The name of the ground host of [`Deployment::on_one_machine`].
@@ -84,8 +105,17 @@ impl Deployment {
         }));
         Deployment {
             hosts,
-            multicast_scouting: false,
+            ..Deployment::default()
         }
+    }
+
+    /// The link conditions `links` asks for, every `HOST:` checked against the hosts.
+    pub fn link_specs(
+        &self,
+    ) -> Result<crate::core::testbed::LinkSpecs, crate::core::testbed::LinkConditionError> {
+        let specs = crate::core::testbed::LinkSpecs::parse(&self.links)?;
+        specs.check_hosts(&self.host_names())?;
+        Ok(specs)
     }
 
     /// The names of the hosts, as listed.
@@ -145,6 +175,18 @@ impl Deployment {
                     Some(slot) => *slot = Some(i),
                 }
             }
+            if let Some(ms) = host.simulated_delay_ms {
+                if !(0.0..=crate::core::testbed::MAX_DELAY_MS).contains(&ms) {
+                    problems.push(Problem::error(
+                        format!("{at}.simulated_delay_ms"),
+                        ms,
+                        format!(
+                            "a delay from 0 to {} ms",
+                            crate::core::testbed::MAX_DELAY_MS
+                        ),
+                    ));
+                }
+            }
             for (field, endpoints) in [("listen", &host.listen), ("connect", &host.connect)] {
                 for (j, endpoint) in endpoints.iter().enumerate() {
                     if let Err(allowed) = check_endpoint(endpoint) {
@@ -155,6 +197,24 @@ impl Deployment {
                         ));
                     }
                 }
+            }
+        }
+        for (i, link) in self.links.iter().enumerate() {
+            if let Err(e) = crate::core::testbed::LinkSpecs::parse(&[link]) {
+                problems.push(Problem::error(
+                    format!("{key}.links[{i}]"),
+                    format!("{link:?}"),
+                    e.to_string(),
+                ));
+            }
+        }
+        if let Ok(specs) = crate::core::testbed::LinkSpecs::parse(&self.links) {
+            if let Err(e) = specs.check_hosts(&self.host_names()) {
+                problems.push(Problem::error(
+                    format!("{key}.links"),
+                    format!("{:?}", e.value),
+                    e.to_string(),
+                ));
             }
         }
         let grounds: Vec<usize> = (0..self.hosts.len())
@@ -224,6 +284,7 @@ mod tests {
                     vehicles: vec![],
                     listen: vec!["tcp/127.0.0.1:7447".into()],
                     connect: vec![],
+                    simulated_delay_ms: None,
                 },
                 Host {
                     name: "air-1".into(),
@@ -231,9 +292,11 @@ mod tests {
                     vehicles: vec![0, 1, 2],
                     listen: vec![],
                     connect: vec!["tcp/127.0.0.1:7447".into()],
+                    simulated_delay_ms: None,
                 },
             ],
             multicast_scouting: false,
+            links: vec![],
         }
     }
 

@@ -276,6 +276,20 @@ pub fn path_loss(from: &LinkConditions, to: &LinkConditions) -> f64 {
     1.0 - (1.0 - from.loss_probability()) * (1.0 - to.loss_probability())
 }
 
+/// When a receiver may hand on a message that left its sender at `sent_ns` and arrived at
+/// `arrived_ns` (CLOCK_MONOTONIC of one machine) over a path that adds `path_delay_ns` (the
+/// sender's link delay plus the receiver's): `sent_ns + path_delay_ns`, and never later than
+/// that delay after its arrival, so that a sender whose clock is another machine's cannot hold
+/// a message for longer than the path's delay. Without a delay, at once.
+pub fn release_at_ns(sent_ns: u64, arrived_ns: u64, path_delay_ns: u64) -> u64 {
+    if path_delay_ns == 0 {
+        return arrived_ns;
+    }
+    sent_ns
+        .saturating_add(path_delay_ns)
+        .min(arrived_ns.saturating_add(path_delay_ns))
+}
+
 /// Every `--link` of a command: conditions for all hosts, and per host (`NAME:conditions`),
 /// whose fields override the all-hosts ones field by field.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -457,6 +471,18 @@ pub enum Mechanism {
     Simulated,
 }
 
+impl Mechanism {
+    /// As summary.json writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mechanism::Netem => "netem",
+            Mechanism::Tbf => "tbf",
+            Mechanism::Nftables => "nftables",
+            Mechanism::Simulated => "simulated",
+        }
+    }
+}
+
 /// Which condition.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -464,6 +490,17 @@ pub enum ConditionKind {
     Rate,
     Loss,
     Delay,
+}
+
+impl ConditionKind {
+    /// As `--link` writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            ConditionKind::Rate => "rate",
+            ConditionKind::Loss => "loss",
+            ConditionKind::Delay => "delay",
+        }
+    }
 }
 
 /// One condition of one host's link and what carries it (both directions).
@@ -548,6 +585,19 @@ impl TestbedReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_message_is_released_after_the_path_delay_from_its_sending() {
+        let ms = 1_000_000;
+        // Sent at 10 ms, arrived 1 ms later over a 50 ms path: released at 60 ms.
+        assert_eq!(release_at_ns(10 * ms, 11 * ms, 50 * ms), 60 * ms);
+        // Already later than the delay when it arrived: at once (at its due time, past).
+        assert_eq!(release_at_ns(10 * ms, 70 * ms, 50 * ms), 60 * ms);
+        // No delay: at arrival, whatever the sender's clock says.
+        assert_eq!(release_at_ns(u64::MAX, 5 * ms, 0), 5 * ms);
+        // A sender clock far ahead (another machine): held for the delay after arrival only.
+        assert_eq!(release_at_ns(u64::MAX - ms, 5 * ms, 50 * ms), 55 * ms);
+    }
 
     #[test]
     fn parses_the_three_conditions_in_tc_units() {

@@ -199,6 +199,7 @@ pub fn assemble_summary(config: &Config, plan: &MissionPlan, f: RunFigures) -> S
         // Filled by the fault-aware engines (fleet::processes::faults).
         faults: Vec::new(),
         peer_losses: Vec::new(),
+        testbed: None,
     }
 }
 

@@ -64,6 +64,11 @@ pub struct Summary {
     /// elected, consensus graph re-formed), in the order decided.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub peer_losses: Vec<crate::roles::vehicle::PeerLoss>,
+    /// `--engine net` on test hosts in network namespaces: each host's namespace and address,
+    /// the link conditions asked for and the mechanism that applied each (`tbf`, `netem`,
+    /// `nftables`, or `simulated`: at the Zenoh link); absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub testbed: Option<crate::core::testbed::TestbedReport>,
 }
 
 /// Messages validated and dropped.

@@ -3,7 +3,16 @@
 //! frame of the portable wire format ([`super::wire`]), and each received frame is checked
 //! before the message is handed on; the role's inbox then validates the message itself, as
 //! for a local one.
+//!
+//! **Simulated link delay.** Where the kernel adds no delay to a test host's link (no netem),
+//! the receiver adds it in wall-clock time: each message is held until its send stamp plus the
+//! path's one-way delay, the sender's link delay (carried in the frame) plus the receiver's own
+//! ([`crate::core::testbed::release_at_ns`]). Messages are handed on in arrival order. The
+//! stamps are CLOCK_MONOTONIC, so this holds exactly for hosts on one machine (test hosts in
+//! network namespaces); across machines the hold is the path's delay from arrival.
+use std::collections::VecDeque;
 use std::marker::PhantomData;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use zenoh::handlers::{RingChannel, RingChannelHandler};
@@ -14,6 +23,8 @@ use zenoh::Wait;
 
 use super::error::{zenoh_error, Result};
 use super::wire::{decode_frame, encode_frame, FrameHeader, Portable, FORMAT_VERSION, FRAME_MAGIC};
+use crate::core::testbed::release_at_ns;
+use crate::engine::accounting::latency::LatencyRecorder;
 use crate::engine::accounting::messages::{Ledger, MessageClass};
 use crate::engine::ipc::{monotonic_ns, Stamped};
 use crate::roles::inbox::Rejections;
@@ -38,13 +49,19 @@ pub struct NetSender<T: Portable> {
     publisher: Publisher<'static>,
     pid: u32,
     created_ns: u64,
+    /// The simulated one-way delay of this host's link, stamped on every frame.
+    link_delay_ns: u64,
     frame: Vec<u8>,
     stats: NetSenderStats,
     _message: PhantomData<T>,
 }
 
 impl<T: Portable> NetSender<T> {
-    pub(crate) fn create(session: &zenoh::Session, key: String) -> Result<Self> {
+    pub(crate) fn create(
+        session: &zenoh::Session,
+        key: String,
+        link_delay: Duration,
+    ) -> Result<Self> {
         // Zenoh publications are reliable by default (retransmitted on the link).
         let publisher = session
             .declare_publisher(key.clone())
@@ -58,6 +75,7 @@ impl<T: Portable> NetSender<T> {
             publisher,
             pid: std::process::id(),
             created_ns: monotonic_ns(),
+            link_delay_ns: duration_ns(link_delay),
             frame: Vec::with_capacity(super::wire::FRAME_HEADER_LEN + size_of::<T>()),
             stats: NetSenderStats::default(),
             _message: PhantomData,
@@ -74,6 +92,7 @@ impl<T: Portable> NetSender<T> {
             sender_created_ns: self.created_ns,
             seq: self.stats.sent,
             sent_at_ns: monotonic_ns(),
+            sender_delay_ns: self.link_delay_ns,
         };
         let len = encode_frame(header, value, &mut self.frame);
         self.publisher
@@ -137,9 +156,10 @@ impl<T: Portable> NetSender<T> {
 pub struct NetReceiverStats {
     /// Messages handed on.
     pub received: u64,
-    /// Messages missing between two that arrived from the same sender (sequence gaps). A
-    /// sender's messages before the first one that arrived are not counted: the clocks of two
-    /// hosts cannot tell whether they were meant for this receiver.
+    /// Messages missing between two that arrived from the same sender (sequence gaps), and
+    /// messages dropped while held for a simulated delay with the buffer full. A sender's
+    /// messages before the first one that arrived are not counted: the clocks of two hosts
+    /// cannot tell whether they were meant for this receiver.
     pub lost: u64,
     /// Bytes of the frames that arrived, refused ones included.
     pub wire_bytes: u64,
@@ -147,36 +167,74 @@ pub struct NetReceiverStats {
     pub rejected: Rejections,
 }
 
+/// Where a receiver records the one-way wall latency of what it hands on: the session's
+/// recorder, under the class of the receiver's channel.
+#[derive(Clone)]
+pub(crate) struct LatencySink {
+    pub class: MessageClass,
+    pub recorder: Arc<Mutex<LatencyRecorder>>,
+}
+
+/// A valid message waiting for its simulated delay to pass.
+struct Held<T> {
+    release_ns: u64,
+    stamped: Stamped<T>,
+}
+
 /// Receiving end of a cross-host channel. Buffers up to its capacity; when full, the oldest
-/// message is dropped (counted as lost once a later one from that sender arrives).
+/// message is dropped (counted as lost once a later one from that sender arrives, or at once
+/// when it was held for a simulated delay).
 pub struct NetReceiver<T: Portable> {
     key: String,
     subscriber: Subscriber<RingChannelHandler<Sample>>,
+    buffer: usize,
     /// Last sequence number per sender (pid, creation time); linear: a channel has few senders.
     senders: Vec<((u32, u64), u64)>,
+    /// The simulated one-way delay of this host's link, added to the sender's.
+    link_delay_ns: u64,
+    /// Valid messages in arrival order, each until its release time.
+    held: VecDeque<Held<T>>,
+    latency: Option<LatencySink>,
     stats: NetReceiverStats,
     _message: PhantomData<T>,
 }
 
 impl<T: Portable> NetReceiver<T> {
-    pub(crate) fn create(session: &zenoh::Session, key: String, buffer: usize) -> Result<Self> {
+    pub(crate) fn create(
+        session: &zenoh::Session,
+        key: String,
+        buffer: usize,
+        link_delay: Duration,
+        latency: Option<LatencySink>,
+    ) -> Result<Self> {
+        let buffer = buffer.max(1);
         let subscriber = session
             .declare_subscriber(key.clone())
-            .with(RingChannel::new(buffer.max(1)))
+            .with(RingChannel::new(buffer))
             .wait()
             .map_err(|e| zenoh_error("declare a subscriber on", &key, e))?;
         Ok(Self {
             key,
             subscriber,
+            buffer,
             senders: Vec::new(),
+            link_delay_ns: duration_ns(link_delay),
+            held: VecDeque::new(),
+            latency,
             stats: NetReceiverStats::default(),
             _message: PhantomData,
         })
     }
 
-    /// The oldest valid message, if any (refused frames are counted and skipped). Never blocks.
+    /// The oldest valid message whose delay has passed, if any (refused frames are counted and
+    /// skipped). Never blocks.
     pub fn try_recv_stamped(&mut self) -> Result<Option<Stamped<T>>> {
         loop {
+            let now = monotonic_ns();
+            if self.held.front().is_some_and(|h| h.release_ns <= now) {
+                let held = self.held.pop_front().expect("a front was just seen");
+                return Ok(Some(self.hand_on(held.stamped, now)));
+            }
             let sample = self
                 .subscriber
                 .try_recv()
@@ -184,13 +242,11 @@ impl<T: Portable> NetReceiver<T> {
             let Some(sample) = sample else {
                 return Ok(None);
             };
-            if let Some(stamped) = self.admit(&sample) {
-                return Ok(Some(stamped));
-            }
+            self.admit(&sample, now);
         }
     }
 
-    /// The oldest valid message, waiting up to `timeout` for one.
+    /// The oldest valid message, waiting up to `timeout` for one (and for its delay).
     pub fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<Stamped<T>>> {
         let deadline = Instant::now() + timeout;
         loop {
@@ -201,17 +257,22 @@ impl<T: Portable> NetReceiver<T> {
             if left.is_zero() {
                 return Ok(None);
             }
-            let sample = self
-                .subscriber
-                .recv_timeout(left)
-                .map_err(|e| zenoh_error("receive on", &self.key, e))?;
-            match sample {
-                Some(sample) => {
-                    if let Some(stamped) = self.admit(&sample) {
-                        return Ok(Some(stamped));
+            match self.held.front() {
+                // Whatever arrives meanwhile is handed on after it: sleep until it is due.
+                Some(first) => {
+                    let due = first.release_ns.saturating_sub(monotonic_ns());
+                    std::thread::sleep(Duration::from_nanos(due).min(left));
+                }
+                None => {
+                    let sample = self
+                        .subscriber
+                        .recv_timeout(left)
+                        .map_err(|e| zenoh_error("receive on", &self.key, e))?;
+                    match sample {
+                        Some(sample) => self.admit(&sample, monotonic_ns()),
+                        None => return Ok(None),
                     }
                 }
-                None => return Ok(None),
             }
         }
     }
@@ -225,14 +286,15 @@ impl<T: Portable> NetReceiver<T> {
         self.stats.clone()
     }
 
-    fn admit(&mut self, sample: &Sample) -> Option<Stamped<T>> {
+    /// Checks a frame that arrived at `arrived_ns` and holds its message until its release.
+    fn admit(&mut self, sample: &Sample, arrived_ns: u64) {
         let bytes = sample.payload().to_bytes();
         self.stats.wire_bytes += bytes.len() as u64;
         let (header, value) = match decode_frame::<T>(&bytes) {
             Ok(decoded) => decoded,
             Err(fault) => {
                 self.stats.rejected.count(fault.reason());
-                return None;
+                return;
             }
         };
         let origin = (header.sender_pid, header.sender_created_ns);
@@ -240,21 +302,43 @@ impl<T: Portable> NetReceiver<T> {
             Some((_, last_seq)) => {
                 if header.seq <= *last_seq {
                     self.stats.rejected.count("frame_sequence");
-                    return None;
+                    return;
                 }
                 self.stats.lost += header.seq - *last_seq - 1;
                 *last_seq = header.seq;
             }
             None => self.senders.push((origin, header.seq)),
         }
-        self.stats.received += 1;
-        Some(Stamped {
-            value,
-            seq: header.seq,
-            sent_at_ns: header.sent_at_ns,
-            sender_pid: header.sender_pid,
-        })
+        if self.held.len() >= self.buffer {
+            self.held.pop_front();
+            self.stats.lost += 1;
+        }
+        let path_delay_ns = header.sender_delay_ns.saturating_add(self.link_delay_ns);
+        self.held.push_back(Held {
+            release_ns: release_at_ns(header.sent_at_ns, arrived_ns, path_delay_ns),
+            stamped: Stamped {
+                value,
+                seq: header.seq,
+                sent_at_ns: header.sent_at_ns,
+                sender_pid: header.sender_pid,
+            },
+        });
     }
+
+    fn hand_on(&mut self, stamped: Stamped<T>, now_ns: u64) -> Stamped<T> {
+        self.stats.received += 1;
+        if let Some(sink) = &self.latency {
+            // A poisoned recorder only loses samples.
+            if let Ok(mut recorder) = sink.recorder.lock() {
+                recorder.record(sink.class, stamped.sent_at_ns, now_ns);
+            }
+        }
+        stamped
+    }
+}
+
+fn duration_ns(d: Duration) -> u64 {
+    u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
 }
 
 impl<T: Portable> std::fmt::Debug for NetSender<T> {

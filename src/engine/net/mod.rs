@@ -5,7 +5,7 @@
 //! [`Stamped`](crate::engine::ipc::Stamped) values that the role's inbox validates as it does
 //! local ones.
 //!
-//! - **Wire format**: [`wire`] — a fixed 40-byte frame header, then the message, every field
+//! - **Wire format**: [`wire`] — a fixed 48-byte frame header, then the message, every field
 //!   little-endian at full width; a frame whose magic, format or length does not match is
 //!   refused and counted by reason, never used.
 //! - **Endpoints**: only those given ([`NetEndpoints`]); multicast scouting is off, and the

@@ -1,15 +1,18 @@
 //! One process's Zenoh session: opened from explicit endpoints, multicast scouting off, with
 //! the process's liveliness token declared for as long as the session lives.
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use zenoh::liveliness::LivelinessToken;
 use zenoh::Wait;
 
-use super::channel::{NetReceiver, NetSender};
+use super::channel::{LatencySink, NetReceiver, NetSender};
 use super::error::{zenoh_error, NetError, Result};
 use super::liveness::PeerWatch;
 use super::wire::Portable;
 use crate::core::deployment::{check_endpoint, Deployment, Host};
+use crate::engine::accounting::latency::{LatencyBuckets, LatencyRecorder};
+use crate::engine::accounting::messages::MessageClass;
 use crate::engine::ipc::RunScope;
 
 /// Where a session listens and whom it connects to, e.g. `tcp/10.0.0.1:7447`. Nothing else is
@@ -20,6 +23,10 @@ pub struct NetEndpoints {
     pub listen: Vec<String>,
     pub connect: Vec<String>,
     pub multicast_scouting: bool,
+    /// The one-way delay this host's link adds to what it sends and to what it receives,
+    /// applied by the receiving end in wall-clock time (`deployment.hosts.simulated_delay_ms`;
+    /// zero: none).
+    pub simulated_delay: Duration,
 }
 
 impl NetEndpoints {
@@ -29,6 +36,7 @@ impl NetEndpoints {
             listen: host.listen.clone(),
             connect: host.connect.clone(),
             multicast_scouting: deployment.multicast_scouting,
+            simulated_delay: host.simulated_delay(),
         }
     }
 
@@ -54,7 +62,20 @@ pub struct NetSession {
     session: zenoh::Session,
     scope: RunScope,
     role: String,
+    link_delay: Duration,
+    /// One-way latency of what this session's receivers handed on, by class.
+    latency: Arc<Mutex<LatencyRecorder>>,
     _token: LivelinessToken,
+}
+
+/// The class a channel's messages are counted under, by the channel's first name segment:
+/// `vp/…` carries coordination, `clock/…` and `clock_ack/…` the clock sync.
+pub fn class_of_channel(channel: &str) -> Option<MessageClass> {
+    match channel.split('/').next() {
+        Some("vp") => Some(MessageClass::Coordination),
+        Some("clock" | "clock_ack") => Some(MessageClass::Clock),
+        _ => None,
+    }
 }
 
 impl NetSession {
@@ -92,6 +113,8 @@ impl NetSession {
             session,
             scope: scope.clone(),
             role: role.to_owned(),
+            link_delay: endpoints.simulated_delay,
+            latency: Arc::default(),
             _token: token,
         })
     }
@@ -108,13 +131,38 @@ impl NetSession {
 
     /// A sender on `channel` (key expression `uavbs/{run}/{channel}`, the local service name).
     pub fn sender<T: Portable>(&self, channel: &str) -> Result<NetSender<T>> {
-        NetSender::create(&self.session, self.scope.service_name(channel)?)
+        NetSender::create(
+            &self.session,
+            self.scope.service_name(channel)?,
+            self.link_delay,
+        )
     }
 
     /// A receiver on `channel` that buffers up to `buffer` messages (the oldest is dropped
-    /// when full, as on a local channel).
+    /// when full, as on a local channel). It records the one-way latency of what it hands on
+    /// under its channel's class ([`class_of_channel`], [`NetSession::latency`]).
     pub fn receiver<T: Portable>(&self, channel: &str, buffer: usize) -> Result<NetReceiver<T>> {
-        NetReceiver::create(&self.session, self.scope.service_name(channel)?, buffer)
+        let latency = class_of_channel(channel).map(|class| LatencySink {
+            class,
+            recorder: Arc::clone(&self.latency),
+        });
+        NetReceiver::create(
+            &self.session,
+            self.scope.service_name(channel)?,
+            buffer,
+            self.link_delay,
+            latency,
+        )
+    }
+
+    /// One-way wall latency of the messages this session's receivers handed on so far, by
+    /// class, from the sender's stamp to the hand-over (simulated delay included). Meaningful
+    /// between hosts of one machine only: the stamps are CLOCK_MONOTONIC.
+    pub fn latency(&self) -> LatencyBuckets {
+        match self.latency.lock() {
+            Ok(recorder) => recorder.buckets(),
+            Err(poisoned) => poisoned.into_inner().buckets(),
+        }
     }
 
     /// Watches the liveliness tokens of every role of the run.
@@ -159,7 +207,7 @@ mod tests {
         let ok = NetEndpoints {
             listen: vec!["tcp/127.0.0.1:7447".into()],
             connect: vec!["udp/127.0.0.1:7448".into()],
-            multicast_scouting: false,
+            ..NetEndpoints::default()
         };
         ok.check().unwrap();
         let err = NetEndpoints {
@@ -215,6 +263,7 @@ mod tests {
             sender_created_ns: 0,
             seq: 0,
             sent_at_ns: 0,
+            sender_delay_ns: 0,
         };
         super::super::wire::encode_frame(header, &clock(1), &mut wrong_format);
         session.session.put(&key, wrong_format).wait().unwrap();
@@ -239,5 +288,49 @@ mod tests {
         );
         assert_eq!(counted.wire_bytes, 2 * frame);
         assert_eq!(stats.wire_bytes, 2 * frame + 4 + frame);
+    }
+
+    /// A session whose link adds 20 ms each way: a message to itself crosses its uplink and
+    /// its downlink, so it is handed on no sooner than 40 ms after it was sent, and the
+    /// recorded latency says so.
+    #[test]
+    fn a_simulated_link_delay_holds_each_message_for_the_path_delay() {
+        use crate::engine::ipc::monotonic_ns;
+        use crate::roles::messages::{ClockMsg, Header, PLANT_ID};
+
+        let scope = RunScope::new(format!("unit-delay-{}", std::process::id())).unwrap();
+        let delay = Duration::from_millis(20);
+        let endpoints = NetEndpoints {
+            simulated_delay: delay,
+            ..NetEndpoints::default()
+        };
+        let session = NetSession::open(&scope, "plant", &endpoints).unwrap();
+        let mut rx = session.receiver::<ClockMsg>("clock/air-1", 16).unwrap();
+        let mut tx = session.sender::<ClockMsg>("clock/air-1").unwrap();
+        let path_ns = 2 * delay.as_nanos() as u64;
+        for tick in 0..3 {
+            let clock = ClockMsg {
+                header: Header::new(PLANT_ID, tick, tick),
+                t_s: tick as f64,
+                flags: 0,
+            };
+            tx.send(&clock).unwrap();
+            let got = rx.recv_timeout(Duration::from_secs(10)).unwrap().unwrap();
+            let handed_on = monotonic_ns();
+            assert_eq!(got.value, clock);
+            assert!(
+                handed_on - got.sent_at_ns >= path_ns,
+                "handed on {} ns after sending, path {path_ns} ns",
+                handed_on - got.sent_at_ns
+            );
+        }
+        let latency = session.latency();
+        let clocks = &latency.0["clock"];
+        assert_eq!(clocks.iter().map(|(_, n)| n).sum::<u64>(), 3);
+        // HDR buckets keep 3 significant digits: within 0.1 % below the true value.
+        assert!(clocks
+            .iter()
+            .all(|&(ns, _)| ns as f64 >= path_ns as f64 * 0.999));
+        assert!(latency.0["coordination"].is_empty());
     }
 }

@@ -13,20 +13,26 @@
 //!     16     8  sender created, CLOCK_MONOTONIC ns on the sender's host
 //!     24     8  sequence number per sender, from 0
 //!     32     8  sent at, CLOCK_MONOTONIC ns on the sender's host
-//!     40     -  the message (its own versioned Header first)
+//!     40     8  the sender's simulated link delay, ns (0: none; see below)
+//!     48     -  the message (its own versioned Header first)
 //! ```
 //!
 //! The message keeps its versioned [`Header`](crate::roles::messages::Header); the role's inbox
 //! checks it after the transport hands the message on, exactly as for a local message.
+//!
+//! The sender's simulated delay is the one-way delay its own link adds where no kernel adds it
+//! (test hosts on a kernel without netem): the receiver holds the message until `sent at` +
+//! the sender's delay + its own, the path's delay (`docs/testbed.md`). A message thus carries
+//! what the receiver needs, whichever host sent it.
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 /// "UAVB" read as a little-endian u32: a frame from anything else is refused at once.
 pub const FRAME_MAGIC: u32 = u32::from_le_bytes(*b"UAVB");
 /// Bumped whenever the frame layout changes; receivers refuse other formats.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 /// Bytes of the frame header.
-pub const FRAME_HEADER_LEN: usize = 40;
+pub const FRAME_HEADER_LEN: usize = 48;
 
 /// The encoding of every field: little-endian, fixed width.
 pub const WIRE: bincode::config::Configuration<
@@ -50,6 +56,8 @@ pub struct FrameHeader {
     pub sender_created_ns: u64,
     pub seq: u64,
     pub sent_at_ns: u64,
+    /// The one-way delay the sender's link adds, simulated at the receiver; 0 on real links.
+    pub sender_delay_ns: u64,
 }
 
 /// Why a received frame was refused (the reason names count in the receiver's rejections).
@@ -137,6 +145,7 @@ mod tests {
             sender_created_ns: 7,
             seq: 3,
             sent_at_ns: 99,
+            sender_delay_ns: 25_000_000,
         }
     }
 
@@ -167,6 +176,7 @@ mod tests {
         assert_eq!(&out[8..12], &4242u32.to_le_bytes());
         assert_eq!(&out[12..16], &48u32.to_le_bytes());
         assert_eq!(&out[24..32], &3u64.to_le_bytes());
+        assert_eq!(&out[40..48], &25_000_000u64.to_le_bytes());
         let msg = &out[FRAME_HEADER_LEN..];
         assert_eq!(&msg[0..4], &1u32.to_le_bytes(), "protocol version first");
         assert_eq!(&msg[4..8], &PLANT_ID.to_le_bytes());

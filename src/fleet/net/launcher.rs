@@ -3,11 +3,17 @@
 //! one: a ground host and K air hosts, the vehicles in even blocks of consecutive ids.
 //!
 //! Where a host's process runs and how the hosts reach each other is a [`HostStarter`]'s
-//! business: [`Loopback`] runs plain children talking TCP on 127.0.0.1; a starter that runs
-//! each host in its own network namespace gives the deployment its addresses and wraps the
-//! command (`ip netns exec NS …`). The launcher owns the processes either way: each in its own
-//! process group, killed with the launcher (`PR_SET_PDEATHSIG`) and by the guard on every path
-//! out, panics included.
+//! business: [`Loopback`] runs plain children talking TCP on 127.0.0.1;
+//! [`TestHosts`](super::netns::TestHosts) runs each host in its own network namespace, gives
+//! the deployment the namespaces' addresses and wraps the command (`ip netns exec NS …`). The
+//! launcher owns the processes either way: each in its own process group, killed with the
+//! launcher (`PR_SET_PDEATHSIG`), by the guard on every path out, panics included, and on
+//! SIGINT, SIGTERM or SIGHUP, after which `run_net` returns an error (and the caller drops
+//! the starter, with its test hosts).
+//!
+//! The hosts that listen start first, and the others only once each of those holds its
+//! listening socket; a ground host that finds its port taken (Loopback's free port is picked,
+//! released, then bound by the host) is started again on another.
 //!
 //! The merge feeds the shards' rows, tick by tick in vehicle order, into the same
 //! [`Recorder`] the other engines write through, so telemetry.csv and summary.json are the
@@ -18,6 +24,8 @@ use super::{NodeReport, NODE_JSON};
 use crate::core::config::Config;
 use crate::core::deployment::{Deployment, Host};
 use crate::core::mission::MissionPlan;
+use crate::core::testbed::TestbedReport;
+use crate::engine::accounting::latency::LatencyRecorder;
 use crate::engine::accounting::messages::Ledger;
 use crate::fleet::processes::launcher::role_bin_dir;
 use crate::fleet::run::{
@@ -31,6 +39,8 @@ use std::ffi::OsString;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Air hosts when neither `--hosts` nor a `[deployment]` says: one per vehicle of the paper's
@@ -40,35 +50,74 @@ const POLL_INTERVAL: Duration = Duration::from_millis(10);
 /// Lines of a failed host's log quoted in the error.
 const LOG_TAIL_LINES: usize = 12;
 
-/// How the hosts of a run on this machine are placed and started.
-pub trait HostStarter {
-    /// The deployment of a fleet of `vehicles` over `air_hosts` air hosts and a ground host,
-    /// with the endpoints this starter's hosts reach each other on.
-    fn deployment(&self, vehicles: usize, air_hosts: usize) -> Result<Deployment, RunError>;
-    /// The command that runs `program` with `args` as host `host`.
-    fn command(&self, host: &Host, program: &Path, args: &[OsString]) -> Command;
+/// Where the launcher's hosts go before a starter gives them endpoints.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Placement {
+    /// The hosts, their roles and vehicles: the configuration's `[deployment]`, or the one the
+    /// launcher made (the ground host listening on [`PLACEHOLDER_ENDPOINT`]).
+    pub deployment: Deployment,
+    /// Whether the launcher made it, so that its endpoints are placeholders a starter may
+    /// change; otherwise they are the user's.
+    pub made: bool,
+    /// The link conditions asked for: `deployment.links`, then `--link` (later ones override
+    /// earlier ones field by field).
+    pub links: Vec<String>,
 }
 
-/// Every host a child process of the launcher, over TCP on 127.0.0.1.
+/// The ground host's endpoint in a deployment the launcher makes, before a starter places it.
+pub const PLACEHOLDER_ENDPOINT: &str = "tcp/127.0.0.1:0";
+
+/// How the hosts of a run on this machine are placed and started.
+pub trait HostStarter {
+    /// The deployment the hosts run: `placement`'s hosts and roles on the endpoints this
+    /// starter's hosts reach each other on. Asked again when a listening host could not bind
+    /// its endpoint (another process took the port), for other endpoints if the starter has
+    /// any.
+    fn deployment(&self, placement: &Placement) -> Result<Deployment, RunError>;
+    /// The command that runs `program` with `args` as host `host`.
+    fn command(&self, host: &Host, program: &Path, args: &[OsString]) -> Command;
+    /// The test hosts' report (namespaces, addresses, conditions and the mechanism of each),
+    /// for summary.json; None for plain children.
+    fn testbed(&self) -> Option<TestbedReport> {
+        None
+    }
+}
+
+/// Every host a child process of the launcher, over TCP on 127.0.0.1. A deployment the
+/// launcher made gets a free port, picked anew whenever the ground host finds it taken.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Loopback;
 
 impl HostStarter for Loopback {
-    fn deployment(&self, vehicles: usize, air_hosts: usize) -> Result<Deployment, RunError> {
+    fn deployment(&self, placement: &Placement) -> Result<Deployment, RunError> {
+        if !placement.links.is_empty() {
+            return Err(RunError::Runtime(format!(
+                "link conditions ({}) need test hosts in network namespaces: drop --net-hosts loopback (as root), or drop --link and deployment.links",
+                placement.links.join(" ")
+            )));
+        }
+        if !placement.made {
+            return Ok(placement.deployment.clone());
+        }
         let listener = std::net::TcpListener::bind("127.0.0.1:0")
             .map_err(|e| RunError::Runtime(format!("no free TCP port on 127.0.0.1: {e}")))?;
         let port = listener
             .local_addr()
             .map_err(|e| RunError::Runtime(format!("no free TCP port on 127.0.0.1: {e}")))?
             .port();
-        // Released for the ground host to bind; another process taking it in between makes
-        // the ground host fail with the address in its log.
+        // Released for the ground host to bind: should another process take it in between,
+        // the launcher sees the ground host fail to bind and asks again.
         drop(listener);
-        Ok(Deployment::on_one_machine(
-            vehicles,
-            air_hosts,
-            &format!("tcp/127.0.0.1:{port}"),
-        ))
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let mut deployment = placement.deployment.clone();
+        for host in &mut deployment.hosts {
+            for e in host.listen.iter_mut().chain(host.connect.iter_mut()) {
+                if e == PLACEHOLDER_ENDPOINT {
+                    *e = endpoint.clone();
+                }
+            }
+        }
+        Ok(deployment)
     }
 
     fn command(&self, _host: &Host, program: &Path, args: &[OsString]) -> Command {
@@ -89,6 +138,8 @@ pub struct NetLaunchOptions {
     /// The `uavbs` executable the hosts run. Default: `uavbs` next to the running executable,
     /// or in $UAVBS_BIN_DIR.
     pub program: Option<PathBuf>,
+    /// `--link` values, after the configuration's `deployment.links`.
+    pub links: Vec<String>,
 }
 
 impl Default for NetLaunchOptions {
@@ -97,6 +148,7 @@ impl Default for NetLaunchOptions {
             air_hosts: None,
             patience: DEFAULT_PATIENCE,
             program: None,
+            links: Vec::new(),
         }
     }
 }
@@ -109,6 +161,9 @@ pub struct NetRun {
     /// Wall time from the first process started to the run directory written (processes,
     /// sessions, flight and merge).
     pub launch_wall_time_s: f64,
+    /// Times the ground host's endpoint was taken by another process and the hosts were
+    /// started again on another.
+    pub rebinds: u32,
 }
 
 /// One host's `uavbs node` process, killed with its process group when dropped if still
@@ -155,13 +210,17 @@ pub fn run_net(
     check_supported(config).map_err(|e| RunError::Runtime(e.to_string()))?;
     let plan = MissionPlan::from_config(config)?;
     let mut config = config.clone();
-    let deployment = match (&config.deployment, options.air_hosts) {
+    let placement = match (&config.deployment, options.air_hosts) {
         (Some(_), Some(k)) => {
             return Err(RunError::Runtime(format!(
                 "--hosts {k} and the configuration's [deployment] both place the hosts: drop --hosts, or the [deployment] table"
             )))
         }
-        (Some(deployment), None) => deployment.clone(),
+        (Some(deployment), None) => Placement {
+            links: [deployment.links.clone(), options.links.clone()].concat(),
+            deployment: deployment.clone(),
+            made: false,
+        },
         (None, air_hosts) => {
             let k = air_hosts.unwrap_or(DEFAULT_AIR_HOSTS.min(plan.vehicles));
             if k == 0 || k > plan.vehicles {
@@ -170,11 +229,13 @@ pub fn run_net(
                     plan.vehicles
                 )));
             }
-            starter.deployment(plan.vehicles, k)?
+            Placement {
+                deployment: Deployment::on_one_machine(plan.vehicles, k, PLACEHOLDER_ENDPOINT),
+                made: true,
+                links: options.links.clone(),
+            }
         }
     };
-    config.deployment = Some(deployment.clone());
-    prepare_run_dir(&config, run_dir)?;
     let program = match &options.program {
         Some(p) => p.clone(),
         None => role_bin_dir(None)?.join("uavbs"),
@@ -185,23 +246,212 @@ pub fn run_net(
             program.display()
         )));
     }
+    watch_signals()?;
     let started = Instant::now();
     let run_id = crate::engine::ipc::new_run_id();
-    let mut processes = Vec::with_capacity(deployment.hosts.len());
-    for host in &deployment.hosts {
-        processes.push(spawn_host(
-            starter, host, &program, run_dir, &run_id, options,
-        )?);
-    }
-    wait_for_hosts(&mut processes)?;
-    drop(processes);
-    let summary = merge_hosts(&config, &plan, &deployment, run_dir)?;
+    let mut rebinds = 0;
+    let deployment = loop {
+        let deployment = starter.deployment(&placement)?;
+        config.deployment = Some(deployment.clone());
+        prepare_run_dir(&config, run_dir)?;
+        let launch = Launch {
+            starter,
+            program: &program,
+            run_dir,
+            run_id: &run_id,
+            options,
+        };
+        match launch.fly(&deployment) {
+            Ok(()) => break deployment,
+            Err(Launched::Taken(why)) if rebinds < MAX_REBINDS => {
+                tracing::warn!(%why, "the ground host's port was taken: starting the hosts again on another");
+                rebinds += 1;
+                let hosts = run_dir.join("hosts");
+                let _ = std::fs::remove_dir_all(&hosts);
+            }
+            Err(Launched::Taken(why)) => return Err(RunError::Runtime(why)),
+            Err(Launched::Failed(e)) => return Err(e),
+        }
+    };
+    let mut summary = merge_hosts(&config, &plan, &deployment, run_dir)?;
+    summary.testbed = starter.testbed();
     write_summary(run_dir, &summary)?;
     Ok(NetRun {
         summary,
         deployment,
         launch_wall_time_s: started.elapsed().as_secs_f64(),
+        rebinds,
     })
+}
+
+/// Times the launcher starts the hosts again after another process took the ground host's
+/// port before it could bind it.
+const MAX_REBINDS: u32 = 5;
+
+/// Set by SIGINT, SIGTERM or SIGHUP: the launcher stops the hosts, and the starter's test
+/// hosts are removed as it returns.
+static INTERRUPTED: std::sync::LazyLock<Arc<AtomicBool>> =
+    std::sync::LazyLock::new(|| Arc::new(AtomicBool::new(false)));
+
+fn watch_signals() -> Result<(), RunError> {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    for signal in [SIGINT, SIGTERM, SIGHUP] {
+        signal_hook::flag::register(signal, Arc::clone(&INTERRUPTED))
+            .map_err(|e| RunError::Runtime(format!("cannot handle signal {signal}: {e}")))?;
+    }
+    Ok(())
+}
+
+fn interrupted() -> Result<(), RunError> {
+    if INTERRUPTED.load(Ordering::Relaxed) {
+        Err(RunError::Runtime(
+            "interrupted by a signal: the hosts were stopped (and the test hosts removed)".into(),
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+/// How one start of the hosts ended, when not with every host done.
+enum Launched {
+    /// A listening host could not bind its endpoint: another process holds it.
+    Taken(String),
+    Failed(RunError),
+}
+
+impl From<RunError> for Launched {
+    fn from(e: RunError) -> Self {
+        Launched::Failed(e)
+    }
+}
+
+/// One start of every host of a deployment.
+struct Launch<'a> {
+    starter: &'a dyn HostStarter,
+    program: &'a Path,
+    run_dir: &'a Path,
+    run_id: &'a str,
+    options: &'a NetLaunchOptions,
+}
+
+impl Launch<'_> {
+    /// Starts the listening hosts, waits until each listens, starts the others, and waits
+    /// until all have exited.
+    fn fly(&self, deployment: &Deployment) -> Result<(), Launched> {
+        let (listening, connecting): (Vec<&Host>, Vec<&Host>) =
+            deployment.hosts.iter().partition(|h| !h.listen.is_empty());
+        let mut processes = Vec::with_capacity(deployment.hosts.len());
+        for host in &listening {
+            processes.push(self.spawn(host)?);
+        }
+        for (process, host) in processes.iter_mut().zip(&listening) {
+            wait_until_listening(process, host, self.options.patience)?;
+        }
+        for host in &connecting {
+            processes.push(self.spawn(host)?);
+        }
+        wait_for_hosts(&mut processes)?;
+        Ok(())
+    }
+
+    fn spawn(&self, host: &Host) -> Result<HostProcess, RunError> {
+        spawn_host(
+            self.starter,
+            host,
+            self.program,
+            self.run_dir,
+            self.run_id,
+            self.options,
+        )
+    }
+}
+
+/// Waits until `process` (host `host`) holds a listening socket on each of its TCP listen
+/// ports; a host that exits first because its address was taken is [`Launched::Taken`].
+fn wait_until_listening(
+    process: &mut HostProcess,
+    host: &Host,
+    patience: Duration,
+) -> Result<(), Launched> {
+    let ports: Vec<u16> = host
+        .listen
+        .iter()
+        .filter(|e| e.starts_with("tcp/"))
+        .filter_map(|e| e.rsplit_once(':').and_then(|(_, p)| p.parse().ok()))
+        .collect();
+    let deadline = Instant::now() + patience;
+    loop {
+        interrupted()?;
+        if let Some(status) = process.poll() {
+            let log = std::fs::read_to_string(&process.log).unwrap_or_default();
+            let failure = host_failure(process, status);
+            return Err(if log.contains("Address already in use") {
+                Launched::Taken(failure.to_string())
+            } else {
+                Launched::Failed(failure)
+            });
+        }
+        let pid = process.child.id();
+        if ports.iter().all(|&port| listens_on(pid, port)) {
+            return Ok(());
+        }
+        if Instant::now() >= deadline {
+            return Err(Launched::Failed(RunError::Runtime(format!(
+                "host {:?} did not listen on {} within {:.0} s; see {}",
+                host.name,
+                host.listen.join(", "),
+                patience.as_secs_f64(),
+                process.log.display()
+            ))));
+        }
+        std::thread::sleep(POLL_INTERVAL);
+    }
+}
+
+/// Whether process `pid` holds a TCP socket listening on `port`, in its own network
+/// namespace (`/proc/PID/net/tcp{,6}` are that namespace's sockets; `/proc/PID/fd` says which
+/// are the process's).
+pub fn listens_on(pid: u32, port: u16) -> bool {
+    let mut inodes = Vec::new();
+    for table in ["tcp", "tcp6"] {
+        let Ok(text) = std::fs::read_to_string(format!("/proc/{pid}/net/{table}")) else {
+            continue;
+        };
+        inodes.extend(listening_inodes(&text, port));
+    }
+    if inodes.is_empty() {
+        return false;
+    }
+    let Ok(fds) = std::fs::read_dir(format!("/proc/{pid}/fd")) else {
+        return false;
+    };
+    fds.flatten().any(|fd| {
+        std::fs::read_link(fd.path()).is_ok_and(|target| {
+            let target = target.to_string_lossy();
+            target
+                .strip_prefix("socket:[")
+                .and_then(|rest| rest.strip_suffix(']'))
+                .and_then(|inode| inode.parse::<u64>().ok())
+                .is_some_and(|inode| inodes.contains(&inode))
+        })
+    })
+}
+
+/// The inodes of the sockets a `/proc/net/tcp` table lists as listening (state 0A) on `port`.
+fn listening_inodes(table: &str, port: u16) -> Vec<u64> {
+    table
+        .lines()
+        .skip(1)
+        .filter_map(|line| {
+            let fields: Vec<&str> = line.split_whitespace().collect();
+            let local_port = fields.get(1)?.rsplit_once(':')?.1;
+            let listening = *fields.get(3)? == "0A";
+            let matches = u16::from_str_radix(local_port, 16).ok()? == port;
+            (listening && matches)
+                .then(|| fields.get(9)?.parse().ok())
+                .flatten()
+        })
+        .collect()
 }
 
 /// Host `name`'s output folder in a run directory.
@@ -262,6 +512,12 @@ fn spawn_host(
 /// with the end of its log. Each host bounds its own waits by its patience, so this ends.
 fn wait_for_hosts(processes: &mut [HostProcess]) -> Result<(), RunError> {
     loop {
+        if let Err(stopped) = interrupted() {
+            for process in processes.iter_mut() {
+                process.kill();
+            }
+            return Err(stopped);
+        }
         let mut running = 0;
         for process in processes.iter_mut() {
             match process.poll() {
@@ -359,8 +615,10 @@ fn merge_hosts(
     let mut rejected = Rejected::default();
     let mut loop_wall_time_s: f64 = 0.0;
     let mut assignments = Vec::new();
+    let mut latency = LatencyRecorder::default();
     for report in &reports {
         sent.merge(&report.sent);
+        latency.merge(&report.latency);
         for (i, &v) in report.vehicles.iter().enumerate() {
             energy_j[v as usize] = report.energy_j.get(i).copied().unwrap_or_default();
             distance_m[v as usize] = report.distance_m.get(i).copied().unwrap_or_default();
@@ -372,7 +630,7 @@ fn merge_hosts(
             assignments = report.assignments.clone();
         }
     }
-    Ok(assemble_summary(
+    let mut summary = assemble_summary(
         config,
         plan,
         RunFigures {
@@ -387,11 +645,61 @@ fn merge_hosts(
             energy_j,
             distance_m,
             ledger: &sent,
-            latency_ns: None,
+            latency_ns: Some(latency.summary()),
             rejected,
             links: None,
             // The hosts keep no per-message record yet: messages.csv is left out of net runs.
             message_log: None,
         },
-    ))
+    );
+    summary.latency_histogram_ns = latency.histogram();
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_listening_socket_is_found_by_port_and_owner() {
+        let table = "  sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid  timeout inode\n   0: 0100007F:1D17 00000000:0000 0A 00000000:00000000 00:00000000 00000000     0        0 4242 1 0000000000000000 100 0 0 10 0\n   1: 0100007F:1D17 0100007F:9C40 01 00000000:00000000 00:00000000 00000000     0        0 4343 1 0000000000000000 20 4 30 10 -1\n";
+        assert_eq!(listening_inodes(table, 7447), [4242]);
+        assert!(listening_inodes(table, 7448).is_empty());
+
+        // A socket of this very process, on loopback.
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = listener.local_addr().unwrap().port();
+        assert!(listens_on(std::process::id(), port));
+        drop(listener);
+        assert!(!listens_on(std::process::id(), port));
+    }
+
+    #[test]
+    fn loopback_gives_a_made_deployment_a_port_and_refuses_link_conditions() {
+        let placement = Placement {
+            deployment: Deployment::on_one_machine(6, 3, PLACEHOLDER_ENDPOINT),
+            made: true,
+            links: vec![],
+        };
+        let deployment = Loopback.deployment(&placement).unwrap();
+        let listen = &deployment.hosts[0].listen[0];
+        assert!(listen.starts_with("tcp/127.0.0.1:") && listen != PLACEHOLDER_ENDPOINT);
+        assert!(deployment.hosts[1..]
+            .iter()
+            .all(|h| &h.connect[0] == listen));
+        let own = Placement {
+            made: false,
+            ..placement.clone()
+        };
+        assert_eq!(Loopback.deployment(&own).unwrap(), own.deployment);
+        let conditioned = Placement {
+            links: vec!["loss=5%".into()],
+            ..placement
+        };
+        let err = Loopback.deployment(&conditioned).unwrap_err().to_string();
+        assert!(
+            err.contains("loss=5%") && err.contains("--net-hosts loopback"),
+            "{err}"
+        );
+    }
 }

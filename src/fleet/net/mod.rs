@@ -8,9 +8,11 @@
 //! `rows.bin` (its rows at full precision, for the merge) and `telemetry.csv` (the same rows,
 //! as the run directory writes them).
 pub mod launcher;
+pub mod netns;
 pub mod node;
 pub mod rows;
 
+use crate::engine::accounting::latency::LatencyBuckets;
 use crate::engine::accounting::messages::Ledger;
 use crate::roles::coordinator::AssignmentEvent;
 use serde::{Deserialize, Serialize};
@@ -33,6 +35,10 @@ pub struct NodeReport {
     pub vehicles: Vec<u32>,
     /// What this host sent, by class, with the bytes on the wire.
     pub sent: Ledger,
+    /// One-way wall latency of what this host received from the others, by class, from the
+    /// sender's stamp to the hand-over (a simulated link delay included).
+    #[serde(default)]
+    pub latency: LatencyBuckets,
     /// The coordinator's assignments (ground host).
     pub assignments: Vec<AssignmentEvent>,
     /// Energy and distance of each vehicle in `vehicles`, in that order.

@@ -190,6 +190,7 @@ pub fn run_node(config: &Config, options: &NodeOptions) -> Result<NodeReport, No
         }
     }
     report.sent = sent;
+    report.latency = session.latency();
     let path = out.join(NODE_JSON);
     let json = serde_json::to_string_pretty(&report).expect("a node report serialises");
     crate::output::atomic::write_atomically(&path, json.as_bytes()).map_err(io_error(&path))?;
