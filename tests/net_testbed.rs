@@ -14,8 +14,8 @@ use std::process::{Command, Output, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use common::binaries::{stderr, stdout, summary, UAVBS};
-use common::process::{sigkill, Guard};
+use common::binaries::{check_run, stderr, stdout, summary, UAVBS};
+use common::process::{sigkill, signal, Guard};
 use uavbs::fleet::testbed::{sweep_leftovers, testbed_namespaces, TestbedError};
 
 /// Generous: seven processes and a testbed on a loaded 2-core machine.
@@ -159,6 +159,7 @@ fn check_flown_as_in_process(run: &Output, out: &Path, expected: &str) -> serde_
         processes_of(out).is_empty(),
         "every host process has exited"
     );
+    check_run(out, false);
     s
 }
 
@@ -351,4 +352,45 @@ fn a_launcher_killed_with_sigkill_leaves_nothing_after_the_next_run() {
     let run = uavbs(&net_run_args(&next, &["--hosts", "1"]));
     assert!(run.status.success(), "{}", stderr(&run));
     assert!(mine().is_empty(), "left after the next run: {:?}", mine());
+}
+
+/// SIGTERM (as Ctrl-C's SIGINT) of a launcher in flight: it kills its hosts, removes its test
+/// hosts itself (no sweep needed) and fails, naming the signal.
+#[test]
+fn sigterm_of_the_launcher_stops_the_hosts_and_removes_the_test_hosts() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    if !test_hosts_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("stopped");
+    let _hosts = HostsGuard(out.clone());
+    let launcher = Guard::spawn(&mut uavbs_command(&net_run_args(
+        &out,
+        &["--link", "ground:delay=300ms"],
+    )));
+    let prefix = format!("uavbs-{}-", launcher.pid());
+    let mine = || -> usize {
+        testbed_namespaces()
+            .unwrap()
+            .iter()
+            .filter(|n| n.starts_with(&prefix))
+            .count()
+    };
+    let deadline = Instant::now() + PATIENCE;
+    // The launcher and its seven hosts.
+    while mine() < 8 || processes_of(&out).len() < 8 {
+        assert!(Instant::now() < deadline, "the launcher made no test hosts");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    signal(launcher.pid(), libc::SIGTERM);
+    let stopped = launcher.wait_output(PATIENCE);
+    assert_eq!(stopped.status.code(), Some(1), "{}", stderr(&stopped));
+    assert!(
+        stderr(&stopped).contains("interrupted by a signal"),
+        "{}",
+        stderr(&stopped)
+    );
+    assert_eq!(mine(), 0, "the launcher left its test hosts");
+    assert!(processes_of(&out).is_empty(), "hosts outlived the launcher");
 }

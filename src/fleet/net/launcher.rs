@@ -385,7 +385,8 @@ fn wait_until_listening(
         if let Some(status) = process.poll() {
             let log = std::fs::read_to_string(&process.log).unwrap_or_default();
             let failure = host_failure(process, status);
-            return Err(if log.contains("Address already in use") {
+            let taken = log.contains("Address already in use") || log.contains("AddrInUse");
+            return Err(if taken {
                 Launched::Taken(failure.to_string())
             } else {
                 Launched::Failed(failure)
