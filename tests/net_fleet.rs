@@ -308,7 +308,6 @@ fn a_taken_ground_port_is_given_up_for_another() {
         &config,
         &net,
         &NetLaunchOptions {
-            air_hosts: Some(2),
             patience: PATIENCE,
             program: Some(PathBuf::from(UAVBS)),
             ..NetLaunchOptions::default()

@@ -223,7 +223,7 @@ mod tests {
             FrameFault::Magic
         );
         let mut bad = good.clone();
-        bad[4] = 2;
+        bad[4] = 99;
         assert_eq!(
             decode_frame::<VirtualPointMsg>(&bad).unwrap_err(),
             FrameFault::Format
