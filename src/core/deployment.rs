@@ -307,6 +307,37 @@ mod tests {
     }
 
     #[test]
+    fn link_conditions_and_simulated_delays_are_checked_by_key() {
+        let mut d = two_hosts();
+        d.links = vec!["rate=1mbit".into(), "air-1:delay=50ms".into()];
+        assert!(problems(&d, 3).is_empty());
+        let specs = d.link_specs().unwrap();
+        assert_eq!(specs.for_host("air-1").delay_ms, Some(50.0));
+        assert_eq!(specs.for_host("ground").rate_bit_s, Some(1_000_000));
+
+        d.links = vec!["loss=5".into(), "air-9:delay=1ms".into()];
+        d.hosts[1].simulated_delay_ms = Some(-1.0);
+        let keys: Vec<String> = problems(&d, 3).into_iter().map(|p| p.key).collect();
+        assert_eq!(
+            keys,
+            [
+                "deployment.hosts[1].simulated_delay_ms",
+                "deployment.links[0]",
+            ]
+        );
+        d.links = vec!["air-9:delay=1ms".into()];
+        d.hosts[1].simulated_delay_ms = Some(20.0);
+        let found = problems(&d, 3);
+        assert_eq!(found.len(), 1);
+        assert_eq!(found[0].key, "deployment.links");
+        assert!(found[0].allowed.contains("air-9"), "{}", found[0].allowed);
+        assert_eq!(
+            d.hosts[1].simulated_delay(),
+            std::time::Duration::from_millis(20)
+        );
+    }
+
+    #[test]
     fn a_valid_deployment_places_every_role_once() {
         let d = two_hosts();
         assert!(problems(&d, 3).is_empty());
