@@ -192,7 +192,8 @@ fn paper_scenario_across_two_hosts_flies_as_in_process() {
     .unwrap();
     let fleet = Fleet::build(&config).unwrap();
     let (mut plant, ticks) = (fleet.plant, fleet.plan.ticks);
-    let mut link = AirLink::new(&session, "air", fleet.vehicles, PATIENCE).unwrap();
+    let routes = air_routes(fleet.vehicles.len());
+    let mut link = AirLink::new(&session, "air", fleet.vehicles, routes, PATIENCE).unwrap();
     let mut rows = common::CollectRows::default();
     run_lockstep(&mut plant, &mut link, &mut rows, ticks, |_| true).unwrap();
     link.finish(plant.tick(), plant.t_s()).unwrap();
@@ -244,6 +245,16 @@ fn paper_scenario_across_two_hosts_flies_as_in_process() {
     );
 }
 
+/// Loose coupling's routes with the whole fleet on one air host: no peer states.
+fn air_routes(vehicles: usize) -> uavbs::engine::net::PeerRoutes {
+    let shard = uavbs::engine::net::Shard {
+        name: "air".into(),
+        vehicles: (0..vehicles as u32).collect(),
+    };
+    let strategy = uavbs::core::config::Strategy::LooseCoupling;
+    uavbs::engine::net::PeerRoutes::new(&strategy, vehicles as u32, vec![shard], Some("ground"))
+}
+
 /// The ground host of the test above: the coordinator, serving until the end-of-run clock.
 #[test]
 #[ignore = "a helper process of paper_scenario_across_two_hosts_flies_as_in_process"]
@@ -270,7 +281,7 @@ fn child_ground_host() {
         name: "air".into(),
         vehicles: (0..fleet.vehicles.len() as u32).collect(),
     };
-    let mut link = GroundLink::new(&session, &[whole_fleet]).unwrap();
+    let mut link = GroundLink::new(&session, &[whole_fleet], false).unwrap();
     link.serve(&mut coordinator, PATIENCE).unwrap();
     assert_eq!(link.rejected().total(), 0);
     std::fs::write(out, serde_json::to_string(&link.ledger).unwrap()).unwrap();
@@ -289,8 +300,9 @@ fn an_air_host_without_its_ground_host_names_what_it_waited_for() {
     let session = NetSession::open(&scope, "air", &NetEndpoints::default()).unwrap();
     let fleet = Fleet::build(&Config::paper()).unwrap();
     let mut plant = fleet.plant;
-    let mut link =
-        AirLink::new(&session, "air", fleet.vehicles, Duration::from_millis(200)).unwrap();
+    let routes = air_routes(fleet.vehicles.len());
+    let patience = Duration::from_millis(200);
+    let mut link = AirLink::new(&session, "air", fleet.vehicles, routes, patience).unwrap();
     let mut rows = common::CollectRows::default();
     let err = run_lockstep(&mut plant, &mut link, &mut rows, 10, |_| true)
         .unwrap_err()

@@ -3,7 +3,9 @@
 //! plant shard and the controllers of its vehicles), over Zenoh on TCP, in lockstep, and merges
 //! their rows into the run directory. With ideal links the telemetry is the in-process
 //! engine's byte for byte, and only coordination crosses hosts: the paper's 18 updates, and a
-//! clock round trip per shard at each of the coordinator's ticks.
+//! clock round trip per shard at each of the coordinator's ticks. The strategies whose
+//! vehicles send peer states every step fly across hosts as in process too, their states
+//! crossing hosts at the same ticks.
 mod common;
 
 use std::path::{Path, PathBuf};
@@ -13,7 +15,7 @@ use std::time::Duration;
 use common::binaries::{check_run, stderr, stdout, summary, UAVBS};
 use common::process::{sigkill, Guard};
 use uavbs::engine::net::wire::FRAME_HEADER_LEN;
-use uavbs::roles::messages::VirtualPointMsg;
+use uavbs::roles::messages::{PeerStateMsg, VirtualPointMsg};
 
 /// Generous: seven processes start on a loaded 2-core machine.
 const PATIENCE: Duration = Duration::from_secs(300);
@@ -182,8 +184,169 @@ fn paper_scenario_on_two_air_hosts_of_three_vehicles_flies_as_in_process() {
     paper_scenario_across_hosts(2, &[3, 3]);
 }
 
+/// What one strategy's run across hosts is expected to send besides the in-process messages.
+struct PeerCase {
+    /// `--set` overrides that choose the strategy.
+    sets: &'static [&'static str],
+    /// Shards that publish peer frames off their host (each a tick end per tick).
+    publishing_shards: u64,
+    /// Whether every peer state is heard by one vehicle or coordinator per other host, so
+    /// that each counted state is one frame on the wire.
+    one_listener_per_host: bool,
+}
+
+/// Flies the paper scenario with `case`'s strategy over `air_hosts` air hosts and a ground
+/// host, and in process, and compares them: the same telemetry, the same coordination
+/// messages (virtual-point updates and peer states, counted once per receiver).
+fn strategy_across_hosts(air_hosts: usize, case: &PeerCase) {
+    let dir = tempfile::tempdir().unwrap();
+    let (net, inproc) = (dir.path().join("net"), dir.path().join("inproc"));
+    let _hosts = HostsGuard(net.clone());
+    let k = air_hosts.to_string();
+    let sets: Vec<&str> = case.sets.iter().flat_map(|s| ["--set", *s]).collect();
+    let run = uavbs(
+        &[
+            &["run", "--engine", "net", "--hosts", &k][..],
+            &["--out", net.to_str().unwrap(), "--no-report"],
+            &sets,
+        ]
+        .concat(),
+    );
+    assert!(run.status.success(), "{}{}", stdout(&run), stderr(&run));
+    let reference = uavbs(
+        &[
+            &["run", "--out", inproc.to_str().unwrap(), "--no-report"][..],
+            &sets,
+        ]
+        .concat(),
+    );
+    assert!(reference.status.success(), "{}", stderr(&reference));
+
+    let rows = std::fs::read_to_string(net.join("telemetry.csv")).unwrap();
+    let expected = std::fs::read_to_string(inproc.join("telemetry.csv")).unwrap();
+    assert_eq!(rows.lines().count(), expected.lines().count());
+    let first_difference = rows.lines().zip(expected.lines()).position(|(a, b)| a != b);
+    assert_eq!(first_difference, None, "telemetry differs from in process");
+    assert_eq!(rows, expected);
+
+    let (s, r) = (summary(&net), summary(&inproc));
+    assert_eq!(s["completed"], true);
+    assert_eq!(s["rejected"], r["rejected"]);
+    for key in ["ticks", "formation", "stages", "energy_j", "distance_m"] {
+        assert_eq!(s[key], r[key], "{key}");
+    }
+    let field = |summary: &serde_json::Value, class: &str, field: &str| {
+        summary["messages"][class][field].as_u64().unwrap_or(0)
+    };
+    let coordination = field(&r, "coordination", "count");
+    assert_eq!(field(&s, "coordination", "count"), coordination);
+    assert_eq!(
+        field(&s, "coordination", "bytes"),
+        field(&r, "coordination", "bytes")
+    );
+    assert_eq!(
+        field(&s, "sensor_actuator", "count"),
+        field(&r, "sensor_actuator", "count")
+    );
+    // Updates and peer states from the count and the bytes: u + p = count,
+    // u·|update| + p·|state| = bytes.
+    let (vp, peer) = (
+        size_of::<VirtualPointMsg>() as u64,
+        size_of::<PeerStateMsg>() as u64,
+    );
+    let bytes = field(&r, "coordination", "bytes");
+    let peers = (coordination * vp - bytes) / (vp - peer);
+    let updates = coordination - peers;
+    assert_eq!(updates * vp + peers * peer, bytes);
+    assert!(peers > 1000, "peer states every step: {peers}");
+    let frame = FRAME_HEADER_LEN as u64;
+    // A peer frame is the state behind the enum's 4-byte variant tag.
+    let peer_frame = frame + 4 + peer;
+    let wire = field(&s, "coordination", "wire_bytes");
+    if case.one_listener_per_host {
+        assert_eq!(wire, updates * (frame + vp) + peers * peer_frame);
+    } else {
+        assert!(wire > updates * (frame + vp), "{wire}");
+    }
+    let syncs = field(&r, "clock", "count") / 2;
+    let ticks = s["ticks"].as_u64().unwrap();
+    let shards = air_hosts as u64;
+    assert_eq!(
+        field(&s, "clock", "count"),
+        shards * (2 * syncs + 1) + case.publishing_shards * ticks
+    );
+    assert_eq!(node_report(&net, "ground")["syncs"].as_u64(), Some(syncs));
+    assert!(
+        processes_of(&net).is_empty(),
+        "every host process has exited"
+    );
+    check_run(&net, false);
+}
+
+const TIGHT: PeerCase = PeerCase {
+    sets: &["strategy.kind=tight_virtual_structure"],
+    publishing_shards: 6,
+    one_listener_per_host: true,
+};
+
+#[test]
+fn tight_virtual_structure_on_seven_hosts_flies_as_in_process() {
+    strategy_across_hosts(6, &TIGHT);
+}
+
+#[test]
+fn leader_follower_on_seven_hosts_flies_as_in_process() {
+    strategy_across_hosts(
+        6,
+        &PeerCase {
+            sets: &["strategy.kind=leader_follower"],
+            // Only the leader's state leaves its host.
+            publishing_shards: 1,
+            one_listener_per_host: true,
+        },
+    );
+}
+
+#[test]
+fn consensus_ring_on_seven_hosts_flies_as_in_process() {
+    strategy_across_hosts(
+        6,
+        &PeerCase {
+            sets: &["strategy.kind=consensus", "strategy.graph=ring"],
+            publishing_shards: 6,
+            one_listener_per_host: true,
+        },
+    );
+}
+
+#[test]
+fn consensus_complete_on_seven_hosts_flies_as_in_process() {
+    strategy_across_hosts(
+        6,
+        &PeerCase {
+            sets: &["strategy.kind=consensus", "strategy.graph=complete"],
+            publishing_shards: 6,
+            one_listener_per_host: true,
+        },
+    );
+}
+
+/// Three vehicles a host: a ring's neighbours are partly on the host (delivered there) and
+/// partly on the other one.
+#[test]
+fn consensus_ring_on_two_air_hosts_of_three_vehicles_flies_as_in_process() {
+    strategy_across_hosts(
+        2,
+        &PeerCase {
+            sets: &["strategy.kind=consensus", "strategy.graph=ring"],
+            publishing_shards: 2,
+            one_listener_per_host: false,
+        },
+    );
+}
+
 /// A host name that is not in the deployment is refused before any network is touched, with
-/// the names that are; so is a strategy whose peer states would have to cross hosts.
+/// the names that are; so is a radio model, which is not applied across hosts yet.
 #[test]
 fn a_node_names_the_configured_hosts_and_refuses_what_cannot_cross_hosts() {
     let dir = tempfile::tempdir().unwrap();
@@ -217,22 +380,21 @@ connect = ["tcp/127.0.0.1:7447"]
         stderr(&unknown)
     );
 
-    let tight = ["--set", "strategy.kind=tight_virtual_structure"];
+    let radio = ["--set", "links.preset=lte"];
     let refused = uavbs(
         &[
             &["node", "--host", "air-1", config, "--out", out][..],
-            &tight,
+            &radio,
         ]
         .concat(),
     );
     assert_eq!(refused.status.code(), Some(2), "{}", stderr(&refused));
     assert!(
-        stderr(&refused).contains("strategy.kind = \"tight_virtual_structure\"")
-            && stderr(&refused).contains("loose_coupling"),
+        stderr(&refused).contains("links = a radio model"),
         "{}",
         stderr(&refused)
     );
-    let run = uavbs(&[&["run", "--engine", "net", "--out", out][..], &tight].concat());
+    let run = uavbs(&[&["run", "--engine", "net", "--out", out][..], &radio].concat());
     assert_eq!(run.status.code(), Some(2), "{}", stderr(&run));
-    assert!(stderr(&run).contains("strategy.kind"), "{}", stderr(&run));
+    assert!(stderr(&run).contains("links"), "{}", stderr(&run));
 }

@@ -354,6 +354,33 @@ pub enum BenchCommand {
         #[arg(long, hide = true, num_args = 3, value_names = ["CASE", "MODE", "RUN_ID"])]
         child: Option<Vec<String>>,
     },
+    /// The cross-host transport: one-way latency of the virtual-point channel over Zenoh
+    /// against raw Zenoh (between two network namespaces, and on loopback) and iceoryx2, and
+    /// lockstep ticks/s of the paper scenario at 10 Hz on 7 hosts; a table and a JSON file.
+    #[command(
+        after_help = "Example: uavbs bench net --iterations 2000 --rounds 4 --json runs/bench-net.json
+Without root the namespace row is skipped (UAVBS_REQUIRE_TESTBED=1 makes that an error)."
+    )]
+    Net {
+        /// Measured pings per case and round.
+        #[arg(long, default_value_t = 5_000)]
+        iterations: u64,
+        /// Unmeasured pings before them.
+        #[arg(long, default_value_t = 500)]
+        warmup: u64,
+        /// Rounds (odd rounds run the cases in reverse order).
+        #[arg(long, default_value_t = 4)]
+        rounds: u64,
+        /// Ticks of each lockstep run (default: the whole paper mission at 10 Hz).
+        #[arg(long)]
+        ticks: Option<u64>,
+        /// Where the JSON report goes.
+        #[arg(long, default_value = "runs/bench-net.json")]
+        json: PathBuf,
+        /// Internal: run as one end of a latency link.
+        #[arg(long, hide = true, num_args = 6, value_names = ["ROLE", "RUN_ID", "ENDPOINT", "ITERATIONS", "WARMUP", "ROUNDS"])]
+        child: Option<Vec<String>>,
+    },
 }
 
 #[derive(Subcommand)]
@@ -523,6 +550,23 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
             ticks,
             wait,
         }) => super::bench::bench_fleet(vehicles, ticks, wait.into()),
+        Command::Bench(BenchCommand::Net {
+            iterations,
+            warmup,
+            rounds,
+            ticks,
+            json,
+            child,
+        }) => {
+            let options = crate::bench::net::BenchNetOptions {
+                iterations,
+                warmup,
+                rounds,
+                ticks,
+                json,
+            };
+            Ok(super::bench::bench_net(&options, child.as_deref())?)
+        }
         Command::Sweep(a) => super::experiments::sweep(&super::experiments::SweepCommand {
             config: a.config.as_deref(),
             sets: &a.sets,

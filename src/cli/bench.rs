@@ -1,4 +1,4 @@
-//! `uavbs bench fleet|engine|ipc`: run a benchmark of `crate::bench` and print its figures.
+//! `uavbs bench fleet|engine|ipc|net`: run a benchmark of `crate::bench` and print its figures.
 use super::CliError;
 use crate::bench::engine::{
     engine_mission_bench, engine_mission_bench_with, phase_spreads, PhaseBench, PhaseSpread,
@@ -191,5 +191,28 @@ pub fn bench_ipc(options: &BenchIpcOptions, child: Option<&[String]>) -> Result<
     print!("{}", crate::bench::ipc::table(&rows));
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     println!("load average after: {}", load.trim());
+    Ok(())
+}
+
+/// `uavbs bench net`: with `child` (hidden on the command line) this process is one end of a
+/// latency link; otherwise it measures everything, prints the tables and writes the JSON.
+pub fn bench_net(
+    options: &crate::bench::net::BenchNetOptions,
+    child: Option<&[String]>,
+) -> Result<(), crate::bench::net::BenchNetError> {
+    if let Some(child) = child {
+        return crate::bench::net::run_child(&crate::bench::net::ChildArgs::parse(child)?);
+    }
+    println!(
+        "one-way = RTT/2 of a VirtualPointMsg ping-pong between two processes; {} pings per case after {} warm-up, {} rounds (ABBA); cores: {}, load average before: {}",
+        options.iterations,
+        options.warmup,
+        options.rounds,
+        std::thread::available_parallelism().map_or(0, |n| n.get()),
+        std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim()
+    );
+    let report = crate::bench::net::run(options)?;
+    print!("{}", crate::bench::net::table(&report));
+    println!("JSON: {}", options.json.display());
     Ok(())
 }

@@ -52,6 +52,8 @@ pub enum CliError {
     #[error("{0}")]
     BenchIpc(#[from] crate::bench::ipc::BenchIpcError),
     #[error("{0}")]
+    BenchNet(#[from] crate::bench::net::BenchNetError),
+    #[error("{0}")]
     Node(#[from] crate::fleet::net::NodeError),
     #[error("{0}")]
     OutputDir(#[from] crate::output::run_dir::OutputDirError),
@@ -81,6 +83,7 @@ impl Failure for CliError {
             CliError::Compare(e) => e.exit_code(),
             CliError::Fault(e) => e.exit_code(),
             CliError::BenchIpc(e) => crate::bench::ipc::BenchIpcError::exit_code(e),
+            CliError::BenchNet(e) => e.exit_code(),
         }
     }
 }

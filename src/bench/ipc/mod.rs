@@ -375,6 +375,22 @@ fn measure<M: Probe>(
     Ok(())
 }
 
+/// One case's one-way latencies in `mode` over `iterations` pings after `warmup` (one child
+/// process), for benchmarks that compare other transports with iceoryx2.
+pub fn latency(case: Case, mode: WaitMode, warmup: u64, iterations: u64) -> Result<CaseResult> {
+    let mut h = Histogram::new_with_bounds(1, HIGHEST_NS, 3).expect("static bounds are valid");
+    run_case(case, mode, warmup, iterations, &mut h)?;
+    Ok(CaseResult {
+        mode,
+        case,
+        p50_ns: h.value_at_quantile(0.50),
+        p99_ns: h.value_at_quantile(0.99),
+        max_ns: h.max(),
+        mean_ns: h.mean(),
+        samples: h.len(),
+    })
+}
+
 /// How much to measure.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct BenchIpcOptions {

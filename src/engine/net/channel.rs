@@ -44,11 +44,15 @@ pub struct NetSender<T: Portable> {
 }
 
 impl<T: Portable> NetSender<T> {
-    pub(crate) fn create(session: &zenoh::Session, key: String) -> Result<Self> {
+    pub(crate) fn create(
+        session: &zenoh::Session,
+        key: String,
+        congestion: CongestionControl,
+    ) -> Result<Self> {
         // Zenoh publications are reliable by default (retransmitted on the link).
         let publisher = session
             .declare_publisher(key.clone())
-            .congestion_control(CongestionControl::Drop)
+            .congestion_control(congestion)
             // Coordination is latency-bound and rare: send each message at once, unbatched.
             .express(true)
             .wait()

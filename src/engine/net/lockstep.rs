@@ -13,22 +13,36 @@
 //! the same `next_tick` back. So a run with ideal links flies as the in-process engine does.
 //! A message that does not arrive within the patience is an error naming the key, never a
 //! silent wait.
+//!
+//! **Peer states** (the strategies other than loose coupling) go where the in-process engine
+//! delivers them, at the same tick: a vehicle's state of tick k reaches its listeners — the
+//! coordinator under the tight virtual structure, other vehicles under leader–follower and
+//! consensus — before their step of tick k + 1. Listeners on the vehicle's own host get it
+//! there; for the others each shard publishes on one channel, `peers/{shard}`, a
+//! [`PeerFrame::State`] per state that someone off the host hears, then a
+//! [`PeerFrame::TickEnd`] for every tick it flies. A listening host drains a shard's channel up
+//! to the end of tick k − 1 before its step k (the ground host before the coordinator's clock
+//! of tick k), so it never waits on a state that was not sent. Under the tight virtual
+//! structure the coordinator answers every step, so every step is a round trip to the ground
+//! host; under leader–follower and consensus the shards wait on each other's tick ends.
 use std::time::{Duration, Instant};
 
 use super::channel::{NetReceiver, NetSender};
 use super::error::{NetError, Result};
 use super::session::NetSession;
+use crate::core::config::Strategy;
 use crate::core::deployment::Deployment;
 use crate::engine::accounting::messages::{Ledger, MessageClass};
 use crate::roles::coordinator::Coordinator;
 use crate::roles::inbox::{CoordinatorInbox, Inbox, Rejections};
 use crate::roles::lockstep::PlantLink;
 use crate::roles::messages::{
-    ClockAckMsg, ClockMsg, CommandMsg, Header, StateMsg, VirtualPointMsg, COORDINATOR_ID,
-    FLAG_END_OF_RUN, PLANT_ID,
+    ClockAckMsg, ClockMsg, CommandMsg, Header, PeerStateMsg, StateMsg, VirtualPointMsg,
+    COORDINATOR_ID, FLAG_END_OF_RUN, PLANT_ID,
 };
 use crate::roles::plant::Plant;
 use crate::roles::vehicle::Vehicle;
+use serde::{Deserialize, Serialize};
 
 /// Messages a receiver buffers: a tick's updates for every vehicle, and a little more.
 const BUFFER: usize = 1024;
@@ -45,6 +59,11 @@ fn ack_channel(shard: &str) -> String {
 
 fn update_channel(vehicle: u32) -> String {
     format!("vp/{vehicle}")
+}
+
+/// The channel of the peer states shard `shard`'s vehicles send off their host.
+fn peer_channel(shard: &str) -> String {
+    format!("peers/{shard}")
 }
 
 fn timeout(what: &'static str, key: &str, patience: Duration) -> NetError {
@@ -78,12 +97,191 @@ impl Shard {
     }
 }
 
+/// What a shard's peer channel carries, in the order sent (one publisher per channel, so
+/// receivers see them in that order).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum PeerFrame {
+    /// A vehicle's state, for its listeners off its host.
+    State(PeerStateMsg),
+    /// The shard has sent every state of `tick` (the clock's tick); later frames are of later
+    /// ticks.
+    TickEnd(ClockMsg),
+}
+
+/// Who hears whose peer states across the shards of a deployment, as the strategy says at
+/// the start of a run (neighbours change only after a loss, and faults do not cross hosts).
+#[derive(Debug, Clone)]
+pub struct PeerRoutes {
+    shards: Vec<Shard>,
+    /// The host that runs the coordinator.
+    ground: Option<String>,
+    coordinator_listens: bool,
+    /// Vehicle id → the vehicles that listen to its state, in id order.
+    listeners: Vec<Vec<u32>>,
+    /// Vehicle id → the index of the shard that flies it.
+    shard_of: Vec<Option<usize>>,
+}
+
+impl PeerRoutes {
+    /// The routes of `strategy` over `deployment`'s shards, for a fleet of `vehicles`.
+    pub fn of_deployment(strategy: &Strategy, vehicles: u32, deployment: &Deployment) -> Self {
+        let ground = deployment.ground().map(|h| h.name.as_str());
+        Self::new(strategy, vehicles, Shard::of_deployment(deployment), ground)
+    }
+
+    /// The routes of `strategy` over `shards`, for a fleet of `vehicles`, with the
+    /// coordinator on host `ground`.
+    pub fn new(
+        strategy: &Strategy,
+        vehicles: u32,
+        shards: Vec<Shard>,
+        ground: Option<&str>,
+    ) -> Self {
+        let mut listeners = vec![Vec::new(); vehicles as usize];
+        for id in 0..vehicles {
+            for from in strategy.neighbours(id, vehicles) {
+                if let Some(l) = listeners.get_mut(from as usize) {
+                    l.push(id);
+                }
+            }
+        }
+        let mut shard_of = vec![None; vehicles as usize];
+        for (index, shard) in shards.iter().enumerate() {
+            for &v in &shard.vehicles {
+                if let Some(slot) = shard_of.get_mut(v as usize) {
+                    *slot = Some(index);
+                }
+            }
+        }
+        Self {
+            shards,
+            ground: ground.map(str::to_owned),
+            coordinator_listens: strategy.coordinator_listens(),
+            listeners,
+            shard_of,
+        }
+    }
+
+    /// The vehicles that listen to `vehicle`'s state.
+    pub fn listeners(&self, vehicle: u32) -> &[u32] {
+        self.listeners
+            .get(vehicle as usize)
+            .map_or(&[], Vec::as_slice)
+    }
+
+    /// How many receive `vehicle`'s state — the coordinator if it listens, and each listening
+    /// vehicle — which is what the in-process engine counts when it is sent.
+    pub fn receivers(&self, vehicle: u32) -> usize {
+        usize::from(self.coordinator_listens) + self.listeners(vehicle).len()
+    }
+
+    /// Whether anyone off shard `shard`'s host hears `vehicle`'s state.
+    fn heard_off_host(&self, shard: usize, vehicle: u32) -> bool {
+        self.coordinator_listens
+            || self
+                .listeners(vehicle)
+                .iter()
+                .any(|&l| self.shard_of[l as usize] != Some(shard))
+    }
+
+    /// The shards (indices) whose channels shard `shard` listens on: those that fly a vehicle
+    /// one of its own vehicles listens to.
+    pub fn sources(&self, shard: usize) -> Vec<usize> {
+        let mut sources: Vec<usize> = (0..self.shards.len())
+            .filter(|&other| other != shard)
+            .filter(|&other| {
+                self.shards[other].vehicles.iter().any(|&from| {
+                    self.listeners(from)
+                        .iter()
+                        .any(|&l| self.shard_of[l as usize] == Some(shard))
+                })
+            })
+            .collect();
+        sources.dedup();
+        sources
+    }
+
+    /// The hosts other than its own that listen on shard `shard`'s channel (each is sent a
+    /// copy of every frame): the ground host if the coordinator listens, and every shard that
+    /// has it among its sources.
+    pub fn remote_hosts(&self, shard: usize) -> Vec<&str> {
+        let own = self.shards[shard].name.as_str();
+        let mut hosts: Vec<&str> = Vec::new();
+        if self.coordinator_listens {
+            if let Some(ground) = self.ground.as_deref() {
+                hosts.push(ground);
+            }
+        }
+        for other in 0..self.shards.len() {
+            if self.sources(other).contains(&shard) {
+                hosts.push(&self.shards[other].name);
+            }
+        }
+        hosts.retain(|h| *h != own);
+        hosts.sort_unstable();
+        hosts.dedup();
+        hosts
+    }
+
+    /// Whether shard `shard` publishes on its channel at all.
+    fn publishes(&self, shard: usize) -> bool {
+        self.coordinator_listens
+            || self.shards[shard]
+                .vehicles
+                .iter()
+                .any(|&v| self.heard_off_host(shard, v))
+    }
+
+    fn shard_index(&self, name: &str) -> Option<usize> {
+        self.shards.iter().position(|s| s.name == name)
+    }
+}
+
+/// A listening end of one shard's peer channel: hands on its states up to a tick's end.
+struct PeerSource {
+    receiver: NetReceiver<PeerFrame>,
+    /// Tick ends received: every state of the ticks before this one is in.
+    ends: u64,
+}
+
+impl PeerSource {
+    /// Hands every state up to the end of tick `tick - 1` to `deliver` (nothing at tick 0).
+    fn drain_until(
+        &mut self,
+        tick: u64,
+        deadline: Instant,
+        patience: Duration,
+        mut deliver: impl FnMut(&PeerStateMsg),
+    ) -> Result<()> {
+        while self.ends < tick {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let Some(stamped) = self.receiver.recv_timeout(left)? else {
+                return Err(timeout("a peer tick end", self.receiver.key(), patience));
+            };
+            match stamped.value {
+                PeerFrame::State(state) => deliver(&state),
+                PeerFrame::TickEnd(clock) if clock.header.tick == self.ends => self.ends += 1,
+                PeerFrame::TickEnd(clock) => {
+                    return Err(NetError::OutOfStep {
+                        shard: self.receiver.key().to_owned(),
+                        expected: self.ends,
+                        got: format!("the end of tick {}", clock.header.tick),
+                    })
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The ground host's side of one shard.
 struct ShardEnd {
     name: String,
     clock: NetReceiver<ClockMsg>,
     ack: NetSender<ClockAckMsg>,
     inbox: CoordinatorInbox,
+    /// Its vehicles' position reports, when the coordinator listens to them.
+    peers: Option<PeerSource>,
     /// Updates sent to this shard at the current tick.
     updates_sent: u32,
     /// Acknowledgements sent (the sequence number of the next one).
@@ -103,8 +301,10 @@ pub struct GroundLink {
 }
 
 impl GroundLink {
-    /// The ground end for `shards` (each vehicle on at most one of them).
-    pub fn new(session: &NetSession, shards: &[Shard]) -> Result<Self> {
+    /// The ground end for `shards` (each vehicle on at most one of them); with
+    /// `listens_to_peers` (the tight virtual structure) it hears their vehicles' position
+    /// reports too.
+    pub fn new(session: &NetSession, shards: &[Shard], listens_to_peers: bool) -> Result<Self> {
         let mut updates: Vec<Option<(NetSender<VirtualPointMsg>, usize)>> = Vec::new();
         let mut ends = Vec::with_capacity(shards.len());
         for (index, shard) in shards.iter().enumerate() {
@@ -113,13 +313,20 @@ impl GroundLink {
                 if updates.len() <= slot {
                     updates.resize_with(slot + 1, || None);
                 }
-                updates[slot] = Some((session.sender(&update_channel(vehicle))?, index));
+                updates[slot] = Some((session.lockstep_sender(&update_channel(vehicle))?, index));
             }
             ends.push(ShardEnd {
                 name: shard.name.clone(),
                 clock: session.receiver(&clock_channel(&shard.name), BUFFER)?,
-                ack: session.sender(&ack_channel(&shard.name))?,
+                ack: session.lockstep_sender(&ack_channel(&shard.name))?,
                 inbox: CoordinatorInbox::default(),
+                peers: match listens_to_peers {
+                    true => Some(PeerSource {
+                        receiver: session.receiver(&peer_channel(&shard.name), BUFFER)?,
+                        ends: 0,
+                    }),
+                    false => None,
+                },
                 updates_sent: 0,
                 acks: 0,
             });
@@ -166,6 +373,7 @@ impl GroundLink {
                 self.connected_at = Some(Instant::now());
             }
             self.ledger.at(t_s);
+            self.hear_reports(coordinator, tick, patience)?;
             self.out.clear();
             let next_tick = coordinator.on_clock(tick, &mut self.out);
             for shard in &mut self.shards {
@@ -193,6 +401,25 @@ impl GroundLink {
             }
             syncs += 1;
         }
+    }
+
+    /// Hands the coordinator every position report sent before `tick`, shard by shard (it
+    /// keeps the latest of each vehicle, so the order does not matter).
+    fn hear_reports(
+        &mut self,
+        coordinator: &mut Coordinator,
+        tick: u64,
+        patience: Duration,
+    ) -> Result<()> {
+        let deadline = Instant::now() + patience;
+        for shard in &mut self.shards {
+            if let Some(peers) = shard.peers.as_mut() {
+                peers.drain_until(tick, deadline, patience, |state| {
+                    coordinator.on_peer_state(state)
+                })?;
+            }
+        }
+        Ok(())
     }
 
     /// Clocks refused by the coordinator's inboxes, by reason.
@@ -258,6 +485,8 @@ pub struct AirLink {
     /// Airframe index → its vehicle's controller (which knows its global id).
     pub vehicles: Vec<Vehicle>,
     inboxes: Vec<Inbox>,
+    /// Where the vehicles' peer states go and come from.
+    peers: AirPeers,
     patience: Duration,
     command: CommandMsg,
     /// What this host sent: clocks, states and commands.
@@ -270,16 +499,21 @@ pub struct AirLink {
 
 impl AirLink {
     /// The end of shard `shard` (the air host's name) for `vehicles`, the controllers of its
-    /// airframes in the plant shard's order; every wait for the ground host gives up after
-    /// `patience`.
+    /// airframes in the plant shard's order, with the peer states of `routes`; every wait for
+    /// another host gives up after `patience`.
     pub fn new(
         session: &NetSession,
         shard: &str,
         vehicles: Vec<Vehicle>,
+        routes: PeerRoutes,
         patience: Duration,
     ) -> Result<Self> {
+        // Listen to the other shards before this one's first clock: the ground host answers
+        // it only when every shard is up, so no shard sends a state before it is heard here.
+        let peers = AirPeers::new(session, shard, &vehicles, routes)?;
         Ok(Self {
-            clock: session.sender(&clock_channel(shard))?,
+            peers,
+            clock: session.lockstep_sender(&clock_channel(shard))?,
             ack: session.receiver(&ack_channel(shard), BUFFER)?,
             updates: vehicles
                 .iter()
@@ -396,6 +630,9 @@ impl PlantLink for AirLink {
     /// Senses every airframe of the shard and runs its vehicle's controller on the reading at
     /// once (both on this host).
     fn send_states(&mut self, plant: &mut Plant) -> Result<()> {
+        let tick = plant.tick();
+        self.peers
+            .deliver(tick, &mut self.vehicles, self.patience)?;
         for airframe in 0..plant.vehicles().min(self.vehicles.len()) {
             let mut state = plant.sense(airframe);
             let vehicle = &mut self.vehicles[airframe];
@@ -403,10 +640,8 @@ impl PlantLink for AirLink {
             self.ledger
                 .count(MessageClass::SensorActuator, size_of::<StateMsg>());
             vehicle.on_state_into(&state, &mut self.command);
-            if vehicle.take_peer_state().is_some() {
-                return Err(NetError::Unsupported {
-                    what: "peer states (strategies other than loose coupling)",
-                });
+            if let Some(peer) = vehicle.take_peer_state() {
+                self.peers.sent.push(peer);
             }
             self.ledger
                 .count(MessageClass::SensorActuator, size_of::<CommandMsg>());
@@ -416,10 +651,162 @@ impl PlantLink for AirLink {
             self.command.header.sender = airframe as u32;
             plant.actuate(&self.command);
         }
-        Ok(())
+        self.peers
+            .send(tick, plant.t_s(), &mut self.ledger, self.patience)
     }
 
     fn collect_commands(&mut self, _plant: &mut Plant) -> Result<()> {
         Ok(())
     }
+}
+
+/// An air host's peer states: those of its vehicles, to their listeners here and elsewhere,
+/// and those its vehicles listen to from other shards.
+struct AirPeers {
+    routes: PeerRoutes,
+    /// Global vehicle id → its airframe index here (None: flown elsewhere).
+    local: Vec<Option<usize>>,
+    /// This shard's channel, when anyone off the host listens on it.
+    out: Option<NetSender<PeerFrame>>,
+    /// The hosts that get a copy of each frame sent on `out`.
+    remote_hosts: usize,
+    /// The channels of the shards whose vehicles this shard's vehicles listen to.
+    sources: Vec<PeerSource>,
+    /// This tick's states, in vehicle order, until they are sent.
+    sent: Vec<PeerStateMsg>,
+    /// Last tick's states for listeners on this host, delivered before the next step.
+    queued: Vec<PeerStateMsg>,
+    /// Tick ends sent (the sequence number of the next one).
+    tick_ends: u64,
+}
+
+impl AirPeers {
+    fn new(
+        session: &NetSession,
+        shard: &str,
+        vehicles: &[Vehicle],
+        routes: PeerRoutes,
+    ) -> Result<Self> {
+        let mut local = vec![None; routes.listeners.len()];
+        for (airframe, v) in vehicles.iter().enumerate() {
+            if let Some(slot) = local.get_mut(v.id() as usize) {
+                *slot = Some(airframe);
+            }
+        }
+        let index = routes.shard_index(shard);
+        let (out, remote_hosts, sources) = match index {
+            Some(index) => {
+                let sources = routes
+                    .sources(index)
+                    .into_iter()
+                    .map(|source| {
+                        Ok(PeerSource {
+                            receiver: session
+                                .receiver(&peer_channel(&routes.shards[source].name), BUFFER)?,
+                            ends: 0,
+                        })
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                let out = match routes.publishes(index) {
+                    true => Some(session.lockstep_sender(&peer_channel(shard))?),
+                    false => None,
+                };
+                (out, routes.remote_hosts(index).len(), sources)
+            }
+            // Not a shard of the deployment: nobody else hears its vehicles.
+            None => (None, 0, Vec::new()),
+        };
+        Ok(Self {
+            routes,
+            local,
+            out,
+            remote_hosts,
+            sources,
+            sent: Vec::new(),
+            queued: Vec::new(),
+            tick_ends: 0,
+        })
+    }
+
+    /// Hands the vehicles every state they hear that was sent before `tick`: those from
+    /// this host, then each source shard's up to its end of tick `tick - 1`.
+    fn deliver(&mut self, tick: u64, vehicles: &mut [Vehicle], patience: Duration) -> Result<()> {
+        let (routes, local) = (&self.routes, &self.local);
+        let mut hand_on = |state: &PeerStateMsg| {
+            for &listener in routes.listeners(state.from) {
+                if let Some(Some(airframe)) = local.get(listener as usize) {
+                    vehicles[*airframe].on_peer_state(state);
+                }
+            }
+        };
+        for state in self.queued.drain(..) {
+            hand_on(&state);
+        }
+        let deadline = Instant::now() + patience;
+        for source in &mut self.sources {
+            source.drain_until(tick, deadline, patience, &mut hand_on)?;
+        }
+        Ok(())
+    }
+
+    /// Sends this tick's states: counted once per receiver when sent (as the in-process
+    /// engine counts them), queued for listeners here, and on the channel, with the tick's
+    /// end, for the hosts that listen to this shard.
+    fn send(&mut self, tick: u64, t_s: f64, ledger: &mut Ledger, patience: Duration) -> Result<()> {
+        let Some(out) = self.out.as_mut() else {
+            for state in self.sent.drain(..) {
+                count_peer_state(ledger, self.routes.receivers(state.from), 0);
+                self.queued.push(state);
+            }
+            return Ok(());
+        };
+        if self.tick_ends == 0 && !out.wait_for_receivers(patience)? {
+            return Err(timeout("a peer-state listener", out.key(), patience));
+        }
+        for state in self.sent.drain(..) {
+            let mut wire = 0;
+            if self.routes.coordinator_listens
+                || self
+                    .routes
+                    .listeners(state.from)
+                    .iter()
+                    .any(|&l| self.local.get(l as usize).is_none_or(Option::is_none))
+            {
+                wire = out.send(&PeerFrame::State(state))? * self.remote_hosts;
+            }
+            count_peer_state(ledger, self.routes.receivers(state.from), wire);
+            self.queued.push(state);
+        }
+        let end = ClockMsg {
+            header: Header::new(PLANT_ID, self.tick_ends, tick),
+            t_s,
+            flags: 0,
+        };
+        let len = out.send(&PeerFrame::TickEnd(end))?;
+        ledger.count_on_wire(
+            MessageClass::Clock,
+            size_of::<ClockMsg>(),
+            len * self.remote_hosts,
+        );
+        self.tick_ends += 1;
+        Ok(())
+    }
+}
+
+/// Counts a peer state once for each of its `receivers` at its in-memory size, with the
+/// `wire_bytes` of its copies that crossed hosts.
+fn count_peer_state(ledger: &mut Ledger, receivers: usize, wire_bytes: usize) {
+    if receivers == 0 {
+        return;
+    }
+    ledger.count_on_wire(
+        MessageClass::Coordination,
+        size_of::<PeerStateMsg>(),
+        wire_bytes,
+    );
+    ledger.count_n(
+        MessageClass::Coordination,
+        size_of::<PeerStateMsg>(),
+        receivers - 1,
+    );
 }

@@ -35,5 +35,5 @@ pub mod wire;
 pub use channel::{NetReceiver, NetReceiverStats, NetSender, NetSenderStats};
 pub use error::{NetError, Result};
 pub use liveness::{PeerChange, PeerEvent, PeerWatch};
-pub use lockstep::{AirLink, GroundLink, Shard};
+pub use lockstep::{AirLink, GroundLink, PeerFrame, PeerRoutes, Shard};
 pub use session::{NetEndpoints, NetSession};

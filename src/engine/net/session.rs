@@ -101,6 +101,11 @@ impl NetSession {
         &self.scope
     }
 
+    /// The Zenoh session itself (benchmarks compare raw pub/sub on it with the channels).
+    pub fn zenoh(&self) -> &zenoh::Session {
+        &self.session
+    }
+
     /// The role whose liveliness token this session holds.
     pub fn role(&self) -> &str {
         &self.role
@@ -108,7 +113,23 @@ impl NetSession {
 
     /// A sender on `channel` (key expression `uavbs/{run}/{channel}`, the local service name).
     pub fn sender<T: Portable>(&self, channel: &str) -> Result<NetSender<T>> {
-        NetSender::create(&self.session, self.scope.service_name(channel)?)
+        NetSender::create(
+            &self.session,
+            self.scope.service_name(channel)?,
+            zenoh::qos::CongestionControl::Drop,
+        )
+    }
+
+    /// A sender on `channel` that never drops: when Zenoh's transmit queue is full it waits
+    /// for room. Lockstep needs it: a lost clock, tick end or update would stall every host
+    /// until the patience runs out (a busy host's queue can stay full past Zenoh's short wait
+    /// before it drops).
+    pub fn lockstep_sender<T: Portable>(&self, channel: &str) -> Result<NetSender<T>> {
+        NetSender::create(
+            &self.session,
+            self.scope.service_name(channel)?,
+            zenoh::qos::CongestionControl::Block,
+        )
     }
 
     /// A receiver on `channel` that buffers up to `buffer` messages (the oldest is dropped

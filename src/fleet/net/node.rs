@@ -4,13 +4,13 @@
 //! controllers of its vehicles (an air host), or both — and its output in `--out`.
 use super::rows::{RowsWriter, ROWS_BIN};
 use super::{io_error, NodeError, NodeReport, NODE_JSON};
-use crate::core::config::{to_toml, Config, Strategy};
+use crate::core::config::{to_toml, Config};
 use crate::core::deployment::{Deployment, Host};
 use crate::core::mission::MissionPlan;
 use crate::engine::accounting::messages::Ledger;
 use crate::engine::ipc::RunScope;
 use crate::engine::net::{
-    AirLink, GroundLink, NetEndpoints, NetSession, PeerChange, PeerWatch, Shard,
+    AirLink, GroundLink, NetEndpoints, NetSession, PeerChange, PeerRoutes, PeerWatch, Shard,
 };
 use crate::output::telemetry::TelemetryWriter;
 use crate::roles::lockstep::{run_lockstep, TickSink};
@@ -48,17 +48,10 @@ pub fn default_run_id(config: &Config) -> String {
     format!("net-{hash:016x}")
 }
 
-/// What the hosts of a deployment can fly, checked before any host opens its session: only
-/// coordination crosses hosts, so a strategy whose vehicles send their state every step, a
-/// fault schedule and a radio model are refused, each by its key.
+/// What the hosts of a deployment can fly, checked before any host opens its session: every
+/// strategy flies (peer states cross hosts in lockstep), but a fault schedule and a radio
+/// model are refused, each by its key.
 pub fn check_supported(config: &Config) -> Result<(), NodeError> {
-    if config.strategy != Strategy::LooseCoupling {
-        return Err(NodeError::Unsupported {
-            key: "strategy.kind",
-            value: format!("{:?}", config.strategy.name()),
-            fix: "across hosts only loose_coupling flies for now (the others send peer states every step, which do not cross hosts yet): fly it with --engine inproc or ipc",
-        });
-    }
     if !config.faults.is_empty() {
         return Err(NodeError::Unsupported {
             key: "faults.events",
@@ -132,12 +125,15 @@ pub fn run_node(config: &Config, options: &NodeOptions) -> Result<NodeReport, No
         true => Some(GroundLink::new(
             &session,
             &Shard::of_deployment(deployment),
+            config.strategy.coordinator_listens(),
         )?),
         false => None,
     };
     let air = match host.vehicles.is_empty() {
         true => None,
-        false => Some(AirShard::new(config, &session, host, out, patience)?),
+        false => Some(AirShard::new(
+            config, &session, deployment, host, out, patience,
+        )?),
     };
     // A host that runs the coordinator and flies vehicles serves its own shard as well, on a
     // thread of its own.
@@ -229,13 +225,16 @@ impl AirShard {
     fn new(
         config: &Config,
         session: &NetSession,
+        deployment: &Deployment,
         host: &Host,
         out: &Path,
         patience: Duration,
     ) -> Result<Self, NodeError> {
         let mut shard = FleetShard::build(config, &host.vehicles)?;
         let vehicles = std::mem::take(&mut shard.vehicles);
-        let link = AirLink::new(session, &host.name, vehicles, patience)?;
+        let routes =
+            PeerRoutes::of_deployment(&config.strategy, shard.plan.vehicles as u32, deployment);
+        let link = AirLink::new(session, &host.name, vehicles, routes, patience)?;
         Ok(Self {
             sink: ShardSink::create(out, host.vehicles.clone(), config)?,
             shard,
