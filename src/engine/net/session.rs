@@ -20,6 +20,12 @@ pub struct NetEndpoints {
     pub listen: Vec<String>,
     pub connect: Vec<String>,
     pub multicast_scouting: bool,
+    /// Whether this session forwards between the sessions connected to it (a Zenoh router):
+    /// the ground host does, so that air hosts that connect only to it hear each other's
+    /// peer states. Otherwise a session that only connects is a Zenoh client (everything it
+    /// hears comes through the host it connects to), and one that listens a peer; neither
+    /// forwards.
+    pub router: bool,
 }
 
 impl NetEndpoints {
@@ -29,6 +35,18 @@ impl NetEndpoints {
             listen: host.listen.clone(),
             connect: host.connect.clone(),
             multicast_scouting: deployment.multicast_scouting,
+            router: host.coordinator,
+        }
+    }
+
+    /// The Zenoh mode of a session on these endpoints (a JSON string).
+    fn zenoh_mode(&self) -> &'static str {
+        if self.router {
+            "\"router\""
+        } else if self.listen.is_empty() && !self.connect.is_empty() {
+            "\"client\""
+        } else {
+            "\"peer\""
         }
     }
 
@@ -58,7 +76,7 @@ pub struct NetSession {
 }
 
 impl NetSession {
-    /// Opens a peer session on `endpoints` and declares `role`'s liveliness token
+    /// Opens a peer (or router) session on `endpoints` and declares `role`'s liveliness token
     /// (`uavbs/{run}/{role}` in the liveliness space). Connections are retried in the
     /// background, so hosts may start in any order.
     pub fn open(scope: &RunScope, role: &str, endpoints: &NetEndpoints) -> Result<Self> {
@@ -67,7 +85,7 @@ impl NetSession {
         let mut config = zenoh::Config::default();
         let json = |v: &[String]| serde_json::to_string(v).expect("strings serialise");
         let settings = [
-            ("mode", "\"peer\"".to_owned()),
+            ("mode", endpoints.zenoh_mode().to_owned()),
             ("listen/endpoints", json(&endpoints.listen)),
             ("connect/endpoints", json(&endpoints.connect)),
             (
@@ -181,6 +199,7 @@ mod tests {
             listen: vec!["tcp/127.0.0.1:7447".into()],
             connect: vec!["udp/127.0.0.1:7448".into()],
             multicast_scouting: false,
+            router: false,
         };
         ok.check().unwrap();
         let err = NetEndpoints {
