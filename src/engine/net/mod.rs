@@ -36,4 +36,4 @@ pub use channel::{NetReceiver, NetReceiverStats, NetSender, NetSenderStats};
 pub use error::{NetError, Result};
 pub use liveness::{PeerChange, PeerEvent, PeerWatch};
 pub use lockstep::{AirLink, GroundLink, PeerFrame, PeerRoutes, Shard};
-pub use session::{NetEndpoints, NetSession};
+pub use session::{NetEndpoints, NetMode, NetSession};

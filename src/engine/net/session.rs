@@ -20,12 +20,20 @@ pub struct NetEndpoints {
     pub listen: Vec<String>,
     pub connect: Vec<String>,
     pub multicast_scouting: bool,
-    /// Whether this session forwards between the sessions connected to it (a Zenoh router):
-    /// the ground host does, so that air hosts that connect only to it hear each other's
-    /// peer states. Otherwise a session that only connects is a Zenoh client (everything it
-    /// hears comes through the host it connects to), and one that listens a peer; neither
-    /// forwards.
-    pub router: bool,
+    pub mode: NetMode,
+}
+
+/// The Zenoh mode of a session.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum NetMode {
+    /// Talks to the sessions it connects to or that connect to it; forwards nothing.
+    #[default]
+    Peer,
+    /// Forwards between the sessions connected to it: the ground host, so that air hosts
+    /// that connect only to it hear each other's peer states.
+    Router,
+    /// Hears everything through the one host it connects to: an air host that only connects.
+    Client,
 }
 
 impl NetEndpoints {
@@ -35,18 +43,22 @@ impl NetEndpoints {
             listen: host.listen.clone(),
             connect: host.connect.clone(),
             multicast_scouting: deployment.multicast_scouting,
-            router: host.coordinator,
+            mode: if host.coordinator {
+                NetMode::Router
+            } else if host.listen.is_empty() && !host.connect.is_empty() {
+                NetMode::Client
+            } else {
+                NetMode::Peer
+            },
         }
     }
 
     /// The Zenoh mode of a session on these endpoints (a JSON string).
     fn zenoh_mode(&self) -> &'static str {
-        if self.router {
-            "\"router\""
-        } else if self.listen.is_empty() && !self.connect.is_empty() {
-            "\"client\""
-        } else {
-            "\"peer\""
+        match self.mode {
+            NetMode::Peer => "\"peer\"",
+            NetMode::Router => "\"router\"",
+            NetMode::Client => "\"client\"",
         }
     }
 
@@ -92,6 +104,10 @@ impl NetSession {
                 "scouting/multicast/enabled",
                 endpoints.multicast_scouting.to_string(),
             ),
+            // A client retries its connection in the background as a peer does, instead of
+            // failing to open when the host it connects to is not up yet.
+            ("connect/timeout_ms", "-1".to_owned()),
+            ("connect/exit_on_failure", "false".to_owned()),
         ];
         for (key, value) in &settings {
             config
@@ -199,7 +215,7 @@ mod tests {
             listen: vec!["tcp/127.0.0.1:7447".into()],
             connect: vec!["udp/127.0.0.1:7448".into()],
             multicast_scouting: false,
-            router: false,
+            mode: NetMode::Peer,
         };
         ok.check().unwrap();
         let err = NetEndpoints {
