@@ -41,9 +41,10 @@ pub struct NetSenderStats {
     pub wire_bytes: u64,
 }
 
-/// Sending end of a cross-host channel. Never blocks on a slow receiver: Zenoh drops a message
-/// its transmit queue cannot take (counted as lost at the receiver, from the sequence gap), as
-/// a full local buffer drops its oldest sample.
+/// Sending end of a cross-host channel. With [`CongestionControl::Drop`] it never blocks on a
+/// slow receiver: Zenoh drops a message its transmit queue cannot take (counted as lost at the
+/// receiver, from the sequence gap), as a full local buffer drops its oldest sample; lockstep's
+/// senders ([`CongestionControl::Block`]) wait for room instead.
 pub struct NetSender<T: Portable> {
     key: String,
     publisher: Publisher<'static>,
@@ -61,11 +62,12 @@ impl<T: Portable> NetSender<T> {
         session: &zenoh::Session,
         key: String,
         link_delay: Duration,
+        congestion: CongestionControl,
     ) -> Result<Self> {
         // Zenoh publications are reliable by default (retransmitted on the link).
         let publisher = session
             .declare_publisher(key.clone())
-            .congestion_control(CongestionControl::Drop)
+            .congestion_control(congestion)
             // Coordination is latency-bound and rare: send each message at once, unbatched.
             .express(true)
             .wait()

@@ -27,6 +27,20 @@ pub struct NetEndpoints {
     /// applied by the receiving end in wall-clock time (`deployment.hosts.simulated_delay_ms`;
     /// zero: none).
     pub simulated_delay: Duration,
+    pub mode: NetMode,
+}
+
+/// The Zenoh mode of a session.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum NetMode {
+    /// Talks to the sessions it connects to or that connect to it; forwards nothing.
+    #[default]
+    Peer,
+    /// Forwards between the sessions connected to it: the ground host, so that air hosts
+    /// that connect only to it hear each other's peer states.
+    Router,
+    /// Hears everything through the one host it connects to: an air host that only connects.
+    Client,
 }
 
 impl NetEndpoints {
@@ -37,6 +51,22 @@ impl NetEndpoints {
             connect: host.connect.clone(),
             multicast_scouting: deployment.multicast_scouting,
             simulated_delay: host.simulated_delay(),
+            mode: if host.coordinator {
+                NetMode::Router
+            } else if host.listen.is_empty() && !host.connect.is_empty() {
+                NetMode::Client
+            } else {
+                NetMode::Peer
+            },
+        }
+    }
+
+    /// The Zenoh mode of a session on these endpoints (a JSON string).
+    fn zenoh_mode(&self) -> &'static str {
+        match self.mode {
+            NetMode::Peer => "\"peer\"",
+            NetMode::Router => "\"router\"",
+            NetMode::Client => "\"client\"",
         }
     }
 
@@ -79,7 +109,7 @@ pub fn class_of_channel(channel: &str) -> Option<MessageClass> {
 }
 
 impl NetSession {
-    /// Opens a peer session on `endpoints` and declares `role`'s liveliness token
+    /// Opens a peer (or router) session on `endpoints` and declares `role`'s liveliness token
     /// (`uavbs/{run}/{role}` in the liveliness space). Connections are retried in the
     /// background, so hosts may start in any order.
     pub fn open(scope: &RunScope, role: &str, endpoints: &NetEndpoints) -> Result<Self> {
@@ -88,13 +118,17 @@ impl NetSession {
         let mut config = zenoh::Config::default();
         let json = |v: &[String]| serde_json::to_string(v).expect("strings serialise");
         let settings = [
-            ("mode", "\"peer\"".to_owned()),
+            ("mode", endpoints.zenoh_mode().to_owned()),
             ("listen/endpoints", json(&endpoints.listen)),
             ("connect/endpoints", json(&endpoints.connect)),
             (
                 "scouting/multicast/enabled",
                 endpoints.multicast_scouting.to_string(),
             ),
+            // A client retries its connection in the background as a peer does, instead of
+            // failing to open when the host it connects to is not up yet.
+            ("connect/timeout_ms", "-1".to_owned()),
+            ("connect/exit_on_failure", "false".to_owned()),
         ];
         for (key, value) in &settings {
             config
@@ -124,6 +158,11 @@ impl NetSession {
         &self.scope
     }
 
+    /// The Zenoh session itself (benchmarks compare raw pub/sub on it with the channels).
+    pub fn zenoh(&self) -> &zenoh::Session {
+        &self.session
+    }
+
     /// The role whose liveliness token this session holds.
     pub fn role(&self) -> &str {
         &self.role
@@ -135,6 +174,20 @@ impl NetSession {
             &self.session,
             self.scope.service_name(channel)?,
             self.link_delay,
+            zenoh::qos::CongestionControl::Drop,
+        )
+    }
+
+    /// A sender on `channel` that never drops: when Zenoh's transmit queue is full it waits
+    /// for room. Lockstep needs it: a lost clock, tick end or update would stall every host
+    /// until the patience runs out (a busy host's queue can stay full past Zenoh's short wait
+    /// before it drops).
+    pub fn lockstep_sender<T: Portable>(&self, channel: &str) -> Result<NetSender<T>> {
+        NetSender::create(
+            &self.session,
+            self.scope.service_name(channel)?,
+            self.link_delay,
+            zenoh::qos::CongestionControl::Block,
         )
     }
 
