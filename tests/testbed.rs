@@ -565,6 +565,9 @@ fn child_entry() {
             report(format!("holding {} {}", testbed.tag(), sleeper.id()));
             // Held until the test kills this process (or the sleeper ends, in 600 s).
             let _ = sleeper.wait();
+            // A signal's removal of the testbed kills the sleeper too; the watcher thread then
+            // ends this process by the signal, which an exit(0) right here would pre-empt.
+            std::thread::sleep(Duration::from_secs(30));
         }
         _ => panic!("unknown child role {role:?}"),
     }
