@@ -14,7 +14,7 @@ use std::process::{Command, Output, Stdio};
 use std::time::Duration;
 
 use common::binaries::{check_run, stderr, stdout, summary, UAVBS};
-use common::process::{sigkill, Guard};
+use common::process::{processes_of, Guard, HostsGuard};
 use uavbs::core::deployment::{Deployment, Host};
 use uavbs::engine::net::wire::FRAME_HEADER_LEN;
 use uavbs::fleet::net::launcher::{run_net, HostStarter, Loopback, NetLaunchOptions, Placement};
@@ -25,36 +25,6 @@ use uavbs::roles::messages::{PeerStateMsg, VirtualPointMsg};
 const PATIENCE: Duration = Duration::from_secs(300);
 /// The paper scenario's virtual-point updates: 3 law changes × 6 vehicles.
 const UPDATES: u64 = 18;
-
-/// Processes other than this one whose command line mentions `dir` (the hosts of a run there).
-fn processes_of(dir: &Path) -> Vec<u32> {
-    let needle = dir.to_string_lossy().into_owned();
-    let mut pids = Vec::new();
-    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
-            continue;
-        };
-        if pid != std::process::id() && String::from_utf8_lossy(&cmdline).contains(&needle) {
-            pids.push(pid);
-        }
-    }
-    pids
-}
-
-/// Kills, on drop, whatever process still mentions the run directory (should a launcher fail
-/// to end its hosts, the test leaves none behind).
-struct HostsGuard(PathBuf);
-
-impl Drop for HostsGuard {
-    fn drop(&mut self) {
-        for pid in processes_of(&self.0) {
-            sigkill(pid);
-        }
-    }
-}
 
 fn uavbs(args: &[&str]) -> Output {
     Guard::spawn(

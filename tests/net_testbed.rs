@@ -9,13 +9,13 @@
 //! `UAVBS_REQUIRE_TESTBED` is set (CI sets it): then it fails.
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use common::binaries::{check_run, stderr, stdout, summary, UAVBS};
-use common::process::{sigkill, signal, Guard};
+use common::process::{processes_of, sigkill, signal, Guard, HostsGuard};
 use uavbs::fleet::testbed::{sweep_leftovers, testbed_namespaces, TestbedError};
 
 /// Generous: seven processes and a testbed on a loaded 2-core machine.
@@ -39,36 +39,6 @@ fn test_hosts_available() -> bool {
             false
         }
         Err(e) => panic!("{e}"),
-    }
-}
-
-/// Processes other than this one whose command line mentions `dir` (the hosts of a run there).
-fn processes_of(dir: &Path) -> Vec<u32> {
-    let needle = dir.to_string_lossy().into_owned();
-    let mut pids = Vec::new();
-    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
-            continue;
-        };
-        if pid != std::process::id() && String::from_utf8_lossy(&cmdline).contains(&needle) {
-            pids.push(pid);
-        }
-    }
-    pids
-}
-
-/// Kills, on drop, whatever process still mentions the run directory, so that a failed
-/// launcher leaves no host behind (its test hosts then go with the next sweep).
-struct HostsGuard(PathBuf);
-
-impl Drop for HostsGuard {
-    fn drop(&mut self) {
-        for pid in processes_of(&self.0) {
-            sigkill(pid);
-        }
     }
 }
 

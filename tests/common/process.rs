@@ -152,3 +152,33 @@ pub fn wait_until_flying(run_dir: &Path) {
     }
     panic!("the fleet in {} did not start", run_dir.display());
 }
+
+/// Processes other than this one whose command line mentions `dir` (the hosts of a run there).
+pub fn processes_of(dir: &Path) -> Vec<u32> {
+    let needle = dir.to_string_lossy().into_owned();
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        if pid != std::process::id() && String::from_utf8_lossy(&cmdline).contains(&needle) {
+            pids.push(pid);
+        }
+    }
+    pids
+}
+
+/// Kills, on drop, whatever process still mentions the run directory, so that a failed
+/// launcher leaves no host behind (test hosts in namespaces then go with the next sweep).
+pub struct HostsGuard(pub PathBuf);
+
+impl Drop for HostsGuard {
+    fn drop(&mut self) {
+        for pid in processes_of(&self.0) {
+            sigkill(pid);
+        }
+    }
+}
