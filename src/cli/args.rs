@@ -614,7 +614,7 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
         Command::Compare(a) => {
             if matches!(a.engine, Engine::Net) {
                 return Err(CliError::Usage(
-                    "compare flies --engine inproc or ipc: the net engine carries loose coupling only".into(),
+                    "compare flies --engine inproc or ipc: it kills a vehicle in every strategy's runs, and the net engine injects no faults yet".into(),
                 ));
             }
             let mut overrides = a.overrides;
