@@ -272,6 +272,32 @@ fn two_fleets_at_once_do_not_cross_talk() {
     assert_ne!(run_id(&a), run_id(&b));
 }
 
+/// The namespaces of the testbed owned by process `owner`.
+fn namespaces_of(owner: u32) -> Vec<String> {
+    let prefix = format!("uavbs-{owner}-");
+    testbed_namespaces()
+        .unwrap()
+        .into_iter()
+        .filter(|n| n.starts_with(&prefix))
+        .collect()
+}
+
+/// A launcher of the paper scenario into `out`, slow enough to be caught flying (every sync
+/// waits 2 × 300 ms), once its testbed (the bridge and seven hosts) and its seven hosts exist.
+fn launcher_caught_flying(out: &Path) -> Guard {
+    let launcher = Guard::spawn(&mut uavbs_command(&net_run_args(
+        out,
+        &["--link", "ground:delay=300ms"],
+    )));
+    let deadline = Instant::now() + PATIENCE;
+    // The launcher and its seven hosts.
+    while namespaces_of(launcher.pid()).len() < 8 || processes_of(out).len() < 8 {
+        assert!(Instant::now() < deadline, "the launcher made no test hosts");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    launcher
+}
+
 /// A launcher killed with SIGKILL cannot remove its test hosts; its hosts die with it, and the
 /// next run's testbed sweeps its namespaces (and with them their veths, qdiscs and tables).
 #[test]
@@ -283,30 +309,13 @@ fn a_launcher_killed_with_sigkill_leaves_nothing_after_the_next_run() {
     let dir = tempfile::tempdir().unwrap();
     let killed = dir.path().join("killed");
     let _hosts = HostsGuard(killed.clone());
-    // Slow enough to be caught flying: every sync waits 2 × 300 ms.
-    let launcher = Guard::spawn(&mut uavbs_command(&net_run_args(
-        &killed,
-        &["--link", "ground:delay=300ms"],
-    )));
-    let prefix = format!("uavbs-{}-", launcher.pid());
-    let deadline = Instant::now() + PATIENCE;
-    let mine = || -> Vec<String> {
-        testbed_namespaces()
-            .unwrap()
-            .into_iter()
-            .filter(|n| n.starts_with(&prefix))
-            .collect()
-    };
-    // The launcher and its seven hosts.
-    while mine().len() < 8 || processes_of(&killed).len() < 8 {
-        assert!(Instant::now() < deadline, "the launcher made no test hosts");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    sigkill(launcher.pid());
+    let launcher = launcher_caught_flying(&killed);
+    let owner = launcher.pid();
+    sigkill(owner);
     let status = launcher.wait_output(PATIENCE).status;
     assert!(!status.success());
     // Seven host namespaces and the bridge's, left behind by the dead owner.
-    assert_eq!(mine().len(), 8, "{:?}", mine());
+    assert_eq!(namespaces_of(owner).len(), 8, "{:?}", namespaces_of(owner));
     let deadline = Instant::now() + PATIENCE;
     while !processes_of(&killed).is_empty() {
         assert!(
@@ -321,7 +330,11 @@ fn a_launcher_killed_with_sigkill_leaves_nothing_after_the_next_run() {
     let _next_hosts = HostsGuard(next.clone());
     let run = uavbs(&net_run_args(&next, &["--hosts", "1"]));
     assert!(run.status.success(), "{}", stderr(&run));
-    assert!(mine().is_empty(), "left after the next run: {:?}", mine());
+    assert!(
+        namespaces_of(owner).is_empty(),
+        "left after the next run: {:?}",
+        namespaces_of(owner)
+    );
 }
 
 /// SIGTERM (as Ctrl-C's SIGINT) of a launcher in flight: it kills its hosts, removes its test
@@ -335,25 +348,9 @@ fn sigterm_of_the_launcher_stops_the_hosts_and_removes_the_test_hosts() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("stopped");
     let _hosts = HostsGuard(out.clone());
-    let launcher = Guard::spawn(&mut uavbs_command(&net_run_args(
-        &out,
-        &["--link", "ground:delay=300ms"],
-    )));
-    let prefix = format!("uavbs-{}-", launcher.pid());
-    let mine = || -> usize {
-        testbed_namespaces()
-            .unwrap()
-            .iter()
-            .filter(|n| n.starts_with(&prefix))
-            .count()
-    };
-    let deadline = Instant::now() + PATIENCE;
-    // The launcher and its seven hosts.
-    while mine() < 8 || processes_of(&out).len() < 8 {
-        assert!(Instant::now() < deadline, "the launcher made no test hosts");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    signal(launcher.pid(), libc::SIGTERM);
+    let launcher = launcher_caught_flying(&out);
+    let owner = launcher.pid();
+    signal(owner, libc::SIGTERM);
     let stopped = launcher.wait_output(PATIENCE);
     assert_eq!(stopped.status.code(), Some(1), "{}", stderr(&stopped));
     assert!(
@@ -361,6 +358,10 @@ fn sigterm_of_the_launcher_stops_the_hosts_and_removes_the_test_hosts() {
         "{}",
         stderr(&stopped)
     );
-    assert_eq!(mine(), 0, "the launcher left its test hosts");
+    assert_eq!(
+        namespaces_of(owner),
+        Vec::<String>::new(),
+        "the launcher left its test hosts"
+    );
     assert!(processes_of(&out).is_empty(), "hosts outlived the launcher");
 }
