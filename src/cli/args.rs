@@ -132,6 +132,21 @@ pub struct NodeArgs {
     /// Override a configuration value (repeatable; give every host the same).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub overrides: Vec<String>,
+    /// lockstep (every shard syncs with the ground host at the coordinator's ticks) or
+    /// realtime (every host paced by its wall clock; give every host the same --speed).
+    #[arg(long, value_enum, default_value_t = ModeArg::Lockstep)]
+    pub mode: ModeArg,
+    /// realtime: speed factor over real time, 0.01 to 10000.
+    #[arg(long, default_value_t = 1.0, value_parser = speed_factor)]
+    pub speed: f64,
+    /// realtime, ground host: resume from the checkpoint in --out and take back the fleet in
+    /// flight (after the ground host was killed).
+    #[arg(long)]
+    pub restarted: bool,
+    /// Seconds of silence after which a host is lost to the others (Zenoh's link lease;
+    /// default 10). Give every host the same.
+    #[arg(long, value_name = "SECONDS", value_parser = super::parsers::positive_seconds)]
+    pub lease: Option<f64>,
 }
 
 #[derive(Args)]
@@ -469,6 +484,16 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
             patience_s: a.patience,
             overrides: &a.overrides,
             existing: existing_output(a.force),
+            mode: match a.mode {
+                ModeArg::Lockstep => crate::fleet::net::node::NodeMode::Lockstep,
+                ModeArg::Realtime => crate::fleet::net::node::NodeMode::Realtime(
+                    crate::fleet::net::realtime::RealtimeOptions {
+                        speed: a.speed,
+                        restarted: a.restarted,
+                    },
+                ),
+            },
+            lease_s: a.lease,
         }),
         Command::Run(a) => {
             if a.hosts.is_some() && !matches!(a.engine, Engine::Net) {

@@ -1,7 +1,7 @@
 //! `uavbs node --host NAME CONFIG`: one host's share of a fleet across hosts, as a user runs it
 //! on each machine of a `[deployment]`.
 use super::CliError;
-use crate::fleet::net::node::{run_node, NodeOptions};
+use crate::fleet::net::node::{run_node, NodeMode, NodeOptions};
 use crate::fleet::net::NodeError;
 use crate::fleet::scenario::load_config;
 use crate::output::run_dir::{claim_output_dir, ExistingOutput};
@@ -16,6 +16,8 @@ pub struct NodeCommand<'a> {
     pub patience_s: f64,
     pub overrides: &'a [String],
     pub existing: ExistingOutput,
+    pub mode: NodeMode,
+    pub lease_s: Option<f64>,
 }
 
 pub fn node(command: &NodeCommand) -> Result<(), CliError> {
@@ -24,7 +26,11 @@ pub fn node(command: &NodeCommand) -> Result<(), CliError> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("node-{}", command.host)));
-    claim_output_dir(&out, command.existing)?;
+    // A restarted ground host resumes from the checkpoint its predecessor left in --out.
+    let restarted = matches!(command.mode, NodeMode::Realtime(r) if r.restarted);
+    if !restarted {
+        claim_output_dir(&out, command.existing)?;
+    }
     let report = run_node(
         &config,
         &NodeOptions {
@@ -32,6 +38,8 @@ pub fn node(command: &NodeCommand) -> Result<(), CliError> {
             out: out.clone(),
             run_id: command.run_id.clone(),
             patience: Duration::from_secs_f64(command.patience_s),
+            mode: command.mode,
+            lease: command.lease_s.map(Duration::from_secs_f64),
         },
     )?;
     let what = match (report.coordinator, report.vehicles.len()) {
@@ -62,6 +70,7 @@ impl NodeError {
             NodeError::Plan(_)
             | NodeError::Net(_)
             | NodeError::Lockstep(_)
+            | NodeError::Checkpoint { .. }
             | NodeError::Io { .. } => 1,
         }
     }

@@ -441,7 +441,7 @@ impl Coordinator {
         self.slot_of[vehicle] = None;
         self.reports[vehicle] = None;
         if self.strategy == Strategy::LooseCoupling {
-            self.reform(tick, None, out);
+            self.reform(tick, &[], out);
         }
     }
 
@@ -452,7 +452,50 @@ impl Coordinator {
             return;
         }
         self.fleet.lost[vehicle] = false;
-        self.reform(tick, Some(vehicle), out);
+        self.reform(tick, &[vehicle], out);
+    }
+
+    /// Several vehicles lost at once (every vehicle of a host that went silent): one re-form
+    /// of the survivors, as [`vehicle_lost`](Self::vehicle_lost) does for one.
+    pub fn vehicles_lost(&mut self, tick: u64, vehicles: &[usize], out: &mut Vec<VirtualPointMsg>) {
+        let t_s = tick as f64 * self.dt_s;
+        let mut any = false;
+        for &vehicle in vehicles {
+            if vehicle >= self.laws.len() || self.fleet.is_lost(vehicle) {
+                continue;
+            }
+            self.fleet.last_known[vehicle] = Some(self.virtual_point_at(vehicle, t_s));
+            self.fleet.lost[vehicle] = true;
+            self.laws[vehicle] = None;
+            self.slot_of[vehicle] = None;
+            self.reports[vehicle] = None;
+            any = true;
+        }
+        if any && self.strategy == Strategy::LooseCoupling {
+            self.reform(tick, &[], out);
+        }
+    }
+
+    /// Several lost vehicles back at once (a host heard again): one re-form around all of
+    /// them, as [`vehicle_rejoined`](Self::vehicle_rejoined) does for one.
+    pub fn vehicles_rejoined(
+        &mut self,
+        tick: u64,
+        vehicles: &[usize],
+        out: &mut Vec<VirtualPointMsg>,
+    ) {
+        let back: Vec<usize> = vehicles
+            .iter()
+            .copied()
+            .filter(|&v| v < self.laws.len() && self.fleet.is_lost(v))
+            .collect();
+        if back.is_empty() {
+            return;
+        }
+        for &vehicle in &back {
+            self.fleet.lost[vehicle] = false;
+        }
+        self.reform(tick, &back, out);
     }
 
     /// Issues every live vehicle's law again (a restarted coordinator does so once, in case the
@@ -633,12 +676,12 @@ impl Coordinator {
     }
 
     /// Re-solves the live vehicles' slots after a fleet change and issues the laws that change.
-    fn reform(&mut self, tick: u64, rejoiner: Option<usize>, out: &mut Vec<VirtualPointMsg>) {
+    fn reform(&mut self, tick: u64, rejoiners: &[usize], out: &mut Vec<VirtualPointMsg>) {
         let t_s = tick as f64 * self.dt_s;
         let mut plan = match &self.kind {
             PlanKind::Formation(plan) => plan.clone(),
             PlanKind::Follow(_) => {
-                if let Some(v) = rejoiner {
+                for &v in rejoiners {
                     self.laws[v] = Some(VpLaw::Follow);
                     self.emit(tick, v, &VpLaw::Follow, out);
                 }
@@ -664,7 +707,7 @@ impl Coordinator {
         if !assigned {
             // Before t1 every vehicle circles its start point; the assignment at t1 will see
             // the fleet as it is then.
-            if let Some(v) = rejoiner {
+            for &v in rejoiners {
                 let law = VpLaw::Loiter {
                     centre: plan.starts[v],
                     radius_m: plan.start_radius_m,
@@ -678,7 +721,7 @@ impl Coordinator {
         }
         let positions: Vec<Vec2> = (0..self.laws.len())
             .map(|v| {
-                if Some(v) == rejoiner || self.laws[v].is_none() {
+                if rejoiners.contains(&v) || self.laws[v].is_none() {
                     self.fleet.last_known[v].unwrap_or(plan.starts[v])
                 } else {
                     self.virtual_point_at(v, t_s)
@@ -733,7 +776,7 @@ impl Coordinator {
                 },
             };
             self.slot_of[v] = slot;
-            if Some(v) != rejoiner && self.laws[v].is_some_and(|old| same_anchor(&old, &law)) {
+            if !rejoiners.contains(&v) && self.laws[v].is_some_and(|old| same_anchor(&old, &law)) {
                 continue;
             }
             if let VpLaw::GoTo { .. } = law {

@@ -48,7 +48,7 @@ use serde::{Deserialize, Serialize};
 const BUFFER: usize = 1024;
 
 /// The channel of shard `shard`'s clocks.
-fn clock_channel(shard: &str) -> String {
+pub(super) fn clock_channel(shard: &str) -> String {
     format!("clock/{shard}")
 }
 
@@ -57,7 +57,7 @@ fn ack_channel(shard: &str) -> String {
     format!("clock_ack/{shard}")
 }
 
-fn update_channel(vehicle: u32) -> String {
+pub(super) fn update_channel(vehicle: u32) -> String {
     format!("vp/{vehicle}")
 }
 

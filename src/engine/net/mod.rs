@@ -22,6 +22,9 @@
 //! - **Lockstep across hosts**: [`GroundLink`] serves the coordinator to K plant shards,
 //!   [`AirLink`] is the link of one shard, on the air host that flies its vehicles; only each
 //!   shard's clock at the coordinator's ticks, its acknowledgement and the updates cross.
+//! - **Realtime across hosts**: [`GroundRealtime`] and [`AirRealtimeLink`] pace each host to
+//!   its own wall clock from one start announcement; liveliness tokens make a lost air host
+//!   lost vehicles for the coordinator (module `realtime`).
 //!
 //! Zenoh runs its own threads; the channel ends here are plain blocking calls, so the roles'
 //! loops stay synchronous.
@@ -29,6 +32,7 @@ mod channel;
 mod error;
 mod liveness;
 mod lockstep;
+mod realtime;
 mod session;
 pub mod wire;
 
@@ -36,4 +40,5 @@ pub use channel::{NetReceiver, NetReceiverStats, NetSender, NetSenderStats};
 pub use error::{NetError, Result};
 pub use liveness::{PeerChange, PeerEvent, PeerWatch};
 pub use lockstep::{AirLink, GroundLink, PeerFrame, PeerRoutes, Shard};
+pub use realtime::{AirRealtimeLink, GroundRealtime, GroundStart, Pace, PeerRecord, UpdateLatency};
 pub use session::{NetEndpoints, NetMode, NetSession};

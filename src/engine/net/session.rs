@@ -113,6 +113,18 @@ impl NetSession {
     /// (`uavbs/{run}/{role}` in the liveliness space). Connections are retried in the
     /// background, so hosts may start in any order.
     pub fn open(scope: &RunScope, role: &str, endpoints: &NetEndpoints) -> Result<Self> {
+        Self::open_with_lease(scope, role, endpoints, None)
+    }
+
+    /// [`open`](Self::open) with the link lease `lease` (None: Zenoh's 10 s): a host that
+    /// stops answering is lost to its peers after one lease. Every host of a fleet should use
+    /// the same, since each side expires the other's link by the lease it announced.
+    pub fn open_with_lease(
+        scope: &RunScope,
+        role: &str,
+        endpoints: &NetEndpoints,
+        lease: Option<Duration>,
+    ) -> Result<Self> {
         endpoints.check()?;
         let token_key = scope.node_name(role)?;
         let mut config = zenoh::Config::default();
@@ -130,7 +142,8 @@ impl NetSession {
             ("connect/timeout_ms", "-1".to_owned()),
             ("connect/exit_on_failure", "false".to_owned()),
         ];
-        for (key, value) in &settings {
+        let lease = lease.map(|l| ("transport/link/tx/lease", l.as_millis().max(1).to_string()));
+        for (key, value) in settings.iter().chain(lease.iter()) {
             config
                 .insert_json5(key, value)
                 .map_err(|e| zenoh_error("configure", &format!("{key} = {value}"), e))?;

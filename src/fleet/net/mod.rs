@@ -7,9 +7,11 @@
 //! A host's output directory holds `node.json` ([`NodeReport`]); an air host's also
 //! `rows.bin` (its rows at full precision, for the merge) and `telemetry.csv` (the same rows,
 //! as the run directory writes them).
+pub mod faults;
 pub mod launcher;
 pub mod netns;
 pub mod node;
+pub mod realtime;
 pub mod rows;
 
 use crate::engine::accounting::latency::LatencyBuckets;
@@ -55,6 +57,9 @@ pub struct NodeReport {
     /// Wall time of its lockstep loop (air host) or of serving the shards (ground host),
     /// from the moment every host was up (the first sync) to its end.
     pub loop_wall_time_s: f64,
+    /// Realtime mode only: pacing, latency and the hosts lost and back.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub realtime: Option<realtime::RealtimeReport>,
 }
 
 /// Why a host cannot run its share of the fleet. Each message names the key or option and the
@@ -84,6 +89,11 @@ pub enum NodeError {
     Plan(#[from] crate::core::mission::PlanError),
     #[error("{0}")]
     Net(#[from] crate::engine::net::NetError),
+    #[error(
+        "{}: {why} (the checkpoint of an earlier ground host of this fleet; start the ground host without --restarted to fly afresh)",
+        .path.display()
+    )]
+    Checkpoint { path: PathBuf, why: String },
     #[error("lockstep: {0}")]
     Lockstep(String),
     #[error("{}: {source} (check that the folder is writable, or pass --out DIR)", .path.display())]

@@ -35,6 +35,19 @@ pub struct NodeOptions {
     pub run_id: Option<String>,
     /// How long any wait for another host may last.
     pub patience: Duration,
+    /// Lockstep, or realtime at a speed.
+    pub mode: NodeMode,
+    /// The Zenoh link lease: a host silent that long is lost to the others (None: 10 s).
+    pub lease: Option<Duration>,
+}
+
+/// How a host's ticks advance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NodeMode {
+    /// Every shard syncs with the ground host at the coordinator's ticks (deterministic).
+    Lockstep,
+    /// Every host paces its ticks to its wall clock; nobody waits ([`super::realtime`]).
+    Realtime(super::realtime::RealtimeOptions),
 }
 
 /// The run id hosts started from the same configuration agree on without being told: `net-`
@@ -110,7 +123,7 @@ pub fn run_node(config: &Config, options: &NodeOptions) -> Result<NodeReport, No
         .unwrap_or_else(|| default_run_id(config));
     let scope = RunScope::new(&run_id).map_err(crate::engine::net::NetError::from)?;
     let endpoints = NetEndpoints::of_host(deployment, host);
-    let session = NetSession::open(&scope, &host.name, &endpoints)?;
+    let session = NetSession::open_with_lease(&scope, &host.name, &endpoints, options.lease)?;
     let mut report = NodeReport {
         host: host.name.clone(),
         pid: std::process::id(),
@@ -119,6 +132,20 @@ pub fn run_node(config: &Config, options: &NodeOptions) -> Result<NodeReport, No
         vehicles: host.vehicles.clone(),
         ..NodeReport::default()
     };
+    if let NodeMode::Realtime(realtime) = options.mode {
+        super::realtime::run_realtime(
+            config,
+            &session,
+            (deployment, host),
+            out,
+            realtime,
+            options.patience,
+            &mut report,
+        )?;
+        write_report(out, &report)?;
+        drop(session);
+        return Ok(report);
+    }
     let plan = MissionPlan::from_config(config)?;
     let patience = options.patience;
     let ground = match host.coordinator {
@@ -187,11 +214,15 @@ pub fn run_node(config: &Config, options: &NodeOptions) -> Result<NodeReport, No
     }
     report.sent = sent;
     report.latency = session.latency();
-    let path = out.join(NODE_JSON);
-    let json = serde_json::to_string_pretty(&report).expect("a node report serialises");
-    crate::output::atomic::write_atomically(&path, json.as_bytes()).map_err(io_error(&path))?;
+    write_report(out, &report)?;
     drop(session);
     Ok(report)
+}
+
+fn write_report(out: &Path, report: &NodeReport) -> Result<(), NodeError> {
+    let path = out.join(NODE_JSON);
+    let json = serde_json::to_string_pretty(report).expect("a node report serialises");
+    crate::output::atomic::write_atomically(&path, json.as_bytes()).map_err(io_error(&path))
 }
 
 struct GroundOutcome {
@@ -293,7 +324,7 @@ fn wait_until_lost(mut watch: PeerWatch, role: &str, patience: Duration) {
 
 /// An air host's telemetry: rows.bin for the merge and telemetry.csv to read, each row with
 /// its vehicle's global id.
-struct ShardSink {
+pub(super) struct ShardSink {
     rows: RowsWriter,
     csv: TelemetryWriter<BufWriter<std::fs::File>>,
     csv_path: PathBuf,
@@ -303,7 +334,7 @@ struct ShardSink {
 }
 
 impl ShardSink {
-    fn create(out: &Path, ids: Vec<u32>, config: &Config) -> Result<Self, NodeError> {
+    pub(super) fn create(out: &Path, ids: Vec<u32>, config: &Config) -> Result<Self, NodeError> {
         let rows_path = out.join(ROWS_BIN);
         let csv_path = out.join(crate::output::run_dir::TELEMETRY_CSV);
         let file = std::fs::File::create(&csv_path).map_err(io_error(&csv_path))?;
@@ -317,7 +348,7 @@ impl ShardSink {
         })
     }
 
-    fn finish(self) -> Result<(), NodeError> {
+    pub(super) fn finish(self) -> Result<(), NodeError> {
         let path = self.csv_path;
         let mut csv = self.csv;
         csv.flush().map_err(io_error(&path))?;

@@ -1,0 +1,703 @@
+//! Realtime across hosts: every host paces its ticks to its own wall clock, nobody waits for
+//! anybody once the fleet has started.
+//!
+//! - **Start**: the ground host waits until the liveliness token of every air host is up and
+//!   every update channel has its receiver, then announces the start once (channel `start`);
+//!   each host counts tick k from its own instant of that announcement (the sender's send, a
+//!   shard's receipt), so no clock has to be shared between machines: the shards trail the
+//!   ground host by the announcement's one-way latency.
+//! - **Ground** ([`GroundRealtime`]): runs the coordinator at its own ticks and sends an update
+//!   when a law changes; an air host whose token goes is, for the coordinator, all of its
+//!   vehicles lost ([`Coordinator::vehicles_lost`]: the survivors re-form once, by the loss
+//!   policy),
+//!   its token back is all of them rejoined.
+//! - **Air** ([`AirRealtimeLink`]): a [`PlantLink`] that sleeps until each tick's instant and
+//!   applies every update that arrived before it; each update's latency is measured both on the
+//!   wall clock (frame's send stamp to the tick that applied it) and in ticks late (the
+//!   coordinator's tick in the header to the shard's). A shard that loses the ground host keeps
+//!   flying the laws it holds; when the ground host's token is back it sends its clock, from
+//!   which a restarted coordinator takes up the mission's time.
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+
+use super::channel::{NetReceiver, NetSender};
+use super::error::{NetError, Result};
+use super::liveness::{PeerChange, PeerWatch};
+use super::lockstep::{clock_channel, update_channel, Shard};
+use super::session::NetSession;
+use crate::engine::accounting::messages::{Ledger, MessageClass};
+use crate::engine::ipc::monotonic_ns;
+use crate::roles::coordinator::Coordinator;
+use crate::roles::inbox::{Inbox, Rejections};
+use crate::roles::lockstep::PlantLink;
+use crate::roles::messages::{
+    ClockMsg, CommandMsg, Header, StateMsg, VirtualPointMsg, COORDINATOR_ID, PLANT_ID,
+};
+use crate::roles::plant::Plant;
+use crate::roles::vehicle::Vehicle;
+
+/// The channel of the ground host's start announcement.
+const START_CHANNEL: &str = "start";
+/// Messages a receiver buffers.
+const BUFFER: usize = 1024;
+/// How often a waiting host looks at the liveliness tokens again.
+const POLL: Duration = Duration::from_millis(10);
+
+/// Simulated time against the wall clock: tick k is due `k · dt_s / speed` after the start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pace {
+    pub dt_s: f64,
+    pub speed: f64,
+}
+
+impl Pace {
+    /// Wall time of one tick.
+    pub fn period(&self) -> Duration {
+        Duration::from_secs_f64(self.dt_s / self.speed)
+    }
+
+    /// When tick `tick` is due, counted from `start` (the instant of tick 0).
+    pub fn due(&self, start: Instant, tick: u64) -> Instant {
+        start + Duration::from_secs_f64(tick as f64 * self.dt_s / self.speed)
+    }
+
+    /// The instant tick 0 was due, for a host that learns at `now` that tick `tick` is due.
+    pub fn start_of(&self, now: Instant, tick: u64) -> Instant {
+        let behind = Duration::from_secs_f64(tick as f64 * self.dt_s / self.speed);
+        now.checked_sub(behind).unwrap_or(now)
+    }
+
+    /// The last tick due at `now`.
+    pub fn tick_at(&self, start: Instant, now: Instant) -> u64 {
+        let elapsed = now.saturating_duration_since(start).as_secs_f64();
+        (elapsed * self.speed / self.dt_s).floor() as u64
+    }
+}
+
+/// A liveliness change of another host, as one host saw it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PeerRecord {
+    /// The host whose token changed.
+    pub host: String,
+    /// `lost` or `joined`.
+    pub change: String,
+    /// The observer's tick and simulated time when it saw the change.
+    pub tick: u64,
+    pub t_s: f64,
+    /// CLOCK_MONOTONIC of the observation (comparable between processes of one machine).
+    pub at_ns: u64,
+    /// The vehicles this made lost or took back (ground host; empty on an air host).
+    #[serde(default)]
+    pub vehicles: Vec<u32>,
+}
+
+fn change_name(change: PeerChange) -> &'static str {
+    match change {
+        PeerChange::Joined => "joined",
+        PeerChange::Lost => "lost",
+    }
+}
+
+/// Latency of the updates an air host applied.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct UpdateLatency {
+    /// Updates applied.
+    pub applied: u64,
+    /// Wall time from the frame's send stamp to the start of the tick that applied it
+    /// (CLOCK_MONOTONIC of two hosts: meaningful where they share a machine).
+    pub wall_ms_p50: f64,
+    pub wall_ms_max: f64,
+    /// Ticks between the coordinator's tick in the update's header and the shard's tick that
+    /// applied it (negative: the shard trails the ground host).
+    pub ticks_late_min: i64,
+    pub ticks_late_max: i64,
+    /// How many updates arrived 0, 1, 2, ... ticks late (negative ones count as 0).
+    pub ticks_late_counts: Vec<u64>,
+}
+
+#[derive(Debug, Default)]
+struct LatencySamples {
+    wall_ms: Vec<f64>,
+    ticks_late: Vec<i64>,
+}
+
+impl LatencySamples {
+    fn summary(&self) -> UpdateLatency {
+        let mut wall = self.wall_ms.clone();
+        wall.sort_by(f64::total_cmp);
+        let mut counts = Vec::new();
+        for &late in &self.ticks_late {
+            let slot = late.max(0) as usize;
+            if counts.len() <= slot {
+                counts.resize(slot + 1, 0);
+            }
+            counts[slot] += 1;
+        }
+        UpdateLatency {
+            applied: wall.len() as u64,
+            wall_ms_p50: wall.get(wall.len() / 2).copied().unwrap_or(0.0),
+            wall_ms_max: wall.last().copied().unwrap_or(0.0),
+            ticks_late_min: self.ticks_late.iter().copied().min().unwrap_or(0),
+            ticks_late_max: self.ticks_late.iter().copied().max().unwrap_or(0),
+            ticks_late_counts: counts,
+        }
+    }
+}
+
+/// Whether the ground host starts the fleet or takes back a fleet in flight.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GroundStart {
+    /// Wait for every air host, announce the start, fly from tick 0.
+    Fresh,
+    /// A restarted ground host: learn the mission's tick from the first air host's clock,
+    /// then issue every live vehicle's law again.
+    Restarted,
+}
+
+struct ShardState {
+    shard: Shard,
+    clock: NetReceiver<ClockMsg>,
+    lost: bool,
+}
+
+/// The ground host's realtime loop around the coordinator.
+pub struct GroundRealtime {
+    shards: Vec<ShardState>,
+    /// Vehicle id → the sender of its updates.
+    updates: Vec<Option<NetSender<VirtualPointMsg>>>,
+    start: NetSender<ClockMsg>,
+    watch: PeerWatch,
+    pace: Pace,
+    out: Vec<VirtualPointMsg>,
+    /// What this host sent: the start announcement and the updates.
+    pub ledger: Ledger,
+    /// Every air host lost or taken back, when the coordinator saw it.
+    pub peers: Vec<PeerRecord>,
+    /// The tick the loop started at (0, or where a restarted ground host took the fleet back).
+    pub first_tick: u64,
+    /// Ticks at which it sent at least one update.
+    pub update_ticks: u64,
+    /// When tick 0 was due on this host.
+    pub started_at: Option<Instant>,
+}
+
+impl GroundRealtime {
+    pub fn new(session: &NetSession, shards: &[Shard], pace: Pace) -> Result<Self> {
+        let mut updates: Vec<Option<NetSender<VirtualPointMsg>>> = Vec::new();
+        let mut states = Vec::with_capacity(shards.len());
+        for shard in shards {
+            for &vehicle in &shard.vehicles {
+                let slot = vehicle as usize;
+                if updates.len() <= slot {
+                    updates.resize_with(slot + 1, || None);
+                }
+                updates[slot] = Some(session.sender(&update_channel(vehicle))?);
+            }
+            states.push(ShardState {
+                shard: shard.clone(),
+                clock: session.receiver(&clock_channel(&shard.name), BUFFER)?,
+                lost: false,
+            });
+        }
+        Ok(Self {
+            shards: states,
+            updates,
+            start: session.sender(START_CHANNEL)?,
+            watch: session.watch_peers()?,
+            pace,
+            out: Vec::new(),
+            ledger: Ledger::default(),
+            peers: Vec::new(),
+            first_tick: 0,
+            update_ticks: 0,
+            started_at: None,
+        })
+    }
+
+    /// Flies the coordinator until tick `ticks`; `on_change` is called after every tick at
+    /// which the coordinator's state changed (a law, a loss, a rejoin), before its updates go
+    /// out, so that a checkpoint never lags what the fleet was told.
+    pub fn serve(
+        &mut self,
+        coordinator: &mut Coordinator,
+        ticks: u64,
+        how: GroundStart,
+        patience: Duration,
+        mut on_change: impl FnMut(&Coordinator),
+    ) -> Result<()> {
+        let (start, first_tick) = match how {
+            GroundStart::Fresh => (self.start_fleet(patience)?, 0),
+            GroundStart::Restarted => self.rejoin_fleet(coordinator, patience)?,
+        };
+        self.started_at = Some(start);
+        self.first_tick = first_tick;
+        let mut resend = how == GroundStart::Restarted;
+        let mut next = 0;
+        let mut tick = first_tick;
+        while tick < ticks {
+            sleep_until(self.pace.due(start, tick));
+            self.out.clear();
+            let changed_fleet = self.apply_peer_changes(coordinator, tick);
+            for shard in &mut self.shards {
+                // Clocks of shards that saw this host come back: only a restart needs them.
+                while shard.clock.try_recv_stamped()?.is_some() {}
+            }
+            if tick >= next || changed_fleet {
+                next = coordinator.on_clock(tick, &mut self.out);
+            }
+            if std::mem::take(&mut resend) {
+                coordinator.resend_laws(tick, &mut self.out);
+            }
+            if !self.out.is_empty() || changed_fleet {
+                on_change(coordinator);
+            }
+            self.send_updates(tick)?;
+            // Never behind the wall clock: a slow tick skips the ones whose time has passed.
+            let now_due = self.pace.tick_at(start, Instant::now());
+            tick = (tick + 1).max(now_due.min(ticks));
+        }
+        Ok(())
+    }
+
+    /// Air hosts' liveliness changes since the last tick, applied to the coordinator; returns
+    /// whether any changed the fleet.
+    fn apply_peer_changes(&mut self, coordinator: &mut Coordinator, tick: u64) -> bool {
+        let t_s = tick as f64 * self.pace.dt_s;
+        let mut changed = false;
+        for event in self.watch.poll() {
+            let Some(shard) = self.shards.iter_mut().find(|s| s.shard.name == event.role) else {
+                continue;
+            };
+            let lost = event.change == PeerChange::Lost;
+            if shard.lost == lost {
+                continue;
+            }
+            shard.lost = lost;
+            changed = true;
+            let vehicles: Vec<usize> = shard.shard.vehicles.iter().map(|&v| v as usize).collect();
+            match lost {
+                true => coordinator.vehicles_lost(tick, &vehicles, &mut self.out),
+                false => coordinator.vehicles_rejoined(tick, &vehicles, &mut self.out),
+            }
+            tracing::info!(host = %event.role, change = change_name(event.change), tick, "air host");
+            self.peers.push(PeerRecord {
+                host: event.role.clone(),
+                change: change_name(event.change).into(),
+                tick,
+                t_s,
+                at_ns: monotonic_ns(),
+                vehicles: shard.shard.vehicles.clone(),
+            });
+        }
+        changed
+    }
+
+    fn send_updates(&mut self, tick: u64) -> Result<()> {
+        if !self.out.is_empty() {
+            self.update_ticks += 1;
+        }
+        self.ledger.at(tick as f64 * self.pace.dt_s);
+        for update in &mut self.out {
+            let Some(Some(sender)) = self.updates.get_mut(update.vehicle as usize) else {
+                continue;
+            };
+            update.header.send_ns = monotonic_ns();
+            sender.send_counted(update, &mut self.ledger, MessageClass::Coordination)?;
+        }
+        Ok(())
+    }
+
+    /// Waits for every air host's token and every update channel's receiver, then announces
+    /// the start; returns the instant of tick 0.
+    fn start_fleet(&mut self, patience: Duration) -> Result<Instant> {
+        let deadline = Instant::now() + patience;
+        loop {
+            self.watch.poll();
+            let missing: Vec<&str> = self
+                .shards
+                .iter()
+                .map(|s| s.shard.name.as_str())
+                .filter(|name| !self.watch.alive().contains(*name))
+                .collect();
+            if missing.is_empty() {
+                break;
+            }
+            if Instant::now() >= deadline {
+                return Err(NetError::Timeout {
+                    what: "the liveliness tokens of air hosts",
+                    key: missing.join(", "),
+                    patience_s: patience.as_secs_f64(),
+                });
+            }
+            std::thread::sleep(POLL);
+        }
+        let left = deadline.saturating_duration_since(Instant::now());
+        let waits = self
+            .updates
+            .iter()
+            .flatten()
+            .map(|s| (s.key(), s.wait_for_receivers(left)))
+            .chain([(self.start.key(), self.start.wait_for_receivers(left))]);
+        for (key, matched) in waits {
+            if !matched? {
+                return Err(NetError::Timeout {
+                    what: "a receiver",
+                    key: key.to_owned(),
+                    patience_s: patience.as_secs_f64(),
+                });
+            }
+        }
+        let mut header = Header::new(COORDINATOR_ID, 0, 0);
+        header.send_ns = monotonic_ns();
+        let start = Instant::now();
+        self.start.send_counted(
+            &ClockMsg {
+                header,
+                t_s: 0.0,
+                flags: 0,
+            },
+            &mut self.ledger,
+            MessageClass::Clock,
+        )?;
+        Ok(start)
+    }
+
+    /// A restarted ground host: the first air host's clock gives the mission's tick (the
+    /// shards send theirs when they see this host's token); air hosts not alive by then are
+    /// lost. Returns the instant of tick 0 on this host's clock and the tick to continue at.
+    fn rejoin_fleet(
+        &mut self,
+        coordinator: &mut Coordinator,
+        patience: Duration,
+    ) -> Result<(Instant, u64)> {
+        let deadline = Instant::now() + patience;
+        let clock = loop {
+            let mut heard = None;
+            for shard in &mut self.shards {
+                if let Some(stamped) = shard.clock.try_recv_stamped()? {
+                    if stamped.value.header.sender == PLANT_ID {
+                        heard = Some(stamped.value);
+                        break;
+                    }
+                }
+            }
+            if let Some(clock) = heard {
+                break clock;
+            }
+            if Instant::now() >= deadline {
+                return Err(NetError::Timeout {
+                    what: "a clock from an air host (a restarted ground host learns the mission's time from it)",
+                    key: clock_channel("*"),
+                    patience_s: patience.as_secs_f64(),
+                });
+            }
+            std::thread::sleep(POLL);
+        };
+        let tick = clock.header.tick;
+        let start = self.pace.start_of(Instant::now(), tick);
+        self.watch.poll();
+        for shard in &mut self.shards {
+            shard.lost = shard
+                .shard
+                .vehicles
+                .iter()
+                .all(|&v| coordinator.is_lost(v as usize));
+        }
+        // Air hosts that went while this host was down.
+        let alive = self.watch.alive().clone();
+        for index in 0..self.shards.len() {
+            let shard = &mut self.shards[index];
+            if !shard.lost && !alive.contains(&shard.shard.name) {
+                shard.lost = true;
+                let vehicles: Vec<usize> =
+                    shard.shard.vehicles.iter().map(|&v| v as usize).collect();
+                coordinator.vehicles_lost(tick, &vehicles, &mut self.out);
+                self.peers.push(PeerRecord {
+                    host: shard.shard.name.clone(),
+                    change: "lost".into(),
+                    tick,
+                    t_s: tick as f64 * self.pace.dt_s,
+                    at_ns: monotonic_ns(),
+                    vehicles: shard.shard.vehicles.clone(),
+                });
+            }
+        }
+        Ok((start, tick))
+    }
+}
+
+/// An air host's realtime link: paces the shard's ticks and applies the updates that arrived.
+pub struct AirRealtimeLink {
+    clock: NetSender<ClockMsg>,
+    start: NetReceiver<ClockMsg>,
+    /// Airframe index → the receiver of its vehicle's updates.
+    updates: Vec<NetReceiver<VirtualPointMsg>>,
+    /// Airframe index → its vehicle's controller.
+    pub vehicles: Vec<Vehicle>,
+    inboxes: Vec<Inbox>,
+    watch: PeerWatch,
+    ground: String,
+    pace: Pace,
+    command: CommandMsg,
+    started_at: Option<Instant>,
+    tick: u64,
+    samples: LatencySamples,
+    /// A send that failed in `begin_tick` (which cannot fail), reported at the next step.
+    failed: Option<NetError>,
+    /// What this host sent: its clocks (to a returning ground host), states and commands.
+    pub ledger: Ledger,
+    /// Ticks that began more than one period after they were due.
+    pub deadline_misses: u64,
+    /// The latest start of a tick after its due instant.
+    pub max_lateness_ms: f64,
+    /// The ground host lost and back, as this shard saw it.
+    pub peers: Vec<PeerRecord>,
+    /// Clocks sent to the ground host.
+    pub clocks_sent: u64,
+}
+
+impl AirRealtimeLink {
+    /// The link of shard `shard` (the air host's name) for the controllers `vehicles`, whose
+    /// coordinator runs on the host named `ground`.
+    pub fn new(
+        session: &NetSession,
+        shard: &str,
+        ground: &str,
+        vehicles: Vec<Vehicle>,
+        pace: Pace,
+    ) -> Result<Self> {
+        Ok(Self {
+            clock: session.sender(&clock_channel(shard))?,
+            start: session.receiver(START_CHANNEL, 4)?,
+            updates: vehicles
+                .iter()
+                .map(|v| session.receiver(&update_channel(v.id()), BUFFER))
+                .collect::<Result<_>>()?,
+            inboxes: vehicles.iter().map(|v| Inbox::new(v.id())).collect(),
+            vehicles,
+            watch: session.watch_peers()?,
+            ground: ground.to_owned(),
+            pace,
+            command: CommandMsg::default(),
+            started_at: None,
+            tick: 0,
+            samples: LatencySamples::default(),
+            failed: None,
+            ledger: Ledger::default(),
+            deadline_misses: 0,
+            max_lateness_ms: 0.0,
+            peers: Vec::new(),
+            clocks_sent: 0,
+        })
+    }
+
+    /// Waits for the ground host's start announcement; tick 0 is due at its arrival.
+    pub fn wait_for_start(&mut self, patience: Duration) -> Result<Instant> {
+        let deadline = Instant::now() + patience;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let Some(stamped) = self.start.recv_timeout(left)? else {
+                return Err(NetError::Timeout {
+                    what: "the start announcement",
+                    key: self.start.key().to_owned(),
+                    patience_s: patience.as_secs_f64(),
+                });
+            };
+            if stamped.value.header.sender == COORDINATOR_ID {
+                let now = Instant::now();
+                self.started_at = Some(now);
+                // The ground host is up: its token's arrival is not a return.
+                self.watch.poll();
+                return Ok(now);
+            }
+        }
+    }
+
+    /// The applied updates' latency.
+    pub fn latency(&self) -> UpdateLatency {
+        self.samples.summary()
+    }
+
+    /// Updates refused by the vehicles' inboxes, by reason.
+    pub fn rejected(&self) -> Rejections {
+        let mut all = Rejections::default();
+        for inbox in &self.inboxes {
+            all.merge(&inbox.rejected);
+        }
+        all
+    }
+
+    fn apply_updates(&mut self) -> Result<()> {
+        for (v, receiver) in self.updates.iter_mut().enumerate() {
+            while let Some(stamped) = receiver.try_recv_stamped()? {
+                let now = monotonic_ns();
+                self.samples
+                    .wall_ms
+                    .push(now.saturating_sub(stamped.sent_at_ns) as f64 / 1e6);
+                self.samples
+                    .ticks_late
+                    .push(self.tick as i64 - stamped.value.header.tick as i64);
+                if self.inboxes[v].admit_update(&stamped.value) {
+                    self.vehicles[v].on_virtual_point(&stamped.value);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The ground host lost or back; back, it gets this shard's clock (a restarted one learns
+    /// the mission's time from it).
+    fn watch_ground(&mut self, t_s: f64) -> Result<()> {
+        for event in self.watch.poll() {
+            if event.role != self.ground {
+                continue;
+            }
+            tracing::info!(
+                change = change_name(event.change),
+                tick = self.tick,
+                "ground host"
+            );
+            self.peers.push(PeerRecord {
+                host: event.role.clone(),
+                change: change_name(event.change).into(),
+                tick: self.tick,
+                t_s,
+                at_ns: monotonic_ns(),
+                vehicles: Vec::new(),
+            });
+            if event.change == PeerChange::Joined {
+                self.send_clock(t_s)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn send_clock(&mut self, t_s: f64) -> Result<()> {
+        let mut header = Header::new(PLANT_ID, self.clocks_sent, self.tick);
+        header.send_ns = monotonic_ns();
+        let clock = ClockMsg {
+            header,
+            t_s,
+            flags: 0,
+        };
+        self.clock
+            .send_counted(&clock, &mut self.ledger, MessageClass::Clock)?;
+        self.clocks_sent += 1;
+        Ok(())
+    }
+
+    fn step_checks(&mut self, t_s: f64) -> Result<()> {
+        self.apply_updates()?;
+        self.watch_ground(t_s)
+    }
+}
+
+impl PlantLink for AirRealtimeLink {
+    type Error = NetError;
+
+    fn begin_tick(&mut self, tick: u64, t_s: f64) {
+        self.tick = tick;
+        self.ledger.at(t_s);
+        if let Some(start) = self.started_at {
+            let due = self.pace.due(start, tick);
+            let now = Instant::now();
+            if now < due {
+                sleep_until(due);
+            } else {
+                let late = now - due;
+                self.max_lateness_ms = self.max_lateness_ms.max(late.as_secs_f64() * 1e3);
+                if late > self.pace.period() {
+                    self.deadline_misses += 1;
+                }
+            }
+        }
+        if let Err(e) = self.step_checks(t_s) {
+            self.failed.get_or_insert(e);
+        }
+    }
+
+    /// Never waits for the ground host: the updates were applied at the start of the tick.
+    fn sync_coordinator(&mut self, _clock: &ClockMsg) -> Result<u64> {
+        Ok(u64::MAX)
+    }
+
+    fn send_state(&mut self, _state: &StateMsg) -> Result<()> {
+        Ok(())
+    }
+
+    /// Senses every airframe of the shard and runs its vehicle's controller on the reading at
+    /// once (both on this host).
+    fn send_states(&mut self, plant: &mut Plant) -> Result<()> {
+        if let Some(e) = self.failed.take() {
+            return Err(e);
+        }
+        for airframe in 0..plant.vehicles().min(self.vehicles.len()) {
+            let mut state = plant.sense(airframe);
+            let vehicle = &mut self.vehicles[airframe];
+            state.vehicle = vehicle.id();
+            self.ledger
+                .count(MessageClass::SensorActuator, size_of::<StateMsg>());
+            vehicle.on_state_into(&state, &mut self.command);
+            self.ledger
+                .count(MessageClass::SensorActuator, size_of::<CommandMsg>());
+            // The plant checks that a command comes from the airframe it is for, in its own
+            // numbering.
+            self.command.vehicle = airframe as u32;
+            self.command.header.sender = airframe as u32;
+            plant.actuate(&self.command);
+        }
+        Ok(())
+    }
+
+    fn collect_commands(&mut self, _plant: &mut Plant) -> Result<()> {
+        Ok(())
+    }
+}
+
+fn sleep_until(due: Instant) {
+    let now = Instant::now();
+    if due > now {
+        std::thread::sleep(due - now);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pace_maps_ticks_to_wall_time_and_back() {
+        let pace = Pace {
+            dt_s: 1.0,
+            speed: 20.0,
+        };
+        assert_eq!(pace.period(), Duration::from_millis(50));
+        let start = Instant::now();
+        assert_eq!(pace.due(start, 40) - start, Duration::from_secs(2));
+        assert_eq!(
+            pace.tick_at(start, start + Duration::from_millis(2_049)),
+            40
+        );
+        assert_eq!(
+            pace.tick_at(start, start + Duration::from_millis(2_051)),
+            41
+        );
+        let later = start + Duration::from_secs(10);
+        assert_eq!(pace.start_of(later, 100), later - Duration::from_secs(5));
+    }
+
+    #[test]
+    fn latency_summary_counts_ticks_late_and_takes_the_median() {
+        let samples = LatencySamples {
+            wall_ms: vec![3.0, 1.0, 2.0, 40.0],
+            ticks_late: vec![0, 1, 1, -1],
+        };
+        let s = samples.summary();
+        assert_eq!(s.applied, 4);
+        assert_eq!(s.wall_ms_p50, 3.0);
+        assert_eq!(s.wall_ms_max, 40.0);
+        assert_eq!((s.ticks_late_min, s.ticks_late_max), (-1, 1));
+        assert_eq!(s.ticks_late_counts, vec![2, 2]);
+    }
+}

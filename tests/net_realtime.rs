@@ -1,0 +1,553 @@
+//! Fleets across hosts in realtime (`uavbs node --mode realtime`), as real processes: a ground
+//! host and two air hosts of three vehicles each, over Zenoh on TCP — on 127.0.0.1 where no
+//! partition is needed, in network namespaces (`Testbed`) for the partition. Faults are applied
+//! by the fault driver of `uavbs::fleet::net::faults` on the wall clock; the figures asserted
+//! are the hosts' own (node.json, rows.bin), never the wall time of the test.
+mod common;
+
+use std::collections::BTreeMap;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use common::binaries::{stderr, UAVBS};
+use common::process::Guard;
+use uavbs::core::config::Config;
+use uavbs::engine::faults::{FaultRecord, RecoveryCriteria};
+use uavbs::fleet::net::faults::{
+    fault_records, HostControl, HostFault, HostFaultDriver, HostFaultKind, HostsSeen,
+};
+use uavbs::fleet::net::realtime::{RealtimeReport, COORDINATOR_STATE};
+use uavbs::fleet::net::rows::{RowsReader, ROWS_BIN};
+use uavbs::fleet::net::NodeReport;
+use uavbs::fleet::testbed::{Partition, Testbed, TestbedError, TestbedSpec};
+use uavbs::roles::telemetry::TelemetryRow;
+
+/// Generous: three processes on a loaded 2-core machine.
+const PATIENCE: Duration = Duration::from_secs(300);
+/// The link lease the hosts are started with: a silent host is lost after it.
+const LEASE_S: f64 = 2.0;
+/// The hosts, their vehicles.
+const AIR: [(&str, [u32; 3]); 2] = [("air-1", [0, 1, 2]), ("air-2", [3, 4, 5])];
+/// A shorter mission than the paper's (assignment at 60 s, transfer at 200 s, 60 s in area B),
+/// so that a fleet at 20× real time lands in well under a minute.
+const SHORTER: [&str; 2] = ["mission.transfer_at_s=200", "mission.serve_b_duration_s=60"];
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// The scenario with the shorter mission and a deployment of the ground host at `ground`
+/// (ADDR:PORT) and the two air hosts, written to `dir/fleet.toml`.
+fn write_fleet(dir: &Path, ground: &str) -> PathBuf {
+    let mut args = vec!["config", "show"];
+    for s in SHORTER {
+        args.extend(["--set", s]);
+    }
+    let shown = Command::new(UAVBS).args(&args).output().unwrap();
+    assert!(shown.status.success(), "{}", stderr(&shown));
+    let mut toml = String::from_utf8(shown.stdout).unwrap();
+    toml.push_str(&format!(
+        "\n[[deployment.hosts]]\nname = \"ground\"\ncoordinator = true\nlisten = [\"tcp/{ground}\"]\n"
+    ));
+    for (name, vehicles) in AIR {
+        toml.push_str(&format!(
+            "\n[[deployment.hosts]]\nname = \"{name}\"\nvehicles = {vehicles:?}\nconnect = [\"tcp/{ground}\"]\n"
+        ));
+    }
+    let path = dir.join("fleet.toml");
+    std::fs::write(&path, toml).unwrap();
+    path
+}
+
+/// Where the hosts run: plain children on this machine, or inside a testbed's namespaces.
+enum Place<'t> {
+    Loopback,
+    Testbed(&'t Testbed),
+}
+
+/// The node processes of a fleet, each in its own process group; a guard kills what is left.
+struct Fleet<'t> {
+    place: Place<'t>,
+    config: PathBuf,
+    dir: PathBuf,
+    speed: f64,
+    hosts: BTreeMap<String, Guard>,
+    /// The outputs of hosts that have ended (or been killed).
+    ended: BTreeMap<String, Vec<Output>>,
+}
+
+impl<'t> Fleet<'t> {
+    fn start(place: Place<'t>, config: PathBuf, dir: &Path, speed: f64) -> Fleet<'t> {
+        let mut fleet = Fleet {
+            place,
+            config,
+            dir: dir.to_path_buf(),
+            speed,
+            hosts: BTreeMap::new(),
+            ended: BTreeMap::new(),
+        };
+        for name in ["ground", "air-1", "air-2"] {
+            fleet.spawn(name, false);
+        }
+        fleet
+    }
+
+    fn out(&self, host: &str) -> PathBuf {
+        self.dir.join(host)
+    }
+
+    fn spawn(&mut self, host: &str, restarted: bool) {
+        let mut command = match &self.place {
+            Place::Loopback => Command::new(UAVBS),
+            Place::Testbed(t) => {
+                let index = ["ground", "air-1", "air-2"]
+                    .iter()
+                    .position(|h| *h == host)
+                    .unwrap();
+                t.host(index).command(UAVBS)
+            }
+        };
+        let out = self.out(host);
+        let speed = self.speed.to_string();
+        let lease = LEASE_S.to_string();
+        command
+            .args(["node", "--host", host])
+            .arg(&self.config)
+            .arg("--out")
+            .arg(&out)
+            .args(["--mode", "realtime", "--speed", &speed, "--lease", &lease])
+            .args(["--patience", "120"])
+            .env_remove("RUST_LOG")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            // Its own process group: "every process of the host" is one killpg.
+            .process_group(0);
+        if restarted {
+            command.arg("--restarted");
+        }
+        self.hosts
+            .insert(host.to_owned(), Guard::spawn(&mut command));
+    }
+
+    /// Waits for every host still running to end; returns each one's last output.
+    fn wait(mut self) -> BTreeMap<String, Output> {
+        for (name, guard) in std::mem::take(&mut self.hosts) {
+            let output = guard.wait_output(PATIENCE);
+            self.ended.entry(name).or_default().push(output);
+        }
+        std::mem::take(&mut self.ended)
+            .into_iter()
+            .map(|(name, mut outputs)| (name, outputs.pop().unwrap()))
+            .collect()
+    }
+
+    /// Waits until the ground host has started the fleet (its first checkpoint, at tick 0).
+    fn wait_for_start(&self) -> Instant {
+        let state = self.out("ground").join(COORDINATOR_STATE);
+        let deadline = Instant::now() + PATIENCE;
+        while !state.exists() {
+            assert!(Instant::now() < deadline, "the fleet did not start");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        Instant::now()
+    }
+}
+
+impl HostControl for Fleet<'_> {
+    type Error = String;
+
+    fn partition(&mut self, host: &str) -> Result<(), String> {
+        match &self.place {
+            Place::Testbed(t) => t
+                .partition(host_index(host), Partition::Drop)
+                .map_err(|e| e.to_string()),
+            Place::Loopback => Err("no partition on loopback: use a testbed".into()),
+        }
+    }
+
+    fn restore(&mut self, host: &str) -> Result<(), String> {
+        match &self.place {
+            Place::Testbed(t) => t.restore(host_index(host)).map_err(|e| e.to_string()),
+            Place::Loopback => Err("no partition on loopback".into()),
+        }
+    }
+
+    fn kill(&mut self, host: &str) -> Result<(), String> {
+        let guard = self
+            .hosts
+            .remove(host)
+            .ok_or(format!("{host} is not running"))?;
+        // SAFETY: killpg(2) of the process group this test made for the host.
+        unsafe { libc::killpg(guard.pid() as libc::pid_t, libc::SIGKILL) };
+        let output = guard.wait_output(PATIENCE);
+        self.ended.entry(host.to_owned()).or_default().push(output);
+        Ok(())
+    }
+
+    fn restart(&mut self, host: &str) -> Result<(), String> {
+        self.spawn(host, true);
+        Ok(())
+    }
+}
+
+fn host_index(host: &str) -> usize {
+    ["ground", "air-1", "air-2"]
+        .iter()
+        .position(|h| *h == host)
+        .unwrap()
+}
+
+fn report(dir: &Path, host: &str) -> NodeReport {
+    let path = dir.join(host).join("node.json");
+    serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
+}
+
+fn realtime(report: &NodeReport) -> &RealtimeReport {
+    report.realtime.as_ref().expect("a realtime node report")
+}
+
+/// Rows of `hosts` merged by tick (vehicle order within a tick), up to the shortest shard.
+fn merged_rows(dir: &Path, hosts: &[&str]) -> Vec<Vec<TelemetryRow>> {
+    let mut readers: Vec<RowsReader> = hosts
+        .iter()
+        .map(|h| RowsReader::open(&dir.join(h).join(ROWS_BIN)).unwrap())
+        .collect();
+    let mut ticks = Vec::new();
+    let mut rows = Vec::new();
+    'ticks: loop {
+        let mut tick = Vec::new();
+        for reader in &mut readers {
+            rows.clear();
+            if !reader.next_tick(&mut rows).unwrap() {
+                break 'ticks;
+            }
+            tick.extend_from_slice(&rows);
+        }
+        tick.sort_by_key(|r| r.vehicle);
+        ticks.push(tick);
+    }
+    ticks
+}
+
+fn config_of(path: &Path) -> Config {
+    uavbs::fleet::scenario::load_config(Some(path), &[])
+        .unwrap()
+        .config
+}
+
+fn records(
+    driver: &HostFaultDriver,
+    dir: &Path,
+    ground: &NodeReport,
+    air: &[(&str, &NodeReport)],
+    config: &Config,
+) -> Vec<FaultRecord> {
+    let seen = HostsSeen {
+        ground: ground.realtime.as_ref(),
+        air: air.iter().map(|(n, r)| (*n, realtime(r))).collect(),
+    };
+    let names: Vec<&str> = air.iter().map(|(n, _)| *n).collect();
+    let ticks = merged_rows(dir, &names);
+    fault_records(
+        &driver.actions,
+        &seen,
+        &RecoveryCriteria::of(config),
+        ticks.iter().map(|t| t.as_slice()),
+    )
+}
+
+fn ticks_of(config: &Config) -> u64 {
+    uavbs::core::mission::MissionPlan::from_config(config)
+        .unwrap()
+        .ticks
+}
+
+#[test]
+fn realtime_fleet_flies_the_mission_and_measures_update_latency() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write_fleet(dir.path(), &format!("127.0.0.1:{}", free_port()));
+    let plan_ticks = ticks_of(&config_of(&config));
+    let fleet = Fleet::start(Place::Loopback, config.clone(), dir.path(), 40.0);
+    let outputs = fleet.wait();
+    for (name, output) in &outputs {
+        assert!(output.status.success(), "{name}: {}", stderr(output));
+    }
+    let ground = report(dir.path(), "ground");
+    // The paper's three law changes for each of six vehicles, each sent once.
+    assert_eq!(
+        ground
+            .sent
+            .get(uavbs::engine::accounting::messages::MessageClass::Coordination)
+            .count,
+        18
+    );
+    assert!(
+        realtime(&ground).peers.is_empty(),
+        "{:?}",
+        realtime(&ground).peers
+    );
+    // The coordinator never asks where vehicles are: its assignments are in-process ones.
+    let reference = dir.path().join("inproc");
+    let mut args = vec!["run", "--out", reference.to_str().unwrap(), "--no-report"];
+    for s in SHORTER {
+        args.extend(["--set", s]);
+    }
+    let inproc = Command::new(UAVBS).args(&args).output().unwrap();
+    assert!(inproc.status.success(), "{}", stderr(&inproc));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(reference.join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        serde_json::to_value(&ground.assignments).unwrap(),
+        summary["assignments"]
+    );
+    for (name, vehicles) in AIR {
+        let air = report(dir.path(), name);
+        assert_eq!(air.vehicles, vehicles);
+        assert_eq!(air.ticks, plan_ticks, "{name} flew the whole mission");
+        let latency = realtime(&air).update_latency.clone().unwrap();
+        assert_eq!(
+            latency.applied, 9,
+            "{name}: three laws for each of its vehicles"
+        );
+        // An update is applied at the first tick after it arrives: on one machine at 40×
+        // (25 ms a tick), within a tick or two of the coordinator's.
+        assert!(latency.ticks_late_min >= -1, "{latency:?}");
+        assert!(latency.ticks_late_max <= 2, "{latency:?}");
+        assert_eq!(latency.ticks_late_counts.iter().sum::<u64>(), 9);
+        assert!(
+            latency.wall_ms_p50 > 0.0 && latency.wall_ms_p50 < 1000.0,
+            "{latency:?}"
+        );
+        let rows = merged_rows(dir.path(), &[name]);
+        assert_eq!(rows.len() as u64, plan_ticks);
+    }
+}
+
+#[test]
+fn air_host_killed_is_three_vehicles_lost_and_the_survivors_reform() {
+    let dir = tempfile::tempdir().unwrap();
+    let config_path = write_fleet(dir.path(), &format!("127.0.0.1:{}", free_port()));
+    let config = config_of(&config_path);
+    let speed = 20.0;
+    let mut fleet = Fleet::start(Place::Loopback, config_path, dir.path(), speed);
+    let start = fleet.wait_for_start();
+    let schedule = [HostFault {
+        t_s: 120.0,
+        host: "air-2".into(),
+        kind: HostFaultKind::Kill,
+    }];
+    let mut driver = HostFaultDriver::new(&schedule, speed, start);
+    driver.run(&mut fleet, start + PATIENCE);
+    let outputs = fleet.wait();
+    assert!(
+        outputs["ground"].status.success(),
+        "{}",
+        stderr(&outputs["ground"])
+    );
+    assert!(
+        outputs["air-1"].status.success(),
+        "{}",
+        stderr(&outputs["air-1"])
+    );
+    assert!(!outputs["air-2"].status.success());
+    assert!(
+        driver.actions.iter().all(|a| a.failed.is_none()),
+        "{:?}",
+        driver.actions
+    );
+
+    let ground = report(dir.path(), "ground");
+    let peers = &realtime(&ground).peers;
+    assert_eq!(peers.len(), 1, "{peers:?}");
+    assert_eq!(
+        (peers[0].host.as_str(), peers[0].change.as_str()),
+        ("air-2", "lost")
+    );
+    assert_eq!(peers[0].vehicles, [3, 4, 5]);
+    // A killed process's links close at once: seen well within one lease of the kill.
+    let tick = peers[0].tick as f64 * config.control.dt_s;
+    assert!(
+        tick >= 119.0 && tick <= 120.0 + (LEASE_S + 5.0) * speed,
+        "{tick}"
+    );
+    // The assignment of the start, and the re-form of the three survivors.
+    assert_eq!(ground.assignments.len(), 2, "{:?}", ground.assignments);
+    let reform = &ground.assignments[1];
+    let mut survivors: Vec<usize> = reform.pairs.iter().map(|p| p[0]).collect();
+    survivors.sort();
+    assert_eq!(survivors, [0, 1, 2]);
+    assert_eq!(reform.slots.len(), 3, "a triangle of the survivors");
+
+    let air = report(dir.path(), "air-1");
+    assert_eq!(air.ticks, ticks_of(&config), "air-1 flew the whole mission");
+    let latency = realtime(&air).update_latency.clone().unwrap();
+    // Start, assignment, re-form and transfer: four laws for each survivor.
+    assert_eq!(latency.applied, 12, "{latency:?}");
+
+    let killed = report_or_none(dir.path(), "air-2");
+    assert!(killed.is_none(), "a killed host writes no node.json");
+    let faults = records(&driver, dir.path(), &ground, &[("air-1", &air)], &config);
+    assert_eq!(faults.len(), 1);
+    let f = &faults[0];
+    assert_eq!(
+        (f.kind.as_str(), f.target.as_str(), f.t_s),
+        ("kill_host", "host", 120.0)
+    );
+    let detected = f.detected_after_ms.expect("detected");
+    assert!(
+        detected >= 0.0 && detected <= (LEASE_S + 5.0) * 1e3,
+        "{detected}"
+    );
+    println!("host killed: {f:?}");
+}
+
+fn report_or_none(dir: &Path, host: &str) -> Option<NodeReport> {
+    let text = std::fs::read_to_string(dir.join(host).join("node.json")).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+#[test]
+fn ground_host_killed_the_air_hosts_fly_on_and_a_restarted_one_takes_them_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let config_path = write_fleet(dir.path(), &format!("127.0.0.1:{}", free_port()));
+    let config = config_of(&config_path);
+    let speed = 20.0;
+    let mut fleet = Fleet::start(Place::Loopback, config_path, dir.path(), speed);
+    let start = fleet.wait_for_start();
+    let schedule = [
+        HostFault {
+            t_s: 100.0,
+            host: "ground".into(),
+            kind: HostFaultKind::Kill,
+        },
+        HostFault {
+            t_s: 140.0,
+            host: "ground".into(),
+            kind: HostFaultKind::Restart,
+        },
+    ];
+    let mut driver = HostFaultDriver::new(&schedule, speed, start);
+    driver.run(&mut fleet, start + PATIENCE);
+    let outputs = fleet.wait();
+    for (name, output) in &outputs {
+        assert!(output.status.success(), "{name}: {}", stderr(output));
+    }
+    let ground = report(dir.path(), "ground");
+    let rt = realtime(&ground);
+    assert!(rt.restarted);
+    let first = rt.first_tick as f64 * config.control.dt_s;
+    assert!((140.0..=140.0 + 30.0 * speed).contains(&first), "{first}");
+    // The start's assignment came from the checkpoint; nobody was lost.
+    assert_eq!(ground.assignments.len(), 1);
+    assert!(rt.peers.is_empty(), "{:?}", rt.peers);
+    let mut air_reports = Vec::new();
+    for (name, _) in AIR {
+        let air = report(dir.path(), name);
+        assert_eq!(air.ticks, ticks_of(&config), "{name} flew on");
+        let peers = &realtime(&air).peers;
+        let changes: Vec<&str> = peers.iter().map(|p| p.change.as_str()).collect();
+        assert_eq!(changes, ["lost", "joined"], "{peers:?}");
+        // Start and assignment before the kill; every law again from the restarted host
+        // (ignored: already flown); the transfer.
+        let latency = realtime(&air).update_latency.clone().unwrap();
+        assert_eq!(latency.applied, 12, "{name}: {latency:?}");
+        assert!(air.rejected_updates == 0, "{}", air.rejected_updates);
+        air_reports.push((name, air));
+    }
+    let air: Vec<(&str, &NodeReport)> = air_reports.iter().map(|(n, r)| (*n, r)).collect();
+    let faults = records(&driver, dir.path(), &ground, &air, &config);
+    assert_eq!(faults.len(), 2);
+    for f in &faults {
+        let detected = f.detected_after_ms.expect("detected");
+        assert!(detected >= 0.0 && detected <= 60_000.0, "{f:?}");
+        println!("ground fault: {f:?}");
+    }
+}
+
+#[test]
+fn air_host_partitioned_keeps_flying_and_is_taken_back_after_restore() {
+    let testbed = match Testbed::new(&TestbedSpec::uniform(3, Default::default())) {
+        Ok(t) => t,
+        Err(TestbedError::Unavailable { why })
+            if std::env::var_os("UAVBS_REQUIRE_TESTBED").is_none() =>
+        {
+            eprintln!("SKIP: {why}");
+            return;
+        }
+        Err(e) => panic!("{e}"),
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let ground = format!("{}:7447", testbed.host(0).address);
+    let config_path = write_fleet(dir.path(), &ground);
+    let config = config_of(&config_path);
+    // 30 s simulated at 5× is 6 s of silence: well past the 2 s lease.
+    let speed = 5.0;
+    let mut fleet = Fleet::start(Place::Testbed(&testbed), config_path, dir.path(), speed);
+    let start = fleet.wait_for_start();
+    let schedule = [HostFault {
+        t_s: 100.0,
+        host: "air-2".into(),
+        kind: HostFaultKind::Partition { duration_s: 30.0 },
+    }];
+    let mut driver = HostFaultDriver::new(&schedule, speed, start);
+    driver.run(&mut fleet, start + PATIENCE);
+    let outputs = fleet.wait();
+    for (name, output) in &outputs {
+        assert!(output.status.success(), "{name}: {}", stderr(output));
+    }
+    assert!(
+        driver.actions.iter().all(|a| a.failed.is_none()),
+        "{:?}",
+        driver.actions
+    );
+    let ground_report = report(dir.path(), "ground");
+    let peers = &realtime(&ground_report).peers;
+    let changes: Vec<(&str, &str)> = peers
+        .iter()
+        .map(|p| (p.host.as_str(), p.change.as_str()))
+        .collect();
+    assert_eq!(
+        changes,
+        [("air-2", "lost"), ("air-2", "joined")],
+        "{peers:?}"
+    );
+    let lost_s = peers[0].t_s;
+    let back_s = peers[1].t_s;
+    // Lost after about a lease of silence, back after the restore (and a reconnection).
+    assert!(lost_s > 100.0 && lost_s < 130.0, "{lost_s}");
+    assert!(back_s >= 130.0, "{back_s}");
+    // Start, the re-form of the three left, the re-form with air-2 back.
+    assert_eq!(
+        ground_report.assignments.len(),
+        3,
+        "{:?}",
+        ground_report.assignments
+    );
+    assert_eq!(ground_report.assignments[1].pairs.len(), 3);
+    assert_eq!(ground_report.assignments[2].pairs.len(), 6);
+    let mut air = Vec::new();
+    for (name, _) in AIR {
+        let r = report(dir.path(), name);
+        assert_eq!(r.ticks, ticks_of(&config), "{name} flew the whole mission");
+        air.push((name, r));
+    }
+    let air_refs: Vec<(&str, &NodeReport)> = air.iter().map(|(n, r)| (*n, r)).collect();
+    let faults = records(&driver, dir.path(), &ground_report, &air_refs, &config);
+    assert_eq!(faults.len(), 1);
+    let f = &faults[0];
+    assert_eq!((f.kind.as_str(), f.t_s), ("partition", 100.0));
+    let detected = f.detected_after_ms.expect("detected");
+    // One lease of silence, give or take a keep-alive period and the scheduling of two busy
+    // cores.
+    assert!(detected >= 0.5 * LEASE_S * 1e3, "{detected}");
+    assert!(detected <= 2.0 * LEASE_S * 1e3 + 2000.0, "{detected}");
+    assert!(f.detail.contains("taken back"), "{}", f.detail);
+    println!("partition: {f:?}");
+}
