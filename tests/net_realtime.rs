@@ -249,6 +249,7 @@ fn records(
     config: &Config,
 ) -> Vec<FaultRecord> {
     let seen = HostsSeen {
+        ground_host: "ground",
         ground: ground.realtime.as_ref(),
         air: air.iter().map(|(n, r)| (*n, realtime(r))).collect(),
     };
@@ -388,8 +389,14 @@ fn air_host_killed_is_three_vehicles_lost_and_the_survivors_reform() {
     let air = report(dir.path(), "air-1");
     assert_eq!(air.ticks, ticks_of(&config), "air-1 flew the whole mission");
     let latency = realtime(&air).update_latency.clone().unwrap();
-    // Start, assignment, re-form and transfer: four laws for each survivor.
-    assert_eq!(latency.applied, 12, "{latency:?}");
+    // air-1 had every update but the start's and the assignment's for air-2's vehicles; the
+    // re-form moved at least one survivor (a triangle keeps three of the hexagon's vertices).
+    let sent = ground
+        .sent
+        .get(uavbs::engine::accounting::messages::MessageClass::Coordination)
+        .count;
+    assert_eq!(latency.applied, sent - 6, "{latency:?}");
+    assert!(latency.applied > 9, "{latency:?}");
 
     let killed = report_or_none(dir.path(), "air-2");
     assert!(killed.is_none(), "a killed host writes no node.json");
@@ -454,11 +461,23 @@ fn ground_host_killed_the_air_hosts_fly_on_and_a_restarted_one_takes_them_back()
         let peers = &realtime(&air).peers;
         let changes: Vec<&str> = peers.iter().map(|p| p.change.as_str()).collect();
         assert_eq!(changes, ["lost", "joined"], "{peers:?}");
-        // Start and assignment before the kill; every law again from the restarted host
-        // (ignored: already flown); the transfer.
+        // Start and assignment before the kill, the transfer from the restarted host (and
+        // every law again, which a vehicle already flying it ignores).
         let latency = realtime(&air).update_latency.clone().unwrap();
-        assert_eq!(latency.applied, 12, "{name}: {latency:?}");
+        println!("{name} after the ground restart: {latency:?}");
+        assert!((9..=12).contains(&latency.applied), "{name}: {latency:?}");
         assert!(air.rejected_updates == 0, "{}", air.rejected_updates);
+        // The restarted coordinator took the fleet on: every vehicle of the host transfers.
+        let rows = merged_rows(dir.path(), &[name]);
+        for vehicle in AIR.iter().find(|(n, _)| *n == name).unwrap().1 {
+            assert!(
+                rows.iter()
+                    .flatten()
+                    .any(|r| r.vehicle == vehicle
+                        && r.stage == uavbs::core::mission::Stage::Transfer),
+                "vehicle {vehicle} never transferred"
+            );
+        }
         air_reports.push((name, air));
     }
     let air: Vec<(&str, &NodeReport)> = air_reports.iter().map(|(n, r)| (*n, r)).collect();

@@ -41,6 +41,10 @@ use crate::roles::vehicle::Vehicle;
 const START_CHANNEL: &str = "start";
 /// Messages a receiver buffers.
 const BUFFER: usize = 1024;
+/// How long a restarted ground host waits for the air hosts' tokens after the first clock:
+/// longer than Zenoh's longest reconnection period (4 s), since each air host reconnects on
+/// its own schedule.
+const REJOIN_GRACE: Duration = Duration::from_secs(10);
 /// How often a waiting host looks at the liveliness tokens again.
 const POLL: Duration = Duration::from_millis(10);
 
@@ -237,8 +241,8 @@ impl GroundRealtime {
         let mut tick = first_tick;
         while tick < ticks {
             sleep_until(self.pace.due(start, tick));
-            self.out.clear();
-            let changed_fleet = self.apply_peer_changes(coordinator, tick);
+            // What the restart's view of the fleet issued is sent at the first tick.
+            let changed_fleet = self.apply_peer_changes(coordinator, tick) || !self.out.is_empty();
             for shard in &mut self.shards {
                 // Clocks of shards that saw this host come back: only a restart needs them.
                 while shard.clock.try_recv_stamped()?.is_some() {}
@@ -253,6 +257,7 @@ impl GroundRealtime {
                 on_change(coordinator);
             }
             self.send_updates(tick)?;
+            self.out.clear();
             // Never behind the wall clock: a slow tick skips the ones whose time has passed.
             let now_due = self.pace.tick_at(start, Instant::now());
             tick = (tick + 1).max(now_due.min(ticks));
@@ -363,27 +368,29 @@ impl GroundRealtime {
         Ok(start)
     }
 
-    /// A restarted ground host: the first air host's clock gives the mission's tick (the
-    /// shards send theirs when they see this host's token); air hosts not alive by then are
-    /// lost. Returns the instant of tick 0 on this host's clock and the tick to continue at.
+    /// A restarted ground host: the air hosts send their clocks when they see this host's
+    /// token, and the first gives the mission's tick. The air hosts whose tokens are not up
+    /// within [`REJOIN_GRACE`] after it are lost (they went while this host was down; a token's
+    /// return takes them back), and those the checkpoint had lost but whose tokens are up are
+    /// taken back. Returns the instant of tick 0 on this host's clock and the tick to continue
+    /// at.
     fn rejoin_fleet(
         &mut self,
         coordinator: &mut Coordinator,
         patience: Duration,
     ) -> Result<(Instant, u64)> {
         let deadline = Instant::now() + patience;
-        let clock = loop {
-            let mut heard = None;
+        let (at, tick) = loop {
+            let mut first = None;
             for shard in &mut self.shards {
-                if let Some(stamped) = shard.clock.try_recv_stamped()? {
+                while let Some(stamped) = shard.clock.try_recv_stamped()? {
                     if stamped.value.header.sender == PLANT_ID {
-                        heard = Some(stamped.value);
-                        break;
+                        first.get_or_insert((Instant::now(), stamped.value.header.tick));
                     }
                 }
             }
-            if let Some(clock) = heard {
-                break clock;
+            if let Some(first) = first {
+                break first;
             }
             if Instant::now() >= deadline {
                 return Err(NetError::Timeout {
@@ -394,33 +401,52 @@ impl GroundRealtime {
             }
             std::thread::sleep(POLL);
         };
-        let tick = clock.header.tick;
-        let start = self.pace.start_of(Instant::now(), tick);
-        self.watch.poll();
-        for shard in &mut self.shards {
-            shard.lost = shard
-                .shard
-                .vehicles
+        let start = self.pace.start_of(at, tick);
+        let grace = Instant::now() + REJOIN_GRACE;
+        loop {
+            // Events are dropped here: `alive` is what the fleet is, and later events change it.
+            self.watch.poll();
+            let all_up = self
+                .shards
                 .iter()
-                .all(|&v| coordinator.is_lost(v as usize));
+                .all(|s| self.watch.alive().contains(&s.shard.name));
+            if all_up || Instant::now() >= grace {
+                break;
+            }
+            std::thread::sleep(POLL);
         }
-        // Air hosts that went while this host was down.
-        let alive = self.watch.alive().clone();
-        for index in 0..self.shards.len() {
-            let shard = &mut self.shards[index];
-            if !shard.lost && !alive.contains(&shard.shard.name) {
-                shard.lost = true;
-                let vehicles: Vec<usize> =
-                    shard.shard.vehicles.iter().map(|&v| v as usize).collect();
-                coordinator.vehicles_lost(tick, &vehicles, &mut self.out);
-                self.peers.push(PeerRecord {
-                    host: shard.shard.name.clone(),
-                    change: "lost".into(),
-                    tick,
-                    t_s: tick as f64 * self.pace.dt_s,
-                    at_ns: monotonic_ns(),
-                    vehicles: shard.shard.vehicles.clone(),
-                });
+        let t_s = tick as f64 * self.pace.dt_s;
+        for shard in &mut self.shards {
+            let vehicles: Vec<usize> = shard.shard.vehicles.iter().map(|&v| v as usize).collect();
+            let was_lost = vehicles.iter().all(|&v| coordinator.is_lost(v));
+            let up = self.watch.alive().contains(&shard.shard.name);
+            shard.lost = !up;
+            let change = match (was_lost, up) {
+                (false, false) => {
+                    coordinator.vehicles_lost(tick, &vehicles, &mut self.out);
+                    "lost"
+                }
+                (true, true) => {
+                    coordinator.vehicles_rejoined(tick, &vehicles, &mut self.out);
+                    "joined"
+                }
+                _ => continue,
+            };
+            self.peers.push(PeerRecord {
+                host: shard.shard.name.clone(),
+                change: change.into(),
+                tick,
+                t_s,
+                at_ns: monotonic_ns(),
+                vehicles: shard.shard.vehicles.clone(),
+            });
+        }
+        // The laws issued again at the first tick must find their receivers.
+        for shard in self.shards.iter().filter(|s| !s.lost) {
+            for &vehicle in &shard.shard.vehicles {
+                if let Some(Some(sender)) = self.updates.get(vehicle as usize) {
+                    sender.wait_for_receivers(REJOIN_GRACE)?;
+                }
             }
         }
         Ok((start, tick))
@@ -443,6 +469,8 @@ pub struct AirRealtimeLink {
     started_at: Option<Instant>,
     tick: u64,
     samples: LatencySamples,
+    /// The ground host came back and has not had this shard's clock yet.
+    owe_clock: bool,
     /// A send that failed in `begin_tick` (which cannot fail), reported at the next step.
     failed: Option<NetError>,
     /// What this host sent: its clocks (to a returning ground host), states and commands.
@@ -483,6 +511,7 @@ impl AirRealtimeLink {
             started_at: None,
             tick: 0,
             samples: LatencySamples::default(),
+            owe_clock: false,
             failed: None,
             ledger: Ledger::default(),
             deadline_misses: 0,
@@ -566,9 +595,12 @@ impl AirRealtimeLink {
                 at_ns: monotonic_ns(),
                 vehicles: Vec::new(),
             });
-            if event.change == PeerChange::Joined {
-                self.send_clock(t_s)?;
-            }
+            self.owe_clock = event.change == PeerChange::Joined;
+        }
+        // Its token comes before its receivers: the clock waits until one listens.
+        if self.owe_clock && self.clock.has_receivers()? {
+            self.owe_clock = false;
+            self.send_clock(t_s)?;
         }
         Ok(())
     }

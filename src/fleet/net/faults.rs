@@ -175,6 +175,8 @@ impl HostFaultDriver {
 
 /// What the hosts saw, for [`fault_records`].
 pub struct HostsSeen<'a> {
+    /// The ground host's name (the host of the coordinator).
+    pub ground_host: &'a str,
     /// The ground host's realtime report (its view of the air hosts); for a ground host killed
     /// and restarted, the restarted one's.
     pub ground: Option<&'a RealtimeReport>,
@@ -200,11 +202,7 @@ pub fn fault_records<'r>(
         if action.action == HostActionKind::Restore {
             continue;
         }
-        let ground_host = seen.air.is_empty()
-            || seen
-                .air
-                .iter()
-                .all(|(name, _)| *name != action.host.as_str());
+        let ground_host = action.host == seen.ground_host;
         let (observed, what) = match (action.action, ground_host) {
             (HostActionKind::Restart, _) => (
                 first_seen(
@@ -431,6 +429,7 @@ mod tests {
         };
         let air = RealtimeReport::default();
         let seen = HostsSeen {
+            ground_host: "ground",
             ground: Some(&ground),
             air: vec![("air-1", &air)],
         };
