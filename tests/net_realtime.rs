@@ -421,7 +421,6 @@ fn report_or_none(dir: &Path, host: &str) -> Option<NodeReport> {
 }
 
 #[test]
-#[ignore = "known defect: the restarted ground host re-forms twice (2 assignments beyond the checkpoint's 1); the air hosts do fly on"]
 fn ground_host_killed_the_air_hosts_fly_on_and_a_restarted_one_takes_them_back() {
     let dir = tempfile::tempdir().unwrap();
     let config_path = write_fleet(dir.path(), &format!("127.0.0.1:{}", free_port()));

@@ -32,7 +32,8 @@ use crate::roles::coordinator::Coordinator;
 use crate::roles::inbox::{Inbox, Rejections};
 use crate::roles::lockstep::PlantLink;
 use crate::roles::messages::{
-    ClockMsg, CommandMsg, Header, StateMsg, VirtualPointMsg, COORDINATOR_ID, PLANT_ID,
+    ClockMsg, CommandMsg, Header, StateMsg, VirtualPointMsg, COORDINATOR_ID, FLAG_END_OF_RUN,
+    PLANT_ID,
 };
 use crate::roles::plant::Plant;
 use crate::roles::vehicle::Vehicle;
@@ -163,6 +164,9 @@ struct ShardState {
     shard: Shard,
     clock: NetReceiver<ClockMsg>,
     lost: bool,
+    /// Its last clock said it flew the whole mission: its token going is its end, not a loss
+    /// (a restarted ground host trails the shards, so they may end first).
+    finished: bool,
 }
 
 /// The ground host's realtime loop around the coordinator.
@@ -202,6 +206,7 @@ impl GroundRealtime {
                 shard: shard.clone(),
                 clock: session.receiver(&clock_channel(&shard.name), BUFFER)?,
                 lost: false,
+                finished: false,
             });
         }
         Ok(Self {
@@ -242,11 +247,7 @@ impl GroundRealtime {
         while tick < ticks {
             sleep_until(self.pace.due(start, tick));
             // What the restart's view of the fleet issued is sent at the first tick.
-            let changed_fleet = self.apply_peer_changes(coordinator, tick) || !self.out.is_empty();
-            for shard in &mut self.shards {
-                // Clocks of shards that saw this host come back: only a restart needs them.
-                while shard.clock.try_recv_stamped()?.is_some() {}
-            }
+            let changed_fleet = self.apply_peer_changes(coordinator, tick)? || !self.out.is_empty();
             if tick >= next || changed_fleet {
                 next = coordinator.on_clock(tick, &mut self.out);
             }
@@ -267,10 +268,22 @@ impl GroundRealtime {
 
     /// Air hosts' liveliness changes since the last tick, applied to the coordinator; returns
     /// whether any changed the fleet.
-    fn apply_peer_changes(&mut self, coordinator: &mut Coordinator, tick: u64) -> bool {
+    fn apply_peer_changes(&mut self, coordinator: &mut Coordinator, tick: u64) -> Result<bool> {
         let t_s = tick as f64 * self.pace.dt_s;
         let mut changed = false;
-        for event in self.watch.poll() {
+        // Tokens first, then clocks: a shard's last clock is queued before its token goes,
+        // so a token seen gone finds the clock that explains it.
+        let events = self.watch.poll();
+        for shard in &mut self.shards {
+            // Other clocks come from shards that saw this host come back: only a restart
+            // needs them.
+            while let Some(stamped) = shard.clock.try_recv_stamped()? {
+                if stamped.value.flags & u64::from(FLAG_END_OF_RUN) != 0 {
+                    shard.finished = true;
+                }
+            }
+        }
+        for event in events {
             let Some(shard) = self.shards.iter_mut().find(|s| s.shard.name == event.role) else {
                 continue;
             };
@@ -279,6 +292,10 @@ impl GroundRealtime {
                 continue;
             }
             shard.lost = lost;
+            if lost && shard.finished {
+                tracing::info!(host = %event.role, tick, "air host ended its flight");
+                continue;
+            }
             changed = true;
             let vehicles: Vec<usize> = shard.shard.vehicles.iter().map(|&v| v as usize).collect();
             match lost {
@@ -295,7 +312,7 @@ impl GroundRealtime {
                 vehicles: shard.shard.vehicles.clone(),
             });
         }
-        changed
+        Ok(changed)
     }
 
     fn send_updates(&mut self, tick: u64) -> Result<()> {
@@ -405,7 +422,9 @@ impl GroundRealtime {
         let grace = Instant::now() + REJOIN_GRACE;
         loop {
             // Events are dropped here: `alive` is what the fleet is, and later events change it.
-            self.watch.poll();
+            for event in self.watch.poll() {
+                tracing::debug!(role = %event.role, change = change_name(event.change), "token while taking the fleet back");
+            }
             let all_up = self
                 .shards
                 .iter()
@@ -416,6 +435,7 @@ impl GroundRealtime {
             std::thread::sleep(POLL);
         }
         let t_s = tick as f64 * self.pace.dt_s;
+        tracing::info!(alive = ?self.watch.alive(), tick, "fleet taken back");
         for shard in &mut self.shards {
             let vehicles: Vec<usize> = shard.shard.vehicles.iter().map(|&v| v as usize).collect();
             let was_lost = vehicles.iter().all(|&v| coordinator.is_lost(v));
@@ -605,14 +625,23 @@ impl AirRealtimeLink {
         Ok(())
     }
 
+    /// Tells the ground host, if one listens, that this shard flew the whole mission, so that
+    /// its token going at its exit is not a loss. Called once, after the last tick.
+    pub fn finish(&mut self, t_s: f64) -> Result<()> {
+        if self.clock.has_receivers()? {
+            self.send_clock_flagged(t_s, u64::from(FLAG_END_OF_RUN))?;
+        }
+        Ok(())
+    }
+
     fn send_clock(&mut self, t_s: f64) -> Result<()> {
+        self.send_clock_flagged(t_s, 0)
+    }
+
+    fn send_clock_flagged(&mut self, t_s: f64, flags: u64) -> Result<()> {
         let mut header = Header::new(PLANT_ID, self.clocks_sent, self.tick);
         header.send_ns = monotonic_ns();
-        let clock = ClockMsg {
-            header,
-            t_s,
-            flags: 0,
-        };
+        let clock = ClockMsg { header, t_s, flags };
         self.clock
             .send_counted(&clock, &mut self.ledger, MessageClass::Clock)?;
         self.clocks_sent += 1;

@@ -184,6 +184,7 @@ fn fly_air(
     let plant = &mut shard.plant;
     run_lockstep(plant, &mut link, &mut sink, plan.ticks, |_| true)
         .map_err(|e| NodeError::Lockstep(e.to_string()))?;
+    link.finish(plan.ticks as f64 * plan.dt_s)?;
     sink.finish()?;
     report.loop_wall_time_s = started.elapsed().as_secs_f64();
     report.sent = link.ledger.clone();
