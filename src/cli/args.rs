@@ -192,12 +192,18 @@ pub struct RunArgs {
     /// has none, at the Zenoh link (summary.json `testbed` says which).
     #[arg(long = "link", value_name = "[HOST:]SPEC")]
     pub links: Vec<String>,
-    /// ipc engine: lockstep (deterministic, as fast as possible) or realtime (wall-clock paced).
+    /// ipc and net engines: lockstep (deterministic, as fast as possible) or realtime
+    /// (wall-clock paced; the net engine applies `[[faults.hosts]]` in realtime only).
     #[arg(long, value_enum, default_value_t = ModeArg::Lockstep)]
     pub mode: ModeArg,
-    /// ipc engine, realtime mode: speed factor over real time, 0.01 to 10000.
+    /// Realtime mode: speed factor over real time, 0.01 to 10000.
     #[arg(long, default_value_t = 1.0, value_parser = speed_factor)]
     pub speed: f64,
+    /// net engine, realtime mode: seconds of silence after which a host is lost to the others
+    /// (Zenoh's link lease; default 10). A partition shorter than this in wall time goes
+    /// unnoticed.
+    #[arg(long, value_name = "SECONDS", value_parser = super::parsers::positive_seconds)]
+    pub lease: Option<f64>,
     /// ipc engine: wait for messages on events (default) or by busy-polling (spin).
     #[arg(long, value_enum, default_value_t = WaitArg::Event)]
     pub wait: WaitArg,
@@ -516,16 +522,24 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
             if let Err(e) = crate::core::testbed::LinkSpecs::parse(&a.links) {
                 return Err(CliError::Usage(e.to_string()));
             }
+            if a.lease.is_some()
+                && !(matches!(a.engine, Engine::Net) && matches!(a.mode, ModeArg::Realtime))
+            {
+                return Err(CliError::Usage(
+                    "--lease sets how soon the hosts of --engine net --mode realtime see one another lost: add both, or drop --lease".into(),
+                ));
+            }
             let engine = match a.engine {
-                Engine::Net if !matches!(a.mode, ModeArg::Lockstep) => {
-                    return Err(CliError::Usage(
-                        "--engine net flies in lockstep only for now: drop --mode realtime".into(),
-                    ))
-                }
                 Engine::Net => super::run::EngineChoice::Net {
                     air_hosts: a.hosts.map(|k| k as usize),
                     test_hosts: a.net_hosts == NetHostsArg::Netns,
                     links: a.links,
+                    realtime: matches!(a.mode, ModeArg::Realtime).then(|| {
+                        crate::fleet::net::launcher::RealtimeLaunch {
+                            speed: a.speed,
+                            lease: a.lease.map(std::time::Duration::from_secs_f64),
+                        }
+                    }),
                 },
                 Engine::Inproc => super::run::EngineChoice::InProcess,
                 Engine::Ipc => super::run::EngineChoice::Processes {

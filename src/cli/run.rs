@@ -22,7 +22,7 @@ pub enum EngineChoice {
         mode: TimeMode,
         wait: WaitMode,
     },
-    /// One `uavbs node` process per host over Zenoh on this machine, in lockstep.
+    /// One `uavbs node` process per host over Zenoh on this machine, in lockstep or realtime.
     Net {
         /// Air hosts of the deployment made when the configuration has none.
         air_hosts: Option<usize>,
@@ -31,6 +31,8 @@ pub enum EngineChoice {
         test_hosts: bool,
         /// `--link` values.
         links: Vec<String>,
+        /// None: lockstep; Some: realtime, with `[[faults.hosts]]` applied.
+        realtime: Option<crate::fleet::net::launcher::RealtimeLaunch>,
     },
 }
 
@@ -309,11 +311,12 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
             air_hosts,
             test_hosts,
             ref links,
+            realtime,
         } => {
-            crate::fleet::net::node::check_supported(&config)?;
             let options = NetLaunchOptions {
                 air_hosts,
                 links: links.clone(),
+                realtime,
                 ..NetLaunchOptions::default()
             };
             // The test hosts live as long as this starter: removed when it drops, whether

@@ -166,6 +166,10 @@ pub struct FaultsConfig {
     pub recovery_error_m: f64,
     /// The faults, in any order (`[[faults.events]]` tables).
     pub events: Vec<FaultEvent>,
+    /// Faults of whole hosts of a fleet across hosts (`[[faults.hosts]]`, `--engine net
+    /// --mode realtime` only), in any order: see [`crate::core::host_faults`].
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub hosts: Vec<crate::core::host_faults::HostFault>,
 }
 
 impl Default for FaultsConfig {
@@ -175,6 +179,7 @@ impl Default for FaultsConfig {
             failsafe_radius_m: 150.0,
             recovery_error_m: 30.0,
             events: Vec::new(),
+            hosts: Vec::new(),
         }
     }
 }
@@ -246,8 +251,9 @@ impl FaultsConfig {
         UpdateFaults { windows, seed }
     }
 
+    /// No process, message or host fault.
     pub fn is_empty(&self) -> bool {
-        self.events.is_empty()
+        self.events.is_empty() && self.hosts.is_empty()
     }
 }
 

@@ -11,6 +11,7 @@ pub mod formation;
 pub mod geodesy;
 pub mod geometry;
 pub mod guidance;
+pub mod host_faults;
 pub mod link;
 pub mod mission;
 pub mod path;

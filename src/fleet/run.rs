@@ -235,6 +235,16 @@ pub fn run_inprocess(config: &Config, run_dir: &Path) -> Result<Summary, RunErro
     run_inprocess_threads(config, run_dir, 1)
 }
 
+/// Host faults fail whole machines of a fleet across hosts: an engine on one host has none.
+pub fn refuse_host_faults(config: &Config, engine: &str) -> Result<(), RunError> {
+    match config.faults.hosts.len() {
+        0 => Ok(()),
+        n => Err(RunError::Runtime(format!(
+            "faults.hosts: {n} host faults, which --engine {engine} cannot apply (it runs on one host): fly with --engine net --mode realtime, or remove [[faults.hosts]]"
+        ))),
+    }
+}
+
 /// [`run_inprocess`] with the vehicles' control steps on `threads` threads; the results are
 /// the same for every thread count.
 pub fn run_inprocess_threads(
@@ -242,6 +252,7 @@ pub fn run_inprocess_threads(
     run_dir: &Path,
     threads: usize,
 ) -> Result<Summary, RunError> {
+    refuse_host_faults(config, "inproc")?;
     prepare_run_dir(config, run_dir)?;
     let started = Instant::now();
     let recorder = Recorder::with_output(run_dir, epsilon_of(config), config.output)
@@ -377,6 +388,7 @@ impl InProcessEngine {
 /// Flies `config` in this process with its `[faults]` schedule and writes the run directory
 /// (summary.json is written at the start with `completed: false`, and again at the end).
 pub fn run_inprocess_with_faults(config: &Config, run_dir: &Path) -> Result<Summary, RunError> {
+    refuse_host_faults(config, "inproc")?;
     prepare_run_dir(config, run_dir)?;
     let started = Instant::now();
     let fleet = Fleet::build(config)?;

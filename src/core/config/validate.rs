@@ -102,6 +102,12 @@ pub(super) fn check(config: &Config) -> Problems {
         ));
     }
     config.faults.check("faults", vehicles, c.dt_s, &mut p);
+    crate::core::host_faults::check_host_faults(
+        "faults.hosts",
+        &config.faults.hosts,
+        config.deployment.as_ref(),
+        &mut p,
+    );
     config.links.check("links", &mut p);
     if let Some(deployment) = &config.deployment {
         deployment.check("deployment", vehicles, &mut p);

@@ -11,28 +11,7 @@ use crate::roles::telemetry::TelemetryRow;
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
-/// What happens to a host.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case", tag = "kind")]
-pub enum HostFaultKind {
-    /// Every packet of the host dropped, both ways, for `duration_s` simulated seconds.
-    Partition { duration_s: f64 },
-    /// Every process of the host killed (SIGKILL to its process group).
-    Kill,
-    /// A killed host started again (the ground host resumes from its checkpoint).
-    Restart,
-}
-
-/// One scheduled host fault.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct HostFault {
-    /// Simulated time, from the fleet's start.
-    pub t_s: f64,
-    /// The host's `[[deployment.hosts]]` name.
-    pub host: String,
-    #[serde(flatten)]
-    pub kind: HostFaultKind,
-}
+pub use crate::core::host_faults::{HostFault, HostFaultKind};
 
 /// What the driver does to hosts: the seam to whatever owns their processes and links.
 pub trait HostControl {

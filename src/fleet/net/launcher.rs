@@ -18,15 +18,19 @@
 //! The merge feeds the shards' rows, tick by tick in vehicle order, into the same
 //! [`Recorder`] the other engines write through, so telemetry.csv and summary.json are the
 //! same contract (engine `net`); the messages are every host's ledger merged.
-use super::node::{check_supported, DEFAULT_PATIENCE};
+use super::faults::{fault_records, HostAction, HostControl, HostFaultDriver, HostsSeen};
+use super::node::{check_supported, NodeMode, DEFAULT_PATIENCE};
+use super::realtime::{RealtimeOptions, COORDINATOR_STATE};
 use super::rows::{RowsReader, ROWS_BIN};
 use super::{NodeReport, NODE_JSON};
-use crate::core::config::Config;
+use crate::core::config::{Config, Problems};
 use crate::core::deployment::{Deployment, Host};
+use crate::core::host_faults::{check_host_faults, HostFaultKind};
 use crate::core::mission::MissionPlan;
 use crate::core::testbed::TestbedReport;
 use crate::engine::accounting::latency::LatencyRecorder;
 use crate::engine::accounting::messages::Ledger;
+use crate::engine::faults::RecoveryCriteria;
 use crate::fleet::processes::launcher::role_bin_dir;
 use crate::fleet::run::{
     assemble_summary, io_error, prepare_run_dir, write_summary, RunError, RunFigures,
@@ -35,6 +39,8 @@ use crate::output::run_dir::Recorder;
 use crate::output::summary::{Rejected, Summary};
 use crate::roles::lockstep::TickSink;
 use crate::roles::setup::epsilon_of;
+use crate::roles::telemetry::TelemetryRow;
+use std::collections::BTreeSet;
 use std::ffi::OsString;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -81,7 +87,20 @@ pub trait HostStarter {
     fn testbed(&self) -> Option<TestbedReport> {
         None
     }
+    /// Whether [`partition`](Self::partition) can cut a host off.
+    fn can_partition(&self) -> bool {
+        false
+    }
+    /// Drops every packet of host `index` of the deployment, both ways (`cut`), or carries
+    /// them again.
+    fn partition(&self, index: usize, cut: bool) -> Result<(), String> {
+        let _ = (index, cut);
+        Err(PARTITION_NEEDS_TEST_HOSTS.into())
+    }
 }
+
+const PARTITION_NEEDS_TEST_HOSTS: &str =
+    "a partition needs test hosts in network namespaces: drop --net-hosts loopback (as root), or the partition from [[faults.hosts]]";
 
 /// Every host a child process of the launcher, over TCP on 127.0.0.1. A deployment the
 /// launcher made gets a free port, picked anew whenever the ground host finds it taken.
@@ -140,6 +159,31 @@ pub struct NetLaunchOptions {
     pub program: Option<PathBuf>,
     /// `--link` values, after the configuration's `deployment.links`.
     pub links: Vec<String>,
+    /// None: lockstep. Some: every host paced by its wall clock, and `[[faults.hosts]]`
+    /// applied on it.
+    pub realtime: Option<RealtimeLaunch>,
+}
+
+/// How the hosts of a realtime run fly.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RealtimeLaunch {
+    /// Simulated seconds per wall-clock second.
+    pub speed: f64,
+    /// Zenoh's link lease of every host: a host silent that long is lost to the others
+    /// (None: Zenoh's 10 s).
+    pub lease: Option<Duration>,
+}
+
+impl NetLaunchOptions {
+    fn node_mode(&self) -> NodeMode {
+        match self.realtime {
+            None => NodeMode::Lockstep,
+            Some(r) => NodeMode::Realtime(RealtimeOptions {
+                speed: r.speed,
+                restarted: false,
+            }),
+        }
+    }
 }
 
 impl Default for NetLaunchOptions {
@@ -149,6 +193,7 @@ impl Default for NetLaunchOptions {
             patience: DEFAULT_PATIENCE,
             program: None,
             links: Vec::new(),
+            realtime: None,
         }
     }
 }
@@ -207,7 +252,7 @@ pub fn run_net(
     options: &NetLaunchOptions,
     starter: &dyn HostStarter,
 ) -> Result<NetRun, RunError> {
-    check_supported(config).map_err(|e| RunError::Runtime(e.to_string()))?;
+    check_supported(config, options.node_mode()).map_err(|e| RunError::Runtime(e.to_string()))?;
     let plan = MissionPlan::from_config(config)?;
     let mut config = config.clone();
     let placement = match (&config.deployment, options.air_hosts) {
@@ -236,6 +281,7 @@ pub fn run_net(
             }
         }
     };
+    check_faults_placeable(&config, &placement.deployment, starter)?;
     let program = match &options.program {
         Some(p) => p.clone(),
         None => role_bin_dir(None)?.join("uavbs"),
@@ -250,7 +296,7 @@ pub fn run_net(
     let started = Instant::now();
     let run_id = crate::engine::ipc::new_run_id();
     let mut rebinds = 0;
-    let deployment = loop {
+    let (deployment, flown) = loop {
         let deployment = starter.deployment(&placement)?;
         config.deployment = Some(deployment.clone());
         prepare_run_dir(&config, run_dir)?;
@@ -261,8 +307,8 @@ pub fn run_net(
             run_id: &run_id,
             options,
         };
-        match launch.fly(&deployment) {
-            Ok(()) => break deployment,
+        match launch.fly(&deployment, &config) {
+            Ok(flown) => break (deployment, flown),
             Err(Launched::Taken(why)) if rebinds < MAX_REBINDS => {
                 tracing::warn!(%why, "the ground host's port was taken: starting the hosts again on another");
                 rebinds += 1;
@@ -273,7 +319,7 @@ pub fn run_net(
             Err(Launched::Failed(e)) => return Err(e),
         }
     };
-    let mut summary = merge_hosts(&config, &plan, &deployment, run_dir)?;
+    let mut summary = merge_hosts(&config, &plan, &deployment, run_dir, &flown, options)?;
     summary.testbed = starter.testbed();
     write_summary(run_dir, &summary)?;
     Ok(NetRun {
@@ -335,26 +381,43 @@ struct Launch<'a> {
 }
 
 impl Launch<'_> {
-    /// Starts the listening hosts, waits until each listens, starts the others, and waits
-    /// until all have exited.
-    fn fly(&self, deployment: &Deployment) -> Result<(), Launched> {
+    /// Starts the listening hosts, waits until each listens, starts the others, applies the
+    /// host faults (realtime) and waits until all have exited.
+    fn fly(&self, deployment: &Deployment, config: &Config) -> Result<Flown, Launched> {
         let (listening, connecting): (Vec<&Host>, Vec<&Host>) =
             deployment.hosts.iter().partition(|h| !h.listen.is_empty());
         let mut processes = Vec::with_capacity(deployment.hosts.len());
         for host in &listening {
-            processes.push(self.spawn(host)?);
+            processes.push(self.spawn(host, false)?);
         }
         for (process, host) in processes.iter_mut().zip(&listening) {
             wait_until_listening(process, host, self.options.patience)?;
         }
         for host in &connecting {
-            processes.push(self.spawn(host)?);
+            processes.push(self.spawn(host, false)?);
         }
-        wait_for_hosts(&mut processes)?;
-        Ok(())
+        let mut hosts = LaunchedHosts {
+            launch: self,
+            deployment,
+            processes,
+            killed: BTreeSet::new(),
+        };
+        let faults = &config.faults.hosts;
+        let mut driver = match (self.options.realtime, faults.is_empty()) {
+            (Some(realtime), false) => {
+                let start = hosts.wait_for_fleet_start()?;
+                Some(HostFaultDriver::new(faults, realtime.speed, start))
+            }
+            _ => None,
+        };
+        hosts.wait_all(driver.as_mut())?;
+        Ok(Flown {
+            actions: driver.map(|d| d.actions).unwrap_or_default(),
+            killed: hosts.killed,
+        })
     }
 
-    fn spawn(&self, host: &Host) -> Result<HostProcess, RunError> {
+    fn spawn(&self, host: &Host, restarted: bool) -> Result<HostProcess, RunError> {
         spawn_host(
             self.starter,
             host,
@@ -362,8 +425,184 @@ impl Launch<'_> {
             self.run_dir,
             self.run_id,
             self.options,
+            restarted,
         )
     }
+}
+
+/// What the hosts' flight did beyond their own output: the host faults applied, and the hosts
+/// killed and not started again (whose output ends where they died).
+#[derive(Debug, Default)]
+struct Flown {
+    actions: Vec<HostAction>,
+    killed: BTreeSet<String>,
+}
+
+/// The processes of one start of the hosts, and what the fault driver did to them.
+struct LaunchedHosts<'a> {
+    launch: &'a Launch<'a>,
+    deployment: &'a Deployment,
+    processes: Vec<HostProcess>,
+    /// Hosts killed by the driver and not restarted: their exit is no failure.
+    killed: BTreeSet<String>,
+}
+
+impl LaunchedHosts<'_> {
+    /// Waits until the ground host has started the fleet (its first checkpoint, written at
+    /// tick 0 before the start announcement goes out), so that the fault schedule's times
+    /// count from the same instant as the hosts' ticks.
+    fn wait_for_fleet_start(&mut self) -> Result<Instant, RunError> {
+        let ground = self
+            .deployment
+            .ground()
+            .map(|g| g.name.clone())
+            .ok_or_else(|| RunError::Runtime("the deployment has no ground host".into()))?;
+        let checkpoint = host_dir(self.launch.run_dir, &ground).join(COORDINATOR_STATE);
+        let patience = self.launch.options.patience;
+        let deadline = Instant::now() + patience;
+        while !checkpoint.exists() {
+            interrupted()?;
+            self.fail_on_exit()?;
+            if Instant::now() >= deadline {
+                return Err(RunError::Runtime(format!(
+                    "the ground host did not start the fleet within {:.0} s (no {}); see {}",
+                    patience.as_secs_f64(),
+                    checkpoint.display(),
+                    self.launch.run_dir.join("logs").display()
+                )));
+            }
+            std::thread::sleep(POLL_INTERVAL);
+        }
+        Ok(Instant::now())
+    }
+
+    /// A host that ended while the others fly, and was not killed on purpose, fails the run.
+    fn fail_on_exit(&mut self) -> Result<(), RunError> {
+        for i in 0..self.processes.len() {
+            let process = &mut self.processes[i];
+            if self.killed.contains(&process.host) {
+                continue;
+            }
+            if let Some(status) = process.poll() {
+                if !status.success() {
+                    let failed = host_failure(process, status);
+                    self.kill_all();
+                    return Err(failed);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn kill_all(&mut self) {
+        for process in &mut self.processes {
+            process.kill();
+        }
+    }
+
+    /// Waits until every host has exited, taking the driver's actions as they fall due; the
+    /// first host that fails ends the others and is reported with the end of its log. Each
+    /// host bounds its own waits by its patience, so this ends.
+    fn wait_all(&mut self, mut driver: Option<&mut HostFaultDriver>) -> Result<(), RunError> {
+        loop {
+            if let Err(stopped) = interrupted() {
+                self.kill_all();
+                return Err(stopped);
+            }
+            if let Some(driver) = driver.as_deref_mut() {
+                driver.apply_due(self);
+            }
+            self.fail_on_exit()?;
+            let mut running = 0;
+            for process in &mut self.processes {
+                running += usize::from(process.poll().is_none());
+            }
+            // Actions still due once every host has ended have nothing left to act on.
+            if running == 0 {
+                return Ok(());
+            }
+            std::thread::sleep(POLL_INTERVAL);
+        }
+    }
+
+    fn process_of(&mut self, host: &str) -> Result<&mut HostProcess, String> {
+        self.processes
+            .iter_mut()
+            .find(|p| p.host == host)
+            .ok_or_else(|| format!("no host {host:?} in this run"))
+    }
+
+    fn index_of(&self, host: &str) -> Result<usize, String> {
+        self.deployment
+            .hosts
+            .iter()
+            .position(|h| h.name == host)
+            .ok_or_else(|| format!("no host {host:?} in this run"))
+    }
+}
+
+impl HostControl for LaunchedHosts<'_> {
+    type Error = String;
+
+    fn partition(&mut self, host: &str) -> Result<(), String> {
+        let index = self.index_of(host)?;
+        self.launch.starter.partition(index, true)
+    }
+
+    fn restore(&mut self, host: &str) -> Result<(), String> {
+        let index = self.index_of(host)?;
+        self.launch.starter.partition(index, false)
+    }
+
+    fn kill(&mut self, host: &str) -> Result<(), String> {
+        let process = self.process_of(host)?;
+        if let Some(status) = process.poll() {
+            return Err(format!("host {host} had already ended ({status})"));
+        }
+        process.kill();
+        self.killed.insert(host.to_owned());
+        Ok(())
+    }
+
+    fn restart(&mut self, host: &str) -> Result<(), String> {
+        if !self.killed.contains(host) {
+            return Err(format!("host {host} is not killed: nothing to restart"));
+        }
+        let entry = self
+            .deployment
+            .hosts
+            .iter()
+            .find(|h| h.name == host)
+            .ok_or_else(|| format!("no host {host:?} in this run"))?;
+        let process = self.launch.spawn(entry, true).map_err(|e| e.to_string())?;
+        *self.process_of(host)? = process;
+        self.killed.remove(host);
+        Ok(())
+    }
+}
+
+/// Refuses host faults this run cannot apply, before any host starts: faults of hosts the
+/// deployment lacks, a restart of an air host, a partition without test hosts, and any host
+/// fault in lockstep (`check_supported`).
+fn check_faults_placeable(
+    config: &Config,
+    deployment: &Deployment,
+    starter: &dyn HostStarter,
+) -> Result<(), RunError> {
+    let faults = &config.faults.hosts;
+    let mut problems = Problems::default();
+    check_host_faults("faults.hosts", faults, Some(deployment), &mut problems);
+    let errors: Vec<String> = problems.errors().map(|p| p.to_string()).collect();
+    if !errors.is_empty() {
+        return Err(RunError::Runtime(errors.join("; ")));
+    }
+    let partitions = faults
+        .iter()
+        .any(|f| matches!(f.kind, HostFaultKind::Partition { .. }));
+    if partitions && !starter.can_partition() {
+        return Err(RunError::Runtime(PARTITION_NEEDS_TEST_HOSTS.into()));
+    }
+    Ok(())
 }
 
 /// Waits until `process` (host `host`) holds a listening socket on each of its TCP listen
@@ -467,13 +706,21 @@ fn spawn_host(
     run_dir: &Path,
     run_id: &str,
     options: &NetLaunchOptions,
+    restarted: bool,
 ) -> Result<HostProcess, RunError> {
     let logs = run_dir.join("logs");
     std::fs::create_dir_all(&logs).map_err(io_error(&logs))?;
     let log_path = logs.join(format!("{}.log", host.name));
-    let log = std::fs::File::create(&log_path).map_err(io_error(&log_path))?;
+    // A restarted host's log follows its predecessor's.
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(restarted)
+        .write(true)
+        .truncate(!restarted)
+        .open(&log_path)
+        .map_err(io_error(&log_path))?;
     let err = log.try_clone().map_err(io_error(&log_path))?;
-    let args: Vec<OsString> = vec![
+    let mut args: Vec<OsString> = vec![
         "node".into(),
         "--host".into(),
         host.name.clone().into(),
@@ -485,6 +732,16 @@ fn spawn_host(
         "--patience".into(),
         options.patience.as_secs_f64().to_string().into(),
     ];
+    if let Some(realtime) = options.realtime {
+        args.extend(["--mode".into(), "realtime".into()]);
+        args.extend(["--speed".into(), realtime.speed.to_string().into()]);
+        if let Some(lease) = realtime.lease {
+            args.extend(["--lease".into(), lease.as_secs_f64().to_string().into()]);
+        }
+        if restarted {
+            args.push("--restarted".into());
+        }
+    }
     let mut command = starter.command(host, program, &args);
     command
         .stdin(Stdio::null())
@@ -507,37 +764,6 @@ fn spawn_host(
         status: None,
         log: log_path,
     })
-}
-
-/// Waits until every host has exited; the first that fails ends the others and is reported
-/// with the end of its log. Each host bounds its own waits by its patience, so this ends.
-fn wait_for_hosts(processes: &mut [HostProcess]) -> Result<(), RunError> {
-    loop {
-        if let Err(stopped) = interrupted() {
-            for process in processes.iter_mut() {
-                process.kill();
-            }
-            return Err(stopped);
-        }
-        let mut running = 0;
-        for process in processes.iter_mut() {
-            match process.poll() {
-                None => running += 1,
-                Some(status) if status.success() => {}
-                Some(status) => {
-                    let failed = host_failure(process, status);
-                    for other in processes.iter_mut() {
-                        other.kill();
-                    }
-                    return Err(failed);
-                }
-            }
-        }
-        if running == 0 {
-            return Ok(());
-        }
-        std::thread::sleep(POLL_INTERVAL);
-    }
 }
 
 fn host_failure(process: &HostProcess, status: ExitStatus) -> RunError {
@@ -568,48 +794,69 @@ fn read_report(run_dir: &Path, host: &str) -> Result<NodeReport, RunError> {
 }
 
 /// The run's summary from the hosts' output: their rows into telemetry.csv through the
-/// recorder, tick by tick in vehicle order, and their ledgers, figures and assignments.
+/// recorder, tick by tick in vehicle order, and their ledgers, figures and assignments. A host
+/// killed and not started again has no `node.json`, and its rows end where it died: its
+/// vehicles leave telemetry.csv there, their energy and distance are not known (0), and what
+/// it sent is not counted.
 fn merge_hosts(
     config: &Config,
     plan: &MissionPlan,
     deployment: &Deployment,
     run_dir: &Path,
+    flown: &Flown,
+    options: &NetLaunchOptions,
 ) -> Result<Summary, RunError> {
-    let reports = deployment
-        .hosts
-        .iter()
-        .map(|h| read_report(run_dir, &h.name))
-        .collect::<Result<Vec<_>, _>>()?;
+    let mut reports = Vec::new();
+    for host in &deployment.hosts {
+        match read_report(run_dir, &host.name) {
+            Ok(report) => reports.push(report),
+            Err(_) if flown.killed.contains(&host.name) => {}
+            Err(e) => return Err(e),
+        }
+    }
     let mut shards = Vec::new();
-    for report in reports.iter().filter(|r| !r.vehicles.is_empty()) {
-        let path = host_dir(run_dir, &report.host).join(ROWS_BIN);
-        shards.push(RowsReader::open(&path).map_err(io_error(&path))?);
+    for host in deployment.hosts.iter().filter(|h| !h.vehicles.is_empty()) {
+        let path = host_dir(run_dir, &host.name).join(ROWS_BIN);
+        let killed = flown.killed.contains(&host.name);
+        match RowsReader::open(&path) {
+            Ok(reader) => shards.push(ShardRows {
+                host: &host.name,
+                reader,
+                killed,
+                ended: false,
+            }),
+            Err(_) if killed => {}
+            Err(e) => return Err(io_error(&path)(e)),
+        }
     }
     let mut recorder = Recorder::with_output(run_dir, epsilon_of(config), config.output)
         .map_err(io_error(run_dir))?;
+    // The merged ticks, kept only to time the host faults' recovery.
+    let mut kept: Vec<Vec<TelemetryRow>> = Vec::new();
+    let keep = !flown.actions.is_empty();
     let mut rows = Vec::with_capacity(plan.vehicles);
     loop {
         rows.clear();
         let mut with_tick = 0;
-        for shard in &mut shards {
-            let more = shard
-                .next_tick(&mut rows)
-                .map_err(|e| RunError::Runtime(format!("merging the shards' rows: {e}")))?;
-            with_tick += usize::from(more);
+        for shard in shards.iter_mut().filter(|s| !s.ended) {
+            with_tick += usize::from(shard.next_tick(&mut rows)?);
         }
         if with_tick == 0 {
             break;
         }
-        if with_tick != shards.len() || rows.len() != plan.vehicles {
+        if let Some(shard) = shards.iter().find(|s| s.ended && !s.killed) {
             return Err(RunError::Runtime(format!(
-                "the shards' rows.bin end at different ticks (after {} ticks): a host was cut short; see logs/",
-                recorder.ticks_recorded
+                "host {}'s rows.bin ends after {} ticks while other hosts flew on: it was cut short; see logs/",
+                shard.host, recorder.ticks_recorded
             )));
         }
         rows.sort_by_key(|r| r.vehicle);
         recorder
             .on_tick(&rows)
             .map_err(|e| RunError::Runtime(e.to_string()))?;
+        if keep {
+            kept.push(rows.clone());
+        }
     }
     let mut sent = Ledger::default();
     let (mut energy_j, mut distance_m) = (vec![0.0; plan.vehicles], vec![0.0; plan.vehicles]);
@@ -636,9 +883,12 @@ fn merge_hosts(
         plan,
         RunFigures {
             engine: "net",
-            mode: "lockstep",
-            // As the ipc engine's: the flight (the slowest host's lockstep loop), not the
-            // processes' start.
+            mode: match options.realtime {
+                None => "lockstep",
+                Some(_) => "realtime",
+            },
+            // As the ipc engine's: the flight (the slowest host's loop), not the processes'
+            // start.
             wall_time_s: loop_wall_time_s,
             completed: recorder.ticks_recorded == plan.ticks,
             recorder: &recorder,
@@ -654,7 +904,63 @@ fn merge_hosts(
         },
     );
     summary.latency_histogram_ns = latency.histogram();
+    if keep {
+        let ground_host = deployment.ground().map_or("", |g| g.name.as_str());
+        let ground = reports
+            .iter()
+            .find(|r| r.coordinator)
+            .and_then(|r| r.realtime.as_ref());
+        let air = reports
+            .iter()
+            .filter(|r| !r.coordinator)
+            .filter_map(|r| r.realtime.as_ref().map(|rt| (r.host.as_str(), rt)))
+            .collect();
+        let seen = HostsSeen {
+            ground_host,
+            ground,
+            air,
+        };
+        summary.faults = fault_records(
+            &flown.actions,
+            &seen,
+            &RecoveryCriteria::of(config),
+            kept.iter().map(|t| t.as_slice()),
+        );
+    }
     Ok(summary)
+}
+
+/// One air host's rows.bin in the merge.
+struct ShardRows<'a> {
+    host: &'a str,
+    reader: RowsReader,
+    /// Killed by the fault driver: its file may end in the middle of a tick.
+    killed: bool,
+    ended: bool,
+}
+
+impl ShardRows<'_> {
+    /// Appends the shard's next tick to `rows`; false (and nothing appended) once it ended.
+    fn next_tick(&mut self, rows: &mut Vec<TelemetryRow>) -> Result<bool, RunError> {
+        let before = rows.len();
+        match self.reader.next_tick(rows) {
+            Ok(true) => Ok(true),
+            Ok(false) => {
+                self.ended = true;
+                Ok(false)
+            }
+            // A host killed while writing leaves part of a tick.
+            Err(e) if self.killed && e.kind() == std::io::ErrorKind::UnexpectedEof => {
+                rows.truncate(before);
+                self.ended = true;
+                Ok(false)
+            }
+            Err(e) => Err(RunError::Runtime(format!(
+                "merging host {}'s rows: {e}",
+                self.host
+            ))),
+        }
+    }
 }
 
 #[cfg(test)]

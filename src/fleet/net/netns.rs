@@ -13,7 +13,7 @@ use super::launcher::{HostStarter, Placement};
 use crate::core::deployment::{Deployment, Host};
 use crate::core::testbed::{ConditionKind, LinkSpecs, Mechanism, TestbedReport};
 use crate::fleet::run::RunError;
-use crate::fleet::testbed::{OnSignal, Testbed, TestbedError, TestbedSpec};
+use crate::fleet::testbed::{OnSignal, Partition, Testbed, TestbedError, TestbedSpec};
 use std::ffi::OsString;
 use std::net::Ipv4Addr;
 use std::path::Path;
@@ -90,6 +90,24 @@ impl HostStarter for TestHosts {
 
     fn testbed(&self) -> Option<TestbedReport> {
         self.lock().as_ref().map(|t| t.report().clone())
+    }
+
+    fn can_partition(&self) -> bool {
+        true
+    }
+
+    /// The host's link drops everything (`Partition::Drop`: nftables in its namespace), or
+    /// carries again.
+    fn partition(&self, index: usize, cut: bool) -> Result<(), String> {
+        let testbed = self.lock();
+        let testbed = testbed
+            .as_ref()
+            .ok_or_else(|| "the test hosts are not made yet".to_string())?;
+        let done = match cut {
+            true => testbed.partition(index, Partition::Drop),
+            false => testbed.restore(index),
+        };
+        done.map_err(|e| e.to_string())
     }
 }
 

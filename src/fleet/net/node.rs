@@ -61,15 +61,23 @@ pub fn default_run_id(config: &Config) -> String {
     format!("net-{hash:016x}")
 }
 
-/// What the hosts of a deployment can fly, checked before any host opens its session: every
-/// strategy flies (peer states cross hosts in lockstep), but a fault schedule and a radio
-/// model are refused, each by its key.
-pub fn check_supported(config: &Config) -> Result<(), NodeError> {
-    if !config.faults.is_empty() {
+/// What the hosts of a deployment can fly in `mode`, checked before any host opens its
+/// session: every strategy flies (peer states cross hosts in lockstep), host faults in
+/// realtime (the launcher applies them; a host ignores them), but process and update faults
+/// and a radio model are refused, each by its key.
+pub fn check_supported(config: &Config, mode: NodeMode) -> Result<(), NodeError> {
+    if !config.faults.events.is_empty() {
         return Err(NodeError::Unsupported {
             key: "faults.events",
-            value: "a fault schedule".into(),
-            fix: "faults are not injected across hosts yet: remove [[faults.events]], or fly it with --engine inproc or ipc",
+            value: format!("{} process or update faults", config.faults.events.len()),
+            fix: "they are not injected across hosts: remove [[faults.events]] (whole hosts fail with [[faults.hosts]] in realtime), or fly it with --engine inproc or ipc",
+        });
+    }
+    if !config.faults.hosts.is_empty() && mode == NodeMode::Lockstep {
+        return Err(NodeError::Unsupported {
+            key: "faults.hosts",
+            value: format!("{} host faults", config.faults.hosts.len()),
+            fix: "a host killed or cut off cannot answer a lockstep sync: add --mode realtime, or remove [[faults.hosts]]",
         });
     }
     if !config.links.is_ideal() {
@@ -114,7 +122,7 @@ pub fn run_node(config: &Config, options: &NodeOptions) -> Result<NodeReport, No
             name: host.name.clone(),
         });
     }
-    check_supported(config)?;
+    check_supported(config, options.mode)?;
     let out = &options.out;
     std::fs::create_dir_all(out).map_err(io_error(out))?;
     let run_id = options

@@ -196,6 +196,7 @@ pub fn run_ipc(
     run_dir: &Path,
     options: &LaunchOptions,
 ) -> Result<Summary, RunError> {
+    crate::fleet::run::refuse_host_faults(config, "ipc")?;
     if let Some(why) = config.links.process_engine_problem(&config.strategy) {
         return Err(RunError::Runtime(why));
     }
