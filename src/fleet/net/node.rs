@@ -339,6 +339,9 @@ pub(super) struct ShardSink {
     ids: Vec<u32>,
     every: crate::core::config::OutputConfig,
     ticks: u64,
+    /// Write every tick out as it ends, so that a host killed in flight leaves its rows up
+    /// to its last tick (realtime, where a tick's write is nothing beside its period).
+    flush_each_tick: bool,
 }
 
 impl ShardSink {
@@ -353,7 +356,16 @@ impl ShardSink {
             ids,
             every: config.output,
             ticks: 0,
+            flush_each_tick: false,
         })
+    }
+
+    /// Every tick written out as it ends.
+    pub(super) fn flushing_each_tick(self) -> Self {
+        Self {
+            flush_each_tick: true,
+            ..self
+        }
     }
 
     pub(super) fn finish(self) -> Result<(), NodeError> {
@@ -383,6 +395,13 @@ impl TickSink for ShardSink {
                 };
                 self.csv.write(&row).map_err(io_error(&self.csv_path))?;
             }
+        }
+        if self.flush_each_tick {
+            self.rows.flush().map_err(|source| NodeError::Io {
+                path: self.csv_path.with_file_name(ROWS_BIN),
+                source,
+            })?;
+            self.csv.flush().map_err(io_error(&self.csv_path))?;
         }
         self.ticks += 1;
         Ok(())

@@ -179,7 +179,7 @@ fn fly_air(
     let mut shard = FleetShard::build(config, &host.vehicles)?;
     let vehicles = std::mem::take(&mut shard.vehicles);
     let mut link = AirRealtimeLink::new(session, &host.name, ground, vehicles, pace)?;
-    let mut sink = ShardSink::create(out, host.vehicles.clone(), config)?;
+    let mut sink = ShardSink::create(out, host.vehicles.clone(), config)?.flushing_each_tick();
     let started = link.wait_for_start(patience)?;
     let plant = &mut shard.plant;
     run_lockstep(plant, &mut link, &mut sink, plan.ticks, |_| true)

@@ -110,6 +110,11 @@ impl RowsWriter {
         })
     }
 
+    /// Writes out the rows buffered so far.
+    pub fn flush(&mut self) -> io::Result<()> {
+        self.out.flush()
+    }
+
     pub fn finish(mut self) -> io::Result<()> {
         self.out.flush()
     }
