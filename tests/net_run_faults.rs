@@ -126,19 +126,11 @@ fn an_air_host_killed_in_the_run_is_lost_its_vehicles_leave_and_the_rest_reform(
     // air-2's vehicles leave telemetry.csv where their host died; air-1's fly to the end.
     let last = last_t_s(&out);
     let end = s["sim_time_s"].as_f64().unwrap();
-    for v in 0..3 {
-        assert!(
-            (last[v] - end).abs() < 1.5,
-            "vehicle {v} ends at {}",
-            last[v]
-        );
-    }
-    for v in 3..6 {
-        assert!(
-            (119.0..=122.0).contains(&last[v]),
-            "vehicle {v} ends at {}",
-            last[v]
-        );
+    for (v, &t) in last.iter().enumerate() {
+        match v {
+            0..=2 => assert!((t - end).abs() < 1.5, "vehicle {v} ends at {t}"),
+            _ => assert!((119.0..=122.0).contains(&t), "vehicle {v} ends at {t}"),
+        }
     }
 }
 

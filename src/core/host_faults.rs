@@ -189,7 +189,7 @@ mod tests {
 
     #[test]
     fn host_faults_parse_from_toml_with_their_kind_tag() {
-        #[derive(Deserialize)]
+        #[derive(Debug, Deserialize)]
         struct Table {
             hosts: Vec<HostFault>,
         }
