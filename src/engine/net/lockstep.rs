@@ -62,7 +62,7 @@ pub(super) fn update_channel(vehicle: u32) -> String {
 }
 
 /// The channel of the peer states shard `shard`'s vehicles send off their host.
-fn peer_channel(shard: &str) -> String {
+pub(super) fn peer_channel(shard: &str) -> String {
     format!("peers/{shard}")
 }
 

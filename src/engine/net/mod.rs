@@ -24,7 +24,8 @@
 //!   shard's clock at the coordinator's ticks, its acknowledgement and the updates cross.
 //! - **Realtime across hosts**: [`GroundRealtime`] and [`AirRealtimeLink`] pace each host to
 //!   its own wall clock from one start announcement; liveliness tokens make a lost air host
-//!   lost vehicles for the coordinator (module `realtime`).
+//!   lost vehicles for the coordinator; under the tight virtual structure the shards' position
+//!   reports go to the ground host every tick (module `realtime`).
 //!
 //! Zenoh runs its own threads; the channel ends here are plain blocking calls, so the roles'
 //! loops stay synchronous.
@@ -40,5 +41,8 @@ pub use channel::{NetReceiver, NetReceiverStats, NetSender, NetSenderStats};
 pub use error::{NetError, Result};
 pub use liveness::{PeerChange, PeerEvent, PeerWatch};
 pub use lockstep::{AirLink, GroundLink, PeerFrame, PeerRoutes, Shard};
-pub use realtime::{AirRealtimeLink, GroundRealtime, GroundStart, Pace, PeerRecord, UpdateLatency};
+pub use realtime::{
+    AirRealtimeLink, GroundRealtime, GroundStart, OneWayLatency, Pace, PeerRecord, ReceivedByClass,
+    ReceivedCounts, UpdateLatency, ARRIVAL_POLL,
+};
 pub use session::{NetEndpoints, NetMode, NetSession};

@@ -17,22 +17,32 @@
 //!   coordinator's tick in the header to the shard's). A shard that loses the ground host keeps
 //!   flying the laws it holds; when the ground host's token is back it sends its clock, from
 //!   which a restarted coordinator takes up the mission's time.
+//! - **Peer states** (the tight virtual structure): every air host sends its vehicles' position
+//!   reports to the ground host every tick on its `peers/{shard}` channel
+//!   ([`PeerFrame::State`]); the coordinator takes, at each of its ticks, every report that
+//!   arrived before it (the latest of each vehicle wins), and answers every vehicle every tick
+//!   as loose coupling's updates go. Vehicle-to-vehicle strategies are refused in realtime
+//!   (`fleet::net::realtime`).
+//! - **Arrivals**: while a host sleeps until its next tick it keeps taking in what arrives
+//!   (every [`ARRIVAL_POLL`]), so the one-way latency of each message is measured at its
+//!   arrival, not at the tick that uses it; what arrived is applied at the next tick.
+use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use super::channel::{NetReceiver, NetSender};
+use super::channel::{NetReceiver, NetReceiverStats, NetSender};
 use super::error::{NetError, Result};
 use super::liveness::{PeerChange, PeerWatch};
-use super::lockstep::{clock_channel, update_channel, Shard};
+use super::lockstep::{clock_channel, peer_channel, update_channel, PeerFrame, Shard};
 use super::session::NetSession;
 use crate::engine::accounting::messages::{Ledger, MessageClass};
-use crate::engine::ipc::monotonic_ns;
+use crate::engine::ipc::{monotonic_ns, Stamped};
 use crate::roles::coordinator::Coordinator;
 use crate::roles::inbox::{Inbox, Rejections};
 use crate::roles::lockstep::PlantLink;
 use crate::roles::messages::{
-    ClockMsg, CommandMsg, Header, StateMsg, VirtualPointMsg, COORDINATOR_ID, PLANT_ID,
+    ClockMsg, CommandMsg, Header, PeerStateMsg, StateMsg, VirtualPointMsg, COORDINATOR_ID, PLANT_ID,
 };
 use crate::roles::plant::Plant;
 use crate::roles::vehicle::Vehicle;
@@ -47,6 +57,9 @@ const BUFFER: usize = 1024;
 const REJOIN_GRACE: Duration = Duration::from_secs(10);
 /// How often a waiting host looks at the liveliness tokens again.
 const POLL: Duration = Duration::from_millis(10);
+/// How often a host sleeping until its next tick takes in what arrived: the resolution of
+/// the measured one-way latency.
+pub const ARRIVAL_POLL: Duration = Duration::from_millis(1);
 
 /// Simulated time against the wall clock: tick k is due `k · dt_s / speed` after the start.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -118,12 +131,89 @@ pub struct UpdateLatency {
     pub ticks_late_max: i64,
     /// How many updates arrived 0, 1, 2, ... ticks late (negative ones count as 0).
     pub ticks_late_counts: Vec<u64>,
+    /// Wall time from the frame's send stamp to its arrival at this host (the one-way
+    /// latency, a simulated link delay and any queueing included).
+    #[serde(default)]
+    pub one_way: OneWayLatency,
+}
+
+/// One-way wall latency of a stream of messages, from the sender's stamp to the arrival
+/// (CLOCK_MONOTONIC of two hosts: meaningful where they share a machine), to within
+/// [`ARRIVAL_POLL`] and the scheduling of a sleeping host.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct OneWayLatency {
+    pub messages: u64,
+    pub p50_ms: f64,
+    pub p99_ms: f64,
+    pub max_ms: f64,
+}
+
+impl OneWayLatency {
+    fn of(samples_ms: &[f64]) -> Self {
+        let mut sorted = samples_ms.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        let at = |q: f64| {
+            let index = ((sorted.len() as f64 * q) as usize).min(sorted.len().saturating_sub(1));
+            sorted.get(index).copied().unwrap_or(0.0)
+        };
+        OneWayLatency {
+            messages: sorted.len() as u64,
+            p50_ms: at(0.5),
+            p99_ms: at(0.99),
+            max_ms: sorted.last().copied().unwrap_or(0.0),
+        }
+    }
+}
+
+/// What a host's receivers of one message class took in: `lost` counts the gaps in each
+/// sender's sequence numbers between frames that arrived (so a run's losses can be set
+/// against what the senders sent).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ReceivedCounts {
+    pub received: u64,
+    pub lost: u64,
+    pub wire_bytes: u64,
+    /// Frames refused before use (bad magic, format, length, an old sequence number).
+    pub rejected: u64,
+}
+
+/// [`ReceivedCounts`] by message class name (`coordination`, `clock`).
+pub type ReceivedByClass = BTreeMap<String, ReceivedCounts>;
+
+fn add_received(into: &mut ReceivedByClass, class: MessageClass, stats: &NetReceiverStats) {
+    let counts = into.entry(class.name().to_owned()).or_default();
+    counts.received += stats.received;
+    counts.lost += stats.lost;
+    counts.wire_bytes += stats.wire_bytes;
+    counts.rejected += stats.rejected.total();
+}
+
+/// A message taken in while its host slept, until the tick that applies it.
+struct Arrived<T> {
+    stamped: Stamped<T>,
+    one_way_ms: f64,
+}
+
+/// Takes in everything `receiver` has handed on so far, stamping its one-way latency.
+fn take_arrivals<T: super::wire::Portable>(
+    receiver: &mut NetReceiver<T>,
+    into: &mut Vec<Arrived<T>>,
+) -> Result<()> {
+    while let Some(stamped) = receiver.try_recv_stamped()? {
+        let one_way_ms = monotonic_ns().saturating_sub(stamped.sent_at_ns) as f64 / 1e6;
+        into.push(Arrived {
+            stamped,
+            one_way_ms,
+        });
+    }
+    Ok(())
 }
 
 #[derive(Debug, Default)]
 struct LatencySamples {
     wall_ms: Vec<f64>,
     ticks_late: Vec<i64>,
+    one_way_ms: Vec<f64>,
 }
 
 impl LatencySamples {
@@ -145,6 +235,7 @@ impl LatencySamples {
             ticks_late_min: self.ticks_late.iter().copied().min().unwrap_or(0),
             ticks_late_max: self.ticks_late.iter().copied().max().unwrap_or(0),
             ticks_late_counts: counts,
+            one_way: OneWayLatency::of(&self.one_way_ms),
         }
     }
 }
@@ -162,6 +253,8 @@ pub enum GroundStart {
 struct ShardState {
     shard: Shard,
     clock: NetReceiver<ClockMsg>,
+    /// Its vehicles' position reports, when the coordinator listens to them.
+    peers: Option<NetReceiver<PeerFrame>>,
     lost: bool,
 }
 
@@ -174,6 +267,10 @@ pub struct GroundRealtime {
     watch: PeerWatch,
     pace: Pace,
     out: Vec<VirtualPointMsg>,
+    /// Position reports taken in since the coordinator's last tick.
+    reports: Vec<Arrived<PeerFrame>>,
+    /// One-way latency of every position report heard.
+    report_one_way_ms: Vec<f64>,
     /// What this host sent: the start announcement and the updates.
     pub ledger: Ledger,
     /// Every air host lost or taken back, when the coordinator saw it.
@@ -187,7 +284,14 @@ pub struct GroundRealtime {
 }
 
 impl GroundRealtime {
-    pub fn new(session: &NetSession, shards: &[Shard], pace: Pace) -> Result<Self> {
+    /// The ground end for `shards`; with `listens_to_peers` (the tight virtual structure) it
+    /// hears their vehicles' position reports too.
+    pub fn new(
+        session: &NetSession,
+        shards: &[Shard],
+        pace: Pace,
+        listens_to_peers: bool,
+    ) -> Result<Self> {
         let mut updates: Vec<Option<NetSender<VirtualPointMsg>>> = Vec::new();
         let mut states = Vec::with_capacity(shards.len());
         for shard in shards {
@@ -201,6 +305,10 @@ impl GroundRealtime {
             states.push(ShardState {
                 shard: shard.clone(),
                 clock: session.receiver(&clock_channel(&shard.name), BUFFER)?,
+                peers: match listens_to_peers {
+                    true => Some(session.receiver(&peer_channel(&shard.name), BUFFER)?),
+                    false => None,
+                },
                 lost: false,
             });
         }
@@ -211,6 +319,8 @@ impl GroundRealtime {
             watch: session.watch_peers()?,
             pace,
             out: Vec::new(),
+            reports: Vec::new(),
+            report_one_way_ms: Vec::new(),
             ledger: Ledger::default(),
             peers: Vec::new(),
             first_tick: 0,
@@ -240,13 +350,14 @@ impl GroundRealtime {
         let mut next = 0;
         let mut tick = first_tick;
         while tick < ticks {
-            sleep_until(self.pace.due(start, tick));
+            self.sleep_taking_reports(self.pace.due(start, tick))?;
             // What the restart's view of the fleet issued is sent at the first tick.
             let changed_fleet = self.apply_peer_changes(coordinator, tick) || !self.out.is_empty();
             for shard in &mut self.shards {
                 // Clocks of shards that saw this host come back: only a restart needs them.
                 while shard.clock.try_recv_stamped()?.is_some() {}
             }
+            self.hear_reports(coordinator)?;
             if tick >= next || changed_fleet {
                 next = coordinator.on_clock(tick, &mut self.out);
             }
@@ -261,6 +372,66 @@ impl GroundRealtime {
             // Never behind the wall clock: a slow tick skips the ones whose time has passed.
             let now_due = self.pace.tick_at(start, Instant::now());
             tick = (tick + 1).max(now_due.min(ticks));
+        }
+        Ok(())
+    }
+
+    /// What this host's receivers took in, by class: the shards' clocks and, under the tight
+    /// virtual structure, their position reports (coordination).
+    pub fn received(&self) -> ReceivedByClass {
+        let mut received = ReceivedByClass::new();
+        for shard in &self.shards {
+            add_received(&mut received, MessageClass::Clock, &shard.clock.stats());
+            if let Some(peers) = &shard.peers {
+                add_received(&mut received, MessageClass::Coordination, &peers.stats());
+            }
+        }
+        received
+    }
+
+    /// One-way latency of the position reports heard (None: the coordinator hears none).
+    pub fn report_latency(&self) -> Option<OneWayLatency> {
+        self.shards
+            .iter()
+            .any(|s| s.peers.is_some())
+            .then(|| OneWayLatency::of(&self.report_one_way_ms))
+    }
+
+    /// Sleeps until `due`, taking in the position reports that arrive meanwhile.
+    fn sleep_taking_reports(&mut self, due: Instant) -> Result<()> {
+        if self.shards.iter().all(|s| s.peers.is_none()) {
+            sleep_until(due);
+            return Ok(());
+        }
+        loop {
+            self.take_reports()?;
+            let now = Instant::now();
+            if now >= due {
+                return Ok(());
+            }
+            std::thread::sleep((due - now).min(ARRIVAL_POLL));
+        }
+    }
+
+    fn take_reports(&mut self) -> Result<()> {
+        for shard in &mut self.shards {
+            if let Some(peers) = shard.peers.as_mut() {
+                take_arrivals(peers, &mut self.reports)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Hands the coordinator every position report that arrived before this tick, in arrival
+    /// order; it keeps the latest of each vehicle (one publisher per shard keeps a vehicle's
+    /// reports in order), so a report lost on the way leaves the one before in force.
+    fn hear_reports(&mut self, coordinator: &mut Coordinator) -> Result<()> {
+        self.take_reports()?;
+        for arrived in self.reports.drain(..) {
+            self.report_one_way_ms.push(arrived.one_way_ms);
+            if let PeerFrame::State(report) = arrived.stamped.value {
+                coordinator.on_peer_state(&report);
+            }
         }
         Ok(())
     }
@@ -459,6 +630,11 @@ pub struct AirRealtimeLink {
     start: NetReceiver<ClockMsg>,
     /// Airframe index → the receiver of its vehicle's updates.
     updates: Vec<NetReceiver<VirtualPointMsg>>,
+    /// Airframe index → the updates taken in since the last tick.
+    arrived: Vec<Vec<Arrived<VirtualPointMsg>>>,
+    /// This shard's channel of position reports to the ground host (the tight virtual
+    /// structure).
+    reports: Option<NetSender<PeerFrame>>,
     /// Airframe index → its vehicle's controller.
     pub vehicles: Vec<Vehicle>,
     inboxes: Vec<Inbox>,
@@ -487,13 +663,15 @@ pub struct AirRealtimeLink {
 
 impl AirRealtimeLink {
     /// The link of shard `shard` (the air host's name) for the controllers `vehicles`, whose
-    /// coordinator runs on the host named `ground`.
+    /// coordinator runs on the host named `ground`; with `reports_to_ground` (the tight
+    /// virtual structure) it sends the vehicles' position reports there every tick.
     pub fn new(
         session: &NetSession,
         shard: &str,
         ground: &str,
         vehicles: Vec<Vehicle>,
         pace: Pace,
+        reports_to_ground: bool,
     ) -> Result<Self> {
         Ok(Self {
             clock: session.sender(&clock_channel(shard))?,
@@ -502,6 +680,11 @@ impl AirRealtimeLink {
                 .iter()
                 .map(|v| session.receiver(&update_channel(v.id()), BUFFER))
                 .collect::<Result<_>>()?,
+            arrived: vehicles.iter().map(|_| Vec::new()).collect(),
+            reports: match reports_to_ground {
+                true => Some(session.sender(&peer_channel(shard))?),
+                false => None,
+            },
             inboxes: vehicles.iter().map(|v| Inbox::new(v.id())).collect(),
             vehicles,
             watch: session.watch_peers()?,
@@ -557,16 +740,53 @@ impl AirRealtimeLink {
         all
     }
 
+    /// What this host's receivers took in, by class: the updates (coordination) and the
+    /// start announcement (clock).
+    pub fn received(&self) -> ReceivedByClass {
+        let mut received = ReceivedByClass::new();
+        for receiver in &self.updates {
+            add_received(&mut received, MessageClass::Coordination, &receiver.stats());
+        }
+        add_received(&mut received, MessageClass::Clock, &self.start.stats());
+        received
+    }
+
+    fn take_updates(&mut self) -> Result<()> {
+        for (receiver, arrived) in self.updates.iter_mut().zip(&mut self.arrived) {
+            take_arrivals(receiver, arrived)?;
+        }
+        Ok(())
+    }
+
+    /// Sleeps until `due`, taking in the updates that arrive meanwhile.
+    fn sleep_taking_updates(&mut self, due: Instant) -> Result<()> {
+        loop {
+            self.take_updates()?;
+            let now = Instant::now();
+            if now >= due {
+                return Ok(());
+            }
+            std::thread::sleep((due - now).min(ARRIVAL_POLL));
+        }
+    }
+
+    /// Applies every update that arrived before this tick, in arrival order.
     fn apply_updates(&mut self) -> Result<()> {
-        for (v, receiver) in self.updates.iter_mut().enumerate() {
-            while let Some(stamped) = receiver.try_recv_stamped()? {
-                let now = monotonic_ns();
+        self.take_updates()?;
+        let now = monotonic_ns();
+        for (v, arrived) in self.arrived.iter_mut().enumerate() {
+            for Arrived {
+                stamped,
+                one_way_ms,
+            } in arrived.drain(..)
+            {
                 self.samples
                     .wall_ms
                     .push(now.saturating_sub(stamped.sent_at_ns) as f64 / 1e6);
                 self.samples
                     .ticks_late
                     .push(self.tick as i64 - stamped.value.header.tick as i64);
+                self.samples.one_way_ms.push(one_way_ms);
                 if self.inboxes[v].admit_update(&stamped.value) {
                     self.vehicles[v].on_virtual_point(&stamped.value);
                 }
@@ -635,7 +855,9 @@ impl PlantLink for AirRealtimeLink {
             let due = self.pace.due(start, tick);
             let now = Instant::now();
             if now < due {
-                sleep_until(due);
+                if let Err(e) = self.sleep_taking_updates(due) {
+                    self.failed.get_or_insert(e);
+                }
             } else {
                 let late = now - due;
                 self.max_lateness_ms = self.max_lateness_ms.max(late.as_secs_f64() * 1e3);
@@ -671,6 +893,15 @@ impl PlantLink for AirRealtimeLink {
             self.ledger
                 .count(MessageClass::SensorActuator, size_of::<StateMsg>());
             vehicle.on_state_into(&state, &mut self.command);
+            let report = vehicle.take_peer_state();
+            if let (Some(report), Some(sender)) = (report, self.reports.as_mut()) {
+                let wire = sender.send(&PeerFrame::State(report))?;
+                self.ledger.count_on_wire(
+                    MessageClass::Coordination,
+                    size_of::<PeerStateMsg>(),
+                    wire,
+                );
+            }
             self.ledger
                 .count(MessageClass::SensorActuator, size_of::<CommandMsg>());
             // The plant checks that a command comes from the airframe it is for, in its own

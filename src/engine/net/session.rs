@@ -15,6 +15,9 @@ use crate::engine::accounting::latency::{LatencyBuckets, LatencyRecorder};
 use crate::engine::accounting::messages::MessageClass;
 use crate::engine::ipc::RunScope;
 
+/// Batches in the transmit queue of each link for data (Zenoh's most: 16).
+const TX_QUEUE_BATCHES: usize = 16;
+
 /// Where a session listens and whom it connects to, e.g. `tcp/10.0.0.1:7447`. Nothing else is
 /// opened: no default listener on every interface, and no multicast scouting unless
 /// `multicast_scouting` says so (`deployment.multicast_scouting`).
@@ -141,6 +144,13 @@ impl NetSession {
             // failing to open when the host it connects to is not up yet.
             ("connect/timeout_ms", "-1".to_owned()),
             ("connect/exit_on_failure", "false".to_owned()),
+            // Room for a tick's burst of express messages (each its own batch) while the
+            // transmit task waits for a busy core: with Zenoh's 2 batches and 1 ms wait, a
+            // realtime host dropped updates on an ideal link (batches are allocated lazily).
+            (
+                "transport/link/tx/queue/size/data",
+                TX_QUEUE_BATCHES.to_string(),
+            ),
         ];
         let lease = lease.map(|l| ("transport/link/tx/lease", l.as_millis().max(1).to_string()));
         for (key, value) in settings.iter().chain(lease.iter()) {

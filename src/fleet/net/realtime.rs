@@ -6,11 +6,12 @@
 use super::node::ShardSink;
 use super::{io_error, NodeError, NodeReport};
 use crate::core::config::Config;
+use crate::core::config::Strategy;
 use crate::core::deployment::{Deployment, Host};
 use crate::core::mission::MissionPlan;
 use crate::engine::net::{
-    AirRealtimeLink, GroundRealtime, GroundStart, NetSession, Pace, PeerRecord, Shard,
-    UpdateLatency,
+    AirRealtimeLink, GroundRealtime, GroundStart, NetSession, OneWayLatency, Pace, PeerRecord,
+    ReceivedByClass, Shard, UpdateLatency,
 };
 use crate::roles::coordinator::{Coordinator, CoordinatorState};
 use crate::roles::lockstep::run_lockstep;
@@ -43,6 +44,15 @@ pub struct RealtimeReport {
     /// Air host: ticks begun more than one period late, and the latest start of a tick.
     pub deadline_misses: u64,
     pub max_lateness_ms: f64,
+    /// What this host's receivers took in from the other hosts, by message class, with the
+    /// messages found missing from each sender's sequence (`lost`): the ground host's are
+    /// the shards' clocks and position reports, an air host's the updates and the start.
+    #[serde(default)]
+    pub received: ReceivedByClass,
+    /// Ground host under the tight virtual structure: one-way latency of the position
+    /// reports it heard.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub report_latency: Option<OneWayLatency>,
 }
 
 /// How a host flies in realtime.
@@ -63,6 +73,13 @@ pub fn run_realtime(
     patience: Duration,
     report: &mut NodeReport,
 ) -> Result<(), NodeError> {
+    if let Strategy::LeaderFollower { .. } | Strategy::Consensus { .. } = config.strategy {
+        return Err(NodeError::Unsupported {
+            key: "strategy.kind",
+            value: format!("{:?} in realtime", config.strategy.name()),
+            fix: "vehicle-to-vehicle strategies fly across hosts in lockstep only: drop --mode realtime, or fly them with --engine inproc or ipc",
+        });
+    }
     if host.coordinator && !host.vehicles.is_empty() {
         return Err(NodeError::Unsupported {
             key: "deployment.hosts.vehicles",
@@ -133,7 +150,12 @@ fn fly_ground(
         }
         false => GroundStart::Fresh,
     };
-    let mut ground = GroundRealtime::new(session, &Shard::of_deployment(deployment), pace)?;
+    let mut ground = GroundRealtime::new(
+        session,
+        &Shard::of_deployment(deployment),
+        pace,
+        config.strategy.coordinator_listens(),
+    )?;
     let mut checkpoints = 0;
     let mut checkpoint_error = None;
     ground.serve(
@@ -161,6 +183,8 @@ fn fly_ground(
     realtime.peers = ground.peers.clone();
     realtime.update_ticks = ground.update_ticks;
     realtime.checkpoints = checkpoints;
+    realtime.received = ground.received();
+    realtime.report_latency = ground.report_latency();
     Ok(())
 }
 
@@ -178,7 +202,14 @@ fn fly_air(
 ) -> Result<(), NodeError> {
     let mut shard = FleetShard::build(config, &host.vehicles)?;
     let vehicles = std::mem::take(&mut shard.vehicles);
-    let mut link = AirRealtimeLink::new(session, &host.name, ground, vehicles, pace)?;
+    let mut link = AirRealtimeLink::new(
+        session,
+        &host.name,
+        ground,
+        vehicles,
+        pace,
+        config.strategy.coordinator_listens(),
+    )?;
     let mut sink = ShardSink::create(out, host.vehicles.clone(), config)?;
     let started = link.wait_for_start(patience)?;
     let plant = &mut shard.plant;
@@ -202,6 +233,7 @@ fn fly_air(
     realtime.update_latency = Some(link.latency());
     realtime.deadline_misses = link.deadline_misses;
     realtime.max_lateness_ms = link.max_lateness_ms;
+    realtime.received = link.received();
     Ok(())
 }
 

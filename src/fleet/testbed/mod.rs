@@ -330,6 +330,34 @@ impl Testbed {
         Ok(())
     }
 
+    /// Sets host `index`'s random loss (each direction of its link, nftables) to
+    /// `loss_percent` from now on, replacing the loss its spec gave it; 0 removes it
+    /// ([`plan::set_loss_steps`]: no sender sees an error for a dropped packet). For links
+    /// that must come up clean and lose only in flight: Zenoh over UDP sends its session
+    /// handshake and declarations once, unrepeated. Refused where netem carries the host's
+    /// spec loss (it would be applied twice).
+    pub fn set_loss(&self, index: usize, loss_percent: f64) -> Result<()> {
+        self.check_index(index)?;
+        if !(0.0..=100.0).contains(&loss_percent) {
+            return Err(TestbedError::Spec {
+                field: "loss",
+                value: format!("{loss_percent}%"),
+                fix: "a loss from 0 to 100 per cent".into(),
+            });
+        }
+        if self.report.netem_available && self.hosts[index].link.loss_percent.is_some() {
+            return Err(TestbedError::Spec {
+                field: "loss",
+                value: format!("host {index} ({}) has a netem loss", self.hosts[index].name),
+                fix: "give the host no loss in its spec, then set it in flight".into(),
+            });
+        }
+        if system::find_tool("nft").is_none() {
+            return Err(missing_nft("a loss set in flight (Testbed::set_loss)"));
+        }
+        system::run_all(&plan::set_loss_steps(&self.tag, index, loss_percent))
+    }
+
     /// Whether host `index` is cut off, and how.
     pub fn partitioned(&self, index: usize) -> Option<Partition> {
         lock(&self.partitions).get(index).copied().flatten()

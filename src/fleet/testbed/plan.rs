@@ -230,6 +230,36 @@ pub fn loss_table(tag: &TestbedTag, loss_percent: f64) -> String {
     )
 }
 
+/// What sets host `index`'s random loss to `loss_percent` while it runs, each direction, in
+/// two nftables transactions that replace what was there (0: no loss). Unlike the loss a spec
+/// gives, what the host sends is dropped on its way into the bridge (a `netdev` ingress hook
+/// on its bridge port, in the bridge namespace), not in the host's own output path: a drop
+/// there fails the sender's UDP `sendto` with EPERM, which Zenoh takes for a dead link and
+/// closes. What it receives is dropped at its input hook, which no sender sees.
+pub fn set_loss_steps(tag: &TestbedTag, index: usize, loss_percent: f64) -> Vec<Step> {
+    let threshold = (loss_percent * 100.0).round() as u32;
+    let host_table = tag.nft_table();
+    let port = bridge_port(index);
+    let port_table = format!("{}_{port}", tag.nft_table());
+    // Declaring a table first makes its delete succeed whether or not it existed.
+    let mut downlink = format!("add table inet {host_table}\ndelete table inet {host_table}\n");
+    let mut uplink = format!("add table netdev {port_table}\ndelete table netdev {port_table}\n");
+    if threshold > 0 {
+        downlink.push_str(&format!(
+            "table inet {host_table} {{\n\tchain downlink {{ type filter hook input priority 0; \
+             policy accept; iifname \"{HOST_DEVICE}\" numgen random mod 10000 < {threshold} drop; }}\n}}\n"
+        ));
+        uplink.push_str(&format!(
+            "table netdev {port_table} {{\n\tchain uplink {{ type filter hook ingress device \"{port}\" \
+             priority 0; policy accept; numgen random mod 10000 < {threshold} drop; }}\n}}\n"
+        ));
+    }
+    vec![
+        Step::nft(&tag.host_namespace(index), downlink),
+        Step::nft(&tag.bridge_namespace(), uplink),
+    ]
+}
+
 /// Everything that conditions host `index`'s link: each direction's qdiscs (the host's
 /// `eth0` egress is its uplink, the bridge port's egress its downlink) and, without netem,
 /// the nftables loss table in the host's namespace.
@@ -392,6 +422,37 @@ mod tests {
         let slow = TokenBucket::for_rate(64_000);
         assert_eq!(slow.burst_bytes, MIN_BURST_BYTES);
         assert_eq!(slow.limit_bytes, 2 * MIN_BURST_BYTES);
+    }
+
+    #[test]
+    fn a_loss_set_in_flight_drops_the_uplink_in_the_bridge_and_the_downlink_at_input() {
+        let steps = set_loss_steps(&TAG, 1, 20.0);
+        assert_eq!(steps.len(), 2);
+        let (host, bridge) = (&steps[0], &steps[1]);
+        assert_eq!(host.args[2], TAG.host_namespace(1));
+        assert_eq!(bridge.args[2], TAG.bridge_namespace());
+        let host_script = host.stdin.as_deref().unwrap();
+        let table = TAG.nft_table();
+        assert!(host_script.starts_with(&format!(
+            "add table inet {table}\ndelete table inet {table}\ntable inet {table} {{"
+        )));
+        assert!(host_script.contains("hook input"), "{host_script}");
+        assert!(!host_script.contains("hook output"), "{host_script}");
+        let bridge_script = bridge.stdin.as_deref().unwrap();
+        assert!(
+            bridge_script.contains("hook ingress device \"h1\""),
+            "{bridge_script}"
+        );
+        for script in [host_script, bridge_script] {
+            assert!(
+                script.contains("numgen random mod 10000 < 2000 drop"),
+                "{script}"
+            );
+        }
+        let off = set_loss_steps(&TAG, 1, 0.0);
+        assert!(off
+            .iter()
+            .all(|s| !s.stdin.as_deref().unwrap().contains("numgen")));
     }
 
     #[test]
