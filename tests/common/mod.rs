@@ -5,6 +5,7 @@
 
 pub mod binaries;
 pub mod process;
+pub mod realtime;
 
 use std::convert::Infallible;
 use uavbs::core::config::{self, Config, Validated, PAPER_HEXAGON_TOML};
