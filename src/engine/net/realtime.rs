@@ -955,6 +955,7 @@ mod tests {
         let samples = LatencySamples {
             wall_ms: vec![3.0, 1.0, 2.0, 40.0],
             ticks_late: vec![0, 1, 1, -1],
+            one_way_ms: vec![0.5, 2.5, 1.5, 30.0],
         };
         let s = samples.summary();
         assert_eq!(s.applied, 4);
@@ -962,5 +963,15 @@ mod tests {
         assert_eq!(s.wall_ms_max, 40.0);
         assert_eq!((s.ticks_late_min, s.ticks_late_max), (-1, 1));
         assert_eq!(s.ticks_late_counts, vec![2, 2]);
+        assert_eq!(
+            s.one_way,
+            OneWayLatency {
+                messages: 4,
+                p50_ms: 2.5,
+                p99_ms: 30.0,
+                max_ms: 30.0,
+            }
+        );
+        assert_eq!(OneWayLatency::of(&[]), OneWayLatency::default());
     }
 }
