@@ -297,3 +297,38 @@ fn a_50ms_link_delay_is_a_50_to_60ms_one_way_latency() {
     assert!(reports.messages > 1000, "{reports:?}");
     assert!((50.0..=60.0).contains(&reports.p50_ms), "{reports:?}");
 }
+
+#[test]
+fn vehicle_to_vehicle_strategies_are_refused_in_realtime_by_their_key() {
+    for (set, kind) in [
+        ("strategy.kind=leader_follower", "leader_follower"),
+        ("strategy.kind=consensus", "consensus"),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let ground = format!("127.0.0.1:{}", common::realtime::free_port());
+        let file = FleetFile {
+            ground: &ground,
+            sets: &[set],
+            ..FleetFile::default()
+        };
+        let config = write_fleet_file(dir.path(), &file);
+        let mut command = std::process::Command::new(common::binaries::UAVBS);
+        command
+            .args(["node", "--host", "air-1"])
+            .arg(&config)
+            .arg("--out")
+            .arg(dir.path().join("air-1"))
+            .args(["--mode", "realtime", "--speed", "20", "--patience", "5"])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped());
+        let output =
+            common::process::Guard::spawn(&mut command).wait_output(common::realtime::PATIENCE);
+        assert!(!output.status.success(), "{kind} flew in realtime");
+        let message = stderr(&output);
+        assert!(
+            message.contains("strategy.kind") && message.contains(kind),
+            "{message}"
+        );
+        assert!(message.contains("lockstep"), "the fix: {message}");
+    }
+}

@@ -115,6 +115,9 @@ pub fn run_node(config: &Config, options: &NodeOptions) -> Result<NodeReport, No
         });
     }
     check_supported(config)?;
+    if let NodeMode::Realtime(_) = options.mode {
+        super::realtime::check_realtime_supported(config)?;
+    }
     let out = &options.out;
     std::fs::create_dir_all(out).map_err(io_error(out))?;
     let run_id = options

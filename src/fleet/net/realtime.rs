@@ -63,6 +63,19 @@ pub struct RealtimeOptions {
     pub restarted: bool,
 }
 
+/// What realtime across hosts cannot fly, refused by its key before any session opens:
+/// vehicle-to-vehicle strategies (their hosts wait on each other's tick ends in lockstep).
+pub fn check_realtime_supported(config: &Config) -> Result<(), NodeError> {
+    if let Strategy::LeaderFollower { .. } | Strategy::Consensus { .. } = config.strategy {
+        return Err(NodeError::Unsupported {
+            key: "strategy.kind",
+            value: format!("{:?} in realtime", config.strategy.name()),
+            fix: "vehicle-to-vehicle strategies fly across hosts in lockstep only: drop --mode realtime, or fly them with --engine inproc or ipc",
+        });
+    }
+    Ok(())
+}
+
 /// Flies this host's share in realtime and fills `report` (written by the caller).
 pub fn run_realtime(
     config: &Config,
@@ -73,13 +86,7 @@ pub fn run_realtime(
     patience: Duration,
     report: &mut NodeReport,
 ) -> Result<(), NodeError> {
-    if let Strategy::LeaderFollower { .. } | Strategy::Consensus { .. } = config.strategy {
-        return Err(NodeError::Unsupported {
-            key: "strategy.kind",
-            value: format!("{:?} in realtime", config.strategy.name()),
-            fix: "vehicle-to-vehicle strategies fly across hosts in lockstep only: drop --mode realtime, or fly them with --engine inproc or ipc",
-        });
-    }
+    check_realtime_supported(config)?;
     if host.coordinator && !host.vehicles.is_empty() {
         return Err(NodeError::Unsupported {
             key: "deployment.hosts.vehicles",
