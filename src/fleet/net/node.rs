@@ -80,6 +80,9 @@ pub fn check_supported(config: &Config, mode: NodeMode) -> Result<(), NodeError>
             fix: "a host killed or cut off cannot answer a lockstep sync: add --mode realtime, or remove [[faults.hosts]]",
         });
     }
+    if let NodeMode::Realtime(_) = mode {
+        super::realtime::check_realtime_supported(config)?;
+    }
     if !config.links.is_ideal() {
         return Err(NodeError::Unsupported {
             key: "links",
