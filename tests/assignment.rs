@@ -702,8 +702,86 @@ fn families_are_reproducible_and_distinct() {
     assert!(close(optimum.cost, 18.0), "{}", optimum.cost);
 }
 
+/// Vehicles from three groups listed in turn (a 10 m cluster, a 1 km square, a 100 km square,
+/// as mixed scales lists them), a share of them standing exactly on slots, the rest of the
+/// slots on a 10 m lattice and a 50 km ring: periodic input order, exact coincidences and
+/// near-identical rows at once.
+fn interleaved_with_coincidences(
+    rng: &mut ChaCha8Rng,
+    vehicles: usize,
+    slots_n: usize,
+    on_slots: usize,
+) -> (Vec<Vec2>, Vec<Vec2>) {
+    let slots: Vec<Vec2> = (0..slots_n)
+        .map(|k| {
+            if k % 2 == 0 {
+                vec2(2000.0 + 10.0 * (k % 20) as f64, 10.0 * (k / 20) as f64)
+            } else {
+                let angle = k as f64 * 0.618;
+                vec2(50_000.0 * angle.cos(), 50_000.0 * angle.sin())
+            }
+        })
+        .collect();
+    let positions = (0..vehicles)
+        .map(|k| {
+            if k < on_slots {
+                return slots[rng.gen_range(0..slots_n)];
+            }
+            let side = [10.0, 1000.0, 100_000.0][k % 3];
+            vec2(
+                rng.gen_range(-0.5..0.5) * side,
+                rng.gen_range(-0.5..0.5) * side,
+            )
+        })
+        .collect();
+    (positions, slots)
+}
+
+#[test]
+fn interleaved_groups_with_coincident_points_equal_lsap() {
+    // Above Fast's dense cut-off, square and rectangular both ways; some vehicles share a
+    // slot's place with other vehicles (more vehicles than slots at that place).
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    for (vehicles, slots_n, on_slots) in [
+        (300, 300, 0),
+        (300, 300, 60),
+        (333, 333, 150),
+        (240, 320, 40),
+        (320, 240, 100),
+        (400, 400, 400),
+    ] {
+        let (positions, slots) =
+            interleaved_with_coincidences(&mut rng, vehicles, slots_n, on_slots);
+        assert_solvers_agree(
+            &positions,
+            &slots,
+            &format!("{vehicles}×{slots_n}, {on_slots} on slots"),
+        );
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(300))]
+
+    #[test]
+    fn coincident_and_tied_points_equal_brute_force(
+        positions in prop::collection::vec((0..3i32, 0..3i32), 1..7),
+        slots in prop::collection::vec((0..3i32, 0..3i32), 1..7),
+        scale in prop::sample::select(vec![1.0, 0.5, 1000.0]),
+    ) {
+        // A 3 × 3 grid: coincident vehicles and slots, and equal legs, in every case.
+        let to_points = |cells: Vec<(i32, i32)>| -> Vec<Vec2> {
+            cells.into_iter().map(|(x, y)| vec2(x as f64 * scale, y as f64 * scale)).collect()
+        };
+        let (positions, slots) = (to_points(positions), to_points(slots));
+        let matrix = distance_matrix(&positions, &slots);
+        let oracle = pairs_cost(slots.len(), &matrix, &brute_force_min_cost(positions.len(), slots.len(), &matrix));
+        for solver in SOLVERS {
+            let result = assign_with(&positions, &slots, AssignmentCost::Distance, solver).unwrap();
+            prop_assert!(is_valid_assignment(positions.len(), slots.len(), &result.pairs));
+            prop_assert!(close(result.cost, oracle), "{:?}: {} vs {}", solver, result.cost, oracle);
+        }
+    }
 
     #[test]
     fn solvers_agree_with_brute_force(

@@ -34,6 +34,10 @@ pub(crate) fn min_total_distance(
     if positions.is_empty() || slots.is_empty() {
         return Ok(Vec::new());
     }
+    let coincident = coincident_pairs(positions, slots);
+    if !coincident.pairs.is_empty() {
+        return with_coincident_pairs_matched(positions, slots, coincident);
+    }
     if positions.len() <= slots.len() {
         let col_for_row = solve_rows_into_cols(positions, slots)?;
         Ok(col_for_row.into_iter().enumerate().collect())
@@ -48,6 +52,130 @@ pub(crate) fn min_total_distance(
         pairs.sort_unstable();
         Ok(pairs)
     }
+}
+
+/// Vehicles and slots at exactly the same place, paired, and the points left over.
+struct CoincidentSplit {
+    /// (position index, slot index) of points with equal coordinates, each point at most once.
+    pairs: Vec<(usize, usize)>,
+    unpaired_positions: Vec<usize>,
+    unpaired_slots: Vec<usize>,
+}
+
+/// Pairs as many vehicles with a slot at exactly their place as the counts at each place allow.
+///
+/// Some optimal assignment contains all of these pairs: if vehicle `a` stands on slot `b` but
+/// an assignment sends `a` to `s` and gives `b` to `p` (or leaves `b` empty, or `a`
+/// unassigned), sending `a` to `b` and `p` to `s` costs `|p − s| ≤ |p − b| + |b − s| =
+/// |p − b| + |a − s|`, no more. The rest is again a Euclidean problem, so the argument
+/// repeats. On grids where many vehicles share a slot's cell this removes most of the
+/// problem's ties before the solver sees them.
+fn coincident_pairs(positions: &[Vec2], slots: &[Vec2]) -> CoincidentSplit {
+    // `+ 0.0` makes −0.0 equal to 0.0, the same place.
+    let key = |p: &Vec2| (p.x + 0.0, p.y + 0.0);
+    let by_place = |points: &[Vec2]| {
+        let mut order: Vec<usize> = (0..points.len()).collect();
+        order.sort_unstable_by(|&a, &b| {
+            let (ka, kb) = (key(&points[a]), key(&points[b]));
+            ka.0.total_cmp(&kb.0)
+                .then(ka.1.total_cmp(&kb.1))
+                .then(a.cmp(&b))
+        });
+        order
+    };
+    let (vehicle_order, slot_order) = (by_place(positions), by_place(slots));
+    let mut split = CoincidentSplit {
+        pairs: Vec::new(),
+        unpaired_positions: Vec::new(),
+        unpaired_slots: Vec::new(),
+    };
+    let (mut i, mut j) = (0, 0);
+    while i < vehicle_order.len() && j < slot_order.len() {
+        let (a, b) = (vehicle_order[i], slot_order[j]);
+        let (ka, kb) = (key(&positions[a]), key(&slots[b]));
+        match ka.0.total_cmp(&kb.0).then(ka.1.total_cmp(&kb.1)) {
+            std::cmp::Ordering::Equal => {
+                split.pairs.push((a, b));
+                i += 1;
+                j += 1;
+            }
+            std::cmp::Ordering::Less => {
+                split.unpaired_positions.push(a);
+                i += 1;
+            }
+            std::cmp::Ordering::Greater => {
+                split.unpaired_slots.push(b);
+                j += 1;
+            }
+        }
+    }
+    split.unpaired_positions.extend(&vehicle_order[i..]);
+    split.unpaired_slots.extend(&slot_order[j..]);
+    split.unpaired_positions.sort_unstable();
+    split.unpaired_slots.sort_unstable();
+    split
+}
+
+/// [`min_total_distance`] with the coincident pairs of `split` fixed and the rest solved.
+fn with_coincident_pairs_matched(
+    positions: &[Vec2],
+    slots: &[Vec2],
+    split: CoincidentSplit,
+) -> Result<Vec<(usize, usize)>, AssignmentError> {
+    let rest_positions: Vec<Vec2> = split
+        .unpaired_positions
+        .iter()
+        .map(|&i| positions[i])
+        .collect();
+    let rest_slots: Vec<Vec2> = split.unpaired_slots.iter().map(|&j| slots[j]).collect();
+    let mut pairs = split.pairs;
+    // The rest has no coincident pair left, so this does not come back here.
+    for (v, s) in min_total_distance(&rest_positions, &rest_slots)? {
+        pairs.push((split.unpaired_positions[v], split.unpaired_slots[s]));
+    }
+    pairs.sort_unstable();
+    Ok(pairs)
+}
+
+/// The indices of `points` along the Z-order (Morton) curve over their bounding box, ties in
+/// index order.
+fn z_order(points: &[Vec2]) -> Vec<usize> {
+    let (mut lo, mut hi) = (points[0], points[0]);
+    for p in points {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let extent = hi - lo;
+    let scale = |span: f64| {
+        if span > 0.0 {
+            u32::MAX as f64 / span
+        } else {
+            0.0
+        }
+    };
+    let (sx, sy) = (scale(extent.x), scale(extent.y));
+    let mut keyed: Vec<(u64, usize)> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let qx = ((p.x - lo.x) * sx) as u32;
+            let qy = ((p.y - lo.y) * sy) as u32;
+            (spread_bits(qx) | (spread_bits(qy) << 1), i)
+        })
+        .collect();
+    keyed.sort_unstable();
+    keyed.into_iter().map(|(_, i)| i).collect()
+}
+
+/// The bits of `x` at the even bit positions of a u64.
+fn spread_bits(x: u32) -> u64 {
+    let mut v = x as u64;
+    v = (v | (v << 16)) & 0x0000_FFFF_0000_FFFF;
+    v = (v | (v << 8)) & 0x00FF_00FF_00FF_00FF;
+    v = (v | (v << 4)) & 0x0F0F_0F0F_0F0F_0F0F;
+    v = (v | (v << 2)) & 0x3333_3333_3333_3333;
+    v = (v | (v << 1)) & 0x5555_5555_5555_5555;
+    v
 }
 
 /// Points in a planar structure-of-arrays layout, for the vectorisable dual check.
@@ -89,10 +217,12 @@ struct SolveStats {
 /// Matches every row point to a distinct column point (rows ≤ cols) minimising the total
 /// distance; returns the column of each row.
 fn solve_rows_into_cols(rows: &[Vec2], cols: &[Vec2]) -> Result<Vec<usize>, AssignmentError> {
-    // Renumber both sets cell by cell, so that neighbours get nearby indices and the solver's
-    // per-row and per-column arrays are walked with locality.
-    let row_order = PointGrid::new(rows).order;
-    let col_order = PointGrid::new(cols).order;
+    // Renumber both sets along the Z-order curve, so that neighbours get nearby indices (the
+    // solver's per-row and per-column arrays are walked with locality) and every stretch of
+    // the order covers one small region at every scale, which the warm start's strided
+    // subsample relies on (see `solve_warm`).
+    let row_order = z_order(rows);
+    let col_order = z_order(cols);
     let local_rows: Vec<Vec2> = row_order.iter().map(|&i| rows[i]).collect();
     let local_cols: Vec<Vec2> = col_order.iter().map(|&i| cols[i]).collect();
     let mut stats = SolveStats::default();
@@ -273,7 +403,7 @@ const WARM_ROWS_PER_COL: usize = 8;
 /// no complete matching and grows towards the dense problem; on a line the optimal legs skip
 /// dozens of neighbours, so the certificate fails round after round. What such an instance
 /// needs is the shape of the optimal dual (the transport potential), and a subsample has
-/// nearly the same: every `SUBSAMPLE_STRIDE`-th point of each side in cell order is solved
+/// nearly the same: every `SUBSAMPLE_STRIDE`-th point of each side in Z-order is solved
 /// (recursively), its duals are extended to every point (the c-transforms
 /// `v_j = min_i d_ij − u_i` over the subsample's rows, then `u_i = min_j d_ij − v_j` over all
 /// columns, which keeps every reduced cost non-negative), and each row is given the columns of
@@ -289,8 +419,13 @@ fn solve_warm(
     if n <= WARM_START_ABOVE_ROWS {
         return solve_cold(rows, cols, stats);
     }
-    // Striding through the cell order picks an even spread of each side, so the subsample's
-    // distributions, and hence its duals, follow the full sets'.
+    // Striding through the Z-order picks an even spread of each side at every scale, so the
+    // subsample's distributions, and hence its duals, follow the full sets'. (An order by
+    // coarse grid cells, with the input order inside a cell, does not: where a whole cluster
+    // falls in one cell and the input interleaves groups periodically, the stride picks one
+    // group only. Mixed scales lists a 10 m cluster and a 1 km square as every third and every
+    // third-plus-one vehicle, so the subsample got the cluster alone, its duals were wrong at
+    // the top level, and N = 4000 took 25–32 s instead of 1.0–1.1 s.)
     let sample_rows: Vec<Vec2> = rows.iter().step_by(SUBSAMPLE_STRIDE).copied().collect();
     let sample_cols: Vec<Vec2> = cols.iter().step_by(SUBSAMPLE_STRIDE).copied().collect();
     let coarse = solve_warm(&sample_rows, &sample_cols, stats)?;
@@ -944,6 +1079,104 @@ mod tests {
         let points: Vec<Vec2> = (0..40).map(|i| vec2(i as f64 * 3.0, 0.0)).collect();
         assert!(cold_start_promising(&points, &points));
         assert!(cold_start_promising(&points[..1], &points[..1]));
+    }
+
+    #[test]
+    fn z_order_strides_evenly_through_periodically_interleaved_groups() {
+        // Every third vehicle from each of three groups, as mixed scales lists them: a 10 m
+        // cluster, a 1 km square and a 100 km square. Every second point of the Z-order must
+        // draw about a third from each group, or the subsample's duals misprice the groups.
+        let mut rng = ChaCha8Rng::seed_from_u64(31);
+        let n = 3000;
+        let points: Vec<Vec2> = (0..n)
+            .map(|k| {
+                let side = [10.0, 1000.0, 100_000.0][k % 3];
+                vec2(
+                    rng.gen_range(-0.5..0.5) * side,
+                    rng.gen_range(-0.5..0.5) * side,
+                )
+            })
+            .collect();
+        let order = z_order(&points);
+        let mut seen = vec![false; n];
+        for &i in &order {
+            assert!(!std::mem::replace(&mut seen[i], true), "{i} twice");
+        }
+        assert!(seen.iter().all(|&s| s));
+        let mut per_group = [0usize; 3];
+        for &i in order.iter().step_by(SUBSAMPLE_STRIDE) {
+            per_group[i % 3] += 1;
+        }
+        for count in per_group {
+            assert!((450..=550).contains(&count), "{per_group:?} of 1500");
+        }
+        // Along one coordinate the Z-order is the sorted order.
+        let line: Vec<Vec2> = (0..50).map(|i| vec2(((i * 17) % 50) as f64, 2.0)).collect();
+        let along: Vec<f64> = z_order(&line).iter().map(|&i| line[i].x).collect();
+        assert_eq!(along, (0..50).map(f64::from).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn mixed_scales_warm_start_stays_cheap_and_exact() {
+        // With the subsample drawn evenly from every group the solve costs a few pairs examined
+        // per vehicle–slot pair (4.1 measured, all levels); from the grid-cell order the top
+        // level alone cost 115.
+        use crate::core::assignment::families::InstanceFamily;
+        let instance = InstanceFamily::MixedScales.instance(2000, 0);
+        let (rows, cols) = (&instance.positions, &instance.slots);
+        let local_rows: Vec<Vec2> = z_order(rows).iter().map(|&i| rows[i]).collect();
+        let local_cols: Vec<Vec2> = z_order(cols).iter().map(|&i| cols[i]).collect();
+        let mut stats = SolveStats::default();
+        let state = solve_warm(&local_rows, &local_cols, &mut stats).unwrap();
+        let per_pair = stats.pairs_examined as f64 / (2000.0 * 2000.0);
+        assert!(
+            per_pair < 10.0,
+            "{per_pair} pairs examined per pair: {stats:?}"
+        );
+        assert_optimal(&local_rows, &local_cols, &state.col_for_row, "mixed scales");
+    }
+
+    #[test]
+    fn coincident_pairs_pair_each_place_up_to_its_smaller_count() {
+        let (a, b, c) = (vec2(0.0, 0.0), vec2(-0.0, 1.0), vec2(3.0, 1.0));
+        // Three vehicles at a, one at b (written with 0.0); two slots at a, two at b (−0.0),
+        // one at c.
+        let positions = vec![a, a, vec2(0.0, 1.0), a];
+        let slots = vec![c, b, a, b, a];
+        let split = coincident_pairs(&positions, &slots);
+        let mut pairs = split.pairs.clone();
+        pairs.sort_unstable();
+        assert_eq!(pairs, vec![(0, 2), (1, 4), (2, 1)]);
+        assert_eq!(split.unpaired_positions, vec![3]);
+        assert_eq!(split.unpaired_slots, vec![0, 3]);
+        for (&(v, s), label) in split.pairs.iter().zip(["a", "a", "b"]) {
+            assert_eq!((positions[v] - slots[s]).norm(), 0.0, "{label}");
+        }
+    }
+
+    #[test]
+    fn coincident_grid_leaves_little_to_solve_and_stays_exact() {
+        use crate::core::assignment::families::InstanceFamily;
+        for (n, seed) in [(1000, 0), (2000, 1)] {
+            let instance = InstanceFamily::CoincidentGrid.instance(n, seed);
+            let (rows, cols) = (&instance.positions, &instance.slots);
+            let split = coincident_pairs(rows, cols);
+            // n/400 vehicles and slots per cell on average, so most meet a slot on the spot
+            // (355 of 1000 and 501 of 2000 left, measured).
+            assert!(
+                split.unpaired_positions.len() * 2 < n,
+                "n {n}: {} left",
+                split.unpaired_positions.len()
+            );
+            assert_eq!(split.unpaired_positions.len(), split.unpaired_slots.len());
+            let pairs = min_total_distance(rows, cols).unwrap();
+            assert!(crate::core::assignment::is_valid_assignment(n, n, &pairs));
+            let mut col_for_row = vec![0; n];
+            for (v, s) in pairs {
+                col_for_row[v] = s;
+            }
+            assert_optimal(rows, cols, &col_for_row, &format!("coincident grid n {n}"));
+        }
     }
 
     #[test]
