@@ -258,7 +258,15 @@ fn solve_square(
         pairs: COLD_ATTEMPT_WORK_PER_PAIR * rows.len() * cols.len(),
         search_edges: COLD_ATTEMPT_SEARCH_EDGES_PER_GRAPH_EDGE * graph_edges,
     };
-    match solve_from_graph(rows, cols, adjacency, None, budget, stats)? {
+    match solve_from_graph(
+        rows,
+        cols,
+        adjacency,
+        None,
+        AugmentOrder::Sequential,
+        budget,
+        stats,
+    )? {
         Some(state) => Ok(state.col_for_row),
         None => Ok(solve_warm(rows, cols, stats)?.col_for_row),
     }
@@ -329,8 +337,16 @@ fn solve_cold(
     stats: &mut SolveStats,
 ) -> Result<SapState, AssignmentError> {
     let adjacency = nearest_neighbour_graph(rows, cols);
-    solve_from_graph(rows, cols, adjacency, None, WorkBudget::UNLIMITED, stats)?
-        .ok_or_else(|| AssignmentError::SolverFailed("unlimited solve ran out of work".into()))
+    solve_from_graph(
+        rows,
+        cols,
+        adjacency,
+        None,
+        AugmentOrder::Sequential,
+        WorkBudget::UNLIMITED,
+        stats,
+    )?
+    .ok_or_else(|| AssignmentError::SolverFailed("unlimited solve ran out of work".into()))
 }
 
 /// How much a solve may do before it gives up (see `SolveStats::pairs_examined`).
@@ -483,8 +499,16 @@ fn solve_warm(
         list.dedup();
     }
     stats.warm_starts += 1;
-    solve_from_graph(rows, cols, adjacency, Some(v), WorkBudget::UNLIMITED, stats)?
-        .ok_or_else(|| AssignmentError::SolverFailed("unlimited solve ran out of work".into()))
+    solve_from_graph(
+        rows,
+        cols,
+        adjacency,
+        Some(v),
+        AugmentOrder::Spread,
+        WorkBudget::UNLIMITED,
+        stats,
+    )?
+    .ok_or_else(|| AssignmentError::SolverFailed("unlimited solve ran out of work".into()))
 }
 
 /// Finds the indices of the k smallest values of a slice, reusing its buffers between calls.
@@ -533,6 +557,30 @@ impl SmallestSelector {
     }
 }
 
+/// In which order the free rows are matched by augmenting paths.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum AugmentOrder {
+    /// Row by row along the local order. Right where the graph is nearly the answer (the cold
+    /// attempt on grids: each search ends at a free column next door).
+    Sequential,
+    /// In bit-reversed index order, so that consecutive searches start far apart along the
+    /// local order. From a subsample's duals a row's search otherwise runs into the region its
+    /// predecessors have just filled: on a line (parallel lines, N = 4000, seed 0) each
+    /// search of the top level reached 440 rows in sequence and 6.7 spread, and the solve
+    /// examined 3.1 pairs per vehicle–slot pair instead of 1.4 (seed 1: 9.6 and 1.8).
+    Spread,
+}
+
+impl AugmentOrder {
+    fn rows(self, n: usize) -> Vec<usize> {
+        let mut rows: Vec<usize> = (0..n).collect();
+        if self == AugmentOrder::Spread {
+            rows.sort_unstable_by_key(|&r| (r as u64).reverse_bits());
+        }
+        rows
+    }
+}
+
 /// Solves on `adjacency` (sorted column lists per row) and grows it until the duals certify
 /// the matching against every pair. `initial_col_dual`, for square problems only, starts the
 /// column duals somewhere other than zero. Gives up with `None` once more than `work_budget`
@@ -542,6 +590,7 @@ fn solve_from_graph(
     cols: &[Vec2],
     mut adjacency: Vec<Vec<u32>>,
     mut initial_col_dual: Option<Vec<f64>>,
+    order: AugmentOrder,
     work_budget: WorkBudget,
     stats: &mut SolveStats,
 ) -> Result<Option<SapState>, AssignmentError> {
@@ -559,6 +608,7 @@ fn solve_from_graph(
     let mut check_all = true;
     let mut in_row = vec![usize::MAX; m];
     let mut in_tree = vec![false; m];
+    let augment_order = order.rows(n);
     loop {
         let graph = build_graph(rows, &col_points, &adjacency);
         if fresh {
@@ -577,7 +627,7 @@ fn solve_from_graph(
             search_edges <= work_budget.search_edges
                 && stats.pairs_examined - start_work + search_edges <= work_budget.pairs
         };
-        for r in 0..n {
+        for &r in &augment_order {
             if state.col_for_row[r] == NONE && !state.augment(&graph, r) {
                 stuck = Some(r);
                 break;
