@@ -1187,6 +1187,52 @@ mod tests {
     }
 
     #[test]
+    fn spread_order_is_a_permutation_that_starts_far_apart() {
+        for n in [1, 2, 7, 64, 1000] {
+            for order in [AugmentOrder::Sequential, AugmentOrder::Spread] {
+                let mut rows = order.rows(n);
+                if order == AugmentOrder::Sequential {
+                    assert_eq!(rows, (0..n).collect::<Vec<_>>());
+                }
+                rows.sort_unstable();
+                assert_eq!(rows, (0..n).collect::<Vec<_>>(), "{order:?} n {n}");
+            }
+        }
+        assert_eq!(AugmentOrder::Spread.rows(8), vec![0, 4, 2, 6, 1, 5, 3, 7]);
+        // The first rows of 1000 spread over the whole range: each eighth gets one of eight.
+        let first: Vec<usize> = AugmentOrder::Spread.rows(1000)[..8].to_vec();
+        let mut eighths: Vec<usize> = first.iter().map(|&r| r * 8 / 1000).collect();
+        eighths.sort_unstable();
+        assert_eq!(eighths, (0..8).collect::<Vec<_>>(), "{first:?}");
+    }
+
+    #[test]
+    fn parallel_lines_warm_start_is_cheap_with_spread_searches() {
+        // Matching the free rows in sequence along the line cost 10.8 and 9.0 pairs examined
+        // per vehicle–slot pair on these seeds; spread, 2.2 and 1.4 (measured).
+        use crate::core::assignment::families::InstanceFamily;
+        for seed in [0, 2] {
+            let instance = InstanceFamily::ParallelLines.instance(2000, seed);
+            let (rows, cols) = (&instance.positions, &instance.slots);
+            let local_rows: Vec<Vec2> = z_order(rows).iter().map(|&i| rows[i]).collect();
+            let local_cols: Vec<Vec2> = z_order(cols).iter().map(|&i| cols[i]).collect();
+            let mut stats = SolveStats::default();
+            let state = solve_warm(&local_rows, &local_cols, &mut stats).unwrap();
+            let per_pair = stats.pairs_examined as f64 / (2000.0 * 2000.0);
+            assert!(
+                per_pair < 4.0,
+                "seed {seed}: {per_pair} per pair, {stats:?}"
+            );
+            assert_optimal(
+                &local_rows,
+                &local_cols,
+                &state.col_for_row,
+                "parallel lines",
+            );
+        }
+    }
+
+    #[test]
     fn coincident_pairs_pair_each_place_up_to_its_smaller_count() {
         let (a, b, c) = (vec2(0.0, 0.0), vec2(-0.0, 1.0), vec2(3.0, 1.0));
         // Three vehicles at a, one at b (written with 0.0); two slots at a, two at b (−0.0),

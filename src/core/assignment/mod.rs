@@ -19,21 +19,23 @@
 //! - `Sparse`: exploits the geometry. It solves on a sparse graph (shortest augmenting paths
 //!   over a heap) and proves the result optimal for the complete problem with the dual
 //!   variables (no pair may have a negative reduced cost); pairs that fail join the graph and
-//!   the solve resumes. A square problem is first tried from the nearest-neighbours graph and
+//!   the solve resumes. Vehicles standing exactly on a slot are paired first (some optimal
+//!   assignment contains those pairs, by the triangle inequality), which takes most of the ties
+//!   out of grids with coincident points. Both sides are renumbered along the Z-order curve. A
+//!   square problem is first tried from the nearest-neighbours graph and
 //!   zero duals, but only where a sampled vehicle's nearest slot is typically no farther than the
 //!   slots are from each other (grids, interleaved sets), and only while its searches stay short
 //!   (2 edges scanned per graph edge) and its work under 2 pairs per vehicle–slot pair; otherwise
-//!   it solves every second point of each side (recursively) and starts from those duals, with
-//!   each vehicle's graph made of the slots of smallest reduced cost: nearest neighbours alone
-//!   fail where the legs are long against the spacing of the points (a fleet leaving a few
-//!   bases, points on lines). Rectangular problems start from the nearest neighbours and zero
-//!   duals. Measured against scipy on ten instance families (uniform, clusters to rings,
-//!   polygons and lattices, lines, curves, grids with ties, mixed scales) in
-//!   `bench/runs/2026-12-22-vm-assignment.md`: at N = 1000 at most 0.7× scipy's time on every
-//!   family (summed over seeds; one base to a ring 0.47–0.90× per instance), at N = 4000 too
-//!   except where the costs are near ties (one base to a ring 0.71×, mixed scales 0.97×); at
-//!   N = 10,000 under 10 s only on uniform points, the curve and the half-shifted grid (10–21 s
-//!   on the others, over a minute on mixed scales).
+//!   it solves every second point of each side along the Z-order (recursively) and starts from
+//!   those duals, with each vehicle's graph made of the slots of smallest reduced cost, matching
+//!   the free rows in bit-reversed order so that consecutive searches start far apart: nearest
+//!   neighbours alone fail where the legs are long against the spacing of the points (a fleet
+//!   leaving a few bases, points on lines). Rectangular problems start from the nearest
+//!   neighbours and zero duals. Measured against scipy on ten instance families (uniform,
+//!   clusters to rings, polygons and lattices, lines, curves, grids with ties, mixed scales) in
+//!   `bench/runs/2026-12-23-vm-assignment-5.md`: 0.03–0.42× scipy's time per family at
+//!   N = 1000 (summed over seeds), 0.004–0.13× at N = 4000, and 0.05–9.7 s at N = 10,000
+//!   (mixed scales the slowest, near 10 s and above it under heavier load).
 //! - `Fast` (the default): `Lsap` up to about 200 × 200 pairs, `Sparse` above.
 //!
 //! Solvers can differ only in which of several equally good assignments they return.
