@@ -319,6 +319,8 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
                 realtime,
                 ..NetLaunchOptions::default()
             };
+            // What the hosts cannot fly is a usage error, before any host starts.
+            crate::fleet::net::node::check_supported(&config, options.node_mode())?;
             // The test hosts live as long as this starter: removed when it drops, whether
             // the run ended, failed or was stopped by a signal.
             let launched = if test_hosts {

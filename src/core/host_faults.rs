@@ -1,6 +1,6 @@
 //! Faults of whole hosts of a fleet across hosts, the pure part: the `[[faults.hosts]]` tables
 //! of a configuration and their validation. `uavbs run --engine net --mode realtime` applies
-//! them on the wall clock (`crate::fleet::net::faults`).
+//! them on the wall clock (the fault driver of src/fleet/net/faults.rs).
 //!
 //! ```toml
 //! [[faults.hosts]]
@@ -28,7 +28,10 @@ use serde::{Deserialize, Serialize};
 #[serde(rename_all = "snake_case", tag = "kind")]
 pub enum HostFaultKind {
     /// Every packet of the host dropped, both ways, for `duration_s` simulated seconds.
-    Partition { duration_s: f64 },
+    Partition {
+        /// How long the host's link drops everything, in simulated seconds.
+        duration_s: f64,
+    },
     /// Every process of the host killed (SIGKILL to its process group).
     Kill,
     /// A killed host started again (the ground host resumes from its checkpoint).

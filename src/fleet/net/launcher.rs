@@ -175,7 +175,8 @@ pub struct RealtimeLaunch {
 }
 
 impl NetLaunchOptions {
-    fn node_mode(&self) -> NodeMode {
+    /// How each host's ticks advance.
+    pub fn node_mode(&self) -> NodeMode {
         match self.realtime {
             None => NodeMode::Lockstep,
             Some(r) => NodeMode::Realtime(RealtimeOptions {
