@@ -1166,24 +1166,35 @@ mod tests {
         assert_eq!(along, (0..50).map(f64::from).collect::<Vec<_>>());
     }
 
+    /// Solves `family`'s instance of `n` points warm in Z-order, checks that it is optimal,
+    /// and returns the pairs examined per vehicle–slot pair with the solve's figures.
+    fn warm_work_per_pair(
+        family: crate::core::assignment::families::InstanceFamily,
+        n: usize,
+        seed: u64,
+    ) -> (f64, SolveStats) {
+        let instance = family.instance(n, seed);
+        let (rows, cols) = (&instance.positions, &instance.slots);
+        let local_rows: Vec<Vec2> = z_order(rows).iter().map(|&i| rows[i]).collect();
+        let local_cols: Vec<Vec2> = z_order(cols).iter().map(|&i| cols[i]).collect();
+        let mut stats = SolveStats::default();
+        let state = solve_warm(&local_rows, &local_cols, &mut stats).unwrap();
+        let label = format!("{family:?}, seed {seed}");
+        assert_optimal(&local_rows, &local_cols, &state.col_for_row, &label);
+        (stats.pairs_examined as f64 / (n * n) as f64, stats)
+    }
+
     #[test]
     fn mixed_scales_warm_start_stays_cheap_and_exact() {
         // With the subsample drawn evenly from every group the solve costs a few pairs examined
         // per vehicle–slot pair (4.1 measured, all levels); from the grid-cell order the top
         // level alone cost 115.
         use crate::core::assignment::families::InstanceFamily;
-        let instance = InstanceFamily::MixedScales.instance(2000, 0);
-        let (rows, cols) = (&instance.positions, &instance.slots);
-        let local_rows: Vec<Vec2> = z_order(rows).iter().map(|&i| rows[i]).collect();
-        let local_cols: Vec<Vec2> = z_order(cols).iter().map(|&i| cols[i]).collect();
-        let mut stats = SolveStats::default();
-        let state = solve_warm(&local_rows, &local_cols, &mut stats).unwrap();
-        let per_pair = stats.pairs_examined as f64 / (2000.0 * 2000.0);
+        let (per_pair, stats) = warm_work_per_pair(InstanceFamily::MixedScales, 2000, 0);
         assert!(
             per_pair < 10.0,
             "{per_pair} pairs examined per pair: {stats:?}"
         );
-        assert_optimal(&local_rows, &local_cols, &state.col_for_row, "mixed scales");
     }
 
     #[test]
@@ -1212,22 +1223,10 @@ mod tests {
         // per vehicle–slot pair on these seeds; spread, 2.2 and 1.4 (measured).
         use crate::core::assignment::families::InstanceFamily;
         for seed in [0, 2] {
-            let instance = InstanceFamily::ParallelLines.instance(2000, seed);
-            let (rows, cols) = (&instance.positions, &instance.slots);
-            let local_rows: Vec<Vec2> = z_order(rows).iter().map(|&i| rows[i]).collect();
-            let local_cols: Vec<Vec2> = z_order(cols).iter().map(|&i| cols[i]).collect();
-            let mut stats = SolveStats::default();
-            let state = solve_warm(&local_rows, &local_cols, &mut stats).unwrap();
-            let per_pair = stats.pairs_examined as f64 / (2000.0 * 2000.0);
+            let (per_pair, stats) = warm_work_per_pair(InstanceFamily::ParallelLines, 2000, seed);
             assert!(
                 per_pair < 4.0,
                 "seed {seed}: {per_pair} per pair, {stats:?}"
-            );
-            assert_optimal(
-                &local_rows,
-                &local_cols,
-                &state.col_for_row,
-                "parallel lines",
             );
         }
     }
