@@ -14,13 +14,14 @@ use common::realtime::{
     config_of, free_port, merged_rows, realtime, report, report_or_none, ticks_of, write_fleet,
     Fleet, Place, AIR, LEASE_S, PATIENCE, SHORTER,
 };
+use common::testbeds::testbed_or_skip;
 use uavbs::core::config::Config;
 use uavbs::engine::faults::{FaultRecord, RecoveryCriteria};
 use uavbs::fleet::net::faults::{
     fault_records, HostFault, HostFaultDriver, HostFaultKind, HostsSeen,
 };
 use uavbs::fleet::net::NodeReport;
-use uavbs::fleet::testbed::{Testbed, TestbedError, TestbedSpec};
+use uavbs::fleet::testbed::TestbedSpec;
 
 fn records(
     driver: &HostFaultDriver,
@@ -262,15 +263,8 @@ fn ground_host_killed_the_air_hosts_fly_on_and_a_restarted_one_takes_them_back()
 
 #[test]
 fn air_host_partitioned_keeps_flying_and_is_taken_back_after_restore() {
-    let testbed = match Testbed::new(&TestbedSpec::uniform(3, Default::default())) {
-        Ok(t) => t,
-        Err(TestbedError::Unavailable { why })
-            if std::env::var_os("UAVBS_REQUIRE_TESTBED").is_none() =>
-        {
-            eprintln!("SKIP: {why}");
-            return;
-        }
-        Err(e) => panic!("{e}"),
+    let Some(testbed) = testbed_or_skip(&TestbedSpec::uniform(3, Default::default())) else {
+        return;
     };
     let dir = tempfile::tempdir().unwrap();
     let ground = format!("{}:7447", testbed.host(0).address);

@@ -24,11 +24,12 @@ use common::binaries::stderr;
 use common::realtime::{
     config_of, realtime, report, ticks_of, write_fleet_file, Fleet, FleetFile, Place, AIR,
 };
+use common::testbeds::testbed_or_skip;
 use uavbs::core::testbed::{path_loss, ConditionKind, LinkConditions, Mechanism};
 use uavbs::engine::accounting::messages::MessageClass;
 use uavbs::engine::net::{OneWayLatency, ReceivedCounts};
 use uavbs::fleet::net::NodeReport;
-use uavbs::fleet::testbed::{LinkSpecs, Testbed, TestbedError, TestbedSpec};
+use uavbs::fleet::testbed::{LinkSpecs, Testbed, TestbedSpec};
 
 /// One run at a time: each run's latency is its own.
 static ONE_RUN_AT_A_TIME: Mutex<()> = Mutex::new(());
@@ -45,16 +46,7 @@ const SPEED: f64 = 20.0;
 /// namespaces cannot be made and `UAVBS_REQUIRE_TESTBED` is not set.
 fn testbed(links: &[&str]) -> Option<Testbed> {
     let spec = TestbedSpec::named(&HOSTS, &LinkSpecs::parse(links).unwrap()).unwrap();
-    match Testbed::new(&spec) {
-        Ok(t) => Some(t),
-        Err(TestbedError::Unavailable { why })
-            if std::env::var_os("UAVBS_REQUIRE_TESTBED").is_none() =>
-        {
-            eprintln!("SKIP: {why}");
-            None
-        }
-        Err(e) => panic!("{e}"),
-    }
+    testbed_or_skip(&spec)
 }
 
 /// What the hosts of one run wrote.

@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use common::binaries::{check_run, stderr, summary, UAVBS};
 use common::process::Guard;
-use uavbs::fleet::testbed::{sweep_leftovers, TestbedError};
+use common::testbeds::test_hosts_available;
 
 /// Generous: three hosts on a loaded 2-core machine.
 const PATIENCE: Duration = Duration::from_secs(400);
@@ -192,15 +192,8 @@ fn the_ground_host_killed_and_restarted_in_the_run_takes_the_fleet_back() {
 
 #[test]
 fn a_partitioned_air_host_is_lost_and_taken_back_on_test_hosts() {
-    match sweep_leftovers() {
-        Ok(_) => {}
-        Err(TestbedError::Unavailable { why })
-            if std::env::var_os("UAVBS_REQUIRE_TESTBED").is_none() =>
-        {
-            eprintln!("SKIP: {why}");
-            return;
-        }
-        Err(e) => panic!("{e}"),
+    if !test_hosts_available() {
+        return;
     }
     let dir = tempfile::tempdir().unwrap();
     let config = write_config(

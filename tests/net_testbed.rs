@@ -16,7 +16,8 @@ use std::time::{Duration, Instant};
 
 use common::binaries::{check_run, stderr, stdout, summary, UAVBS};
 use common::process::{processes_of, sigkill, signal, Guard, HostsGuard};
-use uavbs::fleet::testbed::{sweep_leftovers, testbed_namespaces, TestbedError};
+use common::testbeds::test_hosts_available;
+use uavbs::fleet::testbed::testbed_namespaces;
 
 /// Generous: seven processes and a testbed on a loaded 2-core machine.
 const PATIENCE: Duration = Duration::from_secs(300);
@@ -26,21 +27,6 @@ const UPDATES: u64 = 18;
 /// One run at a time in this binary (the two-fleet test runs its two itself): the latency
 /// figure is a wall-clock one, and seven hosts per run already fill two cores.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
-/// Whether test hosts can be made here; prints SKIP where not, or fails under
-/// `UAVBS_REQUIRE_TESTBED`.
-fn test_hosts_available() -> bool {
-    match sweep_leftovers() {
-        Ok(_) => true,
-        Err(TestbedError::Unavailable { why })
-            if std::env::var_os("UAVBS_REQUIRE_TESTBED").is_none() =>
-        {
-            eprintln!("SKIP: {why}");
-            false
-        }
-        Err(e) => panic!("{e}"),
-    }
-}
 
 fn uavbs_command(args: &[&str]) -> Command {
     let mut command = Command::new(UAVBS);

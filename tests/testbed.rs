@@ -16,7 +16,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 use uavbs::core::testbed::{path_loss, ConditionKind, LinkConditions, LinkSpecs, Mechanism};
 use uavbs::fleet::testbed::{
-    sweep_leftovers, testbed_namespaces, Partition, TestHost, Testbed, TestbedError, TestbedSpec,
+    sweep_leftovers, testbed_namespaces, Partition, TestHost, Testbed, TestbedSpec,
 };
 
 const CHILD_ENV: &str = "UAVBS_TESTBED_CHILD";
@@ -25,16 +25,7 @@ const REPORT: &str = "CHILD ";
 
 /// Makes a testbed, or `None` (with a SKIP line) where namespaces are unavailable.
 fn testbed(spec: &TestbedSpec) -> Option<Testbed> {
-    match Testbed::new(spec) {
-        Ok(t) => Some(t),
-        Err(TestbedError::Unavailable { why })
-            if std::env::var_os("UAVBS_REQUIRE_TESTBED").is_none() =>
-        {
-            eprintln!("SKIP: {why}");
-            None
-        }
-        Err(e) => panic!("{e}"),
-    }
+    common::testbeds::testbed_or_skip(spec)
 }
 
 fn conditions(text: &str) -> LinkConditions {

@@ -6,6 +6,7 @@
 pub mod binaries;
 pub mod process;
 pub mod realtime;
+pub mod testbeds;
 
 use std::convert::Infallible;
 use uavbs::core::config::{self, Config, Validated, PAPER_HEXAGON_TOML};
