@@ -64,6 +64,22 @@ fn realtime_run(config: &Path, out: &Path, extra: &[&str]) -> Output {
     uavbs(&args)
 }
 
+/// A realtime run at 20× on 127.0.0.1 (lease 2 s) of the shorter mission with `faults`,
+/// checked against the run-directory contract; its directory and summary.json.
+fn loopback_run(dir: &Path, faults: &str) -> (PathBuf, serde_json::Value) {
+    let config = write_config(dir, faults);
+    let out = dir.join("run");
+    let run = realtime_run(
+        &config,
+        &out,
+        &["--speed", "20", "--lease", "2", "--net-hosts", "loopback"],
+    );
+    assert!(run.status.success(), "{}", stderr(&run));
+    check_run(&out, false);
+    let s = summary(&out);
+    (out, s)
+}
+
 /// Each vehicle's last simulated time in telemetry.csv.
 fn last_t_s(run: &Path) -> Vec<f64> {
     let text = std::fs::read_to_string(run.join("telemetry.csv")).unwrap();
@@ -86,19 +102,10 @@ fn faults_of(s: &serde_json::Value) -> Vec<serde_json::Value> {
 #[test]
 fn an_air_host_killed_in_the_run_is_lost_its_vehicles_leave_and_the_rest_reform() {
     let dir = tempfile::tempdir().unwrap();
-    let config = write_config(
+    let (out, s) = loopback_run(
         dir.path(),
         "[[faults.hosts]]\nt_s = 120.0\nhost = \"air-2\"\nkind = \"kill\"\n",
     );
-    let out = dir.path().join("run");
-    let run = realtime_run(
-        &config,
-        &out,
-        &["--speed", "20", "--lease", "2", "--net-hosts", "loopback"],
-    );
-    assert!(run.status.success(), "{}", stderr(&run));
-    check_run(&out, false);
-    let s = summary(&out);
     assert_eq!(s["engine"], "net");
     assert_eq!(s["mode"], "realtime");
     let faults = faults_of(&s);
@@ -137,20 +144,11 @@ fn an_air_host_killed_in_the_run_is_lost_its_vehicles_leave_and_the_rest_reform(
 #[test]
 fn the_ground_host_killed_and_restarted_in_the_run_takes_the_fleet_back() {
     let dir = tempfile::tempdir().unwrap();
-    let config = write_config(
+    let (out, s) = loopback_run(
         dir.path(),
         "[[faults.hosts]]\nt_s = 100.0\nhost = \"ground\"\nkind = \"kill\"\n\n\
          [[faults.hosts]]\nt_s = 140.0\nhost = \"ground\"\nkind = \"restart\"\n",
     );
-    let out = dir.path().join("run");
-    let run = realtime_run(
-        &config,
-        &out,
-        &["--speed", "20", "--lease", "2", "--net-hosts", "loopback"],
-    );
-    assert!(run.status.success(), "{}", stderr(&run));
-    check_run(&out, false);
-    let s = summary(&out);
     let faults = faults_of(&s);
     let kinds: Vec<&str> = faults.iter().map(|f| f["kind"].as_str().unwrap()).collect();
     assert_eq!(kinds, ["kill_host", "restart"], "{faults:?}");
