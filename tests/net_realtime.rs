@@ -93,6 +93,14 @@ fn realtime_fleet_flies_the_mission_and_measures_update_latency() {
             latency.applied, 9,
             "{name}: three laws for each of its vehicles"
         );
+        // One machine's namespaces share the wall clock: every host counts from the ground
+        // host's tick 0.
+        let start = realtime(&air).start.expect("an air host's start");
+        assert_eq!(start.clock, uavbs::engine::net::StartClock::Shared);
+        assert!(
+            (0.0..1000.0).contains(&start.announcement_age_ms),
+            "{start:?}"
+        );
         // An update is applied at the first tick after it arrives: on one machine at 40×
         // (25 ms a tick), within a tick or two of the coordinator's.
         assert!(latency.ticks_late_min >= -1, "{latency:?}");

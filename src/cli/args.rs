@@ -183,7 +183,7 @@ pub struct RunArgs {
     pub hosts: Option<u32>,
     /// net engine: where the hosts run. netns (default): each host in its own network
     /// namespace (test hosts, root needed), links conditioned by --link; loopback: plain child
-    /// processes over TCP on 127.0.0.1 (no root, no --link).
+    /// processes on 127.0.0.1 (no root, no --link).
     #[arg(long, value_enum, default_value_t = NetHostsArg::Netns)]
     pub net_hosts: NetHostsArg,
     /// net engine on test hosts: link conditions, `rate=250kbit,loss=5%,delay=50ms` for every
@@ -192,6 +192,11 @@ pub struct RunArgs {
     /// has none, at the Zenoh link (summary.json `testbed` says which).
     #[arg(long = "link", value_name = "[HOST:]SPEC")]
     pub links: Vec<String>,
+    /// net engine: the Zenoh link between the hosts of the deployment it makes. tcp (default):
+    /// a lost packet is sent again (loss is delay); udp: a lost packet is a lost message (a
+    /// `--link` loss then starts with the fleet, and needs --mode realtime).
+    #[arg(long, value_enum)]
+    pub transport: Option<TransportArg>,
     /// ipc and net engines: lockstep (deterministic, as fast as possible) or realtime
     /// (wall-clock paced; the net engine applies `[[faults.hosts]]` in realtime only).
     #[arg(long, value_enum, default_value_t = ModeArg::Lockstep)]
@@ -237,12 +242,30 @@ pub struct RunArgs {
     pub foxglove: Option<std::net::SocketAddr>,
 }
 
+/// `run --transport`.
+#[derive(Clone, Copy, ValueEnum, Debug, PartialEq, Eq)]
+pub enum TransportArg {
+    /// Zenoh over TCP: reliable, a lost packet is sent again.
+    Tcp,
+    /// Zenoh over UDP: best effort, a lost packet is a lost message.
+    Udp,
+}
+
+impl From<TransportArg> for crate::fleet::net::launcher::HostTransport {
+    fn from(t: TransportArg) -> Self {
+        match t {
+            TransportArg::Tcp => Self::Tcp,
+            TransportArg::Udp => Self::Udp,
+        }
+    }
+}
+
 /// `run --net-hosts`.
 #[derive(Clone, Copy, ValueEnum, Debug, PartialEq, Eq)]
 pub enum NetHostsArg {
     /// Each host in its own network namespace of a testbed made for the run (root).
     Netns,
-    /// Each host a plain child process, over TCP on 127.0.0.1.
+    /// Each host a plain child process, on 127.0.0.1.
     Loopback,
 }
 
@@ -522,6 +545,11 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
             if let Err(e) = crate::core::testbed::LinkSpecs::parse(&a.links) {
                 return Err(CliError::Usage(e.to_string()));
             }
+            if a.transport.is_some() && !matches!(a.engine, Engine::Net) {
+                return Err(CliError::Usage(
+                    "--transport chooses the Zenoh link between the hosts of --engine net: add --engine net, or drop --transport".into(),
+                ));
+            }
             if a.lease.is_some()
                 && !(matches!(a.engine, Engine::Net) && matches!(a.mode, ModeArg::Realtime))
             {
@@ -534,6 +562,7 @@ pub fn execute(cli: Cli) -> Result<(), CliError> {
                     air_hosts: a.hosts.map(|k| k as usize),
                     test_hosts: a.net_hosts == NetHostsArg::Netns,
                     links: a.links,
+                    transport: a.transport.map(Into::into),
                     realtime: matches!(a.mode, ModeArg::Realtime).then(|| {
                         crate::fleet::net::launcher::RealtimeLaunch {
                             speed: a.speed,

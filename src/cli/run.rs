@@ -31,6 +31,8 @@ pub enum EngineChoice {
         test_hosts: bool,
         /// `--link` values.
         links: Vec<String>,
+        /// `--transport`: the Zenoh link of the deployment the launcher makes.
+        transport: Option<crate::fleet::net::launcher::HostTransport>,
         /// None: lockstep; Some: realtime, with `[[faults.hosts]]` applied.
         realtime: Option<crate::fleet::net::launcher::RealtimeLaunch>,
     },
@@ -311,11 +313,13 @@ pub fn run(options: &RunOptions) -> Result<(), CliError> {
             air_hosts,
             test_hosts,
             ref links,
+            transport,
             realtime,
         } => {
             let options = NetLaunchOptions {
                 air_hosts,
                 links: links.clone(),
+                transport,
                 realtime,
                 ..NetLaunchOptions::default()
             };

@@ -510,29 +510,58 @@ pub struct AppliedCondition {
     /// As `--link` writes it: `250kbit`, `5%`, `50ms`.
     pub value: String,
     pub mechanism: Mechanism,
+    /// When it starts to act (written only when not at setup).
+    #[serde(default, skip_serializing_if = "ConditionStart::is_setup")]
+    pub starts: ConditionStart,
 }
 
-/// Which mechanism carries each condition of `conditions`, given whether the kernel has netem:
-/// the rate is always tbf's; with netem, delay and loss are netem's; without it, loss is
-/// nftables' and delay is left to the simulated link model.
-pub fn mechanisms(conditions: &LinkConditions, netem_available: bool) -> Vec<AppliedCondition> {
+/// When a condition of a test host's link starts to act.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConditionStart {
+    /// As the link is made, before any host runs.
+    #[default]
+    Setup,
+    /// Once the fleet has started (the ground host's tick 0): a loss held until then, because
+    /// Zenoh over UDP sends a session's handshake and declarations once, unrepeated, and a
+    /// host whose declarations were lost would never hear the fleet.
+    FleetStart,
+}
+
+impl ConditionStart {
+    pub fn is_setup(&self) -> bool {
+        *self == ConditionStart::Setup
+    }
+}
+
+/// Which mechanism carries each condition of `conditions`, given whether the kernel has netem
+/// and when the loss starts: the rate is always tbf's; with netem, delay and loss are netem's;
+/// without it, loss is nftables' and delay is left to the simulated link model. A loss held
+/// until the fleet's start is nftables' either way (rules replaced in flight).
+pub fn mechanisms(
+    conditions: &LinkConditions,
+    netem_available: bool,
+    loss_starts: ConditionStart,
+) -> Vec<AppliedCondition> {
     let mut applied = Vec::new();
     if let Some(rate) = conditions.rate_bit_s {
         applied.push(AppliedCondition {
             condition: ConditionKind::Rate,
             value: format_rate(rate),
             mechanism: Mechanism::Tbf,
+            starts: ConditionStart::Setup,
         });
     }
     if let Some(loss) = conditions.loss_percent {
         applied.push(AppliedCondition {
             condition: ConditionKind::Loss,
             value: format!("{loss}%"),
-            mechanism: if netem_available {
+            mechanism: if netem_available && loss_starts.is_setup() {
                 Mechanism::Netem
             } else {
                 Mechanism::Nftables
             },
+            starts: loss_starts,
         });
     }
     if let Some(delay) = conditions.delay_ms {
@@ -544,6 +573,7 @@ pub fn mechanisms(conditions: &LinkConditions, netem_available: bool) -> Vec<App
             } else {
                 Mechanism::Simulated
             },
+            starts: ConditionStart::Setup,
         });
     }
     applied
@@ -727,7 +757,7 @@ mod tests {
     fn without_netem_loss_is_nftables_and_delay_is_simulated() {
         let c = LinkConditions::parse("rate=250kbit,loss=5%,delay=50ms").unwrap();
         let kinds = |netem| {
-            mechanisms(&c, netem)
+            mechanisms(&c, netem, ConditionStart::Setup)
                 .into_iter()
                 .map(|a| (a.condition, a.mechanism))
                 .collect::<Vec<_>>()
@@ -748,10 +778,20 @@ mod tests {
                 (ConditionKind::Delay, Mechanism::Netem)
             ]
         );
-        let json = serde_json::to_string(&mechanisms(&c, false)[2]).unwrap();
+        let json = serde_json::to_string(&mechanisms(&c, false, ConditionStart::Setup)[2]).unwrap();
         assert_eq!(
             json,
             r#"{"condition":"delay","value":"50ms","mechanism":"simulated"}"#
         );
+        // A loss held until the fleet's start is the in-flight nftables rules, netem or not.
+        for netem in [false, true] {
+            let held = mechanisms(&c, netem, ConditionStart::FleetStart);
+            assert_eq!(held[1].mechanism, Mechanism::Nftables);
+            assert_eq!(
+                serde_json::to_string(&held[1]).unwrap(),
+                r#"{"condition":"loss","value":"5%","mechanism":"nftables","starts":"fleet_start"}"#
+            );
+            assert_eq!(held[2].starts, ConditionStart::Setup);
+        }
     }
 }

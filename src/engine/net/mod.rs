@@ -42,7 +42,8 @@ pub use error::{NetError, Result};
 pub use liveness::{PeerChange, PeerEvent, PeerWatch};
 pub use lockstep::{AirLink, GroundLink, PeerFrame, PeerRoutes, Shard};
 pub use realtime::{
-    AirRealtimeLink, GroundRealtime, GroundStart, OneWayLatency, Pace, PeerRecord, ReceivedByClass,
-    ReceivedCounts, UpdateLatency, ARRIVAL_POLL,
+    tick0_of, unix_now_ns, AirRealtimeLink, GroundRealtime, GroundStart, OneWayLatency, Pace,
+    PeerRecord, ReceivedByClass, ReceivedCounts, StartClock, StartMsg, StartRecord, UpdateLatency,
+    ARRIVAL_POLL, MAX_CLOCK_OFFSET,
 };
 pub use session::{NetEndpoints, NetMode, NetSession};

@@ -2,10 +2,13 @@
 //! anybody once the fleet has started.
 //!
 //! - **Start**: the ground host waits until the liveliness token of every air host is up and
-//!   every update channel has its receiver, then announces the start once (channel `start`);
-//!   each host counts tick k from its own instant of that announcement (the sender's send, a
-//!   shard's receipt), so no clock has to be shared between machines: the shards trail the
-//!   ground host by the announcement's one-way latency.
+//!   every update channel has its receiver, then announces the start once (channel `start`)
+//!   with tick 0's instant on its wall clock (CLOCK_REALTIME). An air host whose wall clock
+//!   agrees to within [`MAX_CLOCK_OFFSET`] (the namespaces of one machine share it; hosts
+//!   disciplined by GPS, PTP or NTP agree to well under that) counts its ticks from that
+//!   instant, so every host's tick k begins at the same moment and an update is as late as
+//!   its link makes it; otherwise it counts from the announcement's arrival, trailing the
+//!   ground host by the announcement's one-way latency (node.json `realtime.start`).
 //! - **Ground** ([`GroundRealtime`]): runs the coordinator at its own ticks and sends an update
 //!   when a law changes; an air host whose token goes is, for the coordinator, all of its
 //!   vehicles lost ([`Coordinator::vehicles_lost`]: the survivors re-form once, by the loss
@@ -61,6 +64,69 @@ const POLL: Duration = Duration::from_millis(10);
 /// How often a host sleeping until its next tick takes in what arrived: the resolution of
 /// the measured one-way latency.
 pub const ARRIVAL_POLL: Duration = Duration::from_millis(1);
+
+/// The largest difference between the ground host's wall clock and an air host's that the air
+/// host takes for one clock: more than a tick period of any useful speed, far less than an
+/// unsynchronised clock is off.
+pub const MAX_CLOCK_OFFSET: Duration = Duration::from_secs(1);
+
+/// The ground host's start announcement.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StartMsg {
+    pub header: Header,
+    /// Tick 0's instant on the ground host's wall clock, ns since the Unix epoch.
+    pub tick0_unix_ns: u64,
+}
+
+/// Now on the wall clock (CLOCK_REALTIME), ns since the Unix epoch.
+pub fn unix_now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// Which instant an air host counted its ticks from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartClock {
+    /// Tick 0's instant on the ground host's wall clock, which agreed with this host's.
+    Shared,
+    /// The announcement's arrival: the clocks disagreed by more than [`MAX_CLOCK_OFFSET`].
+    Arrival,
+}
+
+/// How an air host's ticks were set against the ground host's.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StartRecord {
+    pub clock: StartClock,
+    /// The announcement's arrival less its tick 0 on the two wall clocks: its one-way
+    /// latency where the clocks agree (negative: the ground host's clock is ahead).
+    pub announcement_age_ms: f64,
+}
+
+/// Tick 0's instant for an air host that took in, at `arrived` (`arrived_unix_ns` on its wall
+/// clock), an announcement of tick 0 at `tick0_unix_ns` on the ground host's.
+pub fn tick0_of(
+    arrived: Instant,
+    arrived_unix_ns: u64,
+    tick0_unix_ns: u64,
+) -> (Instant, StartRecord) {
+    let age_ns = arrived_unix_ns as i128 - tick0_unix_ns as i128;
+    let age = Duration::from_nanos(age_ns.unsigned_abs().min(u64::MAX as u128) as u64);
+    let record = |clock| StartRecord {
+        clock,
+        announcement_age_ms: age_ns as f64 / 1e6,
+    };
+    let shared = match age <= MAX_CLOCK_OFFSET {
+        true if age_ns >= 0 => arrived.checked_sub(age),
+        true => arrived.checked_add(age),
+        false => None,
+    };
+    match shared {
+        Some(tick0) => (tick0, record(StartClock::Shared)),
+        None => (arrived, record(StartClock::Arrival)),
+    }
+}
 
 /// Simulated time against the wall clock: tick k is due `k · dt_s / speed` after the start.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -267,7 +333,7 @@ pub struct GroundRealtime {
     shards: Vec<ShardState>,
     /// Vehicle id → the sender of its updates.
     updates: Vec<Option<NetSender<VirtualPointMsg>>>,
-    start: NetSender<ClockMsg>,
+    start: NetSender<StartMsg>,
     watch: PeerWatch,
     pace: Pace,
     out: Vec<VirtualPointMsg>,
@@ -544,11 +610,11 @@ impl GroundRealtime {
         let mut header = Header::new(COORDINATOR_ID, 0, 0);
         header.send_ns = monotonic_ns();
         let start = Instant::now();
+        let tick0_unix_ns = unix_now_ns();
         self.start.send_counted(
-            &ClockMsg {
+            &StartMsg {
                 header,
-                t_s: 0.0,
-                flags: 0,
+                tick0_unix_ns,
             },
             &mut self.ledger,
             MessageClass::Clock,
@@ -647,7 +713,7 @@ impl GroundRealtime {
 /// An air host's realtime link: paces the shard's ticks and applies the updates that arrived.
 pub struct AirRealtimeLink {
     clock: NetSender<ClockMsg>,
-    start: NetReceiver<ClockMsg>,
+    start: NetReceiver<StartMsg>,
     /// Airframe index → the receiver of its vehicle's updates.
     updates: Vec<NetReceiver<VirtualPointMsg>>,
     /// Airframe index → the updates taken in since the last tick.
@@ -663,6 +729,8 @@ pub struct AirRealtimeLink {
     pace: Pace,
     command: CommandMsg,
     started_at: Option<Instant>,
+    /// How tick 0 was set, once the start announcement came.
+    pub start_record: Option<StartRecord>,
     tick: u64,
     samples: LatencySamples,
     /// The ground host came back and has not had this shard's clock yet.
@@ -712,6 +780,7 @@ impl AirRealtimeLink {
             pace,
             command: CommandMsg::default(),
             started_at: None,
+            start_record: None,
             tick: 0,
             samples: LatencySamples::default(),
             owe_clock: false,
@@ -724,7 +793,8 @@ impl AirRealtimeLink {
         })
     }
 
-    /// Waits for the ground host's start announcement; tick 0 is due at its arrival.
+    /// Waits for the ground host's start announcement; returns tick 0's instant
+    /// ([`tick0_of`]: the ground host's where the wall clocks agree, else the arrival).
     pub fn wait_for_start(&mut self, patience: Duration) -> Result<Instant> {
         let deadline = Instant::now() + patience;
         loop {
@@ -737,11 +807,16 @@ impl AirRealtimeLink {
                 });
             };
             if stamped.value.header.sender == COORDINATOR_ID {
-                let now = Instant::now();
-                self.started_at = Some(now);
+                let (now, now_unix_ns) = (Instant::now(), unix_now_ns());
+                let (tick0, record) = tick0_of(now, now_unix_ns, stamped.value.tick0_unix_ns);
+                if record.clock == StartClock::Arrival {
+                    tracing::warn!(offset_ms = record.announcement_age_ms, "the ground host's wall clock is far from this host's: ticks counted from the start announcement's arrival");
+                }
+                self.started_at = Some(tick0);
+                self.start_record = Some(record);
                 // The ground host is up: its token's arrival is not a return.
                 self.watch.poll();
-                return Ok(now);
+                return Ok(tick0);
             }
         }
     }
@@ -957,6 +1032,29 @@ fn sleep_until(due: Instant) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tick0_is_the_ground_hosts_where_the_wall_clocks_agree() {
+        let arrived = Instant::now() + Duration::from_secs(10);
+        let ms = 1_000_000u64;
+        let unix = 1_800_000_000_000 * ms;
+        // Arrived 3 ms after tick 0 on a shared clock: tick 0 was 3 ms before the arrival.
+        let (tick0, record) = tick0_of(arrived, unix + 3 * ms, unix);
+        assert_eq!(arrived - tick0, Duration::from_millis(3));
+        assert_eq!(record.clock, StartClock::Shared);
+        assert!((record.announcement_age_ms - 3.0).abs() < 1e-9);
+        // The ground host's clock 2 ms ahead: tick 0 is 2 ms after the arrival.
+        let (tick0, record) = tick0_of(arrived, unix, unix + 2 * ms);
+        assert_eq!(tick0 - arrived, Duration::from_millis(2));
+        assert!((record.announcement_age_ms + 2.0).abs() < 1e-9);
+        // Clocks further apart than MAX_CLOCK_OFFSET, either way: the arrival.
+        let off = MAX_CLOCK_OFFSET.as_nanos() as u64 + 1;
+        for (at, stamp) in [(unix + off, unix), (unix, unix + off)] {
+            let (tick0, record) = tick0_of(arrived, at, stamp);
+            assert_eq!(tick0, arrived);
+            assert_eq!(record.clock, StartClock::Arrival);
+        }
+    }
 
     #[test]
     fn pace_maps_ticks_to_wall_time_and_back() {

@@ -27,7 +27,7 @@ use crate::core::config::{Config, Problems};
 use crate::core::deployment::{Deployment, Host};
 use crate::core::host_faults::{check_host_faults, HostFaultKind};
 use crate::core::mission::MissionPlan;
-use crate::core::testbed::TestbedReport;
+use crate::core::testbed::{ConditionStart, LinkSpecs, TestbedReport};
 use crate::engine::accounting::latency::LatencyRecorder;
 use crate::engine::accounting::messages::Ledger;
 use crate::engine::faults::RecoveryCriteria;
@@ -60,7 +60,8 @@ const LOG_TAIL_LINES: usize = 12;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Placement {
     /// The hosts, their roles and vehicles: the configuration's `[deployment]`, or the one the
-    /// launcher made (the ground host listening on [`PLACEHOLDER_ENDPOINT`]).
+    /// launcher made (the ground host listening on its transport's
+    /// [`placeholder`](HostTransport::placeholder)).
     pub deployment: Deployment,
     /// Whether the launcher made it, so that its endpoints are placeholders a starter may
     /// change; otherwise they are the user's.
@@ -68,10 +69,68 @@ pub struct Placement {
     /// The link conditions asked for: `deployment.links`, then `--link` (later ones override
     /// earlier ones field by field).
     pub links: Vec<String>,
+    /// When the links' loss starts: at the fleet's start over UDP ([`loss_starts`]).
+    pub loss_starts: ConditionStart,
 }
 
-/// The ground host's endpoint in a deployment the launcher makes, before a starter places it.
-pub const PLACEHOLDER_ENDPOINT: &str = "tcp/127.0.0.1:0";
+/// The Zenoh link between the hosts of a deployment the launcher makes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum HostTransport {
+    /// Reliable: a lost packet is sent again, so loss on the link is delay to the fleet.
+    #[default]
+    Tcp,
+    /// Best effort: a lost packet is a lost message, as on a radio without retries.
+    Udp,
+}
+
+impl HostTransport {
+    /// The ground host's endpoint in a deployment the launcher makes, before a starter places
+    /// it (port 0: the starter's choice).
+    pub fn placeholder(self) -> &'static str {
+        match self {
+            HostTransport::Tcp => "tcp/127.0.0.1:0",
+            HostTransport::Udp => "udp/127.0.0.1:0",
+        }
+    }
+
+    fn of_placeholder(endpoint: &str) -> Option<HostTransport> {
+        [HostTransport::Tcp, HostTransport::Udp]
+            .into_iter()
+            .find(|t| t.placeholder() == endpoint)
+    }
+}
+
+/// When the loss of `links` starts on `deployment`'s hosts: over UDP only once the fleet has
+/// started, since Zenoh sends a session's handshake and declarations once, unrepeated (a
+/// host whose declarations were lost would never hear the fleet); over TCP at setup (TCP sends
+/// lost packets again). Lockstep over a lossy UDP link is refused: a lost tick would stall the
+/// fleet until the hosts' patience ran out.
+pub fn loss_starts(
+    deployment: &Deployment,
+    links: &[String],
+    mode: NodeMode,
+) -> Result<ConditionStart, RunError> {
+    let specs = LinkSpecs::parse(links).map_err(|e| RunError::Runtime(e.to_string()))?;
+    let lossy = deployment.hosts.iter().any(|h| {
+        specs
+            .for_host(&h.name)
+            .loss_percent
+            .is_some_and(|l| l > 0.0)
+    });
+    let udp = deployment
+        .hosts
+        .iter()
+        .flat_map(|h| h.listen.iter().chain(&h.connect))
+        .any(|e| e.starts_with("udp/"));
+    match (lossy && udp, mode) {
+        (false, _) => Ok(ConditionStart::Setup),
+        (true, NodeMode::Realtime(_)) => Ok(ConditionStart::FleetStart),
+        (true, NodeMode::Lockstep) => Err(RunError::Runtime(format!(
+            "a loss on the hosts' links ({}) over UDP would stall lockstep at the first lost tick: add --mode realtime, or use TCP (--transport tcp, or tcp/ endpoints in [deployment])",
+            links.join(" ")
+        ))),
+    }
+}
 
 /// How the hosts of a run on this machine are placed and started.
 pub trait HostStarter {
@@ -97,13 +156,18 @@ pub trait HostStarter {
         let _ = (index, cut);
         Err(PARTITION_NEEDS_TEST_HOSTS.into())
     }
+    /// Called once the fleet has started, when [`Placement::loss_starts`] held the loss until
+    /// then: starts it.
+    fn fleet_started(&self) -> Result<(), String> {
+        Ok(())
+    }
 }
 
 const PARTITION_NEEDS_TEST_HOSTS: &str =
     "a partition needs test hosts in network namespaces: drop --net-hosts loopback (as root), or the partition from [[faults.hosts]]";
 
-/// Every host a child process of the launcher, over TCP on 127.0.0.1. A deployment the
-/// launcher made gets a free port, picked anew whenever the ground host finds it taken.
+/// Every host a child process of the launcher, on 127.0.0.1. A deployment the launcher made
+/// gets a free port of its transport, picked anew whenever the ground host finds it taken.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Loopback;
 
@@ -118,22 +182,22 @@ impl HostStarter for Loopback {
         if !placement.made {
             return Ok(placement.deployment.clone());
         }
-        let listener = std::net::TcpListener::bind("127.0.0.1:0")
-            .map_err(|e| RunError::Runtime(format!("no free TCP port on 127.0.0.1: {e}")))?;
-        let port = listener
-            .local_addr()
-            .map_err(|e| RunError::Runtime(format!("no free TCP port on 127.0.0.1: {e}")))?
-            .port();
-        // Released for the ground host to bind: should another process take it in between,
-        // the launcher sees the ground host fail to bind and asks again.
-        drop(listener);
-        let endpoint = format!("tcp/127.0.0.1:{port}");
         let mut deployment = placement.deployment.clone();
+        // One port per transport: every host that connects to the placeholder meets there.
+        let mut picked: Vec<(HostTransport, String)> = Vec::new();
         for host in &mut deployment.hosts {
             for e in host.listen.iter_mut().chain(host.connect.iter_mut()) {
-                if e == PLACEHOLDER_ENDPOINT {
-                    *e = endpoint.clone();
-                }
+                let Some(transport) = HostTransport::of_placeholder(e) else {
+                    continue;
+                };
+                *e = match picked.iter().find(|(t, _)| *t == transport) {
+                    Some((_, endpoint)) => endpoint.clone(),
+                    None => {
+                        let endpoint = loopback_endpoint(transport)?;
+                        picked.push((transport, endpoint.clone()));
+                        endpoint
+                    }
+                };
             }
         }
         Ok(deployment)
@@ -144,6 +208,27 @@ impl HostStarter for Loopback {
         command.args(args);
         command
     }
+}
+
+/// The placeholder's endpoint on a free port of 127.0.0.1. The port is released for the
+/// ground host to bind: should another process take it in between, the launcher sees the
+/// ground host fail to bind and asks again.
+fn loopback_endpoint(transport: HostTransport) -> Result<String, RunError> {
+    let no_port = |e: std::io::Error| {
+        RunError::Runtime(format!("no free {transport:?} port on 127.0.0.1: {e}"))
+    };
+    let port = match transport {
+        HostTransport::Tcp => std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .map_err(no_port)?
+            .port(),
+        HostTransport::Udp => std::net::UdpSocket::bind("127.0.0.1:0")
+            .and_then(|s| s.local_addr())
+            .map_err(no_port)?
+            .port(),
+    };
+    let scheme = transport.placeholder().split_once('/').map(|(t, _)| t);
+    Ok(format!("{}/127.0.0.1:{port}", scheme.unwrap_or("tcp")))
 }
 
 /// What `uavbs run --engine net` was asked for.
@@ -159,6 +244,9 @@ pub struct NetLaunchOptions {
     pub program: Option<PathBuf>,
     /// `--link` values, after the configuration's `deployment.links`.
     pub links: Vec<String>,
+    /// The Zenoh link of the deployment the launcher makes (None: TCP); refused with a
+    /// configuration that has its own `[deployment]`, whose endpoints say.
+    pub transport: Option<HostTransport>,
     /// None: lockstep. Some: every host paced by its wall clock, and `[[faults.hosts]]`
     /// applied on it.
     pub realtime: Option<RealtimeLaunch>,
@@ -194,6 +282,7 @@ impl Default for NetLaunchOptions {
             patience: DEFAULT_PATIENCE,
             program: None,
             links: Vec::new(),
+            transport: None,
             realtime: None,
         }
     }
@@ -262,10 +351,16 @@ pub fn run_net(
                 "--hosts {k} and the configuration's [deployment] both place the hosts: drop --hosts, or the [deployment] table"
             )))
         }
+        (Some(_), None) if options.transport.is_some() => {
+            return Err(RunError::Runtime(
+                "--transport and the configuration's [deployment] both choose the hosts' link: drop --transport (the [deployment]'s endpoints say tcp/ or udp/)".into(),
+            ))
+        }
         (Some(deployment), None) => Placement {
             links: [deployment.links.clone(), options.links.clone()].concat(),
             deployment: deployment.clone(),
             made: false,
+            loss_starts: ConditionStart::Setup,
         },
         (None, air_hosts) => {
             let k = air_hosts.unwrap_or(DEFAULT_AIR_HOSTS.min(plan.vehicles));
@@ -275,12 +370,18 @@ pub fn run_net(
                     plan.vehicles
                 )));
             }
+            let transport = options.transport.unwrap_or_default();
             Placement {
-                deployment: Deployment::on_one_machine(plan.vehicles, k, PLACEHOLDER_ENDPOINT),
+                deployment: Deployment::on_one_machine(plan.vehicles, k, transport.placeholder()),
                 made: true,
                 links: options.links.clone(),
+                loss_starts: ConditionStart::Setup,
             }
         }
+    };
+    let placement = Placement {
+        loss_starts: loss_starts(&placement.deployment, &placement.links, options.node_mode())?,
+        ..placement
     };
     check_faults_placeable(&config, &placement.deployment, starter)?;
     let program = match &options.program {
@@ -307,6 +408,7 @@ pub fn run_net(
             run_dir,
             run_id: &run_id,
             options,
+            loss_starts: placement.loss_starts,
         };
         match launch.fly(&deployment, &config) {
             Ok(flown) => break (deployment, flown),
@@ -379,6 +481,7 @@ struct Launch<'a> {
     run_dir: &'a Path,
     run_id: &'a str,
     options: &'a NetLaunchOptions,
+    loss_starts: ConditionStart,
 }
 
 impl Launch<'_> {
@@ -404,9 +507,20 @@ impl Launch<'_> {
             killed: BTreeSet::new(),
         };
         let faults = &config.faults.hosts;
-        let mut driver = match (self.options.realtime, faults.is_empty()) {
-            (Some(realtime), false) => {
-                let start = hosts.wait_for_fleet_start()?;
+        let held_loss = !self.loss_starts.is_setup();
+        let start = match self.options.realtime {
+            Some(_) if held_loss || !faults.is_empty() => Some(hosts.wait_for_fleet_start()?),
+            _ => None,
+        };
+        if held_loss {
+            self.starter.fleet_started().map_err(|why| {
+                RunError::Runtime(format!(
+                    "starting the links' loss at the fleet's start: {why}"
+                ))
+            })?;
+        }
+        let mut driver = match (self.options.realtime, start) {
+            (Some(realtime), Some(start)) if !faults.is_empty() => {
                 Some(HostFaultDriver::new(faults, realtime.speed, start))
             }
             _ => None,
@@ -606,18 +720,18 @@ fn check_faults_placeable(
     Ok(())
 }
 
-/// Waits until `process` (host `host`) holds a listening socket on each of its TCP listen
-/// ports; a host that exits first because its address was taken is [`Launched::Taken`].
+/// Waits until `process` (host `host`) holds a socket on each of its listen endpoints (TCP
+/// listening, UDP bound); a host that exits first because its address was taken is
+/// [`Launched::Taken`].
 fn wait_until_listening(
     process: &mut HostProcess,
     host: &Host,
     patience: Duration,
 ) -> Result<(), Launched> {
-    let ports: Vec<u16> = host
+    let sockets: Vec<ListenSocket> = host
         .listen
         .iter()
-        .filter(|e| e.starts_with("tcp/"))
-        .filter_map(|e| e.rsplit_once(':').and_then(|(_, p)| p.parse().ok()))
+        .filter_map(|e| ListenSocket::of_endpoint(e))
         .collect();
     let deadline = Instant::now() + patience;
     loop {
@@ -633,7 +747,7 @@ fn wait_until_listening(
             });
         }
         let pid = process.child.id();
-        if ports.iter().all(|&port| listens_on(pid, port)) {
+        if sockets.iter().all(|&socket| listens_on(pid, socket)) {
             return Ok(());
         }
         if Instant::now() >= deadline {
@@ -649,16 +763,46 @@ fn wait_until_listening(
     }
 }
 
-/// Whether process `pid` holds a TCP socket listening on `port`, in its own network
-/// namespace (`/proc/PID/net/tcp{,6}` are that namespace's sockets; `/proc/PID/fd` says which
-/// are the process's).
-pub fn listens_on(pid: u32, port: u16) -> bool {
+/// A socket a host listens on: a TCP listener, or a bound UDP socket.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ListenSocket {
+    pub transport: HostTransport,
+    pub port: u16,
+}
+
+impl ListenSocket {
+    /// The socket of a listen endpoint `tcp/ADDR:PORT` or `udp/ADDR:PORT`; None for others.
+    pub fn of_endpoint(endpoint: &str) -> Option<ListenSocket> {
+        let (scheme, rest) = endpoint.split_once('/')?;
+        let transport = match scheme {
+            "tcp" => HostTransport::Tcp,
+            "udp" => HostTransport::Udp,
+            _ => return None,
+        };
+        let port = rest.rsplit_once(':')?.1.parse().ok()?;
+        Some(ListenSocket { transport, port })
+    }
+
+    /// The `/proc/net` tables of its sockets, and the state a listening one shows there
+    /// (TCP_LISTEN; an unconnected UDP socket shows TCP_CLOSE).
+    fn tables(self) -> ([&'static str; 2], &'static str) {
+        match self.transport {
+            HostTransport::Tcp => (["tcp", "tcp6"], "0A"),
+            HostTransport::Udp => (["udp", "udp6"], "07"),
+        }
+    }
+}
+
+/// Whether process `pid` holds `socket`, in its own network namespace (`/proc/PID/net/tcp{,6}`
+/// and `udp{,6}` are that namespace's sockets; `/proc/PID/fd` says which are the process's).
+pub fn listens_on(pid: u32, socket: ListenSocket) -> bool {
     let mut inodes = Vec::new();
-    for table in ["tcp", "tcp6"] {
+    let (tables, state) = socket.tables();
+    for table in tables {
         let Ok(text) = std::fs::read_to_string(format!("/proc/{pid}/net/{table}")) else {
             continue;
         };
-        inodes.extend(listening_inodes(&text, port));
+        inodes.extend(listening_inodes(&text, socket.port, state));
     }
     if inodes.is_empty() {
         return false;
@@ -678,15 +822,16 @@ pub fn listens_on(pid: u32, port: u16) -> bool {
     })
 }
 
-/// The inodes of the sockets a `/proc/net/tcp` table lists as listening (state 0A) on `port`.
-fn listening_inodes(table: &str, port: u16) -> Vec<u64> {
+/// The inodes of the sockets a `/proc/net/tcp` or `udp` table lists in state `state` on
+/// `port`.
+fn listening_inodes(table: &str, port: u16, state: &str) -> Vec<u64> {
     table
         .lines()
         .skip(1)
         .filter_map(|line| {
             let fields: Vec<&str> = line.split_whitespace().collect();
             let local_port = fields.get(1)?.rsplit_once(':')?.1;
-            let listening = *fields.get(3)? == "0A";
+            let listening = *fields.get(3)? == state;
             let matches = u16::from_str_radix(local_port, 16).ok()? == port;
             (listening && matches)
                 .then(|| fields.get(9)?.parse().ok())
@@ -971,27 +1116,82 @@ mod tests {
     #[test]
     fn a_listening_socket_is_found_by_port_and_owner() {
         let table = "  sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid  timeout inode\n   0: 0100007F:1D17 00000000:0000 0A 00000000:00000000 00:00000000 00000000     0        0 4242 1 0000000000000000 100 0 0 10 0\n   1: 0100007F:1D17 0100007F:9C40 01 00000000:00000000 00:00000000 00000000     0        0 4343 1 0000000000000000 20 4 30 10 -1\n";
-        assert_eq!(listening_inodes(table, 7447), [4242]);
-        assert!(listening_inodes(table, 7448).is_empty());
+        assert_eq!(listening_inodes(table, 7447, "0A"), [4242]);
+        assert!(listening_inodes(table, 7448, "0A").is_empty());
 
-        // A socket of this very process, on loopback.
+        // Sockets of this very process, on loopback.
+        let me = std::process::id();
         let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-        let port = listener.local_addr().unwrap().port();
-        assert!(listens_on(std::process::id(), port));
+        let tcp = ListenSocket::of_endpoint(&format!("tcp/{}", listener.local_addr().unwrap()));
+        let tcp = tcp.unwrap();
+        assert!(listens_on(me, tcp));
         drop(listener);
-        assert!(!listens_on(std::process::id(), port));
+        assert!(!listens_on(me, tcp));
+        let bound = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let udp = ListenSocket::of_endpoint(&format!("udp/{}", bound.local_addr().unwrap()));
+        let udp = udp.unwrap();
+        assert_eq!(udp.transport, HostTransport::Udp);
+        assert!(listens_on(me, udp));
+        drop(bound);
+        assert!(!listens_on(me, udp));
+        assert_eq!(ListenSocket::of_endpoint("quic/127.0.0.1:7447"), None);
+    }
+
+    #[test]
+    fn loss_over_udp_starts_with_the_fleet_and_is_refused_in_lockstep() {
+        let realtime = NodeMode::Realtime(RealtimeOptions {
+            speed: 20.0,
+            restarted: false,
+        });
+        let udp = Deployment::on_one_machine(6, 2, HostTransport::Udp.placeholder());
+        let tcp = Deployment::on_one_machine(6, 2, HostTransport::Tcp.placeholder());
+        let lossy = ["ground:loss=20%".to_string()];
+        let starts = |d: &Deployment, links: &[String], mode| loss_starts(d, links, mode);
+        assert_eq!(
+            starts(&udp, &lossy, realtime).unwrap(),
+            ConditionStart::FleetStart
+        );
+        assert_eq!(
+            starts(&tcp, &lossy, realtime).unwrap(),
+            ConditionStart::Setup
+        );
+        assert_eq!(
+            starts(&tcp, &lossy, NodeMode::Lockstep).unwrap(),
+            ConditionStart::Setup
+        );
+        let rate = ["rate=1mbit".to_string()];
+        assert_eq!(
+            starts(&udp, &rate, NodeMode::Lockstep).unwrap(),
+            ConditionStart::Setup
+        );
+        let err = starts(&udp, &lossy, NodeMode::Lockstep)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("ground:loss=20%") && err.contains("--mode realtime"),
+            "{err}"
+        );
     }
 
     #[test]
     fn loopback_gives_a_made_deployment_a_port_and_refuses_link_conditions() {
+        let placeholder = HostTransport::Tcp.placeholder();
         let placement = Placement {
-            deployment: Deployment::on_one_machine(6, 3, PLACEHOLDER_ENDPOINT),
+            deployment: Deployment::on_one_machine(6, 3, placeholder),
             made: true,
             links: vec![],
+            loss_starts: ConditionStart::Setup,
         };
         let deployment = Loopback.deployment(&placement).unwrap();
         let listen = &deployment.hosts[0].listen[0];
-        assert!(listen.starts_with("tcp/127.0.0.1:") && listen != PLACEHOLDER_ENDPOINT);
+        assert!(listen.starts_with("tcp/127.0.0.1:") && listen != placeholder);
+        let over_udp = Placement {
+            deployment: Deployment::on_one_machine(6, 3, HostTransport::Udp.placeholder()),
+            ..placement.clone()
+        };
+        let udp = Loopback.deployment(&over_udp).unwrap();
+        assert!(udp.hosts[0].listen[0].starts_with("udp/127.0.0.1:"));
+        assert!(!udp.hosts[0].listen[0].ends_with(":0"));
         assert!(deployment.hosts[1..]
             .iter()
             .all(|h| &h.connect[0] == listen));

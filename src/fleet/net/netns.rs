@@ -61,6 +61,7 @@ impl HostStarter for TestHosts {
         if testbed.is_none() {
             let spec = TestbedSpec {
                 on_signal: OnSignal::OwnerDrops,
+                loss_starts: placement.loss_starts,
                 ..TestbedSpec::named(&names, &links)
                     .map_err(|e| RunError::Runtime(e.to_string()))?
             };
@@ -90,6 +91,14 @@ impl HostStarter for TestHosts {
 
     fn testbed(&self) -> Option<TestbedReport> {
         self.lock().as_ref().map(|t| t.report().clone())
+    }
+
+    fn fleet_started(&self) -> Result<(), String> {
+        let testbed = self.lock();
+        let testbed = testbed
+            .as_ref()
+            .ok_or_else(|| "the test hosts are not made yet".to_string())?;
+        testbed.start_held_loss().map_err(|e| e.to_string())
     }
 
     fn can_partition(&self) -> bool {
@@ -186,7 +195,7 @@ fn moved_endpoint(endpoint: &str, address: Ipv4Addr) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::testbed::mechanisms;
+    use crate::core::testbed::{mechanisms, ConditionStart};
     use crate::core::testbed::{HostReport, LinkConditions};
 
     #[test]
@@ -227,7 +236,7 @@ mod tests {
                 namespace: format!("uavbs-1-1-h{i}"),
                 address: Ipv4Addr::new(10, 231, 1, i as u8 + 1),
                 link: text.to_string(),
-                applied: mechanisms(&link(text), netem),
+                applied: mechanisms(&link(text), netem, ConditionStart::Setup),
             })
             .collect(),
         };

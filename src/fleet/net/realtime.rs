@@ -11,7 +11,7 @@ use crate::core::deployment::{Deployment, Host};
 use crate::core::mission::MissionPlan;
 use crate::engine::net::{
     AirRealtimeLink, GroundRealtime, GroundStart, NetSession, OneWayLatency, Pace, PeerRecord,
-    ReceivedByClass, Shard, UpdateLatency,
+    ReceivedByClass, Shard, StartRecord, UpdateLatency,
 };
 use crate::roles::coordinator::{Coordinator, CoordinatorState};
 use crate::roles::lockstep::run_lockstep;
@@ -41,6 +41,10 @@ pub struct RealtimeReport {
     /// Air host: the updates it applied, their latency on the wall clock and in ticks.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub update_latency: Option<UpdateLatency>,
+    /// Air host: how its ticks were set against the ground host's (the shared wall clock, or
+    /// the start announcement's arrival).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<StartRecord>,
     /// Air host: ticks begun more than one period late, and the latest start of a tick.
     pub deadline_misses: u64,
     pub max_lateness_ms: f64,
@@ -239,6 +243,7 @@ fn fly_air(
             .sum::<u64>();
     realtime.peers = link.peers.clone();
     realtime.update_latency = Some(link.latency());
+    realtime.start = link.start_record;
     realtime.deadline_misses = link.deadline_misses;
     realtime.max_lateness_ms = link.max_lateness_ms;
     realtime.received = link.received();

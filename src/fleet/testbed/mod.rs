@@ -33,7 +33,7 @@ mod plan;
 mod system;
 
 pub use crate::core::testbed::{
-    LinkConditions, LinkSpecs, Mechanism, TestbedReport, TestbedTag, MAX_HOSTS,
+    ConditionStart, LinkConditions, LinkSpecs, Mechanism, TestbedReport, TestbedTag, MAX_HOSTS,
 };
 pub use error::{Result, TestbedError};
 pub use plan::{Partition, BRIDGE_DEVICE, HOST_DEVICE};
@@ -69,6 +69,9 @@ pub struct HostSpec {
 pub struct TestbedSpec {
     pub hosts: Vec<HostSpec>,
     pub on_signal: OnSignal,
+    /// When the hosts' loss starts: as the links are made, or held until
+    /// [`Testbed::start_held_loss`] (nftables either way).
+    pub loss_starts: ConditionStart,
 }
 
 impl TestbedSpec {
@@ -82,6 +85,7 @@ impl TestbedSpec {
                 })
                 .collect(),
             on_signal: OnSignal::default(),
+            loss_starts: ConditionStart::Setup,
         }
     }
 
@@ -101,6 +105,7 @@ impl TestbedSpec {
                 })
                 .collect(),
             on_signal: OnSignal::default(),
+            loss_starts: ConditionStart::Setup,
         })
     }
 }
@@ -158,6 +163,7 @@ pub struct Testbed {
     tag: TestbedTag,
     hosts: Vec<TestHost>,
     report: TestbedReport,
+    loss_starts: ConditionStart,
     partitions: Mutex<Vec<Option<Partition>>>,
     timings: Timings,
     removed: bool,
@@ -227,10 +233,15 @@ impl Testbed {
 
     fn build(tag: TestbedTag, spec: &TestbedSpec) -> Result<Testbed> {
         let netem = system::netem_available(&tag.bridge_namespace());
+        let held = !spec.loss_starts.is_setup();
         for (index, host) in spec.hosts.iter().enumerate() {
             system::run_all(&plan::host_steps(&tag, index))?;
-            check_tools(&host.name, &host.link, netem)?;
-            system::run_all(&plan::condition_steps(&tag, index, &host.link, netem))?;
+            check_tools(&host.name, &host.link, netem && !held)?;
+            let at_setup = LinkConditions {
+                loss_percent: host.link.loss_percent.filter(|_| !held),
+                ..host.link
+            };
+            system::run_all(&plan::condition_steps(&tag, index, &at_setup, netem))?;
         }
         let hosts: Vec<TestHost> = spec
             .hosts
@@ -253,7 +264,7 @@ impl Testbed {
                     namespace: h.namespace.clone(),
                     address: h.address,
                     link: h.link.to_string(),
-                    applied: mechanisms(&h.link, netem),
+                    applied: mechanisms(&h.link, netem, spec.loss_starts),
                 })
                 .collect(),
         };
@@ -262,6 +273,7 @@ impl Testbed {
         }
         Ok(Testbed {
             tag,
+            loss_starts: spec.loss_starts,
             partitions: Mutex::new(vec![None; hosts.len()]),
             hosts,
             report,
@@ -345,7 +357,8 @@ impl Testbed {
                 fix: "a loss from 0 to 100 per cent".into(),
             });
         }
-        if self.report.netem_available && self.hosts[index].link.loss_percent.is_some() {
+        let netem_loss = self.report.netem_available && self.loss_starts.is_setup();
+        if netem_loss && self.hosts[index].link.loss_percent.is_some() {
             return Err(TestbedError::Spec {
                 field: "loss",
                 value: format!("host {index} ({}) has a netem loss", self.hosts[index].name),
@@ -356,6 +369,20 @@ impl Testbed {
             return Err(missing_nft("a loss set in flight (Testbed::set_loss)"));
         }
         system::run_all(&plan::set_loss_steps(&self.tag, index, loss_percent))
+    }
+
+    /// Starts the loss each host's spec gives, where [`TestbedSpec::loss_starts`] held it
+    /// (nothing otherwise): the launcher calls it at the fleet's start.
+    pub fn start_held_loss(&self) -> Result<()> {
+        if self.loss_starts.is_setup() {
+            return Ok(());
+        }
+        for (index, host) in self.hosts.iter().enumerate() {
+            if let Some(loss) = host.link.loss_percent {
+                self.set_loss(index, loss)?;
+            }
+        }
+        Ok(())
     }
 
     /// Whether host `index` is cut off, and how.

@@ -215,27 +215,12 @@ fn qdisc_steps(
     steps
 }
 
-/// The nftables table that drops `loss_percent` of what host `index`'s link carries, each
-/// direction, in steps of 0.01 % (`numgen random mod 10000`); only the link, not loopback.
-pub fn loss_table(tag: &TestbedTag, loss_percent: f64) -> String {
-    let threshold = (loss_percent * 100.0).round() as u32;
-    let table = tag.nft_table();
-    format!(
-        "table inet {table} {{\n\
-         \tchain uplink {{ type filter hook output priority 0; policy accept; \
-         oifname \"{HOST_DEVICE}\" numgen random mod 10000 < {threshold} drop; }}\n\
-         \tchain downlink {{ type filter hook input priority 0; policy accept; \
-         iifname \"{HOST_DEVICE}\" numgen random mod 10000 < {threshold} drop; }}\n\
-         }}\n"
-    )
-}
-
-/// What sets host `index`'s random loss to `loss_percent` while it runs, each direction, in
-/// two nftables transactions that replace what was there (0: no loss). Unlike the loss a spec
-/// gives, what the host sends is dropped on its way into the bridge (a `netdev` ingress hook
-/// on its bridge port, in the bridge namespace), not in the host's own output path: a drop
-/// there fails the sender's UDP `sendto` with EPERM, which Zenoh takes for a dead link and
-/// closes. What it receives is dropped at its input hook, which no sender sees.
+/// What sets host `index`'s random loss to `loss_percent`, each direction, in steps of
+/// 0.01 % (`numgen random mod 10000`), in two nftables transactions that replace what was
+/// there (0: no loss). What the host sends is dropped on its way into the bridge (a `netdev`
+/// ingress hook on its bridge port, in the bridge namespace), not in the host's own output
+/// path: a drop there fails the sender's UDP `sendto` with EPERM, which Zenoh takes for a
+/// dead link and closes. What it receives is dropped at its input hook, which no sender sees.
 pub fn set_loss_steps(tag: &TestbedTag, index: usize, loss_percent: f64) -> Vec<Step> {
     let threshold = (loss_percent * 100.0).round() as u32;
     let host_table = tag.nft_table();
@@ -262,7 +247,7 @@ pub fn set_loss_steps(tag: &TestbedTag, index: usize, loss_percent: f64) -> Vec<
 
 /// Everything that conditions host `index`'s link: each direction's qdiscs (the host's
 /// `eth0` egress is its uplink, the bridge port's egress its downlink) and, without netem,
-/// the nftables loss table in the host's namespace.
+/// the nftables loss tables ([`set_loss_steps`]).
 pub fn condition_steps(
     tag: &TestbedTag,
     index: usize,
@@ -278,7 +263,7 @@ pub fn condition_steps(
         netem,
     ));
     if let (Some(loss), false) = (conditions.loss_percent, netem) {
-        steps.push(Step::nft(&host, loss_table(tag, loss)));
+        steps.extend(set_loss_steps(tag, index, loss));
     }
     steps
 }
@@ -299,16 +284,26 @@ pub fn partition_steps(tag: &TestbedTag, index: usize, kind: Partition) -> Vec<S
     match kind {
         Partition::Drop => {
             let table = tag.nft_partition_table();
-            // Ahead of the loss table (priority −100 < 0), so that nothing gets through.
-            let script = format!(
-                "table inet {table} {{\n\
-                 \tchain uplink {{ type filter hook output priority -100; policy accept; \
-                 oifname \"{HOST_DEVICE}\" drop; }}\n\
-                 \tchain downlink {{ type filter hook input priority -100; policy accept; \
-                 iifname \"{HOST_DEVICE}\" drop; }}\n\
-                 }}\n"
-            );
-            vec![Step::nft(&tag.host_namespace(index), script)]
+            let port = bridge_port(index);
+            // Ahead of the loss tables (priority −100 < 0), so that nothing gets through; what
+            // the host sends is dropped in the bridge, where its sockets see no error (as
+            // for the loss, [`set_loss_steps`]).
+            vec![
+                Step::nft(
+                    &tag.host_namespace(index),
+                    format!(
+                        "table inet {table} {{\n\tchain downlink {{ type filter hook input \
+                         priority -100; policy accept; iifname \"{HOST_DEVICE}\" drop; }}\n}}\n"
+                    ),
+                ),
+                Step::nft(
+                    &tag.bridge_namespace(),
+                    format!(
+                        "table netdev {table}_{port} {{\n\tchain uplink {{ type filter hook \
+                         ingress device \"{port}\" priority -100; policy accept; drop; }}\n}}\n"
+                    ),
+                ),
+            ]
         }
         Partition::LinkDown => vec![Step::ip(
             &tag.bridge_namespace(),
@@ -320,10 +315,20 @@ pub fn partition_steps(tag: &TestbedTag, index: usize, kind: Partition) -> Vec<S
 /// What undoes [`partition_steps`].
 pub fn restore_steps(tag: &TestbedTag, index: usize, kind: Partition) -> Vec<Step> {
     match kind {
-        Partition::Drop => vec![Step::nft(
-            &tag.host_namespace(index),
-            format!("delete table inet {}\n", tag.nft_partition_table()),
-        )],
+        Partition::Drop => vec![
+            Step::nft(
+                &tag.host_namespace(index),
+                format!("delete table inet {}\n", tag.nft_partition_table()),
+            ),
+            Step::nft(
+                &tag.bridge_namespace(),
+                format!(
+                    "delete table netdev {}_{}\n",
+                    tag.nft_partition_table(),
+                    bridge_port(index)
+                ),
+            ),
+        ],
         Partition::LinkDown => vec![Step::ip(
             &tag.bridge_namespace(),
             ["link", "set", bridge_port(index).as_str(), "up"],
@@ -369,7 +374,7 @@ mod tests {
     }
 
     #[test]
-    fn without_netem_rate_is_tbf_both_ways_and_loss_an_nft_table() {
+    fn without_netem_rate_is_tbf_both_ways_and_loss_the_in_flight_tables() {
         let c = LinkConditions::parse("rate=1mbit,loss=20%,delay=50ms").unwrap();
         let steps = condition_steps(&TAG, 1, &c, false);
         assert_eq!(
@@ -379,20 +384,8 @@ mod tests {
                 "tc -n uavbs-99-5-net qdisc add dev h1 root tbf rate 1000000bit burst 3028 limit 12500",
             ]
         );
-        assert_eq!(steps.len(), 3, "delay is not applied without netem");
-        let script = steps[2].stdin.as_deref().unwrap();
-        assert_eq!(
-            script
-                .matches("numgen random mod 10000 < 2000 drop")
-                .count(),
-            2
-        );
-        assert!(script.contains("table inet uavbs_99_5 "));
-        assert!(script.contains("oifname \"eth0\"") && script.contains("iifname \"eth0\""));
-        assert_eq!(
-            steps[2].args,
-            ["netns", "exec", "uavbs-99-5-h1", "nft", "-f", "-"]
-        );
+        assert_eq!(steps.len(), 4, "delay is not applied without netem");
+        assert_eq!(steps[2..], set_loss_steps(&TAG, 1, 20.0));
     }
 
     #[test]
@@ -458,14 +451,29 @@ mod tests {
     #[test]
     fn a_partition_is_undone_by_its_restore() {
         let cut = partition_steps(&TAG, 3, Partition::Drop);
-        assert!(cut[0]
-            .stdin
-            .as_deref()
-            .unwrap()
-            .contains("table inet uavbs_99_5_cut"));
+        let scripts: Vec<&str> = cut.iter().map(|s| s.stdin.as_deref().unwrap()).collect();
+        assert_eq!(cut[0].args[2], TAG.host_namespace(3));
+        assert!(
+            scripts[0].contains("table inet uavbs_99_5_cut") && scripts[0].contains("hook input")
+        );
+        assert_eq!(cut[1].args[2], TAG.bridge_namespace());
+        assert!(
+            scripts[1].contains("table netdev uavbs_99_5_cut_h3")
+                && scripts[1].contains("hook ingress device \"h3\""),
+            "{}",
+            scripts[1]
+        );
+        assert!(scripts.iter().all(|s| !s.contains("hook output")));
+        let restore: Vec<String> = restore_steps(&TAG, 3, Partition::Drop)
+            .iter()
+            .map(|s| s.stdin.clone().unwrap())
+            .collect();
         assert_eq!(
-            restore_steps(&TAG, 3, Partition::Drop)[0].stdin.as_deref(),
-            Some("delete table inet uavbs_99_5_cut\n")
+            restore,
+            [
+                "delete table inet uavbs_99_5_cut\n",
+                "delete table netdev uavbs_99_5_cut_h3\n"
+            ]
         );
         assert_eq!(
             lines(&partition_steps(&TAG, 3, Partition::LinkDown)),
