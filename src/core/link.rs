@@ -52,6 +52,9 @@ pub struct LinksConfig {
     /// Bytes that may wait for the channel; a message that does not fit is dropped.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub queue_bytes: Option<u64>,
+    /// Whether one channel carries every link (the default) or each kind of link has its own.
+    #[serde(skip_serializing_if = "ChannelSharing::is_shared")]
+    pub channels: ChannelSharing,
     /// Overrides for coordinator → vehicle (virtual-point updates).
     #[serde(skip_serializing_if = "LinkOverrides::is_empty")]
     pub downlink: LinkOverrides,
@@ -61,6 +64,28 @@ pub struct LinksConfig {
     /// Overrides for vehicle → vehicle (leader–follower and consensus state broadcasts).
     #[serde(skip_serializing_if = "LinkOverrides::is_empty")]
     pub peer: LinkOverrides,
+}
+
+/// How the links share the rate.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum ChannelSharing {
+    /// One half-duplex channel, one queue, for every directed link: a radio whose ends take
+    /// turns on one frequency.
+    #[default]
+    Shared,
+    /// Downlink, uplink and peer traffic each on a channel of their own at the rate, each with
+    /// its own queue: a full-duplex link, such as a rate cap on each direction of the ground
+    /// host's network link (the test hosts' `tbf`).
+    PerKind,
+}
+
+impl ChannelSharing {
+    pub fn is_shared(&self) -> bool {
+        *self == ChannelSharing::Shared
+    }
 }
 
 /// Named link conditions. Replace them with measurements of the radio you fly.
@@ -537,7 +562,7 @@ impl LinksConfig {
                             format!("{key}.{name}{field}"),
                             "set",
                             format!(
-                                "remove it: one channel carries every link, so its rate and queue are set in [{key}] only"
+                                "remove it: the channels' rate and queue are set in [{key}] only (links.channels = \"per_kind\" gives each kind its own channel at that rate)"
                             ),
                         ));
                     }
@@ -785,12 +810,13 @@ impl ClassLinkStats {
     }
 }
 
-/// The radio of one fleet: every directed link and the channel they share.
+/// The radio of one fleet: every directed link and the channels they share.
 #[derive(Debug, Clone)]
 pub struct LinkModel {
     config: LinksConfig,
     seed: u64,
-    channel: Option<Channel>,
+    /// None without a rate; one channel, or one per [`LinkKind`] (`links.channels`).
+    channels: Vec<Channel>,
     links: FxHashMap<(Node, Node), LinkState>,
     /// Per class; read out through sorted maps, so the hash order never shows.
     stats: FxHashMap<&'static str, ClassLinkStats>,
@@ -799,16 +825,24 @@ pub struct LinkModel {
 impl LinkModel {
     pub fn new(config: LinksConfig, seed: u64) -> LinkModel {
         let shared = config.params(LinkKind::Downlink);
-        LinkModel {
-            config,
-            seed,
-            channel: shared.rate_bit_s.map(|rate_bit_s| Channel {
+        let count = match config.channels {
+            ChannelSharing::Shared => 1,
+            ChannelSharing::PerKind => 3,
+        };
+        let channels = shared.rate_bit_s.map_or(Vec::new(), |rate_bit_s| {
+            let channel = Channel {
                 rate_bit_s,
                 queue_bytes: shared.queue_bytes,
                 pending: VecDeque::new(),
                 waiting_bytes: 0,
                 free_at_s: f64::NEG_INFINITY,
-            }),
+            };
+            vec![channel; count]
+        });
+        LinkModel {
+            config,
+            seed,
+            channels,
             links: FxHashMap::default(),
             stats: FxHashMap::default(),
         }
@@ -823,7 +857,11 @@ impl LinkModel {
         let stats = self.stats.entry(offer.class).or_default();
         stats.offered += 1;
         stats.bytes_offered += u64::from(offer.bytes);
-        let transmitted_s = match self.channel.as_mut() {
+        let channel = match self.config.channels {
+            ChannelSharing::Shared => 0,
+            ChannelSharing::PerKind => LinkKind::of(offer.from, offer.to) as usize,
+        };
+        let transmitted_s = match self.channels.get_mut(channel) {
             Some(channel) => match channel.transmit(offer.at_s, u64::from(offer.bytes)) {
                 Some((_, end)) => end,
                 None => {
@@ -1110,6 +1148,46 @@ mod tests {
             (s.delay_max_ms.unwrap() / (longest_s * 1e3) - 1.0).abs() < 1e-3,
             "{s:?}"
         );
+    }
+
+    #[test]
+    fn per_kind_channels_carry_each_direction_at_the_full_rate() {
+        // 1000 bytes per second; a 100-byte update and a 100-byte report offered together.
+        let rated = |channels| LinksConfig {
+            channels,
+            ..with(LinkOverrides {
+                rate_kbit_s: Some(8.0),
+                queue_bytes: Some(10_000),
+                ..Default::default()
+            })
+        };
+        let arrivals = |channels| {
+            let mut model = LinkModel::new(rated(channels), 1);
+            let mut at = Vec::new();
+            for (from, to) in [
+                (Node::Coordinator, Node::Vehicle(0)),
+                (Node::Vehicle(0), Node::Coordinator),
+                (Node::Vehicle(0), Node::Vehicle(1)),
+                (Node::Coordinator, Node::Vehicle(1)),
+            ] {
+                match model.offer(&offer(0.0, from, to, 100)) {
+                    Fate::Delivered { at_s } => at.push(at_s),
+                    other => panic!("{other:?}"),
+                }
+            }
+            at
+        };
+        // Shared: one after another, 0.1 s each.
+        let shared = arrivals(ChannelSharing::Shared);
+        for (got, want) in shared.iter().zip([0.1, 0.2, 0.3, 0.4]) {
+            assert!((got - want).abs() < 1e-12, "{shared:?}");
+        }
+        // Per kind: downlink, uplink and peer each at once; the second update waits for the
+        // first only.
+        let per_kind = arrivals(ChannelSharing::PerKind);
+        for (got, want) in per_kind.iter().zip([0.1, 0.1, 0.1, 0.2]) {
+            assert!((got - want).abs() < 1e-12, "{per_kind:?}");
+        }
     }
 
     #[test]
