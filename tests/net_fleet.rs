@@ -10,11 +10,11 @@ mod common;
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::time::Duration;
 
 use common::binaries::{check_run, stderr, stdout, summary, UAVBS};
-use common::process::{processes_of, Guard, HostsGuard};
+use common::process::{guarded_uavbs, processes_of, HostsGuard};
 use uavbs::core::deployment::{Deployment, Host};
 use uavbs::engine::net::wire::FRAME_HEADER_LEN;
 use uavbs::fleet::net::launcher::{run_net, HostStarter, Loopback, NetLaunchOptions, Placement};
@@ -27,14 +27,7 @@ const PATIENCE: Duration = Duration::from_secs(300);
 const UPDATES: u64 = 18;
 
 fn uavbs(args: &[&str]) -> Output {
-    Guard::spawn(
-        Command::new(UAVBS)
-            .args(args)
-            .env_remove("RUST_LOG")
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped()),
-    )
-    .wait_output(PATIENCE)
+    guarded_uavbs(args, PATIENCE)
 }
 
 fn node_report(run_dir: &Path, host: &str) -> serde_json::Value {

@@ -15,12 +15,11 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use common::binaries::{stderr, stdout, summary, UAVBS};
+use common::binaries::{stderr, stdout, summary};
 use common::paper_with;
-use common::process::Guard;
+use common::process::guarded_uavbs;
 use common::realtime::{write_fleet_file, FleetFile};
 use common::testbeds::test_hosts_available;
 use uavbs::core::mission::Stage;
@@ -74,13 +73,7 @@ fn simulated_transfer_errors(overrides: &[String]) -> Vec<f64> {
 }
 
 fn uavbs(args: &[&str]) -> std::process::Output {
-    let mut command = Command::new(UAVBS);
-    command
-        .args(args)
-        .env_remove("RUST_LOG")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
-    Guard::spawn(&mut command).wait_output(PATIENCE)
+    guarded_uavbs(args, PATIENCE)
 }
 
 fn mean_and_sd(values: &[f64]) -> (f64, f64) {

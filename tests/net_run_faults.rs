@@ -6,11 +6,11 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::time::Duration;
 
 use common::binaries::{check_run, stderr, summary, UAVBS};
-use common::process::Guard;
+use common::process::guarded_uavbs;
 use common::testbeds::test_hosts_available;
 
 /// Generous: three hosts on a loaded 2-core machine.
@@ -36,13 +36,7 @@ fn write_config(dir: &Path, faults: &str) -> PathBuf {
 }
 
 fn uavbs(args: &[&str]) -> Output {
-    let mut command = Command::new(UAVBS);
-    command
-        .args(args)
-        .env_remove("RUST_LOG")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
-    Guard::spawn(&mut command).wait_output(PATIENCE)
+    guarded_uavbs(args, PATIENCE)
 }
 
 /// A realtime net run of `config` on two air hosts of three vehicles each into `out`.

@@ -10,12 +10,14 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::Output;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use common::binaries::{check_run, stderr, stdout, summary, UAVBS};
-use common::process::{processes_of, sigkill, signal, Guard, HostsGuard};
+use common::binaries::{check_run, stderr, stdout, summary};
+use common::process::{
+    guarded_uavbs, processes_of, sigkill, signal, uavbs_command, Guard, HostsGuard,
+};
 use common::testbeds::test_hosts_available;
 use uavbs::fleet::testbed::testbed_namespaces;
 
@@ -28,18 +30,8 @@ const UPDATES: u64 = 18;
 /// figure is a wall-clock one, and seven hosts per run already fill two cores.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
-fn uavbs_command(args: &[&str]) -> Command {
-    let mut command = Command::new(UAVBS);
-    command
-        .args(args)
-        .env_remove("RUST_LOG")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
-    command
-}
-
 fn uavbs(args: &[&str]) -> Output {
-    Guard::spawn(&mut uavbs_command(args)).wait_output(PATIENCE)
+    guarded_uavbs(args, PATIENCE)
 }
 
 /// `uavbs run --engine net` of the paper scenario into `out`, with `extra` arguments.

@@ -4,6 +4,22 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+/// `uavbs ARGS` with its output piped and the default log level, to spawn under a [`Guard`].
+pub fn uavbs_command(args: &[&str]) -> Command {
+    let mut command = Command::new(super::binaries::UAVBS);
+    command
+        .args(args)
+        .env_remove("RUST_LOG")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    command
+}
+
+/// Runs `uavbs ARGS` under a [`Guard`] to the end, killed after `timeout` (or with the test).
+pub fn guarded_uavbs(args: &[&str], timeout: Duration) -> Output {
+    Guard::spawn(&mut uavbs_command(args)).wait_output(timeout)
+}
+
 pub struct Guard {
     child: Option<Child>,
     /// The child's stderr, read from the start: a child that logs more than a pipe holds
