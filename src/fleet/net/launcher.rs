@@ -84,6 +84,14 @@ pub enum HostTransport {
 }
 
 impl HostTransport {
+    /// Its Zenoh endpoint scheme.
+    pub fn scheme(self) -> &'static str {
+        match self {
+            HostTransport::Tcp => "tcp",
+            HostTransport::Udp => "udp",
+        }
+    }
+
     /// The ground host's endpoint in a deployment the launcher makes, before a starter places
     /// it (port 0: the starter's choice).
     pub fn placeholder(self) -> &'static str {
@@ -215,7 +223,10 @@ impl HostStarter for Loopback {
 /// ground host fail to bind and asks again.
 fn loopback_endpoint(transport: HostTransport) -> Result<String, RunError> {
     let no_port = |e: std::io::Error| {
-        RunError::Runtime(format!("no free {transport:?} port on 127.0.0.1: {e}"))
+        RunError::Runtime(format!(
+            "no free {} port on 127.0.0.1: {e}",
+            transport.scheme()
+        ))
     };
     let port = match transport {
         HostTransport::Tcp => std::net::TcpListener::bind("127.0.0.1:0")
@@ -227,8 +238,7 @@ fn loopback_endpoint(transport: HostTransport) -> Result<String, RunError> {
             .map_err(no_port)?
             .port(),
     };
-    let scheme = transport.placeholder().split_once('/').map(|(t, _)| t);
-    Ok(format!("{}/127.0.0.1:{port}", scheme.unwrap_or("tcp")))
+    Ok(format!("{}/127.0.0.1:{port}", transport.scheme()))
 }
 
 /// What `uavbs run --engine net` was asked for.
@@ -774,11 +784,9 @@ impl ListenSocket {
     /// The socket of a listen endpoint `tcp/ADDR:PORT` or `udp/ADDR:PORT`; None for others.
     pub fn of_endpoint(endpoint: &str) -> Option<ListenSocket> {
         let (scheme, rest) = endpoint.split_once('/')?;
-        let transport = match scheme {
-            "tcp" => HostTransport::Tcp,
-            "udp" => HostTransport::Udp,
-            _ => return None,
-        };
+        let transport = [HostTransport::Tcp, HostTransport::Udp]
+            .into_iter()
+            .find(|t| t.scheme() == scheme)?;
         let port = rest.rsplit_once(':')?.1.parse().ok()?;
         Some(ListenSocket { transport, port })
     }
