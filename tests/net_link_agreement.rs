@@ -212,6 +212,33 @@ fn the_transport_is_refused_where_it_cannot_apply_naming_the_fix() {
         lockstep.contains("loss=5%") && lockstep.contains("add --mode realtime"),
         "{lockstep}"
     );
+    // A partition (or a restart) would have a host set its session up again through the
+    // held loss.
+    let shown = uavbs(&["config", "show"]);
+    let faults = "\n[[faults.hosts]]\nt_s = 100.0\nhost = \"air-1\"\nkind = \"partition\"\nduration_s = 30.0\n";
+    let partitioned = dir.path().join("partitioned.toml");
+    std::fs::write(&partitioned, stdout(&shown) + faults).unwrap();
+    let rejoin = refused(&[
+        "run",
+        partitioned.to_str().unwrap(),
+        "--engine",
+        "net",
+        "--mode",
+        "realtime",
+        "--hosts",
+        "2",
+        "--transport",
+        "udp",
+        "--link",
+        "ground:loss=20%",
+        "--out",
+        out,
+    ]);
+    assert!(
+        rejoin.contains("faults.hosts[0] (partition of host \"air-1\")")
+            && rejoin.contains("--transport tcp"),
+        "{rejoin}"
+    );
     // A [deployment] names its own endpoints.
     let fleet = write_fleet_file(dir.path(), &FleetFile::default());
     let own = refused(&[

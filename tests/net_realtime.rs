@@ -97,8 +97,9 @@ fn realtime_fleet_flies_the_mission_and_measures_update_latency() {
         // host's tick 0.
         let start = realtime(&air).start.expect("an air host's start");
         assert_eq!(start.clock, uavbs::engine::net::StartClock::Shared);
+        // The announcement's one-way latency: well under ten ticks at 40× on one machine.
         assert!(
-            (0.0..1000.0).contains(&start.announcement_age_ms),
+            (0.0..250.0).contains(&start.announcement_age_ms),
             "{start:?}"
         );
         // An update is applied at the first tick after it arrives: on one machine at 40×

@@ -913,7 +913,11 @@ impl LinkModel {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct LinksSummary {
     pub preset: String,
-    /// The shared channel's capacity; None: unlimited.
+    /// How the links share the rate (written only when each kind has its own channel).
+    #[serde(default, skip_serializing_if = "ChannelSharing::is_shared")]
+    pub channels: ChannelSharing,
+    /// The radio's capacity: the shared channel's, or every channel in use together (each
+    /// class's own is in `classes`); None: unlimited.
     pub capacity_bytes_per_s: Option<f64>,
     /// Every class together, over simulated time.
     pub offered_bytes_per_s: f64,
@@ -927,6 +931,9 @@ pub struct LinkClassFigures {
     #[serde(flatten)]
     pub counts: ClassLinkSummary,
     pub offered_bytes_per_s: f64,
+    /// Its own channel's capacity, where each kind has one (`links.channels = "per_kind"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub capacity_bytes_per_s: Option<f64>,
 }
 
 impl LinksSummary {
@@ -951,12 +958,22 @@ impl LinksSummary {
                 0.0
             }
         };
+        let channel_bytes_per_s = config
+            .params(LinkKind::Downlink)
+            .rate_bit_s
+            .map(|r| r / 8.0);
+        let (capacity_bytes_per_s, class_capacity) = match config.channels {
+            ChannelSharing::Shared => (channel_bytes_per_s, None),
+            ChannelSharing::PerKind => {
+                let in_use = merged.values().filter(|s| s.offered > 0).count().max(1);
+                let total = channel_bytes_per_s.map(|c| c * in_use as f64);
+                (total, channel_bytes_per_s)
+            }
+        };
         LinksSummary {
             preset: config.preset.name().to_string(),
-            capacity_bytes_per_s: config
-                .params(LinkKind::Downlink)
-                .rate_bit_s
-                .map(|r| r / 8.0),
+            channels: config.channels,
+            capacity_bytes_per_s,
             offered_bytes_per_s: per_s(merged.values().map(|s| s.bytes_offered).sum()),
             out_of_order,
             classes: merged
@@ -967,6 +984,7 @@ impl LinksSummary {
                         LinkClassFigures {
                             counts: s.summary(),
                             offered_bytes_per_s: per_s(s.bytes_offered),
+                            capacity_bytes_per_s: class_capacity,
                         },
                     )
                 })
@@ -1188,6 +1206,37 @@ mod tests {
         for (got, want) in per_kind.iter().zip([0.1, 0.1, 0.1, 0.2]) {
             assert!((got - want).abs() < 1e-12, "{per_kind:?}");
         }
+        // The capacity reported: the one channel, or each kind's and the channels in use
+        // together (downlink and uplink here).
+        let summary_of = |channels| {
+            let config = rated(channels);
+            let mut model = LinkModel::new(config, 1);
+            // Counted by kind, as the radio counts them.
+            for (from, to) in [
+                (Node::Coordinator, Node::Vehicle(0)),
+                (Node::Vehicle(0), Node::Coordinator),
+            ] {
+                let kind = LinkKind::of(from, to).name();
+                model.offer(&Offer {
+                    class: kind,
+                    ..offer(0.0, from, to, 100)
+                });
+            }
+            LinksSummary::of(&config, [&model.records()], 0, 10.0)
+        };
+        let shared = summary_of(ChannelSharing::Shared);
+        assert_eq!(shared.capacity_bytes_per_s, Some(1000.0));
+        assert!(shared
+            .classes
+            .values()
+            .all(|c| c.capacity_bytes_per_s.is_none()));
+        let per_kind = summary_of(ChannelSharing::PerKind);
+        assert_eq!(per_kind.capacity_bytes_per_s, Some(2000.0));
+        assert_eq!(per_kind.classes.len(), 2);
+        assert!(per_kind
+            .classes
+            .values()
+            .all(|c| c.capacity_bytes_per_s == Some(1000.0)));
     }
 
     #[test]

@@ -729,6 +729,9 @@ pub struct AirRealtimeLink {
     pace: Pace,
     command: CommandMsg,
     started_at: Option<Instant>,
+    /// When the start announcement arrived: ticks due before it are caught up at once, not
+    /// deadline misses (they were due before this host could know of them).
+    announced_at: Option<Instant>,
     /// How tick 0 was set, once the start announcement came.
     pub start_record: Option<StartRecord>,
     tick: u64,
@@ -780,6 +783,7 @@ impl AirRealtimeLink {
             pace,
             command: CommandMsg::default(),
             started_at: None,
+            announced_at: None,
             start_record: None,
             tick: 0,
             samples: LatencySamples::default(),
@@ -810,9 +814,10 @@ impl AirRealtimeLink {
                 let (now, now_unix_ns) = (Instant::now(), unix_now_ns());
                 let (tick0, record) = tick0_of(now, now_unix_ns, stamped.value.tick0_unix_ns);
                 if record.clock == StartClock::Arrival {
-                    tracing::warn!(offset_ms = record.announcement_age_ms, "the ground host's wall clock is far from this host's: ticks counted from the start announcement's arrival");
+                    tracing::warn!(age_ms = record.announcement_age_ms, "the start announcement's age on the two wall clocks is beyond MAX_CLOCK_OFFSET (clocks apart, or an announcement that late): ticks counted from its arrival");
                 }
                 self.started_at = Some(tick0);
+                self.announced_at = Some(now);
                 self.start_record = Some(record);
                 // The ground host is up: its token's arrival is not a return.
                 self.watch.poll();
@@ -962,7 +967,7 @@ impl PlantLink for AirRealtimeLink {
                 if let Err(e) = self.sleep_taking_updates(due) {
                     self.failed.get_or_insert(e);
                 }
-            } else {
+            } else if self.announced_at.is_none_or(|at| due >= at) {
                 let late = now - due;
                 self.max_lateness_ms = self.max_lateness_ms.max(late.as_secs_f64() * 1e3);
                 if late > self.pace.period() {

@@ -140,6 +140,40 @@ pub fn loss_starts(
     }
 }
 
+/// Refuses host faults after which a host may set its session up again (a partition, which
+/// can outlast the lease, and a restart) where the loss is held until the fleet's start: the
+/// second setup would cross the lossy link, and Zenoh over UDP sends it once.
+fn check_no_rejoin(config: &Config, links: &[String]) -> Result<(), RunError> {
+    let rejoining = config.faults.hosts.iter().enumerate().find(|(_, f)| {
+        matches!(
+            f.kind,
+            HostFaultKind::Partition { .. } | HostFaultKind::Restart
+        )
+    });
+    match rejoining {
+        None => Ok(()),
+        Some((i, fault)) => Err(RunError::Runtime(format!(
+            "faults.hosts[{i}] ({} of host {:?}) over a lossy UDP link ({}): the host would set its session up again through the loss, which Zenoh over UDP sends once: use TCP (--transport tcp), or drop the loss from --link",
+            fault.kind.name(),
+            fault.host,
+            links.join(" ")
+        ))),
+    }
+}
+
+/// How long after the fleet's start a held loss waits before it starts: the start
+/// announcement's longest path through the links' delays, and a margin for the host that
+/// takes it in.
+fn held_loss_grace(links: &[String], deployment: &Deployment) -> Duration {
+    let specs = LinkSpecs::parse(links).unwrap_or_default();
+    let longest_ms = deployment
+        .hosts
+        .iter()
+        .map(|h| specs.for_host(&h.name).delay_ms.unwrap_or(0.0))
+        .fold(0.0, f64::max);
+    Duration::from_secs_f64(2.0 * longest_ms / 1e3) + Duration::from_millis(50)
+}
+
 /// How the hosts of a run on this machine are placed and started.
 pub trait HostStarter {
     /// The deployment the hosts run: `placement`'s hosts and roles on the endpoints this
@@ -393,6 +427,9 @@ pub fn run_net(
         loss_starts: loss_starts(&placement.deployment, &placement.links, options.node_mode())?,
         ..placement
     };
+    if !placement.loss_starts.is_setup() {
+        check_no_rejoin(&config, &placement.links)?;
+    }
     check_faults_placeable(&config, &placement.deployment, starter)?;
     let program = match &options.program {
         Some(p) => p.clone(),
@@ -419,6 +456,7 @@ pub fn run_net(
             run_id: &run_id,
             options,
             loss_starts: placement.loss_starts,
+            links: &placement.links,
         };
         match launch.fly(&deployment, &config) {
             Ok(flown) => break (deployment, flown),
@@ -492,6 +530,8 @@ struct Launch<'a> {
     run_id: &'a str,
     options: &'a NetLaunchOptions,
     loss_starts: ConditionStart,
+    /// The link conditions the placement asked for.
+    links: &'a [String],
 }
 
 impl Launch<'_> {
@@ -523,6 +563,9 @@ impl Launch<'_> {
             _ => None,
         };
         if held_loss {
+            // The start announcement went out just before the checkpoint: let it through
+            // before the loss starts.
+            std::thread::sleep(held_loss_grace(self.links, deployment));
             self.starter.fleet_started().map_err(|why| {
                 RunError::Runtime(format!(
                     "starting the links' loss at the fleet's start: {why}"
@@ -574,7 +617,7 @@ struct LaunchedHosts<'a> {
 
 impl LaunchedHosts<'_> {
     /// Waits until the ground host has started the fleet (its first checkpoint, written at
-    /// tick 0 before the start announcement goes out), so that the fault schedule's times
+    /// tick 0 just after the start announcement went out), so that the fault schedule's times
     /// count from the same instant as the hosts' ticks.
     fn wait_for_fleet_start(&mut self) -> Result<Instant, RunError> {
         let ground = self
@@ -1143,6 +1186,20 @@ mod tests {
         drop(bound);
         assert!(!listens_on(me, udp));
         assert_eq!(ListenSocket::of_endpoint("quic/127.0.0.1:7447"), None);
+    }
+
+    #[test]
+    fn a_held_loss_waits_for_the_announcements_longest_path() {
+        let deployment = Deployment::on_one_machine(6, 2, HostTransport::Udp.placeholder());
+        let grace = |links: &[&str]| {
+            let links: Vec<String> = links.iter().map(|l| l.to_string()).collect();
+            held_loss_grace(&links, &deployment)
+        };
+        assert_eq!(grace(&["loss=20%"]), Duration::from_millis(50));
+        assert_eq!(
+            grace(&["loss=20%", "air-2:delay=40ms"]),
+            Duration::from_millis(130)
+        );
     }
 
     #[test]

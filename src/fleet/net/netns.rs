@@ -105,8 +105,8 @@ impl HostStarter for TestHosts {
         true
     }
 
-    /// The host's link drops everything (`Partition::Drop`: nftables in its namespace), or
-    /// carries again.
+    /// The host's link drops everything (`Partition::Drop`: nftables at its input and at its
+    /// bridge port), or carries again.
     fn partition(&self, index: usize, cut: bool) -> Result<(), String> {
         let testbed = self.lock();
         let testbed = testbed

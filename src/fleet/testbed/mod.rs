@@ -326,7 +326,12 @@ impl Testbed {
                 fix: "restore it before partitioning it again".into(),
             });
         }
-        system::run_all(&plan::partition_steps(&self.tag, index, kind))?;
+        if let Err(e) = system::run_all(&plan::partition_steps(&self.tag, index, kind)) {
+            // A cut made in one namespace and not the other would be a half partition that
+            // nothing records: undo what went in (the restore steps succeed either way).
+            let _ = system::run_all(&plan::restore_steps(&self.tag, index, kind));
+            return Err(e);
+        }
         partitions[index] = Some(kind);
         Ok(())
     }

@@ -315,20 +315,21 @@ pub fn partition_steps(tag: &TestbedTag, index: usize, kind: Partition) -> Vec<S
 /// What undoes [`partition_steps`].
 pub fn restore_steps(tag: &TestbedTag, index: usize, kind: Partition) -> Vec<Step> {
     match kind {
-        Partition::Drop => vec![
-            Step::nft(
-                &tag.host_namespace(index),
-                format!("delete table inet {}\n", tag.nft_partition_table()),
-            ),
-            Step::nft(
-                &tag.bridge_namespace(),
-                format!(
-                    "delete table netdev {}_{}\n",
-                    tag.nft_partition_table(),
-                    bridge_port(index)
+        Partition::Drop => {
+            let (cut, port) = (tag.nft_partition_table(), bridge_port(index));
+            // Declaring each table first makes its delete succeed whether or not it exists, so
+            // a restore also clears a partition that went in halfway.
+            vec![
+                Step::nft(
+                    &tag.host_namespace(index),
+                    format!("add table inet {cut}\ndelete table inet {cut}\n"),
                 ),
-            ),
-        ],
+                Step::nft(
+                    &tag.bridge_namespace(),
+                    format!("add table netdev {cut}_{port}\ndelete table netdev {cut}_{port}\n"),
+                ),
+            ]
+        }
         Partition::LinkDown => vec![Step::ip(
             &tag.bridge_namespace(),
             ["link", "set", bridge_port(index).as_str(), "up"],
@@ -471,8 +472,8 @@ mod tests {
         assert_eq!(
             restore,
             [
-                "delete table inet uavbs_99_5_cut\n",
-                "delete table netdev uavbs_99_5_cut_h3\n"
+                "add table inet uavbs_99_5_cut\ndelete table inet uavbs_99_5_cut\n",
+                "add table netdev uavbs_99_5_cut_h3\ndelete table netdev uavbs_99_5_cut_h3\n"
             ]
         );
         assert_eq!(
