@@ -30,6 +30,23 @@ use uavbs::fleet::run::run_inprocess;
 const PATIENCE: Duration = Duration::from_secs(600);
 const TIGHT: &str = "strategy.kind=tight_virtual_structure";
 const LOSS: f64 = 0.2;
+/// The fleet of the comparison: a ground host and two air hosts in realtime, Zenoh over UDP,
+/// `LOSS` on the ground host's link.
+const LOSSY_UDP_FLEET: [&str; 13] = [
+    "--engine",
+    "net",
+    "--mode",
+    "realtime",
+    "--speed",
+    "20",
+    "--hosts",
+    "2",
+    "--transport",
+    "udp",
+    "--link",
+    "ground:loss=20%",
+    "--lease=10",
+];
 /// Seeds of the simulated model.
 const SEEDS: u64 = 16;
 
@@ -90,26 +107,15 @@ fn a_20_percent_lossy_udp_link_gives_the_simulated_models_transfer_error() {
     }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("net");
-    let args = [
-        "run",
-        "--engine",
-        "net",
-        "--mode",
-        "realtime",
-        "--speed",
-        "20",
-        "--hosts",
-        "2",
-        "--transport",
-        "udp",
-        "--link",
-        "ground:loss=20%",
+    let mut args = vec!["run"];
+    args.extend(LOSSY_UDP_FLEET);
+    args.extend([
         "--set",
         TIGHT,
         "--out",
         out.to_str().unwrap(),
         "--no-report",
-    ];
+    ]);
     let run = uavbs(&args);
     assert!(run.status.success(), "{}{}", stdout(&run), stderr(&run));
     let s = summary(&out);
@@ -218,22 +224,10 @@ fn the_transport_is_refused_where_it_cannot_apply_naming_the_fix() {
     let faults = "\n[[faults.hosts]]\nt_s = 100.0\nhost = \"air-1\"\nkind = \"partition\"\nduration_s = 30.0\n";
     let partitioned = dir.path().join("partitioned.toml");
     std::fs::write(&partitioned, stdout(&shown) + faults).unwrap();
-    let rejoin = refused(&[
-        "run",
-        partitioned.to_str().unwrap(),
-        "--engine",
-        "net",
-        "--mode",
-        "realtime",
-        "--hosts",
-        "2",
-        "--transport",
-        "udp",
-        "--link",
-        "ground:loss=20%",
-        "--out",
-        out,
-    ]);
+    let mut args = vec!["run", partitioned.to_str().unwrap()];
+    args.extend(LOSSY_UDP_FLEET);
+    args.extend(["--out", out]);
+    let rejoin = refused(&args);
     assert!(
         rejoin.contains("faults.hosts[0] (partition of host \"air-1\")")
             && rejoin.contains("--transport tcp"),

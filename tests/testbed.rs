@@ -533,7 +533,10 @@ fn child_entry() {
             for i in 0..count {
                 // A partitioned link may refuse sends (no carrier); the datagram is lost then.
                 let _ = socket.send_to(&i.to_le_bytes().repeat(16), to);
-                if i % 20 == 19 {
+                // Paced (about 4,000 a second), so that a sink descheduled for a while on a
+                // loaded machine does not overflow its socket buffer: the count measures the
+                // link, not the receiver.
+                if i % 4 == 3 {
                     std::thread::sleep(Duration::from_millis(1));
                 }
             }
