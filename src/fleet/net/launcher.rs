@@ -102,9 +102,15 @@ impl HostTransport {
     }
 
     fn of_placeholder(endpoint: &str) -> Option<HostTransport> {
+        HostTransport::of_endpoint(endpoint).filter(|t| t.placeholder() == endpoint)
+    }
+
+    /// The transport an endpoint `SCHEME/ADDR:PORT` names, if tcp or udp.
+    pub fn of_endpoint(endpoint: &str) -> Option<HostTransport> {
+        let (scheme, _) = endpoint.split_once('/')?;
         [HostTransport::Tcp, HostTransport::Udp]
             .into_iter()
-            .find(|t| t.placeholder() == endpoint)
+            .find(|t| t.scheme() == scheme)
     }
 }
 
@@ -129,7 +135,7 @@ pub fn loss_starts(
         .hosts
         .iter()
         .flat_map(|h| h.listen.iter().chain(&h.connect))
-        .any(|e| e.starts_with("udp/"));
+        .any(|e| HostTransport::of_endpoint(e) == Some(HostTransport::Udp));
     match (lossy && udp, mode) {
         (false, _) => Ok(ConditionStart::Setup),
         (true, NodeMode::Realtime(_)) => Ok(ConditionStart::FleetStart),
@@ -389,7 +395,7 @@ pub fn run_net(
     check_supported(config, options.node_mode()).map_err(|e| RunError::Runtime(e.to_string()))?;
     let plan = MissionPlan::from_config(config)?;
     let mut config = config.clone();
-    let placement = match (&config.deployment, options.air_hosts) {
+    let (deployment, made, links) = match (&config.deployment, options.air_hosts) {
         (Some(_), Some(k)) => {
             return Err(RunError::Runtime(format!(
                 "--hosts {k} and the configuration's [deployment] both place the hosts: drop --hosts, or the [deployment] table"
@@ -400,12 +406,11 @@ pub fn run_net(
                 "--transport and the configuration's [deployment] both choose the hosts' link: drop --transport (the [deployment]'s endpoints say tcp/ or udp/)".into(),
             ))
         }
-        (Some(deployment), None) => Placement {
-            links: [deployment.links.clone(), options.links.clone()].concat(),
-            deployment: deployment.clone(),
-            made: false,
-            loss_starts: ConditionStart::Setup,
-        },
+        (Some(deployment), None) => (
+            deployment.clone(),
+            false,
+            [deployment.links.clone(), options.links.clone()].concat(),
+        ),
         (None, air_hosts) => {
             let k = air_hosts.unwrap_or(DEFAULT_AIR_HOSTS.min(plan.vehicles));
             if k == 0 || k > plan.vehicles {
@@ -415,17 +420,15 @@ pub fn run_net(
                 )));
             }
             let transport = options.transport.unwrap_or_default();
-            Placement {
-                deployment: Deployment::on_one_machine(plan.vehicles, k, transport.placeholder()),
-                made: true,
-                links: options.links.clone(),
-                loss_starts: ConditionStart::Setup,
-            }
+            let made = Deployment::on_one_machine(plan.vehicles, k, transport.placeholder());
+            (made, true, options.links.clone())
         }
     };
     let placement = Placement {
-        loss_starts: loss_starts(&placement.deployment, &placement.links, options.node_mode())?,
-        ..placement
+        loss_starts: loss_starts(&deployment, &links, options.node_mode())?,
+        deployment,
+        made,
+        links,
     };
     if !placement.loss_starts.is_setup() {
         check_no_rejoin(&config, &placement.links)?;
@@ -455,8 +458,7 @@ pub fn run_net(
             run_dir,
             run_id: &run_id,
             options,
-            loss_starts: placement.loss_starts,
-            links: &placement.links,
+            placement: &placement,
         };
         match launch.fly(&deployment, &config) {
             Ok(flown) => break (deployment, flown),
@@ -529,9 +531,8 @@ struct Launch<'a> {
     run_dir: &'a Path,
     run_id: &'a str,
     options: &'a NetLaunchOptions,
-    loss_starts: ConditionStart,
-    /// The link conditions the placement asked for.
-    links: &'a [String],
+    /// Where the hosts went, with the link conditions and when their loss starts.
+    placement: &'a Placement,
 }
 
 impl Launch<'_> {
@@ -557,7 +558,7 @@ impl Launch<'_> {
             killed: BTreeSet::new(),
         };
         let faults = &config.faults.hosts;
-        let held_loss = !self.loss_starts.is_setup();
+        let held_loss = !self.placement.loss_starts.is_setup();
         let start = match self.options.realtime {
             Some(_) if held_loss || !faults.is_empty() => Some(hosts.wait_for_fleet_start()?),
             _ => None,
@@ -565,7 +566,7 @@ impl Launch<'_> {
         if held_loss {
             // The start announcement went out just before the checkpoint: let it through
             // before the loss starts.
-            std::thread::sleep(held_loss_grace(self.links, deployment));
+            std::thread::sleep(held_loss_grace(&self.placement.links, deployment));
             self.starter.fleet_started().map_err(|why| {
                 RunError::Runtime(format!(
                     "starting the links' loss at the fleet's start: {why}"
@@ -826,11 +827,8 @@ pub struct ListenSocket {
 impl ListenSocket {
     /// The socket of a listen endpoint `tcp/ADDR:PORT` or `udp/ADDR:PORT`; None for others.
     pub fn of_endpoint(endpoint: &str) -> Option<ListenSocket> {
-        let (scheme, rest) = endpoint.split_once('/')?;
-        let transport = [HostTransport::Tcp, HostTransport::Udp]
-            .into_iter()
-            .find(|t| t.scheme() == scheme)?;
-        let port = rest.rsplit_once(':')?.1.parse().ok()?;
+        let transport = HostTransport::of_endpoint(endpoint)?;
+        let port = endpoint.rsplit_once(':')?.1.parse().ok()?;
         Some(ListenSocket { transport, port })
     }
 
